@@ -1,0 +1,203 @@
+//! OpenCV's radial-tangential lens distortion (Brown-Conrady with `k1, k2, p1, p2, k3`).
+
+use nalgebra::{Matrix2, Matrix2x5, Vector2};
+
+/// OpenCV distortion coefficients. Parameter order wherever a vector of them appears:
+/// `[k1, k2, p1, p2, k3]`, which is OpenCV's own order.
+///
+/// On normalized coordinates `(x, y)` with `r² = x² + y²`:
+/// `x_d = x (1 + k1 r² + k2 r⁴ + k3 r⁶) + 2 p1 x y + p2 (r² + 2x²)`,
+/// `y_d = y (1 + k1 r² + k2 r⁴ + k3 r⁶) + p1 (r² + 2y²) + 2 p2 x y`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Distortion {
+    /// Radial, r².
+    pub k1: f64,
+    /// Radial, r⁴.
+    pub k2: f64,
+    /// Tangential.
+    pub p1: f64,
+    /// Tangential.
+    pub p2: f64,
+    /// Radial, r⁶.
+    pub k3: f64,
+}
+
+/// Undistortion stops when the distorted point is reproduced to this, in normalized units
+/// (1e-12 is about 1e-9 px at f = 1000 px, far below the 1e-6 px that callers need).
+const UNDISTORT_TOL: f64 = 1e-12;
+const UNDISTORT_MAX_ITERS: usize = 50;
+
+impl Distortion {
+    /// No distortion.
+    pub fn none() -> Self {
+        Self::default()
+    }
+
+    /// Coefficients as `[k1, k2, p1, p2, k3]`.
+    pub fn to_array(&self) -> [f64; 5] {
+        [self.k1, self.k2, self.p1, self.p2, self.k3]
+    }
+
+    /// Inverse of [`Distortion::to_array`].
+    pub fn from_array(p: &[f64; 5]) -> Self {
+        Self {
+            k1: p[0],
+            k2: p[1],
+            p1: p[2],
+            p2: p[3],
+            k3: p[4],
+        }
+    }
+
+    /// Whether every coefficient is exactly zero.
+    pub fn is_zero(&self) -> bool {
+        self.to_array().iter().all(|&c| c == 0.0)
+    }
+
+    /// Distorts a normalized point.
+    pub fn distort(&self, xn: &Vector2<f64>) -> Vector2<f64> {
+        let (x, y) = (xn.x, xn.y);
+        let r2 = x * x + y * y;
+        let radial = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3));
+        Vector2::new(
+            x * radial + 2.0 * self.p1 * x * y + self.p2 * (r2 + 2.0 * x * x),
+            y * radial + self.p1 * (r2 + 2.0 * y * y) + 2.0 * self.p2 * x * y,
+        )
+    }
+
+    /// `d distort / d xn`.
+    pub fn d_distort_d_point(&self, xn: &Vector2<f64>) -> Matrix2<f64> {
+        let (x, y) = (xn.x, xn.y);
+        let r2 = x * x + y * y;
+        let radial = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3));
+        // d radial / d r².
+        let dr = self.k1 + r2 * (2.0 * self.k2 + 3.0 * r2 * self.k3);
+        Matrix2::new(
+            radial + 2.0 * x * x * dr + 2.0 * self.p1 * y + 6.0 * self.p2 * x,
+            2.0 * x * y * dr + 2.0 * self.p1 * x + 2.0 * self.p2 * y,
+            2.0 * x * y * dr + 2.0 * self.p1 * x + 2.0 * self.p2 * y,
+            radial + 2.0 * y * y * dr + 6.0 * self.p1 * y + 2.0 * self.p2 * x,
+        )
+    }
+
+    /// `d distort / d [k1, k2, p1, p2, k3]`.
+    pub fn d_distort_d_params(&self, xn: &Vector2<f64>) -> Matrix2x5<f64> {
+        let (x, y) = (xn.x, xn.y);
+        let r2 = x * x + y * y;
+        let (r4, r6) = (r2 * r2, r2 * r2 * r2);
+        Matrix2x5::new(
+            x * r2,
+            x * r4,
+            2.0 * x * y,
+            r2 + 2.0 * x * x,
+            x * r6,
+            y * r2,
+            y * r4,
+            r2 + 2.0 * y * y,
+            2.0 * x * y,
+            y * r6,
+        )
+    }
+
+    /// Inverts [`Distortion::distort`] by Newton's method on the analytic Jacobian, started at
+    /// the distorted point. `None` when it does not converge (a point outside the region where
+    /// the polynomial model is invertible).
+    pub fn undistort(&self, xd: &Vector2<f64>) -> Option<Vector2<f64>> {
+        if self.is_zero() {
+            return Some(*xd);
+        }
+        let mut x = *xd;
+        for _ in 0..UNDISTORT_MAX_ITERS {
+            let r = self.distort(&x) - xd;
+            if r.norm() <= UNDISTORT_TOL * (1.0 + xd.norm()) {
+                return Some(x);
+            }
+            let step = self.d_distort_d_point(&x).try_inverse()? * r;
+            x -= step;
+            if !x.iter().all(|v| v.is_finite()) {
+                return None;
+            }
+        }
+        let r = self.distort(&x) - xd;
+        (r.norm() <= 1e3 * UNDISTORT_TOL * (1.0 + xd.norm())).then_some(x)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::numdiff::assert_jacobian;
+    use nalgebra::{DMatrix, DVector};
+
+    fn strong() -> Distortion {
+        Distortion {
+            k1: -0.21,
+            k2: 0.25,
+            p1: -0.0014,
+            p2: -0.00098,
+            k3: -0.003,
+        }
+    }
+
+    #[test]
+    fn zero_distortion_is_identity() {
+        let p = Vector2::new(0.3, -0.2);
+        assert_eq!(Distortion::none().distort(&p), p);
+        assert_eq!(Distortion::none().undistort(&p), Some(p));
+    }
+
+    #[test]
+    fn undistort_inverts_distort_to_a_micro_pixel() {
+        let d = strong();
+        let f = 1150.0;
+        for i in 0..21 {
+            for j in 0..21 {
+                // Normalized points over a 1000 px image at f = 1150 px.
+                let xn = Vector2::new((i as f64 - 10.0) * 0.043, (j as f64 - 10.0) * 0.043);
+                let back = d
+                    .undistort(&d.distort(&xn))
+                    .expect("converges inside the image");
+                assert!((back - xn).norm() * f < 1e-6, "{xn}: {back}");
+            }
+        }
+    }
+
+    #[test]
+    fn jacobians_match_central_differences() {
+        let d = strong();
+        let xn = Vector2::new(0.23, -0.17);
+        let f = |x: &DVector<f64>| {
+            DVector::from_column_slice(d.distort(&Vector2::new(x[0], x[1])).as_slice())
+        };
+        let a = d.d_distort_d_point(&xn);
+        assert_jacobian(
+            f,
+            &DVector::from_row_slice(&[xn.x, xn.y]),
+            &DMatrix::from_column_slice(2, 2, a.as_slice()),
+            1e-7,
+        );
+        let g = |p: &DVector<f64>| {
+            let d = Distortion::from_array(&[p[0], p[1], p[2], p[3], p[4]]);
+            DVector::from_column_slice(d.distort(&xn).as_slice())
+        };
+        let a = d.d_distort_d_params(&xn);
+        assert_jacobian(
+            g,
+            &DVector::from_row_slice(&d.to_array()),
+            &DMatrix::from_column_slice(2, 5, a.as_slice()),
+            1e-7,
+        );
+    }
+
+    #[test]
+    fn tangential_terms_follow_opencv() {
+        // One point by hand: x = 0.1, y = 0.2, only p1 = 0.01: x_d = x + 2 p1 x y, y_d = y + p1 (r² + 2y²).
+        let d = Distortion {
+            p1: 0.01,
+            ..Distortion::none()
+        };
+        let out = d.distort(&Vector2::new(0.1, 0.2));
+        assert!((out.x - (0.1 + 2.0 * 0.01 * 0.02)).abs() < 1e-15);
+        assert!((out.y - (0.2 + 0.01 * (0.05 + 0.08))).abs() < 1e-15);
+    }
+}

@@ -1,0 +1,4 @@
+//! File formats: Pose2Sim/Anipose calibration TOML and OpenPose JSON keypoints.
+
+pub mod calibration;
+pub mod openpose;

@@ -1,0 +1,4 @@
+//! Robust estimation: a generic RANSAC over an estimator trait, and its instances.
+
+pub mod fundamental;
+pub mod ransac;
