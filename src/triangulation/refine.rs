@@ -1,1 +1,217 @@
-//! TODO: filled in by the work on issue 2.
+//! Refinement of one 3D point by the (confidence-weighted) reprojection error, through the
+//! full camera model including distortion. A small dense problem (3 unknowns, 2 residuals a
+//! view) solved with the `levenberg-marquardt` crate (MINPACK's trust-region LM).
+
+use crate::camera::Camera;
+use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
+use nalgebra::{Dyn, OMatrix, OVector, Owned, U3, Vector2, Vector3};
+
+/// Options for [`refine_point`].
+#[derive(Clone, Copy, Debug)]
+pub struct RefineOptions {
+    /// Relative tolerance on the cost reduction (MINPACK `ftol`). Default `1e-12`.
+    pub ftol: f64,
+    /// Relative tolerance on the step (MINPACK `xtol`). Default `1e-12`.
+    pub xtol: f64,
+    /// Evaluations allowed, as a multiple of (unknowns + 1) (MINPACK `patience`). Default 50.
+    pub patience: usize,
+}
+
+impl Default for RefineOptions {
+    fn default() -> Self {
+        Self {
+            ftol: 1e-12,
+            xtol: 1e-12,
+            patience: 50,
+        }
+    }
+}
+
+/// Outcome of [`refine_point`].
+#[derive(Clone, Copy, Debug)]
+pub struct RefinedPoint {
+    /// The refined point.
+    pub point: Vector3<f64>,
+    /// Weighted RMS reprojection error before, px.
+    pub initial_rms: f64,
+    /// Weighted RMS reprojection error after, px.
+    pub final_rms: f64,
+    /// Residual evaluations used.
+    pub evaluations: usize,
+    /// Whether LM reported convergence (`ftol`, `xtol` or `gtol` met, or zero residual).
+    pub converged: bool,
+}
+
+struct PointProblem<'a> {
+    cameras: &'a [&'a Camera],
+    pixels: &'a [Vector2<f64>],
+    sqrt_w: Vec<f64>,
+    x: Vector3<f64>,
+}
+
+impl PointProblem<'_> {
+    fn rms(&self) -> f64 {
+        let wsum: f64 = self.sqrt_w.iter().map(|s| s * s).sum();
+        let r = self.residual_vector();
+        (r.norm_squared() / wsum.max(f64::MIN_POSITIVE)).sqrt()
+    }
+
+    fn residual_vector(&self) -> OVector<f64, Dyn> {
+        let mut r = OVector::<f64, Dyn>::zeros(2 * self.cameras.len());
+        for (i, (cam, px)) in self.cameras.iter().zip(self.pixels).enumerate() {
+            let e = (cam.project(&self.x) - px) * self.sqrt_w[i];
+            r[2 * i] = e.x;
+            r[2 * i + 1] = e.y;
+        }
+        r
+    }
+}
+
+impl LeastSquaresProblem<f64, Dyn, U3> for PointProblem<'_> {
+    type ResidualStorage = Owned<f64, Dyn>;
+    type JacobianStorage = Owned<f64, Dyn, U3>;
+    type ParameterStorage = Owned<f64, U3>;
+
+    fn set_params(&mut self, x: &Vector3<f64>) {
+        self.x = *x;
+    }
+
+    fn params(&self) -> Vector3<f64> {
+        self.x
+    }
+
+    fn residuals(&self) -> Option<OVector<f64, Dyn>> {
+        let r = self.residual_vector();
+        r.iter().all(|v| v.is_finite()).then_some(r)
+    }
+
+    fn jacobian(&self) -> Option<OMatrix<f64, Dyn, U3>> {
+        let mut j = OMatrix::<f64, Dyn, U3>::zeros(2 * self.cameras.len());
+        for (i, cam) in self.cameras.iter().enumerate() {
+            let d = cam.project_with_jacobians(&self.x).d_point * self.sqrt_w[i];
+            j.fixed_view_mut::<2, 3>(2 * i, 0).copy_from(&d);
+        }
+        j.iter().all(|v| v.is_finite()).then_some(j)
+    }
+}
+
+/// Minimizes `Σ_i w_i ||π_i(X) - x_i||²` over the point `X`, started at `initial` (for example a
+/// DLT solution). `weights` defaults to 1 per view. The result is never worse than the start:
+/// when LM fails numerically, the initial point comes back with `converged = false`.
+///
+/// # Panics
+/// If `cameras`, `pixels` and `weights` differ in length.
+pub fn refine_point(
+    cameras: &[&Camera],
+    pixels: &[Vector2<f64>],
+    weights: Option<&[f64]>,
+    initial: &Vector3<f64>,
+    opts: &RefineOptions,
+) -> RefinedPoint {
+    assert_eq!(cameras.len(), pixels.len(), "one pixel per camera");
+    let sqrt_w: Vec<f64> = match weights {
+        Some(w) => {
+            assert_eq!(w.len(), cameras.len(), "one weight per camera");
+            w.iter().map(|w| w.max(0.0).sqrt()).collect()
+        }
+        None => vec![1.0; cameras.len()],
+    };
+    let problem = PointProblem {
+        cameras,
+        pixels,
+        sqrt_w,
+        x: *initial,
+    };
+    let initial_rms = problem.rms();
+    let (solved, report) = LevenbergMarquardt::new()
+        .with_ftol(opts.ftol)
+        .with_xtol(opts.xtol)
+        .with_patience(opts.patience)
+        .minimize(problem);
+    let final_rms = solved.rms();
+    if !(final_rms.is_finite() && final_rms <= initial_rms) {
+        return RefinedPoint {
+            point: *initial,
+            initial_rms,
+            final_rms: initial_rms,
+            evaluations: report.number_of_evaluations,
+            converged: false,
+        };
+    }
+    RefinedPoint {
+        point: solved.x,
+        initial_rms,
+        final_rms,
+        evaluations: report.number_of_evaluations,
+        converged: report.termination.was_successful(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::{Distortion, Intrinsics, Pose};
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn ring(n: usize) -> Vec<Camera> {
+        (0..n)
+            .map(|i| {
+                let a = i as f64 * std::f64::consts::TAU / n as f64;
+                let eye = Vector3::new(5.0 * a.cos(), 5.0 * a.sin(), 1.5);
+                let pose = Pose::look_at(&eye, &Vector3::new(0.0, 0.0, 1.0), &Vector3::z())
+                    .expect("generic");
+                let mut c = Camera::new(
+                    format!("c{i}"),
+                    Intrinsics::new(1150.0, 500.0, 500.0),
+                    pose,
+                    [1000.0, 1000.0],
+                );
+                c.distortion = Distortion {
+                    k1: -0.2,
+                    k2: 0.2,
+                    ..Distortion::none()
+                };
+                c
+            })
+            .collect()
+    }
+
+    #[test]
+    fn recovers_the_point_from_a_perturbed_start_through_distortion() {
+        let mut rng = ChaCha8Rng::seed_from_u64(41);
+        let cams = ring(4);
+        let refs: Vec<&Camera> = cams.iter().collect();
+        for _ in 0..20 {
+            let x = Vector3::new(
+                rng.random_range(-0.4..0.4),
+                rng.random_range(-0.4..0.4),
+                rng.random_range(0.2..1.8),
+            );
+            let px: Vec<Vector2<f64>> = cams.iter().map(|c| c.project(&x)).collect();
+            let start = x + Vector3::new(0.05, -0.04, 0.03);
+            let out = refine_point(&refs, &px, None, &start, &RefineOptions::default());
+            assert!(out.converged);
+            assert!((out.point - x).norm() < 1e-9, "{}", (out.point - x).norm());
+            assert!(out.final_rms < 1e-7 && out.initial_rms > 1.0);
+        }
+    }
+
+    #[test]
+    fn weights_pull_the_point_toward_the_trusted_views() {
+        let cams = ring(3);
+        let refs: Vec<&Camera> = cams.iter().collect();
+        let x = Vector3::new(0.1, 0.2, 1.0);
+        let mut px: Vec<Vector2<f64>> = cams.iter().map(|c| c.project(&x)).collect();
+        px[2] += Vector2::new(30.0, 0.0);
+        let even = refine_point(&refs, &px, None, &x, &RefineOptions::default());
+        let trusting = refine_point(
+            &refs,
+            &px,
+            Some(&[1.0, 1.0, 1e-4]),
+            &x,
+            &RefineOptions::default(),
+        );
+        assert!((trusting.point - x).norm() < 0.1 * (even.point - x).norm());
+    }
+}
