@@ -26,6 +26,7 @@ pub mod gc;
 pub mod geometry;
 pub mod io;
 pub mod layout;
+pub mod motion;
 pub mod numdiff;
 pub mod robust;
 pub mod triangulation;

@@ -1,0 +1,153 @@
+//! Forward kinematics of a BVH skeleton, giving world joint positions in metres, z up.
+
+use super::bvh::{Bvh, Channel};
+use nalgebra::{Matrix3, Rotation3, Vector3};
+
+/// One CMU motion-capture unit in metres (CMU BVH files are in these units).
+pub const CMU_UNIT_METRES: f64 = 0.056444;
+
+/// Joint trajectories: world positions of every BVH joint (end sites included) per frame.
+/// World frame: metres, z up (BVH's y-up frame mapped by `(x, y, z) -> (x, -z, y)`, a proper
+/// rotation).
+#[derive(Clone, Debug)]
+pub struct Motion {
+    /// Joint names (BVH order; end sites are `<parent>_End`).
+    pub names: Vec<String>,
+    /// Parent of each joint.
+    pub parents: Vec<Option<usize>>,
+    /// `positions[frame][joint]`, metres.
+    pub positions: Vec<Vec<Vector3<f64>>>,
+    /// Frames per second.
+    pub fps: f64,
+}
+
+fn channel_rotation(c: Channel, degrees: f64) -> Option<Matrix3<f64>> {
+    let a = degrees.to_radians();
+    let axis = match c {
+        Channel::Xrotation => Vector3::x_axis(),
+        Channel::Yrotation => Vector3::y_axis(),
+        Channel::Zrotation => Vector3::z_axis(),
+        _ => return None,
+    };
+    Some(Rotation3::from_axis_angle(&axis, a).into_inner())
+}
+
+impl Motion {
+    /// Forward kinematics of every frame of `bvh`, scaled by `unit_metres` (use
+    /// [`CMU_UNIT_METRES`] for CMU files). Each joint's local transform is
+    /// `T(offset + position channels) · R(c1) · R(c2) · R(c3)` with the rotation channels in the
+    /// order the file lists them (the BVH convention), and the global transform is the parent's
+    /// global transform times the local one.
+    pub fn from_bvh(bvh: &Bvh, unit_metres: f64) -> Self {
+        let to_world = Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0) * unit_metres;
+        let n = bvh.joints.len();
+        let mut positions = Vec::with_capacity(bvh.frames.len());
+        let mut rot = vec![Matrix3::identity(); n];
+        let mut pos = vec![Vector3::zeros(); n];
+        for values in &bvh.frames {
+            for (j, joint) in bvh.joints.iter().enumerate() {
+                let mut local_t = Vector3::from(joint.offset);
+                let mut local_r = Matrix3::identity();
+                for (k, &c) in joint.channels.iter().enumerate() {
+                    let v = values[joint.first_channel + k];
+                    match c {
+                        Channel::Xposition => local_t.x += v,
+                        Channel::Yposition => local_t.y += v,
+                        Channel::Zposition => local_t.z += v,
+                        _ => local_r *= channel_rotation(c, v).expect("rotation channel"),
+                    }
+                }
+                match joint.parent {
+                    Some(p) => {
+                        pos[j] = pos[p] + rot[p] * local_t;
+                        rot[j] = rot[p] * local_r;
+                    }
+                    None => {
+                        pos[j] = local_t;
+                        rot[j] = local_r;
+                    }
+                }
+            }
+            positions.push(pos.iter().map(|p| to_world * p).collect());
+        }
+        Self {
+            names: bvh.joints.iter().map(|j| j.name.clone()).collect(),
+            parents: bvh.joints.iter().map(|j| j.parent).collect(),
+            positions,
+            fps: 1.0 / bvh.frame_time,
+        }
+    }
+
+    /// Index of the joint named `name`.
+    pub fn joint(&self, name: &str) -> Option<usize> {
+        self.names.iter().position(|n| n == name)
+    }
+
+    /// Number of frames.
+    pub fn len(&self) -> usize {
+        self.positions.len()
+    }
+
+    /// Whether there is no frame.
+    pub fn is_empty(&self) -> bool {
+        self.positions.is_empty()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    fn cmu_131_01() -> Motion {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/mocap/cmu/131_01.bvh");
+        Motion::from_bvh(&Bvh::read(&path).expect("valid"), CMU_UNIT_METRES)
+    }
+
+    #[test]
+    fn a_rotated_child_lands_where_expected() {
+        // Root raised by 1 unit; in frame 1 the knee turns 90° about z, so the end site at
+        // (0, -2) relative to the knee swings to (+2, 0).
+        let text = "HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation\n JOINT Knee\n {\n  OFFSET 0 -2 0\n  CHANNELS 3 Zrotation Yrotation Xrotation\n  End Site\n  {\n   OFFSET 0 -2 0\n  }\n }\n}\nMOTION\nFrames: 2\nFrame Time: 0.5\n0 1 0 0 0 0 0 0 0\n0 1 0 0 0 0 90 0 0\n";
+        let m = Motion::from_bvh(&Bvh::parse(text).expect("valid"), 1.0);
+        // BVH (x, y, z) -> world (x, -z, y).
+        assert!((m.positions[0][2] - Vector3::new(0.0, 0.0, -3.0)).norm() < 1e-12);
+        assert!((m.positions[1][1] - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-12);
+        assert!((m.positions[1][2] - Vector3::new(2.0, 0.0, -1.0)).norm() < 1e-12);
+        assert_eq!(m.fps, 2.0);
+    }
+
+    #[test]
+    fn cmu_bone_lengths_are_constant_and_the_legs_human_sized() {
+        let m = cmu_131_01();
+        for j in 0..m.names.len() {
+            let Some(p) = m.parents[j] else { continue };
+            let l0 = (m.positions[0][j] - m.positions[0][p]).norm();
+            for f in &m.positions {
+                assert!(
+                    ((f[j] - f[p]).norm() - l0).abs() < 1e-9,
+                    "bone {} drifts",
+                    m.names[j]
+                );
+            }
+        }
+        // Human-sized: hip joint to ankle (thigh + shank) 0.7-0.95 m. Stature needs a head-top
+        // point, which CMU's skeleton lacks (its head end site sits near ear height); the
+        // keypoint mapping that derives the head top checks the stature.
+        let f = &m.positions[0];
+        let leg = (f[m.joint("LeftHip").expect("hip")] - f[m.joint("LeftKnee").expect("knee")])
+            .norm()
+            + (f[m.joint("LeftKnee").expect("knee")] - f[m.joint("LeftAnkle").expect("ankle")])
+                .norm();
+        assert!((0.7..0.95).contains(&leg), "leg {leg}");
+        let feet = f[m.joint("LeftToe_End").expect("toe")]
+            .z
+            .min(f[m.joint("RightToe_End").expect("toe")].z);
+        // Feet near the floor (z = 0 in CMU captures) in the standing frame.
+        let ankle = f[m.joint("LeftAnkle").expect("ankle")].z;
+        assert!(
+            feet.abs() < 0.1 && ankle < 0.2,
+            "feet {feet}, ankle {ankle}"
+        );
+    }
+}

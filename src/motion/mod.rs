@@ -1,0 +1,7 @@
+//! Human motion: BVH motion-capture files and their forward kinematics.
+
+pub mod bvh;
+pub mod kinematics;
+
+pub use bvh::{Bvh, Channel, Joint};
+pub use kinematics::{CMU_UNIT_METRES, Motion};
