@@ -22,6 +22,7 @@
 pub mod camera;
 pub mod check;
 pub mod error;
+pub mod eval;
 pub mod gc;
 pub mod geometry;
 pub mod io;
