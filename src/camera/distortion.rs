@@ -1,13 +1,24 @@
-//! OpenCV's radial-tangential lens distortion (Brown-Conrady with `k1, k2, p1, p2, k3`).
+//! Radial-tangential lens distortion with five coefficients `k1, k2, p1, p2, k3`, in two
+//! models: OpenCV's (Brown-Conrady) and the Human3.6M dataset's.
 
 use nalgebra::{Matrix2, Matrix2x5, Vector2};
 
-/// OpenCV distortion coefficients. Parameter order wherever a vector of them appears:
-/// `[k1, k2, p1, p2, k3]`, which is OpenCV's own order.
-///
-/// On normalized coordinates `(x, y)` with `r² = x² + y²`:
-/// `x_d = x (1 + k1 r² + k2 r⁴ + k3 r⁶) + 2 p1 x y + p2 (r² + 2x²)`,
-/// `y_d = y (1 + k1 r² + k2 r⁴ + k3 r⁶) + p1 (r² + 2y²) + 2 p2 x y`.
+/// Which polynomial the five coefficients feed. With `r² = x² + y²` on normalized coordinates
+/// and `radial = 1 + k1 r² + k2 r⁴ + k3 r⁶`:
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum DistortionModel {
+    /// OpenCV: `x_d = x radial + 2 p1 x y + p2 (r² + 2x²)`,
+    /// `y_d = y radial + p1 (r² + 2y²) + 2 p2 x y`.
+    #[default]
+    OpenCv,
+    /// Human3.6M (3d-pose-baseline's `project_point_radial`), with `p1 = p_a`, `p2 = p_b` as
+    /// listed in the dataset's `cameras.pkl`: `g = radial + p_a y + p_b x`,
+    /// `x_d = x g + p_b r²`, `y_d = y g + p_a r²`. Not expressible in OpenCV's model.
+    H36m,
+}
+
+/// Distortion coefficients. Parameter order wherever a vector of them appears:
+/// `[k1, k2, p1, p2, k3]`, which is OpenCV's own order; the formulas are those of `model`.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Distortion {
     /// Radial, r².
@@ -20,6 +31,8 @@ pub struct Distortion {
     pub p2: f64,
     /// Radial, r⁶.
     pub k3: f64,
+    /// Which polynomial the coefficients feed.
+    pub model: DistortionModel,
 }
 
 /// Undistortion stops when the distorted point is reproduced to this, in normalized units
@@ -38,7 +51,7 @@ impl Distortion {
         [self.k1, self.k2, self.p1, self.p2, self.k3]
     }
 
-    /// Inverse of [`Distortion::to_array`].
+    /// Inverse of [`Distortion::to_array`], in the OpenCV model.
     pub fn from_array(p: &[f64; 5]) -> Self {
         Self {
             k1: p[0],
@@ -46,7 +59,13 @@ impl Distortion {
             p1: p[2],
             p2: p[3],
             k3: p[4],
+            model: DistortionModel::OpenCv,
         }
+    }
+
+    /// The same coefficients under another model.
+    pub fn with_model(self, model: DistortionModel) -> Self {
+        Self { model, ..self }
     }
 
     /// Whether every coefficient is exactly zero.
@@ -59,10 +78,16 @@ impl Distortion {
         let (x, y) = (xn.x, xn.y);
         let r2 = x * x + y * y;
         let radial = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3));
-        Vector2::new(
-            x * radial + 2.0 * self.p1 * x * y + self.p2 * (r2 + 2.0 * x * x),
-            y * radial + self.p1 * (r2 + 2.0 * y * y) + 2.0 * self.p2 * x * y,
-        )
+        match self.model {
+            DistortionModel::OpenCv => Vector2::new(
+                x * radial + 2.0 * self.p1 * x * y + self.p2 * (r2 + 2.0 * x * x),
+                y * radial + self.p1 * (r2 + 2.0 * y * y) + 2.0 * self.p2 * x * y,
+            ),
+            DistortionModel::H36m => {
+                let g = radial + self.p1 * y + self.p2 * x;
+                Vector2::new(x * g + self.p2 * r2, y * g + self.p1 * r2)
+            }
+        }
     }
 
     /// `d distort / d xn`.
@@ -72,12 +97,25 @@ impl Distortion {
         let radial = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3));
         // d radial / d r².
         let dr = self.k1 + r2 * (2.0 * self.k2 + 3.0 * r2 * self.k3);
-        Matrix2::new(
-            radial + 2.0 * x * x * dr + 2.0 * self.p1 * y + 6.0 * self.p2 * x,
-            2.0 * x * y * dr + 2.0 * self.p1 * x + 2.0 * self.p2 * y,
-            2.0 * x * y * dr + 2.0 * self.p1 * x + 2.0 * self.p2 * y,
-            radial + 2.0 * y * y * dr + 6.0 * self.p1 * y + 2.0 * self.p2 * x,
-        )
+        match self.model {
+            DistortionModel::OpenCv => Matrix2::new(
+                radial + 2.0 * x * x * dr + 2.0 * self.p1 * y + 6.0 * self.p2 * x,
+                2.0 * x * y * dr + 2.0 * self.p1 * x + 2.0 * self.p2 * y,
+                2.0 * x * y * dr + 2.0 * self.p1 * x + 2.0 * self.p2 * y,
+                radial + 2.0 * y * y * dr + 6.0 * self.p1 * y + 2.0 * self.p2 * x,
+            ),
+            DistortionModel::H36m => {
+                let (pa, pb) = (self.p1, self.p2);
+                let g = radial + pa * y + pb * x;
+                let (gx, gy) = (2.0 * x * dr + pb, 2.0 * y * dr + pa);
+                Matrix2::new(
+                    g + x * gx + 2.0 * pb * x,
+                    x * gy + 2.0 * pb * y,
+                    y * gx + 2.0 * pa * x,
+                    g + y * gy + 2.0 * pa * y,
+                )
+            }
+        }
     }
 
     /// `d distort / d [k1, k2, p1, p2, k3]`.
@@ -85,16 +123,23 @@ impl Distortion {
         let (x, y) = (xn.x, xn.y);
         let r2 = x * x + y * y;
         let (r4, r6) = (r2 * r2, r2 * r2 * r2);
+        let (dp1, dp2) = match self.model {
+            DistortionModel::OpenCv => (
+                [2.0 * x * y, r2 + 2.0 * y * y],
+                [r2 + 2.0 * x * x, 2.0 * x * y],
+            ),
+            DistortionModel::H36m => ([x * y, y * y + r2], [x * x + r2, x * y]),
+        };
         Matrix2x5::new(
             x * r2,
             x * r4,
-            2.0 * x * y,
-            r2 + 2.0 * x * x,
+            dp1[0],
+            dp2[0],
             x * r6,
             y * r2,
             y * r4,
-            r2 + 2.0 * y * y,
-            2.0 * x * y,
+            dp1[1],
+            dp2[1],
             y * r6,
         )
     }
@@ -136,7 +181,12 @@ mod tests {
             p1: -0.0014,
             p2: -0.00098,
             k3: -0.003,
+            ..Distortion::none()
         }
+    }
+
+    fn models() -> [Distortion; 2] {
+        [strong(), strong().with_model(DistortionModel::H36m)]
     }
 
     #[test]
@@ -148,50 +198,55 @@ mod tests {
 
     #[test]
     fn undistort_inverts_distort_to_a_micro_pixel() {
-        let d = strong();
         let f = 1150.0;
-        for i in 0..21 {
-            for j in 0..21 {
-                // Normalized points over a 1000 px image at f = 1150 px.
-                let xn = Vector2::new((i as f64 - 10.0) * 0.043, (j as f64 - 10.0) * 0.043);
-                let back = d
-                    .undistort(&d.distort(&xn))
-                    .expect("converges inside the image");
-                assert!((back - xn).norm() * f < 1e-6, "{xn}: {back}");
+        for d in models() {
+            for i in 0..21 {
+                for j in 0..21 {
+                    // Normalized points over a 1000 px image at f = 1150 px.
+                    let xn = Vector2::new((i as f64 - 10.0) * 0.043, (j as f64 - 10.0) * 0.043);
+                    let back = d
+                        .undistort(&d.distort(&xn))
+                        .expect("converges inside the image");
+                    assert!((back - xn).norm() * f < 1e-6, "{:?} {xn}: {back}", d.model);
+                }
             }
         }
     }
 
     #[test]
     fn jacobians_match_central_differences() {
-        let d = strong();
-        let xn = Vector2::new(0.23, -0.17);
-        let f = |x: &DVector<f64>| {
-            DVector::from_column_slice(d.distort(&Vector2::new(x[0], x[1])).as_slice())
-        };
-        let a = d.d_distort_d_point(&xn);
-        assert_jacobian(
-            f,
-            &DVector::from_row_slice(&[xn.x, xn.y]),
-            &DMatrix::from_column_slice(2, 2, a.as_slice()),
-            1e-7,
-        );
-        let g = |p: &DVector<f64>| {
-            let d = Distortion::from_array(&[p[0], p[1], p[2], p[3], p[4]]);
-            DVector::from_column_slice(d.distort(&xn).as_slice())
-        };
-        let a = d.d_distort_d_params(&xn);
-        assert_jacobian(
-            g,
-            &DVector::from_row_slice(&d.to_array()),
-            &DMatrix::from_column_slice(2, 5, a.as_slice()),
-            1e-7,
-        );
+        for d in models() {
+            let xn = Vector2::new(0.23, -0.17);
+            let f = |x: &DVector<f64>| {
+                DVector::from_column_slice(d.distort(&Vector2::new(x[0], x[1])).as_slice())
+            };
+            let a = d.d_distort_d_point(&xn);
+            let x0 = DVector::from_row_slice(&[xn.x, xn.y]);
+            assert_jacobian(
+                f,
+                &x0,
+                &DMatrix::from_column_slice(2, 2, a.as_slice()),
+                1e-7,
+            );
+            let g = |p: &DVector<f64>| {
+                let d = Distortion::from_array(&[p[0], p[1], p[2], p[3], p[4]]).with_model(d.model);
+                DVector::from_column_slice(d.distort(&xn).as_slice())
+            };
+            let a = d.d_distort_d_params(&xn);
+            let p0 = DVector::from_row_slice(&d.to_array());
+            assert_jacobian(
+                g,
+                &p0,
+                &DMatrix::from_column_slice(2, 5, a.as_slice()),
+                1e-7,
+            );
+        }
     }
 
     #[test]
     fn tangential_terms_follow_opencv() {
-        // One point by hand: x = 0.1, y = 0.2, only p1 = 0.01: x_d = x + 2 p1 x y, y_d = y + p1 (r² + 2y²).
+        // One point by hand: x = 0.1, y = 0.2, only p1 = 0.01:
+        // x_d = x + 2 p1 x y, y_d = y + p1 (r² + 2y²).
         let d = Distortion {
             p1: 0.01,
             ..Distortion::none()
@@ -199,5 +254,29 @@ mod tests {
         let out = d.distort(&Vector2::new(0.1, 0.2));
         assert!((out.x - (0.1 + 2.0 * 0.01 * 0.02)).abs() < 1e-15);
         assert!((out.y - (0.2 + 0.01 * (0.05 + 0.08))).abs() < 1e-15);
+    }
+
+    #[test]
+    fn h36m_model_one_point_by_hand() {
+        // x = 0.1, y = -0.2: r² = 0.05, radial = 1 + k1 r² = 0.99 (k1 = -0.2 only),
+        // p_a = 0.01, p_b = 0.02: g = 0.99 + 0.01 (-0.2) + 0.02 (0.1) = 0.99,
+        // x_d = 0.1 * 0.99 + 0.02 * 0.05 = 0.1, y_d = -0.2 * 0.99 + 0.01 * 0.05 = -0.1975.
+        let d = Distortion {
+            k1: -0.2,
+            p1: 0.01,
+            p2: 0.02,
+            model: DistortionModel::H36m,
+            ..Distortion::none()
+        };
+        let out = d.distort(&Vector2::new(0.1, -0.2));
+        assert!(
+            (out.x - 0.1).abs() < 1e-15 && (out.y + 0.1975).abs() < 1e-15,
+            "{out}"
+        );
+        // The OpenCV model with the same numbers differs: x_d = 0.099 + 2 p1 x y + p2 (r² + 2x²).
+        let o = d
+            .with_model(DistortionModel::OpenCv)
+            .distort(&Vector2::new(0.1, -0.2));
+        assert!((o.x - (0.099 + 2.0 * 0.01 * 0.1 * -0.2 + 0.02 * (0.05 + 0.02))).abs() < 1e-15);
     }
 }

@@ -12,7 +12,7 @@ pub mod pose;
 pub mod rig;
 pub mod so3;
 
-pub use distortion::Distortion;
+pub use distortion::{Distortion, DistortionModel};
 pub use intrinsics::Intrinsics;
 pub use pinhole::{Camera, ProjectionJacobians};
 pub use pose::Pose;

@@ -172,6 +172,7 @@ mod tests {
                 p1: -0.0014,
                 p2: -0.001,
                 k3: -0.003,
+                ..Distortion::none()
             },
             pose: Pose::from_rodrigues(&Vector3::new(1.2, -0.4, 0.3), Vector3::new(0.1, -0.3, 5.0)),
             image_size: [1000.0, 1002.0],

@@ -73,7 +73,9 @@ impl Loss {
     /// Checks that the scale is positive and finite.
     pub fn validate(&self) -> Result<(), String> {
         match self.scale() {
-            Some(a) if !(a.is_finite() && a > 0.0) => Err(format!("loss scale must be positive, got {a}")),
+            Some(a) if !(a.is_finite() && a > 0.0) => {
+                Err(format!("loss scale must be positive, got {a}"))
+            }
             _ => Ok(()),
         }
     }
@@ -112,7 +114,11 @@ impl FromStr for Loss {
             "cauchy" => Loss::Cauchy(a()?),
             "soft_l1" | "softl1" => Loss::SoftL1(a()?),
             "tukey" => Loss::Tukey(a()?),
-            other => return Err(format!("unknown loss `{other}`: expected trivial, huber:A, cauchy:A, soft_l1:A or tukey:A")),
+            other => {
+                return Err(format!(
+                    "unknown loss `{other}`: expected trivial, huber:A, cauchy:A, soft_l1:A or tukey:A"
+                ));
+            }
         };
         loss.validate()?;
         Ok(loss)
@@ -123,7 +129,13 @@ impl FromStr for Loss {
 mod tests {
     use super::*;
 
-    const ALL: [Loss; 5] = [Loss::Trivial, Loss::Huber(2.0), Loss::Cauchy(1.5), Loss::SoftL1(3.0), Loss::Tukey(2.5)];
+    const ALL: [Loss; 5] = [
+        Loss::Trivial,
+        Loss::Huber(2.0),
+        Loss::Cauchy(1.5),
+        Loss::SoftL1(3.0),
+        Loss::Tukey(2.5),
+    ];
 
     #[test]
     fn value_and_slope_at_zero() {
@@ -143,8 +155,14 @@ mod tests {
                 let [_, d, dd] = l.evaluate(s);
                 let num_d = (l.evaluate(s + h)[0] - l.evaluate(s - h)[0]) / (2.0 * h);
                 let num_dd = (l.evaluate(s + h)[1] - l.evaluate(s - h)[1]) / (2.0 * h);
-                assert!((d - num_d).abs() < 1e-7 * d.abs().max(1.0), "{l} rho' at {s}: {d} vs {num_d}");
-                assert!((dd - num_dd).abs() < 1e-6 * dd.abs().max(1e-3), "{l} rho'' at {s}: {dd} vs {num_dd}");
+                assert!(
+                    (d - num_d).abs() < 1e-7 * d.abs().max(1.0),
+                    "{l} rho' at {s}: {d} vs {num_d}"
+                );
+                assert!(
+                    (dd - num_dd).abs() < 1e-6 * dd.abs().max(1e-3),
+                    "{l} rho'' at {s}: {dd} vs {num_dd}"
+                );
             }
         }
     }
@@ -163,7 +181,12 @@ mod tests {
         assert_eq!("huber:5".parse::<Loss>(), Ok(Loss::Huber(5.0)));
         assert_eq!("soft_l1:3".parse::<Loss>(), Ok(Loss::SoftL1(3.0)));
         assert_eq!("trivial".parse::<Loss>(), Ok(Loss::Trivial));
-        assert!("huber".parse::<Loss>().unwrap_err().contains("needs a scale"));
+        assert!(
+            "huber"
+                .parse::<Loss>()
+                .unwrap_err()
+                .contains("needs a scale")
+        );
         assert!("huber:-1".parse::<Loss>().is_err());
         assert!("l3:1".parse::<Loss>().unwrap_err().contains("unknown loss"));
         for l in ALL {
