@@ -25,6 +25,7 @@ pub mod error;
 pub mod eval;
 pub mod gc;
 pub mod geometry;
+pub mod global;
 pub mod io;
 pub mod layout;
 pub mod motion;
