@@ -23,6 +23,7 @@ pub mod camera;
 pub mod check;
 pub mod error;
 pub mod eval;
+pub mod figure;
 pub mod gc;
 pub mod geometry;
 pub mod global;
