@@ -1,1 +1,233 @@
-//! TODO: filled in by the work on issue 2.
+//! Linear (DLT) triangulation of one point from two or more calibrated views.
+//!
+//! For each view with projection matrix `P` (rows `p1, p2, p3`) and undistorted pixel `(u, v)`,
+//! the constraint `x × (P X) = 0` gives the two rows `u p3 - p1` and `v p3 - p2` of `A X = 0`
+//! (Hartley & Zisserman, sec. 12.2). Each row is scaled to unit norm before stacking, so the
+//! solution does not depend on the scale (or sign) of any `P`, and multiplied by the view's
+//! weight when weights are given. `X` is the right singular vector of `A` of the smallest
+//! singular value.
+
+use nalgebra::{DMatrix, Matrix3x4, RowVector4, Vector2, Vector3, Vector4};
+
+/// Below this ratio of the third to the first singular value of `A` the null space of `A` is
+/// more than one-dimensional (coincident rays, one effective view): no unique point.
+const RANK_TOL: f64 = 1e-10;
+/// A solution whose homogeneous coordinate `w` (of the unit vector `X`) is below this is a
+/// point at infinity (parallel rays); 1e-12 is a point about 1e12 world units away.
+const INFINITY_TOL: f64 = 1e-12;
+
+/// Triangulates one point by DLT from `projections[i]` and undistorted `pixels[i]`.
+///
+/// `weights`, when given, multiply each view's two (unit-normalized) rows; a weight of 0 removes
+/// the view. Returns `None` when fewer than two views have a positive weight, when an input is
+/// not finite, when the lengths disagree, when the rays do not determine a unique point (rank
+/// deficiency) or when the point is at infinity. No cheirality test is made.
+pub fn triangulate(
+    projections: &[Matrix3x4<f64>],
+    pixels: &[Vector2<f64>],
+    weights: Option<&[f64]>,
+) -> Option<Vector3<f64>> {
+    let n = projections.len();
+    if pixels.len() != n || weights.is_some_and(|w| w.len() != n) {
+        return None;
+    }
+    let weight = |i: usize| weights.map_or(1.0, |w| w[i]);
+    let used: Vec<usize> = (0..n)
+        .filter(|&i| {
+            let w = weight(i);
+            w.is_finite() && w > 0.0
+        })
+        .collect();
+    if used.len() < 2 {
+        return None;
+    }
+    let mut a = DMatrix::zeros(2 * used.len(), 4);
+    for (k, &i) in used.iter().enumerate() {
+        let p = &projections[i];
+        let x = &pixels[i];
+        if !p.iter().chain(x.iter()).all(|v| v.is_finite()) {
+            return None;
+        }
+        for (r, coord) in [x.x, x.y].into_iter().enumerate() {
+            let row: RowVector4<f64> = coord * p.row(2) - p.row(r);
+            let norm = row.norm();
+            if norm == 0.0 {
+                return None;
+            }
+            a.set_row(2 * k + r, &(row * (weight(i) / norm)));
+        }
+    }
+    let svd = a.svd(false, true);
+    let v_t = svd.v_t?;
+    let mut order: Vec<usize> = (0..svd.singular_values.len()).collect();
+    order.sort_by(|&i, &j| svd.singular_values[j].total_cmp(&svd.singular_values[i]));
+    if order.len() < 4 {
+        return None;
+    }
+    let s = &svd.singular_values;
+    if s[order[2]] <= RANK_TOL * s[order[0]] {
+        return None;
+    }
+    let row = v_t.row(order[3]);
+    let h = Vector4::new(row[0], row[1], row[2], row[3]);
+    if h[3].abs() < INFINITY_TOL {
+        return None;
+    }
+    Some(h.xyz() / h[3])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::{Camera, Intrinsics, Pose};
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// `n` cameras 60 degrees apart on a ring of radius 4 m around the origin, looking at it
+    /// (not spread over the full circle: two opposite cameras cannot triangulate depth).
+    fn ring(n: usize) -> Vec<Camera> {
+        (0..n)
+            .map(|i| {
+                let a = i as f64 * std::f64::consts::FRAC_PI_3 + 0.3;
+                let eye = Vector3::new(4.0 * a.cos(), 4.0 * a.sin(), 1.2 + 0.1 * i as f64);
+                let pose = Pose::look_at(&eye, &Vector3::new(0.0, 0.0, 1.0), &Vector3::z())
+                    .expect("not parallel");
+                Camera::new(
+                    format!("c{i}"),
+                    Intrinsics::new(1500.0 + 20.0 * i as f64, 540.0, 960.0),
+                    pose,
+                    [1080.0, 1920.0],
+                )
+            })
+            .collect()
+    }
+
+    fn pixel(p: &Matrix3x4<f64>, x: &Vector3<f64>) -> Vector2<f64> {
+        let h = p * x.push(1.0);
+        h.xy() / h.z
+    }
+
+    #[test]
+    fn exact_recovery_from_two_to_six_views() {
+        let mut rng = ChaCha8Rng::seed_from_u64(0xd17_0001);
+        for n in 2..=6 {
+            let ps: Vec<_> = ring(n).iter().map(Camera::projection_matrix).collect();
+            for _ in 0..20 {
+                let x = Vector3::new(
+                    rng.random_range(-0.8..0.8),
+                    rng.random_range(-0.8..0.8),
+                    rng.random_range(0.0..2.0),
+                );
+                let px: Vec<_> = ps.iter().map(|p| pixel(p, &x)).collect();
+                let got = triangulate(&ps, &px, None).expect("well posed");
+                assert!((got - x).norm() < 1e-9, "n = {n}: {got} vs {x}");
+                let w: Vec<f64> = (0..n).map(|i| 0.2 + i as f64).collect();
+                let got = triangulate(&ps, &px, Some(&w)).expect("well posed");
+                assert!((got - x).norm() < 1e-9, "weighted n = {n}");
+            }
+        }
+    }
+
+    #[test]
+    fn invariant_to_scaling_a_camera_matrix() {
+        let mut rng = ChaCha8Rng::seed_from_u64(0xd17_0002);
+        let ps: Vec<_> = ring(3).iter().map(Camera::projection_matrix).collect();
+        let x = Vector3::new(0.2, -0.1, 1.3);
+        // Noisy pixels, so that the solution is a least-squares one and scaling could matter.
+        let px: Vec<_> = ps
+            .iter()
+            .map(|p| {
+                pixel(p, &x) + Vector2::new(rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0))
+            })
+            .collect();
+        let base = triangulate(&ps, &px, None).expect("well posed");
+        assert!((base - x).norm() > 1e-6, "noise must move the solution");
+        for s in [1e-4, -2.5, 3.7e3] {
+            let mut scaled = ps.clone();
+            scaled[1] *= s;
+            let got = triangulate(&scaled, &px, None).expect("well posed");
+            assert!((got - base).norm() < 1e-10, "scale {s}: {got} vs {base}");
+        }
+    }
+
+    #[test]
+    fn noise_gives_proportional_error_and_more_views_help() {
+        let mut rng = ChaCha8Rng::seed_from_u64(0xd17_0003);
+        let mut rms = |n: usize, sigma: f64| {
+            let ps: Vec<_> = ring(n).iter().map(Camera::projection_matrix).collect();
+            let mut sum = 0.0;
+            let trials = 400;
+            for _ in 0..trials {
+                let x = Vector3::new(
+                    rng.random_range(-0.5..0.5),
+                    rng.random_range(-0.5..0.5),
+                    rng.random_range(0.5..1.5),
+                );
+                let px: Vec<_> = ps
+                    .iter()
+                    .map(|p| {
+                        // Uniform on [-a, a] has standard deviation a / sqrt(3).
+                        let a = sigma * 3f64.sqrt();
+                        pixel(p, &x)
+                            + Vector2::new(rng.random_range(-a..a), rng.random_range(-a..a))
+                    })
+                    .collect();
+                sum += (triangulate(&ps, &px, None).expect("well posed") - x).norm_squared();
+            }
+            (sum / trials as f64).sqrt()
+        };
+        let e1 = rms(2, 1.0);
+        let e4 = rms(2, 4.0);
+        let e1_six = rms(6, 1.0);
+        // At 4 m and f = 1500 px, 1 px is about 2.7 mm of lateral error per view.
+        assert!(e1 > 5e-4 && e1 < 1e-2, "2 views, 1 px: {e1}");
+        let ratio = e4 / e1;
+        assert!(ratio > 3.0 && ratio < 5.0, "error should scale with noise: {ratio}");
+        assert!(e1_six < 0.8 * e1, "6 views {e1_six} vs 2 views {e1}");
+    }
+
+    #[test]
+    fn zero_weight_removes_an_outlier_view() {
+        let ps: Vec<_> = ring(4).iter().map(Camera::projection_matrix).collect();
+        let x = Vector3::new(0.1, 0.3, 0.9);
+        let mut px: Vec<_> = ps.iter().map(|p| pixel(p, &x)).collect();
+        px[2] += Vector2::new(80.0, -40.0);
+        let plain = triangulate(&ps, &px, None).expect("well posed");
+        assert!((plain - x).norm() > 1e-3);
+        let got = triangulate(&ps, &px, Some(&[1.0, 1.0, 0.0, 1.0])).expect("well posed");
+        assert!((got - x).norm() < 1e-9);
+    }
+
+    #[test]
+    fn degenerate_inputs_give_none() {
+        let cams = ring(2);
+        let ps: Vec<_> = cams.iter().map(Camera::projection_matrix).collect();
+        let x = Vector3::new(0.0, 0.0, 1.0);
+        let px: Vec<_> = ps.iter().map(|p| pixel(p, &x)).collect();
+        // One view.
+        assert!(triangulate(&ps[..1], &px[..1], None).is_none());
+        // One view left after weighting.
+        assert!(triangulate(&ps, &px, Some(&[1.0, 0.0])).is_none());
+        // Length mismatch, non-finite input.
+        assert!(triangulate(&ps, &px[..1], None).is_none());
+        assert!(triangulate(&ps, &[px[0], Vector2::new(f64::NAN, 0.0)], None).is_none());
+        // The same camera twice: the two rays coincide, a line of solutions.
+        assert!(triangulate(&[ps[0], ps[0]], &[px[0], px[0]], None).is_none());
+        // Parallel rays: two cameras with the same rotation, the same pixel: a point at infinity.
+        let k = Intrinsics::new(1000.0, 500.0, 500.0);
+        let a = Camera::new("a", k, Pose::identity(), [1000.0, 1000.0]);
+        let b = Camera::new(
+            "b",
+            k,
+            Pose::new(nalgebra::Matrix3::identity(), Vector3::new(-1.0, 0.0, 0.0)),
+            [1000.0, 1000.0],
+        );
+        let p = [a.projection_matrix(), b.projection_matrix()];
+        let same = Vector2::new(600.0, 450.0);
+        assert!(triangulate(&p, &[same, same], None).is_none());
+        // ... while a disparity gives a finite point, 10 m away for 100 px at f = 1000 px, b = 1 m.
+        let got = triangulate(&p, &[same, same - Vector2::new(100.0, 0.0)], None)
+            .expect("finite point");
+        assert!((got.z - 10.0).abs() < 1e-9, "{got}");
+    }
+}
