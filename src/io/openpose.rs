@@ -1,1 +1,492 @@
-//! TODO: filled in by the work on issue 2.
+//! OpenPose JSON keypoints: a folder of per-camera subfolders, one JSON file per frame.
+//!
+//! ```text
+//! pose/
+//!   cam1_json/cam01.0000.json   {"people": [{"pose_keypoints_2d": [x, y, c, x, y, c, ...]}, ...]}
+//!   cam1_json/cam01.0001.json
+//!   cam2_json/...
+//! ```
+//!
+//! - The cameras are the subfolders, sorted by name (byte order, as Python's `sorted`); they are
+//!   matched to the calibration's tables by position. Hidden folders (`.name`) are skipped.
+//! - A camera's frames are its `*.json` files; the frame number is the last run of digits in the
+//!   file name (`cam01.0042.json` is frame 42). Other files are ignored.
+//! - `0 0 0` is a missing keypoint (confidence 0).
+//! - Only the frames that every camera has are kept; the others are counted in
+//!   [`Detections::dropped_frames`].
+
+use crate::layout::Layout;
+use crate::{Error, Result};
+use nalgebra::Vector2;
+use serde::Deserialize;
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+/// One detected keypoint: pixel and detector confidence (0 when missing).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Keypoint {
+    /// Column, px (distorted image).
+    pub x: f64,
+    /// Row, px (distorted image).
+    pub y: f64,
+    /// Detector confidence in `[0, 1]`; 0 for a missing keypoint.
+    pub confidence: f64,
+}
+
+impl Keypoint {
+    /// The pixel `(x, y)`.
+    pub fn pixel(&self) -> Vector2<f64> {
+        Vector2::new(self.x, self.y)
+    }
+
+    /// Whether the keypoint is used at confidence threshold `threshold`: `confidence >
+    /// threshold` (strictly, so a missing keypoint is never used at a threshold >= 0).
+    pub fn is_confident(&self, threshold: f64) -> bool {
+        self.confidence > threshold
+    }
+}
+
+/// One detected person: a keypoint per layout index.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Person {
+    /// The keypoints, in layout order.
+    pub keypoints: Vec<Keypoint>,
+}
+
+impl Person {
+    /// The person's confidence at threshold `threshold`: the mean over all keypoints of
+    /// `c · [c > threshold]`, i.e. the sum of the confidences above the threshold divided by
+    /// the number of keypoints (so that a detection with more confident keypoints scores
+    /// higher). 0 for a person without keypoints.
+    pub fn confidence_score(&self, threshold: f64) -> f64 {
+        if self.keypoints.is_empty() {
+            return 0.0;
+        }
+        let sum: f64 = self
+            .keypoints
+            .iter()
+            .filter(|k| k.is_confident(threshold))
+            .map(|k| k.confidence)
+            .sum();
+        sum / self.keypoints.len() as f64
+    }
+
+    /// The number of keypoints with confidence above `threshold`.
+    pub fn confident_count(&self, threshold: f64) -> usize {
+        self.keypoints
+            .iter()
+            .filter(|k| k.is_confident(threshold))
+            .count()
+    }
+}
+
+/// The index of the most confident person by [`Person::confidence_score`] (the first on ties),
+/// `None` when there is nobody or nobody has a keypoint above the threshold. This is the
+/// person-selection rule when no calibration is available.
+pub fn most_confident(people: &[Person], threshold: f64) -> Option<usize> {
+    let mut best: Option<(usize, f64)> = None;
+    for (i, p) in people.iter().enumerate() {
+        let s = p.confidence_score(threshold);
+        if s > 0.0 && best.is_none_or(|(_, b)| s > b) {
+            best = Some((i, s));
+        }
+    }
+    best.map(|(i, _)| i)
+}
+
+/// The detections of one camera.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CameraDetections {
+    /// The subfolder's name (for example `cam1_json`).
+    pub name: String,
+    /// The subfolder.
+    pub folder: PathBuf,
+    /// The people of each kept frame: `frames[i]` is frame [`Detections::frames`]`[i]`.
+    pub frames: Vec<Vec<Person>>,
+}
+
+/// The detections of all cameras over the frames they all have.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Detections {
+    /// The folder that was read.
+    pub folder: PathBuf,
+    /// The layout the keypoint counts were checked against, if one was given.
+    pub layout: Option<Layout>,
+    /// Keypoints per person.
+    pub num_keypoints: usize,
+    /// The frame numbers that every camera has, ascending.
+    pub frames: Vec<u64>,
+    /// The frame numbers that some camera has but not all, ascending (left out).
+    pub dropped_frames: Vec<u64>,
+    /// The cameras, in folder-name order.
+    pub cameras: Vec<CameraDetections>,
+}
+
+impl Detections {
+    /// Number of cameras.
+    pub fn num_cameras(&self) -> usize {
+        self.cameras.len()
+    }
+
+    /// The camera folder names, in order.
+    pub fn camera_names(&self) -> Vec<&str> {
+        self.cameras.iter().map(|c| c.name.as_str()).collect()
+    }
+}
+
+#[derive(Deserialize)]
+struct FrameJson {
+    people: Vec<PersonJson>,
+}
+
+#[derive(Deserialize)]
+struct PersonJson {
+    pose_keypoints_2d: Vec<f64>,
+}
+
+/// The frame number of a file name: the last run of ASCII digits before the extension
+/// (`cam01.0042.json` -> 42). `None` when there is no digit or the number overflows.
+pub fn frame_number(file_name: &str) -> Option<u64> {
+    let stem = file_name
+        .rsplit_once('.')
+        .map_or(file_name, |(stem, _)| stem);
+    let bytes = stem.as_bytes();
+    let end = bytes.iter().rposition(u8::is_ascii_digit)? + 1;
+    let start = bytes[..end]
+        .iter()
+        .rposition(|b| !b.is_ascii_digit())
+        .map_or(0, |i| i + 1);
+    stem[start..end].parse().ok()
+}
+
+/// Reads one OpenPose JSON file: the people and their `pose_keypoints_2d`. Each person must
+/// have a multiple of 3 values. Errors name the file and the person.
+pub fn read_frame(path: &Path) -> Result<Vec<Person>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let frame: FrameJson = serde_json::from_str(&text)
+        .map_err(|e| Error::parse(path, format!("malformed OpenPose JSON: {e}")))?;
+    let mut people = Vec::with_capacity(frame.people.len());
+    for (i, p) in frame.people.into_iter().enumerate() {
+        let v = p.pose_keypoints_2d;
+        if v.len() % 3 != 0 {
+            return Err(Error::parse(
+                path,
+                format!(
+                    "people[{i}].pose_keypoints_2d: {} values, not a multiple of 3 (x y c triples)",
+                    v.len()
+                ),
+            ));
+        }
+        let keypoints = v
+            .chunks_exact(3)
+            .map(|t| Keypoint {
+                x: t[0],
+                y: t[1],
+                confidence: t[2],
+            })
+            .collect();
+        people.push(Person { keypoints });
+    }
+    Ok(people)
+}
+
+/// Reads a keypoint folder (see the module documentation). With a `layout`, every person must
+/// have `layout.num_keypoints()` keypoints; without, every person of every file must have as
+/// many as the first person read.
+///
+/// Errors, each naming the file or folder: the folder cannot be read or holds no camera
+/// subfolder; a camera subfolder holds no `.json` file; a file name without a frame number; two
+/// files with the same frame number; malformed JSON or a missing `people` field; a keypoint
+/// count that is not a multiple of 3 or disagrees with the layout or with the other files; no
+/// frame that every camera has.
+pub fn read_folder(dir: &Path, layout: Option<Layout>) -> Result<Detections> {
+    let mut folders: Vec<(String, PathBuf)> = Vec::new();
+    for entry in std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))? {
+        let entry = entry.map_err(|e| Error::io(dir, e))?;
+        let path = entry.path();
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if path.is_dir() && !name.starts_with('.') {
+            folders.push((name, path));
+        }
+    }
+    folders.sort();
+    if folders.is_empty() {
+        return Err(Error::parse(
+            dir,
+            "no camera subfolder (expected one folder of OpenPose JSON files per camera)",
+        ));
+    }
+
+    // Without a layout: the keypoint count of the first person read, and its file.
+    let mut expected: Option<(usize, PathBuf)> = None;
+    let mut per_camera: Vec<BTreeMap<u64, Vec<Person>>> = Vec::new();
+    for (_, folder) in &folders {
+        let mut files: Vec<(String, PathBuf)> = Vec::new();
+        for entry in std::fs::read_dir(folder).map_err(|e| Error::io(folder, e))? {
+            let entry = entry.map_err(|e| Error::io(folder, e))?;
+            let name = entry.file_name().to_string_lossy().into_owned();
+            if name.to_ascii_lowercase().ends_with(".json") && entry.path().is_file() {
+                files.push((name, entry.path()));
+            }
+        }
+        files.sort();
+        if files.is_empty() {
+            return Err(Error::parse(folder, "camera folder holds no .json file"));
+        }
+        let mut frames: BTreeMap<u64, Vec<Person>> = BTreeMap::new();
+        let mut sources: BTreeMap<u64, PathBuf> = BTreeMap::new();
+        for (name, path) in files {
+            let number = frame_number(&name).ok_or_else(|| {
+                Error::parse(
+                    &path,
+                    "no frame number in the file name (expected e.g. cam01.0042.json)",
+                )
+            })?;
+            if let Some(other) = sources.get(&number) {
+                return Err(Error::parse(
+                    &path,
+                    format!("frame {number} is also in {}", other.display()),
+                ));
+            }
+            let people = read_frame(&path)?;
+            for (i, person) in people.iter().enumerate() {
+                let n = person.keypoints.len();
+                let what = |m: String| {
+                    Error::parse(
+                        &path,
+                        format!("people[{i}].pose_keypoints_2d: {n} keypoints, but {m}"),
+                    )
+                };
+                match (layout, &expected) {
+                    (Some(l), _) if n != l.num_keypoints() => {
+                        return Err(what(format!("layout {l} has {}", l.num_keypoints())));
+                    }
+                    (None, Some((m, source))) if n != *m => {
+                        return Err(what(format!("{} has {m}", source.display())));
+                    }
+                    (None, None) => expected = Some((n, path.clone())),
+                    _ => {}
+                }
+            }
+            sources.insert(number, path);
+            frames.insert(number, people);
+        }
+        per_camera.push(frames);
+    }
+
+    let mut all: BTreeSet<u64> = BTreeSet::new();
+    for frames in &per_camera {
+        all.extend(frames.keys());
+    }
+    let (common, dropped): (Vec<u64>, Vec<u64>) = all
+        .into_iter()
+        .partition(|f| per_camera.iter().all(|c| c.contains_key(f)));
+    if common.is_empty() {
+        return Err(Error::parse(
+            dir,
+            "no frame number is present in every camera folder",
+        ));
+    }
+    let num_keypoints = layout.map_or_else(
+        || expected.as_ref().map_or(0, |(n, _)| *n),
+        |l| l.num_keypoints(),
+    );
+    let cameras = folders
+        .into_iter()
+        .zip(per_camera)
+        .map(|((name, folder), mut frames)| CameraDetections {
+            name,
+            folder,
+            frames: common
+                .iter()
+                .map(|f| frames.remove(f).unwrap_or_default())
+                .collect(),
+        })
+        .collect();
+    Ok(Detections {
+        folder: dir.to_path_buf(),
+        layout,
+        num_keypoints,
+        frames: common,
+        dropped_frames: dropped,
+        cameras,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DEMO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/pose2sim-demo/pose");
+
+    fn person(values: &[f64]) -> String {
+        let v: Vec<String> = values.iter().map(|x| x.to_string()).collect();
+        format!(
+            "{{\"person_id\":[-1],\"pose_keypoints_2d\":[{}]}}",
+            v.join(",")
+        )
+    }
+
+    fn write(dir: &Path, rel: &str, text: &str) {
+        let path = dir.join(rel);
+        std::fs::create_dir_all(path.parent().expect("parent")).expect("mkdir");
+        std::fs::write(path, text).expect("write");
+    }
+
+    #[test]
+    fn frame_numbers_are_the_last_number() {
+        assert_eq!(frame_number("cam01.0042.json"), Some(42));
+        assert_eq!(frame_number("cam2_000123_keypoints.json"), Some(123));
+        assert_eq!(frame_number("7.json"), Some(7));
+        assert_eq!(frame_number("frame.json"), None);
+        assert_eq!(frame_number("99999999999999999999999.json"), None);
+    }
+
+    #[test]
+    fn reads_the_demo_folder() {
+        let d = read_folder(Path::new(DEMO), Some(Layout::Body25b)).expect("demo reads");
+        assert_eq!(
+            d.camera_names(),
+            ["cam1_json", "cam2_json", "cam3_json", "cam4_json"]
+        );
+        assert_eq!(d.num_keypoints, 25);
+        assert_eq!(d.frames, (0..100).collect::<Vec<u64>>());
+        assert!(d.dropped_frames.is_empty());
+        // Counted with Python over the JSON files: cam1 holds 2 people in 99 frames and 3 in
+        // one, cam2 2 in every frame, cam3 and cam4 one.
+        let counts =
+            |c: usize, n: usize| d.cameras[c].frames.iter().filter(|p| p.len() == n).count();
+        assert_eq!((counts(0, 2), counts(0, 3)), (99, 1));
+        assert_eq!(counts(1, 2), 100);
+        assert_eq!((counts(2, 1), counts(3, 1)), (100, 100));
+        let nose = d.cameras[0].frames[0][0].keypoints[0];
+        assert_eq!(
+            (nose.x, nose.y, nose.confidence),
+            (505.232, 431.63, 0.664216)
+        );
+    }
+
+    #[test]
+    fn frames_not_in_every_camera_are_dropped() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let p = format!(
+            "{{\"people\":[{}]}}",
+            person(&[1.0, 2.0, 0.9, 3.0, 4.0, 0.8])
+        );
+        for f in [0, 1, 2, 3] {
+            write(dir.path(), &format!("a/a.{f:04}.json"), &p);
+        }
+        for f in [1, 2, 3, 5] {
+            write(dir.path(), &format!("b/b.{f:04}.json"), &p);
+        }
+        write(dir.path(), "b/notes.txt", "ignored");
+        let d = read_folder(dir.path(), None).expect("reads");
+        assert_eq!(d.frames, [1, 2, 3]);
+        assert_eq!(d.dropped_frames, [0, 5]);
+        assert_eq!(d.num_keypoints, 2);
+        assert_eq!(d.cameras[1].frames.len(), 3);
+    }
+
+    #[test]
+    fn errors_name_the_file() {
+        let ok = format!(
+            "{{\"people\":[{}]}}",
+            person(&[1.0, 2.0, 0.9, 3.0, 4.0, 0.8])
+        );
+        let cases: [(&str, &str, &str); 5] = [
+            ("{\"people\": [", "b/b.0001.json", "malformed OpenPose JSON"),
+            (
+                "{\"persons\": []}",
+                "b/b.0001.json",
+                "missing field `people`",
+            ),
+            (
+                "{\"people\":[{\"pose_keypoints_2d\":[1,2,3,4]}]}",
+                "b/b.0001.json",
+                "4 values, not a multiple of 3",
+            ),
+            (
+                "{\"people\":[{\"pose_keypoints_2d\":[1,2,0.5]}]}",
+                "b/b.0001.json",
+                "1 keypoints, but",
+            ),
+            (
+                "{\"people\":[]}",
+                "b/frame.json",
+                "no frame number in the file name",
+            ),
+        ];
+        for (text, rel, expected) in cases {
+            let dir = tempfile::tempdir().expect("tmp");
+            write(dir.path(), "a/a.0001.json", &ok);
+            write(dir.path(), "b/b.0000.json", &ok);
+            write(dir.path(), rel, text);
+            let err = read_folder(dir.path(), None)
+                .expect_err(expected)
+                .to_string();
+            let file = dir.path().join(rel);
+            assert!(
+                err.contains(&file.display().to_string()) && err.contains(expected),
+                "{err}\nexpected {expected} in {}",
+                file.display()
+            );
+        }
+        // An empty camera folder, a folder without camera folders, a missing folder.
+        let dir = tempfile::tempdir().expect("tmp");
+        write(dir.path(), "a/a.0001.json", &ok);
+        std::fs::create_dir(dir.path().join("b")).expect("mkdir");
+        let err = read_folder(dir.path(), None)
+            .expect_err("empty")
+            .to_string();
+        assert!(
+            err.contains("holds no .json file") && err.contains("/b"),
+            "{err}"
+        );
+        let empty = tempfile::tempdir().expect("tmp");
+        let err = read_folder(empty.path(), None)
+            .expect_err("no camera")
+            .to_string();
+        assert!(err.contains("no camera subfolder"), "{err}");
+        let err = read_folder(&empty.path().join("nope"), None)
+            .expect_err("missing")
+            .to_string();
+        assert!(err.contains("nope"), "{err}");
+        // A layout disagreement names the layout.
+        let dir = tempfile::tempdir().expect("tmp");
+        write(dir.path(), "a/a.0001.json", &ok);
+        let err = read_folder(dir.path(), Some(Layout::Coco17))
+            .expect_err("2 != 17")
+            .to_string();
+        assert!(
+            err.contains("2 keypoints, but layout coco17 has 17"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn most_confident_counts_keypoints_above_threshold() {
+        let p = |c: &[f64]| Person {
+            keypoints: c
+                .iter()
+                .map(|&c| Keypoint {
+                    x: 1.0,
+                    y: 1.0,
+                    confidence: c,
+                })
+                .collect(),
+        };
+        // Mean of c·[c > 0.3]: a = 0.9 / 3 = 0.3, b = (0.5 + 0.5) / 3 = 0.333, c = 0.
+        let people = [
+            p(&[0.9, 0.0, 0.0]),
+            p(&[0.5, 0.5, 0.2]),
+            p(&[0.3, 0.3, 0.3]),
+        ];
+        assert!((people[1].confidence_score(0.3) - 1.0 / 3.0).abs() < 1e-15);
+        assert_eq!(people[2].confidence_score(0.3), 0.0);
+        assert_eq!(most_confident(&people, 0.3), Some(1));
+        assert_eq!(most_confident(&people[2..], 0.3), None);
+        assert_eq!(most_confident(&[], 0.3), None);
+        // Ties go to the first.
+        assert_eq!(most_confident(&[p(&[0.5]), p(&[0.5])], 0.3), Some(0));
+    }
+}

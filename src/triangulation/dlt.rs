@@ -137,7 +137,8 @@ mod tests {
         let px: Vec<_> = ps
             .iter()
             .map(|p| {
-                pixel(p, &x) + Vector2::new(rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0))
+                pixel(p, &x)
+                    + Vector2::new(rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0))
             })
             .collect();
         let base = triangulate(&ps, &px, None).expect("well posed");
@@ -182,7 +183,10 @@ mod tests {
         // At 4 m and f = 1500 px, 1 px is about 2.7 mm of lateral error per view.
         assert!(e1 > 5e-4 && e1 < 1e-2, "2 views, 1 px: {e1}");
         let ratio = e4 / e1;
-        assert!(ratio > 3.0 && ratio < 5.0, "error should scale with noise: {ratio}");
+        assert!(
+            ratio > 3.0 && ratio < 5.0,
+            "error should scale with noise: {ratio}"
+        );
         assert!(e1_six < 0.8 * e1, "6 views {e1_six} vs 2 views {e1}");
     }
 
@@ -226,8 +230,8 @@ mod tests {
         let same = Vector2::new(600.0, 450.0);
         assert!(triangulate(&p, &[same, same], None).is_none());
         // ... while a disparity gives a finite point, 10 m away for 100 px at f = 1000 px, b = 1 m.
-        let got = triangulate(&p, &[same, same - Vector2::new(100.0, 0.0)], None)
-            .expect("finite point");
+        let got =
+            triangulate(&p, &[same, same - Vector2::new(100.0, 0.0)], None).expect("finite point");
         assert!((got.z - 10.0).abs() < 1e-9, "{got}");
     }
 }
