@@ -374,6 +374,8 @@ pub fn check(rig: &Rig, detections: &Detections, options: &CheckOptions) -> Resu
     let mut failed = 0;
     let mut behind = 0;
     let (mut ps, mut xs, mut views) = (Vec::new(), Vec::new(), Vec::new());
+    // Joint j is gathered across cameras (`und[c][fi][s][j]`), so an index loop is clearest.
+    #[allow(clippy::needless_range_loop)]
     for fi in 0..n_frames {
         for j in 0..detections.num_keypoints {
             ps.clear();

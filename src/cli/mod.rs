@@ -1,0 +1,73 @@
+//! Argument parsing and dispatch of the `gcpose` subcommands.
+//!
+//! Exit codes: 0 on success, 2 on bad input (unreadable or malformed files, inconsistent
+//! inputs, bad arguments: the message names the file), 1 when the output cannot be written.
+
+mod check;
+mod table;
+
+use clap::{Parser, Subcommand};
+use std::io::Write;
+use std::process::ExitCode;
+
+/// Exit status for bad input (as clap uses for bad arguments).
+const EXIT_BAD_INPUT: u8 = 2;
+/// Exit status when the result cannot be written.
+const EXIT_OUTPUT: u8 = 1;
+
+/// Camera calibration from human keypoints.
+#[derive(Parser, Debug)]
+#[command(name = "gcpose", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// How well a calibration explains a set of keypoint detections: per camera pair median
+    /// Sampson distance, per camera median reprojection error of DLT-triangulated joints.
+    Check(check::CheckArgs),
+}
+
+/// Why a command failed.
+pub enum Failure {
+    /// Bad input: the message names the file or argument.
+    Input(String),
+    /// The output could not be written.
+    Output(std::io::Error),
+}
+
+impl From<gcpose::Error> for Failure {
+    fn from(e: gcpose::Error) -> Self {
+        Failure::Input(e.to_string())
+    }
+}
+
+/// Parses the arguments, runs the subcommand and maps failures to exit codes.
+pub fn run() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Check(args) => check::run(&args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(Failure::Input(message)) => {
+            eprintln!("error: {message}");
+            ExitCode::from(EXIT_BAD_INPUT)
+        }
+        Err(Failure::Output(e)) if e.kind() == std::io::ErrorKind::BrokenPipe => ExitCode::SUCCESS,
+        Err(Failure::Output(e)) => {
+            eprintln!("error: cannot write the output: {e}");
+            ExitCode::from(EXIT_OUTPUT)
+        }
+    }
+}
+
+/// Writes `text` to standard output in one piece, after everything has been computed.
+pub fn emit(text: &str) -> Result<(), Failure> {
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())
+        .and_then(|()| out.flush())
+        .map_err(Failure::Output)
+}
