@@ -512,13 +512,7 @@ mod tests {
                     pose,
                     [1080.0, 1920.0],
                 );
-                c.distortion = Distortion {
-                    k1: -0.05,
-                    k2: 0.02,
-                    p1: 1e-4,
-                    p2: -2e-4,
-                    k3: 0.0,
-                };
+                c.distortion = Distortion::from_array(&[-0.05, 0.02, 1e-4, -2e-4, 0.0]);
                 c
             })
             .collect();

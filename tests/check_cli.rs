@@ -355,3 +355,60 @@ fn bad_confidence_is_refused() {
     );
     assert_bad_input(&o, &["--confidence"]);
 }
+
+/// Every key path of a JSON value: `a.b`, arrays of objects as `a[]`, `a[].b`. A key that holds
+/// an object is only listed through its members (`settings.layout`, not `settings`).
+fn key_paths(v: &Value, prefix: &str, out: &mut std::collections::BTreeSet<String>) {
+    match v {
+        Value::Object(m) => {
+            for (k, v) in m {
+                let p = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                let array_of_objects = v.as_array().is_some_and(|a| a.iter().any(Value::is_object));
+                if !v.is_object() && !array_of_objects {
+                    out.insert(p.clone());
+                }
+                key_paths(v, &p, out);
+            }
+        }
+        Value::Array(a) => {
+            if let Some(first) = a.iter().find(|x| x.is_object()) {
+                let p = format!("{prefix}[]");
+                out.insert(p.clone());
+                key_paths(first, &p, out);
+            }
+        }
+        _ => {}
+    }
+}
+
+#[test]
+fn readme_documents_every_json_key_and_the_ci_test_command() {
+    let readme = std::fs::read_to_string(root().join("README.md")).expect("README.md");
+    let documented: std::collections::BTreeSet<String> = readme
+        .lines()
+        .filter_map(|l| l.strip_prefix("| `"))
+        .filter_map(|l| l.split_once('`').map(|(k, _)| k.to_string()))
+        .collect();
+    let out = json(&check(&demo_calibration(), &demo_keypoints(), &["--json"]));
+    let mut actual = std::collections::BTreeSet::new();
+    key_paths(&out, "", &mut actual);
+    assert_eq!(
+        documented, actual,
+        "README's --json table and the output differ"
+    );
+
+    let ci = std::fs::read_to_string(root().join(".ci/run")).expect(".ci/run");
+    let test_line = "cargo test --all-targets";
+    assert!(
+        ci.lines().any(|l| l.trim() == test_line),
+        ".ci/run runs {test_line}"
+    );
+    assert!(
+        readme.contains("bash .ci/run"),
+        "README's quick start runs .ci/run"
+    );
+}

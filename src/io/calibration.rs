@@ -142,13 +142,9 @@ fn parse_camera(section: &str, t: &toml::Table) -> std::result::Result<Camera, S
     })?;
 
     let d = numbers("distortions", &[4, 5])?;
-    let distortion = Distortion {
-        k1: d[0],
-        k2: d[1],
-        p1: d[2],
-        p2: d[3],
-        k3: d.get(4).copied().unwrap_or(0.0),
-    };
+    // The file holds OpenCV coefficients: `from_array` builds them in the OpenCV model.
+    let distortion =
+        Distortion::from_array(&[d[0], d[1], d[2], d[3], d.get(4).copied().unwrap_or(0.0)]);
     let r = numbers("rotation", &[3])?;
     let tr = numbers("translation", &[3])?;
     let pose = Pose::from_rodrigues(
