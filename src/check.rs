@@ -222,7 +222,9 @@ fn median(values: &mut [f64]) -> Option<f64> {
     })
 }
 
-fn check_counts(rig: &Rig, detections: &Detections) -> Result<()> {
+/// The rig and the detections fit together: as many cameras as folders, as many frames per
+/// camera as frame numbers, `num_keypoints` keypoints per person.
+fn check_shapes(rig: &Rig, detections: &Detections) -> Result<()> {
     if rig.len() != detections.num_cameras() {
         return Err(Error::Invalid(format!(
             "the calibration has {} cameras ({}) but the keypoints have {} camera folders ({}); \
@@ -232,6 +234,32 @@ fn check_counts(rig: &Rig, detections: &Detections) -> Result<()> {
             detections.num_cameras(),
             detections.camera_names().join(", ")
         )));
+    }
+    // Detections built by hand (not by `read_folder`) may be inconsistent; every index below
+    // relies on these shapes.
+    let n_frames = detections.frames.len();
+    for cam in &detections.cameras {
+        if cam.frames.len() != n_frames {
+            return Err(Error::Invalid(format!(
+                "camera folder {}: {} frames, but the detections list {n_frames}",
+                cam.name,
+                cam.frames.len()
+            )));
+        }
+        for (fi, people) in cam.frames.iter().enumerate() {
+            if let Some(i) = people
+                .iter()
+                .position(|p| p.keypoints.len() != detections.num_keypoints)
+            {
+                return Err(Error::Invalid(format!(
+                    "camera folder {}, frame {}: person {i} has {} keypoints, expected {}",
+                    cam.name,
+                    detections.frames[fi],
+                    people[i].keypoints.len(),
+                    detections.num_keypoints
+                )));
+            }
+        }
     }
     Ok(())
 }
@@ -290,23 +318,24 @@ fn select_with(
 /// The subject of every camera and frame: `out[camera][frame]` indexes
 /// `detections.cameras[camera].frames[frame]`, `None` when the camera sees nobody usable. The
 /// rule is in the module documentation. Errors when the rig and the detections have different
-/// numbers of cameras.
+/// numbers of cameras, or the detections are inconsistent (frame or keypoint counts).
 pub fn select_subjects(
     rig: &Rig,
     detections: &Detections,
     threshold: f64,
 ) -> Result<Vec<Vec<Option<usize>>>> {
-    check_counts(rig, detections)?;
+    check_shapes(rig, detections)?;
     let und = undistort_all(rig, detections, threshold);
     Ok(select_with(detections, &und, &fundamentals(rig), threshold))
 }
 
 /// Computes the [`CheckReport`] of a rig on detections (cameras matched by position; see the
-/// module documentation for every figure). Errors on invalid options or camera counts that
-/// disagree; missing data is reported as `None` figures and notes, not as an error.
+/// module documentation for every figure). Errors on invalid options, camera counts that
+/// disagree (calibration cameras and keypoint folders are matched by position, so fewer and
+/// more are both errors) or inconsistent detections; missing data is reported as `None` figures and notes, not as an error.
 pub fn check(rig: &Rig, detections: &Detections, options: &CheckOptions) -> Result<CheckReport> {
     options.validate()?;
-    check_counts(rig, detections)?;
+    check_shapes(rig, detections)?;
     let tau = options.confidence;
     let n_cams = rig.len();
     let n_frames = detections.frames.len();
@@ -692,6 +721,18 @@ mod tests {
         let mut det = scene(&rig, &mut rng, 2, 5);
         let bad = CheckOptions { confidence: 1.5 };
         assert!(check(&rig, &det, &bad).is_err());
+        let mut short = det.clone();
+        short.cameras[2].frames[1][0].keypoints.pop();
+        let err = check(&rig, &short, &CheckOptions::default())
+            .expect_err("4 keypoints")
+            .to_string();
+        assert!(
+            err.contains("cam2_json, frame 1: person 0 has 4 keypoints"),
+            "{err}"
+        );
+        let mut short = det.clone();
+        short.cameras[3].frames.pop();
+        assert!(select_subjects(&rig, &short, 0.3).is_err());
         det.cameras.pop();
         let err = check(&rig, &det, &CheckOptions::default())
             .expect_err("4 cameras, 3 folders")

@@ -9,7 +9,7 @@
 //!
 //! - The cameras are the subfolders, sorted by name (byte order, as Python's `sorted`); they are
 //!   matched to the calibration's tables by position. Hidden folders (`.name`) are skipped.
-//! - A camera's frames are its `*.json` files; the frame number is the last run of digits in the
+//! - A camera's frames are its `*.json` files (hidden ones skipped); the frame number is the last run of digits in the
 //!   file name (`cam01.0042.json` is frame 42). Other files are ignored.
 //! - `0 0 0` is a missing keypoint (confidence 0).
 //! - Only the frames that every camera has are kept; the others are counted in
@@ -225,7 +225,8 @@ pub fn read_folder(dir: &Path, layout: Option<Layout>) -> Result<Detections> {
         for entry in std::fs::read_dir(folder).map_err(|e| Error::io(folder, e))? {
             let entry = entry.map_err(|e| Error::io(folder, e))?;
             let name = entry.file_name().to_string_lossy().into_owned();
-            if name.to_ascii_lowercase().ends_with(".json") && entry.path().is_file() {
+            let hidden = name.starts_with('.');
+            if !hidden && name.to_ascii_lowercase().ends_with(".json") && entry.path().is_file() {
                 files.push((name, entry.path()));
             }
         }
@@ -380,6 +381,7 @@ mod tests {
             write(dir.path(), &format!("b/b.{f:04}.json"), &p);
         }
         write(dir.path(), "b/notes.txt", "ignored");
+        write(dir.path(), "b/._b.0004.json", "not JSON: a hidden file");
         let d = read_folder(dir.path(), None).expect("reads");
         assert_eq!(d.frames, [1, 2, 3]);
         assert_eq!(d.dropped_frames, [0, 5]);
