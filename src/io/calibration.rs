@@ -187,6 +187,11 @@ pub fn to_toml_string(rig: &Rig) -> Result<String> {
         }
         let k = cam.intrinsics.matrix();
         let d = cam.distortion;
+        if d.model != crate::camera::DistortionModel::OpenCv {
+            return Err(what(
+                "its distortion model is not OpenCV's, which is the only one the Pose2Sim/Anipose schema holds",
+            ));
+        }
         let mut dist = vec![d.k1, d.k2, d.p1, d.p2];
         if d.k3 != 0.0 {
             dist.push(d.k3);
@@ -422,6 +427,12 @@ mod tests {
         let mut rig = demo();
         rig.cameras[0].name = "metadata".into();
         assert!(to_toml_string(&rig).is_err());
+        let mut rig = demo();
+        rig.cameras[2].distortion.model = crate::camera::DistortionModel::H36m;
+        let e = to_toml_string(&rig)
+            .expect_err("not representable")
+            .to_string();
+        assert!(e.contains("OpenCV"), "{e}");
     }
 
     #[test]
