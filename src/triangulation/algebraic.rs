@@ -1,1 +1,97 @@
-//! TODO: filled in by the work on issue 2.
+//! Confidence-weighted algebraic triangulation (Iskakov et al., "Learnable Triangulation of
+//! Human Pose", ICCV 2019, sec. 3.1), the triangulation the paper applies after TTR.
+//!
+//! Iskakov et al. multiply each view's two DLT rows by the detector's confidence `w_c` and take
+//! the smallest right singular vector of `(w ∘ A)`. Here the rows are also scaled to unit norm
+//! first (see [`super::dlt`]), which removes the dependence on the scale of each camera matrix;
+//! pixels go through each camera's undistortion before entering `P`.
+
+use super::dlt;
+use crate::camera::Camera;
+use nalgebra::{Matrix3x4, Vector2, Vector3};
+
+/// Triangulates one joint from its detections in several cameras: `pixels[i]` (raw, distorted)
+/// with confidence `confidences[i]` in `cameras[i]`. Views with confidence `<= min_confidence`
+/// or whose pixel cannot be undistorted are left out. `None` when fewer than two views remain
+/// or the rays do not determine a point.
+pub fn triangulate(
+    cameras: &[&Camera],
+    pixels: &[Vector2<f64>],
+    confidences: &[f64],
+    min_confidence: f64,
+) -> Option<Vector3<f64>> {
+    if cameras.len() != pixels.len() || cameras.len() != confidences.len() {
+        return None;
+    }
+    let mut ps: Vec<Matrix3x4<f64>> = Vec::with_capacity(cameras.len());
+    let mut xs = Vec::with_capacity(cameras.len());
+    let mut ws = Vec::with_capacity(cameras.len());
+    for ((cam, px), &c) in cameras.iter().zip(pixels).zip(confidences) {
+        if !(c > min_confidence) {
+            continue;
+        }
+        let Some(u) = cam.undistort_pixel(px) else {
+            continue;
+        };
+        ps.push(cam.projection_matrix());
+        xs.push(u);
+        ws.push(c);
+    }
+    dlt::triangulate(&ps, &xs, Some(&ws))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::{Distortion, Intrinsics, Pose};
+
+    fn cameras() -> Vec<Camera> {
+        (0..4)
+            .map(|i| {
+                let a = 0.4 + i as f64 * 1.3;
+                let eye = Vector3::new(4.5 * a.cos(), 4.5 * a.sin(), 1.6);
+                let pose = Pose::look_at(&eye, &Vector3::new(0.0, 0.0, 1.0), &Vector3::z())
+                    .expect("generic");
+                let mut c = Camera::new(
+                    format!("c{i}"),
+                    Intrinsics::new(1100.0, 520.0, 480.0),
+                    pose,
+                    [1000.0, 1000.0],
+                );
+                c.distortion = Distortion {
+                    k1: -0.15,
+                    k2: 0.1,
+                    ..Distortion::none()
+                };
+                c
+            })
+            .collect()
+    }
+
+    #[test]
+    fn exact_distorted_detections_are_triangulated_exactly() {
+        let cams = cameras();
+        let refs: Vec<&Camera> = cams.iter().collect();
+        let x = Vector3::new(0.2, -0.1, 1.3);
+        let px: Vec<Vector2<f64>> = cams.iter().map(|c| c.project(&x)).collect();
+        let est = triangulate(&refs, &px, &[0.9, 0.8, 0.7, 0.95], 0.3).expect("four views");
+        assert!((est - x).norm() < 1e-9);
+    }
+
+    #[test]
+    fn low_confidence_views_are_left_out_and_weights_matter() {
+        let cams = cameras();
+        let refs: Vec<&Camera> = cams.iter().collect();
+        let x = Vector3::new(0.2, -0.1, 1.3);
+        let mut px: Vec<Vector2<f64>> = cams.iter().map(|c| c.project(&x)).collect();
+        px[3] += Vector2::new(60.0, -40.0);
+        // View 3 is wrong: below the threshold it is dropped and the point is exact again.
+        let dropped = triangulate(&refs, &px, &[0.9, 0.9, 0.9, 0.2], 0.3).expect("three views");
+        assert!((dropped - x).norm() < 1e-9);
+        // Kept with a low weight it pulls less than with a high one.
+        let low = triangulate(&refs, &px, &[0.9, 0.9, 0.9, 0.35], 0.3).expect("four views");
+        let high = triangulate(&refs, &px, &[0.9, 0.9, 0.9, 0.9], 0.3).expect("four views");
+        assert!((low - x).norm() < (high - x).norm());
+        assert!(triangulate(&refs, &px, &[0.9, 0.1, 0.1, 0.1], 0.3).is_none());
+    }
+}
