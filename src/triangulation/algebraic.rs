@@ -27,7 +27,7 @@ pub fn triangulate(
     let mut xs = Vec::with_capacity(cameras.len());
     let mut ws = Vec::with_capacity(cameras.len());
     for ((cam, px), &c) in cameras.iter().zip(pixels).zip(confidences) {
-        if !(c > min_confidence) {
+        if c.is_nan() || c <= min_confidence {
             continue;
         }
         let Some(u) = cam.undistort_pixel(px) else {
