@@ -19,6 +19,7 @@
 //! - [`check`]: how well a calibration explains a set of detections (`gcpose check`).
 #![warn(missing_docs)]
 
+pub mod calibrate;
 pub mod camera;
 pub mod check;
 pub mod error;

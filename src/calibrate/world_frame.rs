@@ -1,0 +1,406 @@
+//! The world frame of a calibration: metric scale from a bone-length prior, z up from the
+//! person's vertical, and the origin on the floor under the subject (issue: world frame).
+//!
+//! A keypoint-only reconstruction is known up to a similarity. This step fixes it:
+//! 1. **Scale**: for each bone with a reference length, the median over frames of its
+//!    reconstructed length; the scale is the median over bones of reference / reconstructed.
+//! 2. **Up**: the mean over frames of the unit vector from the mean of the `lower` keypoints
+//!    (ankles) to the mean of the `upper` keypoints (shoulders), rotated onto +z by the smallest
+//!    rotation. Heading is kept: the rotation is about the axis `u × z`.
+//! 3. **Origin**: x and y at the median over frames of the subject's centroid; z = 0 at the
+//!    floor, the 5th percentile of the height of the `feet` keypoints.
+//!
+//! It also diagnoses solutions that a similarity cannot fix: points behind cameras (a rig
+//! turned inside out) and a mirrored body (left and right exchanged with respect to the facing
+//! direction), each reported as a warning with the fraction that triggered it.
+
+use crate::camera::{Rig, so3};
+use crate::eval::Similarity;
+use crate::{Error, Result};
+use nalgebra::{Matrix3, Vector3};
+use serde::Serialize;
+
+/// The keypoints that tell the world frame, by index in the layout.
+#[derive(Clone, Debug)]
+pub struct BodyModel {
+    /// Bones `(a, b, reference length in metres)`.
+    pub bones: Vec<(usize, usize, f64)>,
+    /// Keypoints whose mean is the bottom of the vertical (ankles).
+    pub lower: Vec<usize>,
+    /// Keypoints whose mean is the top of the vertical (shoulders).
+    pub upper: Vec<usize>,
+    /// Keypoints that touch the floor (ankles, heels, toes).
+    pub feet: Vec<usize>,
+    /// Left and right shoulder, to tell the facing direction.
+    pub shoulders: (usize, usize),
+    /// The nose, which lies in front of the shoulders in a body that is not mirrored.
+    pub nose: Option<usize>,
+}
+
+/// What the world-frame step did and found.
+#[derive(Clone, Debug, Serialize)]
+pub struct WorldFrameReport {
+    /// Metres per reconstruction unit.
+    pub scale: f64,
+    /// Bones that entered the scale estimate.
+    pub bones_used: usize,
+    /// Spread of the per-bone scale estimates: median absolute deviation over the median.
+    pub scale_spread: f64,
+    /// Frames whose vertical entered the up estimate.
+    pub frames_used: usize,
+    /// Mean angle between the per-frame verticals and the final up direction, degrees.
+    pub vertical_spread_deg: f64,
+    /// Fraction of (point, camera) pairs in front of the camera.
+    pub in_front_fraction: f64,
+    /// Fraction of frames whose nose lies in front of the shoulders (None without a nose).
+    pub facing_consistent_fraction: Option<f64>,
+    /// Warnings: a rig inside out, a mirrored body, a poorly determined scale or vertical.
+    pub warnings: Vec<String>,
+}
+
+fn median(v: &mut [f64]) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    Some(if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    })
+}
+
+fn mean_of(frame: &[Option<Vector3<f64>>], idx: &[usize]) -> Option<Vector3<f64>> {
+    let pts: Vec<Vector3<f64>> = idx
+        .iter()
+        .filter_map(|&i| frame.get(i).copied().flatten())
+        .collect();
+    (!pts.is_empty()).then(|| pts.iter().sum::<Vector3<f64>>() / pts.len() as f64)
+}
+
+/// The smallest rotation taking unit vector `a` onto unit vector `b`.
+fn rotation_between(a: &Vector3<f64>, b: &Vector3<f64>) -> Matrix3<f64> {
+    let axis = a.cross(b);
+    let s = axis.norm();
+    let c = a.dot(b);
+    if s < 1e-12 {
+        if c > 0.0 {
+            return Matrix3::identity();
+        }
+        // Opposite: half a turn about any axis orthogonal to a.
+        let ortho = if a.x.abs() < 0.9 {
+            Vector3::x()
+        } else {
+            Vector3::y()
+        };
+        return so3::exp(&(a.cross(&ortho).normalize() * std::f64::consts::PI));
+    }
+    so3::exp(&(axis / s * s.atan2(c)))
+}
+
+/// Finds the similarity that puts the reconstruction (`rig` and `points[frame][keypoint]`) in
+/// the metric, z-up, floor-origin world frame, and reports on it. Apply the result with
+/// [`apply`]. Errors when no bone or no vertical can be measured.
+pub fn estimate(
+    rig: &Rig,
+    points: &[Vec<Option<Vector3<f64>>>],
+    body: &BodyModel,
+) -> Result<(Similarity, WorldFrameReport)> {
+    let mut warnings = Vec::new();
+    // 1. Scale.
+    let mut per_bone = Vec::new();
+    for &(a, b, len) in &body.bones {
+        let mut lengths: Vec<f64> = points
+            .iter()
+            .filter_map(|f| {
+                Some((f.get(a).copied().flatten()? - f.get(b).copied().flatten()?).norm())
+            })
+            .filter(|l| *l > 0.0)
+            .collect();
+        if let Some(m) = median(&mut lengths) {
+            per_bone.push(len / m);
+        }
+    }
+    let bones_used = per_bone.len();
+    let scale = median(&mut per_bone.clone()).ok_or_else(|| {
+        Error::Degenerate(
+            "no bone of the layout was reconstructed in any frame: the metric scale is unknown"
+                .into(),
+        )
+    })?;
+    let mut dev: Vec<f64> = per_bone.iter().map(|s| (s - scale).abs()).collect();
+    let scale_spread = median(&mut dev).unwrap_or(0.0) / scale;
+    if scale_spread > 0.15 {
+        warnings.push(format!(
+            "bone lengths disagree on the scale (spread {:.0}%): check the layout or --height",
+            100.0 * scale_spread
+        ));
+    }
+    // 2. Up.
+    let verticals: Vec<Vector3<f64>> = points
+        .iter()
+        .filter_map(|f| {
+            let v = mean_of(f, &body.upper)? - mean_of(f, &body.lower)?;
+            v.try_normalize(1e-12)
+        })
+        .collect();
+    if verticals.is_empty() {
+        return Err(Error::Degenerate(
+            "the person's vertical (ankles to shoulders) was not reconstructed in any frame".into(),
+        ));
+    }
+    let up = verticals.iter().sum::<Vector3<f64>>().try_normalize(1e-12).ok_or_else(|| {
+        Error::Degenerate("the person's per-frame verticals cancel out: is the subject lying down or tumbling?".into())
+    })?;
+    let vertical_spread_deg = verticals
+        .iter()
+        .map(|v| v.dot(&up).clamp(-1.0, 1.0).acos().to_degrees())
+        .sum::<f64>()
+        / verticals.len() as f64;
+    if vertical_spread_deg > 25.0 {
+        warnings.push(format!("the person's vertical varies by {vertical_spread_deg:.0}° on average: the up direction is uncertain"));
+    }
+    let r = rotation_between(&up, &Vector3::z());
+    // 3. Origin: after rotation and scale.
+    let map = |p: &Vector3<f64>| r * p * scale;
+    let mut feet_z: Vec<f64> = points
+        .iter()
+        .flat_map(|f| {
+            body.feet
+                .iter()
+                .filter_map(|&i| f.get(i).copied().flatten())
+                .map(|p| map(&p).z)
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    feet_z.sort_by(f64::total_cmp);
+    let floor = if feet_z.is_empty() {
+        0.0
+    } else {
+        feet_z[(feet_z.len() as f64 * 0.05) as usize]
+    };
+    let (mut cx, mut cy): (Vec<f64>, Vec<f64>) = points
+        .iter()
+        .filter_map(|f| {
+            let all: Vec<usize> = (0..f.len()).collect();
+            mean_of(f, &all).map(|c| map(&c))
+        })
+        .map(|c| (c.x, c.y))
+        .unzip();
+    let origin = Vector3::new(
+        median(&mut cx).unwrap_or(0.0),
+        median(&mut cy).unwrap_or(0.0),
+        floor,
+    );
+    let sim = Similarity {
+        scale,
+        r,
+        t: -origin,
+    };
+    // Diagnoses.
+    let (mut front, mut total) = (0usize, 0usize);
+    for f in points {
+        for p in f.iter().flatten() {
+            for c in &rig.cameras {
+                total += 1;
+                front += usize::from(c.depth(p) > 0.0);
+            }
+        }
+    }
+    let in_front_fraction = if total > 0 {
+        front as f64 / total as f64
+    } else {
+        1.0
+    };
+    if in_front_fraction < 0.9 {
+        warnings.push(format!(
+            "only {:.0}% of the points lie in front of the cameras that should see them: the rig may be inside out (cameras behind the subject)",
+            100.0 * in_front_fraction
+        ));
+    }
+    let facing_consistent_fraction = body.nose.map(|nose| {
+        let (l, rr) = body.shoulders;
+        let votes: Vec<bool> = points
+            .iter()
+            .filter_map(|f| {
+                let (pl, pr, pn) = (
+                    map(&f.get(l).copied().flatten()?),
+                    map(&f.get(rr).copied().flatten()?),
+                    map(&f.get(nose).copied().flatten()?),
+                );
+                let left = pl - pr;
+                let facing = left.cross(&Vector3::z());
+                Some(facing.dot(&(pn - (pl + pr) * 0.5)) > 0.0)
+            })
+            .collect();
+        if votes.is_empty() {
+            1.0
+        } else {
+            votes.iter().filter(|&&v| v).count() as f64 / votes.len() as f64
+        }
+    });
+    if let Some(fr) = facing_consistent_fraction {
+        if fr < 0.5 {
+            warnings.push(format!(
+                "in {:.0}% of the frames the nose lies behind the shoulders: the body is mirrored (left and right exchanged) or the solution is flipped",
+                100.0 * (1.0 - fr)
+            ));
+        }
+    }
+    Ok((
+        sim,
+        WorldFrameReport {
+            scale,
+            bones_used,
+            scale_spread,
+            frames_used: verticals.len(),
+            vertical_spread_deg,
+            in_front_fraction,
+            facing_consistent_fraction,
+            warnings,
+        },
+    ))
+}
+
+/// Applies a world similarity `X' = s R X + t` to a rig and its points, in place.
+pub fn apply(sim: &Similarity, rig: &mut Rig, points: &mut [Vec<Option<Vector3<f64>>>]) {
+    for c in &mut rig.cameras {
+        let r = c.pose.r * sim.r.transpose();
+        c.pose.t = c.pose.t * sim.scale - r * sim.t;
+        c.pose.r = r;
+    }
+    for f in points.iter_mut() {
+        for p in f.iter_mut().flatten() {
+            *p = sim.apply(p);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::{Camera, Intrinsics, Pose};
+
+    /// A stick figure facing +y (its left at -x), z up, feet on the floor: 0 L ankle, 1 R ankle,
+    /// 2 L shoulder, 3 R shoulder, 4 nose.
+    fn figure(offset: Vector3<f64>) -> Vec<Option<Vector3<f64>>> {
+        [
+            [-0.15, 0.0, 0.05],
+            [0.15, 0.0, 0.05],
+            [-0.2, 0.0, 1.45],
+            [0.2, 0.0, 1.45],
+            [0.0, 0.1, 1.6],
+        ]
+        .iter()
+        .map(|p| Some(Vector3::from(*p) + offset))
+        .collect()
+    }
+
+    fn body() -> BodyModel {
+        let f = figure(Vector3::zeros());
+        let len = |a: usize, b: usize| (f[a].expect("joint") - f[b].expect("joint")).norm();
+        BodyModel {
+            bones: vec![(0, 2, len(0, 2)), (1, 3, len(1, 3)), (2, 3, len(2, 3))],
+            lower: vec![0, 1],
+            upper: vec![2, 3],
+            feet: vec![0, 1],
+            shoulders: (2, 3),
+            nose: Some(4),
+        }
+    }
+
+    fn ring() -> Rig {
+        Rig::new(
+            (0..4)
+                .map(|i| {
+                    let a = i as f64 * std::f64::consts::FRAC_PI_2 + 0.3;
+                    let eye = Vector3::new(4.0 * a.cos(), 4.0 * a.sin(), 1.5);
+                    let pose = Pose::look_at(&eye, &Vector3::new(0.0, 0.0, 1.0), &Vector3::z())
+                        .expect("generic");
+                    Camera::new(
+                        format!("c{i}"),
+                        Intrinsics::new(1000.0, 500.0, 500.0),
+                        pose,
+                        [1000.0, 1000.0],
+                    )
+                })
+                .collect(),
+        )
+    }
+
+    #[test]
+    fn undoes_an_arbitrary_similarity() {
+        let truth: Vec<Vec<Option<Vector3<f64>>>> = (0..10)
+            .map(|k| figure(Vector3::new(0.05 * k as f64, 0.0, 0.0)))
+            .collect();
+        let rig = ring();
+        // Scramble: the reconstruction lives in s R X + t.
+        let scramble = Similarity {
+            scale: 0.31,
+            r: so3::exp(&Vector3::new(1.2, -0.4, 2.2)),
+            t: Vector3::new(3.0, -1.0, 7.0),
+        };
+        let (mut est_rig, mut est_pts) = (rig.clone(), truth.clone());
+        apply(&scramble, &mut est_rig, &mut est_pts);
+        let (sim, rep) = estimate(&est_rig, &est_pts, &body()).expect("measurable");
+        apply(&sim, &mut est_rig, &mut est_pts);
+        assert!((rep.scale - 1.0 / 0.31).abs() < 1e-9, "{rep:?}");
+        assert!(rep.warnings.is_empty(), "{rep:?}");
+        // Up and scale are exact; heading and horizontal position are free, so compare heights
+        // and distances.
+        for (e, t) in est_pts.iter().zip(&truth) {
+            for (pe, pt) in e.iter().flatten().zip(t.iter().flatten()) {
+                assert!((pe.z - (pt.z - 0.05)).abs() < 1e-9, "floor at the feet");
+            }
+            let d =
+                |f: &Vec<Option<Vector3<f64>>>| (f[4].expect("nose") - f[0].expect("ankle")).norm();
+            assert!((d(e) - d(t)).abs() < 1e-9);
+        }
+        assert!(rep.facing_consistent_fraction.expect("nose") > 0.99);
+    }
+
+    #[test]
+    fn mirrored_bodies_and_inside_out_rigs_are_reported() {
+        let truth: Vec<Vec<Option<Vector3<f64>>>> =
+            (0..10).map(|_| figure(Vector3::zeros())).collect();
+        // Exchange left and right labels: the nose now lies behind the shoulders.
+        let mirrored: Vec<Vec<Option<Vector3<f64>>>> = truth
+            .iter()
+            .map(|f| {
+                let mut g = f.clone();
+                g.swap(0, 1);
+                g.swap(2, 3);
+                g
+            })
+            .collect();
+        let (_, rep) = estimate(&ring(), &mirrored, &body()).expect("measurable");
+        assert!(
+            rep.warnings.iter().any(|w| w.contains("mirrored")),
+            "{rep:?}"
+        );
+        // Turn every camera around: the person is behind all of them.
+        let mut inside_out = ring();
+        for c in &mut inside_out.cameras {
+            let centre = c.center();
+            c.pose = Pose::from_center(
+                so3::exp(&Vector3::new(0.0, std::f64::consts::PI, 0.0)) * c.pose.r,
+                &centre,
+            );
+        }
+        let (_, rep) = estimate(&inside_out, &truth, &body()).expect("measurable");
+        assert!(
+            rep.in_front_fraction < 0.1 && rep.warnings.iter().any(|w| w.contains("inside out")),
+            "{rep:?}"
+        );
+    }
+
+    #[test]
+    fn nothing_to_measure_is_an_error() {
+        let empty: Vec<Vec<Option<Vector3<f64>>>> = vec![vec![None; 5]; 3];
+        assert!(matches!(
+            estimate(&ring(), &empty, &body()),
+            Err(Error::Degenerate(_))
+        ));
+    }
+}
