@@ -1,1 +1,304 @@
-//! TODO: filled in by the work on issue 2.
+//! GB-2, the two-view Gröbner-basis residual (paper eq. 16): the bilinear (epipolar)
+//! generators `m2^T F m1` of the multiview ideal and the cubic `det F`, normalized by the
+//! Frobenius norm of `F` for invariance to the scale of each camera matrix.
+//!
+//! `F` comes from the 4x4 minors of the two (normalized) cameras, paper eq. 7, through
+//! [`crate::geometry::fundamental::from_projections`] (convention `x2^T F x1 = 0`).
+//! Per joint `r(j) = m̃2^T F m̃1 / ||F||_F`, once per pair `r_det = det F / ||F||_F^3`, and
+//! `L_GB-2 = Σ_j r(j)² + r_det² + ε`, which is eq. 16 with `A` the stacked rows
+//! `(m̃1 ⊗ m̃2)^T` of the pair's joints. `F` from two cameras has rank 2 identically, so
+//! `r_det` vanishes up to rounding; it is kept, as in the paper, for completeness.
+
+use crate::gc::exterior::{chain, det4_gradients};
+use crate::gc::view::entry_index;
+use crate::geometry::fundamental;
+use crate::geometry::trifocal::other_rows;
+use crate::{Error, Result};
+use nalgebra::{Matrix3, Matrix3x4, RowVector3, SMatrix, Vector3, Vector4};
+
+/// `d vec(F) / d [vec(P1); vec(P2)]` for `F = fundamental::from_projections(P1, P2)`: rows
+/// `3 col + row` of `F` (column-major), columns as [`entry_index`].
+pub fn fundamental_jacobian(p1: &Matrix3x4<f64>, p2: &Matrix3x4<f64>) -> SMatrix<f64, 9, 24> {
+    let mut jac = SMatrix::<f64, 9, 24>::zeros();
+    let r1: [Vector4<f64>; 3] = std::array::from_fn(|i| p1.row(i).transpose());
+    let r2: [Vector4<f64>; 3] = std::array::from_fn(|i| p2.row(i).transpose());
+    for a in 0..3 {
+        let (ka, _) = other_rows(a);
+        for b in 0..3 {
+            let (kb, _) = other_rows(b);
+            let sign = if (a + b) % 2 == 0 { 1.0 } else { -1.0 };
+            let (_, g) = det4_gradients([&r1[ka[0]], &r1[ka[1]], &r2[kb[0]], &r2[kb[1]]]);
+            let row = 3 * a + b; // F[(b, a)] in column-major order
+            for c in 0..4 {
+                jac[(row, entry_index(0, ka[0], c))] += sign * g[0][c];
+                jac[(row, entry_index(0, ka[1], c))] += sign * g[1][c];
+                jac[(row, entry_index(1, kb[0], c))] += sign * g[2][c];
+                jac[(row, entry_index(1, kb[1], c))] += sign * g[3][c];
+            }
+        }
+    }
+    jac
+}
+
+/// `r = m2^T F m1 / ||F||_F` and `dr/dF` (product and quotient rule).
+pub fn joint_residual_gradient(
+    f: &Matrix3<f64>,
+    m1: &Vector3<f64>,
+    m2: &Vector3<f64>,
+) -> (f64, Matrix3<f64>) {
+    let n = f.norm();
+    let r = m2.dot(&(f * m1)) / n;
+    (r, (m2 * m1.transpose() - f * (r / n)) / n)
+}
+
+/// `r_det = det F / ||F||_F^3` and `d r_det / dF = (cof F - 3 r_det ||F|| F) / ||F||^3`.
+pub fn det_residual_gradient(f: &Matrix3<f64>) -> (f64, Matrix3<f64>) {
+    let n = f.norm();
+    let n3 = n * n * n;
+    let r = f.determinant() / n3;
+    let (c0, c1, c2) = (f.column(0), f.column(1), f.column(2));
+    // Cofactor matrix: column j of cof F is the cross product of the other two columns.
+    let cof = Matrix3::from_columns(&[c1.cross(&c2), c2.cross(&c0), c0.cross(&c1)]);
+    (r, (cof - f * (3.0 * r * n)) / n3)
+}
+
+/// GB-2 for one camera pair, with everything that does not depend on the joint precomputed.
+/// Build it from normalized cameras `P̃ = N P` and feed it normalized points `m̃ = N m` (see
+/// [`crate::gc::view`]).
+#[derive(Clone, Debug)]
+pub struct Gb2 {
+    f: Matrix3<f64>,
+    norm: f64,
+    df_dp: SMatrix<f64, 9, 24>,
+}
+
+/// Splits a gradient with respect to `[vec(P1); vec(P2)]` into the two camera blocks.
+fn split2(g: &SMatrix<f64, 1, 24>) -> [Matrix3x4<f64>; 2] {
+    std::array::from_fn(|k| Matrix3x4::from_column_slice(&g.as_slice()[12 * k..12 * k + 12]))
+}
+
+impl Gb2 {
+    /// Precomputes `F` (eq. 7), `||F||` and `dF/dP`. `Err(Degenerate)` when `F = 0` (the two
+    /// cameras share their centre or are rank-deficient).
+    pub fn new(p1: &Matrix3x4<f64>, p2: &Matrix3x4<f64>) -> Result<Self> {
+        let f = fundamental::from_projections(p1, p2);
+        let norm = f.norm();
+        if !(norm.is_finite() && norm > 0.0) {
+            return Err(Error::Degenerate(
+                "GB-2: the fundamental matrix of the pair vanishes".into(),
+            ));
+        }
+        Ok(Self {
+            f,
+            norm,
+            df_dp: fundamental_jacobian(p1, p2),
+        })
+    }
+
+    /// The pair's `F` (of the normalized cameras).
+    pub fn fundamental(&self) -> &Matrix3<f64> {
+        &self.f
+    }
+
+    /// Per joint residual `m̃2^T F m̃1 / ||F||_F`.
+    #[inline]
+    pub fn residual(&self, m1: &Vector3<f64>, m2: &Vector3<f64>) -> f64 {
+        m2.dot(&(self.f * m1)) / self.norm
+    }
+
+    /// Per joint residual and its derivatives with respect to the `NP` parameters of each
+    /// camera, given `dP̃_k/dθ` (for example [`crate::gc::view::ImageNormalization::camera_derivatives`]).
+    pub fn residual_and_jacobian<const NP: usize>(
+        &self,
+        m1: &Vector3<f64>,
+        m2: &Vector3<f64>,
+        dp: [&[Matrix3x4<f64>; NP]; 2],
+        jac: &mut [SMatrix<f64, 1, NP>; 2],
+    ) -> f64 {
+        let (r, g) = joint_residual_gradient(&self.f, m1, m2);
+        self.chain_f_gradient(&g, dp, jac);
+        r
+    }
+
+    /// `d r / d m̃1` and `d r / d m̃2` (for pixels multiply the first two entries by the
+    /// normalization scale `s`).
+    pub fn point_jacobian(&self, m1: &Vector3<f64>, m2: &Vector3<f64>) -> [RowVector3<f64>; 2] {
+        [
+            (self.f.transpose() * m2).transpose() / self.norm,
+            (self.f * m1).transpose() / self.norm,
+        ]
+    }
+
+    /// The determinant residual `det F / ||F||_F^3` of the pair.
+    pub fn det_residual(&self) -> f64 {
+        det_residual_gradient(&self.f).0
+    }
+
+    /// The determinant residual and its derivatives with respect to each camera's parameters.
+    pub fn det_residual_and_jacobian<const NP: usize>(
+        &self,
+        dp: [&[Matrix3x4<f64>; NP]; 2],
+        jac: &mut [SMatrix<f64, 1, NP>; 2],
+    ) -> f64 {
+        let (r, g) = det_residual_gradient(&self.f);
+        self.chain_f_gradient(&g, dp, jac);
+        r
+    }
+
+    fn chain_f_gradient<const NP: usize>(
+        &self,
+        g: &Matrix3<f64>,
+        dp: [&[Matrix3x4<f64>; NP]; 2],
+        jac: &mut [SMatrix<f64, 1, NP>; 2],
+    ) {
+        let gv = SMatrix::<f64, 1, 9>::from_column_slice(g.as_slice());
+        let gp = split2(&(gv * self.df_dp));
+        for k in 0..2 {
+            jac[k] = chain(&gp[k], dp[k]);
+        }
+    }
+
+    /// `L_GB-2` of eq. 16 over the given joints: `Σ_j r(j)² + r_det² + ε`.
+    pub fn loss<'a>(
+        &self,
+        joints: impl IntoIterator<Item = (&'a Vector3<f64>, &'a Vector3<f64>)>,
+        epsilon: f64,
+    ) -> f64 {
+        let sum: f64 = joints
+            .into_iter()
+            .map(|(m1, m2)| self.residual(m1, m2).powi(2))
+            .sum();
+        sum + self.det_residual().powi(2) + epsilon
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gc::testing::{random_generic_cameras, random_point};
+    use crate::gc::view::identity_derivatives;
+    use crate::numdiff::assert_jacobian;
+    use nalgebra::{DMatrix, DVector};
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn unpack<const K: usize>(x: &DVector<f64>) -> [Matrix3x4<f64>; K] {
+        std::array::from_fn(|k| Matrix3x4::from_column_slice(&x.as_slice()[12 * k..12 * k + 12]))
+    }
+
+    #[test]
+    fn fundamental_jacobian_matches_central_differences() {
+        let mut rng = ChaCha8Rng::seed_from_u64(0xb21);
+        let p: [Matrix3x4<f64>; 2] = random_generic_cameras(&mut rng);
+        let x = DVector::from_iterator(24, p.iter().flat_map(|m| m.iter().copied()));
+        let f = |x: &DVector<f64>| {
+            let q: [Matrix3x4<f64>; 2] = unpack(x);
+            DVector::from_column_slice(fundamental::from_projections(&q[0], &q[1]).as_slice())
+        };
+        let j = fundamental_jacobian(&p[0], &p[1]);
+        assert_jacobian(
+            f,
+            &x,
+            &DMatrix::from_column_slice(9, 24, j.as_slice()),
+            1e-8,
+        );
+    }
+
+    #[test]
+    fn f_level_gradients_match_central_differences_on_a_full_rank_f() {
+        // A generic full-rank F, so the determinant term and its gradient are not zero.
+        let mut rng = ChaCha8Rng::seed_from_u64(0xb22);
+        let f0: Matrix3<f64> = Matrix3::from_fn(|_, _| rng.random_range(-1.0..1.0));
+        assert!(f0.determinant().abs() > 1e-2);
+        let m1 = Vector3::new(0.2, -0.5, 1.0);
+        let m2 = Vector3::new(-0.7, 0.1, 1.0);
+        let x = DVector::from_column_slice(f0.as_slice());
+        let mat = |x: &DVector<f64>| Matrix3::from_column_slice(x.as_slice());
+        let (_, g) = joint_residual_gradient(&f0, &m1, &m2);
+        assert_jacobian(
+            |x| DVector::from_element(1, joint_residual_gradient(&mat(x), &m1, &m2).0),
+            &x,
+            &DMatrix::from_row_slice(1, 9, g.as_slice()),
+            1e-8,
+        );
+        let (rd, g) = det_residual_gradient(&f0);
+        assert!(rd.abs() > 1e-3);
+        assert_jacobian(
+            |x| DVector::from_element(1, det_residual_gradient(&mat(x)).0),
+            &x,
+            &DMatrix::from_row_slice(1, 9, g.as_slice()),
+            1e-8,
+        );
+    }
+
+    #[test]
+    fn jacobians_wrt_camera_entries_and_points_match_central_differences() {
+        let mut rng = ChaCha8Rng::seed_from_u64(0xb23);
+        let p: [Matrix3x4<f64>; 2] = random_generic_cameras(&mut rng);
+        let m1 = Vector3::new(0.3, 0.1, 1.0);
+        let m2 = Vector3::new(-0.2, 0.4, 1.0);
+        let id = identity_derivatives();
+        let gb = Gb2::new(&p[0], &p[1]).expect("generic");
+        let mut jac = [SMatrix::<f64, 1, 12>::zeros(); 2];
+        let r = gb.residual_and_jacobian(&m1, &m2, [&id, &id], &mut jac);
+        assert!(
+            r.abs() > 1e-3,
+            "the test point pair must not be a correspondence"
+        );
+        let x = DVector::from_iterator(24, p.iter().flat_map(|m| m.iter().copied()));
+        let a = DMatrix::from_iterator(1, 24, jac.iter().flat_map(|j| j.iter().copied()));
+        let f = |x: &DVector<f64>| {
+            let q: [Matrix3x4<f64>; 2] = unpack(x);
+            DVector::from_element(
+                1,
+                Gb2::new(&q[0], &q[1]).expect("generic").residual(&m1, &m2),
+            )
+        };
+        assert_jacobian(f, &x, &a, 1e-7);
+
+        // det F vanishes identically on pairs of cameras, so its derivative with respect to
+        // the camera entries is exactly zero (the F-level test above exercises the determinant
+        // gradient where it is not); the chained value must be zero up to rounding.
+        let mut jd = [SMatrix::<f64, 1, 12>::zeros(); 2];
+        let rd = gb.det_residual_and_jacobian([&id, &id], &mut jd);
+        assert!(rd.abs() < 1e-14);
+        assert!(jd.iter().all(|j| j.amax() < 1e-14), "{jd:?}");
+
+        let [g1, g2] = gb.point_jacobian(&m1, &m2);
+        let xm = DVector::from_iterator(6, m1.iter().chain(m2.iter()).copied());
+        let f = |x: &DVector<f64>| {
+            let (a, b) = (
+                Vector3::new(x[0], x[1], x[2]),
+                Vector3::new(x[3], x[4], x[5]),
+            );
+            DVector::from_element(1, gb.residual(&a, &b))
+        };
+        let a = DMatrix::from_iterator(1, 6, g1.iter().chain(g2.iter()).copied());
+        assert_jacobian(f, &xm, &a, 1e-8);
+    }
+
+    #[test]
+    fn vanishes_on_projections_and_is_invariant_to_camera_scale() {
+        let mut rng = ChaCha8Rng::seed_from_u64(0xb24);
+        for _ in 0..10 {
+            let p: [Matrix3x4<f64>; 2] = random_generic_cameras(&mut rng);
+            let gb = Gb2::new(&p[0], &p[1]).expect("generic");
+            let lambda = [rng.random_range(0.2..5.0), -rng.random_range(0.2..5.0)];
+            let gs = Gb2::new(&(p[0] * lambda[0]), &(p[1] * lambda[1])).expect("generic");
+            let x = random_point(&mut rng);
+            let m = p.map(|pk| pk * x);
+            let (m1, m2) = (m[0] / m[0].z, m[1] / m[1].z);
+            assert!(gb.residual(&m1, &m2).abs() < 1e-12);
+            assert!(gb.det_residual().abs() < 1e-12);
+            // Move the second point off its epipolar line l = F m1, along the line's normal:
+            // the residual is then exactly δ |l_xy| / ||F||.
+            let l = gb.fundamental() * m1;
+            let delta = 0.05;
+            let off = m2 + Vector3::new(l.x, l.y, 0.0) * (delta / l.xy().norm());
+            let r = gb.residual(&m1, &off);
+            assert!((r - delta * l.xy().norm() / gb.fundamental().norm()).abs() < 1e-12);
+            assert!(r.abs() > 1e-4);
+            assert!((gs.residual(&m1, &off) - r).abs() < 1e-12);
+        }
+    }
+}
