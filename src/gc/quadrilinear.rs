@@ -70,17 +70,24 @@ struct Planes {
     b: [Bivector; 9],
 }
 
-/// Index of the other three views' digits of a residual index `27 w + 9 x + 3 y + z` once the
-/// digit of view `k` is removed (base 3, in view order).
-#[inline]
-fn rest(o: usize, k: usize) -> (usize, usize) {
-    match k {
-        0 => (o / 27, o % 27),
-        1 => ((o / 9) % 3, 9 * (o / 27) + o % 9),
-        2 => ((o / 3) % 3, 3 * (o / 9) + o % 3),
-        _ => (o % 3, o / 3),
+/// `INDEX[k][w][rest]`: the residual index `27 w0 + 9 w1 + 3 w2 + w3` whose digit of view
+/// `k` is `w` and whose other three digits, in view order, read `rest` in base 3.
+const INDEX: [[[usize; 27]; 3]; 4] = {
+    let mut t = [[[0; 27]; 3]; 4];
+    let mut w = 0;
+    while w < 3 {
+        let mut rest = 0;
+        while rest < 27 {
+            t[0][w][rest] = 27 * w + rest;
+            t[1][w][rest] = 27 * (rest / 9) + 9 * w + rest % 9;
+            t[2][w][rest] = 9 * (rest / 3) + 3 * w + rest % 3;
+            t[3][w][rest] = 3 * rest + w;
+            rest += 1;
+        }
+        w += 1;
     }
-}
+    t
+};
 
 impl Gb4 {
     /// Precomputes `Q` (eq. 21), `η = ||M4||_F = 4 ||Q||` and `d ln η / dP̃`.
@@ -135,30 +142,32 @@ impl Gb4 {
     }
 
     /// Gradients of the unnormalized determinant `(M4 m)_o` with respect to the plane of each
-    /// view, indexed by the other three views' digits (see [`rest`]).
-    fn plane_gradients(pl: &Planes) -> [[Vector4<f64>; 27]; 4] {
+    /// view: row `rest` of block `k` for the residuals [`INDEX`]`[k][w][rest]` (the gradient
+    /// with respect to the plane of view `k` does not depend on that view's own digit `w`).
+    fn plane_gradients(pl: &Planes) -> [SMatrix<f64, 27, 4>; 4] {
         let (pi, a, b) = (&pl.pi, &pl.a, &pl.b);
-        let mut g = [[Vector4::zeros(); 27]; 4];
+        let mut g = [SMatrix::<f64, 27, 4>::zeros(); 4];
         for i in 0..3 {
             for yz in 0..9 {
                 // view 0: rest (x, y, z); view 1: rest (w, y, z)
-                g[0][9 * i + yz] = contract(&b[yz], &pi[1][i]);
-                g[1][9 * i + yz] = -contract(&b[yz], &pi[0][i]);
+                g[0].set_row(9 * i + yz, &contract(&b[yz], &pi[1][i]).transpose());
+                g[1].set_row(9 * i + yz, &(-contract(&b[yz], &pi[0][i])).transpose());
             }
             for wx in 0..9 {
                 // view 2: rest (w, x, z); view 3: rest (w, x, y)
-                g[2][3 * wx + i] = contract(&a[wx], &pi[3][i]);
-                g[3][3 * wx + i] = -contract(&a[wx], &pi[2][i]);
+                g[2].set_row(3 * wx + i, &contract(&a[wx], &pi[3][i]).transpose());
+                g[3].set_row(3 * wx + i, &(-contract(&a[wx], &pi[2][i])).transpose());
             }
         }
         g
     }
 
-    /// `out[k][(o, p)] = g_k(o) · row w_k(o) of e[k][p] / η - r_o gl[k][p]`: the chain rule
-    /// from plane gradients to parameters whose plane derivatives are `e[k][p]`.
+    /// `out[k][(o, p)] = g_k(o) · (row w_k(o) of e[k][p]) / η - r_o gl[k][p]`: the chain rule
+    /// from plane gradients to parameters whose plane derivatives are `e[k][p]`, as twelve
+    /// 27x4 by 4xNP products.
     fn chain_planes<const NP: usize>(
         &self,
-        g: &[[Vector4<f64>; 27]; 4],
+        g: &[SMatrix<f64, 27, 4>; 4],
         e: &[[Matrix3x4<f64>; NP]; 4],
         r: &SVector<f64, 81>,
         gl: Option<&[SMatrix<f64, 1, NP>; 4]>,
@@ -166,13 +175,16 @@ impl Gb4 {
     ) {
         let ie = 1.0 / self.eta;
         for k in 0..4 {
-            for p in 0..NP {
-                let rows: [Vector4<f64>; 3] = std::array::from_fn(|w| e[k][p].row(w).transpose());
-                let corr = gl.map_or(0.0, |gl| gl[k][p]);
-                let mut col = out[k].column_mut(p);
-                for o in 0..81 {
-                    let (w, other) = rest(o, k);
-                    col[o] = g[k][other].dot(&rows[w]) * ie - r[o] * corr;
+            let gk = g[k] * ie;
+            let corr = gl.map_or(SMatrix::<f64, 1, NP>::zeros(), |gl| gl[k]);
+            for w in 0..3 {
+                let f = SMatrix::<f64, 4, NP>::from_fn(|c, p| e[k][p][(w, c)]);
+                let prod = gk * f;
+                for (rest, &o) in INDEX[k][w].iter().enumerate() {
+                    let ro = r[o];
+                    for p in 0..NP {
+                        out[k][(o, p)] = prod[(rest, p)] - ro * corr[p];
+                    }
                 }
             }
         }

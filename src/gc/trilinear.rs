@@ -151,22 +151,23 @@ impl Gb3 {
         ];
         let gl: [SMatrix<f64, 1, NP>; 3] =
             std::array::from_fn(|k| chain(&self.grad_log_eta[k], dp[k]));
+        // d (M3 m)_n / d P̃1, one 3x4 block per residual.
+        let g1: [Matrix3x4<f64>; 9] = std::array::from_fn(|n| {
+            let w = wedge(&pi2[n / 3], &pi3[n % 3]);
+            Matrix3x4::from_rows(&c.map(|ck| contract(&w, &ck).transpose()))
+        });
         let h2 = m[1].cross_matrix();
         let h3t = m[2].cross_matrix().transpose();
         for p in 0..NP {
             let e2 = h2 * dp[1][p];
             let e3 = h3t * dp[2][p];
-            let d1 = &dp[0][p];
+            let rows2: [Vector4<f64>; 3] = std::array::from_fn(|s| e2.row(s).transpose());
+            let rows3: [Vector4<f64>; 3] = std::array::from_fn(|t| e3.row(t).transpose());
             for n in 0..9 {
                 let (s, t) = (n / 3, n % 3);
-                let w = wedge(&pi2[s], &pi3[t]);
-                let mut g1 = 0.0;
-                for (k, ck) in c.iter().enumerate() {
-                    g1 += contract(&w, ck).dot(&d1.row(k).transpose());
-                }
-                jac[0][(n, p)] = g1 * ie - r[n] * gl[0][p];
-                jac[1][(n, p)] = u[t].dot(&e2.row(s).transpose()) * ie - r[n] * gl[1][p];
-                jac[2][(n, p)] = v[s].dot(&e3.row(t).transpose()) * ie - r[n] * gl[2][p];
+                jac[0][(n, p)] = g1[n].dot(&dp[0][p]) * ie - r[n] * gl[0][p];
+                jac[1][(n, p)] = u[t].dot(&rows2[s]) * ie - r[n] * gl[1][p];
+                jac[2][(n, p)] = v[s].dot(&rows3[t]) * ie - r[n] * gl[2][p];
             }
         }
     }
