@@ -175,22 +175,18 @@ impl Gb2 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::gc::testing::{random_generic_cameras, random_point};
+    use crate::gc::testing::{pack, random_generic_cameras, random_point, unpack};
     use crate::gc::view::identity_derivatives;
     use crate::numdiff::assert_jacobian;
     use nalgebra::{DMatrix, DVector};
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
-    fn unpack<const K: usize>(x: &DVector<f64>) -> [Matrix3x4<f64>; K] {
-        std::array::from_fn(|k| Matrix3x4::from_column_slice(&x.as_slice()[12 * k..12 * k + 12]))
-    }
-
     #[test]
     fn fundamental_jacobian_matches_central_differences() {
         let mut rng = ChaCha8Rng::seed_from_u64(0xb21);
         let p: [Matrix3x4<f64>; 2] = random_generic_cameras(&mut rng);
-        let x = DVector::from_iterator(24, p.iter().flat_map(|m| m.iter().copied()));
+        let x = pack(&p);
         let f = |x: &DVector<f64>| {
             let q: [Matrix3x4<f64>; 2] = unpack(x);
             DVector::from_column_slice(fundamental::from_projections(&q[0], &q[1]).as_slice())
@@ -245,7 +241,7 @@ mod tests {
             r.abs() > 1e-3,
             "the test point pair must not be a correspondence"
         );
-        let x = DVector::from_iterator(24, p.iter().flat_map(|m| m.iter().copied()));
+        let x = pack(&p);
         let a = DMatrix::from_iterator(1, 24, jac.iter().flat_map(|j| j.iter().copied()));
         let f = |x: &DVector<f64>| {
             let q: [Matrix3x4<f64>; 2] = unpack(x);

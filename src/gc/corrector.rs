@@ -299,62 +299,66 @@ pub struct GcReport {
     pub quadruples: FamilyLoss,
 }
 
-/// GB-2 summed over `subsets`.
-pub fn pairs_loss(views: &NormalizedViews, subsets: &[[usize; 2]], epsilon: f64) -> FamilyLoss {
+/// One family's loss: for each subset build the per subset evaluator (`Err` = degenerate,
+/// skipped), add `joint` over the joints seen by all its cameras and, when there was at least
+/// one, `subset_term`.
+fn family_loss<const K: usize, G>(
+    views: &NormalizedViews,
+    subsets: &[[usize; K]],
+    build: impl Fn([&Matrix3x4<f64>; K]) -> Result<G>,
+    joint: impl Fn(&G, [&Vector3<f64>; K]) -> f64,
+    subset_term: impl Fn(&G) -> f64,
+) -> FamilyLoss {
     let mut out = FamilyLoss::default();
     for s in subsets {
-        let [p1, p2] = views.p(s);
-        let Ok(gb) = Gb2::new(p1, p2) else {
+        let Ok(gb) = build(views.p(s)) else {
             out.degenerate += 1;
             continue;
         };
         let before = out.joint_terms;
-        for (_, [m1, m2]) in views.joints_seen_by(s) {
-            out.joint_sum += gb.residual(m1, m2).powi(2);
+        for (_, m) in views.joints_seen_by(s) {
+            out.joint_sum += joint(&gb, m);
             out.joint_terms += 1;
         }
         if out.joint_terms > before {
             out.subsets += 1;
-            out.subset_terms += gb.det_residual().powi(2) + epsilon;
+            out.subset_terms += subset_term(&gb);
         }
     }
     out
 }
 
-/// GB-3 summed over `subsets`.
+/// GB-2 (eq. 16) summed over `subsets`: `Σ_j r(j)²` plus `r_det² + ε` per pair.
+pub fn pairs_loss(views: &NormalizedViews, subsets: &[[usize; 2]], epsilon: f64) -> FamilyLoss {
+    family_loss(
+        views,
+        subsets,
+        |[p1, p2]| Gb2::new(p1, p2),
+        |gb, [m1, m2]| gb.residual(m1, m2).powi(2),
+        |gb| gb.det_residual().powi(2) + epsilon,
+    )
+}
+
+/// GB-3 (eq. 20) summed over `subsets`.
 pub fn triples_loss(views: &NormalizedViews, subsets: &[[usize; 3]]) -> FamilyLoss {
-    let mut out = FamilyLoss::default();
-    for s in subsets {
-        let Ok(gb) = Gb3::new(views.p(s)) else {
-            out.degenerate += 1;
-            continue;
-        };
-        let before = out.joint_terms;
-        for (_, m) in views.joints_seen_by(s) {
-            out.joint_sum += gb.residuals(m).norm_squared();
-            out.joint_terms += 1;
-        }
-        out.subsets += usize::from(out.joint_terms > before);
-    }
-    out
+    family_loss(
+        views,
+        subsets,
+        Gb3::new,
+        |gb, m| gb.residuals(m).norm_squared(),
+        |_| 0.0,
+    )
 }
 
-/// GB-4 summed over `subsets`.
+/// GB-4 (eq. 24) summed over `subsets`.
 pub fn quadruples_loss(views: &NormalizedViews, subsets: &[[usize; 4]]) -> FamilyLoss {
-    let mut out = FamilyLoss::default();
-    for s in subsets {
-        let Ok(gb) = Gb4::new(views.p(s)) else {
-            out.degenerate += 1;
-            continue;
-        };
-        let before = out.joint_terms;
-        for (_, m) in views.joints_seen_by(s) {
-            out.joint_sum += gb.residuals(m).norm_squared();
-            out.joint_terms += 1;
-        }
-        out.subsets += usize::from(out.joint_terms > before);
-    }
-    out
+    family_loss(
+        views,
+        subsets,
+        Gb4::new,
+        |gb, m| gb.residuals(m).norm_squared(),
+        |_| 0.0,
+    )
 }
 
 /// `L_GC` (paper eq. 25) over the subsets chosen by `options`.
@@ -744,22 +748,48 @@ mod tests {
         c
     }
 
-    /// For a realistic rig of `K` cameras and one slightly noisy joint: the parameters, the
-    /// residual function of all `11 K` parameters, and the normalized points.
-    fn parameter_setup<const K: usize>(seed: u64) -> (Vec<Camera>, [Vector3<f64>; K]) {
-        let rig = realistic_rig(K, seed);
-        let x = Vector3::new(0.2, -0.5, 0.1);
-        let m = std::array::from_fn(|k| {
-            let n = ImageNormalization::from_image_size(rig[k].image_size).expect("size");
-            n.point(&(rig[k].project(&x) + Vector2::new(1.5 * k as f64 - 1.0, 0.7)))
-        });
-        (rig, m)
+    /// A realistic rig of `K` cameras, one joint seen with a few px of error (normalized
+    /// points), `dP̃/dθ` of every camera, and `θ -> P̃(θ)` for all `11 K` parameters.
+    struct ParameterSetup<const K: usize> {
+        rig: Vec<Camera>,
+        m: [Vector3<f64>; K],
+        dp: Vec<[Matrix3x4<f64>; 11]>,
     }
 
-    fn normalized_p(cams: &[Camera]) -> Vec<Matrix3x4<f64>> {
-        cams.iter()
-            .map(|c| NormalizedCamera::from_camera(c).expect("valid").p)
-            .collect()
+    impl<const K: usize> ParameterSetup<K> {
+        fn new(seed: u64) -> Self {
+            let rig = realistic_rig(K, seed);
+            let x = Vector3::new(0.2, -0.5, 0.1);
+            let n: Vec<ImageNormalization> = rig
+                .iter()
+                .map(|c| ImageNormalization::from_image_size(c.image_size).expect("size"))
+                .collect();
+            let m = std::array::from_fn(|k| {
+                n[k].point(&(rig[k].project(&x) + Vector2::new(1.5 * k as f64 - 1.0, 0.7)))
+            });
+            let dp = rig
+                .iter()
+                .zip(&n)
+                .map(|(c, n)| n.camera_derivatives(c))
+                .collect();
+            Self { rig, m, dp }
+        }
+
+        /// `P̃` of every camera after perturbing the parameters by `d`.
+        fn p(&self, d: &DVector<f64>) -> [Matrix3x4<f64>; K] {
+            std::array::from_fn(|k| {
+                let c = perturbed(&self.rig[k], &d.as_slice()[11 * k..11 * k + 11]);
+                NormalizedCamera::from_camera(&c).expect("valid").p
+            })
+        }
+
+        fn dp(&self) -> [&[Matrix3x4<f64>; 11]; K] {
+            std::array::from_fn(|k| &self.dp[k])
+        }
+
+        fn m(&self) -> [&Vector3<f64>; K] {
+            std::array::from_fn(|k| &self.m[k])
+        }
     }
 
     fn stack<const R: usize, const K: usize>(jac: &[SMatrix<f64, R, 11>; K]) -> DMatrix<f64> {
@@ -773,99 +803,52 @@ mod tests {
     #[test]
     fn camera_parameter_jacobians_match_central_differences() {
         // GB-2 (joint and determinant terms).
-        let (rig, m) = parameter_setup::<2>(0x6c7);
-        let dp: Vec<[Matrix3x4<f64>; 11]> = rig
-            .iter()
-            .map(|c| {
-                ImageNormalization::from_image_size(c.image_size)
-                    .expect("size")
-                    .camera_derivatives(c)
-            })
-            .collect();
-        let p = normalized_p(&rig);
-        let gb = Gb2::new(&p[0], &p[1]).expect("generic");
+        let s = ParameterSetup::<2>::new(0x6c7);
+        let [p1, p2] = s.p(&DVector::zeros(22));
+        let gb = Gb2::new(&p1, &p2).expect("generic");
         let mut jac = [SMatrix::<f64, 1, 11>::zeros(); 2];
-        let r = gb.residual_and_jacobian(&m[0], &m[1], [&dp[0], &dp[1]], &mut jac);
+        let [m1, m2] = s.m();
+        let r = gb.residual_and_jacobian(m1, m2, s.dp(), &mut jac);
         assert!(r.abs() > 1e-6);
         let f = |d: &DVector<f64>| {
-            let cams: Vec<Camera> = (0..2)
-                .map(|k| perturbed(&rig[k], &d.as_slice()[11 * k..11 * k + 11]))
-                .collect();
-            let p = normalized_p(&cams);
-            DVector::from_element(
-                1,
-                Gb2::new(&p[0], &p[1])
-                    .expect("generic")
-                    .residual(&m[0], &m[1]),
-            )
+            let [p1, p2] = s.p(d);
+            DVector::from_element(1, Gb2::new(&p1, &p2).expect("generic").residual(m1, m2))
         };
         assert_jacobian(f, &DVector::zeros(22), &stack(&jac), 1e-6);
         let mut jd = [SMatrix::<f64, 1, 11>::zeros(); 2];
-        gb.det_residual_and_jacobian([&dp[0], &dp[1]], &mut jd);
+        gb.det_residual_and_jacobian(s.dp(), &mut jd);
         assert!(
             jd.iter().all(|j| j.amax() < 1e-12),
             "d det F / dθ is identically zero"
         );
 
         // GB-3.
-        let (rig, m) = parameter_setup::<3>(0x6c8);
-        let dp: Vec<[Matrix3x4<f64>; 11]> = rig
-            .iter()
-            .map(|c| {
-                ImageNormalization::from_image_size(c.image_size)
-                    .expect("size")
-                    .camera_derivatives(c)
-            })
-            .collect();
-        let p = normalized_p(&rig);
+        let s = ParameterSetup::<3>::new(0x6c8);
+        let p = s.p(&DVector::zeros(33));
         let gb = Gb3::new([&p[0], &p[1], &p[2]]).expect("generic");
         let mut r = SVector::<f64, 9>::zeros();
         let mut jac = [SMatrix::<f64, 9, 11>::zeros(); 3];
-        gb.residuals_and_jacobian(
-            [&m[0], &m[1], &m[2]],
-            [&dp[0], &dp[1], &dp[2]],
-            &mut r,
-            &mut jac,
-        );
+        gb.residuals_and_jacobian(s.m(), s.dp(), &mut r, &mut jac);
         assert!(r.norm() > 1e-6);
         let f = |d: &DVector<f64>| {
-            let cams: Vec<Camera> = (0..3)
-                .map(|k| perturbed(&rig[k], &d.as_slice()[11 * k..11 * k + 11]))
-                .collect();
-            let p = normalized_p(&cams);
+            let p = s.p(d);
             let g = Gb3::new([&p[0], &p[1], &p[2]]).expect("generic");
-            DVector::from_column_slice(g.residuals([&m[0], &m[1], &m[2]]).as_slice())
+            DVector::from_column_slice(g.residuals(s.m()).as_slice())
         };
         assert_jacobian(f, &DVector::zeros(33), &stack(&jac), 1e-6);
 
         // GB-4.
-        let (rig, m) = parameter_setup::<4>(0x6c9);
-        let dp: Vec<[Matrix3x4<f64>; 11]> = rig
-            .iter()
-            .map(|c| {
-                ImageNormalization::from_image_size(c.image_size)
-                    .expect("size")
-                    .camera_derivatives(c)
-            })
-            .collect();
-        let p = normalized_p(&rig);
+        let s = ParameterSetup::<4>::new(0x6c9);
+        let p = s.p(&DVector::zeros(44));
         let gb = Gb4::new([&p[0], &p[1], &p[2], &p[3]]).expect("generic");
         let mut r = SVector::<f64, 81>::zeros();
         let mut jac = [SMatrix::<f64, 81, 11>::zeros(); 4];
-        gb.residuals_and_jacobian(
-            [&m[0], &m[1], &m[2], &m[3]],
-            [&dp[0], &dp[1], &dp[2], &dp[3]],
-            &mut r,
-            &mut jac,
-        );
+        gb.residuals_and_jacobian(s.m(), s.dp(), &mut r, &mut jac);
         assert!(r.norm() > 1e-6);
         let f = |d: &DVector<f64>| {
-            let cams: Vec<Camera> = (0..4)
-                .map(|k| perturbed(&rig[k], &d.as_slice()[11 * k..11 * k + 11]))
-                .collect();
-            let p = normalized_p(&cams);
+            let p = s.p(d);
             let g = Gb4::new([&p[0], &p[1], &p[2], &p[3]]).expect("generic");
-            DVector::from_column_slice(g.residuals([&m[0], &m[1], &m[2], &m[3]]).as_slice())
+            DVector::from_column_slice(g.residuals(s.m()).as_slice())
         };
         assert_jacobian(f, &DVector::zeros(44), &stack(&jac), 1e-6);
     }

@@ -147,16 +147,16 @@ impl Gb4 {
     fn plane_gradients(pl: &Planes) -> [SMatrix<f64, 27, 4>; 4] {
         let (pi, a, b) = (&pl.pi, &pl.a, &pl.b);
         let mut g = [SMatrix::<f64, 27, 4>::zeros(); 4];
-        for i in 0..3 {
-            for yz in 0..9 {
+        for (i, _) in pi[0].iter().enumerate() {
+            for (yz, byz) in b.iter().enumerate() {
                 // view 0: rest (x, y, z); view 1: rest (w, y, z)
-                g[0].set_row(9 * i + yz, &contract(&b[yz], &pi[1][i]).transpose());
-                g[1].set_row(9 * i + yz, &(-contract(&b[yz], &pi[0][i])).transpose());
+                g[0].set_row(9 * i + yz, &contract(byz, &pi[1][i]).transpose());
+                g[1].set_row(9 * i + yz, &(-contract(byz, &pi[0][i])).transpose());
             }
-            for wx in 0..9 {
+            for (wx, awx) in a.iter().enumerate() {
                 // view 2: rest (w, x, z); view 3: rest (w, x, y)
-                g[2].set_row(3 * wx + i, &contract(&a[wx], &pi[3][i]).transpose());
-                g[3].set_row(3 * wx + i, &(-contract(&a[wx], &pi[2][i])).transpose());
+                g[2].set_row(3 * wx + i, &contract(awx, &pi[3][i]).transpose());
+                g[3].set_row(3 * wx + i, &(-contract(awx, &pi[2][i])).transpose());
             }
         }
         g
@@ -245,22 +245,12 @@ impl Gb4 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::gc::testing::{random_generic_cameras, random_point};
+    use crate::gc::testing::{pack, random_generic_cameras, random_point, rank, unpack};
     use crate::gc::view::identity_derivatives;
     use crate::numdiff::assert_jacobian;
     use nalgebra::DVector;
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
-
-    fn unpack<const K: usize>(x: &DVector<f64>) -> [Matrix3x4<f64>; K] {
-        std::array::from_fn(|k| Matrix3x4::from_column_slice(&x.as_slice()[12 * k..12 * k + 12]))
-    }
-
-    fn rank(m: &DMatrix<f64>, rel: f64) -> usize {
-        let sv = m.singular_values();
-        let max = sv.max();
-        sv.iter().filter(|&&s| s > rel * max).count()
-    }
 
     #[test]
     fn residuals_equal_the_macaulay_matrix_on_the_segre_vector() {
@@ -323,7 +313,7 @@ mod tests {
         for (k, jk) in jac.iter().enumerate() {
             a.view_mut((0, 12 * k), (81, 12)).copy_from(jk);
         }
-        let x = DVector::from_iterator(48, p.iter().flat_map(|m| m.iter().copied()));
+        let x = pack(&p);
         let f = |x: &DVector<f64>| {
             let q: [Matrix3x4<f64>; 4] = unpack(x);
             let g = Gb4::new([&q[0], &q[1], &q[2], &q[3]]).expect("generic");

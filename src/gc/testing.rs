@@ -1,7 +1,7 @@
 //! Synthetic scenes shared by the GB tests.
 
 use crate::camera::{Camera, Intrinsics, Pose};
-use nalgebra::{Matrix3x4, Vector3, Vector4};
+use nalgebra::{DMatrix, DVector, Matrix3x4, Vector3, Vector4};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -59,4 +59,21 @@ pub fn person_cloud(j: usize, seed: u64) -> Vec<Vector3<f64>> {
             )
         })
         .collect()
+}
+
+/// `K` camera matrices from the stacked column-major vector `[vec(P1); ...]`.
+pub fn unpack<const K: usize>(x: &DVector<f64>) -> [Matrix3x4<f64>; K] {
+    std::array::from_fn(|k| Matrix3x4::from_column_slice(&x.as_slice()[12 * k..12 * k + 12]))
+}
+
+/// The stacked column-major vector `[vec(P1); ...]`.
+pub fn pack(p: &[Matrix3x4<f64>]) -> DVector<f64> {
+    DVector::from_iterator(12 * p.len(), p.iter().flat_map(|m| m.iter().copied()))
+}
+
+/// Numerical rank: singular values above `rel` times the largest.
+pub fn rank(m: &DMatrix<f64>, rel: f64) -> usize {
+    let sv = m.singular_values();
+    let max = sv.max();
+    sv.iter().filter(|&&s| s > rel * max).count()
 }

@@ -213,22 +213,12 @@ pub fn incidence_matrix(t: &Trifocal, m: [&Vector3<f64>; 3]) -> Matrix3<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::gc::testing::{random_generic_cameras, random_point};
+    use crate::gc::testing::{pack, random_generic_cameras, random_point, rank, unpack};
     use crate::gc::view::identity_derivatives;
     use crate::numdiff::assert_jacobian;
     use nalgebra::{DMatrix, DVector};
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
-
-    fn unpack<const K: usize>(x: &DVector<f64>) -> [Matrix3x4<f64>; K] {
-        std::array::from_fn(|k| Matrix3x4::from_column_slice(&x.as_slice()[12 * k..12 * k + 12]))
-    }
-
-    fn rank(m: &DMatrix<f64>, rel: f64) -> usize {
-        let sv = m.singular_values();
-        let max = sv.max();
-        sv.iter().filter(|&&s| s > rel * max).count()
-    }
 
     #[test]
     fn residuals_equal_the_macaulay_matrix_on_the_segre_vector() {
@@ -306,7 +296,7 @@ mod tests {
         for (k, jk) in jac.iter().enumerate() {
             a.view_mut((0, 12 * k), (9, 12)).copy_from(jk);
         }
-        let x = DVector::from_iterator(36, p.iter().flat_map(|m| m.iter().copied()));
+        let x = pack(&p);
         let f = |x: &DVector<f64>| {
             let q: [Matrix3x4<f64>; 3] = unpack(x);
             let g = Gb3::new([&q[0], &q[1], &q[2]]).expect("generic");
