@@ -853,6 +853,37 @@ mod tests {
         assert_jacobian(f, &DVector::zeros(44), &stack(&jac), 1e-6);
     }
 
+    #[test]
+    fn pixel_camera_entry_jacobian_matches_central_differences() {
+        // d R4 / d P (the 12 entries of each pixel camera matrix, through P̃ = N P).
+        let s = ParameterSetup::<4>::new(0x6ca);
+        let n: Vec<ImageNormalization> = s
+            .rig
+            .iter()
+            .map(|c| ImageNormalization::from_image_size(c.image_size).expect("size"))
+            .collect();
+        let pix: Vec<Matrix3x4<f64>> = s.rig.iter().map(Camera::projection_matrix).collect();
+        let de: Vec<[Matrix3x4<f64>; 12]> = n.iter().map(|n| n.entry_derivatives()).collect();
+        let pt: Vec<Matrix3x4<f64>> = pix.iter().zip(&n).map(|(p, n)| n.projection(p)).collect();
+        let gb = Gb4::new([&pt[0], &pt[1], &pt[2], &pt[3]]).expect("generic");
+        let mut r = SVector::<f64, 81>::zeros();
+        let mut jac = [SMatrix::<f64, 81, 12>::zeros(); 4];
+        gb.residuals_and_jacobian(s.m(), [&de[0], &de[1], &de[2], &de[3]], &mut r, &mut jac);
+        let mut a = DMatrix::zeros(81, 48);
+        for (k, jk) in jac.iter().enumerate() {
+            a.view_mut((0, 12 * k), (81, 12)).copy_from(jk);
+        }
+        let f = |x: &DVector<f64>| {
+            let p: [Matrix3x4<f64>; 4] = crate::gc::testing::unpack(x);
+            let pt: [Matrix3x4<f64>; 4] = std::array::from_fn(|k| n[k].projection(&p[k]));
+            let g = Gb4::new([&pt[0], &pt[1], &pt[2], &pt[3]]).expect("generic");
+            DVector::from_column_slice(g.residuals(s.m()).as_slice())
+        };
+        // Pixel camera entries range over 1e-3 ... 1e3, so the checker's relative step
+        // h max(1, |x|) is what keeps the differences accurate.
+        assert_jacobian(f, &crate::gc::testing::pack(&pix), &a, 1e-6);
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(32))]
         #[test]
