@@ -34,6 +34,7 @@ Method (the same settings and rules as `gcpose check`, see src/check.rs):
 """
 
 import argparse
+import itertools
 import json
 import pathlib
 import re
@@ -61,7 +62,8 @@ def load_calibration(path):
         rvec = np.array(t["rotation"], dtype=float)
         tvec = np.array(t["translation"], dtype=float)
         rot, _ = cv2.Rodrigues(rvec)
-        cams.append(dict(name=t.get("name", key), K=k, dist=dist, rvec=rvec, tvec=tvec, R=rot))
+        size = [float(v) for v in t["size"]]
+        cams.append(dict(name=t.get("name", key), K=k, dist=dist, rvec=rvec, tvec=tvec, R=rot, size=size))
     return cams
 
 
@@ -139,6 +141,110 @@ def dlt(projections, pixels):
     return h[:3] / h[3]
 
 
+def image_normalization(cam):
+    """N maps the image onto [-1, 1]: s = 2 / max(w, h), centre to 0."""
+    w, h = cam["size"]
+    s = 2.0 / max(w, h)
+    return np.array([[s, 0.0, -s * w / 2], [0.0, s, -s * h / 2], [0.0, 0.0, 1.0]])
+
+
+def levi_civita():
+    e = np.zeros((3, 3, 3))
+    for i, j, k, v in [(0, 1, 2, 1), (1, 2, 0, 1), (2, 0, 1, 1), (0, 2, 1, -1), (2, 1, 0, -1), (1, 0, 2, -1)]:
+        e[i, j, k] = v
+    return e
+
+
+EPS = levi_civita()
+
+
+def fundamental_minors(p1, p2):
+    """Paper eq. 7: F[b, a] = (-1)^(a+b) det[P1 without row a; P2 without row b]; x2' F x1 = 0."""
+    f = np.zeros((3, 3))
+    for a_ in range(3):
+        for b_ in range(3):
+            m = np.vstack([np.delete(p1, a_, axis=0), np.delete(p2, b_, axis=0)])
+            f[b_, a_] = (-1) ** (a_ + b_) * np.linalg.det(m)
+    return f
+
+
+def trifocal(p1, p2, p3):
+    """Paper eq. 17: T[a, b, c] = (-1)^(a+1) det[P1 without row a; row b of P2; row c of P3]
+    (1-based a)."""
+    t = np.zeros((3, 3, 3))
+    for a_ in range(3):
+        for b_ in range(3):
+            for c_ in range(3):
+                m = np.vstack([np.delete(p1, a_, axis=0), p2[b_], p3[c_]])
+                t[a_, b_, c_] = (-1) ** a_ * np.linalg.det(m)
+    return t
+
+
+def trifocal_relations(t, x1, x2, x3):
+    """The 9 point-point-point relations [x2]x (sum_i x1_i T_i) [x3]x."""
+    return (skew(x2) @ np.einsum("i,ijk->jk", x1, t) @ skew(x3)).reshape(-1)
+
+
+def quadrifocal(ps):
+    """Q[p, q, r, s] = det[row p of P1; row q of P2; row r of P3; row s of P4] (Hartley &
+    Zisserman 17.3)."""
+    q = np.zeros((3, 3, 3, 3))
+    for idx in np.ndindex(3, 3, 3, 3):
+        q[idx] = np.linalg.det(np.vstack([ps[v][idx[v]] for v in range(4)]))
+    return q
+
+
+def quadrifocal_relations(q, x1, x2, x3, x4):
+    """The 81 relations x1^i x2^j x3^k x4^l eps_ipw eps_jqx eps_kry eps_lsz Q^pqrs."""
+    a = np.einsum("i,ipw->pw", x1, EPS)
+    b = np.einsum("j,jqx->qx", x2, EPS)
+    c = np.einsum("k,kry->ry", x3, EPS)
+    d = np.einsum("l,lsz->sz", x4, EPS)
+    return np.einsum("pqrs,pw,qx,ry,sz->wxyz", q, a, b, c, d).reshape(-1)
+
+
+def macaulay_norm(relations, k):
+    """Frobenius norm of the Macaulay matrix of multilinear relations in k views: its column for
+    the Segre basis vector e_i1 x ... x e_ik is the relations at (e_i1, ..., e_ik)."""
+    basis = np.eye(3)
+    cols = [relations(*[basis[i] for i in idx]) for idx in np.ndindex(*(3,) * k)]
+    return float(np.linalg.norm(np.array(cols)))
+
+
+def gb_means(cams, proj, obs):
+    """Mean per-joint GB-2 (eq. 16 without the det term), GB-3 (eq. 20) and GB-4 (eq. 24) losses
+    over all pairs / triples / quadruples and the joints every camera of the subset sees.
+    `obs` is a list of (n, 2) arrays of undistorted pixels, NaN where unseen."""
+    n = len(cams)
+    norm = [image_normalization(c) for c in cams]
+    pt = [norm[c] @ proj[c] for c in range(n)]
+    seen = np.array([~np.isnan(o[:, 0]) for o in obs])  # (joints, n)
+    m = np.array([[norm[c] @ np.array([o[c, 0], o[c, 1], 1.0]) for c in range(n)] for o in obs])
+    out = []
+    for k in (2, 3, 4):
+        total, count = 0.0, 0
+        for subset in itertools.combinations(range(n), k):
+            sub = [pt[c] for c in subset]
+            if k == 2:
+                f = fundamental_minors(sub[0], sub[1])
+                rel = lambda x1, x2: np.array([x2 @ f @ x1])
+                eta2 = float(np.sum(f * f))
+            elif k == 3:
+                t = trifocal(*sub)
+                rel = lambda x1, x2, x3: trifocal_relations(t, x1, x2, x3)
+                eta2 = macaulay_norm(rel, 3) ** 2
+            else:
+                q = quadrifocal(sub)
+                rel = lambda x1, x2, x3, x4: quadrifocal_relations(q, x1, x2, x3, x4)
+                eta2 = macaulay_norm(rel, 4) ** 2
+            for j in np.nonzero(seen[:, list(subset)].all(axis=1))[0]:
+                r = rel(*[m[j, c] for c in subset])
+                total += float(r @ r) / eta2
+                count += 1
+        out.append(total / count if count else None)
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--calibration", required=True)
@@ -155,6 +261,7 @@ def main():
     proj = [c["K"] @ np.hstack([c["R"], c["tvec"].reshape(3, 1)]) for c in cams]
 
     pair_err = {(i, j): [] for i in range(n) for j in range(i + 1, n)}
+    gb_obs = []
     cam_err = [[] for _ in range(n)]
     for fr in frames:
         people = [per_cam[c][fr] for c in range(n)]
@@ -201,6 +308,7 @@ def main():
 
         n_joints = max(len(people[c][subj[c]]) for c in range(n) if subj[c] is not None)
         for j in range(n_joints):
+            gb_obs.append(np.array([und[c][subj[c]][j] if subj[c] is not None else [np.nan, np.nan] for c in range(n)]))
             views = [c for c in range(n) if subj[c] is not None and not np.isnan(und[c][subj[c]][j, 0])]
             if len(views) < 2:
                 continue
@@ -210,6 +318,7 @@ def main():
                 raw = people[c][subj[c]][j, :2]
                 cam_err[c].append(float(np.linalg.norm(pr.reshape(2) - raw)))
 
+    gb2, gb3, gb4 = gb_means(cams, proj, gb_obs)
     out = {
         "source": "scripts/reference_check.py (numpy + OpenCV, independent of the Rust code)",
         "numpy_version": np.__version__,
@@ -223,6 +332,10 @@ def main():
             "triangulation": "unweighted DLT, unit-norm rows, on cv2.undistortPoints pixels (P = K); views with confidence above the threshold, at least 2",
             "reprojection": "cv2.projectPoints with distortion, Euclidean px against the raw detection",
             "sampson": "F = K2^-T [t]x R K1^-1 on undistorted pixels",
+            "gb": "mean per-joint loss over all subsets and the joints all their cameras see; "
+                  "image points and cameras normalized by N (image onto [-1, 1]); F from eq. 7 "
+                  "minors, T from eq. 17, Q from 4x4 row determinants; Macaulay norms from the "
+                  "relations at the Segre basis vectors",
         },
         "frames_used": len(frames),
         "frames_dropped": dropped,
@@ -238,6 +351,9 @@ def main():
         ],
         "median_reprojection_px": float(np.median(np.concatenate([np.array(e) for e in cam_err]))),
         "median_sampson_px": float(np.median(np.concatenate([np.array(e) for e in pair_err.values()]))),
+        "gb2_mean": gb2,
+        "gb3_mean": gb3,
+        "gb4_mean": gb4,
     }
     tmp = pathlib.Path(a.out + ".tmp")
     tmp.write_text(json.dumps(out, indent=2) + "\n")

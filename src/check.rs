@@ -15,7 +15,7 @@
 //!   (distortion included) and the Euclidean distance to the raw detection is one observation.
 //!   The camera's figure is the median over its observations.
 //! - The GB-2, GB-3 and GB-4 means (paper eqs. 16-25) over all pairs, triples and quadruples:
-//!   not computed yet, see [`CheckReport::gb2_mean`].
+//!   see [`CheckReport::gb2_mean`].
 //!
 //! Medians are those of numpy: the middle value, or the mean of the two middle values.
 //!
@@ -37,6 +37,7 @@
 //! `scripts/reference_check.py` implements the same rule.
 
 use crate::camera::{Camera, Rig};
+use crate::gc;
 use crate::geometry::fundamental;
 use crate::io::openpose::{self, Detections};
 use crate::triangulation::dlt;
@@ -137,12 +138,18 @@ pub struct CheckReport {
     pub median_reprojection_px: Option<f64>,
     /// Median Sampson distance over every correspondence of every pair, px.
     pub median_sampson_px: Option<f64>,
-    /// Mean GB-2 residual (paper eq. 16) over all camera pairs. HOOK: `None` until the `gc`
-    /// module is wired in by the lead.
+    /// Mean per-joint GB-2 loss `(m2^T F m1)² / ||F||²` (paper eq. 16, without the determinant
+    /// term, which vanishes for cameras) over all camera pairs and the subject's confident
+    /// joints, in the normalized image coordinates of [`crate::gc::view`]; `None` when no joint
+    /// is seen by a pair.
     pub gb2_mean: Option<f64>,
-    /// Mean GB-3 residual (paper eqs. 17-20) over all camera triples. HOOK: `None` for now.
+    /// Mean per-joint GB-3 loss `||M3 m||² / ||M3||_F²` (paper eq. 20) over all camera triples
+    /// and the joints seen by all three, normalized coordinates; `None` with fewer than three
+    /// cameras.
     pub gb3_mean: Option<f64>,
-    /// Mean GB-4 residual (paper eqs. 21-24) over all camera quadruples. HOOK: `None` for now.
+    /// Mean per-joint GB-4 loss `||M4 m||² / ||M4||_F²` (paper eq. 24) over all camera
+    /// quadruples and the joints seen by all four, normalized coordinates; `None` with fewer
+    /// than four cameras.
     pub gb4_mean: Option<f64>,
     /// Frames that every camera has (the frames used).
     pub frames_used: usize,
@@ -489,6 +496,27 @@ pub fn check(rig: &Rig, detections: &Detections, options: &CheckOptions) -> Resu
     }
     let mut all_reprojection: Vec<f64> = per_camera.concat();
 
+    // GB-2 / GB-3 / GB-4: every (frame, keypoint) of the subject is one joint, seen by the
+    // cameras where it is confident (undistorted pixels).
+    let gb_pixels: Vec<Vec<Option<Vector2<f64>>>> = (0..n_cams)
+        .map(|c| {
+            (0..n_frames)
+                .flat_map(|fi| (0..detections.num_keypoints).map(move |j| (fi, j)))
+                .map(|(fi, j)| subjects[c][fi].and_then(|s| und[c][fi][s][j]))
+                .collect()
+        })
+        .collect();
+    let sizes: Vec<[f64; 2]> = rig.cameras.iter().map(|c| c.image_size).collect();
+    let gb = gc::corrector::mean_gb_losses(&projections, &sizes, &gb_pixels)?;
+    for (name, fam) in ["pairs", "triples", "quadruples"].iter().zip(&gb.families) {
+        if fam.degenerate > 0 {
+            notes.push(format!(
+                "warning: {} camera {name} were degenerate for the GB residuals and left out",
+                fam.degenerate
+            ));
+        }
+    }
+
     Ok(CheckReport {
         settings: CheckSettings {
             confidence_threshold: tau,
@@ -505,11 +533,9 @@ pub fn check(rig: &Rig, detections: &Detections, options: &CheckOptions) -> Resu
         pairs,
         median_reprojection_px: median(&mut all_reprojection),
         median_sampson_px: median(&mut all_sampson),
-        // HOOK(gc): the lead wires `gcpose::gc` in here (mean GB-2 / GB-3 / GB-4 residual over
-        // all camera pairs / triples / quadruples of the subjects' confident joints).
-        gb2_mean: None,
-        gb3_mean: None,
-        gb4_mean: None,
+        gb2_mean: gb.gb2,
+        gb3_mean: gb.gb3,
+        gb4_mean: gb.gb4,
         frames_used: n_frames,
         frames_dropped: detections.dropped_frames.len(),
         observations,
@@ -621,7 +647,10 @@ mod tests {
             (500, 125, 5)
         );
         assert!(r.notes.is_empty(), "{:?}", r.notes);
-        assert_eq!((r.gb2_mean, r.gb3_mean, r.gb4_mean), (None, None, None));
+        // Exact (distorted, then undistorted) detections: every GB family vanishes.
+        for gb in [r.gb2_mean, r.gb3_mean, r.gb4_mean] {
+            assert!(gb.expect("four cameras") < 1e-16, "{gb:?}");
+        }
     }
 
     #[test]
@@ -647,6 +676,16 @@ mod tests {
             }
         }
         assert!(r.cameras[2].median_reprojection_px.expect("data") > 1.0);
+        // Three of the four triples and the one quadruple contain camera 2: every mean grows.
+        let exact = check(&good, &det, &CheckOptions::default()).expect("valid");
+        for (bad_gb, good_gb) in [
+            (r.gb2_mean, exact.gb2_mean),
+            (r.gb3_mean, exact.gb3_mean),
+            (r.gb4_mean, exact.gb4_mean),
+        ] {
+            let (b, g) = (bad_gb.expect("data"), good_gb.expect("data"));
+            assert!(b > 1e6 * g.max(1e-30) && b > 1e-12, "{b} vs {g}");
+        }
     }
 
     #[test]

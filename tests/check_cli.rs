@@ -151,9 +151,13 @@ fn demo_agrees_with_the_numpy_opencv_reference() {
             .expect("number"),
     );
     assert!(rel_diff(a, b) < 0.01, "overall {a} vs {b}");
-    // The GB hooks are present, not yet filled.
+    // GB-2 / GB-3 / GB-4 means against numpy's independent tensors and Macaulay matrices.
     for k in ["gb2_mean", "gb3_mean", "gb4_mean"] {
-        assert!(out.get(k).is_some_and(Value::is_null), "{k}");
+        let (a, b) = (
+            out[k].as_f64().expect("number"),
+            reference[k].as_f64().expect("number"),
+        );
+        assert!(rel_diff(a, b) < 0.01, "{k}: {a} vs {b}");
     }
 }
 
@@ -169,7 +173,7 @@ fn demo_text_output_lists_pairs_cameras_and_notes() {
         "median Sampson px",
         "median reproj px",
         "100 frames used, 0 frames dropped",
-        "GB-2 mean: not computed",
+        "GB-2 mean: 1.41",
         "frames hold several people",
     ] {
         assert!(text.contains(needle), "missing {needle:?} in:\n{text}");

@@ -9,7 +9,10 @@ fn px(v: Option<f64>) -> String {
 }
 
 fn gb(v: Option<f64>) -> String {
-    v.map_or_else(|| "not computed".to_string(), |v| format!("{v:.4e}"))
+    v.map_or_else(
+        || "n/a (too few cameras or no joint)".to_string(),
+        |v| format!("{v:.4e}"),
+    )
 }
 
 /// The report as text: a header, the pair table, the camera table, the overall figures and
