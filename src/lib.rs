@@ -28,6 +28,8 @@ pub mod io;
 pub mod layout;
 pub mod numdiff;
 pub mod robust;
+/// Seeded synthetic scenes (cameras around a person-sized cloud) for tests and benchmarks.
+pub mod synth;
 pub mod triangulation;
 
 pub use error::{Error, Result};
