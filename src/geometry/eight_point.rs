@@ -115,7 +115,7 @@ fn null_vector_9(m: &SMatrix<f64, 9, 9>) -> Option<Matrix3<f64>> {
     let mut order: [usize; 9] = std::array::from_fn(|i| i);
     order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
     let max = eig.eigenvalues[order[8]];
-    if !(max > 0.0) || eig.eigenvalues[order[1]] <= 1e-13 * max {
+    if !(max.is_finite() && max > 0.0) || eig.eigenvalues[order[1]] <= 1e-13 * max {
         return None;
     }
     let v = eig.eigenvectors.column(order[0]);

@@ -37,7 +37,7 @@ pub fn fundamental_7pt(
     let mut order: [usize; 9] = std::array::from_fn(|i| i);
     order.sort_by(|&i, &j| svd.singular_values[j].total_cmp(&svd.singular_values[i]));
     let s = &svd.singular_values;
-    if !(s[order[0]] > 0.0) || s[order[6]] <= 1e-12 * s[order[0]] {
+    if !(s[order[0]].is_finite() && s[order[0]] > 0.0) || s[order[6]] <= 1e-12 * s[order[0]] {
         return out;
     }
     let to_matrix = |k: usize| {
@@ -85,7 +85,7 @@ fn det_pencil_coefficients(f1: &Matrix3<f64>, f2: &Matrix3<f64>) -> [f64; 4] {
 fn real_roots_cubic(a: f64, b: f64, c: f64, d: f64) -> ArrayVec<f64, 3> {
     let mut roots = ArrayVec::new();
     let scale = a.abs().max(b.abs()).max(c.abs()).max(d.abs());
-    if !(scale > 0.0) || !scale.is_finite() {
+    if !(scale.is_finite() && scale > 0.0) {
         return roots;
     }
     if a.abs() <= 1e-14 * scale {

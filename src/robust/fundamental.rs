@@ -30,9 +30,13 @@ pub enum SampleSolver {
 pub struct FundamentalOptions {
     /// Hypothesis generator. Default [`SampleSolver::SevenPoint`].
     pub solver: SampleSolver,
-    /// Levenberg-Marquardt iterations of each local optimization (Sampson error on the
-    /// inliers of a new best model). Default 4.
+    /// Levenberg-Marquardt iterations of each local optimization: truncated Sampson cost
+    /// (inliers re-selected every iteration) from a new best model. Default 4.
     pub lo_iterations: usize,
+    /// Correspondences the local optimization uses at most (an evenly strided subset, so it
+    /// costs a bounded pass whatever the data size; the final refinement uses all). Default
+    /// 2000.
+    pub lo_points: usize,
     /// Levenberg-Marquardt iterations at most in the final refinement (truncated Sampson error
     /// over all correspondences, inliers re-evaluated every iteration). Default 50.
     pub final_iterations: usize,
@@ -43,6 +47,7 @@ impl Default for FundamentalOptions {
         Self {
             solver: SampleSolver::SevenPoint,
             lo_iterations: 4,
+            lo_points: 2000,
             final_iterations: 50,
         }
     }
@@ -87,15 +92,18 @@ pub fn estimate_fundamental_with(
             x1.len()
         )));
     }
+    let scaled = RansacOptions {
+        threshold: opts.threshold * frame.scale,
+        ..opts.clone()
+    };
+    let stride = x1.len().div_ceil(fopts.lo_points.max(8));
     let est = FundamentalEstimator {
         x1: frame.apply(x1, 0),
         x2: frame.apply(x2, 1),
         solver: fopts.solver,
         lo_iterations: fopts.lo_iterations,
-    };
-    let scaled = RansacOptions {
-        threshold: opts.threshold * frame.scale,
-        ..opts.clone()
+        lo_subset: (0..x1.len()).step_by(stride).collect(),
+        tau_sq: scaled.threshold * scaled.threshold,
     };
     let (model, mut report) = ransac(&est, &scaled)?;
     let Some(f_n) = model else {
@@ -181,7 +189,7 @@ pub fn sampson_residual_and_gradient(
     let b = f.transpose() * h2;
     let e = h2.dot(&a);
     let d = a.x * a.x + a.y * a.y + b.x * b.x + b.y * b.y;
-    if !(d > 0.0) {
+    if d.is_nan() || d <= 0.0 {
         return None;
     }
     let inv_sqrt = 1.0 / d.sqrt();
@@ -298,7 +306,7 @@ impl Frame {
         let mean = (x1.iter().map(|p| (p - c1).norm()).sum::<f64>()
             + x2.iter().map(|p| (p - c2).norm()).sum::<f64>())
             / (2.0 * n);
-        if !(mean > 0.0) {
+        if !(mean.is_finite() && mean > 0.0) {
             return Err(Error::Degenerate("fundamental: all points coincide".into()));
         }
         let scale = std::f64::consts::SQRT_2 / mean;
@@ -330,6 +338,10 @@ struct FundamentalEstimator {
     x2: Vec<Vector2<f64>>,
     solver: SampleSolver,
     lo_iterations: usize,
+    /// Indices the local optimization runs on: every k-th datum, at most `LO_POINTS`.
+    lo_subset: Vec<usize>,
+    /// `τ²` in the normalized frame.
+    tau_sq: f64,
 }
 
 impl Estimator for FundamentalEstimator {
@@ -367,31 +379,85 @@ impl Estimator for FundamentalEstimator {
         sampson_squared(f, &self.x1[i], &self.x2[i])
     }
 
+    /// Truncated-Sampson Levenberg-Marquardt on `lo_subset` (inliers re-selected at every
+    /// iteration, so the inliers of the starting model only decide whether to try).
     fn refine(&self, f: &Matrix3<f64>, inliers: &[usize]) -> Option<Matrix3<f64>> {
         if inliers.len() < 8 || self.lo_iterations == 0 {
             return None;
         }
-        let (g, _) = levenberg_marquardt(f, &self.x1, &self.x2, inliers, None, self.lo_iterations);
+        let (g, _) = levenberg_marquardt(
+            f,
+            &self.x1,
+            &self.x2,
+            &self.lo_subset,
+            Some(self.tau_sq),
+            self.lo_iterations,
+        );
         Some(g)
     }
 }
 
-/// Sum over `idx` of `r²` (or `min(r², τ²)` with `tau_sq`).
-fn cost(
+/// One pass over `idx` at `f`: the (truncated) cost `sum min(r², cap)`, and the Gauss-Newton
+/// normal equations in the entries of `F` (column-major), `H9 = sum g g^T`, `g9 = sum r g`
+/// over the points with `r² < cap`. Written out in scalars: this loop is the cost of every
+/// refinement.
+fn accumulate(
     f: &Matrix3<f64>,
     x1: &[Vector2<f64>],
     x2: &[Vector2<f64>],
     idx: &[usize],
-    tau_sq: Option<f64>,
-) -> f64 {
-    let cap = tau_sq.unwrap_or(f64::INFINITY);
-    idx.iter()
-        .map(|&i| sampson_squared(f, &x1[i], &x2[i]).min(cap))
-        .sum()
+    cap: f64,
+) -> (f64, SMatrix<f64, 9, 9>, SVector<f64, 9>) {
+    let mut h = [[0.0f64; 9]; 9];
+    let mut gs = [0.0f64; 9];
+    let mut c = 0.0;
+    for &i in idx {
+        let (p, q) = (&x1[i], &x2[i]);
+        let h1 = [p.x, p.y, 1.0];
+        let h2 = [q.x, q.y, 1.0];
+        let a0 = f[(0, 0)] * h1[0] + f[(0, 1)] * h1[1] + f[(0, 2)];
+        let a1 = f[(1, 0)] * h1[0] + f[(1, 1)] * h1[1] + f[(1, 2)];
+        let a2 = f[(2, 0)] * h1[0] + f[(2, 1)] * h1[1] + f[(2, 2)];
+        let b0 = f[(0, 0)] * h2[0] + f[(1, 0)] * h2[1] + f[(2, 0)];
+        let b1 = f[(0, 1)] * h2[0] + f[(1, 1)] * h2[1] + f[(2, 1)];
+        let e = h2[0] * a0 + h2[1] * a1 + a2;
+        let d = a0 * a0 + a1 * a1 + b0 * b0 + b1 * b1;
+        if d.is_nan() || d <= 0.0 {
+            c += cap;
+            continue;
+        }
+        let r2 = e * e / d;
+        if r2 >= cap {
+            c += cap;
+            continue;
+        }
+        c += r2;
+        let inv = 1.0 / d.sqrt();
+        let r = e * inv;
+        let k = e / d;
+        // g_ij = ((h2_i - k [i<2] a_i) h1_j - k [j<2] b_j h2_i) / sqrt(d), stored at i + 3 j.
+        let u = [(h2[0] - k * a0) * inv, (h2[1] - k * a1) * inv, h2[2] * inv];
+        let w = [k * b0 * inv, k * b1 * inv, 0.0];
+        let mut g = [0.0f64; 9];
+        for j in 0..3 {
+            for ii in 0..3 {
+                g[ii + 3 * j] = u[ii] * h1[j] - w[j] * h2[ii];
+            }
+        }
+        for m in 0..9 {
+            gs[m] += r * g[m];
+            for n in m..9 {
+                h[m][n] += g[m] * g[n];
+            }
+        }
+    }
+    let h9 = SMatrix::<f64, 9, 9>::from_fn(|m, n| if m <= n { h[m][n] } else { h[n][m] });
+    (c, h9, SVector::<f64, 9>::from(gs))
 }
 
 /// Levenberg-Marquardt on the (truncated) Sampson cost over `idx`, in whatever frame the points
-/// are given; `F` returned with unit norm. Costs in that frame's units.
+/// are given; `F` returned with unit norm. Costs in that frame's units. Stops after
+/// `max_iterations`, or when a step lowers the cost by less than `1e-10` relative.
 fn levenberg_marquardt(
     f0: &Matrix3<f64>,
     x1: &[Vector2<f64>],
@@ -400,28 +466,15 @@ fn levenberg_marquardt(
     tau_sq: Option<f64>,
     max_iterations: usize,
 ) -> (Matrix3<f64>, RefineReport) {
+    let cap = tau_sq.unwrap_or(f64::INFINITY);
     let mut p = Rank2Fundamental::from_matrix(f0);
     let mut f = p.matrix();
-    let mut c = cost(&f, x1, x2, idx, tau_sq);
+    let (mut c, mut h9, mut g9) = accumulate(&f, x1, x2, idx, cap);
     let initial_cost = c;
-    let cap = tau_sq.unwrap_or(f64::INFINITY);
-    let mut lambda = 1e-3;
+    let mut lambda = 1e-4;
     let mut iterations = 0;
     while iterations < max_iterations {
         iterations += 1;
-        let mut h9 = SMatrix::<f64, 9, 9>::zeros();
-        let mut g9 = SVector::<f64, 9>::zeros();
-        for &i in idx {
-            let Some((r, g)) = sampson_residual_and_gradient(&f, &x1[i], &x2[i]) else {
-                continue;
-            };
-            if r * r >= cap {
-                continue;
-            }
-            let gv = SVector::<f64, 9>::from_column_slice(g.as_slice());
-            h9.ger(1.0, &gv, &gv, 1.0);
-            g9.axpy(r, &gv, 1.0);
-        }
         let jac = p.jacobian();
         let j = SMatrix::<f64, 9, 7>::from_fn(|r, k| jac[k].as_slice()[r]);
         let h = j.transpose() * h9 * j;
@@ -438,12 +491,12 @@ fn levenberg_marquardt(
             };
             let cand = p.plus(&delta);
             let fc = cand.matrix();
-            let cc = cost(&fc, x1, x2, idx, tau_sq);
+            let (cc, hc, gc) = accumulate(&fc, x1, x2, idx, cap);
             if cc < c {
                 let decrease = (c - cc) / c.max(f64::MIN_POSITIVE);
-                (p, f, c) = (cand, fc, cc);
-                lambda = (lambda * 0.1).max(1e-10);
-                accepted = decrease > 1e-12 && delta.norm() > 1e-14;
+                (p, f, c, h9, g9) = (cand, fc, cc, hc, gc);
+                lambda = (lambda * 0.1).max(1e-12);
+                accepted = decrease > 1e-10;
                 break;
             }
             lambda *= 10.0;

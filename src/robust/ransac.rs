@@ -22,8 +22,10 @@ pub trait Estimator {
     fn generate(&self, sample: &[usize], models: &mut Vec<Self::Model>);
     /// Squared residual of datum `i` under `model`, in the units of the threshold squared.
     fn residual_squared(&self, model: &Self::Model, i: usize) -> f64;
-    /// Local optimization: a model fitted to `inliers` (more than a minimal sample), starting
-    /// from `model`; `None` if it fails. RANSAC keeps it only if its MSAC score is lower.
+    /// Local optimization: a better model near `model`, whose inliers (more than a minimal
+    /// sample) are `inliers`; for example least squares on them, or an iteratively
+    /// reweighted fit that re-selects inliers as it goes. `None` if it fails. RANSAC keeps the
+    /// result only if its MSAC score is lower.
     fn refine(&self, model: &Self::Model, inliers: &[usize]) -> Option<Self::Model>;
 }
 
