@@ -5,9 +5,10 @@
 use crate::camera::so3::hat;
 use nalgebra::{Matrix3, Vector2, Vector3};
 
-/// `(f1², f2²)` by Bougnoux's formula (Bougnoux 1998; Hartley & Zisserman, sec. 19.? and
-/// PoseLib `focals_from_fundamental`), with `p1, p2` the homogeneous principal points, `e1, e2`
-/// the epipoles (`F e1 = 0`, `F^T e2 = 0`) and `I~ = diag(1, 1, 0)`:
+/// `(f1², f2²)` by Bougnoux's formula (Bougnoux, "From projective to Euclidean space under
+/// any practical situation", ICCV 1998; after Hartley, ECCV 1992), with `p1, p2` the
+/// homogeneous principal points, `e1, e2` the epipoles (`F e1 = 0`, `F^T e2 = 0`) and
+/// `I~ = diag(1, 1, 0)`, for `x2^T F x1 = 0`:
 ///
 /// `f1² = -(p2^T [e2]x I~ F p1)(p1^T F^T p2) / (p2^T [e2]x I~ F I~ F^T p2)`
 /// `f2² = -(p1^T [e1]x I~ F^T p2)(p2^T F p1) / (p1^T [e1]x I~ F^T I~ F p1)`.
@@ -38,9 +39,11 @@ pub fn bougnoux(f: &Matrix3<f64>, pp1: &Vector2<f64>, pp2: &Vector2<f64>) -> Opt
 /// `f²` of a focal length shared by both cameras, from the linear Kruppa equations (Sturm,
 /// "On focal length calibration from two views", CVPR 2001). With the principal points moved to
 /// the origin, `F = U diag(r, s, 0) V^T` and `ω* = diag(w, w, 1)` (`w = f²`), the Kruppa ratios
-/// (Hartley & Zisserman eq. 10.? / 19.?) `u2^T ω* u2 / (r² v1^T ω* v1) = -u2^T ω* u1 /
-/// (r s v1^T ω* v2) = u1^T ω* u1 / (s² v2^T ω* v2)` lose their common factor `1 - w` and
-/// leave two equations linear in `w`:
+/// (Hartley & Zisserman, ch. 19, the Kruppa equations) `u2^T ω* u2 / (r² v1^T ω* v1) = -u2^T ω* u1 /
+/// (r s v1^T ω* v2) = u1^T ω* u1 / (s² v2^T ω* v2)` become, with `a^T ω* a = w (1 - a_z²) +
+/// a_z²` for a unit vector and `a^T ω* b = (1 - w) a_z b_z` for orthogonal unit vectors,
+/// polynomial in `w`; the two equations that involve the middle ratio lose their common factor
+/// `1 - w` (`w = 1` is spurious) and leave two equations linear in `w`:
 ///
 /// `w [s v1z v2z (1 - u2z²) + r u1z u2z (1 - v1z²)] = -(s v1z v2z u2z² + r u1z u2z v1z²)`
 /// `w [u1z u2z s (1 - v2z²) + r v1z v2z (1 - u1z²)] = -(u1z u2z s v2z² + r v1z v2z u1z²)`

@@ -32,8 +32,10 @@ pub trait Estimator {
 /// RANSAC settings.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RansacOptions {
-    /// Inlier threshold `τ` on the residual (for `F`: the Sampson distance, px). Default 4 px,
-    /// about two standard deviations of the Sampson distance under 2 px keypoint noise.
+    /// Inlier threshold `τ` on the residual (for `F`: the Sampson distance, px). Default 6 px:
+    /// three standard deviations of the Sampson distance under 2 px keypoint noise (the
+    /// Sampson distance of a correspondence with isotropic noise `σ` per coordinate is
+    /// distributed as `|N(0, σ²)|`). Set it to about three times the keypoint noise.
     pub threshold: f64,
     /// Probability of drawing at least one all-inlier sample, for the adaptive number of
     /// iterations `N = log(1 - p) / log(1 - w^s)` (`w` the best inlier ratio, `s` the sample
@@ -56,7 +58,7 @@ pub struct RansacOptions {
 impl Default for RansacOptions {
     fn default() -> Self {
         Self {
-            threshold: 4.0,
+            threshold: 6.0,
             confidence: 0.999,
             min_iterations: 20,
             max_iterations: 10_000,
