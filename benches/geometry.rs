@@ -85,6 +85,31 @@ fn ransac_f(c: &mut Criterion) {
             rep.num_inliers, rep.iterations, rep.lo_runs, rep.termination
         );
     }
+    // One seed can flatter; summarize the default estimator over 20 scenes.
+    let (mut rms_all, mut med_all, mut oracle_all) = (Vec::new(), Vec::new(), Vec::new());
+    for seed in 100..120 {
+        let corr = ReferenceScene::standard(seed).pair(0, 1);
+        let (f, _) =
+            estimate_fundamental_with(&corr.x1, &corr.x2, &opts, &FundamentalOptions::default())
+                .expect("enough data");
+        let (rms, med) = clean_errors(&f, &corr);
+        let (gx1, gx2): (Vec<_>, Vec<_>) = (0..corr.x1.len())
+            .filter(|&i| !corr.bad[i])
+            .map(|i| (corr.x1[i], corr.x2[i]))
+            .unzip();
+        let (fo, _) = refine_fundamental(&f, &gx1, &gx2, None, 100).expect("valid");
+        rms_all.push(rms);
+        med_all.push(med);
+        oracle_all.push(clean_errors(&fo, &corr).0);
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    println!(
+        "ransac_f/8500 over seeds 100..120: clean Sampson RMS mean {:.4} px (worst {:.4}), median mean {:.4} px; oracle RMS mean {:.4} px",
+        mean(&rms_all),
+        rms_all.iter().cloned().fold(0.0, f64::max),
+        mean(&med_all),
+        mean(&oracle_all)
+    );
     let mut g = c.benchmark_group("ransac_f");
     g.sample_size(30);
     for (name, solver) in solvers {
