@@ -13,27 +13,48 @@ use nalgebra::{Matrix3, Vector2, Vector3};
 /// `f1² = -(p2^T [e2]x I~ F p1)(p1^T F^T p2) / (p2^T [e2]x I~ F I~ F^T p2)`
 /// `f2² = -(p1^T [e1]x I~ F^T p2)(p2^T F p1) / (p1^T [e1]x I~ F^T I~ F p1)`.
 ///
-/// The raw values may be negative or non-finite on noisy or degenerate input (for example when
-/// the optical axes meet: both denominators vanish). Use [`bougnoux`] for checked values.
+/// The raw values may be negative or meaningless on noisy or degenerate input: when the
+/// optical axes lie in one plane (for example both cameras look at the same point) numerator
+/// and denominator vanish together. Use [`bougnoux`] for checked values.
 pub fn bougnoux_squared(f: &Matrix3<f64>, pp1: &Vector2<f64>, pp2: &Vector2<f64>) -> (f64, f64) {
+    let ([n1, d1], [n2, d2], c) = bougnoux_terms(f, pp1, pp2);
+    (n1 / d1 * c * c, n2 / d2 * c * c)
+}
+
+/// The focal lengths `(f1, f2)` (px) of the two cameras of `F` by Bougnoux's formula (see
+/// [`bougnoux_squared`]); `None` when either `f²` is not finite and positive (noise), or when a
+/// denominator is below `1e-10` in the centred, unit-norm frame (optical axes coplanar or
+/// nearly so: the focal lengths are not determined by `F`).
+pub fn bougnoux(f: &Matrix3<f64>, pp1: &Vector2<f64>, pp2: &Vector2<f64>) -> Option<(f64, f64)> {
+    let ([n1, d1], [n2, d2], c) = bougnoux_terms(f, pp1, pp2);
+    if !(d1.abs() > BOUGNOUX_MIN_DENOMINATOR && d2.abs() > BOUGNOUX_MIN_DENOMINATOR) {
+        return None;
+    }
+    let (a, b) = (n1 / d1 * c * c, n2 / d2 * c * c);
+    (a.is_finite() && a > 0.0 && b.is_finite() && b > 0.0).then(|| (a.sqrt(), b.sqrt()))
+}
+
+/// Below this, a denominator of Bougnoux's formula (unit-norm `F`, unit epipoles, centred and
+/// scaled frame, where the random generic configurations of the tests give magnitudes from 4e-5 to 4e-2) is treated as
+/// zero.
+const BOUGNOUX_MIN_DENOMINATOR: f64 = 1e-10;
+
+/// Numerators and denominators of [`bougnoux_squared`] in the centred frame, and its scale.
+fn bougnoux_terms(
+    f: &Matrix3<f64>,
+    pp1: &Vector2<f64>,
+    pp2: &Vector2<f64>,
+) -> ([f64; 2], [f64; 2], f64) {
     let (g, c) = centred(f, pp1, pp2);
     let (e1, e2) = crate::geometry::fundamental::epipoles(&g);
     // In the centred frame p1 = p2 = (0, 0, 1).
     let p = Vector3::z();
     let i = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, 0.0));
-    let f1 = -(p.dot(&(hat(&e2) * i * g * p)) * p.dot(&(g.transpose() * p)))
-        / p.dot(&(hat(&e2) * i * g * i * g.transpose() * p));
-    let f2 = -(p.dot(&(hat(&e1) * i * g.transpose() * p)) * p.dot(&(g * p)))
-        / p.dot(&(hat(&e1) * i * g.transpose() * i * g * p));
-    (f1 * c * c, f2 * c * c)
-}
-
-/// The focal lengths `(f1, f2)` (px) of the two cameras of `F` by Bougnoux's formula (see
-/// [`bougnoux_squared`]); `None` when either `f²` is not finite and positive (noise, or a
-/// critical configuration such as optical axes in one plane).
-pub fn bougnoux(f: &Matrix3<f64>, pp1: &Vector2<f64>, pp2: &Vector2<f64>) -> Option<(f64, f64)> {
-    let (a, b) = bougnoux_squared(f, pp1, pp2);
-    (a.is_finite() && a > 0.0 && b.is_finite() && b > 0.0).then(|| (a.sqrt(), b.sqrt()))
+    let n1 = -(p.dot(&(hat(&e2) * i * g * p)) * p.dot(&(g.transpose() * p)));
+    let d1 = p.dot(&(hat(&e2) * i * g * i * g.transpose() * p));
+    let n2 = -(p.dot(&(hat(&e1) * i * g.transpose() * p)) * p.dot(&(g * p)));
+    let d2 = p.dot(&(hat(&e1) * i * g.transpose() * i * g * p));
+    ([n1, d1], [n2, d2], c)
 }
 
 /// `f²` of a focal length shared by both cameras, from the linear Kruppa equations (Sturm,
@@ -48,7 +69,13 @@ pub fn bougnoux(f: &Matrix3<f64>, pp1: &Vector2<f64>, pp2: &Vector2<f64>) -> Opt
 /// `w [s v1z v2z (1 - u2z²) + r u1z u2z (1 - v1z²)] = -(s v1z v2z u2z² + r u1z u2z v1z²)`
 /// `w [u1z u2z s (1 - v2z²) + r v1z v2z (1 - u1z²)] = -(u1z u2z s v2z² + r v1z v2z u1z²)`
 ///
-/// solved jointly in least squares. Returns the raw value (may be `<= 0` or non-finite).
+/// solved jointly in least squares. When both vanish (`sqrt(a1² + a2²) < 1e-10` in the
+/// centred unit frame: the optical axes are coplanar), the remaining Kruppa equation (first
+/// ratio = third ratio) is a quadratic in `w`,
+/// `s² A(u2z) A(v2z) = r² A(u1z) A(v1z)` with `A(x) = w (1 - x²) + x²`, and its one positive
+/// root is returned (Sturm's fallback). Returns the raw value, which may be `<= 0`; NaN when the
+/// quadratic has no or two positive roots (for example cameras equidistant from the point where
+/// the axes meet).
 pub fn shared_focal_squared(f: &Matrix3<f64>, pp1: &Vector2<f64>, pp2: &Vector2<f64>) -> f64 {
     let (g, c) = centred(f, pp1, pp2);
     let svd = g.svd(true, true);
@@ -62,11 +89,43 @@ pub fn shared_focal_squared(f: &Matrix3<f64>, pp1: &Vector2<f64>, pp2: &Vector2<
     let b1 = -(s * v1z * v2z * u2z * u2z + r * u1z * u2z * v1z * v1z);
     let a2 = u1z * u2z * s * (1.0 - v2z * v2z) + r * v1z * v2z * (1.0 - u1z * u1z);
     let b2 = -(u1z * u2z * s * v2z * v2z + r * v1z * v2z * u1z * u1z);
-    c * c * (a1 * b1 + a2 * b2) / (a1 * a1 + a2 * a2)
+    let norm2 = a1 * a1 + a2 * a2;
+    if norm2 > SHARED_MIN_LINEAR * SHARED_MIN_LINEAR {
+        return c * c * (a1 * b1 + a2 * b2) / norm2;
+    }
+    // A(p) A(q) = (1 - p²)(1 - q²) w² + ((1 - p²) q² + p² (1 - q²)) w + p² q².
+    let terms = |p: f64, q: f64| {
+        let (p2, q2) = (p * p, q * q);
+        [
+            (1.0 - p2) * (1.0 - q2),
+            (1.0 - p2) * q2 + p2 * (1.0 - q2),
+            p2 * q2,
+        ]
+    };
+    let (t2, t1) = (terms(u2z, v2z), terms(u1z, v1z));
+    let k: [f64; 3] = std::array::from_fn(|i| s * s * t2[i] - r * r * t1[i]);
+    let disc = k[1] * k[1] - 4.0 * k[0] * k[2];
+    // All coefficients vanish when the cameras are equidistant from where the axes meet:
+    // then no equation is left and the focal length is not determined.
+    if disc < 0.0 || k.iter().all(|v| v.abs() < SHARED_MIN_LINEAR) || k[0] == 0.0 {
+        return f64::NAN;
+    }
+    let q = -0.5 * (k[1] + k[1].signum() * disc.sqrt());
+    let roots = [q / k[0], if q != 0.0 { k[2] / q } else { 0.0 }];
+    let mut positive = roots.into_iter().filter(|w| *w > 1e-9);
+    match (positive.next(), positive.next()) {
+        (Some(w), None) => c * c * w,
+        _ => f64::NAN,
+    }
 }
 
+/// Below this norm of the linear equations' coefficients (centred unit frame; the random
+/// generic configurations of the tests give about 1e-3 and more) the shared-focal solver falls
+/// back to the quadratic; below it for all the quadratic's coefficients, `f` is undetermined.
+const SHARED_MIN_LINEAR: f64 = 1e-10;
+
 /// The focal length (px) shared by both cameras of `F` (see [`shared_focal_squared`]); `None`
-/// when `f²` is not finite and positive.
+/// when `f²` is not finite and positive, or not determined.
 pub fn shared_focal(f: &Matrix3<f64>, pp1: &Vector2<f64>, pp2: &Vector2<f64>) -> Option<f64> {
     let w = shared_focal_squared(f, pp1, pp2);
     (w.is_finite() && w > 0.0).then(|| w.sqrt())
@@ -173,10 +232,10 @@ mod tests {
     }
 
     #[test]
-    fn meeting_optical_axes_are_degenerate_for_bougnoux() {
-        // Both cameras look at the same point, so the optical axes meet (lie in one plane): the
-        // denominators of Bougnoux's formula vanish and no finite positive pair may come out
-        // as a confident answer; the raw values are far from the truth or non-finite.
+    fn meeting_optical_axes_defeat_bougnoux_but_not_the_shared_focal() {
+        // Both cameras look at the same point, so the optical axes meet (lie in one plane):
+        // Bougnoux's numerator and denominator vanish together and the raw quotient is
+        // rounding noise, so `bougnoux` must say None.
         let k = crate::camera::Intrinsics::new(1000.0, 500.0, 500.0);
         let target = Vector3::new(0.0, 0.0, 0.0);
         let p1 = crate::camera::Pose::look_at(&Vector3::new(5.0, 0.0, 0.0), &target, &Vector3::z())
@@ -185,8 +244,34 @@ mod tests {
             .expect("valid");
         let f = from_calibrated(&k, &k, &p1, &p2);
         let pp = Vector2::new(500.0, 500.0);
-        let (a, b) = bougnoux_squared(&f, &pp, &pp);
-        let near = |v: f64| v.is_finite() && (v / 1e6 - 1.0).abs() < 1e-3;
-        assert!(!near(a) || !near(b), "({a}, {b})");
+        let ([_, d1], [_, d2], _) = bougnoux_terms(&f, &pp, &pp);
+        assert!(
+            d1.abs() < 1e-12 && d2.abs() < 1e-12,
+            "denominators {d1} {d2}"
+        );
+        assert!(bougnoux(&f, &pp, &pp).is_none());
+        // One shared focal length is still determined (the cameras are 5 m and 4.12 m from the
+        // point where the axes meet), by the quadratic Kruppa equation.
+        let shared = shared_focal(&f, &pp, &pp).expect("determined");
+        assert!((shared / 1000.0 - 1.0).abs() < 1e-6, "{shared}");
+        // Equidistant cameras (5 m each from the meeting point): undetermined, so None.
+        let p4 = crate::camera::Pose::look_at(&Vector3::new(0.0, 5.0, 0.0), &target, &Vector3::z())
+            .expect("valid");
+        let f = from_calibrated(&k, &k, &p1, &p4);
+        assert!(shared_focal(&f, &pp, &pp).is_none());
+        assert!(bougnoux(&f, &pp, &pp).is_none());
+        // Moving the second camera's gaze off the first axis makes the problem regular again.
+        let p3 = crate::camera::Pose::look_at(
+            &Vector3::new(0.0, 4.0, 1.0),
+            &Vector3::new(0.0, 0.0, 0.8),
+            &Vector3::z(),
+        )
+        .expect("valid");
+        let f = from_calibrated(&k, &k, &p1, &p3);
+        let (a, b) = bougnoux(&f, &pp, &pp).expect("axes not coplanar");
+        assert!(
+            (a / 1000.0 - 1.0).abs() < 1e-6 && (b / 1000.0 - 1.0).abs() < 1e-6,
+            "{a} {b}"
+        );
     }
 }

@@ -53,6 +53,19 @@ impl Default for FundamentalOptions {
     }
 }
 
+impl FundamentalOptions {
+    /// `Err(Invalid)` naming the field when a setting is out of range.
+    pub fn validate(&self) -> Result<()> {
+        if self.lo_points < 8 {
+            return Err(Error::Invalid(format!(
+                "fundamental: lo_points must be >= 8, got {}",
+                self.lo_points
+            )));
+        }
+        Ok(())
+    }
+}
+
 /// `F` from pixel correspondences (`x2^T F x1 = 0`) by [`estimate_fundamental_with`] with
 /// default [`FundamentalOptions`].
 pub fn estimate_fundamental(
@@ -81,6 +94,7 @@ pub fn estimate_fundamental_with(
     fopts: &FundamentalOptions,
 ) -> Result<(Matrix3<f64>, RansacReport)> {
     opts.validate()?;
+    fopts.validate()?;
     let frame = Frame::new(x1, x2)?;
     let sample = match fopts.solver {
         SampleSolver::SevenPoint => 7,
@@ -96,7 +110,7 @@ pub fn estimate_fundamental_with(
         threshold: opts.threshold * frame.scale,
         ..opts.clone()
     };
-    let stride = x1.len().div_ceil(fopts.lo_points.max(8));
+    let stride = x1.len().div_ceil(fopts.lo_points);
     let est = FundamentalEstimator {
         x1: frame.apply(x1, 0),
         x2: frame.apply(x2, 1),
