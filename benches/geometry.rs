@@ -2,16 +2,18 @@
 //! scene of issue #2 (4 cameras 5 m from a person, f = 1150 px, 1000x1000 px, sigma = 2 px,
 //! 10 % outliers per view, the pair 90 degrees apart, 8500 correspondences). The accuracy of
 //! the estimate is printed before timing, so speed and accuracy are reported together.
+//! `msac_score/8500` times one model's score, sequential and with rayon.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use gcpose::geometry::eight_point::fundamental_8pt;
-use gcpose::geometry::fundamental::sampson;
+use gcpose::geometry::fundamental::{sampson, sampson_squared};
 use gcpose::robust::fundamental::{
     FundamentalOptions, SampleSolver, estimate_fundamental_with, refine_fundamental,
 };
 use gcpose::robust::ransac::RansacOptions;
 use gcpose::synth::scene::{Correspondences, ReferenceScene};
-use nalgebra::Matrix3;
+use nalgebra::{Matrix3, Vector2};
+use rayon::prelude::*;
 use std::hint::black_box;
 
 fn clean_errors(f: &Matrix3<f64>, c: &Correspondences) -> (f64, f64) {
@@ -126,5 +128,39 @@ fn ransac_f(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, eight_point, ransac_f);
+/// The MSAC score of one model over 8500 correspondences, sequential and with rayon: the
+/// measurement behind keeping the RANSAC loop sequential.
+fn msac_score(c: &mut Criterion) {
+    let corr = ReferenceScene::standard(1).pair(0, 1);
+    let (f, _) = estimate_fundamental_with(
+        &corr.x1,
+        &corr.x2,
+        &RansacOptions::default(),
+        &FundamentalOptions::default(),
+    )
+    .expect("enough data");
+    let tau_sq = 36.0;
+    let score = |a: &[Vector2<f64>], b: &[Vector2<f64>]| -> f64 {
+        a.iter()
+            .zip(b)
+            .map(|(p, q)| sampson_squared(&f, p, q).min(tau_sq))
+            .sum()
+    };
+    let mut g = c.benchmark_group("msac_score");
+    g.bench_function("8500", |b| {
+        b.iter(|| score(black_box(&corr.x1), black_box(&corr.x2)))
+    });
+    g.bench_function("8500_rayon", |b| {
+        b.iter(|| {
+            black_box(&corr.x1)
+                .par_chunks(1024)
+                .zip(black_box(&corr.x2).par_chunks(1024))
+                .map(|(p, q)| score(p, q))
+                .sum::<f64>()
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, eight_point, ransac_f, msac_score);
 criterion_main!(benches);
