@@ -78,7 +78,9 @@ pub fn estimate_fundamental(
 
 /// `F` from pixel correspondences (`x2^T F x1 = 0`) with outliers: LO-RANSAC with MSAC scoring
 /// on the Sampson distance (threshold `opts.threshold` px), local optimization of each new
-/// best model by Levenberg-Marquardt on the Sampson error of its inliers, then a final
+/// best model by Levenberg-Marquardt on the truncated Sampson cost over an evenly strided
+/// subset of at most `fopts.lo_points` correspondences (inliers re-selected every
+/// iteration), then a final
 /// refinement minimizing the truncated Sampson cost `sum_i min(d_i², τ²)` over all
 /// correspondences ([`refine_fundamental`]). `F` is returned with unit norm
 /// ([`normalized`]); the report's mask, inlier count and score (px²) are those of the
@@ -176,6 +178,11 @@ pub fn refine_fundamental(
     threshold: Option<f64>,
     max_iterations: usize,
 ) -> Result<(Matrix3<f64>, RefineReport)> {
+    if let Some(t) = threshold.filter(|t| !(t.is_finite() && *t > 0.0)) {
+        return Err(Error::Invalid(format!(
+            "refine fundamental: threshold must be finite and > 0, got {t}"
+        )));
+    }
     let frame = Frame::new(x1, x2)?;
     let (y1, y2) = (frame.apply(x1, 0), frame.apply(x2, 1));
     let f_n = frame.to_normalized(f);
@@ -574,6 +581,47 @@ mod tests {
         );
         let (r, _) = sampson_residual_and_gradient(&f, &x1, &x2).expect("d > 0");
         assert!((r * r - sampson_squared(&f, &x1, &x2)).abs() < 1e-15);
+    }
+
+    #[test]
+    fn fused_pass_matches_the_residual_and_gradient() {
+        // `accumulate` writes the Sampson gradient out in scalars; it must agree with
+        // `sampson_residual_and_gradient` (checked against central differences above), and
+        // truncate at the cap.
+        let f = Matrix3::new(0.1, -0.3, 0.2, 0.4, 0.05, -0.6, -0.2, 0.7, 0.15);
+        let x1 = [
+            Vector2::new(0.3, -0.8),
+            Vector2::new(1.1, 0.2),
+            Vector2::new(-0.4, 0.9),
+        ];
+        let x2 = [
+            Vector2::new(-0.5, 0.4),
+            Vector2::new(0.7, -1.2),
+            Vector2::new(0.2, 0.3),
+        ];
+        let (mut h, mut g, mut c) = (
+            SMatrix::<f64, 9, 9>::zeros(),
+            SVector::<f64, 9>::zeros(),
+            0.0,
+        );
+        let r2: Vec<f64> = (0..3)
+            .map(|i| sampson_squared(&f, &x1[i], &x2[i]))
+            .collect();
+        let cap = (r2[0].max(r2[1]).max(r2[2]) + r2[0].min(r2[1]).min(r2[2])) / 2.0;
+        for i in 0..3 {
+            let (r, gr) = sampson_residual_and_gradient(&f, &x1[i], &x2[i]).expect("d > 0");
+            if r * r < cap {
+                let v = SVector::<f64, 9>::from_column_slice(gr.as_slice());
+                h += v * v.transpose();
+                g += v * r;
+                c += r * r;
+            } else {
+                c += cap;
+            }
+        }
+        let (c2, h2, g2) = accumulate(&f, &x1, &x2, &[0, 1, 2], cap);
+        assert!((c - c2).abs() < 1e-14 && (h - h2).amax() < 1e-12 && (g - g2).amax() < 1e-12);
+        assert!(h.amax() > 0.0 && c > r2.iter().cloned().fold(f64::INFINITY, f64::min));
     }
 
     #[test]
