@@ -287,3 +287,50 @@ mod transform_tests {
         assert!((g - normalized(&(h2 * f * h1))).amax() > 1e-3);
     }
 }
+
+#[cfg(test)]
+mod property_tests {
+    use super::*;
+    use crate::geometry::fundamental::from_projections;
+    use crate::synth::scene::{person_cloud, project_pair, random_camera};
+    use proptest::prelude::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        /// On exact data from any generic pair, the eight-point estimate is the true `F`, and
+        /// mapping the images by homographies maps it to `H2^-T F H1^-1`.
+        #[test]
+        fn eight_point_is_exact_and_homography_covariant(
+            seed in any::<u64>(),
+            h in proptest::array::uniform8(-0.2f64..0.2),
+        ) {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let c1 = random_camera(&mut rng, "a", 1150.0);
+            let c2 = random_camera(&mut rng, "b", 900.0);
+            let (x1, x2) = project_pair(&c1, &c2, &person_cloud(&mut rng, 30));
+            let f_true = normalized(&from_projections(&c1.projection_matrix(), &c2.projection_matrix()));
+            let f = fundamental_8pt(&x1, &x2).expect("generic");
+            prop_assert!((f - f_true).amax() < 1e-8);
+            // Homographies near the identity (in a 1000 px frame) keep the points in front.
+            let s = Matrix3::new(1e-3, 0.0, 0.0, 0.0, 1e-3, 0.0, 0.0, 0.0, 1.0);
+            let h1 = s.try_inverse().expect("diagonal")
+                * Matrix3::new(1.0 + h[0], h[1], h[2], h[3], 1.0 + h[4], h[5], 0.0, 0.0, 1.0)
+                * s;
+            let h2 = s.try_inverse().expect("diagonal")
+                * Matrix3::new(1.0, h[6], 0.1, h[7], 1.0, -0.1, 0.1 * h[0], 0.1 * h[1], 1.0)
+                * s;
+            let map = |m: &Matrix3<f64>, p: &Vector2<f64>| {
+                let q = m * p.push(1.0);
+                q.xy() / q.z
+            };
+            let y1: Vec<Vector2<f64>> = x1.iter().map(|p| map(&h1, p)).collect();
+            let y2: Vec<Vector2<f64>> = x2.iter().map(|p| map(&h2, p)).collect();
+            let g = fundamental_8pt(&y1, &y2).expect("generic");
+            let inv = |m: &Matrix3<f64>| m.try_inverse().expect("near identity");
+            let expected = normalized(&(inv(&h2).transpose() * f * inv(&h1)));
+            prop_assert!((g - expected).amax() < 1e-7, "{} vs {}", g, expected);
+        }
+    }
+}
