@@ -1,4 +1,101 @@
 //! `gcpose calibrate`: a rig and the 3D motion from 2D keypoints alone. Each stage is a library
-//! function with its own report, so that a structure-from-motion pipeline can call any stage.
+//! function with its own report, so that a structure-from-motion pipeline can call any stage:
+//!
+//! 1. [`subject`]: the subject per camera and frame (tracking; later cross-view consistency);
+//! 2. [`pairwise`]: correspondences pooled over frames and a RANSAC `F` per camera pair;
+//! 3. [`intrinsics`]: focal lengths from the `F`s (principal point at the image centre);
+//! 4. [`initial_rig`]: relative poses, rotation averaging (SDP) and translation averaging (LUD);
+//! 5. [`structure`]: robust triangulation of every joint;
+//! 6. [`world_frame`]: metric scale, z up, origin on the floor.
 
+pub mod intrinsics;
+pub mod pairwise;
+pub mod structure;
+pub mod subject;
 pub mod world_frame;
+
+use crate::camera::{Camera, Intrinsics, Pose, Rig};
+use crate::geometry::essential::pose_from_fundamental;
+use crate::global::rotation_averaging::{RelativeRotation, RotationAveragingReport, average_rotations};
+use crate::global::translation_averaging::{RelativeDirection, TranslationAveragingReport, average_translations};
+use crate::{Error, Result};
+use nalgebra::Vector2;
+use pairwise::{Correspondences, PairGeometry};
+use serde::Serialize;
+
+/// What stage 4 reports.
+#[derive(Clone, Debug, Serialize)]
+pub struct InitialRigReport {
+    /// Per pair: the relative pose's cheirality count (correspondences in front of both).
+    pub pairs: Vec<RelativePoseReport>,
+    /// The rotation-averaging certificate.
+    pub rotation_averaging: RotationAveragingReport,
+    /// Translation averaging.
+    pub translation_averaging: TranslationAveragingReport,
+}
+
+/// The relative pose of one pair.
+#[derive(Clone, Debug, Serialize)]
+pub struct RelativePoseReport {
+    /// First camera.
+    pub i: usize,
+    /// Second camera.
+    pub j: usize,
+    /// Inlier correspondences in front of both cameras.
+    pub in_front: usize,
+    /// Inlier correspondences.
+    pub inliers: usize,
+}
+
+/// Stage 4: the first rig from the pairs' `F`, the focal lengths and the correspondences.
+/// Rotations by chordal SDP averaging (weights: cheirality-consistent inliers), camera centres
+/// by LUD; world frame of camera 0, scale `min d_ij = 1` (fixed later by the world-frame step).
+/// Errors when the view graph of usable pairs does not connect every camera (naming them).
+pub fn initial_rig(
+    names: &[String],
+    sizes: &[[f64; 2]],
+    intrinsics: &[Intrinsics],
+    pairs: &[PairGeometry],
+    corr: &[Correspondences],
+) -> Result<(Rig, InitialRigReport)> {
+    let n = names.len();
+    let mut rel_r = Vec::new();
+    let mut rel_pose = Vec::new();
+    let mut reports = Vec::new();
+    for (g, c) in pairs.iter().zip(corr) {
+        let Some(f) = g.f else { continue };
+        let (x1, x2): (Vec<Vector2<f64>>, Vec<Vector2<f64>>) =
+            c.x1.iter().zip(&c.x2).zip(&g.inlier_mask).filter(|(_, m)| **m).map(|((a, b), _)| (*a, *b)).unzip();
+        let Ok((pose, in_front)) = pose_from_fundamental(&f, &intrinsics[g.i], &intrinsics[g.j], &x1, &x2) else {
+            continue;
+        };
+        reports.push(RelativePoseReport { i: g.i, j: g.j, in_front, inliers: x1.len() });
+        if in_front * 2 < x1.len() {
+            continue;
+        }
+        rel_r.push(RelativeRotation { i: g.i, j: g.j, r: pose.r, weight: in_front as f64 });
+        rel_pose.push((g.i, g.j, pose, in_front as f64));
+    }
+    let mut linked = vec![false; n];
+    for r in &rel_r {
+        linked[r.i] = true;
+        linked[r.j] = true;
+    }
+    let isolated: Vec<&str> = (0..n).filter(|&c| !linked[c]).map(|c| names[c].as_str()).collect();
+    if !isolated.is_empty() {
+        return Err(Error::Degenerate(format!(
+            "camera(s) {} share no usable two-view geometry with any other camera (too few common keypoints, or no consistent F): they cannot be placed",
+            isolated.join(", ")
+        )));
+    }
+    let (rotations, ra) = average_rotations(n, &rel_r)?;
+    let dirs: Vec<RelativeDirection> = rel_pose
+        .iter()
+        .map(|&(i, j, ref p, w)| RelativeDirection { i, j, u: (rotations[j].transpose() * p.t).normalize(), weight: w })
+        .collect();
+    let (centres, ta) = average_translations(n, &dirs)?;
+    let cameras = (0..n)
+        .map(|c| Camera::new(names[c].clone(), intrinsics[c], Pose::from_center(rotations[c], &centres[c]), sizes[c]))
+        .collect();
+    Ok((Rig::new(cameras), InitialRigReport { pairs: reports, rotation_averaging: ra, translation_averaging: ta }))
+}

@@ -1,0 +1,166 @@
+//! Focal lengths with nothing known: principal points at the image centres, square pixels,
+//! focal lengths from the fundamental matrices (Bougnoux's formula per pair, fused by the
+//! median), then refined jointly by the essential-matrix constraint (equal non-zero singular
+//! values of `E = K_j^T F K_i`, Mendonça & Cipolla, CVPR 1999), which also covers cameras for
+//! which no pair gives a valid Bougnoux estimate (a search over plausible fields of view).
+
+use super::pairwise::PairGeometry;
+use crate::camera::Intrinsics;
+use crate::geometry::essential::essential_from_fundamental;
+use crate::geometry::focal::bougnoux;
+use nalgebra::Vector2;
+use serde::Serialize;
+
+/// Focal lengths searched: from `0.25` to `4` times the larger image side (fields of view from
+/// about 14° to 127° across that side).
+pub const FOCAL_RANGE: (f64, f64) = (0.25, 4.0);
+const GRID: usize = 240;
+
+/// The focal estimate of one camera.
+#[derive(Clone, Debug, Serialize)]
+pub struct FocalEstimate {
+    /// Camera index.
+    pub camera: usize,
+    /// The focal length after the joint essential-constraint refinement, px.
+    pub focal_px: f64,
+    /// Bougnoux estimates from the pairs that gave a valid one, px.
+    pub pair_estimates_px: Vec<f64>,
+    /// Median of `pair_estimates_px` (`None` when no pair gave one).
+    pub bougnoux_median_px: Option<f64>,
+    /// The range of focal lengths (px) over which the essential-constraint cost, the other
+    /// cameras held, stays within twice its minimum: how well the pairwise geometry determines
+    /// this focal length (a wide range means weakly determined).
+    pub determined_range_px: [f64; 2],
+    /// `given` (from the user), `bougnoux+essential`, or `essential_search` (no valid Bougnoux
+    /// estimate: field-of-view search).
+    pub method: &'static str,
+}
+
+fn pp(size: &[f64; 2]) -> Vector2<f64> {
+    Vector2::new(size[0] / 2.0, size[1] / 2.0)
+}
+
+/// The essential-constraint cost of one pair: `((s1 - s2) / (s1 + s2))²` of `E = K_j^T F K_i`.
+fn pair_cost(g: &PairGeometry, f: &[f64], sizes: &[[f64; 2]]) -> f64 {
+    let Some(fm) = g.f else { return 0.0 };
+    let (ci, cj) = (pp(&sizes[g.i]), pp(&sizes[g.j]));
+    let ki = Intrinsics::new(f[g.i], ci.x, ci.y);
+    let kj = Intrinsics::new(f[g.j], cj.x, cj.y);
+    let mut s = essential_from_fundamental(&fm, &ki, &kj).singular_values();
+    s.as_mut_slice().sort_by(|a, b| b.total_cmp(a));
+    let r = (s[0] - s[1]) / (s[0] + s[1]).max(f64::MIN_POSITIVE);
+    r * r
+}
+
+fn total_cost(pairs: &[PairGeometry], f: &[f64], sizes: &[[f64; 2]]) -> f64 {
+    pairs.iter().map(|g| (g.inliers as f64).sqrt() * pair_cost(g, f, sizes)).sum()
+}
+
+/// Estimates every camera's focal length. `given[c]` is a known focal (from `--focal-px` or an
+/// intrinsics file) that is kept as is.
+pub fn estimate_focals(pairs: &[PairGeometry], sizes: &[[f64; 2]], given: &[Option<f64>]) -> Vec<FocalEstimate> {
+    let n = sizes.len();
+    let mut per_cam: Vec<Vec<f64>> = vec![Vec::new(); n];
+    for g in pairs {
+        let Some(fm) = g.f else { continue };
+        if let Some((fi, fj)) = bougnoux(&fm, &pp(&sizes[g.i]), &pp(&sizes[g.j])) {
+            for (c, v) in [(g.i, fi), (g.j, fj)] {
+                let side = sizes[c][0].max(sizes[c][1]);
+                if v >= FOCAL_RANGE.0 * side && v <= FOCAL_RANGE.1 * side {
+                    per_cam[c].push(v);
+                }
+            }
+        }
+    }
+    let medians: Vec<Option<f64>> = per_cam
+        .iter()
+        .map(|v| {
+            let mut v = v.clone();
+            v.sort_by(f64::total_cmp);
+            (!v.is_empty()).then(|| if v.len() % 2 == 1 { v[v.len() / 2] } else { 0.5 * (v[v.len() / 2 - 1] + v[v.len() / 2]) })
+        })
+        .collect();
+    let grid = |c: usize| -> Vec<f64> {
+        let side = sizes[c][0].max(sizes[c][1]);
+        let (lo, hi) = (FOCAL_RANGE.0 * side, FOCAL_RANGE.1 * side);
+        (0..GRID).map(|k| lo * (hi / lo).powf(k as f64 / (GRID - 1) as f64)).collect()
+    };
+    // Start: given, else the Bougnoux median, else the best common field of view.
+    let mut f: Vec<f64> = (0..n).map(|c| given[c].or(medians[c]).unwrap_or(f64::NAN)).collect();
+    if f.iter().any(|v| v.is_nan()) {
+        let side0 = sizes[0][0].max(sizes[0][1]);
+        let best_ratio = grid(0)
+            .into_iter()
+            .map(|v| v / side0)
+            .min_by(|a, b| {
+                let fa: Vec<f64> = (0..n).map(|c| if f[c].is_nan() { a * sizes[c][0].max(sizes[c][1]) } else { f[c] }).collect();
+                let fb: Vec<f64> = (0..n).map(|c| if f[c].is_nan() { b * sizes[c][0].max(sizes[c][1]) } else { f[c] }).collect();
+                total_cost(pairs, &fa, sizes).total_cmp(&total_cost(pairs, &fb, sizes))
+            })
+            .expect("grid is not empty");
+        for c in 0..n {
+            if f[c].is_nan() {
+                f[c] = best_ratio * sizes[c][0].max(sizes[c][1]);
+            }
+        }
+    }
+    // Coordinate descent: a log grid per camera, then a golden-section polish.
+    for _sweep in 0..4 {
+        for c in (0..n).filter(|&c| given[c].is_none()) {
+            let mut trial = f.clone();
+            let best = grid(c)
+                .into_iter()
+                .map(|v| {
+                    trial[c] = v;
+                    (v, total_cost(pairs, &trial, sizes))
+                })
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .expect("grid is not empty");
+            let step = (FOCAL_RANGE.1 / FOCAL_RANGE.0).powf(1.0 / (GRID - 1) as f64);
+            let (mut a, mut b) = ((best.0 / step).ln(), (best.0 * step).ln());
+            let g = 0.5 * (5f64.sqrt() - 1.0);
+            for _ in 0..40 {
+                let (x1, x2) = (b - g * (b - a), a + g * (b - a));
+                trial[c] = x1.exp();
+                let c1 = total_cost(pairs, &trial, sizes);
+                trial[c] = x2.exp();
+                let c2 = total_cost(pairs, &trial, sizes);
+                if c1 < c2 { b = x2 } else { a = x1 }
+            }
+            f[c] = (0.5 * (a + b)).exp();
+        }
+    }
+    (0..n)
+        .map(|c| {
+            let method = if given[c].is_some() {
+                "given"
+            } else if medians[c].is_some() {
+                "bougnoux+essential"
+            } else {
+                "essential_search"
+            };
+            let cmin = total_cost(pairs, &f, sizes);
+            let mut trial = f.clone();
+            let within: Vec<f64> = grid(c)
+                .into_iter()
+                .filter(|&v| {
+                    trial[c] = v;
+                    total_cost(pairs, &trial, sizes) <= 2.0 * cmin + 1e-12
+                })
+                .collect();
+            let range = if given[c].is_some() || within.is_empty() {
+                [f[c], f[c]]
+            } else {
+                [within[0].min(f[c]), within[within.len() - 1].max(f[c])]
+            };
+            FocalEstimate {
+                camera: c,
+                focal_px: f[c],
+                pair_estimates_px: per_cam[c].clone(),
+                bougnoux_median_px: medians[c],
+                determined_range_px: range,
+                method,
+            }
+        })
+        .collect()
+}

@@ -1,0 +1,103 @@
+//! Pairwise geometry: correspondences pooled over all frames, and a robust fundamental matrix
+//! per camera pair.
+
+use crate::io::openpose::Detections;
+use crate::robust::fundamental::estimate_fundamental;
+use crate::robust::ransac::RansacOptions;
+use nalgebra::{Matrix3, Vector2};
+use serde::Serialize;
+
+/// The correspondences of one camera pair: the subject's keypoints confident in both views.
+#[derive(Clone, Debug, Default)]
+pub struct Correspondences {
+    /// Pixels in the first camera.
+    pub x1: Vec<Vector2<f64>>,
+    /// Pixels in the second camera.
+    pub x2: Vec<Vector2<f64>>,
+    /// `(frame index, keypoint)` of each correspondence.
+    pub source: Vec<(usize, usize)>,
+}
+
+/// Pools the correspondences of cameras `a` and `b` over every frame where both have a
+/// subject.
+pub fn correspondences(detections: &Detections, subjects: &[Vec<Option<usize>>], a: usize, b: usize, threshold: f64) -> Correspondences {
+    let mut out = Correspondences::default();
+    let (ca, cb) = (&detections.cameras[a], &detections.cameras[b]);
+    for f in 0..detections.frames.len() {
+        let (Some(sa), Some(sb)) = (subjects[a][f], subjects[b][f]) else { continue };
+        let (pa, pb) = (&ca.frames[f][sa], &cb.frames[f][sb]);
+        for (j, (ka, kb)) in pa.keypoints.iter().zip(&pb.keypoints).enumerate() {
+            if ka.is_confident(threshold) && kb.is_confident(threshold) {
+                out.x1.push(ka.pixel());
+                out.x2.push(kb.pixel());
+                out.source.push((f, j));
+            }
+        }
+    }
+    out
+}
+
+/// The robust two-view geometry of one pair.
+#[derive(Clone, Debug, Serialize)]
+pub struct PairGeometry {
+    /// First camera index.
+    pub i: usize,
+    /// Second camera index.
+    pub j: usize,
+    /// Correspondences pooled.
+    pub correspondences: usize,
+    /// RANSAC inliers.
+    pub inliers: usize,
+    /// RMS Sampson distance of the inliers, px.
+    pub inlier_rms_sampson_px: f64,
+    /// `F` with `x_j^T F x_i = 0` (pixels as detected), unit norm; `None` when the pair could
+    /// not be estimated.
+    #[serde(skip)]
+    pub f: Option<Matrix3<f64>>,
+    /// The inlier mask over the correspondences.
+    #[serde(skip)]
+    pub inlier_mask: Vec<bool>,
+    /// Why the pair was left out, if it was.
+    pub failure: Option<String>,
+}
+
+/// RANSAC F for the pair, or a recorded failure when there are fewer than `min_corr`
+/// correspondences or RANSAC finds no model.
+pub fn estimate_pair(i: usize, j: usize, corr: &Correspondences, threshold_px: f64, min_corr: usize, seed: u64) -> PairGeometry {
+    let mut g = PairGeometry {
+        i,
+        j,
+        correspondences: corr.x1.len(),
+        inliers: 0,
+        inlier_rms_sampson_px: f64::NAN,
+        f: None,
+        inlier_mask: vec![false; corr.x1.len()],
+        failure: None,
+    };
+    if corr.x1.len() < min_corr {
+        g.failure = Some(format!("{} correspondences, fewer than the {min_corr} required", corr.x1.len()));
+        return g;
+    }
+    let opts = RansacOptions { threshold: threshold_px, seed, ..RansacOptions::default() };
+    match estimate_fundamental(&corr.x1, &corr.x2, &opts) {
+        Ok((f, rep)) => {
+            let (mut s, mut n) = (0.0, 0usize);
+            for (k, &m) in rep.inlier_mask.iter().enumerate() {
+                if m {
+                    s += crate::geometry::fundamental::sampson_squared(&f, &corr.x1[k], &corr.x2[k]);
+                    n += 1;
+                }
+            }
+            g.inliers = rep.num_inliers;
+            g.inlier_rms_sampson_px = if n > 0 { (s / n as f64).sqrt() } else { f64::NAN };
+            if rep.num_inliers < min_corr {
+                g.failure = Some(format!("only {} RANSAC inliers", rep.num_inliers));
+            } else {
+                g.f = Some(f);
+            }
+            g.inlier_mask = rep.inlier_mask;
+        }
+        Err(e) => g.failure = Some(e.to_string()),
+    }
+    g
+}
