@@ -30,6 +30,7 @@ pub mod layout;
 pub mod motion;
 pub mod numdiff;
 pub mod robust;
+pub mod solve;
 pub mod triangulation;
 
 pub use error::{Error, Result};

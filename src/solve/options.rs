@@ -1,0 +1,439 @@
+//! Options of the bundle adjustment: which parameters are free, which residual families are on
+//! (each with its weight and robust loss), the gauge and the Levenberg-Marquardt settings.
+//! Every field has a documented default; [`RefineOptions::validate`] checks them all.
+
+use crate::robust::loss::Loss;
+use crate::{Error, Result};
+use serde::Serialize;
+
+/// How one intrinsic parameter is estimated across the rig, as the paper's shared base plus a
+/// per-camera update `K_c = K_shared ⊕ ΔK_c` (paper section 3.3, "S+Δ").
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub enum Freedom {
+    /// Held at each camera's given value.
+    Fixed,
+    /// One common update for all cameras: the shared base `S` moves, the per-camera offsets
+    /// `Δ_c` (the differences between the given values) stay as given.
+    Shared,
+    /// One update per camera: `Δ_c` free, `S` held.
+    PerCamera,
+}
+
+/// Which intrinsics are free. Default: focal free per camera with `fx = fy` tied, principal
+/// point and distortion held at the given values.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct IntrinsicsOptions {
+    /// Focal length(s). Default [`Freedom::PerCamera`].
+    pub focal: Freedom,
+    /// Tie `fx` and `fy`: one focal update moves both by the same amount (square pixels
+    /// stay square). Default `true`.
+    pub single_focal: bool,
+    /// Principal point `(cx, cy)`. Default [`Freedom::Fixed`].
+    pub principal_point: Freedom,
+    /// Radial distortion `k1`. Default [`Freedom::Fixed`].
+    pub k1: Freedom,
+    /// Radial distortion `k2`. Default [`Freedom::Fixed`].
+    pub k2: Freedom,
+}
+
+impl Default for IntrinsicsOptions {
+    fn default() -> Self {
+        Self {
+            focal: Freedom::PerCamera,
+            single_focal: true,
+            principal_point: Freedom::Fixed,
+            k1: Freedom::Fixed,
+            k2: Freedom::Fixed,
+        }
+    }
+}
+
+/// The reprojection-error family `r = π(K, d, R, t; X) - m` (px), weighted by the detection
+/// confidence.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct ReprojectionOptions {
+    /// Weight of the family (multiplies each residual block's cost). Default 1.
+    pub weight: f64,
+    /// Robust loss on the squared reprojection error, scale in px. Default trivial.
+    #[serde(serialize_with = "loss_as_string")]
+    pub loss: Loss,
+    /// Multiply each observation's cost by its detection confidence. Default `true`.
+    pub use_confidence: bool,
+}
+
+impl Default for ReprojectionOptions {
+    fn default() -> Self {
+        Self {
+            weight: 1.0,
+            loss: Loss::Trivial,
+            use_confidence: true,
+        }
+    }
+}
+
+/// A camera-only family (Sampson error, or a GC family plugged in by the caller): its weight
+/// and robust loss.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct FamilyOptions {
+    /// Weight of the family. Default 1.
+    pub weight: f64,
+    /// Robust loss on the squared norm of each residual block. Default trivial.
+    #[serde(serialize_with = "loss_as_string")]
+    pub loss: Loss,
+}
+
+impl Default for FamilyOptions {
+    fn default() -> Self {
+        Self {
+            weight: 1.0,
+            loss: Loss::Trivial,
+        }
+    }
+}
+
+/// Bone-length constancy over frames: `r = (||X_a - X_b|| - L_bone) / σ`, one unknown length
+/// `L_bone` per bone.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct BoneLengthOptions {
+    /// Bones as joint index pairs `[a, b]`.
+    pub bones: Vec<[usize; 2]>,
+    /// Length deviation that costs as much as one pixel of reprojection error, metres.
+    /// Default 0.01.
+    pub sigma_m: f64,
+    /// Weight of the family. Default 1.
+    pub weight: f64,
+    /// Robust loss on the squared (σ-scaled) residual. Default trivial.
+    #[serde(serialize_with = "loss_as_string")]
+    pub loss: Loss,
+}
+
+impl BoneLengthOptions {
+    /// The family on `bones` with the defaults above.
+    pub fn new(bones: Vec<[usize; 2]>) -> Self {
+        Self {
+            bones,
+            sigma_m: 0.01,
+            weight: 1.0,
+            loss: Loss::Trivial,
+        }
+    }
+}
+
+/// How the 7-dimensional similarity ambiguity (gauge) of the problem is removed. Both
+/// choices hold the first camera's pose (6 dimensions) exactly; they differ in the scale.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub enum Gauge {
+    /// Hold the distance between the centres of camera 0 and camera `second` (its centre
+    /// moves on a sphere around camera 0's centre). Default, with `second = 1`.
+    CameraBaseline {
+        /// Index of the second camera.
+        second: usize,
+    },
+    /// Hold the length of bone `bone` (an index into [`BoneLengthOptions::bones`]) at
+    /// `length_m` metres; the initial scene is first scaled about camera 0's centre so that
+    /// the bone's mean triangulated length matches. Needs the bone-length family.
+    BoneLength {
+        /// Index of the bone.
+        bone: usize,
+        /// Its length, metres.
+        length_m: f64,
+    },
+}
+
+impl Default for Gauge {
+    fn default() -> Self {
+        Gauge::CameraBaseline { second: 1 }
+    }
+}
+
+/// Which factorization solves the reduced camera system.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub enum LinearSolver {
+    /// Dense below [`SolverOptions::sparse_threshold`] reduced parameters, sparse above.
+    Auto,
+    /// Dense Cholesky (nalgebra).
+    Dense,
+    /// Sparse supernodal Cholesky (faer `sparse::linalg::solvers::Llt`).
+    Sparse,
+}
+
+/// Levenberg-Marquardt settings (Ceres `Solver::Options` names and defaults).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct SolverOptions {
+    /// Iterations (accepted or rejected steps) allowed. Default 100.
+    pub max_iterations: usize,
+    /// Stop when an accepted step changes the cost by less than this, relative. Default 1e-6.
+    pub function_tolerance: f64,
+    /// Stop when the largest gradient entry is below this. Default 1e-10.
+    pub gradient_tolerance: f64,
+    /// Stop when `||δ|| <= tol (||x|| + tol)`. Default 1e-8.
+    pub parameter_tolerance: f64,
+    /// Initial trust-region radius `1/λ`. Default 1e4.
+    pub initial_trust_region_radius: f64,
+    /// Largest radius. Default 1e16.
+    pub max_trust_region_radius: f64,
+    /// Stop (no convergence) when the radius falls below this. Default 1e-32.
+    pub min_trust_region_radius: f64,
+    /// A step is accepted when its gain ratio exceeds this. Default 1e-3.
+    pub min_relative_decrease: f64,
+    /// Factorization of the reduced camera system. Default [`LinearSolver::Auto`].
+    pub linear_solver: LinearSolver,
+    /// Reduced-system size from which `Auto` uses the sparse factorization. Default 400.
+    pub sparse_threshold: usize,
+}
+
+impl Default for SolverOptions {
+    fn default() -> Self {
+        Self {
+            max_iterations: 100,
+            function_tolerance: 1e-6,
+            gradient_tolerance: 1e-10,
+            parameter_tolerance: 1e-8,
+            initial_trust_region_radius: 1e4,
+            max_trust_region_radius: 1e16,
+            min_trust_region_radius: 1e-32,
+            min_relative_decrease: 1e-3,
+            linear_solver: LinearSolver::Auto,
+            sparse_threshold: 400,
+        }
+    }
+}
+
+/// Everything that defines the problem: free parameters, residual families, gauge.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ProblemOptions {
+    /// Free intrinsics.
+    pub intrinsics: IntrinsicsOptions,
+    /// Reprojection family; `None` turns it off. Default on.
+    pub reprojection: Option<ReprojectionOptions>,
+    /// Sampson-error family over every camera pair; `None` (default) turns it off.
+    pub sampson: Option<FamilyOptions>,
+    /// Bone-length family; `None` (default) turns it off.
+    pub bone_length: Option<BoneLengthOptions>,
+    /// Gauge. Default [`Gauge::CameraBaseline`] with the second camera 1.
+    pub gauge: Gauge,
+}
+
+impl Default for ProblemOptions {
+    fn default() -> Self {
+        Self {
+            intrinsics: IntrinsicsOptions::default(),
+            reprojection: Some(ReprojectionOptions::default()),
+            sampson: None,
+            bone_length: None,
+            gauge: Gauge::default(),
+        }
+    }
+}
+
+/// Options of [`crate::solve::refine`].
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct RefineOptions {
+    /// The problem.
+    pub problem: ProblemOptions,
+    /// The solver.
+    pub solver: SolverOptions,
+    /// Iterative outlier rejection (Anipose-style): after a solve, observations whose
+    /// reprojection error exceeds the next threshold are dropped and the problem is solved
+    /// again, for each threshold in turn (px, decreasing, e.g. `[15, 10, 6, 4]`). Default
+    /// empty (one solve, nothing dropped).
+    pub outlier_thresholds_px: Vec<f64>,
+    /// Detections with a confidence at or below this are ignored. Default 0.
+    pub min_confidence: f64,
+    /// A 3D joint is estimated only where at least this many cameras see it. Default 2.
+    pub min_views: usize,
+}
+
+impl Default for RefineOptions {
+    fn default() -> Self {
+        Self {
+            problem: ProblemOptions::default(),
+            solver: SolverOptions::default(),
+            outlier_thresholds_px: Vec::new(),
+            min_confidence: 0.0,
+            min_views: 2,
+        }
+    }
+}
+
+fn positive(name: &str, v: f64) -> Result<()> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::Invalid(format!(
+            "{name} must be positive and finite, got {v}"
+        )))
+    }
+}
+
+fn loss(name: &str, l: &Loss) -> Result<()> {
+    l.validate()
+        .map_err(|e| Error::Invalid(format!("{name}: {e}")))
+}
+
+impl SolverOptions {
+    /// Checks every tolerance and radius.
+    pub fn validate(&self) -> Result<()> {
+        positive("solver.function_tolerance", self.function_tolerance)?;
+        positive("solver.gradient_tolerance", self.gradient_tolerance)?;
+        positive("solver.parameter_tolerance", self.parameter_tolerance)?;
+        positive(
+            "solver.initial_trust_region_radius",
+            self.initial_trust_region_radius,
+        )?;
+        positive(
+            "solver.max_trust_region_radius",
+            self.max_trust_region_radius,
+        )?;
+        positive(
+            "solver.min_trust_region_radius",
+            self.min_trust_region_radius,
+        )?;
+        if !(self.min_relative_decrease >= 0.0 && self.min_relative_decrease < 1.0) {
+            return Err(Error::Invalid(format!(
+                "solver.min_relative_decrease must be in [0, 1), got {}",
+                self.min_relative_decrease
+            )));
+        }
+        if self.min_trust_region_radius > self.initial_trust_region_radius
+            || self.initial_trust_region_radius > self.max_trust_region_radius
+        {
+            return Err(Error::Invalid(
+                "solver: need min_trust_region_radius <= initial_trust_region_radius <= max_trust_region_radius".into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl ProblemOptions {
+    /// Checks weights, losses, bones and the gauge against a rig of `num_cameras` cameras and
+    /// skeletons of `num_joints` joints.
+    pub fn validate(&self, num_cameras: usize, num_joints: usize) -> Result<()> {
+        if let Some(r) = &self.reprojection {
+            positive("reprojection.weight", r.weight)?;
+            loss("reprojection.loss", &r.loss)?;
+        }
+        if let Some(s) = &self.sampson {
+            positive("sampson.weight", s.weight)?;
+            loss("sampson.loss", &s.loss)?;
+        }
+        if let Some(b) = &self.bone_length {
+            positive("bone_length.weight", b.weight)?;
+            positive("bone_length.sigma_m", b.sigma_m)?;
+            loss("bone_length.loss", &b.loss)?;
+            for (i, [a, c]) in b.bones.iter().enumerate() {
+                if *a >= num_joints || *c >= num_joints || a == c {
+                    return Err(Error::Invalid(format!(
+                        "bone_length.bones[{i}] = [{a}, {c}]: joints must be distinct and below {num_joints}"
+                    )));
+                }
+            }
+        }
+        if self.reprojection.is_none() && self.sampson.is_none() {
+            return Err(Error::Invalid(
+                "no residual family observes the cameras: turn on reprojection or sampson".into(),
+            ));
+        }
+        match self.gauge {
+            Gauge::CameraBaseline { second } => {
+                if second == 0 || second >= num_cameras {
+                    return Err(Error::Invalid(format!(
+                        "gauge: the second camera must be in 1..{num_cameras}, got {second}"
+                    )));
+                }
+            }
+            Gauge::BoneLength { bone, length_m } => {
+                positive("gauge.length_m", length_m)?;
+                let n = self.bone_length.as_ref().map_or(0, |b| b.bones.len());
+                if bone >= n {
+                    return Err(Error::Invalid(format!(
+                        "gauge: bone {bone} does not exist (the bone-length family has {n} bones)"
+                    )));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+impl RefineOptions {
+    /// Checks every option (see [`ProblemOptions::validate`], [`SolverOptions::validate`]).
+    pub fn validate(&self, num_cameras: usize, num_joints: usize) -> Result<()> {
+        self.problem.validate(num_cameras, num_joints)?;
+        self.solver.validate()?;
+        for (i, t) in self.outlier_thresholds_px.iter().enumerate() {
+            positive(&format!("outlier_thresholds_px[{i}]"), *t)?;
+        }
+        if !(self.min_confidence.is_finite() && self.min_confidence >= 0.0) {
+            return Err(Error::Invalid(format!(
+                "min_confidence must be >= 0, got {}",
+                self.min_confidence
+            )));
+        }
+        if self.min_views < 2 {
+            return Err(Error::Invalid(format!(
+                "min_views must be at least 2, got {}",
+                self.min_views
+            )));
+        }
+        Ok(())
+    }
+}
+
+fn loss_as_string<S: serde::Serializer>(l: &Loss, s: S) -> std::result::Result<S::Ok, S::Error> {
+    s.serialize_str(&l.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_validate_and_bad_values_are_named() {
+        RefineOptions::default()
+            .validate(4, 17)
+            .expect("defaults are valid");
+        let mut o = RefineOptions::default();
+        o.problem.gauge = Gauge::CameraBaseline { second: 4 };
+        assert!(o.validate(4, 17).unwrap_err().to_string().contains("gauge"));
+        let mut o = RefineOptions::default();
+        o.problem.bone_length = Some(BoneLengthOptions::new(vec![[0, 17]]));
+        assert!(
+            o.validate(4, 17)
+                .unwrap_err()
+                .to_string()
+                .contains("bones[0]")
+        );
+        let mut o = RefineOptions::default();
+        o.solver.function_tolerance = -1.0;
+        assert!(
+            o.validate(4, 17)
+                .unwrap_err()
+                .to_string()
+                .contains("function_tolerance")
+        );
+        let mut o = RefineOptions::default();
+        o.problem.reprojection = Some(ReprojectionOptions {
+            loss: Loss::Huber(0.0),
+            ..Default::default()
+        });
+        assert!(
+            o.validate(4, 17)
+                .unwrap_err()
+                .to_string()
+                .contains("reprojection.loss")
+        );
+        let mut o = RefineOptions::default();
+        o.problem.gauge = Gauge::BoneLength {
+            bone: 0,
+            length_m: 0.4,
+        };
+        assert!(
+            o.validate(4, 17)
+                .unwrap_err()
+                .to_string()
+                .contains("bone 0")
+        );
+    }
+}

@@ -1,0 +1,455 @@
+//! The bundle-adjustment problem: parameter blocks (cameras, 3D joints, bone lengths), the
+//! residual families that tie them, and its cost `½ Σ w ρ(||r||²)` (Ceres' convention).
+
+use super::camera_residual::CameraResidualFamily;
+use super::options::{FamilyOptions, Gauge, ProblemOptions, ReprojectionOptions};
+use super::parameterization::Layout;
+use super::{bone_length, reprojection};
+use crate::camera::Rig;
+use crate::robust::loss::Loss;
+use crate::{Error, Result};
+use nalgebra::{Vector2, Vector3};
+use rayon::prelude::*;
+use std::ops::Range;
+
+/// One detection of a 3D joint in one camera.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Observation {
+    /// Camera index in the rig.
+    pub camera: usize,
+    /// Detected pixel (distorted, as in the image).
+    pub pixel: Vector2<f64>,
+    /// Detection confidence in `(0, 1]` (weights the reprojection cost when
+    /// [`ReprojectionOptions::use_confidence`]).
+    pub confidence: f64,
+}
+
+/// A 3D joint to estimate, with its initial position and its detections.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PointBlock {
+    /// Frame index.
+    pub frame: usize,
+    /// Joint index.
+    pub joint: usize,
+    /// Initial position.
+    pub position: Vector3<f64>,
+    /// Its detections, at most one per camera.
+    pub observations: Vec<Observation>,
+}
+
+/// The unknowns: the rig, the 3D joints (in the order given to [`Problem::new`]) and the bone
+/// lengths (in the order of [`crate::solve::BoneLengthOptions::bones`]).
+#[derive(Clone, Debug)]
+pub struct State {
+    /// The cameras.
+    pub rig: Rig,
+    /// The 3D joints.
+    pub points: Vec<Vector3<f64>>,
+    /// The bone lengths, metres (empty without the bone-length family).
+    pub bone_lengths: Vec<f64>,
+}
+
+/// Checks that every camera has finite parameters and positive focal lengths.
+pub(crate) fn validate_rig(rig: &Rig) -> Result<()> {
+    for c in &rig.cameras {
+        let ok = c
+            .pose
+            .r
+            .iter()
+            .chain(c.pose.t.iter())
+            .all(|v| v.is_finite())
+            && c.intrinsics
+                .to_array()
+                .iter()
+                .chain(c.distortion.to_array().iter())
+                .all(|v| v.is_finite())
+            && c.intrinsics.fx > 0.0
+            && c.intrinsics.fy > 0.0;
+        if !ok {
+            return Err(Error::Invalid(format!(
+                "camera `{}`: parameters are not finite or the focal length is not positive",
+                c.name
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// A camera-only family with its weight and loss.
+pub(crate) struct CameraTerm {
+    pub family: Box<dyn CameraResidualFamily>,
+    pub options: FamilyOptions,
+}
+
+/// A bone residual between two points of one frame.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct BoneTerm {
+    pub a: usize,
+    pub b: usize,
+    pub bone: usize,
+}
+
+/// The bone-length family's settings.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct BoneSettings {
+    pub sigma: f64,
+    pub weight: f64,
+    pub loss: Loss,
+}
+
+/// A bundle-adjustment problem. Points are grouped for the Schur elimination: one point a
+/// group when only reprojection couples them to the cameras (3x3 blocks), one frame a group
+/// when bone-length residuals tie the joints of a frame (3J x 3J blocks).
+pub struct Problem {
+    pub(crate) meta: Vec<(usize, usize)>,
+    pub(crate) obs: Vec<Observation>,
+    pub(crate) obs_start: Vec<usize>,
+    pub(crate) groups: Vec<Range<usize>>,
+    pub(crate) bone_terms: Vec<BoneTerm>,
+    pub(crate) bone_start: Vec<usize>,
+    pub(crate) reprojection: ReprojectionOptions,
+    pub(crate) bones: Option<BoneSettings>,
+    pub(crate) camera_terms: Vec<CameraTerm>,
+    pub(crate) layout: Layout,
+}
+
+impl Problem {
+    /// Sets up the problem on `rig` with the 3D joints `points` and returns it with the
+    /// initial state. Points must come sorted by frame when the bone-length family is on.
+    /// With [`Gauge::BoneLength`], the initial scene is scaled about camera 0's centre so that
+    /// the held bone has the given mean length.
+    ///
+    /// Errors: invalid options; an observation of a camera outside the rig, a non-finite
+    /// pixel or a confidence outside `(0, 1]`, or a repeated camera within a point; a
+    /// non-finite camera or point; points not sorted by frame when bones are on.
+    pub fn new(
+        rig: &Rig,
+        points: Vec<PointBlock>,
+        options: &ProblemOptions,
+    ) -> Result<(Self, State)> {
+        let num_joints = points.iter().map(|p| p.joint + 1).max().unwrap_or(0);
+        if rig.len() < 2 {
+            return Err(Error::Invalid(format!(
+                "bundle adjustment needs at least 2 cameras, the rig has {}",
+                rig.len()
+            )));
+        }
+        options.validate(
+            rig.len(),
+            num_joints.max(
+                options
+                    .bone_length
+                    .as_ref()
+                    .map_or(0, |b| b.bones.iter().flatten().max().map_or(0, |m| m + 1)),
+            ),
+        )?;
+        validate_rig(rig)?;
+        let reprojection = options.reprojection.unwrap_or(ReprojectionOptions {
+            weight: 0.0,
+            ..ReprojectionOptions::default()
+        });
+        let points = if options.reprojection.is_some() {
+            points
+        } else {
+            Vec::new()
+        };
+        let mut meta = Vec::with_capacity(points.len());
+        let mut obs = Vec::new();
+        let mut obs_start = vec![0];
+        let mut positions = Vec::with_capacity(points.len());
+        for p in &points {
+            let name = |c: usize| {
+                rig.cameras
+                    .get(c)
+                    .map_or("?", |c| c.name.as_str())
+                    .to_string()
+            };
+            if !p.position.iter().all(|v| v.is_finite()) {
+                return Err(Error::Invalid(format!(
+                    "frame {} joint {}: initial 3D position is not finite",
+                    p.frame, p.joint
+                )));
+            }
+            for (k, o) in p.observations.iter().enumerate() {
+                if o.camera >= rig.len() {
+                    return Err(Error::Invalid(format!(
+                        "frame {} joint {}: observation of camera {} but the rig has {} cameras",
+                        p.frame,
+                        p.joint,
+                        o.camera,
+                        rig.len()
+                    )));
+                }
+                if !o.pixel.iter().all(|v| v.is_finite()) {
+                    return Err(Error::Invalid(format!(
+                        "camera `{}` frame {} joint {}: pixel is not finite ({}, {})",
+                        name(o.camera),
+                        p.frame,
+                        p.joint,
+                        o.pixel.x,
+                        o.pixel.y
+                    )));
+                }
+                if !(o.confidence > 0.0 && o.confidence <= 1.0) {
+                    return Err(Error::Invalid(format!(
+                        "camera `{}` frame {} joint {}: confidence {} is outside (0, 1]",
+                        name(o.camera),
+                        p.frame,
+                        p.joint,
+                        o.confidence
+                    )));
+                }
+                if p.observations[..k].iter().any(|q| q.camera == o.camera) {
+                    return Err(Error::Invalid(format!(
+                        "camera `{}` frame {} joint {}: observed twice",
+                        name(o.camera),
+                        p.frame,
+                        p.joint
+                    )));
+                }
+            }
+            meta.push((p.frame, p.joint));
+            obs.extend_from_slice(&p.observations);
+            obs_start.push(obs.len());
+            positions.push(p.position);
+        }
+        let mut groups = Vec::new();
+        let mut bone_terms = Vec::new();
+        let mut bone_start = vec![0];
+        let mut bone_lengths = Vec::new();
+        let bones = options.bone_length.as_ref();
+        if let Some(b) = bones {
+            if meta.windows(2).any(|w| w[1].0 < w[0].0) {
+                return Err(Error::Invalid(
+                    "points must be sorted by frame when the bone-length family is on".into(),
+                ));
+            }
+            let mut start = 0;
+            while start < meta.len() {
+                let frame = meta[start].0;
+                let mut end = start;
+                while end < meta.len() && meta[end].0 == frame {
+                    end += 1;
+                }
+                for (bi, [ja, jb]) in b.bones.iter().enumerate() {
+                    let find = |j: usize| (start..end).find(|&i| meta[i].1 == j);
+                    if let (Some(a), Some(c)) = (find(*ja), find(*jb)) {
+                        bone_terms.push(BoneTerm { a, b: c, bone: bi });
+                    }
+                }
+                bone_start.push(bone_terms.len());
+                groups.push(start..end);
+                start = end;
+            }
+            let mut sum = vec![0.0; b.bones.len()];
+            let mut count = vec![0usize; b.bones.len()];
+            for t in &bone_terms {
+                sum[t.bone] += (positions[t.a] - positions[t.b]).norm();
+                count[t.bone] += 1;
+            }
+            for (i, (s, n)) in sum.iter().zip(&count).enumerate() {
+                if *n == 0 {
+                    return Err(Error::Degenerate(format!(
+                        "bone {i} ({:?}) is never seen: both joints are estimated in no frame",
+                        b.bones[i]
+                    )));
+                }
+                bone_lengths.push(s / *n as f64);
+            }
+        } else {
+            groups = (0..meta.len()).map(|i| i..i + 1).collect();
+            bone_start = vec![0; meta.len() + 1];
+        }
+        let mut rig = rig.clone();
+        if let Gauge::BoneLength { bone, length_m } = options.gauge {
+            // Scale the world about camera 0's centre: camera 0 sees the same image.
+            let s = length_m / bone_lengths[bone];
+            let c0 = rig.cameras[0].center();
+            for cam in rig.cameras.iter_mut() {
+                let c = c0 + (cam.center() - c0) * s;
+                cam.pose.t = -(cam.pose.r * c);
+            }
+            for p in positions.iter_mut() {
+                *p = c0 + (*p - c0) * s;
+            }
+            for l in bone_lengths.iter_mut() {
+                *l *= s;
+            }
+        }
+        let layout = Layout::new(
+            &rig,
+            &options.intrinsics,
+            &options.gauge,
+            bone_lengths.len(),
+        );
+        let problem = Self {
+            meta,
+            obs,
+            obs_start,
+            groups,
+            bone_terms,
+            bone_start,
+            reprojection,
+            bones: bones.map(|b| BoneSettings {
+                sigma: b.sigma_m,
+                weight: b.weight,
+                loss: b.loss,
+            }),
+            camera_terms: Vec::new(),
+            layout,
+        };
+        let state = State {
+            rig,
+            points: positions,
+            bone_lengths,
+        };
+        Ok((problem, state))
+    }
+
+    /// Adds a camera-only residual family (Sampson, GB-2/3/4) with its weight and loss.
+    pub fn add_camera_family(
+        &mut self,
+        family: Box<dyn CameraResidualFamily>,
+        options: FamilyOptions,
+    ) -> Result<()> {
+        if !(options.weight.is_finite() && options.weight > 0.0) {
+            return Err(Error::Invalid(format!(
+                "family `{}`: weight must be positive, got {}",
+                family.name(),
+                options.weight
+            )));
+        }
+        options
+            .loss
+            .validate()
+            .map_err(|e| Error::Invalid(format!("family `{}`: {e}", family.name())))?;
+        self.camera_terms.push(CameraTerm { family, options });
+        Ok(())
+    }
+
+    /// Number of 3D joints.
+    pub fn num_points(&self) -> usize {
+        self.meta.len()
+    }
+
+    /// Frame and joint of each 3D joint, in order.
+    pub fn point_ids(&self) -> &[(usize, usize)] {
+        &self.meta
+    }
+
+    /// Observations of point `i`.
+    pub fn observations(&self, i: usize) -> &[Observation] {
+        &self.obs[self.obs_start[i]..self.obs_start[i + 1]]
+    }
+
+    /// Number of reprojection observations.
+    pub fn num_observations(&self) -> usize {
+        self.obs.len()
+    }
+
+    /// Size of the reduced (camera-side and bone-length) system.
+    pub fn num_reduced_parameters(&self) -> usize {
+        self.layout.num_reduced
+    }
+
+    /// Number of unknowns: reduced parameters plus 3 per point.
+    pub fn num_parameters(&self) -> usize {
+        self.layout.num_reduced + 3 * self.meta.len()
+    }
+
+    /// Observation weight `w` of the cost `½ w ρ(||r||²)`.
+    pub(crate) fn obs_weight(&self, o: &Observation) -> f64 {
+        let c = if self.reprojection.use_confidence {
+            o.confidence
+        } else {
+            1.0
+        };
+        self.reprojection.weight * c
+    }
+
+    /// Cameras that no observation and no camera-only block sees.
+    pub(crate) fn unobserved_cameras(&self, state: &State) -> Vec<usize> {
+        let mut seen = vec![false; state.rig.len()];
+        for o in &self.obs {
+            seen[o.camera] = true;
+        }
+        for t in &self.camera_terms {
+            for b in t.family.evaluate(&state.rig, false) {
+                for &c in &b.cameras {
+                    if c < seen.len() {
+                        seen[c] = true;
+                    }
+                }
+            }
+        }
+        (0..seen.len()).filter(|&c| !seen[c]).collect()
+    }
+
+    /// The cost `½ Σ w ρ(||r||²)` over every family at `state`.
+    pub fn cost(&self, state: &State) -> f64 {
+        let loss = self.reprojection.loss;
+        let point_cost: f64 = self
+            .groups
+            .par_iter()
+            .enumerate()
+            .map(|(g, range)| {
+                let mut c = 0.0;
+                for i in range.clone() {
+                    for o in self.observations(i) {
+                        let r = reprojection::residual(
+                            &state.rig.cameras[o.camera],
+                            &state.points[i],
+                            &o.pixel,
+                        );
+                        c += 0.5 * self.obs_weight(o) * loss.evaluate(r[0] * r[0] + r[1] * r[1])[0];
+                    }
+                }
+                if let Some(b) = &self.bones {
+                    for t in &self.bone_terms[self.bone_start[g]..self.bone_start[g + 1]] {
+                        let r = bone_length::residual(
+                            &state.points[t.a],
+                            &state.points[t.b],
+                            state.bone_lengths[t.bone],
+                            b.sigma,
+                        );
+                        c += 0.5 * b.weight * b.loss.evaluate(r * r)[0];
+                    }
+                }
+                c
+            })
+            .sum();
+        let camera_cost: f64 = self
+            .camera_terms
+            .iter()
+            .map(|t| {
+                t.family
+                    .evaluate(&state.rig, false)
+                    .iter()
+                    .map(|b| {
+                        0.5 * t.options.weight
+                            * b.weight
+                            * t.options.loss.evaluate(b.residuals.norm_squared())[0]
+                    })
+                    .sum::<f64>()
+            })
+            .sum();
+        point_cost + camera_cost
+    }
+
+    /// The state moved by `delta` (reduced parameters first, then 3 per point).
+    pub(crate) fn plus(&self, state: &State, delta_c: &[f64], delta_p: &[Vector3<f64>]) -> State {
+        let mut next = state.clone();
+        for (c, cam) in next.rig.cameras.iter_mut().enumerate() {
+            self.layout.update_camera(c, cam, delta_c);
+        }
+        for (p, d) in next.points.iter_mut().zip(delta_p) {
+            *p += d;
+        }
+        for (l, g) in next.bone_lengths.iter_mut().zip(&self.layout.bones) {
+            if let Some(g) = g {
+                *l += delta_c[*g];
+            }
+        }
+        next
+    }
+}

@@ -1,0 +1,336 @@
+//! `gcpose refine`: refine an existing calibration on 2D detections by bundle adjustment
+//! (initial joints by weighted DLT, then [`super::solve`]), with optional Anipose-style
+//! iterative outlier rejection, and a report with per-camera reprojection statistics.
+
+use super::initial_points::triangulate;
+use super::levenberg_marquardt::{SolveSummary, Termination, solve};
+use super::options::{Gauge, RefineOptions};
+use super::problem::{Observation, PointBlock, Problem, State};
+use super::sampson::SampsonFamily;
+use crate::camera::Rig;
+use crate::{Error, Result};
+use nalgebra::{Vector2, Vector3};
+use serde::Serialize;
+
+/// Per-camera reprojection statistics over the observations kept by the last round.
+#[derive(Clone, Debug, Serialize)]
+pub struct CameraStats {
+    /// Camera name.
+    pub name: String,
+    /// Observations used.
+    pub count: usize,
+    /// Median reprojection error, px (`None` without observations).
+    pub median_px: Option<f64>,
+    /// RMS reprojection error, px.
+    pub rms_px: Option<f64>,
+}
+
+/// One solve of the outlier-rejection sequence.
+#[derive(Clone, Debug, Serialize)]
+pub struct Round {
+    /// Threshold that selected this round's observations (`None` for the first round).
+    pub threshold_px: Option<f64>,
+    /// Observations dropped before this round.
+    pub dropped: usize,
+    /// Observations used.
+    pub observations: usize,
+    /// 3D joints estimated.
+    pub points: usize,
+    /// The solve.
+    pub summary: SolveSummary,
+}
+
+/// The report of [`refine`].
+#[derive(Clone, Debug, Serialize)]
+pub struct RefineReport {
+    /// Cost of the first round at the start.
+    pub initial_cost: f64,
+    /// Cost of the last round at the end.
+    pub final_cost: f64,
+    /// Iterations over all rounds.
+    pub iterations: usize,
+    /// Accepted steps over all rounds.
+    pub accepted_steps: usize,
+    /// Rejected steps over all rounds.
+    pub rejected_steps: usize,
+    /// Termination of the last round.
+    pub termination: Termination,
+    /// Wall time of everything, seconds.
+    pub time_s: f64,
+    /// Overall RMS reprojection error of the last round, px.
+    pub rms_px: f64,
+    /// Per camera, in rig order.
+    pub cameras: Vec<CameraStats>,
+    /// Every round.
+    pub rounds: Vec<Round>,
+    /// The gauge, in words.
+    pub gauge: String,
+}
+
+/// A detection: the pixel (distorted, as in the image) and its confidence.
+pub type Detection = (Vector2<f64>, f64);
+
+/// Detections indexed `[camera][frame][joint]`.
+pub type Detections = Vec<Vec<Vec<Option<Detection>>>>;
+
+/// The result of [`refine`].
+#[derive(Clone, Debug)]
+pub struct Refinement {
+    /// The refined rig.
+    pub rig: Rig,
+    /// The 3D joints `[frame][joint]`, `None` where fewer than `min_views` cameras saw it.
+    pub points: Vec<Vec<Option<Vector3<f64>>>>,
+    /// Bone lengths, metres, when the bone-length family is on.
+    pub bone_lengths: Vec<f64>,
+    /// The report.
+    pub report: RefineReport,
+}
+
+/// Refines `rig` on `detections[camera][frame][joint] = Some((pixel, confidence))`.
+///
+/// Errors: invalid options; detections for a different number of cameras, or cameras with
+/// different numbers of frames; a non-finite pixel or confidence (naming camera, frame and
+/// joint); no joint seen by `min_views` cameras; a camera that sees no estimated joint.
+pub fn refine(
+    rig: &Rig,
+    detections: &[Vec<Vec<Option<Detection>>>],
+    options: &RefineOptions,
+) -> Result<Refinement> {
+    let start = std::time::Instant::now();
+    if detections.len() != rig.len() {
+        return Err(Error::Invalid(format!(
+            "detections are given for {} cameras but the rig has {}",
+            detections.len(),
+            rig.len()
+        )));
+    }
+    super::problem::validate_rig(rig)?;
+    let frames = detections.first().map_or(0, |d| d.len());
+    for (c, d) in detections.iter().enumerate() {
+        if d.len() != frames {
+            return Err(Error::Invalid(format!(
+                "camera `{}` has {} frames of detections, camera `{}` has {frames}",
+                rig.cameras[c].name,
+                d.len(),
+                rig.cameras[0].name
+            )));
+        }
+    }
+    let joints = detections
+        .iter()
+        .flatten()
+        .map(|f| f.len())
+        .max()
+        .unwrap_or(0);
+    options.validate(rig.len(), joints)?;
+    for (c, d) in detections.iter().enumerate() {
+        for (f, frame) in d.iter().enumerate() {
+            for (j, det) in frame.iter().enumerate() {
+                if let Some((px, conf)) = det {
+                    if !(px.iter().all(|v| v.is_finite()) && conf.is_finite()) {
+                        return Err(Error::Invalid(format!(
+                            "camera `{}` frame {f} joint {j}: detection ({}, {}) with confidence {conf} is not finite",
+                            rig.cameras[c].name, px.x, px.y
+                        )));
+                    }
+                }
+            }
+        }
+    }
+    // Observations per (frame, joint), confidences clamped to (0, 1].
+    let mut all: Vec<((usize, usize), Vec<Observation>)> = Vec::new();
+    #[allow(clippy::needless_range_loop)] // f and j index every camera's detections.
+    for f in 0..frames {
+        for j in 0..joints {
+            let obs: Vec<Observation> = (0..rig.len())
+                .filter_map(|c| {
+                    let (px, conf) = detections[c][f].get(j).copied().flatten()?;
+                    (conf > options.min_confidence && conf > 0.0).then(|| Observation {
+                        camera: c,
+                        pixel: px,
+                        confidence: conf.min(1.0),
+                    })
+                })
+                .collect();
+            if obs.len() >= options.min_views {
+                all.push(((f, j), obs));
+            }
+        }
+    }
+    let mut rig_now = rig.clone();
+    let mut positions: Vec<Option<Vector3<f64>>> = all
+        .iter()
+        .map(|(_, obs)| {
+            let views: Vec<_> = obs
+                .iter()
+                .map(|o| (&rig_now.cameras[o.camera], o.pixel, o.confidence))
+                .collect();
+            triangulate(&views)
+        })
+        .collect();
+    let thresholds: Vec<Option<f64>> = std::iter::once(None)
+        .chain(options.outlier_thresholds_px.iter().map(|&t| Some(t)))
+        .collect();
+    let mut rounds = Vec::new();
+    let mut kept: Vec<Vec<Observation>> = all.iter().map(|(_, o)| o.clone()).collect();
+    let mut last: Option<(Problem, State, Vec<usize>)> = None;
+    let mut bone_lengths = Vec::new();
+    for threshold in thresholds {
+        let mut dropped = 0;
+        if let Some(t) = threshold {
+            // Per joint, drop the worst observation above the threshold and re-triangulate
+            // the rest, until every remaining one is within it: a gross error in one view
+            // drags the joint and would otherwise push its good views over the threshold too.
+            for (obs, pos) in kept.iter_mut().zip(positions.iter_mut()) {
+                let Some(mut x) = *pos else { continue };
+                loop {
+                    let worst = obs
+                        .iter()
+                        .enumerate()
+                        .map(|(k, o)| (k, (rig_now.cameras[o.camera].project(&x) - o.pixel).norm()))
+                        .max_by(|a, b| a.1.total_cmp(&b.1));
+                    let Some((k, e)) = worst else { break };
+                    if e <= t || obs.len() < options.min_views {
+                        break;
+                    }
+                    obs.remove(k);
+                    dropped += 1;
+                    let views: Vec<_> = obs
+                        .iter()
+                        .map(|o| (&rig_now.cameras[o.camera], o.pixel, o.confidence))
+                        .collect();
+                    match triangulate(&views) {
+                        Some(y) => x = y,
+                        None => break,
+                    }
+                }
+                *pos = Some(x);
+            }
+        }
+        let mut blocks = Vec::new();
+        let mut index = Vec::new();
+        for (k, (((f, j), _), obs)) in all.iter().zip(&kept).enumerate() {
+            if let (Some(x), true) = (positions[k], obs.len() >= options.min_views) {
+                blocks.push(PointBlock {
+                    frame: *f,
+                    joint: *j,
+                    position: x,
+                    observations: obs.clone(),
+                });
+                index.push(k);
+            }
+        }
+        if blocks.is_empty() {
+            return Err(Error::Degenerate(format!(
+                "no joint is seen by at least {} cameras{}",
+                options.min_views,
+                threshold.map_or(String::new(), |t| format!(
+                    " after dropping observations above {t} px"
+                ))
+            )));
+        }
+        let (mut problem, mut state) = Problem::new(&rig_now, blocks, &options.problem)?;
+        if let Some(s) = options.problem.sampson {
+            problem.add_camera_family(
+                Box::new(SampsonFamily::from_problem(&problem, &state.rig)),
+                s,
+            )?;
+        }
+        let unseen = problem.unobserved_cameras(&state);
+        if !unseen.is_empty() {
+            let names: Vec<&str> = unseen
+                .iter()
+                .map(|&c| rig.cameras[c].name.as_str())
+                .collect();
+            return Err(Error::Degenerate(format!(
+                "camera(s) {} see no joint that {} cameras see: they cannot be refined",
+                names.join(", "),
+                options.min_views
+            )));
+        }
+        let summary = solve(&problem, &mut state, &options.solver);
+        rounds.push(Round {
+            threshold_px: threshold,
+            dropped,
+            observations: problem.num_observations(),
+            points: problem.num_points(),
+            summary,
+        });
+        for p in positions.iter_mut() {
+            *p = None;
+        }
+        for (i, &k) in index.iter().enumerate() {
+            positions[k] = Some(state.points[i]);
+        }
+        rig_now = state.rig.clone();
+        bone_lengths = state.bone_lengths.clone();
+        last = Some((problem, state, index));
+    }
+    let (problem, state, _) = last.ok_or_else(|| Error::Degenerate("no solve was run".into()))?;
+    let mut errors: Vec<Vec<f64>> = vec![Vec::new(); rig.len()];
+    for i in 0..problem.num_points() {
+        for o in problem.observations(i) {
+            errors[o.camera]
+                .push((state.rig.cameras[o.camera].project(&state.points[i]) - o.pixel).norm());
+        }
+    }
+    let cameras: Vec<CameraStats> = errors
+        .iter_mut()
+        .zip(&state.rig.cameras)
+        .map(|(e, cam)| {
+            e.sort_by(f64::total_cmp);
+            let n = e.len();
+            CameraStats {
+                name: cam.name.clone(),
+                count: n,
+                median_px: (n > 0).then(|| {
+                    if n % 2 == 1 {
+                        e[n / 2]
+                    } else {
+                        0.5 * (e[n / 2 - 1] + e[n / 2])
+                    }
+                }),
+                rms_px: (n > 0).then(|| (e.iter().map(|v| v * v).sum::<f64>() / n as f64).sqrt()),
+            }
+        })
+        .collect();
+    let total: usize = errors.iter().map(|e| e.len()).sum();
+    let rms_px = (errors.iter().flatten().map(|v| v * v).sum::<f64>() / total.max(1) as f64).sqrt();
+    let mut points = vec![vec![None; joints]; frames];
+    for (((f, j), _), p) in all.iter().zip(&positions) {
+        points[*f][*j] = *p;
+    }
+    let gauge = match options.problem.gauge {
+        Gauge::CameraBaseline { second } => format!(
+            "camera `{}` pose held; distance between the centres of `{}` and `{}` held",
+            rig.cameras[0].name, rig.cameras[0].name, rig.cameras[second].name
+        ),
+        Gauge::BoneLength { bone, length_m } => {
+            format!(
+                "camera `{}` pose held; bone {bone} held at {length_m} m",
+                rig.cameras[0].name
+            )
+        }
+    };
+    let first = &rounds[0].summary;
+    let lastr = &rounds[rounds.len() - 1].summary;
+    let report = RefineReport {
+        initial_cost: first.initial_cost,
+        final_cost: lastr.final_cost,
+        iterations: rounds.iter().map(|r| r.summary.iterations).sum(),
+        accepted_steps: rounds.iter().map(|r| r.summary.accepted_steps).sum(),
+        rejected_steps: rounds.iter().map(|r| r.summary.rejected_steps).sum(),
+        termination: lastr.termination,
+        time_s: start.elapsed().as_secs_f64(),
+        rms_px,
+        cameras,
+        rounds,
+        gauge,
+    };
+    Ok(Refinement {
+        rig: state.rig,
+        points,
+        bone_lengths,
+        report,
+    })
+}
