@@ -2,3 +2,4 @@
 
 pub mod calibration;
 pub mod openpose;
+pub mod trc;
