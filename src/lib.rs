@@ -35,6 +35,7 @@ pub mod numdiff;
 pub mod robust;
 /// Seeded synthetic scenes (cameras around a person-sized cloud) for tests and benchmarks.
 pub mod synth;
+pub mod solve;
 pub mod triangulation;
 
 pub use error::{Error, Result};
