@@ -214,6 +214,17 @@ mod tests {
     }
 }
 
+/// Maps pixels by a homography (test helper).
+#[cfg(test)]
+fn warp(h: &Matrix3<f64>, x: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
+    x.iter()
+        .map(|p| {
+            let q = h * p.push(1.0);
+            q.xy() / q.z
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod transform_tests {
     use super::*;
@@ -270,13 +281,7 @@ mod transform_tests {
         let f = fundamental_8pt(&x1, &x2).expect("generic");
         let h1 = Matrix3::new(1.1, 0.05, 20.0, -0.02, 0.95, -15.0, 1e-5, 2e-5, 1.0);
         let h2 = Matrix3::new(0.9, -0.1, 5.0, 0.08, 1.05, 12.0, -2e-5, 1e-5, 1.0);
-        let map = |h: &Matrix3<f64>, p: &Vector2<f64>| {
-            let q = h * p.push(1.0);
-            q.xy() / q.z
-        };
-        let y1: Vec<Vector2<f64>> = x1.iter().map(|p| map(&h1, p)).collect();
-        let y2: Vec<Vector2<f64>> = x2.iter().map(|p| map(&h2, p)).collect();
-        let g = fundamental_8pt(&y1, &y2).expect("generic");
+        let g = fundamental_8pt(&warp(&h1, &x1), &warp(&h2, &x2)).expect("generic");
         let (h1i, h2i) = (
             h1.try_inverse().expect("invertible"),
             h2.try_inverse().expect("invertible"),
@@ -321,13 +326,7 @@ mod property_tests {
             let h2 = s.try_inverse().expect("diagonal")
                 * Matrix3::new(1.0, h[6], 0.1, h[7], 1.0, -0.1, 0.1 * h[0], 0.1 * h[1], 1.0)
                 * s;
-            let map = |m: &Matrix3<f64>, p: &Vector2<f64>| {
-                let q = m * p.push(1.0);
-                q.xy() / q.z
-            };
-            let y1: Vec<Vector2<f64>> = x1.iter().map(|p| map(&h1, p)).collect();
-            let y2: Vec<Vector2<f64>> = x2.iter().map(|p| map(&h2, p)).collect();
-            let g = fundamental_8pt(&y1, &y2).expect("generic");
+            let g = fundamental_8pt(&warp(&h1, &x1), &warp(&h2, &x2)).expect("generic");
             let inv = |m: &Matrix3<f64>| m.try_inverse().expect("near identity");
             let expected = normalized(&(inv(&h2).transpose() * f * inv(&h1)));
             prop_assert!((g - expected).amax() < 1e-7, "{} vs {}", g, expected);
