@@ -33,9 +33,9 @@ pub mod layout;
 pub mod motion;
 pub mod numdiff;
 pub mod robust;
+pub mod solve;
 /// Seeded synthetic scenes (cameras around a person-sized cloud) for tests and benchmarks.
 pub mod synth;
-pub mod solve;
 pub mod triangulation;
 
 pub use error::{Error, Result};

@@ -53,12 +53,19 @@ fn pair_cost(g: &PairGeometry, f: &[f64], sizes: &[[f64; 2]]) -> f64 {
 }
 
 fn total_cost(pairs: &[PairGeometry], f: &[f64], sizes: &[[f64; 2]]) -> f64 {
-    pairs.iter().map(|g| (g.inliers as f64).sqrt() * pair_cost(g, f, sizes)).sum()
+    pairs
+        .iter()
+        .map(|g| (g.inliers as f64).sqrt() * pair_cost(g, f, sizes))
+        .sum()
 }
 
 /// Estimates every camera's focal length. `given[c]` is a known focal (from `--focal-px` or an
 /// intrinsics file) that is kept as is.
-pub fn estimate_focals(pairs: &[PairGeometry], sizes: &[[f64; 2]], given: &[Option<f64>]) -> Vec<FocalEstimate> {
+pub fn estimate_focals(
+    pairs: &[PairGeometry],
+    sizes: &[[f64; 2]],
+    given: &[Option<f64>],
+) -> Vec<FocalEstimate> {
     let n = sizes.len();
     let mut per_cam: Vec<Vec<f64>> = vec![Vec::new(); n];
     for g in pairs {
@@ -77,24 +84,50 @@ pub fn estimate_focals(pairs: &[PairGeometry], sizes: &[[f64; 2]], given: &[Opti
         .map(|v| {
             let mut v = v.clone();
             v.sort_by(f64::total_cmp);
-            (!v.is_empty()).then(|| if v.len() % 2 == 1 { v[v.len() / 2] } else { 0.5 * (v[v.len() / 2 - 1] + v[v.len() / 2]) })
+            (!v.is_empty()).then(|| {
+                if v.len() % 2 == 1 {
+                    v[v.len() / 2]
+                } else {
+                    0.5 * (v[v.len() / 2 - 1] + v[v.len() / 2])
+                }
+            })
         })
         .collect();
     let grid = |c: usize| -> Vec<f64> {
         let side = sizes[c][0].max(sizes[c][1]);
         let (lo, hi) = (FOCAL_RANGE.0 * side, FOCAL_RANGE.1 * side);
-        (0..GRID).map(|k| lo * (hi / lo).powf(k as f64 / (GRID - 1) as f64)).collect()
+        (0..GRID)
+            .map(|k| lo * (hi / lo).powf(k as f64 / (GRID - 1) as f64))
+            .collect()
     };
     // Start: given, else the Bougnoux median, else the best common field of view.
-    let mut f: Vec<f64> = (0..n).map(|c| given[c].or(medians[c]).unwrap_or(f64::NAN)).collect();
+    let mut f: Vec<f64> = (0..n)
+        .map(|c| given[c].or(medians[c]).unwrap_or(f64::NAN))
+        .collect();
     if f.iter().any(|v| v.is_nan()) {
         let side0 = sizes[0][0].max(sizes[0][1]);
         let best_ratio = grid(0)
             .into_iter()
             .map(|v| v / side0)
             .min_by(|a, b| {
-                let fa: Vec<f64> = (0..n).map(|c| if f[c].is_nan() { a * sizes[c][0].max(sizes[c][1]) } else { f[c] }).collect();
-                let fb: Vec<f64> = (0..n).map(|c| if f[c].is_nan() { b * sizes[c][0].max(sizes[c][1]) } else { f[c] }).collect();
+                let fa: Vec<f64> = (0..n)
+                    .map(|c| {
+                        if f[c].is_nan() {
+                            a * sizes[c][0].max(sizes[c][1])
+                        } else {
+                            f[c]
+                        }
+                    })
+                    .collect();
+                let fb: Vec<f64> = (0..n)
+                    .map(|c| {
+                        if f[c].is_nan() {
+                            b * sizes[c][0].max(sizes[c][1])
+                        } else {
+                            f[c]
+                        }
+                    })
+                    .collect();
                 total_cost(pairs, &fa, sizes).total_cmp(&total_cost(pairs, &fb, sizes))
             })
             .expect("grid is not empty");

@@ -16,8 +16,12 @@ pub mod world_frame;
 
 use crate::camera::{Camera, Intrinsics, Pose, Rig};
 use crate::geometry::essential::pose_from_fundamental;
-use crate::global::rotation_averaging::{RelativeRotation, RotationAveragingReport, average_rotations};
-use crate::global::translation_averaging::{RelativeDirection, TranslationAveragingReport, average_translations};
+use crate::global::rotation_averaging::{
+    RelativeRotation, RotationAveragingReport, average_rotations,
+};
+use crate::global::translation_averaging::{
+    RelativeDirection, TranslationAveragingReport, average_translations,
+};
 use crate::{Error, Result};
 use nalgebra::Vector2;
 use pairwise::{Correspondences, PairGeometry};
@@ -65,15 +69,32 @@ pub fn initial_rig(
     for (g, c) in pairs.iter().zip(corr) {
         let Some(f) = g.f else { continue };
         let (x1, x2): (Vec<Vector2<f64>>, Vec<Vector2<f64>>) =
-            c.x1.iter().zip(&c.x2).zip(&g.inlier_mask).filter(|(_, m)| **m).map(|((a, b), _)| (*a, *b)).unzip();
-        let Ok((pose, in_front)) = pose_from_fundamental(&f, &intrinsics[g.i], &intrinsics[g.j], &x1, &x2) else {
+            c.x1.iter()
+                .zip(&c.x2)
+                .zip(&g.inlier_mask)
+                .filter(|(_, m)| **m)
+                .map(|((a, b), _)| (*a, *b))
+                .unzip();
+        let Ok((pose, in_front)) =
+            pose_from_fundamental(&f, &intrinsics[g.i], &intrinsics[g.j], &x1, &x2)
+        else {
             continue;
         };
-        reports.push(RelativePoseReport { i: g.i, j: g.j, in_front, inliers: x1.len() });
+        reports.push(RelativePoseReport {
+            i: g.i,
+            j: g.j,
+            in_front,
+            inliers: x1.len(),
+        });
         if in_front * 2 < x1.len() {
             continue;
         }
-        rel_r.push(RelativeRotation { i: g.i, j: g.j, r: pose.r, weight: in_front as f64 });
+        rel_r.push(RelativeRotation {
+            i: g.i,
+            j: g.j,
+            r: pose.r,
+            weight: in_front as f64,
+        });
         rel_pose.push((g.i, g.j, pose, in_front as f64));
     }
     let mut linked = vec![false; n];
@@ -81,7 +102,10 @@ pub fn initial_rig(
         linked[r.i] = true;
         linked[r.j] = true;
     }
-    let isolated: Vec<&str> = (0..n).filter(|&c| !linked[c]).map(|c| names[c].as_str()).collect();
+    let isolated: Vec<&str> = (0..n)
+        .filter(|&c| !linked[c])
+        .map(|c| names[c].as_str())
+        .collect();
     if !isolated.is_empty() {
         return Err(Error::Degenerate(format!(
             "camera(s) {} share no usable two-view geometry with any other camera (too few common keypoints, or no consistent F): they cannot be placed",
@@ -91,11 +115,30 @@ pub fn initial_rig(
     let (rotations, ra) = average_rotations(n, &rel_r)?;
     let dirs: Vec<RelativeDirection> = rel_pose
         .iter()
-        .map(|&(i, j, ref p, w)| RelativeDirection { i, j, u: (rotations[j].transpose() * p.t).normalize(), weight: w })
+        .map(|&(i, j, ref p, w)| RelativeDirection {
+            i,
+            j,
+            u: (rotations[j].transpose() * p.t).normalize(),
+            weight: w,
+        })
         .collect();
     let (centres, ta) = average_translations(n, &dirs)?;
     let cameras = (0..n)
-        .map(|c| Camera::new(names[c].clone(), intrinsics[c], Pose::from_center(rotations[c], &centres[c]), sizes[c]))
+        .map(|c| {
+            Camera::new(
+                names[c].clone(),
+                intrinsics[c],
+                Pose::from_center(rotations[c], &centres[c]),
+                sizes[c],
+            )
+        })
         .collect();
-    Ok((Rig::new(cameras), InitialRigReport { pairs: reports, rotation_averaging: ra, translation_averaging: ta }))
+    Ok((
+        Rig::new(cameras),
+        InitialRigReport {
+            pairs: reports,
+            rotation_averaging: ra,
+            translation_averaging: ta,
+        },
+    ))
 }

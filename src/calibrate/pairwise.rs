@@ -20,11 +20,19 @@ pub struct Correspondences {
 
 /// Pools the correspondences of cameras `a` and `b` over every frame where both have a
 /// subject.
-pub fn correspondences(detections: &Detections, subjects: &[Vec<Option<usize>>], a: usize, b: usize, threshold: f64) -> Correspondences {
+pub fn correspondences(
+    detections: &Detections,
+    subjects: &[Vec<Option<usize>>],
+    a: usize,
+    b: usize,
+    threshold: f64,
+) -> Correspondences {
     let mut out = Correspondences::default();
     let (ca, cb) = (&detections.cameras[a], &detections.cameras[b]);
     for f in 0..detections.frames.len() {
-        let (Some(sa), Some(sb)) = (subjects[a][f], subjects[b][f]) else { continue };
+        let (Some(sa), Some(sb)) = (subjects[a][f], subjects[b][f]) else {
+            continue;
+        };
         let (pa, pb) = (&ca.frames[f][sa], &cb.frames[f][sb]);
         for (j, (ka, kb)) in pa.keypoints.iter().zip(&pb.keypoints).enumerate() {
             if ka.is_confident(threshold) && kb.is_confident(threshold) {
@@ -63,7 +71,14 @@ pub struct PairGeometry {
 
 /// RANSAC F for the pair, or a recorded failure when there are fewer than `min_corr`
 /// correspondences or RANSAC finds no model.
-pub fn estimate_pair(i: usize, j: usize, corr: &Correspondences, threshold_px: f64, min_corr: usize, seed: u64) -> PairGeometry {
+pub fn estimate_pair(
+    i: usize,
+    j: usize,
+    corr: &Correspondences,
+    threshold_px: f64,
+    min_corr: usize,
+    seed: u64,
+) -> PairGeometry {
     let mut g = PairGeometry {
         i,
         j,
@@ -75,21 +90,33 @@ pub fn estimate_pair(i: usize, j: usize, corr: &Correspondences, threshold_px: f
         failure: None,
     };
     if corr.x1.len() < min_corr {
-        g.failure = Some(format!("{} correspondences, fewer than the {min_corr} required", corr.x1.len()));
+        g.failure = Some(format!(
+            "{} correspondences, fewer than the {min_corr} required",
+            corr.x1.len()
+        ));
         return g;
     }
-    let opts = RansacOptions { threshold: threshold_px, seed, ..RansacOptions::default() };
+    let opts = RansacOptions {
+        threshold: threshold_px,
+        seed,
+        ..RansacOptions::default()
+    };
     match estimate_fundamental(&corr.x1, &corr.x2, &opts) {
         Ok((f, rep)) => {
             let (mut s, mut n) = (0.0, 0usize);
             for (k, &m) in rep.inlier_mask.iter().enumerate() {
                 if m {
-                    s += crate::geometry::fundamental::sampson_squared(&f, &corr.x1[k], &corr.x2[k]);
+                    s +=
+                        crate::geometry::fundamental::sampson_squared(&f, &corr.x1[k], &corr.x2[k]);
                     n += 1;
                 }
             }
             g.inliers = rep.num_inliers;
-            g.inlier_rms_sampson_px = if n > 0 { (s / n as f64).sqrt() } else { f64::NAN };
+            g.inlier_rms_sampson_px = if n > 0 {
+                (s / n as f64).sqrt()
+            } else {
+                f64::NAN
+            };
             if rep.num_inliers < min_corr {
                 g.failure = Some(format!("only {} RANSAC inliers", rep.num_inliers));
             } else {

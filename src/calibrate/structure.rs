@@ -21,7 +21,14 @@ pub struct StructureReport {
 
 /// The observation of keypoint `j` of the subject in camera `c`, frame `f`: pixel and
 /// confidence, when confident.
-pub fn observation(det: &Detections, subjects: &[Vec<Option<usize>>], c: usize, f: usize, j: usize, threshold: f64) -> Option<(Vector2<f64>, f64)> {
+pub fn observation(
+    det: &Detections,
+    subjects: &[Vec<Option<usize>>],
+    c: usize,
+    f: usize,
+    j: usize,
+    threshold: f64,
+) -> Option<(Vector2<f64>, f64)> {
     let k = &det.cameras[c].frames[f][subjects[c][f]?].keypoints[j];
     k.is_confident(threshold).then(|| (k.pixel(), k.confidence))
 }
@@ -35,24 +42,41 @@ pub fn triangulate_all(
     subjects: &[Vec<Option<usize>>],
     confidence: f64,
     threshold_px: f64,
-) -> (Vec<Vec<Option<Vector3<f64>>>>, Vec<Vec<Vec<bool>>>, StructureReport) {
+) -> (
+    Vec<Vec<Option<Vector3<f64>>>>,
+    Vec<Vec<Vec<bool>>>,
+    StructureReport,
+) {
     let n = rig.len();
     let (nf, nk) = (det.frames.len(), det.num_keypoints);
     let mut inliers = vec![vec![vec![false; nk]; nf]; n];
-    let mut report = StructureReport { candidates: 0, triangulated: 0, rejected_observations: 0, kept_observations: 0 };
-    let opts = RobustOptions { threshold_px, refine: true };
+    let mut report = StructureReport {
+        candidates: 0,
+        triangulated: 0,
+        rejected_observations: 0,
+        kept_observations: 0,
+    };
+    let opts = RobustOptions {
+        threshold_px,
+        refine: true,
+    };
     let mut points = vec![vec![None; nk]; nf];
     for f in 0..nf {
         for j in 0..nk {
-            let views: Vec<(usize, Vector2<f64>)> =
-                (0..n).filter_map(|c| observation(det, subjects, c, f, j, confidence).map(|(p, _)| (c, p))).collect();
+            let views: Vec<(usize, Vector2<f64>)> = (0..n)
+                .filter_map(|c| {
+                    observation(det, subjects, c, f, j, confidence).map(|(p, _)| (c, p))
+                })
+                .collect();
             if views.len() < 2 {
                 continue;
             }
             report.candidates += 1;
             let cams: Vec<&Camera> = views.iter().map(|&(c, _)| &rig.cameras[c]).collect();
             let px: Vec<Vector2<f64>> = views.iter().map(|&(_, p)| p).collect();
-            let Some(r) = triangulate(&cams, &px, &opts) else { continue };
+            let Some(r) = triangulate(&cams, &px, &opts) else {
+                continue;
+            };
             let kept = r.inliers.iter().filter(|&&b| b).count();
             if kept < 2 {
                 report.rejected_observations += views.len();

@@ -10,7 +10,12 @@ use nalgebra::Vector2;
 pub const MAX_JUMP_FRACTION: f64 = 0.15;
 
 fn centroid(p: &Person, threshold: f64) -> Option<Vector2<f64>> {
-    let pts: Vec<Vector2<f64>> = p.keypoints.iter().filter(|k| k.is_confident(threshold)).map(|k| k.pixel()).collect();
+    let pts: Vec<Vector2<f64>> = p
+        .keypoints
+        .iter()
+        .filter(|k| k.is_confident(threshold))
+        .map(|k| k.pixel())
+        .collect();
     (!pts.is_empty()).then(|| pts.iter().sum::<Vector2<f64>>() / pts.len() as f64)
 }
 
@@ -20,7 +25,11 @@ fn centroid(p: &Person, threshold: f64) -> Option<Vector2<f64>> {
 /// previous subject's, unless it moved more than [`MAX_JUMP_FRACTION`] of the image diagonal,
 /// in which case the most confident person restarts the track. `diagonals[c]` is camera `c`'s
 /// image diagonal in px.
-pub fn track_subjects(detections: &Detections, diagonals: &[f64], threshold: f64) -> Vec<Vec<Option<usize>>> {
+pub fn track_subjects(
+    detections: &Detections,
+    diagonals: &[f64],
+    threshold: f64,
+) -> Vec<Vec<Option<usize>>> {
     detections
         .cameras
         .iter()
@@ -53,7 +62,11 @@ pub fn track_subjects(detections: &Detections, diagonals: &[f64], threshold: f64
 /// How much the subject moves: per camera, the median over keypoints of the RMS distance of
 /// the keypoint's confident detections from their mean position, px. A static person gives
 /// only as many distinct correspondences as the layout has keypoints.
-pub fn motion_extent(detections: &Detections, subjects: &[Vec<Option<usize>>], threshold: f64) -> Vec<f64> {
+pub fn motion_extent(
+    detections: &Detections,
+    subjects: &[Vec<Option<usize>>],
+    threshold: f64,
+) -> Vec<f64> {
     detections
         .cameras
         .iter()
@@ -74,7 +87,11 @@ pub fn motion_extent(detections: &Detections, subjects: &[Vec<Option<usize>>], t
                         return None;
                     }
                     let mean = pts.iter().sum::<Vector2<f64>>() / pts.len() as f64;
-                    Some((pts.iter().map(|p| (p - mean).norm_squared()).sum::<f64>() / pts.len() as f64).sqrt())
+                    Some(
+                        (pts.iter().map(|p| (p - mean).norm_squared()).sum::<f64>()
+                            / pts.len() as f64)
+                            .sqrt(),
+                    )
                 })
                 .collect();
             spreads.sort_by(f64::total_cmp);
