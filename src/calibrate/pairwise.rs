@@ -29,8 +29,8 @@ pub fn correspondences(
 ) -> Correspondences {
     let mut out = Correspondences::default();
     let (ca, cb) = (&detections.cameras[a], &detections.cameras[b]);
-    for f in 0..detections.frames.len() {
-        let (Some(sa), Some(sb)) = (subjects[a][f], subjects[b][f]) else {
+    for (f, (sa, sb)) in subjects[a].iter().zip(&subjects[b]).enumerate() {
+        let (Some(sa), Some(sb)) = (*sa, *sb) else {
             continue;
         };
         let (pa, pb) = (&ca.frames[f][sa], &cb.frames[f][sb]);

@@ -19,6 +19,12 @@ pub struct StructureReport {
     pub kept_observations: usize,
 }
 
+/// 3D joints `[frame][keypoint]`.
+pub type Points = Vec<Vec<Option<Vector3<f64>>>>;
+
+/// Per observation `[camera][frame][keypoint]`: whether it is an inlier of its joint.
+pub type InlierMask = Vec<Vec<Vec<bool>>>;
+
 /// The observation of keypoint `j` of the subject in camera `c`, frame `f`: pixel and
 /// confidence, when confident.
 pub fn observation(
@@ -42,11 +48,7 @@ pub fn triangulate_all(
     subjects: &[Vec<Option<usize>>],
     confidence: f64,
     threshold_px: f64,
-) -> (
-    Vec<Vec<Option<Vector3<f64>>>>,
-    Vec<Vec<Vec<bool>>>,
-    StructureReport,
-) {
+) -> (Points, InlierMask, StructureReport) {
     let n = rig.len();
     let (nf, nk) = (det.frames.len(), det.num_keypoints);
     let mut inliers = vec![vec![vec![false; nk]; nf]; n];

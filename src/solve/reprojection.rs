@@ -67,6 +67,7 @@ mod tests {
             p1: 1e-3,
             p2: -2e-3,
             k3: 0.01,
+            ..Distortion::none()
         };
         let x = Vector3::new(0.3, 0.1, 0.8);
         let m = Vector2::new(400.0, 600.0);
