@@ -29,6 +29,7 @@ pub mod io;
 pub mod layout;
 pub mod motion;
 pub mod numdiff;
+pub mod rigs;
 pub mod robust;
 pub mod triangulation;
 
