@@ -31,6 +31,7 @@ pub mod motion;
 pub mod numdiff;
 pub mod rigs;
 pub mod robust;
+pub mod synth;
 pub mod triangulation;
 
 pub use error::{Error, Result};

@@ -1,7 +1,7 @@
 //! Camera rigs to synthesize and evaluate with: the Human3.6M rig, CMU Panoptic calibration
 //! files, and procedural rigs (ring, dome, random placements).
 
-mod fields;
+pub(crate) mod fields;
 pub mod h36m;
 pub mod panoptic;
 pub mod procedural;

@@ -1,0 +1,3 @@
+//! Synthetic data: detector-like noise on ideal keypoints.
+
+pub mod noise;
