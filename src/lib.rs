@@ -21,6 +21,7 @@
 
 pub mod camera;
 pub mod check;
+pub mod datasets;
 pub mod error;
 pub mod eval;
 pub mod gc;
