@@ -65,7 +65,7 @@ pub struct NoiseOptions {
     pub dropout_rate: f64,
     /// Whether joints hidden behind the torso proxy are missing. Default true.
     pub occlusion: bool,
-    /// Radius of the torso's proxy sphere, m. Default 0.2.
+    /// Radius of the torso's proxy sphere, m. Default 0.15 (half a shoulder width: on CMU walking seen by the default dome, 7 % of keypoints are hidden, mostly elbows, wrists and hips).
     pub torso_radius_m: f64,
     /// Error at which an inlier's confidence falls to `exp(-1/2) ≈ 0.61` before scatter, px.
     /// Default 10.
@@ -92,7 +92,7 @@ impl Default for NoiseOptions {
             whole_body_swap_fraction: 0.25,
             dropout_rate: 0.02,
             occlusion: true,
-            torso_radius_m: 0.2,
+            torso_radius_m: 0.15,
             confidence_scale_px: 10.0,
             confidence_noise: 0.08,
             second_person: false,
