@@ -40,15 +40,15 @@ pub struct PanopticCalibration {
     pub source: Option<String>,
     /// Every entry of `cameras`, in file order.
     pub sensors: Vec<PanopticSensor>,
+    /// The entries as read, parsed into cameras on selection.
+    entries: Vec<Value>,
 }
 
 impl PanopticCalibration {
     /// Reads the list of sensors; cameras are parsed (strictly) when selected with
     /// [`PanopticCalibration::rig`], so that a malformed VGA entry does not block the HD rig.
-    pub fn read(path: &Path) -> Result<(Self, Value)> {
-        let v = read_json(path)?;
-        let me = Self::from_value(&v, path)?;
-        Ok((me, v))
+    pub fn read(path: &Path) -> Result<Self> {
+        Self::from_value(&read_json(path)?, path)
     }
 
     /// The sensor list of an already-read file; `path` is used in error messages.
@@ -58,8 +58,8 @@ impl PanopticCalibration {
             .get("calibDataSource")
             .and_then(Value::as_str)
             .map(str::to_string);
-        let sensors = top
-            .array(v, "cameras")?
+        let entries = top.array(v, "cameras")?.clone();
+        let sensors = entries
             .iter()
             .enumerate()
             .map(|(i, c)| {
@@ -76,17 +76,14 @@ impl PanopticCalibration {
             path: path.to_path_buf(),
             source,
             sensors,
+            entries,
         })
     }
 
     /// The cameras of type `kind` (`"hd"` for the usual rig) in file order, or only those named
     /// in `names` (in the order of `names`). Errors name the file, the camera and the field; a
     /// name that is not a camera of that type is an error too.
-    pub fn rig(&self, v: &Value, kind: &str, names: Option<&[&str]>) -> Result<Rig> {
-        let entries = v
-            .get("cameras")
-            .and_then(Value::as_array)
-            .ok_or_else(|| Error::parse(&self.path, "field `cameras`: missing"))?;
+    pub fn rig(&self, kind: &str, names: Option<&[&str]>) -> Result<Rig> {
         let of_kind: Vec<usize> = (0..self.sensors.len())
             .filter(|&i| self.sensors[i].kind == kind)
             .collect();
@@ -121,7 +118,7 @@ impl PanopticCalibration {
                     &self.path,
                     format!("cameras[{i}] ({})", self.sensors[i].name),
                 );
-                camera(&entries[i], &self.sensors[i].name, &at)
+                camera(&self.entries[i], &self.sensors[i].name, &at)
             })
             .collect::<Result<Vec<_>>>()?;
         Ok(Rig::new(cameras))
@@ -131,8 +128,7 @@ impl PanopticCalibration {
 /// The HD rig (type `hd`, 31 cameras in a full file) of a Panoptic calibration file, or the
 /// HD cameras named in `names`.
 pub fn read_panoptic_rig(path: &Path, names: Option<&[&str]>) -> Result<Rig> {
-    let (cal, v) = PanopticCalibration::read(path)?;
-    cal.rig(&v, "hd", names)
+    PanopticCalibration::read(path)?.rig("hd", names)
 }
 
 fn camera(c: &Value, name: &str, at: &At) -> Result<Camera> {
@@ -179,21 +175,21 @@ mod tests {
         let v = file();
         let cal = PanopticCalibration::from_value(&v, Path::new("calibration_x.json")).unwrap();
         assert_eq!(cal.sensors.len(), 3);
-        let rig = cal.rig(&v, "hd", None).unwrap();
+        let rig = cal.rig("hd", None).unwrap();
         assert_eq!(rig.names(), ["00_00", "00_01"]);
         let c = &rig.cameras[0];
         assert_eq!(c.pose.t, nalgebra::Vector3::new(0.1, -0.2, 3.0));
         assert_eq!(c.intrinsics.fy, 1401.0);
         assert_eq!(c.distortion.p2, -0.002);
-        let sub = cal.rig(&v, "hd", Some(&["00_01"])).unwrap();
+        let sub = cal.rig("hd", Some(&["00_01"])).unwrap();
         assert_eq!(sub.names(), ["00_01"]);
-        let e = cal.rig(&v, "hd", Some(&["01_01"])).unwrap_err().to_string();
+        let e = cal.rig("hd", Some(&["01_01"])).unwrap_err().to_string();
         assert!(
             e.contains("calibration_x.json") && e.contains("01_01"),
             "{e}"
         );
         // The VGA entry has no K: selecting it fails and names the field and the camera.
-        let e = cal.rig(&v, "vga", None).unwrap_err().to_string();
+        let e = cal.rig("vga", None).unwrap_err().to_string();
         assert!(
             e.contains("cameras[1] (01_01)") && e.contains("`K`: missing"),
             "{e}"
@@ -205,14 +201,15 @@ mod tests {
         let mut v = file();
         v["cameras"][2]["R"][0][1] = json!(-1.00001);
         let cal = PanopticCalibration::from_value(&v, Path::new("c.json")).unwrap();
-        let e = cal.rig(&v, "hd", None).unwrap_err().to_string();
+        let e = cal.rig("hd", None).unwrap_err().to_string();
         assert!(
             e.contains("cameras[2] (00_01)") && e.contains("`R`") && e.contains("not a rotation"),
             "{e}"
         );
         let mut v = file();
         v["cameras"][0]["t"] = json!([[1.0], [2.0]]);
-        let e = cal.rig(&v, "hd", None).unwrap_err().to_string();
+        let cal = PanopticCalibration::from_value(&v, Path::new("c.json")).unwrap();
+        let e = cal.rig("hd", None).unwrap_err().to_string();
         assert!(e.contains("cameras[0] (00_00)") && e.contains("`t`"), "{e}");
     }
 }

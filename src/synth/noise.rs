@@ -299,6 +299,17 @@ pub struct PersonDetection {
     pub swapped: Vec<bool>,
 }
 
+impl PersonDetection {
+    /// The keypoints as OpenPose writes them: `[x, y, confidence]` per joint, `[0, 0, 0]` for a
+    /// missing one.
+    pub fn openpose_triplets(&self) -> Vec<[f64; 3]> {
+        self.keypoints
+            .iter()
+            .map(|k| k.map_or([0.0; 3], |k| [k.pixel.x, k.pixel.y, k.confidence]))
+            .collect()
+    }
+}
+
 /// The detections of one view (camera and frame).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ViewDetections {
@@ -889,6 +900,9 @@ mod tests {
         assert_eq!(d.keypoints[0].unwrap().confidence, 1.0);
         assert_eq!(d.keypoints[0].unwrap().pixel, cam.project(&js[0]));
         assert!(d.ideal[2].is_none() && d.keypoints[1].is_none());
+        let t = d.openpose_triplets();
+        assert_eq!(t[0], [d.ideal[0].unwrap().x, d.ideal[0].unwrap().y, 1.0]);
+        assert_eq!(t[1..], [[0.0; 3], [0.0; 3]]);
     }
 
     #[test]
