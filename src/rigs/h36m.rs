@@ -132,7 +132,8 @@ fn camera(c: &Value, at: &At) -> Result<Camera> {
         cy,
         skew: 0.0,
     };
-    if let Ok(k) = at.matrix3(c, "K") {
+    if c.get("K").is_some() {
+        let k = at.matrix3(c, "K")?;
         if (k - intrinsics.matrix()).amax() > 1e-9 * fx.max(fy) {
             return Err(at.err("K", "disagrees with `f` and `c`"));
         }
@@ -150,7 +151,8 @@ fn camera(c: &Value, at: &At) -> Result<Camera> {
     let r = at.rotation(c, "R_world_to_cam")?;
     let t = at.vector3(c, "t_world_to_cam_m")?;
     let pose = Pose::new(r, t);
-    if let Ok(center) = at.vector3(c, "center_world_m") {
+    if c.get("center_world_m").is_some() {
+        let center = at.vector3(c, "center_world_m")?;
         let gap = (pose.center() - center).norm();
         if gap > CENTER_TOL_M {
             return Err(at.err(
@@ -260,6 +262,13 @@ mod tests {
         v["subjects"]["S1"][0].as_object_mut().unwrap().remove("p");
         let e = H36mCameras::from_value(&v, path).unwrap_err().to_string();
         assert!(e.contains("`p`: missing"), "{e}");
+        let mut v = base.clone();
+        v["subjects"]["S11"][0]["K"][0][0] = 1000.0.into();
+        let e = H36mCameras::from_value(&v, path).unwrap_err().to_string();
+        assert!(
+            e.contains("subjects.S11[0]") && e.contains("`K`: disagrees"),
+            "{e}"
+        );
         let mut v = base;
         v["subjects"]["S1"][3]["k"] = serde_json::json!([0.1, 0.2]);
         let e = H36mCameras::from_value(&v, path).unwrap_err().to_string();
