@@ -22,6 +22,7 @@
 pub mod calibrate;
 pub mod camera;
 pub mod check;
+pub mod datasets;
 pub mod error;
 pub mod eval;
 pub mod figure;
@@ -32,9 +33,10 @@ pub mod io;
 pub mod layout;
 pub mod motion;
 pub mod numdiff;
+pub mod rigs;
 pub mod robust;
 pub mod solve;
-/// Seeded synthetic scenes (cameras around a person-sized cloud) for tests and benchmarks.
+/// Synthetic data: seeded scenes and detector-like noise for tests and benchmarks.
 pub mod synth;
 pub mod triangulation;
 

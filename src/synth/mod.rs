@@ -1,4 +1,5 @@
-//! Seeded synthetic scenes for tests and benchmarks: random generic cameras around a
-//! person-sized point cloud, and the reference scene of issue #2.
+//! Synthetic data for tests and benchmarks: seeded random cameras around a person-sized point
+//! cloud (the reference scene of issue #2), and detector-like noise on ideal keypoints.
 
+pub mod noise;
 pub mod scene;
