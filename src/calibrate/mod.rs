@@ -10,6 +10,7 @@
 
 pub mod intrinsics;
 pub mod pairwise;
+pub mod pipeline;
 pub mod structure;
 pub mod subject;
 pub mod world_frame;

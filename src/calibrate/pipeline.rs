@@ -1,0 +1,377 @@
+//! The whole calibration: every stage in order, each with its report, and the diagnoses that
+//! stop a run rather than return a wrong rig.
+
+use super::intrinsics::{FocalEstimate, estimate_focals};
+use super::pairwise::{Correspondences, PairGeometry, correspondences, estimate_pair};
+use super::structure::{StructureReport, observation, triangulate_all};
+use super::subject::{motion_extent, track_subjects};
+use super::world_frame::{self, BodyModel, WorldFrameReport};
+use super::{InitialRigReport, initial_rig};
+use crate::camera::{Intrinsics, Rig};
+use crate::io::openpose::Detections;
+use crate::robust::loss::Loss;
+use crate::solve::{BoneLengthOptions, Freedom, RefineOptions, RefineReport, ReprojectionOptions, refine};
+use crate::{Error, Result};
+use nalgebra::Vector3;
+use serde::Serialize;
+
+/// Settings of [`calibrate`].
+#[derive(Clone, Debug)]
+pub struct CalibrateOptions {
+    /// Image size `[w, h]` of every camera, px (the principal point starts at the centre).
+    pub image_sizes: Vec<[f64; 2]>,
+    /// A keypoint is used when its confidence is above this. Default 0.3.
+    pub confidence: f64,
+    /// A known focal length for every camera, px (`--focal-px`). Default none.
+    pub focal_px: Option<f64>,
+    /// Known intrinsics per camera (`--intrinsics FILE`): kept fixed. Default none.
+    pub intrinsics: Option<Vec<Intrinsics>>,
+    /// RANSAC threshold on the Sampson distance, px. Default `0.6%` of the image diagonal
+    /// (13 px at 1088 x 1920, 8.5 px at 1000 x 1000): about three times the noise of a good
+    /// 2D detector at that resolution.
+    pub sampson_threshold_px: Option<f64>,
+    /// A camera pair needs this many correspondences. Default 30.
+    pub min_correspondences: usize,
+    /// Robust loss of the reprojection error in the refinement. Default soft-L1 at 3 px.
+    pub loss: Loss,
+    /// Outlier rejection thresholds of the refinement, px (Anipose-style). Default
+    /// `[20, 12, 8]`.
+    pub outlier_thresholds_px: Vec<f64>,
+    /// Free the principal point in the refinement. Default false.
+    pub free_principal_point: bool,
+    /// Free the radial distortion `k1` in the refinement. Default false.
+    pub free_k1: bool,
+    /// The body's keypoints for the world frame (scale, up, floor) and the bone-length family;
+    /// `None` leaves the reconstruction's own scale and orientation, with a warning.
+    pub body: Option<BodyModel>,
+    /// Seed of every random choice (RANSAC). Default 0.
+    pub seed: u64,
+}
+
+impl CalibrateOptions {
+    /// Defaults for cameras of the given image sizes.
+    pub fn new(image_sizes: Vec<[f64; 2]>) -> Self {
+        Self {
+            image_sizes,
+            confidence: 0.3,
+            focal_px: None,
+            intrinsics: None,
+            sampson_threshold_px: None,
+            min_correspondences: 30,
+            loss: Loss::SoftL1(3.0),
+            outlier_thresholds_px: vec![20.0, 12.0, 8.0],
+            free_principal_point: false,
+            free_k1: false,
+            body: None,
+            seed: 0,
+        }
+    }
+
+    /// Checks every field.
+    pub fn validate(&self, num_cameras: usize) -> Result<()> {
+        if self.image_sizes.len() != num_cameras {
+            return Err(Error::Invalid(format!(
+                "{} image sizes for {num_cameras} cameras",
+                self.image_sizes.len()
+            )));
+        }
+        for (c, s) in self.image_sizes.iter().enumerate() {
+            if !(s[0] > 0.0 && s[1] > 0.0 && s[0].is_finite() && s[1].is_finite()) {
+                return Err(Error::Invalid(format!("camera {c}: image size {s:?} is not positive")));
+            }
+        }
+        if !(0.0..1.0).contains(&self.confidence) {
+            return Err(Error::Invalid(format!("confidence must be in [0, 1), got {}", self.confidence)));
+        }
+        if let Some(f) = self.focal_px {
+            if !(f.is_finite() && f > 0.0) {
+                return Err(Error::Invalid(format!("--focal-px must be positive, got {f}")));
+            }
+        }
+        if let Some(k) = &self.intrinsics {
+            if k.len() != num_cameras {
+                return Err(Error::Invalid(format!("intrinsics for {} cameras, detections for {num_cameras}", k.len())));
+            }
+        }
+        self.loss.validate().map_err(Error::Invalid)?;
+        Ok(())
+    }
+}
+
+/// Every stage's figures.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct CalibrationReport {
+    /// `ok`, or `failed` with `error` saying why.
+    pub status: String,
+    /// The diagnosis of a failed run.
+    pub error: Option<String>,
+    /// Camera names, in order.
+    pub cameras: Vec<String>,
+    /// Frames used.
+    pub frames: usize,
+    /// Per camera: how far the subject's keypoints move over the sequence (median RMS, px).
+    pub subject_motion_px: Vec<f64>,
+    /// Stage 2: per pair, correspondences, RANSAC inliers and residual.
+    pub pairs: Vec<PairGeometry>,
+    /// Stage 3: focal estimates, with how well each is determined.
+    pub focal: Vec<FocalEstimate>,
+    /// Stage 4: the common field-of-view search, `[focal / larger image side, median
+    /// reprojection px]` per candidate (empty when focal lengths were given).
+    pub focal_search: Vec<[f64; 2]>,
+    /// Stage 4: relative poses and the rotation-averaging certificate.
+    pub initial_rig: Option<InitialRigReport>,
+    /// Stage 5: triangulation.
+    pub structure: Option<StructureReport>,
+    /// Stage 6: the bundle adjustment, with per-camera reprojection statistics.
+    pub refinement: Option<RefineReport>,
+    /// Stage 7: the world frame.
+    pub world_frame: Option<WorldFrameReport>,
+    /// Warnings from every stage.
+    pub warnings: Vec<String>,
+    /// Wall time of the whole run, seconds.
+    pub time_s: f64,
+}
+
+/// A finished calibration.
+#[derive(Clone, Debug)]
+pub struct Calibration {
+    /// The rig (metres, z up, origin on the floor when a body model was given).
+    pub rig: Rig,
+    /// The subject's joints `[frame][keypoint]`, same frame.
+    pub points: Vec<Vec<Option<Vector3<f64>>>>,
+    /// The report.
+    pub report: CalibrationReport,
+}
+
+/// A run that stopped with a diagnosis: the error and the report up to that point.
+#[derive(Debug)]
+pub struct CalibrationFailure {
+    /// What went wrong.
+    pub error: Error,
+    /// Every stage that ran.
+    pub report: CalibrationReport,
+}
+
+fn fail(mut report: CalibrationReport, error: Error, start: std::time::Instant) -> Box<CalibrationFailure> {
+    report.status = "failed".into();
+    report.error = Some(error.to_string());
+    report.time_s = start.elapsed().as_secs_f64();
+    Box::new(CalibrationFailure { error, report })
+}
+
+/// A static subject moves less than this fraction of the image diagonal (per keypoint, RMS)
+/// in every camera: its keypoints give only as many distinct correspondences as the layout has
+/// keypoints, which cannot determine a rig with unknown intrinsics.
+pub const STATIC_FRACTION: f64 = 0.005;
+
+/// How well a rig explains all views at once: the median reprojection error (px) of the
+/// joints that three or more cameras see, triangulated robustly (`None` without such joints).
+fn multiview_score(rig: &Rig, det: &Detections, subjects: &[Vec<Option<usize>>], tau: f64, thr: f64) -> Option<f64> {
+    let (points, inliers, _) = triangulate_all(rig, det, subjects, tau, thr);
+    let mut errs = Vec::new();
+    for (f, frame) in points.iter().enumerate() {
+        for (j, p) in frame.iter().enumerate() {
+            let Some(p) = p else { continue };
+            let views: Vec<usize> = (0..rig.len()).filter(|&c| observation(det, subjects, c, f, j, tau).is_some()).collect();
+            if views.len() < 3 {
+                continue;
+            }
+            for &c in &views {
+                let (px, _) = observation(det, subjects, c, f, j, tau)?;
+                let e = (rig.cameras[c].project(p) - px).norm();
+                errs.push(if inliers[c][f][j] { e } else { e.max(thr) });
+            }
+        }
+    }
+    if errs.is_empty() {
+        return None;
+    }
+    errs.sort_by(f64::total_cmp);
+    Some(errs[errs.len() / 2])
+}
+
+/// Calibrates a rig from detections alone. See the module documentation of
+/// [`crate::calibrate`] for the stages.
+pub fn calibrate(det: &Detections, opts: &CalibrateOptions) -> std::result::Result<Calibration, Box<CalibrationFailure>> {
+    let start = std::time::Instant::now();
+    let n = det.num_cameras();
+    let mut report = CalibrationReport {
+        status: "running".into(),
+        cameras: det.cameras.iter().map(|c| c.name.clone()).collect(),
+        frames: det.frames.len(),
+        ..CalibrationReport::default()
+    };
+    if n < 2 {
+        return Err(fail(
+            report,
+            Error::Degenerate(format!("{n} camera folder(s) in {}: calibration needs at least two cameras", det.folder.display())),
+            start,
+        ));
+    }
+    if let Err(e) = opts.validate(n) {
+        return Err(fail(report, e, start));
+    }
+    let sizes = &opts.image_sizes;
+    let diag: Vec<f64> = sizes.iter().map(|s| (s[0] * s[0] + s[1] * s[1]).sqrt()).collect();
+    let tau = opts.confidence;
+
+    // 1. Subjects.
+    let mut subjects = track_subjects(det, &diag, tau);
+    report.subject_motion_px = motion_extent(det, &subjects, tau);
+    if report.subject_motion_px.iter().zip(&diag).all(|(m, d)| *m < STATIC_FRACTION * d) {
+        let e = Error::Degenerate(format!(
+            "the subject is static: its keypoints move at most {:.1} px (RMS) over {} frames; a still pose gives only as many distinct points as the layout has keypoints, too few to calibrate cameras with unknown intrinsics. Record the person walking through the scene",
+            report.subject_motion_px.iter().cloned().fold(0.0, f64::max),
+            det.frames.len()
+        ));
+        return Err(fail(report, e, start));
+    }
+
+    // 2. Pairwise geometry.
+    let mut corr: Vec<Correspondences> = Vec::new();
+    for i in 0..n {
+        for j in i + 1..n {
+            let c = correspondences(det, &subjects, i, j, tau);
+            let thr = opts.sampson_threshold_px.unwrap_or(0.006 * 0.5 * (diag[i] + diag[j]));
+            let g = estimate_pair(i, j, &c, thr, opts.min_correspondences, opts.seed);
+            if let Some(why) = &g.failure {
+                report.warnings.push(format!("pair {} - {}: {why}", report.cameras[i], report.cameras[j]));
+            }
+            report.pairs.push(g);
+            corr.push(c);
+        }
+    }
+
+    // 3. Intrinsics.
+    let given: Vec<Option<f64>> = (0..n)
+        .map(|c| opts.intrinsics.as_ref().map(|k| k[c].fx).or(opts.focal_px))
+        .collect();
+    report.focal = estimate_focals(&report.pairs, sizes, &given);
+    let intrinsics: Vec<Intrinsics> = (0..n)
+        .map(|c| match &opts.intrinsics {
+            Some(k) => k[c],
+            None => Intrinsics::new(report.focal[c].focal_px, sizes[c][0] / 2.0, sizes[c][1] / 2.0),
+        })
+        .collect();
+
+    // 4. Initial rig. The focal lengths from two-view geometry are fragile on human keypoints
+    // (Bougnoux's formula scatters by tens of percent), so a common field of view is also
+    // searched, each candidate scored by how well the rig it yields explains all views at once:
+    // the median reprojection error of joints triangulated from three or more cameras.
+    let thr0 = opts.outlier_thresholds_px.first().copied().unwrap_or(20.0).max(0.01 * diag[0]);
+    let rig_for = |scale: Option<f64>| -> Option<(Rig, InitialRigReport, f64)> {
+        let k: Vec<Intrinsics> = match scale {
+            None => intrinsics.clone(),
+            Some(s) => (0..n)
+                .map(|c| Intrinsics::new(s * sizes[c][0].max(sizes[c][1]), sizes[c][0] / 2.0, sizes[c][1] / 2.0))
+                .collect(),
+        };
+        let (rig, rep) = initial_rig(&report.cameras, sizes, &k, &report.pairs, &corr).ok()?;
+        let score = multiview_score(&rig, det, &subjects, tau, thr0)?;
+        Some((rig, rep, score))
+    };
+    let mut best = rig_for(None);
+    let mut searched = Vec::new();
+    if given.iter().all(Option::is_none) {
+        let (lo, hi) = (0.4f64, 2.5f64);
+        let steps = 14;
+        for k in 0..steps {
+            let s = lo * (hi / lo).powf(k as f64 / (steps - 1) as f64);
+            if let Some(cand) = rig_for(Some(s)) {
+                searched.push([s, cand.2]);
+                if best.as_ref().is_none_or(|b| cand.2 < b.2) {
+                    best = Some(cand);
+                }
+            }
+        }
+    }
+    report.focal_search = searched;
+    let Some((rig0, rig_report, _)) = best else {
+        let e = initial_rig(&report.cameras, sizes, &intrinsics, &report.pairs, &corr)
+            .err()
+            .unwrap_or_else(|| Error::Degenerate("no focal length gave a rig whose joints triangulate in three or more views".into()));
+        return Err(fail(report, e, start));
+    };
+    if !rig_report.rotation_averaging.tight {
+        report.warnings.push(format!(
+            "the rotation-averaging relaxation is not tight (λ4/λ3 = {:.2e}): the relative rotations disagree",
+            rig_report.rotation_averaging.rank_ratio
+        ));
+    }
+    report.initial_rig = Some(rig_report);
+
+    // Cross-view subject selection now that a geometry exists.
+    if let Ok(s) = crate::check::select_subjects(&rig0, det, tau) {
+        subjects = s;
+    }
+
+    // 5. Structure.
+    let (points0, inliers, structure) = triangulate_all(&rig0, det, &subjects, tau, thr0);
+    report.structure = Some(structure);
+
+    // 6. Refinement: reprojection (+ bone lengths) with the focal lengths free.
+    let detections: Vec<Vec<Vec<_>>> = (0..n)
+        .map(|c| {
+            (0..det.frames.len())
+                .map(|f| {
+                    (0..det.num_keypoints)
+                        .map(|j| if inliers[c][f][j] { observation(det, &subjects, c, f, j, tau) } else { None })
+                        .collect()
+                })
+                .collect()
+        })
+        .collect();
+    let mut ropts = RefineOptions::default();
+    ropts.problem.intrinsics.focal = if opts.intrinsics.is_some() || opts.focal_px.is_some() { Freedom::Fixed } else { Freedom::PerCamera };
+    if opts.free_principal_point && opts.intrinsics.is_none() {
+        ropts.problem.intrinsics.principal_point = Freedom::PerCamera;
+    }
+    if opts.free_k1 && opts.intrinsics.is_none() {
+        ropts.problem.intrinsics.k1 = Freedom::PerCamera;
+    }
+    ropts.problem.reprojection = Some(ReprojectionOptions { loss: opts.loss, ..ReprojectionOptions::default() });
+    if let Some(b) = &opts.body {
+        // Bone lengths live in reconstruction units until the world-frame step: σ is 2% of the
+        // mean reference bone, converted with the units-per-metre of the first triangulation.
+        let mut ratios: Vec<f64> = b
+            .bones
+            .iter()
+            .flat_map(|&(a, c, len)| points0.iter().filter_map(move |f| Some((f[a]? - f[c]?).norm() / len)))
+            .collect();
+        ratios.sort_by(f64::total_cmp);
+        if let Some(&units_per_m) = ratios.get(ratios.len() / 2) {
+            let mean_len = b.bones.iter().map(|b| b.2).sum::<f64>() / b.bones.len() as f64;
+            let mut bl = BoneLengthOptions::new(b.bones.iter().map(|&(a, c, _)| [a, c]).collect());
+            bl.sigma_m = 0.02 * mean_len * units_per_m;
+            bl.loss = Loss::Huber(3.0);
+            ropts.problem.bone_length = Some(bl);
+        }
+    }
+    ropts.outlier_thresholds_px = opts.outlier_thresholds_px.clone();
+    ropts.min_confidence = tau;
+    let refined = match refine(&rig0, &detections, &ropts) {
+        Ok(r) => r,
+        Err(e) => return Err(fail(report, e, start)),
+    };
+    let mut rig = refined.rig;
+    let mut points = refined.points;
+    report.refinement = Some(refined.report);
+
+    // 7. World frame.
+    match &opts.body {
+        Some(body) => match world_frame::estimate(&rig, &points, body) {
+            Ok((sim, wf)) => {
+                world_frame::apply(&sim, &mut rig, &mut points);
+                report.warnings.extend(wf.warnings.iter().cloned());
+                report.world_frame = Some(wf);
+            }
+            Err(e) => return Err(fail(report, e, start)),
+        },
+        None => report.warnings.push(
+            "no body model (layout) was given: the rig keeps the reconstruction's arbitrary scale and orientation".into(),
+        ),
+    }
+    report.status = "ok".into();
+    report.time_s = start.elapsed().as_secs_f64();
+    Ok(Calibration { rig, points, report })
+}
