@@ -17,6 +17,12 @@ pub struct Motion {
     pub parents: Vec<Option<usize>>,
     /// `positions[frame][joint]`, metres.
     pub positions: Vec<Vec<Vector3<f64>>>,
+    /// `rotations[frame][joint]`: the joint's global rotation in the world frame, i.e. the
+    /// rotation that takes a direction of the rest pose (world axes) to the current one. In
+    /// a CMU rest pose the subject stands upright facing `-y` with its left along `+x`, so
+    /// `rotations[f][j] * v` turns a rest-pose offset `v` attached to joint `j` into its
+    /// world direction at frame `f`. End sites have their parent's rotation.
+    pub rotations: Vec<Vec<Matrix3<f64>>>,
     /// Frames per second.
     pub fps: f64,
 }
@@ -39,9 +45,11 @@ impl Motion {
     /// order the file lists them (the BVH convention), and the global transform is the parent's
     /// global transform times the local one.
     pub fn from_bvh(bvh: &Bvh, unit_metres: f64) -> Self {
-        let to_world = Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0) * unit_metres;
+        let axes = Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0);
+        let to_world = axes * unit_metres;
         let n = bvh.joints.len();
         let mut positions = Vec::with_capacity(bvh.frames.len());
+        let mut rotations = Vec::with_capacity(bvh.frames.len());
         let mut rot = vec![Matrix3::identity(); n];
         let mut pos = vec![Vector3::zeros(); n];
         for values in &bvh.frames {
@@ -69,11 +77,14 @@ impl Motion {
                 }
             }
             positions.push(pos.iter().map(|p| to_world * p).collect());
+            // A BVH-frame rotation seen in world axes: A R A^T.
+            rotations.push(rot.iter().map(|r| axes * r * axes.transpose()).collect());
         }
         Self {
             names: bvh.joints.iter().map(|j| j.name.clone()).collect(),
             parents: bvh.joints.iter().map(|j| j.parent).collect(),
             positions,
+            rotations,
             fps: 1.0 / bvh.frame_time,
         }
     }
@@ -115,6 +126,30 @@ mod tests {
         assert!((m.positions[1][1] - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-12);
         assert!((m.positions[1][2] - Vector3::new(2.0, 0.0, -1.0)).norm() < 1e-12);
         assert_eq!(m.fps, 2.0);
+    }
+
+    #[test]
+    fn rotations_carry_rest_offsets_to_the_bones() {
+        // Every bone is its rest offset (world axes, metres) turned by the parent's rotation.
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/mocap/cmu/131_01.bvh");
+        let bvh = Bvh::read(&path).expect("valid");
+        let m = Motion::from_bvh(&bvh, CMU_UNIT_METRES);
+        let axes = Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0);
+        for f in [0, 400, 993] {
+            for (j, joint) in bvh.joints.iter().enumerate() {
+                let Some(p) = joint.parent else { continue };
+                let rest = axes * Vector3::from(joint.offset) * CMU_UNIT_METRES;
+                let bone = m.positions[f][j] - m.positions[f][p];
+                assert!(
+                    (bone - m.rotations[f][p] * rest).norm() < 1e-12,
+                    "{} at frame {f}",
+                    joint.name
+                );
+                let r = &m.rotations[f][j];
+                assert!((r.transpose() * r - Matrix3::identity()).amax() < 1e-12);
+                assert!((r.determinant() - 1.0).abs() < 1e-12);
+            }
+        }
     }
 
     #[test]

@@ -2,6 +2,7 @@
 
 pub mod bvh;
 pub mod kinematics;
+pub mod mapping;
 
 pub use bvh::{Bvh, Channel, Joint};
 pub use kinematics::{CMU_UNIT_METRES, Motion};
