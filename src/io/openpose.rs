@@ -14,6 +14,9 @@
 //! - `0 0 0` is a missing keypoint (confidence 0).
 //! - Only the frames that every camera has are kept; the others are counted in
 //!   [`Detections::dropped_frames`].
+//!
+//! The writer ([`write_camera`], [`write_frame`]) writes OpenPose's own naming,
+//! `<camera>_json/<camera>_<12-digit frame>_keypoints.json`, which the reader reads back.
 
 use crate::layout::Layout;
 use crate::{Error, Result};
@@ -314,6 +317,106 @@ pub fn read_folder(dir: &Path, layout: Option<Layout>) -> Result<Detections> {
     })
 }
 
+/// The folder of a camera's OpenPose files: `<camera>_json`.
+pub fn camera_folder_name(camera: &str) -> String {
+    format!("{camera}_json")
+}
+
+/// The OpenPose file name of a frame: `<camera>_<12-digit frame>_keypoints.json` (as OpenPose
+/// writes them; [`frame_number`] reads the frame back).
+pub fn frame_file_name(camera: &str, frame: u64) -> String {
+    format!("{camera}_{frame:012}_keypoints.json")
+}
+
+#[derive(serde::Serialize)]
+struct PersonOut<'a> {
+    person_id: [i64; 1],
+    pose_keypoints_2d: Vec<f64>,
+    face_keypoints_2d: &'a [f64],
+    hand_left_keypoints_2d: &'a [f64],
+    hand_right_keypoints_2d: &'a [f64],
+    pose_keypoints_3d: &'a [f64],
+    face_keypoints_3d: &'a [f64],
+    hand_left_keypoints_3d: &'a [f64],
+    hand_right_keypoints_3d: &'a [f64],
+}
+
+#[derive(serde::Serialize)]
+struct FrameOut<'a> {
+    version: f64,
+    people: Vec<PersonOut<'a>>,
+}
+
+/// The OpenPose JSON text of one frame: `{"version":1.3,"people":[{"person_id":[-1],
+/// "pose_keypoints_2d":[x,y,c,...], ...}]}` with the face, hand and 3D arrays empty. A
+/// keypoint with confidence `<= 0` or a non-finite value is written `0 0 0` (missing), as
+/// OpenPose does.
+pub fn frame_to_json_string(people: &[Person]) -> String {
+    let people = people
+        .iter()
+        .map(|p| PersonOut {
+            person_id: [-1],
+            pose_keypoints_2d: p
+                .keypoints
+                .iter()
+                .flat_map(|k| {
+                    let present = k.confidence > 0.0
+                        && k.x.is_finite()
+                        && k.y.is_finite()
+                        && k.confidence.is_finite();
+                    if present {
+                        [k.x, k.y, k.confidence]
+                    } else {
+                        [0.0; 3]
+                    }
+                })
+                .collect(),
+            face_keypoints_2d: &[],
+            hand_left_keypoints_2d: &[],
+            hand_right_keypoints_2d: &[],
+            pose_keypoints_3d: &[],
+            face_keypoints_3d: &[],
+            hand_left_keypoints_3d: &[],
+            hand_right_keypoints_3d: &[],
+        })
+        .collect();
+    // Serializing plain numbers and arrays cannot fail.
+    serde_json::to_string(&FrameOut {
+        version: 1.3,
+        people,
+    })
+    .unwrap_or_default()
+}
+
+/// Writes one frame's people to `path` atomically ([`crate::io::calibration::write_atomic`]).
+pub fn write_frame(path: &Path, people: &[Person]) -> Result<()> {
+    crate::io::calibration::write_atomic(path, frame_to_json_string(people).as_bytes())
+}
+
+/// Writes a camera's frames as `dir/<camera>_json/<camera>_<frame>_keypoints.json` (creating
+/// the folder), one atomic write per file, and returns the camera folder. `frames` holds
+/// `(frame number, people)`; [`read_folder`] on `dir` reads them back. Errors on an empty or
+/// path-like camera name and on a repeated frame number, before anything is written.
+pub fn write_camera(dir: &Path, camera: &str, frames: &[(u64, Vec<Person>)]) -> Result<PathBuf> {
+    if camera.is_empty() || camera.contains(['/', '\\']) || camera.starts_with('.') {
+        return Err(Error::Invalid(format!(
+            "camera name '{camera}' cannot name a keypoint folder (empty, hidden or a path)"
+        )));
+    }
+    let mut seen = BTreeSet::new();
+    if let Some((f, _)) = frames.iter().find(|(f, _)| !seen.insert(*f)) {
+        return Err(Error::Invalid(format!(
+            "camera {camera}: frame {f} is given twice"
+        )));
+    }
+    let folder = dir.join(camera_folder_name(camera));
+    std::fs::create_dir_all(&folder).map_err(|e| Error::io(&folder, e))?;
+    for (f, people) in frames {
+        write_frame(&folder.join(frame_file_name(camera, *f)), people)?;
+    }
+    Ok(folder)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -490,5 +593,63 @@ mod tests {
         assert_eq!(most_confident(&[], 0.3), None);
         // Ties go to the first.
         assert_eq!(most_confident(&[p(&[0.5]), p(&[0.5])], 0.3), Some(0));
+    }
+
+    #[test]
+    fn written_frames_read_back() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let kp = |x: f64, y: f64, c: f64| Keypoint {
+            x,
+            y,
+            confidence: c,
+        };
+        let person = |s: f64| Person {
+            keypoints: vec![
+                kp(10.5 * s, 20.25, 0.9),
+                kp(f64::NAN, 3.0, 0.7),
+                kp(5.0, 6.0, 0.0),
+                kp(0.1 + 0.2, 1e-7, 1.0),
+            ],
+        };
+        let frames_a = vec![(0, vec![person(1.0)]), (7, vec![person(2.0), person(3.0)])];
+        let frames_b = vec![(0, vec![person(4.0)]), (7, vec![])];
+        let a = write_camera(dir.path(), "cam_a", &frames_a).expect("writes");
+        write_camera(dir.path(), "cam_b", &frames_b).expect("writes");
+        assert!(a.join("cam_a_000000000007_keypoints.json").is_file());
+        let d = read_folder(dir.path(), None).expect("reads back");
+        assert_eq!(d.camera_names(), ["cam_a_json", "cam_b_json"]);
+        assert_eq!(d.frames, [0, 7]);
+        assert_eq!(d.num_keypoints, 4);
+        let back = &d.cameras[0].frames[1];
+        assert_eq!(back.len(), 2);
+        let k = &back[1].keypoints;
+        // Exact numbers; missing (NaN or confidence 0) keypoints come back as 0 0 0.
+        assert_eq!((k[0].x, k[0].y, k[0].confidence), (31.5, 20.25, 0.9));
+        assert_eq!((k[1].x, k[1].y, k[1].confidence), (0.0, 0.0, 0.0));
+        assert_eq!((k[2].x, k[2].y, k[2].confidence), (0.0, 0.0, 0.0));
+        assert_eq!((k[3].x, k[3].y), (0.1 + 0.2, 1e-7));
+        assert!(d.cameras[1].frames[1].is_empty());
+        // The schema OpenPose writes.
+        let text = std::fs::read_to_string(a.join(frame_file_name("cam_a", 0))).expect("text");
+        let v: serde_json::Value = serde_json::from_str(&text).expect("JSON");
+        assert_eq!(v["version"], 1.3);
+        assert_eq!(v["people"][0]["person_id"], serde_json::json!([-1]));
+        for key in [
+            "face_keypoints_2d",
+            "hand_left_keypoints_3d",
+            "pose_keypoints_3d",
+        ] {
+            assert_eq!(v["people"][0][key], serde_json::json!([]), "{key}");
+        }
+        assert!(write_camera(dir.path(), "../x", &frames_a).is_err());
+        let twice = vec![(3, vec![]), (3, vec![])];
+        let e = write_camera(dir.path(), "c", &twice)
+            .expect_err("repeated")
+            .to_string();
+        assert!(e.contains("frame 3"), "{e}");
+        assert!(
+            !dir.path().join("c_json").exists(),
+            "nothing written on error"
+        );
     }
 }
