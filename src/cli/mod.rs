@@ -4,6 +4,7 @@
 //! inputs, bad arguments: the message names the file), 1 when the output cannot be written.
 
 mod check;
+mod eval;
 mod table;
 
 use clap::{Parser, Subcommand};
@@ -28,6 +29,10 @@ enum Command {
     /// How well a calibration explains a set of keypoint detections: per camera pair median
     /// Sampson distance, per camera median reprojection error of DLT-triangulated joints.
     Check(check::CheckArgs),
+    /// Compare an estimated calibration with a reference (per camera after a similarity
+    /// alignment, per pair without), and estimated 3D keypoints with the truth (MPJPE,
+    /// PA-MPJPE, N-MPJPE).
+    Eval(eval::EvalArgs),
 }
 
 /// Why a command failed.
@@ -49,6 +54,7 @@ pub fn run() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Check(args) => check::run(&args),
+        Command::Eval(args) => eval::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
