@@ -388,7 +388,15 @@ fn key_paths(v: &Value, prefix: &str, out: &mut std::collections::BTreeSet<Strin
 #[test]
 fn readme_documents_every_json_key_and_the_ci_test_command() {
     let readme = std::fs::read_to_string(root().join("README.md")).expect("README.md");
-    let documented: std::collections::BTreeSet<String> = readme
+    // The `gcpose check` section only (other commands document their own keys).
+    let start = readme
+        .find("\n## `gcpose check`")
+        .expect("README has a gcpose check section");
+    let section = &readme[start + 1..];
+    let section = section[3..]
+        .find("\n## ")
+        .map_or(section, |end| &section[..end + 3]);
+    let documented: std::collections::BTreeSet<String> = section
         .lines()
         .filter_map(|l| l.strip_prefix("| `"))
         .filter_map(|l| l.split_once('`').map(|(k, _)| k.to_string()))
