@@ -395,8 +395,10 @@ pub fn write_frame(path: &Path, people: &[Person]) -> Result<()> {
 
 /// Writes a camera's frames as `dir/<camera>_json/<camera>_<frame>_keypoints.json` (creating
 /// the folder), one atomic write per file, and returns the camera folder. `frames` holds
-/// `(frame number, people)`; [`read_folder`] on `dir` reads them back. Errors on an empty or
-/// path-like camera name and on a repeated frame number, before anything is written.
+/// `(frame number, people)`; [`read_folder`] on `dir` reads them back. That reader matches
+/// camera folders to a calibration's cameras in the sorted order of the folder names, so name
+/// the cameras so that their sorted order is the rig's (`cam_01`, `cam_02`, ...). Errors on an
+/// empty or path-like camera name and on a repeated frame number, before anything is written.
 pub fn write_camera(dir: &Path, camera: &str, frames: &[(u64, Vec<Person>)]) -> Result<PathBuf> {
     if camera.is_empty() || camera.contains(['/', '\\']) || camera.starts_with('.') {
         return Err(Error::Invalid(format!(

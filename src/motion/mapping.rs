@@ -8,9 +8,13 @@
 //! `LeftWrist` the shoulder (glenohumeral), elbow and wrist centres, `LeftToe` the toe
 //! (metatarsophalangeal) joint and `LeftToe_End` the end of the toes. On the spine, `Neck` (the
 //! start of the upper neck) sits at shoulder height on the midline and `Head` (the start of the
-//! head bone) at about chin height; `Head_End` lies on the head's axis at about nose-tip height
-//! (on 131_01, standing: shoulders 1.24-1.27 m, `Neck` 1.27 m, `Head` 1.36 m, `Head_End`
-//! 1.45 m).
+//! head bone) at about chin height; `Head_End` lies on the head's axis, and we take it to be at
+//! nose-tip height (on 131_01, standing: shoulders 1.24-1.27 m, `Neck` 1.27 m, `Head` 1.36 m,
+//! `Head_End` 1.45 m). That choice is the head model's one assumption about the CMU skeleton:
+//! with it the standing stature of 131_01 (head top above the lowest heel or toe tip) is
+//! 1.60 m, against 1.63 m predicted from the leg length by Winter's fractions
+//! ([`stature_from_legs`]); Winter's proportions would put that subject's nose about 0.04 m
+//! higher than `Head_End`, so the head top may be low by that much.
 //!
 //! | keypoint | source |
 //! |---|---|
