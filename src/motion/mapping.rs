@@ -402,6 +402,35 @@ mod tests {
     }
 
     #[test]
+    fn vertical_is_up_and_feet_are_on_the_floor_when_standing() {
+        // Frame 3: standing at the start of 131_01 (CMU's floor is z = 0).
+        let m = cmu_131_01();
+        let f = 3;
+        for l in Layout::ALL {
+            let kp = keypoints(m, l).expect("CMU skeleton");
+            let mean = |ids: &[usize]| {
+                ids.iter().map(|&k| kp[f][k]).sum::<Vector3<f64>>() / ids.len() as f64
+            };
+            let v = l.vertical();
+            let up = (mean(&v.top) - mean(&v.bottom)).normalize();
+            let tilt = up.z.clamp(-1.0, 1.0).acos().to_degrees();
+            assert!(tilt < 10.0, "{l}: vertical tilted {tilt} deg");
+            let lowest = l
+                .feet()
+                .iter()
+                .map(|&k| kp[f][k].z)
+                .fold(f64::INFINITY, f64::min);
+            // Heels and toe tips touch the floor; ankles sit an ankle height above it.
+            let floor = if l.feet().len() == 6 {
+                -0.03..0.03
+            } else {
+                0.05..0.15
+            };
+            assert!(floor.contains(&lowest), "{l}: lowest foot point {lowest}");
+        }
+    }
+
+    #[test]
     fn mapped_joints_are_the_cmu_joints() {
         let m = cmu_131_01();
         let kp = keypoints(m, Layout::H36m17).expect("CMU skeleton");
