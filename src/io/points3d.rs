@@ -275,4 +275,32 @@ mod tests {
             .to_string();
         assert!(err.contains("no/gt.json"), "{err}");
     }
+
+    proptest::proptest! {
+        /// Any finite coordinates, any missing pattern, any increasing frame numbers: the text
+        /// reads back to the same sequence, bit for bit.
+        #[test]
+        fn any_sequence_round_trips(
+            coords in proptest::collection::vec(
+                proptest::option::of(proptest::array::uniform3(-1e6f64..1e6)),
+                0..(19 * 4),
+            ),
+            start in 0u64..1_000_000,
+            fps in 1e-3f64..1e4,
+        ) {
+            let layout = Layout::Coco19;
+            let frames: Vec<Vec<Option<Vector3<f64>>>> = coords
+                .chunks_exact(19)
+                .map(|f| f.iter().map(|p| p.map(Vector3::from)).collect())
+                .collect();
+            let p = Points3d {
+                layout,
+                fps,
+                frame_numbers: (0..frames.len() as u64).map(|i| start + 3 * i).collect(),
+                frames,
+            };
+            let text = to_json_string(&p).expect("valid");
+            proptest::prop_assert_eq!(parse(&text, Path::new("p.json")).expect("reads"), p);
+        }
+    }
 }
