@@ -273,11 +273,13 @@ mod tests {
         let from_legs = stature_from_legs(m).expect("legs");
         // The sequence starts and ends standing.
         let (first, last) = (stature(&kp, 0), stature(&kp, m.len() - 1));
-        eprintln!(
-            "stature: first frame {first:.3} m, last {last:.3} m, from the legs {from_legs:.3} m"
-        );
+
         // Standing at the start: the tallest of the first second's frames.
         let standing = (0..120).map(|f| stature(&kp, f)).fold(0.0, f64::max);
+        eprintln!(
+            "stature: standing {standing:.3} m (first frame {first:.3}, last {last:.3}), \
+             from the legs {from_legs:.3} m"
+        );
         assert!((1.55..1.75).contains(&standing), "stature {standing}");
         assert!(
             (standing - from_legs).abs() < 0.05 * from_legs,
