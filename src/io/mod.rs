@@ -1,5 +1,9 @@
-//! File formats: Pose2Sim/Anipose calibration TOML and OpenPose JSON keypoints.
+//! File formats: Pose2Sim/Anipose calibration TOML, OpenPose JSON keypoints, the 3D keypoint
+//! sequences of [`points3d`] and OpenSim/Pose2Sim TRC marker files.
 
 pub mod calibration;
 pub mod openpose;
+pub mod points3d;
 pub mod trc;
+
+pub use calibration::write_atomic;
