@@ -11,20 +11,42 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/pose2sim-demo");
     let reference = calibration::read(&root.join("calibration/Calib_qualisys.toml"))?;
     let det = openpose::read_folder(&root.join("pose"), Some(Layout::Body25b))?;
-    let opts = CalibrateOptions::new(vec![[1088.0, 1920.0]; det.num_cameras()]);
+    let mut opts = CalibrateOptions::new(vec![[1088.0, 1920.0]; det.num_cameras()]);
+    opts.body = gcpose::calibrate::world_frame::BodyModel::for_layout(Layout::Body25b, None);
+    if let Ok(t) = std::env::var("GC_THR") {
+        opts.outlier_thresholds_px = t
+            .split(',')
+            .filter(|s| !s.is_empty())
+            .map(|v| v.parse().expect("px"))
+            .collect();
+    }
+    if let Ok(l) = std::env::var("GC_LOSS") {
+        opts.loss = l.parse()?;
+    }
+    if std::env::var("GC_BONES").is_ok() {
+        opts.bone_length = true;
+    }
     let t = std::time::Instant::now();
-    let cal = calibrate(&det, &opts).map_err(|f| format!("{}: {:#?}", f.error, f.report.warnings))?;
+    let cal =
+        calibrate(&det, &opts).map_err(|f| format!("{}: {:#?}", f.error, f.report.warnings))?;
     println!("calibrated in {:.3} s", t.elapsed().as_secs_f64());
     let errors = compare_rigs(&cal.rig, &reference)?;
     println!("{}", serde_json::to_string_pretty(&errors)?);
     for (c, r) in cal.rig.cameras.iter().zip(&reference.cameras) {
-        println!("{}: f = {:.1} px (reference {:.1})", c.name, c.intrinsics.fx, r.intrinsics.fx);
+        println!(
+            "{}: f = {:.1} px (reference {:.1})",
+            c.name, c.intrinsics.fx, r.intrinsics.fx
+        );
     }
     let rep = cal.report.refinement.as_ref().expect("refined");
     for c in &rep.cameras {
-        println!("{}: median reprojection {:?} px over {}", c.name, c.median_px, c.count);
+        println!(
+            "{}: median reprojection {:?} px over {}",
+            c.name, c.median_px, c.count
+        );
     }
-    println!("focal stage: {}", serde_json::to_string(&cal.report.focal)?);
+    println!("focal search: {:?}", cal.report.focal_search);
+    println!("world frame: {:?}", cal.report.world_frame);
     println!("warnings: {:?}", cal.report.warnings);
     Ok(())
 }

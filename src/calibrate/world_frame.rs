@@ -8,7 +8,8 @@
 //!    (ankles) to the mean of the `upper` keypoints (shoulders), rotated onto +z by the smallest
 //!    rotation. Heading is kept: the rotation is about the axis `u × z`.
 //! 3. **Origin**: x and y at the median over frames of the subject's centroid; z = 0 at the
-//!    floor, the 5th percentile of the height of the `feet` keypoints.
+//!    floor, the 5th percentile of the height of the `feet` keypoints less their standing
+//!    height (an ankle height when the layout's feet are its ankles).
 //!
 //! It also diagnoses solutions that a similarity cannot fix: points behind cameras (a rig
 //! turned inside out) and a mirrored body (left and right exchanged with respect to the facing
@@ -16,6 +17,7 @@
 
 use crate::camera::{Rig, so3};
 use crate::eval::Similarity;
+use crate::layout::{ADULT_STATURE_M, Layout};
 use crate::{Error, Result};
 use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
@@ -35,6 +37,44 @@ pub struct BodyModel {
     pub shoulders: (usize, usize),
     /// The nose, which lies in front of the shoulders in a body that is not mirrored.
     pub nose: Option<usize>,
+    /// Height of the `feet` keypoints above the floor when standing, metres (0 for heels and
+    /// toes, an ankle height for ankles).
+    pub feet_height_m: f64,
+}
+
+/// Bones shorter than this are left out of the scale estimate: face and foot segments are a
+/// few centimetres, where a detector's pixel noise is a large fraction of the length.
+pub const MIN_SCALE_BONE_M: f64 = 0.2;
+
+impl BodyModel {
+    /// The body model of a keypoint layout: its bones of at least [`MIN_SCALE_BONE_M`] with
+    /// their default adult lengths ([`crate::layout::Segment`], Winter's fractions of
+    /// stature) scaled to `stature_m` (default [`ADULT_STATURE_M`]), its vertical, feet,
+    /// shoulders and nose. `None` when the layout lacks shoulders.
+    pub fn for_layout(layout: Layout, stature_m: Option<f64>) -> Option<Self> {
+        let h = stature_m.unwrap_or(ADULT_STATURE_M);
+        let bones = layout
+            .bones()
+            .into_iter()
+            .filter(|b| b.segment.default_length() >= MIN_SCALE_BONE_M)
+            .map(|b| (b.parent, b.child, b.segment.length_for_stature(h)))
+            .collect();
+        let vertical = layout.vertical();
+        let feet = layout.feet();
+        let ankles_only = feet
+            .iter()
+            .all(|&i| layout.keypoint_names()[i].contains("Ankle"));
+        Some(Self {
+            bones,
+            lower: vertical.bottom,
+            upper: vertical.top,
+            feet,
+            shoulders: (layout.index_of("LShoulder")?, layout.index_of("RShoulder")?),
+            nose: layout.index_of("Nose"),
+            // Ankle height: 0.039 H (Winter).
+            feet_height_m: if ankles_only { 0.039 * h } else { 0.0 },
+        })
+    }
 }
 
 /// What the world-frame step did and found.
@@ -307,6 +347,7 @@ mod tests {
             feet: vec![0, 1],
             shoulders: (2, 3),
             nose: Some(4),
+            feet_height_m: 0.0,
         }
     }
 
