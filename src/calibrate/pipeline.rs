@@ -145,10 +145,64 @@ pub struct CalibrationReport {
     pub refinement: Option<RefineReport>,
     /// Stage 7: the world frame.
     pub world_frame: Option<WorldFrameReport>,
+    /// The final rig's reprojection error against every confident observation of the
+    /// subject whose joint was reconstructed (outliers that the bundle adjustment dropped
+    /// included), per camera and over all cameras.
+    pub final_reprojection: Option<FinalReprojection>,
     /// Warnings from every stage.
     pub warnings: Vec<String>,
     /// Wall time of the whole run, seconds.
     pub time_s: f64,
+}
+
+/// The final reprojection figures.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct FinalReprojection {
+    /// Per camera: median reprojection error, px.
+    pub median_px: Vec<Option<f64>>,
+    /// Per camera: observations compared.
+    pub observations: Vec<usize>,
+    /// Over every observation of every camera: median, px.
+    pub overall_median_px: Option<f64>,
+}
+
+fn median_of(mut v: Vec<f64>) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    Some(if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    })
+}
+
+/// Reprojection of the reconstructed joints against every confident observation.
+fn final_reprojection(
+    rig: &Rig,
+    det: &Detections,
+    subjects: &[Vec<Option<usize>>],
+    points: &[Vec<Option<Vector3<f64>>>],
+    tau: f64,
+) -> FinalReprojection {
+    let mut per: Vec<Vec<f64>> = vec![Vec::new(); rig.len()];
+    for (f, frame) in points.iter().enumerate() {
+        for (j, p) in frame.iter().enumerate() {
+            let Some(p) = p else { continue };
+            for (c, errs) in per.iter_mut().enumerate() {
+                if let Some((px, _)) = observation(det, subjects, c, f, j, tau) {
+                    errs.push((rig.cameras[c].project(p) - px).norm());
+                }
+            }
+        }
+    }
+    FinalReprojection {
+        observations: per.iter().map(Vec::len).collect(),
+        overall_median_px: median_of(per.concat()),
+        median_px: per.into_iter().map(median_of).collect(),
+    }
 }
 
 /// A finished calibration.
@@ -254,11 +308,25 @@ pub fn calibrate(
     det: &Detections,
     opts: &CalibrateOptions,
 ) -> std::result::Result<Calibration, Box<CalibrationFailure>> {
+    calibrate_with_progress(det, opts, &mut |_| {})
+}
+
+/// [`calibrate`], calling `progress` with a one-line description as each stage starts.
+pub fn calibrate_with_progress(
+    det: &Detections,
+    opts: &CalibrateOptions,
+    progress: &mut dyn FnMut(&str),
+) -> std::result::Result<Calibration, Box<CalibrationFailure>> {
     let start = std::time::Instant::now();
     let n = det.num_cameras();
     let mut report = CalibrationReport {
         status: "running".into(),
-        cameras: det.cameras.iter().map(|c| c.name.clone()).collect(),
+        // Camera names from the keypoint folders, less OpenPose's `_json` suffix.
+        cameras: det
+            .cameras
+            .iter()
+            .map(|c| c.name.strip_suffix("_json").unwrap_or(&c.name).to_string())
+            .collect(),
         frames: det.frames.len(),
         ..CalibrationReport::default()
     };
@@ -283,6 +351,10 @@ pub fn calibrate(
     let tau = opts.confidence;
 
     // 1. Subjects.
+    progress(&format!(
+        "[1/7] subjects: {n} cameras, {} frames",
+        det.frames.len()
+    ));
     let mut subjects = track_subjects(det, &diag, tau);
     report.subject_motion_px = motion_extent(det, &subjects, tau);
     if report
@@ -300,6 +372,10 @@ pub fn calibrate(
     }
 
     // 2. Pairwise geometry.
+    progress(&format!(
+        "[2/7] RANSAC F for {} camera pairs",
+        n * (n - 1) / 2
+    ));
     let mut corr: Vec<Correspondences> = Vec::new();
     for i in 0..n {
         for j in i + 1..n {
@@ -320,6 +396,7 @@ pub fn calibrate(
     }
 
     // 3. Intrinsics.
+    progress("[3/7] focal lengths from the fundamental matrices");
     let given: Vec<Option<f64>> = (0..n)
         .map(|c| opts.intrinsics.as_ref().map(|k| k[c].fx).or(opts.focal_px))
         .collect();
@@ -335,6 +412,9 @@ pub fn calibrate(
         })
         .collect();
 
+    progress(
+        "[4/7] initial rig: rotation averaging (SDP), translation averaging (LUD), field-of-view search",
+    );
     // 4. Initial rig. The focal lengths from two-view geometry are fragile on human keypoints
     // (Bougnoux's formula scatters by tens of percent), so a common field of view is also
     // searched, each candidate scored by how well the rig it yields explains all views at once:
@@ -403,9 +483,11 @@ pub fn calibrate(
     }
 
     // 5. Structure.
+    progress("[5/7] robust triangulation");
     let (points0, inliers, structure) = triangulate_all(&rig0, det, &subjects, tau, thr0);
     report.structure = Some(structure);
 
+    progress("[6/7] bundle adjustment (two passes)");
     // 6. Refinement: reprojection (+ bone lengths) with the focal lengths free.
     let detections = gather(det, &subjects, &inliers, tau);
     let mut ropts = RefineOptions::default();
@@ -470,12 +552,23 @@ pub fn calibrate(
     report.refinement = Some(refined.report);
 
     // 7. World frame.
+    progress("[7/7] world frame: metric scale, z up, origin on the floor");
     match &opts.body {
         Some(body) => match world_frame::estimate(&rig, &points, body) {
             Ok((sim, wf)) => {
                 world_frame::apply(&sim, &mut rig, &mut points);
                 report.warnings.extend(wf.warnings.iter().cloned());
+                let inside_out = wf.in_front_fraction < world_frame::MIN_IN_FRONT_FRACTION;
+                let mirrored = wf.facing_consistent_fraction.is_some_and(|f| f < 0.5);
                 report.world_frame = Some(wf);
+                if inside_out || mirrored {
+                    let e = Error::Degenerate(if inside_out {
+                        "the solution is inside out: most joints lie behind the cameras that see them".to_string()
+                    } else {
+                        "the solution is mirrored: the body's left and right are exchanged with respect to its facing direction".to_string()
+                    });
+                    return Err(fail(report, e, start));
+                }
             }
             Err(e) => return Err(fail(report, e, start)),
         },
@@ -483,6 +576,7 @@ pub fn calibrate(
             "no body model (layout) was given: the rig keeps the reconstruction's arbitrary scale and orientation".into(),
         ),
     }
+    report.final_reprojection = Some(final_reprojection(&rig, det, &subjects, &points, tau));
     report.status = "ok".into();
     report.time_s = start.elapsed().as_secs_f64();
     Ok(Calibration {

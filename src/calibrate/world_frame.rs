@@ -42,6 +42,10 @@ pub struct BodyModel {
     pub feet_height_m: f64,
 }
 
+/// Fewer (point, camera) pairs in front of the camera than this fraction means a rig turned
+/// inside out.
+pub const MIN_IN_FRONT_FRACTION: f64 = 0.9;
+
 /// Bones shorter than this are left out of the scale estimate: face and foot segments are a
 /// few centimetres, where a detector's pixel noise is a large fraction of the length.
 pub const MIN_SCALE_BONE_M: f64 = 0.2;
@@ -253,7 +257,7 @@ pub fn estimate(
     } else {
         1.0
     };
-    if in_front_fraction < 0.9 {
+    if in_front_fraction < MIN_IN_FRONT_FRACTION {
         warnings.push(format!(
             "only {:.0}% of the points lie in front of the cameras that should see them: the rig may be inside out (cameras behind the subject)",
             100.0 * in_front_fraction

@@ -1,8 +1,11 @@
 //! Argument parsing and dispatch of the `gcpose` subcommands.
 //!
 //! Exit codes: 0 on success, 2 on bad input (unreadable or malformed files, inconsistent
-//! inputs, bad arguments: the message names the file), 1 when the output cannot be written.
+//! inputs, bad arguments: the message names the file), 1 when the output cannot be written,
+//! 3 when a calibration stops with a diagnosis (static subject, cameras that share nothing,
+//! too few cameras, an inside-out or mirrored solution).
 
+mod calibrate;
 mod check;
 mod eval;
 mod table;
@@ -15,6 +18,8 @@ use std::process::ExitCode;
 const EXIT_BAD_INPUT: u8 = 2;
 /// Exit status when the result cannot be written.
 const EXIT_OUTPUT: u8 = 1;
+/// Exit status of a calibration that stopped with a diagnosis.
+const EXIT_CALIBRATION_FAILED: u8 = 3;
 
 /// Camera calibration from human keypoints.
 #[derive(Parser, Debug)]
@@ -26,6 +31,9 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Calibrate a rig (intrinsics, extrinsics, metric scale) and the 3D motion from keypoint
+    /// detections alone: no board, no known intrinsics.
+    Calibrate(calibrate::CalibrateArgs),
     /// How well a calibration explains a set of keypoint detections: per camera pair median
     /// Sampson distance, per camera median reprojection error of DLT-triangulated joints.
     Check(check::CheckArgs),
@@ -41,6 +49,8 @@ pub enum Failure {
     Input(String),
     /// The output could not be written.
     Output(std::io::Error),
+    /// A calibration stopped with a diagnosis.
+    Calibration(String),
 }
 
 impl From<gcpose::Error> for Failure {
@@ -53,6 +63,7 @@ impl From<gcpose::Error> for Failure {
 pub fn run() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Calibrate(args) => calibrate::run(&args),
         Command::Check(args) => check::run(&args),
         Command::Eval(args) => eval::run(&args),
     };
@@ -61,6 +72,10 @@ pub fn run() -> ExitCode {
         Err(Failure::Input(message)) => {
             eprintln!("error: {message}");
             ExitCode::from(EXIT_BAD_INPUT)
+        }
+        Err(Failure::Calibration(message)) => {
+            eprintln!("error: calibration failed: {message}");
+            ExitCode::from(EXIT_CALIBRATION_FAILED)
         }
         Err(Failure::Output(e)) if e.kind() == std::io::ErrorKind::BrokenPipe => ExitCode::SUCCESS,
         Err(Failure::Output(e)) => {

@@ -1,0 +1,254 @@
+//! `gcpose calibrate`: a rig and the 3D motion from keypoint detections alone.
+
+use super::Failure;
+use gcpose::calibrate::pipeline::{CalibrateOptions, CalibrationReport, calibrate_with_progress};
+use gcpose::calibrate::world_frame::BodyModel;
+use gcpose::figure::{FigureOptions, Skeleton, rig_svg};
+use gcpose::io::trc::{Axes, TrcHeader, format_trc};
+use gcpose::io::{calibration, openpose, write_atomic};
+use gcpose::layout::Layout;
+use gcpose::robust::loss::Loss;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+/// Arguments of `gcpose calibrate`.
+#[derive(clap::Args, Debug)]
+pub struct CalibrateArgs {
+    /// Folder of per-camera subfolders of OpenPose JSON files (one subfolder per camera,
+    /// sorted by name).
+    #[arg(long, value_name = "DIR")]
+    keypoints: PathBuf,
+    /// Keypoint layout: coco17, h36m17, body25, body25b, coco19, halpe26. It gives the bones
+    /// that set the metric scale and the keypoints that set the vertical and the floor.
+    #[arg(long, value_name = "L", value_parser = parse_layout)]
+    layout: Layout,
+    /// Image size `WxH` in px, for every camera, or one per camera separated by commas.
+    #[arg(long, value_name = "WxH[,WxH...]")]
+    image_size: String,
+    /// Output folder: calibration.toml, points3d.trc, report.json, rig.svg.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// A known focal length (px) shared by every camera: the focal search is skipped and the
+    /// focal lengths stay fixed.
+    #[arg(long, value_name = "F")]
+    focal_px: Option<f64>,
+    /// Known intrinsics: a Pose2Sim/Anipose calibration whose `matrix` entries are used (and
+    /// held fixed) for the cameras in order; its extrinsics are ignored.
+    #[arg(long, value_name = "FILE")]
+    intrinsics: Option<PathBuf>,
+    /// The subject's height in metres (default: 1.75 m, the adult of the layout's bone
+    /// lengths): sets the metric scale.
+    #[arg(long, value_name = "M")]
+    height: Option<f64>,
+    /// Keypoints are used when their confidence is above this.
+    #[arg(long, value_name = "C", default_value_t = 0.3)]
+    confidence: f64,
+    /// Robust loss of the bundle adjustment, e.g. `soft_l1:5`, `huber:5`, `cauchy:3`.
+    #[arg(long, value_name = "LOSS", default_value = "soft_l1:5")]
+    loss: String,
+    /// Outlier thresholds of the bundle adjustment, px, comma separated (Anipose-style
+    /// rounds).
+    #[arg(long, value_name = "PX,...", default_value = "30")]
+    outliers: String,
+    /// Add bone-length constancy to the bundle adjustment.
+    #[arg(long)]
+    bone_lengths: bool,
+    /// Free the principal point in the bundle adjustment.
+    #[arg(long)]
+    free_principal_point: bool,
+    /// Free the radial distortion k1 in the bundle adjustment.
+    #[arg(long)]
+    free_k1: bool,
+    /// Seed of the random choices.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// No progress on stderr.
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn parse_layout(s: &str) -> Result<Layout, String> {
+    Layout::from_name(s).map_err(|e| e.to_string())
+}
+
+fn parse_sizes(s: &str, n: usize) -> Result<Vec<[f64; 2]>, Failure> {
+    let one = |t: &str| -> Result<[f64; 2], Failure> {
+        let bad = || {
+            Failure::Input(format!(
+                "--image-size: `{t}` is not WxH (for example 1920x1080)"
+            ))
+        };
+        let (w, h) = t.trim().split_once(['x', 'X']).ok_or_else(bad)?;
+        let (w, h): (f64, f64) = (w.parse().map_err(|_| bad())?, h.parse().map_err(|_| bad())?);
+        if !(w > 0.0 && h > 0.0 && w.is_finite() && h.is_finite()) {
+            return Err(bad());
+        }
+        Ok([w, h])
+    };
+    let sizes: Vec<[f64; 2]> = s.split(',').map(one).collect::<Result<_, _>>()?;
+    match sizes.len() {
+        1 => Ok(vec![sizes[0]; n]),
+        k if k == n => Ok(sizes),
+        k => Err(Failure::Input(format!(
+            "--image-size: {k} sizes for {n} cameras (give one for all, or one per camera)"
+        ))),
+    }
+}
+
+#[derive(Serialize)]
+struct ReportFile<'a> {
+    keypoints: String,
+    layout: &'static str,
+    image_sizes: &'a [[f64; 2]],
+    #[serde(flatten)]
+    report: &'a CalibrationReport,
+}
+
+fn write_json(path: &Path, value: &impl Serialize) -> Result<(), Failure> {
+    let mut s = serde_json::to_string_pretty(value)
+        .map_err(|e| Failure::Output(std::io::Error::other(e)))?;
+    s.push('\n');
+    write_atomic(path, s.as_bytes())
+        .map_err(|e| Failure::Output(std::io::Error::other(e.to_string())))
+}
+
+/// Runs `gcpose calibrate`. A failed calibration (a diagnosis such as a static subject)
+/// writes `report.json` with the diagnosis and nothing else, and exits with status 3.
+pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
+    let det = openpose::read_folder(&args.keypoints, Some(args.layout))?;
+    let n = det.num_cameras();
+    let sizes = parse_sizes(&args.image_size, n)?;
+    let mut opts = CalibrateOptions::new(sizes.clone());
+    opts.confidence = args.confidence;
+    opts.focal_px = args.focal_px;
+    opts.loss = args
+        .loss
+        .parse::<Loss>()
+        .map_err(|e| Failure::Input(format!("--loss: {e}")))?;
+    opts.outlier_thresholds_px = args
+        .outliers
+        .split(',')
+        .filter(|t| !t.trim().is_empty())
+        .map(|t| t.trim().parse::<f64>().ok().filter(|v| *v > 0.0))
+        .collect::<Option<Vec<f64>>>()
+        .ok_or_else(|| {
+            Failure::Input(format!(
+                "--outliers: `{}` is not a list of positive px values",
+                args.outliers
+            ))
+        })?;
+    opts.bone_length = args.bone_lengths;
+    opts.free_principal_point = args.free_principal_point;
+    opts.free_k1 = args.free_k1;
+    opts.seed = args.seed;
+    if let Some(h) = args.height {
+        if !(h > 0.5 && h < 2.8) {
+            return Err(Failure::Input(format!(
+                "--height: {h} m is not a human height"
+            )));
+        }
+    }
+    opts.body = BodyModel::for_layout(args.layout, args.height);
+    if let Some(path) = &args.intrinsics {
+        let rig = calibration::read(path)?;
+        if rig.len() != n {
+            return Err(Failure::Input(format!(
+                "{}: {} cameras, but {} holds {n} camera folders",
+                path.display(),
+                rig.len(),
+                args.keypoints.display()
+            )));
+        }
+        opts.intrinsics = Some(rig.cameras.iter().map(|c| c.intrinsics).collect());
+    }
+    opts.validate(n)?;
+    std::fs::create_dir_all(&args.out).map_err(|e| {
+        Failure::Output(std::io::Error::new(
+            e.kind(),
+            format!("{}: {e}", args.out.display()),
+        ))
+    })?;
+    let quiet = args.quiet;
+    let result = calibrate_with_progress(&det, &opts, &mut |msg| {
+        if !quiet {
+            eprintln!("gcpose calibrate: {msg}");
+        }
+    });
+    let file = |name: &str| args.out.join(name);
+    match result {
+        Ok(cal) => {
+            let text = calibration::to_toml_string(&cal.rig)?;
+            let header = TrcHeader {
+                markers: args
+                    .layout
+                    .keypoint_names()
+                    .iter()
+                    .map(|s| s.to_string())
+                    .collect(),
+                rate_hz: 60.0,
+                start_frame: det.frames.first().copied().unwrap_or(0) as usize,
+                axes: Axes::AsIs,
+            };
+            let trc = format_trc("points3d.trc", &header, &cal.points)?;
+            let bones: Vec<(usize, usize)> = args
+                .layout
+                .bones()
+                .iter()
+                .map(|b| (b.parent, b.child))
+                .collect();
+            let mid = cal.points.len() / 2;
+            let svg = rig_svg(
+                &cal.rig,
+                None,
+                cal.points
+                    .get(mid)
+                    .map(|j| Skeleton {
+                        joints: j,
+                        bones: &bones,
+                    })
+                    .as_ref(),
+                &FigureOptions::default(),
+            );
+            // Everything is computed: now write, each file atomically.
+            write_atomic(&file("calibration.toml"), text.as_bytes())?;
+            write_atomic(&file("points3d.trc"), trc.as_bytes())?;
+            write_atomic(&file("rig.svg"), svg.as_bytes())?;
+            let rep = ReportFile {
+                keypoints: args.keypoints.display().to_string(),
+                layout: args.layout.name(),
+                image_sizes: &sizes,
+                report: &cal.report,
+            };
+            write_json(&file("report.json"), &rep)?;
+            if !quiet {
+                eprintln!(
+                    "gcpose calibrate: done in {:.2} s; wrote {}",
+                    cal.report.time_s,
+                    args.out.display()
+                );
+                for w in &cal.report.warnings {
+                    eprintln!("gcpose calibrate: warning: {w}");
+                }
+            }
+            Ok(())
+        }
+        Err(failure) => {
+            // Leave no calibration from an earlier run that could be mistaken for this one's.
+            for name in ["calibration.toml", "points3d.trc", "rig.svg"] {
+                let _ = std::fs::remove_file(file(name));
+            }
+            let rep = ReportFile {
+                keypoints: args.keypoints.display().to_string(),
+                layout: args.layout.name(),
+                image_sizes: &sizes,
+                report: &failure.report,
+            };
+            write_json(&file("report.json"), &rep)?;
+            Err(Failure::Calibration(format!(
+                "{} (diagnosis in {})",
+                failure.error,
+                file("report.json").display()
+            )))
+        }
+    }
+}

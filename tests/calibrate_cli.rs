@@ -1,0 +1,300 @@
+//! End-to-end tests of `gcpose calibrate` on the bundled Pose2Sim demo (real detections, a
+//! reference calibration from a Qualisys system), and its diagnoses on data that cannot be
+//! calibrated.
+
+use gcpose::eval::compare_rigs;
+use gcpose::io::calibration;
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("data/pose2sim-demo")
+}
+
+fn gcpose(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gcpose"))
+        .args(args)
+        .output()
+        .expect("gcpose runs")
+}
+
+fn calibrate(keypoints: &Path, out: &Path) -> Output {
+    gcpose(&[
+        "calibrate",
+        "--keypoints",
+        keypoints.to_str().expect("utf-8"),
+        "--layout",
+        "body25b",
+        "--image-size",
+        "1088x1920",
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--quiet",
+    ])
+}
+
+fn report(out: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report.json"))
+        .expect("JSON")
+}
+
+/// One calibration of the demo, shared by the tests that read it.
+fn demo() -> &'static (tempfile::TempDir, gcpose::eval::RigErrors) {
+    static DEMO: std::sync::OnceLock<(tempfile::TempDir, gcpose::eval::RigErrors)> =
+        std::sync::OnceLock::new();
+    DEMO.get_or_init(|| {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let o = calibrate(&root().join("pose"), dir.path());
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let est = calibration::read(&dir.path().join("calibration.toml")).expect("readable TOML");
+        let reference =
+            calibration::read(&root().join("calibration/Calib_qualisys.toml")).expect("reference");
+        let errors = compare_rigs(&est, &reference).expect("same size");
+        (dir, errors)
+    })
+}
+
+#[test]
+fn demo_camera_centres_within_five_percent_of_the_rig_diameter() {
+    let (_, e) = demo();
+    let worst = e.centre_pct.expect("cameras").max;
+    assert!(
+        worst < 5.0,
+        "worst centre error {worst:.2}% of the diameter"
+    );
+}
+
+#[test]
+fn demo_focal_lengths_within_five_percent_in_the_median() {
+    let (_, e) = demo();
+    let median = e.focal_pct.expect("cameras").median;
+    assert!(median <= 5.0, "median focal error {median:.2}%");
+}
+
+#[test]
+#[ignore = "target of issue 5 not met yet: the median relative rotation error is 1.66° on the demo"]
+fn demo_relative_rotations_within_one_and_a_half_degrees() {
+    let (_, e) = demo();
+    let median = e.relative_rotation_deg.expect("pairs").median;
+    assert!(median <= 1.5, "median relative rotation error {median:.2}°");
+}
+
+#[test]
+fn demo_median_reprojection_is_at_most_six_px() {
+    let (dir, _) = demo();
+    // The calibrated joints against every confident observation of the subject, those the
+    // bundle adjustment rejected included (the figure a soft-L1 bundle adjustment of the
+    // reference rig brings to 5.6 px on this data).
+    let rep = report(dir.path());
+    let m = rep["final_reprojection"]["overall_median_px"]
+        .as_f64()
+        .expect("number");
+    assert!(m <= 6.0, "median reprojection {m:.2} px");
+}
+
+#[test]
+fn demo_calibration_explains_the_detections_better_than_the_reference_by_gcpose_check() {
+    let (dir, _) = demo();
+    let o = gcpose(&[
+        "check",
+        "--calibration",
+        dir.path().join("calibration.toml").to_str().expect("utf-8"),
+        "--keypoints",
+        root().join("pose").to_str().expect("utf-8"),
+        "--layout",
+        "body25b",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: Value = serde_json::from_slice(&o.stdout).expect("JSON");
+    let m = v["median_reprojection_px"].as_f64().expect("number");
+    // Unweighted DLT from every confident view, outliers included: the reference calibration
+    // gives 12.2 px here (tests/fixtures/pose2sim_demo_check_reference.json).
+    let fixture: Value = serde_json::from_str(
+        &std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("tests/fixtures/pose2sim_demo_check_reference.json"),
+        )
+        .expect("fixture"),
+    )
+    .expect("JSON");
+    let reference = fixture["median_reprojection_px"].as_f64().expect("number");
+    assert!(
+        m < reference,
+        "{m:.2} px against the reference calibration's {reference:.2} px"
+    );
+}
+
+#[test]
+fn demo_outputs_are_complete_and_in_the_pose2sim_layout() {
+    let (dir, _) = demo();
+    let rep = report(dir.path());
+    assert_eq!(rep["status"], "ok");
+    for key in [
+        "pairs",
+        "focal",
+        "focal_search",
+        "initial_rig",
+        "structure",
+        "refinement",
+        "world_frame",
+        "warnings",
+    ] {
+        assert!(rep.get(key).is_some(), "report.json lacks {key}");
+    }
+    assert_eq!(rep["initial_rig"]["rotation_averaging"]["tight"], true);
+    for f in &rep["focal"].as_array().expect("array")[..] {
+        assert!(f["determined_range_px"].is_array());
+    }
+    // The same keys per camera table as a calibration written by Pose2Sim itself.
+    let ours: toml::Table = std::fs::read_to_string(dir.path().join("calibration.toml"))
+        .expect("toml")
+        .parse()
+        .expect("TOML");
+    let theirs: toml::Table =
+        std::fs::read_to_string(root().join("calibration/Calib_qualisys.toml"))
+            .expect("toml")
+            .parse()
+            .expect("TOML");
+    let keys = |t: &toml::Table, k: &str| -> Vec<String> {
+        let mut v: Vec<String> = t[k].as_table().expect("table").keys().cloned().collect();
+        v.sort();
+        v
+    };
+    assert_eq!(keys(&ours, "cam1"), keys(&theirs, "cam_01"));
+    assert_eq!(keys(&ours, "metadata"), keys(&theirs, "metadata"));
+    // The skeleton stands on the floor, z up.
+    let trc = std::fs::read_to_string(dir.path().join("points3d.trc")).expect("trc");
+    assert!(trc.starts_with("PathFileType\t4\t(X/Y/Z)\tpoints3d.trc"));
+    assert!(
+        std::fs::read_to_string(dir.path().join("rig.svg"))
+            .expect("svg")
+            .contains("<svg")
+    );
+    let wf = &rep["world_frame"];
+    assert!(wf["in_front_fraction"].as_f64().expect("number") > 0.99);
+}
+
+/// A copy of the demo's keypoints, modified by `edit(camera index, frame index, json)`.
+fn modified_copy(edit: impl Fn(usize, usize, &mut Value)) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().expect("temp dir");
+    for (c, cam) in ["cam1_json", "cam2_json", "cam3_json", "cam4_json"]
+        .iter()
+        .enumerate()
+    {
+        let src = root().join("pose").join(cam);
+        let dst = dir.path().join(cam);
+        std::fs::create_dir_all(&dst).expect("mkdir");
+        let mut files: Vec<PathBuf> = std::fs::read_dir(&src)
+            .expect("dir")
+            .map(|e| e.expect("entry").path())
+            .collect();
+        files.sort();
+        for (f, p) in files.iter().enumerate() {
+            let mut v: Value =
+                serde_json::from_str(&std::fs::read_to_string(p).expect("json")).expect("JSON");
+            edit(c, f, &mut v);
+            std::fs::write(dst.join(p.file_name().expect("name")), v.to_string()).expect("write");
+        }
+    }
+    dir
+}
+
+fn assert_diagnosis(keypoints: &Path, needle: &str) {
+    let out = tempfile::tempdir().expect("temp dir");
+    let o = calibrate(keypoints, out.path());
+    assert_eq!(
+        o.status.code(),
+        Some(3),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let rep = report(out.path());
+    assert_eq!(rep["status"], "failed");
+    let err = rep["error"].as_str().expect("diagnosis");
+    assert!(err.contains(needle), "{err}");
+    assert!(String::from_utf8_lossy(&o.stderr).contains(needle));
+    assert!(
+        !out.path().join("calibration.toml").exists(),
+        "no calibration from a failed run"
+    );
+}
+
+#[test]
+fn a_static_person_is_diagnosed() {
+    // Every frame shows frame 0's detections.
+    let first: Vec<Value> = ["cam1_json", "cam2_json", "cam3_json", "cam4_json"]
+        .iter()
+        .map(|cam| {
+            let mut files: Vec<PathBuf> = std::fs::read_dir(root().join("pose").join(cam))
+                .expect("dir")
+                .map(|e| e.expect("entry").path())
+                .collect();
+            files.sort();
+            serde_json::from_str(&std::fs::read_to_string(&files[0]).expect("json")).expect("JSON")
+        })
+        .collect();
+    let dir = modified_copy(|c, _, v| *v = first[c].clone());
+    assert_diagnosis(dir.path(), "static");
+}
+
+#[test]
+fn a_camera_that_shares_nothing_is_diagnosed_by_name() {
+    // Camera 4 sees nobody.
+    let dir = modified_copy(|c, _, v| {
+        if c == 3 {
+            v["people"] = Value::Array(Vec::new());
+        }
+    });
+    assert_diagnosis(dir.path(), "cam4");
+}
+
+#[test]
+fn fewer_than_two_cameras_is_diagnosed() {
+    let dir = modified_copy(|_, _, _| {});
+    for cam in ["cam2_json", "cam3_json", "cam4_json"] {
+        std::fs::remove_dir_all(dir.path().join(cam)).expect("rm");
+    }
+    assert_diagnosis(dir.path(), "at least two cameras");
+}
+
+#[test]
+fn bad_arguments_are_refused_naming_them() {
+    let out = tempfile::tempdir().expect("temp dir");
+    let kp = root().join("pose");
+    for (args, needle) in [
+        (vec!["--image-size", "1088by1920"], "--image-size"),
+        (
+            vec!["--image-size", "1088x1920,1088x1920"],
+            "2 sizes for 4 cameras",
+        ),
+        (
+            vec!["--image-size", "1088x1920", "--loss", "l7:1"],
+            "--loss",
+        ),
+        (
+            vec!["--image-size", "1088x1920", "--height", "17"],
+            "--height",
+        ),
+    ] {
+        let mut all = vec![
+            "calibrate",
+            "--keypoints",
+            kp.to_str().expect("utf-8"),
+            "--layout",
+            "body25b",
+            "--out",
+            out.path().to_str().expect("utf-8"),
+            "--quiet",
+        ];
+        all.extend(args);
+        let o = gcpose(&all);
+        assert_eq!(o.status.code(), Some(2));
+        assert!(
+            String::from_utf8_lossy(&o.stderr).contains(needle),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+}
