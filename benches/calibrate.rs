@@ -1,0 +1,42 @@
+//! `calibrate/pose2sim_demo`: the whole `gcpose calibrate` pipeline on the bundled demo (4
+//! cameras, 100 frames of real BODY_25B detections), with its accuracy against the reference
+//! calibration printed first.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use gcpose::calibrate::pipeline::{CalibrateOptions, calibrate};
+use gcpose::calibrate::world_frame::BodyModel;
+use gcpose::eval::compare_rigs;
+use gcpose::io::{calibration, openpose};
+use gcpose::layout::Layout;
+use std::path::Path;
+
+fn bench(c: &mut Criterion) {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/pose2sim-demo");
+    let reference =
+        calibration::read(&root.join("calibration/Calib_qualisys.toml")).expect("reference");
+    let det = openpose::read_folder(&root.join("pose"), Some(Layout::Body25b)).expect("demo");
+    let mut opts = CalibrateOptions::new(vec![[1088.0, 1920.0]; det.num_cameras()]);
+    opts.body = BodyModel::for_layout(Layout::Body25b, None);
+    let cal = calibrate(&det, &opts).expect("calibrates");
+    let e = compare_rigs(&cal.rig, &reference).expect("same size");
+    println!(
+        "calibrate/pose2sim_demo: median relative rotation {:.2} deg, worst centre {:.2}% of diameter, median focal error {:.2}%, median reprojection {:.2} px",
+        e.relative_rotation_deg.expect("pairs").median,
+        e.centre_pct.expect("cameras").max,
+        e.focal_pct.expect("cameras").median,
+        cal.report
+            .final_reprojection
+            .as_ref()
+            .and_then(|r| r.overall_median_px)
+            .unwrap_or(f64::NAN)
+    );
+    let mut g = c.benchmark_group("calibrate");
+    g.sample_size(10);
+    g.bench_function("pose2sim_demo", |b| {
+        b.iter(|| calibrate(&det, &opts).expect("calibrates"))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
