@@ -10,6 +10,9 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
 
+/// A triangulation method under test: pixels of the four views to a point.
+type Method<'a> = &'a dyn Fn(&[Vector2<f64>]) -> Option<Vector3<f64>>;
+
 fn bench(c: &mut Criterion) {
     let scene = ReferenceScene::standard(3);
     let cams: Vec<&Camera> = scene.cameras.iter().collect();
@@ -32,7 +35,7 @@ fn bench(c: &mut Criterion) {
         .take(500)
         .map(|x| (*x, noisy(x, &mut rng)))
         .collect();
-    let err = |f: &dyn Fn(&[Vector2<f64>]) -> Option<Vector3<f64>>| -> f64 {
+    let err = |f: Method| -> f64 {
         let e: Vec<f64> = points
             .iter()
             .filter_map(|(x, px)| Some((f(px)? - x).norm()))

@@ -6,13 +6,16 @@
 //! 3. [`intrinsics`]: focal lengths from the `F`s (principal point at the image centre);
 //! 4. [`initial_rig`]: relative poses, rotation averaging (SDP) and translation averaging (LUD);
 //! 5. [`structure`]: robust triangulation of every joint;
-//! 6. [`world_frame`]: metric scale, z up, origin on the floor.
+//! 6. refinement by bundle adjustment, with [`swaps`] repairing left/right label swaps between
+//!    its two passes;
+//! 7. [`world_frame`]: metric scale, z up, origin on the floor.
 
 pub mod intrinsics;
 pub mod pairwise;
 pub mod pipeline;
 pub mod structure;
 pub mod subject;
+pub mod swaps;
 pub mod world_frame;
 
 use crate::camera::{Camera, Intrinsics, Pose, Rig};

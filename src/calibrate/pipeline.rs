@@ -45,8 +45,10 @@ pub struct CalibrateOptions {
     /// on the Pose2Sim demo (a person balancing on a beam) it pulled one focal length 14% off
     /// and raised the relative rotation error from 1.66° to 1.83°.
     pub bone_length: bool,
-    /// Free the principal point in the refinement. Default false.
-    pub free_principal_point: bool,
+    /// How the principal point moves in the refinement: held at the image centre
+    /// ([`Freedom::Fixed`], the default), one common offset for every camera
+    /// ([`Freedom::Shared`]), or one per camera ([`Freedom::PerCamera`]).
+    pub principal_point: Freedom,
     /// Free the radial distortion `k1` in the refinement. Default false.
     pub free_k1: bool,
     /// The body's keypoints for the world frame (scale, up, floor) and the bone-length family;
@@ -69,7 +71,7 @@ impl CalibrateOptions {
             loss: Loss::SoftL1(5.0),
             outlier_thresholds_px: vec![30.0],
             bone_length: false,
-            free_principal_point: false,
+            principal_point: Freedom::Fixed,
             free_k1: false,
             body: None,
             seed: 0,
@@ -141,6 +143,8 @@ pub struct CalibrationReport {
     pub initial_rig: Option<InitialRigReport>,
     /// Stage 5: triangulation.
     pub structure: Option<StructureReport>,
+    /// Stage 6: left/right label swaps repaired between the two bundle-adjustment passes.
+    pub swaps: Option<super::swaps::SwapReport>,
     /// Stage 6: the bundle adjustment, with per-camera reprojection statistics.
     pub refinement: Option<RefineReport>,
     /// Stage 7: the world frame.
@@ -496,8 +500,8 @@ pub fn calibrate_with_progress(
     } else {
         Freedom::PerCamera
     };
-    if opts.free_principal_point && opts.intrinsics.is_none() {
-        ropts.problem.intrinsics.principal_point = Freedom::PerCamera;
+    if opts.intrinsics.is_none() {
+        ropts.problem.intrinsics.principal_point = opts.principal_point;
     }
     if opts.free_k1 && opts.intrinsics.is_none() {
         ropts.problem.intrinsics.k1 = Freedom::PerCamera;
@@ -534,10 +538,30 @@ pub fn calibrate_with_progress(
         Err(e) => return Err(fail(report, e, start)),
     };
     // Second pass: the first rig's inlier sets were chosen on a rough geometry; choose them
-    // again on the refined rig (subjects too) and refine once more from it.
+    // again on the refined rig (subjects too), repair left/right label swaps against the
+    // refined joints, and refine once more from it.
     if let Ok(s) = crate::check::select_subjects(&refined.rig, det, tau) {
         subjects = s;
     }
+    let mut repaired = det.clone();
+    if let Some(b) = &opts.body {
+        let median = refined
+            .report
+            .cameras
+            .iter()
+            .filter_map(|c| c.median_px)
+            .fold(0.0, f64::max);
+        report.swaps = Some(super::swaps::repair_swaps(
+            &refined.rig,
+            &mut repaired,
+            &subjects,
+            &refined.points,
+            &b.left_right,
+            tau,
+            2.0 * median,
+        ));
+    }
+    let det = &repaired;
     let (_, inliers, structure) = triangulate_all(&refined.rig, det, &subjects, tau, thr0);
     report.structure = Some(structure);
     let detections = gather(det, &subjects, &inliers, tau);
@@ -550,6 +574,24 @@ pub fn calibrate_with_progress(
     let mut rig = refined.rig;
     let mut points = refined.points;
     report.refinement = Some(refined.report);
+    // Focal lengths that ran out of the plausible range mean the data do not determine the
+    // intrinsics (too few frames, too little motion): a diagnosis, not a rig.
+    for (c, cam) in rig.cameras.iter().enumerate() {
+        let side = sizes[c][0].max(sizes[c][1]);
+        let f = cam.intrinsics.fx;
+        if !(f >= super::intrinsics::FOCAL_RANGE.0 * side
+            && f <= super::intrinsics::FOCAL_RANGE.1 * side)
+        {
+            let e = Error::Degenerate(format!(
+                "camera {}: the bundle adjustment drove its focal length to {f:.0} px, outside {:.0}-{:.0} px: the detections ({} frames) do not determine the intrinsics; record more motion or give --focal-px",
+                report.cameras[c],
+                super::intrinsics::FOCAL_RANGE.0 * side,
+                super::intrinsics::FOCAL_RANGE.1 * side,
+                det.frames.len()
+            ));
+            return Err(fail(report, e, start));
+        }
+    }
 
     // 7. World frame.
     progress("[7/7] world frame: metric scale, z up, origin on the floor");

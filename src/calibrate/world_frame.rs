@@ -40,6 +40,8 @@ pub struct BodyModel {
     /// Height of the `feet` keypoints above the floor when standing, metres (0 for heels and
     /// toes, an ankle height for ankles).
     pub feet_height_m: f64,
+    /// Left/right keypoint pairs `[left, right]`, for the repair of label swaps.
+    pub left_right: Vec<[usize; 2]>,
 }
 
 /// Fewer (point, camera) pairs in front of the camera than this fraction means a rig turned
@@ -77,6 +79,7 @@ impl BodyModel {
             nose: layout.index_of("Nose"),
             // Ankle height: 0.039 H (Winter).
             feet_height_m: if ankles_only { 0.039 * h } else { 0.0 },
+            left_right: layout.left_right_pairs(),
         })
     }
 }
@@ -352,6 +355,7 @@ mod tests {
             shoulders: (2, 3),
             nose: Some(4),
             feet_height_m: 0.0,
+            left_right: vec![[0, 1], [2, 3]],
         }
     }
 

@@ -53,9 +53,10 @@ pub struct CalibrateArgs {
     /// Add bone-length constancy to the bundle adjustment.
     #[arg(long)]
     bone_lengths: bool,
-    /// Free the principal point in the bundle adjustment.
-    #[arg(long)]
-    free_principal_point: bool,
+    /// How the principal point moves in the bundle adjustment: `fixed` (at the image centre),
+    /// `shared` (one offset for every camera) or `per-camera`.
+    #[arg(long, value_name = "HOW", default_value = "fixed", value_parser = parse_freedom)]
+    principal_point: gcpose::solve::Freedom,
     /// Free the radial distortion k1 in the bundle adjustment.
     #[arg(long)]
     free_k1: bool,
@@ -65,6 +66,16 @@ pub struct CalibrateArgs {
     /// No progress on stderr.
     #[arg(long)]
     quiet: bool,
+}
+
+fn parse_freedom(s: &str) -> Result<gcpose::solve::Freedom, String> {
+    use gcpose::solve::Freedom;
+    match s {
+        "fixed" => Ok(Freedom::Fixed),
+        "shared" => Ok(Freedom::Shared),
+        "per-camera" => Ok(Freedom::PerCamera),
+        other => Err(format!("`{other}`: expected fixed, shared or per-camera")),
+    }
 }
 
 fn parse_layout(s: &str) -> Result<Layout, String> {
@@ -138,7 +149,7 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
             ))
         })?;
     opts.bone_length = args.bone_lengths;
-    opts.free_principal_point = args.free_principal_point;
+    opts.principal_point = args.principal_point;
     opts.free_k1 = args.free_k1;
     opts.seed = args.seed;
     if let Some(h) = args.height {
