@@ -131,10 +131,11 @@ pub fn solve(problem: &Problem, state: &mut State, options: &SolverOptions) -> S
     let mut radius = options.initial_trust_region_radius;
     let mut decrease_factor = 2.0;
     let mut maps = problem.layout.column_maps(&state.rig);
+    let mut cache = Vec::new();
     while summary.iterations < options.max_iterations {
         summary.iterations += 1;
         let lambda = 1.0 / radius;
-        let red = schur::reduce(problem, state, &maps, lambda);
+        let red = schur::reduce(problem, state, &maps, lambda, &mut cache);
         if red.gradient_max <= options.gradient_tolerance {
             summary.iterations -= 1;
             return finish(summary, Termination::GradientTolerance, cost);
@@ -147,9 +148,14 @@ pub fn solve(problem: &Problem, state: &mut State, options: &SolverOptions) -> S
                 s[(i, i)] += lambda * dc[i];
             }
             if let Some(delta_c) = solve_reduced(s, &red.rhs, linear_solver) {
-                if let Some((delta_p, dg_p, dd_p)) =
-                    schur::back_substitute(problem, state, &maps, lambda, delta_c.as_slice())
-                {
+                if let Some((delta_p, dg_p, dd_p)) = schur::back_substitute(
+                    problem,
+                    state,
+                    &maps,
+                    lambda,
+                    delta_c.as_slice(),
+                    &cache,
+                ) {
                     // Predicted decrease -δᵀg - ½δᵀHδ = -½δᵀg + ½λδᵀDδ, from (H + λD)δ = -g.
                     let dg = delta_c.dot(&red.gc) + dg_p;
                     let dd = delta_c

@@ -7,8 +7,10 @@
 //! A group is one point (a 3x3 block of `H_pp`) when only reprojection touches points, or one
 //! frame (a 3J x 3J block) when bone-length residuals couple the joints of a frame; the bone
 //! lengths are reduced-system parameters like the cameras, so `H_pp` stays block diagonal.
-//! Groups are linearized in parallel (rayon) with per-thread partial sums of `S`. Jacobians
-//! are evaluated on the fly and not stored, so the memory is that of `S` and the state.
+//! Groups are linearized in parallel (rayon) with per-thread partial sums of `S` and
+//! per-thread scratch buffers (no allocation per group). Jacobians are evaluated on the fly
+//! and not stored, so the memory is that of `S` and the state; the back-substitution
+//! re-evaluates them.
 
 use super::bone_length;
 use super::parameterization::{ColumnMap, FULL_CAMERA_PARAMS, PROJECTION_PARAMS};
@@ -26,171 +28,215 @@ pub(crate) fn clamp_diagonal(d: f64) -> f64 {
     d.clamp(MIN_DIAGONAL, MAX_DIAGONAL)
 }
 
-/// The normal equations of one point group, over its points and the `cols` reduced
-/// parameters it touches.
+/// The normal equations of one point group over its `n3 = 3 n` point unknowns and the `m`
+/// reduced parameters `cols` it touches, column-major, in reusable buffers.
+#[derive(Default)]
 struct GroupSystem {
-    hpp: DMatrix<f64>,
-    gp: DVector<f64>,
-    /// `H_pc`, `3n x m`.
-    w: DMatrix<f64>,
-    hcc: DMatrix<f64>,
-    gc: DVector<f64>,
+    n3: usize,
     cols: Vec<usize>,
+    cam_offset: Vec<(usize, usize)>,
+    bone_offset: Vec<(usize, usize)>,
+    /// `H_pp` (`n3 x n3`), then its damped Cholesky factor (lower).
+    hpp: Vec<f64>,
+    /// `clamp(diag H_pp)`.
+    dp: Vec<f64>,
+    gp: Vec<f64>,
+    /// `H_pc` (`n3 x m`), then `L⁻¹ H_pc`.
+    w: Vec<f64>,
+    /// `H_cc` (`m x m`).
+    hcc: Vec<f64>,
+    gc: Vec<f64>,
+    jac: Vec<f64>,
 }
 
-fn group_system(problem: &Problem, state: &State, maps: &[ColumnMap], g: usize) -> GroupSystem {
-    let range = problem.groups[g].clone();
-    let n3 = 3 * range.len();
-    // Columns: every camera that sees a point of the group, then the bone lengths.
-    let mut cam_offset: Vec<(usize, usize)> = Vec::new();
-    let mut cols = Vec::new();
-    for i in range.clone() {
-        for o in problem.observations(i) {
-            if !cam_offset.iter().any(|&(c, _)| c == o.camera) {
-                cam_offset.push((o.camera, cols.len()));
-                cols.extend_from_slice(&maps[o.camera].cols);
-            }
-        }
-    }
-    let bones = &problem.bone_terms[problem.bone_start[g]..problem.bone_start[g + 1]];
-    let mut bone_offset: Vec<(usize, usize)> = Vec::new();
-    for t in bones {
-        if let Some(gl) = problem.layout.bones[t.bone] {
-            if !bone_offset.iter().any(|&(b, _)| b == t.bone) {
-                bone_offset.push((t.bone, cols.len()));
-                cols.push(gl);
-            }
-        }
-    }
-    let m = cols.len();
-    let mut s = GroupSystem {
-        hpp: DMatrix::zeros(n3, n3),
-        gp: DVector::zeros(n3),
-        w: DMatrix::zeros(n3, m),
-        hcc: DMatrix::zeros(m, m),
-        gc: DVector::zeros(m),
-        cols,
-    };
-    let loss = problem.reprojection.loss;
-    let mut jac = Vec::new();
-    for (li, i) in range.clone().enumerate() {
-        let p = 3 * li;
-        for o in problem.observations(i) {
-            let cam = &state.rig.cameras[o.camera];
-            let lin = reprojection::linearize(cam, &state.points[i], &o.pixel);
-            let map = &maps[o.camera];
-            let nc = map.cols.len();
-            // [E | F] column-major, 2 rows.
-            jac.clear();
-            jac.resize(2 * (3 + nc), 0.0);
-            jac[..6].copy_from_slice(&lin.d_point);
-            map.apply(&lin.d_camera, 2, FULL_CAMERA_PARAMS, &mut jac[6..]);
-            let mut r = lin.r;
-            let sq = r[0] * r[0] + r[1] * r[1];
-            Corrector::new(sq, loss.evaluate(sq), problem.obs_weight(o)).apply(&mut r, &mut jac);
-            let off = cam_offset
-                .iter()
-                .find(|&&(c, _)| c == o.camera)
-                .map_or(0, |&(_, k)| k);
-            let col = |k: usize| [jac[2 * k], jac[2 * k + 1]];
-            for a in 0..3 + nc {
-                let ja = col(a);
-                let ga = ja[0] * r[0] + ja[1] * r[1];
-                let (ra, is_point_a) = if a < 3 {
-                    (p + a, true)
-                } else {
-                    (off + a - 3, false)
-                };
-                if is_point_a {
-                    s.gp[ra] += ga;
-                } else {
-                    s.gc[ra] += ga;
-                }
-                for b in 0..=a {
-                    let jb = col(b);
-                    let v = ja[0] * jb[0] + ja[1] * jb[1];
-                    match (is_point_a, b < 3) {
-                        (true, true) => {
-                            s.hpp[(ra, p + b)] += v;
-                            if b != a {
-                                s.hpp[(p + b, ra)] += v;
-                            }
-                        }
-                        (false, true) => s.w[(p + b, ra)] += v,
-                        (false, false) => {
-                            let rb = off + b - 3;
-                            s.hcc[(ra, rb)] += v;
-                            if rb != ra {
-                                s.hcc[(rb, ra)] += v;
-                            }
-                        }
-                        (true, false) => unreachable!("b <= a"),
-                    }
+impl GroupSystem {
+    /// Linearizes group `g`. Without `camera_side`, `H_cc` and `g_c` are not accumulated.
+    fn build(
+        &mut self,
+        problem: &Problem,
+        state: &State,
+        maps: &[ColumnMap],
+        g: usize,
+        camera_side: bool,
+    ) {
+        let range = problem.groups[g].clone();
+        let n3 = 3 * range.len();
+        self.n3 = n3;
+        self.cols.clear();
+        self.cam_offset.clear();
+        self.bone_offset.clear();
+        for i in range.clone() {
+            for o in problem.observations(i) {
+                if !self.cam_offset.iter().any(|&(c, _)| c == o.camera) {
+                    self.cam_offset.push((o.camera, self.cols.len()));
+                    self.cols.extend_from_slice(&maps[o.camera].cols);
                 }
             }
         }
-    }
-    if let Some(bs) = &problem.bones {
-        let base = range.start;
+        let bones = &problem.bone_terms[problem.bone_start[g]..problem.bone_start[g + 1]];
         for t in bones {
-            let lin = bone_length::linearize(
-                &state.points[t.a],
-                &state.points[t.b],
-                state.bone_lengths[t.bone],
-                bs.sigma,
-            );
-            let free = bone_offset
-                .iter()
-                .find(|&&(b, _)| b == t.bone)
-                .map(|&(_, k)| k);
-            // Jacobian [d_a (3), d_b (3), d_L (1)].
-            let mut jac = [0.0; 7];
-            for k in 0..3 {
-                jac[k] = lin.d_a[k];
-                jac[3 + k] = -lin.d_a[k];
+            if let Some(gl) = problem.layout.bones[t.bone] {
+                if !self.bone_offset.iter().any(|&(b, _)| b == t.bone) {
+                    self.bone_offset.push((t.bone, self.cols.len()));
+                    self.cols.push(gl);
+                }
             }
-            jac[6] = lin.d_length;
-            let mut r = [lin.r];
-            let sq = lin.r * lin.r;
-            Corrector::new(sq, bs.loss.evaluate(sq), bs.weight).apply(&mut r, &mut jac);
-            let rows = [3 * (t.a - base), 3 * (t.b - base)];
-            for (ka, &pa) in rows.iter().enumerate() {
-                for x in 0..3 {
-                    let ja = jac[3 * ka + x];
-                    s.gp[pa + x] += ja * r[0];
-                    for (kb, &pb) in rows.iter().enumerate() {
-                        for y in 0..3 {
-                            s.hpp[(pa + x, pb + y)] += ja * jac[3 * kb + y];
-                        }
+        }
+        let m = self.cols.len();
+        reset(&mut self.hpp, n3 * n3);
+        reset(&mut self.gp, n3);
+        reset(&mut self.w, n3 * m);
+        if camera_side {
+            reset(&mut self.hcc, m * m);
+            reset(&mut self.gc, m);
+        }
+        let loss = problem.reprojection.loss;
+        for (li, i) in range.clone().enumerate() {
+            let p = 3 * li;
+            for o in problem.observations(i) {
+                let lin = reprojection::linearize(
+                    &state.rig.cameras[o.camera],
+                    &state.points[i],
+                    &o.pixel,
+                );
+                let map = &maps[o.camera];
+                let nc = map.cols.len();
+                // [E | F], 2 rows, column-major.
+                reset(&mut self.jac, 2 * (3 + nc));
+                self.jac[..6].copy_from_slice(&lin.d_point);
+                map.apply(&lin.d_camera, 2, FULL_CAMERA_PARAMS, &mut self.jac[6..]);
+                let mut r = lin.r;
+                let sq = r[0] * r[0] + r[1] * r[1];
+                Corrector::new(sq, loss.evaluate(sq), problem.obs_weight(o))
+                    .apply(&mut r, &mut self.jac);
+                let off = self
+                    .cam_offset
+                    .iter()
+                    .find(|&&(c, _)| c == o.camera)
+                    .map_or(0, |&(_, k)| k);
+                let j = &self.jac;
+                let dot = |a: usize, b: usize| j[2 * a] * j[2 * b] + j[2 * a + 1] * j[2 * b + 1];
+                for a in 0..3 {
+                    self.gp[p + a] += j[2 * a] * r[0] + j[2 * a + 1] * r[1];
+                    for b in 0..3 {
+                        self.hpp[(p + a) + n3 * (p + b)] += dot(a, b);
                     }
-                    if let Some(f) = free {
-                        s.w[(pa + x, f)] += ja * jac[6];
+                }
+                for b in 0..nc {
+                    let col = off + b;
+                    for a in 0..3 {
+                        self.w[(p + a) + n3 * col] += dot(a, 3 + b);
+                    }
+                }
+                if camera_side {
+                    for a in 0..nc {
+                        self.gc[off + a] += j[2 * (3 + a)] * r[0] + j[2 * (3 + a) + 1] * r[1];
+                        for b in 0..=a {
+                            let v = dot(3 + a, 3 + b);
+                            self.hcc[(off + a) + m * (off + b)] += v;
+                            if a != b {
+                                self.hcc[(off + b) + m * (off + a)] += v;
+                            }
+                        }
                     }
                 }
             }
-            if let Some(f) = free {
-                s.hcc[(f, f)] += jac[6] * jac[6];
-                s.gc[f] += jac[6] * r[0];
+        }
+        if let Some(bs) = &problem.bones {
+            let base = range.start;
+            for t in bones {
+                let lin = bone_length::linearize(
+                    &state.points[t.a],
+                    &state.points[t.b],
+                    state.bone_lengths[t.bone],
+                    bs.sigma,
+                );
+                let free = self
+                    .bone_offset
+                    .iter()
+                    .find(|&&(b, _)| b == t.bone)
+                    .map(|&(_, k)| k);
+                // Jacobian [d_a (3), d_b (3), d_L (1)].
+                let mut jac = [0.0; 7];
+                for k in 0..3 {
+                    jac[k] = lin.d_a[k];
+                    jac[3 + k] = -lin.d_a[k];
+                }
+                jac[6] = lin.d_length;
+                let mut r = [lin.r];
+                let sq = lin.r * lin.r;
+                Corrector::new(sq, bs.loss.evaluate(sq), bs.weight).apply(&mut r, &mut jac);
+                let rows = [3 * (t.a - base), 3 * (t.b - base)];
+                for (ka, &pa) in rows.iter().enumerate() {
+                    for x in 0..3 {
+                        let ja = jac[3 * ka + x];
+                        self.gp[pa + x] += ja * r[0];
+                        for (kb, &pb) in rows.iter().enumerate() {
+                            for y in 0..3 {
+                                self.hpp[(pa + x) + n3 * (pb + y)] += ja * jac[3 * kb + y];
+                            }
+                        }
+                        if let Some(f) = free {
+                            self.w[(pa + x) + n3 * f] += ja * jac[6];
+                        }
+                    }
+                }
+                if let (Some(f), true) = (free, camera_side) {
+                    self.hcc[f + m * f] += jac[6] * jac[6];
+                    self.gc[f] += jac[6] * r[0];
+                }
             }
         }
     }
-    s
+
+    /// Replaces `H_pp` by the Cholesky factor of `H_pp + λ D_p` (lower triangle, column-major);
+    /// `false` when not positive definite.
+    fn factor(&mut self, lambda: f64) -> bool {
+        let n = self.n3;
+        reset(&mut self.dp, n);
+        for i in 0..n {
+            self.dp[i] = clamp_diagonal(self.hpp[i + n * i]);
+            self.hpp[i + n * i] += lambda * self.dp[i];
+        }
+        let a = &mut self.hpp;
+        for j in 0..n {
+            let mut d = a[j + n * j];
+            for k in 0..j {
+                d -= a[j + n * k] * a[j + n * k];
+            }
+            if !(d > 0.0 && d.is_finite()) {
+                return false;
+            }
+            let d = d.sqrt();
+            a[j + n * j] = d;
+            for i in j + 1..n {
+                let mut v = a[i + n * j];
+                for k in 0..j {
+                    v -= a[i + n * k] * a[j + n * k];
+                }
+                a[i + n * j] = v / d;
+            }
+        }
+        true
+    }
+
+    /// `x ← L⁻¹ x` for a column `x` of length `n3`.
+    fn forward(&self, x: &mut [f64]) {
+        let n = self.n3;
+        let l = &self.hpp;
+        for i in 0..n {
+            let mut v = x[i];
+            for k in 0..i {
+                v -= l[i + n * k] * x[k];
+            }
+            x[i] = v / l[i + n * i];
+        }
+    }
 }
 
-/// `H_pp + λ D_p` and its Cholesky factor; `None` when not positive definite.
-fn damped_cholesky(
-    hpp: &DMatrix<f64>,
-    lambda: f64,
-) -> Option<(nalgebra::Cholesky<f64, nalgebra::Dyn>, DVector<f64>)> {
-    let dp = DVector::from_iterator(
-        hpp.nrows(),
-        (0..hpp.nrows()).map(|i| clamp_diagonal(hpp[(i, i)])),
-    );
-    let mut h = hpp.clone();
-    for i in 0..h.nrows() {
-        h[(i, i)] += lambda * dp[i];
-    }
-    h.cholesky().map(|c| (c, dp))
+fn reset(v: &mut Vec<f64>, n: usize) {
+    v.clear();
+    v.resize(n, 0.0);
 }
 
 /// The reduced system at one linearization.
@@ -231,58 +277,150 @@ impl Reduced {
         self
     }
 
-    /// Adds a local `m x m` block and gradient over the global columns `cols`.
-    fn scatter(
-        &mut self,
-        cols: &[usize],
-        h: &DMatrix<f64>,
-        hcc_diag: &DMatrix<f64>,
-        g: &DVector<f64>,
-        rhs: &DVector<f64>,
-    ) {
+    /// Adds a symmetric local block `h` (`m x m`, column-major; only its lower triangle is
+    /// read) into the lower triangle of `S`, with `g_c`, `rhs` and `diag(H_cc)` entries.
+    fn scatter(&mut self, cols: &[usize], h: &[f64], hcc: &[f64], g: &[f64], rhs: &[f64]) {
+        let m = cols.len();
         for (a, &ga) in cols.iter().enumerate() {
             self.gc[ga] += g[a];
             self.rhs[ga] += rhs[a];
-            self.diag[ga] += hcc_diag[(a, a)];
-            for (b, &gb) in cols.iter().enumerate() {
-                self.s[(ga, gb)] += h[(a, b)];
+            self.diag[ga] += hcc[a + m * a];
+            for (b, &gb) in cols[..=a].iter().enumerate() {
+                let v = h[a + m * b];
+                let (i, j) = if ga >= gb { (ga, gb) } else { (gb, ga) };
+                // Two local entries (a, b) and (b, a) land on one diagonal entry when shared
+                // parameters make ga == gb.
+                self.s[(i, j)] += if a != b && ga == gb { 2.0 * v } else { v };
+            }
+        }
+    }
+
+    /// Copies the lower triangle of `S` to the upper.
+    fn symmetrize(&mut self) {
+        let n = self.s.nrows();
+        for j in 0..n {
+            for i in j + 1..n {
+                self.s[(j, i)] = self.s[(i, j)];
             }
         }
     }
 }
 
-/// Linearizes every family at `state` and eliminates the points with damping `λ`.
-pub(crate) fn reduce(problem: &Problem, state: &State, maps: &[ColumnMap], lambda: f64) -> Reduced {
+/// Per-chunk scratch of the reduction.
+#[derive(Default)]
+struct Scratch {
+    sys: GroupSystem,
+    local: Vec<f64>,
+    rhs: Vec<f64>,
+}
+
+/// What the back-substitution needs of each group, kept from the reduction when it fits in
+/// [`CACHE_BUDGET`]: per group `[L (n3²) | D_p (n3) | g_p (n3) | z = L⁻¹ g_p (n3) |
+/// Y = L⁻¹ H_pc (n3 m)]`, so that `δp = -L⁻ᵀ (z + Y δc)`.
+#[derive(Default)]
+pub(crate) struct ChunkCache {
+    data: Vec<f64>,
+    cols: Vec<usize>,
+    /// `(data offset, cols offset, n3, m)` per group.
+    entries: Vec<(usize, usize, usize, usize)>,
+}
+
+/// Most `f64`s kept for the back-substitution (128 MiB); above, it re-linearizes instead.
+const CACHE_BUDGET: usize = 16 << 20;
+
+/// Groups per parallel chunk.
+fn chunk_len(groups: usize) -> usize {
+    groups.div_ceil(8 * rayon::current_num_threads()).max(1)
+}
+
+/// Linearizes every family at `state` and eliminates the points with damping `λ`; with
+/// `cache`, keeps the per-group factors for [`back_substitute`] (when they fit).
+pub(crate) fn reduce(
+    problem: &Problem,
+    state: &State,
+    maps: &[ColumnMap],
+    lambda: f64,
+    cache: &mut Vec<ChunkCache>,
+) -> Reduced {
     let n = problem.layout.num_reduced;
-    let mut red = (0..problem.groups.len())
-        .into_par_iter()
-        .fold(
-            || Reduced::zeros(n),
-            |mut acc, g| {
-                let sys = group_system(problem, state, maps, g);
-                acc.gradient_max = acc.gradient_max.max(sys.gp.amax());
-                let Some((chol, _)) = damped_cholesky(&sys.hpp, lambda) else {
-                    acc.ok = false;
-                    return acc;
-                };
-                let l = chol.l();
-                let y = l
-                    .solve_lower_triangular(&sys.w)
-                    .unwrap_or_else(|| DMatrix::zeros(0, 0));
-                let z = l
-                    .solve_lower_triangular(&sys.gp)
-                    .unwrap_or_else(|| DVector::zeros(0));
-                if y.nrows() != sys.w.nrows() || z.len() != sys.gp.len() {
-                    acc.ok = false;
-                    return acc;
+    let ng = problem.groups.len();
+    let chunk = chunk_len(ng);
+    // Upper bound of the cache size: every point with all its cameras' columns.
+    let est: usize = problem
+        .groups
+        .iter()
+        .map(|r| {
+            let n3 = 3 * r.len();
+            let m: usize = r
+                .clone()
+                .map(|i| problem.observations(i).len())
+                .sum::<usize>()
+                * 16
+                + problem.layout.bones.len();
+            n3 * (n3 + 3 + m)
+        })
+        .sum();
+    let keep = est <= CACHE_BUDGET;
+    let starts: Vec<usize> = (0..ng).step_by(chunk).collect();
+    let parts: Vec<(Reduced, ChunkCache)> = starts
+        .par_iter()
+        .map(|&g0| {
+            let mut red = Reduced::zeros(n);
+            let mut cc = ChunkCache::default();
+            let mut sc = Scratch::default();
+            for g in g0..(g0 + chunk).min(ng) {
+                let sys = &mut sc.sys;
+                sys.build(problem, state, maps, g, true);
+                red.gradient_max = sys.gp.iter().fold(red.gradient_max, |a, v| a.max(v.abs()));
+                let gp = if keep { sys.gp.clone() } else { Vec::new() };
+                if !sys.factor(lambda) {
+                    red.ok = false;
+                    continue;
                 }
-                let local = &sys.hcc - y.transpose() * &y;
-                let rhs = &sys.gc - y.transpose() * z;
-                acc.scatter(&sys.cols, &local, &sys.hcc, &sys.gc, &rhs);
-                acc
-            },
-        )
-        .reduce(|| Reduced::zeros(n), Reduced::add);
+                let (n3, m) = (sys.n3, sys.cols.len());
+                // Y = L⁻¹ W, z = L⁻¹ g_p.
+                let mut w = std::mem::take(&mut sys.w);
+                for c in 0..m {
+                    sys.forward(&mut w[c * n3..(c + 1) * n3]);
+                }
+                let mut z = std::mem::take(&mut sys.gp);
+                sys.forward(&mut z);
+                // local = H_cc - YᵀY (lower triangle), rhs = g_c - Yᵀ z.
+                reset(&mut sc.local, m * m);
+                reset(&mut sc.rhs, m);
+                for a in 0..m {
+                    let ya = &w[a * n3..(a + 1) * n3];
+                    sc.rhs[a] = sys.gc[a] - ya.iter().zip(&z).map(|(x, y)| x * y).sum::<f64>();
+                    for b in 0..=a {
+                        let yb = &w[b * n3..(b + 1) * n3];
+                        sc.local[a + m * b] =
+                            sys.hcc[a + m * b] - ya.iter().zip(yb).map(|(x, y)| x * y).sum::<f64>();
+                    }
+                }
+                red.scatter(&sys.cols, &sc.local, &sys.hcc, &sys.gc, &sc.rhs);
+                if keep {
+                    cc.entries.push((cc.data.len(), cc.cols.len(), n3, m));
+                    cc.data.extend_from_slice(&sys.hpp);
+                    cc.data.extend_from_slice(&sys.dp);
+                    cc.data.extend_from_slice(&gp);
+                    cc.data.extend_from_slice(&z);
+                    cc.data.extend_from_slice(&w);
+                    cc.cols.extend_from_slice(&sys.cols);
+                }
+                sys.w = w;
+                sys.gp = z;
+            }
+            (red, cc)
+        })
+        .collect();
+    cache.clear();
+    let mut red = Reduced::zeros(n);
+    for (r, c) in parts {
+        red = red.add(r);
+        if keep {
+            cache.push(c);
+        }
+    }
     // Camera-only families: straight into the reduced system.
     for t in &problem.camera_terms {
         for b in t.family.evaluate(&state.rig, true) {
@@ -309,38 +447,114 @@ pub(crate) fn reduce(problem: &Problem, state: &State, maps: &[ColumnMap], lambd
             let rv = DVector::from_vec(r);
             let h = j.transpose() * &j;
             let g = j.transpose() * rv;
-            red.scatter(&cols, &h, &h, &g, &g);
+            red.scatter(
+                &cols,
+                h.as_slice(),
+                h.as_slice(),
+                g.as_slice(),
+                g.as_slice(),
+            );
         }
     }
+    red.symmetrize();
     red.gradient_max = red.gradient_max.max(red.gc.amax());
     red
 }
 
+/// `δp = -L⁻ᵀ (z + Y δc)` for one group from its factor `l`, with `δpᵀ g_p` and `Σ D_p δp²`.
+fn solve_group(
+    l: &[f64],
+    dp: &[f64],
+    gp: &[f64],
+    rhs: Vec<f64>,
+    y: &[f64],
+    cols: &[usize],
+    delta_c: &[f64],
+) -> (Vec<Vector3<f64>>, f64, f64) {
+    let n3 = rhs.len();
+    let mut x = rhs;
+    for (c, &k) in cols.iter().enumerate() {
+        let d = delta_c[k];
+        for (xi, yi) in x.iter_mut().zip(&y[c * n3..(c + 1) * n3]) {
+            *xi += yi * d;
+        }
+    }
+    // L⁻ᵀ in place.
+    for i in (0..n3).rev() {
+        let mut v = x[i];
+        for k in i + 1..n3 {
+            v -= l[k + n3 * i] * x[k];
+        }
+        x[i] = v / l[i + n3 * i];
+    }
+    x.iter_mut().for_each(|v| *v = -*v);
+    let dg = x.iter().zip(gp).map(|(a, b)| a * b).sum::<f64>();
+    let dd: f64 = x.iter().zip(dp).map(|(v, d)| d * v * v).sum();
+    let pts = (0..n3 / 3)
+        .map(|k| Vector3::new(x[3 * k], x[3 * k + 1], x[3 * k + 2]))
+        .collect();
+    (pts, dg, dd)
+}
+
 /// Back-substitution `δp = -(H_pp + λ D_p)⁻¹ (g_p + H_pc δc)` for every point, with
-/// `Σ δpᵀ g_p` and `Σ D_p δp²` for the model reduction. `None` on a singular block.
+/// `Σ δpᵀ g_p` and `Σ D_p δp²` for the model reduction, from the cache of [`reduce`] or by
+/// re-linearizing. `None` on a singular block.
 pub(crate) fn back_substitute(
     problem: &Problem,
     state: &State,
     maps: &[ColumnMap],
     lambda: f64,
     delta_c: &[f64],
+    cache: &[ChunkCache],
 ) -> Option<(Vec<Vector3<f64>>, f64, f64)> {
     type Part = (Vec<Vector3<f64>>, f64, f64);
-    let parts: Option<Vec<Part>> = (0..problem.groups.len())
-        .into_par_iter()
-        .map(|g| {
-            let sys = group_system(problem, state, maps, g);
-            let (chol, dp) = damped_cholesky(&sys.hpp, lambda)?;
-            let dc = DVector::from_iterator(sys.cols.len(), sys.cols.iter().map(|&k| delta_c[k]));
-            let x = -chol.solve(&(&sys.gp + &sys.w * dc));
-            let dg = x.dot(&sys.gp);
-            let dd: f64 = x.iter().zip(dp.iter()).map(|(v, d)| d * v * v).sum();
-            let pts = (0..x.len() / 3)
-                .map(|k| Vector3::new(x[3 * k], x[3 * k + 1], x[3 * k + 2]))
-                .collect();
-            Some((pts, dg, dd))
-        })
-        .collect();
+    let parts: Option<Vec<Part>> = if !cache.is_empty() || problem.groups.is_empty() {
+        cache
+            .par_iter()
+            .flat_map_iter(|cc| {
+                cc.entries.iter().map(move |&(d, c, n3, m)| {
+                    let data = &cc.data[d..];
+                    let (l, rest) = data.split_at(n3 * n3);
+                    let (dp, rest) = rest.split_at(n3);
+                    let (gp, rest) = rest.split_at(n3);
+                    let (z, rest) = rest.split_at(n3);
+                    let y = &rest[..n3 * m];
+                    Some(solve_group(
+                        l,
+                        dp,
+                        gp,
+                        z.to_vec(),
+                        y,
+                        &cc.cols[c..c + m],
+                        delta_c,
+                    ))
+                })
+            })
+            .collect()
+    } else {
+        problem
+            .groups
+            .par_iter()
+            .enumerate()
+            .map_init(GroupSystem::default, |sys, (g, _)| {
+                sys.build(problem, state, maps, g, false);
+                let gp = sys.gp.clone();
+                if !sys.factor(lambda) {
+                    return None;
+                }
+                let mut z = gp.clone();
+                sys.forward(&mut z);
+                let n3 = sys.n3;
+                let mut y = std::mem::take(&mut sys.w);
+                for c in 0..sys.cols.len() {
+                    sys.forward(&mut y[c * n3..(c + 1) * n3]);
+                }
+                let out = solve_group(&sys.hpp, &sys.dp, &gp, z, &y, &sys.cols, delta_c);
+                sys.w = y;
+                Some(out)
+            })
+            .collect()
+    };
     let parts = parts?;
     let mut out = Vec::with_capacity(problem.num_points());
     let (mut dg, mut dd) = (0.0, 0.0);
@@ -349,7 +563,7 @@ pub(crate) fn back_substitute(
         dg += a;
         dd += b;
     }
-    Some((out, dg, dd))
+    (out.len() == problem.num_points()).then_some((out, dg, dd))
 }
 
 #[cfg(test)]
@@ -433,7 +647,7 @@ mod tests {
     fn reduced_gradient_matches_central_differences_of_the_cost() {
         let (problem, state) = small_problem(41);
         let maps = problem.layout.column_maps(&state.rig);
-        let red = reduce(&problem, &state, &maps, 1e-4);
+        let red = reduce(&problem, &state, &maps, 1e-4, &mut Vec::new());
         assert!(red.ok);
         let n = problem.layout.num_reduced;
         let zeros = vec![Vector3::zeros(); problem.num_points()];
@@ -456,7 +670,8 @@ mod tests {
         let (problem, state) = small_problem(42);
         let maps = problem.layout.column_maps(&state.rig);
         let lambda = 1e3; // short step: the quadratic model is accurate.
-        let red = reduce(&problem, &state, &maps, lambda);
+        let mut cache = Vec::new();
+        let red = reduce(&problem, &state, &maps, lambda, &mut cache);
         let n = problem.layout.num_reduced;
         let dc: DVector<f64> = red.diag.map(clamp_diagonal);
         let mut s = red.s.clone();
@@ -465,7 +680,7 @@ mod tests {
         }
         let delta_c = -s.cholesky().expect("positive definite").solve(&red.rhs);
         let (delta_p, dg_p, dd_p) =
-            back_substitute(&problem, &state, &maps, lambda, delta_c.as_slice())
+            back_substitute(&problem, &state, &maps, lambda, delta_c.as_slice(), &cache)
                 .expect("blocks positive definite");
         let dg = delta_c.dot(&red.gc) + dg_p;
         let dd = delta_c
@@ -478,6 +693,14 @@ mod tests {
         let c0 = problem.cost(&state);
         let c1 = problem.cost(&problem.plus(&state, delta_c.as_slice(), &delta_p));
         let rho = (c0 - c1) / model;
+        // The back-substitution without the cache (re-linearizing) gives the same step.
+        let (again, _, _) =
+            back_substitute(&problem, &state, &maps, lambda, delta_c.as_slice(), &[])
+                .expect("positive definite");
+        assert!(!cache.is_empty());
+        for (a, b) in delta_p.iter().zip(&again) {
+            assert!((a - b).norm() <= 1e-12 * a.norm().max(1e-12));
+        }
         assert!(
             model > 0.0 && (rho - 1.0).abs() < 0.05,
             "gain ratio {rho}, model {model}, actual {}",
