@@ -22,7 +22,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             spec.frames = n.parse()?;
         } else {
             let loss: Loss = a.parse()?;
-            opts.problem.reprojection = Some(ReprojectionOptions { loss, ..Default::default() });
+            opts.problem.reprojection = Some(ReprojectionOptions {
+                loss,
+                ..Default::default()
+            });
         }
     }
     let t0 = std::time::Instant::now();

@@ -362,17 +362,22 @@ pub(crate) fn reduce(
         .sum();
     let keep = est <= CACHE_BUDGET;
     let starts: Vec<usize> = (0..ng).step_by(chunk).collect();
-    let parts: Vec<(Reduced, ChunkCache)> = starts
+    // One cache per chunk, reused between calls (keeps its capacity: no page faults).
+    cache.resize_with(starts.len(), ChunkCache::default);
+    cache.truncate(starts.len());
+    let parts: Vec<Reduced> = starts
         .par_iter()
-        .map(|&g0| {
+        .zip(cache.par_iter_mut())
+        .map(|(&g0, cc)| {
             let mut red = Reduced::zeros(n);
-            let mut cc = ChunkCache::default();
+            cc.data.clear();
+            cc.cols.clear();
+            cc.entries.clear();
             let mut sc = Scratch::default();
             for g in g0..(g0 + chunk).min(ng) {
                 let sys = &mut sc.sys;
                 sys.build(problem, state, maps, g, true);
                 red.gradient_max = sys.gp.iter().fold(red.gradient_max, |a, v| a.max(v.abs()));
-                let gp = if keep { sys.gp.clone() } else { Vec::new() };
                 if !sys.factor(lambda) {
                     red.ok = false;
                     continue;
@@ -383,18 +388,30 @@ pub(crate) fn reduce(
                 for c in 0..m {
                     sys.forward(&mut w[c * n3..(c + 1) * n3]);
                 }
+                let gp = if keep { sys.gp.clone() } else { Vec::new() };
                 let mut z = std::mem::take(&mut sys.gp);
                 sys.forward(&mut z);
                 // local = H_cc - YᵀY (lower triangle), rhs = g_c - Yᵀ z.
                 reset(&mut sc.local, m * m);
                 reset(&mut sc.rhs, m);
-                for a in 0..m {
-                    let ya = &w[a * n3..(a + 1) * n3];
-                    sc.rhs[a] = sys.gc[a] - ya.iter().zip(&z).map(|(x, y)| x * y).sum::<f64>();
-                    for b in 0..=a {
-                        let yb = &w[b * n3..(b + 1) * n3];
-                        sc.local[a + m * b] =
-                            sys.hcc[a + m * b] - ya.iter().zip(yb).map(|(x, y)| x * y).sum::<f64>();
+                if n3 == 3 {
+                    let y: Vec<[f64; 3]> = w.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+                    for (a, ya) in y.iter().enumerate() {
+                        sc.rhs[a] = sys.gc[a] - (ya[0] * z[0] + ya[1] * z[1] + ya[2] * z[2]);
+                        for (b, yb) in y[..=a].iter().enumerate() {
+                            sc.local[a + m * b] = sys.hcc[a + m * b]
+                                - (ya[0] * yb[0] + ya[1] * yb[1] + ya[2] * yb[2]);
+                        }
+                    }
+                } else {
+                    for a in 0..m {
+                        let ya = &w[a * n3..(a + 1) * n3];
+                        sc.rhs[a] = sys.gc[a] - ya.iter().zip(&z).map(|(x, y)| x * y).sum::<f64>();
+                        for b in 0..=a {
+                            let yb = &w[b * n3..(b + 1) * n3];
+                            sc.local[a + m * b] = sys.hcc[a + m * b]
+                                - ya.iter().zip(yb).map(|(x, y)| x * y).sum::<f64>();
+                        }
                     }
                 }
                 red.scatter(&sys.cols, &sc.local, &sys.hcc, &sys.gc, &sc.rhs);
@@ -410,16 +427,15 @@ pub(crate) fn reduce(
                 sys.w = w;
                 sys.gp = z;
             }
-            (red, cc)
+            red
         })
         .collect();
-    cache.clear();
+    if !keep {
+        cache.clear();
+    }
     let mut red = Reduced::zeros(n);
-    for (r, c) in parts {
+    for r in parts {
         red = red.add(r);
-        if keep {
-            cache.push(c);
-        }
     }
     // Camera-only families: straight into the reduced system.
     for t in &problem.camera_terms {

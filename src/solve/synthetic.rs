@@ -293,6 +293,41 @@ pub fn perturb_points(
         .collect()
 }
 
+/// The bundle-adjustment problem of `scene` started at `rig` and the joints `points`
+/// (`[frame][joint]`): every detection becomes a confidence-weighted observation, every joint
+/// seen by at least two cameras a point block.
+pub fn problem(
+    scene: &Scene,
+    rig: &Rig,
+    points: &[Vec<Vector3<f64>>],
+    options: &crate::solve::ProblemOptions,
+) -> crate::Result<(crate::solve::Problem, crate::solve::State)> {
+    use crate::solve::{Observation, PointBlock};
+    let mut blocks = Vec::new();
+    for (f, frame) in points.iter().enumerate() {
+        for (j, x) in frame.iter().enumerate() {
+            let observations: Vec<Observation> = (0..rig.len())
+                .filter_map(|c| {
+                    scene.detections[c][f][j].map(|(pixel, confidence)| Observation {
+                        camera: c,
+                        pixel,
+                        confidence,
+                    })
+                })
+                .collect();
+            if observations.len() >= 2 {
+                blocks.push(PointBlock {
+                    frame: f,
+                    joint: j,
+                    position: *x,
+                    observations,
+                });
+            }
+        }
+    }
+    crate::solve::Problem::new(rig, blocks, options)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
