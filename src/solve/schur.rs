@@ -295,6 +295,31 @@ impl Reduced {
         }
     }
 
+    /// Adds `g_c`, `rhs` and `diag(H_cc)` of a group over its global columns.
+    fn scatter_vectors(&mut self, cols: &[usize], g: &[f64], rhs: &[f64], hcc: &[f64]) {
+        let m = cols.len();
+        for (a, &ga) in cols.iter().enumerate() {
+            self.gc[ga] += g[a];
+            self.rhs[ga] += rhs[a];
+            self.diag[ga] += hcc[a + m * a];
+        }
+    }
+
+    /// Adds the diagonal block `h[off..off+len, off..off+len]` of a local `m x m` matrix
+    /// (`m = cols.len()`) into the lower triangle of `S`.
+    fn scatter_block(&mut self, cols: &[usize], h: &[f64], off: usize, len: usize) {
+        let m = cols.len();
+        for a in off..off + len {
+            let ga = cols[a];
+            for b in off..=a {
+                let gb = cols[b];
+                let v = h[a + m * b];
+                let (i, j) = if ga >= gb { (ga, gb) } else { (gb, ga) };
+                self.s[(i, j)] += if a != b && ga == gb { 2.0 * v } else { v };
+            }
+        }
+    }
+
     /// Copies the lower triangle of `S` to the upper.
     fn symmetrize(&mut self) {
         let n = self.s.nrows();
@@ -306,12 +331,82 @@ impl Reduced {
     }
 }
 
+/// Rows of `Y = L⁻¹ H_pc` of several groups, spread over the global columns, so that their
+/// contribution `-YᵀY` to `S` is one matrix product (SIMD, cache friendly) instead of a
+/// scatter of every group's `m x m` block.
+#[derive(Default)]
+struct RowBuffer {
+    b: DMatrix<f64>,
+    used: usize,
+}
+
+/// Reduced-system size from which the flush uses faer's triangular product (below, the
+/// call overhead dominates and nalgebra's full product is faster; measured on the standard
+/// scene, n = 21, and the dome, n = 210).
+const FAER_FROM: usize = 64;
+
+/// Rows per flush of the [`RowBuffer`].
+const ROW_BLOCK: usize = 192;
+
+impl RowBuffer {
+    /// Adds the `n3` rows of `y` (`n3 x cols.len()`, column-major); flushes first if full.
+    fn push(&mut self, cols: &[usize], y: &[f64], n3: usize, s: &mut DMatrix<f64>) {
+        let n = s.nrows();
+        if self.b.ncols() != n || self.b.nrows() < n3 {
+            self.flush(s);
+            self.b = DMatrix::zeros(ROW_BLOCK.max(n3), n);
+        }
+        if self.used + n3 > self.b.nrows() {
+            self.flush(s);
+        }
+        for (a, &ga) in cols.iter().enumerate() {
+            for r in 0..n3 {
+                self.b[(self.used + r, ga)] += y[r + n3 * a];
+            }
+        }
+        self.used += n3;
+    }
+
+    /// `S -= BᵀB` over the used rows (lower triangle only, faer's triangular product), then
+    /// clears them.
+    fn flush(&mut self, s: &mut DMatrix<f64>) {
+        use faer::linalg::matmul::triangular::{BlockStructure, matmul};
+        if self.used == 0 {
+            return;
+        }
+        let n = s.nrows();
+        if n < FAER_FROM {
+            let rows = self.b.rows(0, self.used);
+            s.gemm_tr(-1.0, &rows, &rows, 1.0);
+            self.b.rows_mut(0, self.used).fill(0.0);
+            self.used = 0;
+            return;
+        }
+        let b = faer::MatRef::from_column_major_slice(self.b.as_slice(), self.b.nrows(), n)
+            .subrows(0, self.used);
+        let dst = faer::MatMut::from_column_major_slice_mut(s.as_mut_slice(), n, n);
+        matmul(
+            dst,
+            BlockStructure::TriangularLower,
+            faer::Accum::Add,
+            b.transpose(),
+            BlockStructure::Rectangular,
+            b,
+            BlockStructure::Rectangular,
+            -1.0,
+            faer::Par::Seq,
+        );
+        self.b.rows_mut(0, self.used).fill(0.0);
+        self.used = 0;
+    }
+}
+
 /// Per-chunk scratch of the reduction.
 #[derive(Default)]
 struct Scratch {
     sys: GroupSystem,
-    local: Vec<f64>,
     rhs: Vec<f64>,
+    rows: RowBuffer,
 }
 
 /// What the back-substitution needs of each group, kept from the reduction when it fits in
@@ -391,30 +486,21 @@ pub(crate) fn reduce(
                 let gp = if keep { sys.gp.clone() } else { Vec::new() };
                 let mut z = std::mem::take(&mut sys.gp);
                 sys.forward(&mut z);
-                // local = H_cc - YᵀY (lower triangle), rhs = g_c - Yᵀ z.
-                reset(&mut sc.local, m * m);
+                // rhs = g_c - Yᵀ z; H_cc by camera blocks (it couples no two cameras).
                 reset(&mut sc.rhs, m);
-                if n3 == 3 {
-                    let y: Vec<[f64; 3]> = w.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-                    for (a, ya) in y.iter().enumerate() {
-                        sc.rhs[a] = sys.gc[a] - (ya[0] * z[0] + ya[1] * z[1] + ya[2] * z[2]);
-                        for (b, yb) in y[..=a].iter().enumerate() {
-                            sc.local[a + m * b] = sys.hcc[a + m * b]
-                                - (ya[0] * yb[0] + ya[1] * yb[1] + ya[2] * yb[2]);
-                        }
-                    }
-                } else {
-                    for a in 0..m {
-                        let ya = &w[a * n3..(a + 1) * n3];
-                        sc.rhs[a] = sys.gc[a] - ya.iter().zip(&z).map(|(x, y)| x * y).sum::<f64>();
-                        for b in 0..=a {
-                            let yb = &w[b * n3..(b + 1) * n3];
-                            sc.local[a + m * b] = sys.hcc[a + m * b]
-                                - ya.iter().zip(yb).map(|(x, y)| x * y).sum::<f64>();
-                        }
-                    }
+                for (a, r) in sc.rhs.iter_mut().enumerate() {
+                    let ya = &w[a * n3..(a + 1) * n3];
+                    *r = sys.gc[a] - ya.iter().zip(&z).map(|(x, y)| x * y).sum::<f64>();
                 }
-                red.scatter(&sys.cols, &sc.local, &sys.hcc, &sys.gc, &sc.rhs);
+                red.scatter_vectors(&sys.cols, &sys.gc, &sc.rhs, &sys.hcc);
+                for &(cam, off) in &sys.cam_offset {
+                    red.scatter_block(&sys.cols, &sys.hcc, off, maps[cam].cols.len());
+                }
+                for &(_, off) in &sys.bone_offset {
+                    red.scatter_block(&sys.cols, &sys.hcc, off, 1);
+                }
+                // -YᵀY goes through a buffer of rows in global columns, flushed by GEMM.
+                sc.rows.push(&sys.cols, &w, n3, &mut red.s);
                 if keep {
                     cc.entries.push((cc.data.len(), cc.cols.len(), n3, m));
                     cc.data.extend_from_slice(&sys.hpp);
@@ -427,6 +513,7 @@ pub(crate) fn reduce(
                 sys.w = w;
                 sys.gp = z;
             }
+            sc.rows.flush(&mut red.s);
             red
         })
         .collect();
