@@ -350,25 +350,28 @@ const ROW_BLOCK: usize = 192;
 
 impl RowBuffer {
     /// Adds the `n3` rows of `y` (`n3 x cols.len()`, column-major); flushes first if full.
+    /// The buffer holds `Bᵀ` (`n x rows`), so that each row of `Y` is one contiguous column.
     fn push(&mut self, cols: &[usize], y: &[f64], n3: usize, s: &mut DMatrix<f64>) {
         let n = s.nrows();
-        if self.b.ncols() != n || self.b.nrows() < n3 {
+        if self.b.nrows() != n || self.b.ncols() < n3 {
             self.flush(s);
-            self.b = DMatrix::zeros(ROW_BLOCK.max(n3), n);
+            self.b = DMatrix::zeros(n, ROW_BLOCK.max(n3));
         }
-        if self.used + n3 > self.b.nrows() {
+        if self.used + n3 > self.b.ncols() {
             self.flush(s);
         }
-        for (a, &ga) in cols.iter().enumerate() {
-            for r in 0..n3 {
-                self.b[(self.used + r, ga)] += y[r + n3 * a];
+        let buf = self.b.as_mut_slice();
+        for r in 0..n3 {
+            let col = &mut buf[(self.used + r) * n..(self.used + r + 1) * n];
+            for (a, &ga) in cols.iter().enumerate() {
+                col[ga] += y[r + n3 * a];
             }
         }
         self.used += n3;
     }
 
-    /// `S -= BᵀB` over the used rows (lower triangle only, faer's triangular product), then
-    /// clears them.
+    /// `S -= BᵀB` over the used rows (lower triangle only with faer's triangular product for
+    /// large systems), then clears them.
     fn flush(&mut self, s: &mut DMatrix<f64>) {
         use faer::linalg::matmul::triangular::{BlockStructure, matmul};
         if self.used == 0 {
@@ -376,27 +379,25 @@ impl RowBuffer {
         }
         let n = s.nrows();
         if n < FAER_FROM {
-            let rows = self.b.rows(0, self.used);
-            s.gemm_tr(-1.0, &rows, &rows, 1.0);
-            self.b.rows_mut(0, self.used).fill(0.0);
-            self.used = 0;
-            return;
+            let bt = self.b.columns(0, self.used);
+            s.gemm(-1.0, &bt, &bt.transpose(), 1.0);
+        } else {
+            let bt = faer::MatRef::from_column_major_slice(self.b.as_slice(), n, self.b.ncols())
+                .subcols(0, self.used);
+            let dst = faer::MatMut::from_column_major_slice_mut(s.as_mut_slice(), n, n);
+            matmul(
+                dst,
+                BlockStructure::TriangularLower,
+                faer::Accum::Add,
+                bt,
+                BlockStructure::Rectangular,
+                bt.transpose(),
+                BlockStructure::Rectangular,
+                -1.0,
+                faer::Par::Seq,
+            );
         }
-        let b = faer::MatRef::from_column_major_slice(self.b.as_slice(), self.b.nrows(), n)
-            .subrows(0, self.used);
-        let dst = faer::MatMut::from_column_major_slice_mut(s.as_mut_slice(), n, n);
-        matmul(
-            dst,
-            BlockStructure::TriangularLower,
-            faer::Accum::Add,
-            b.transpose(),
-            BlockStructure::Rectangular,
-            b,
-            BlockStructure::Rectangular,
-            -1.0,
-            faer::Par::Seq,
-        );
-        self.b.rows_mut(0, self.used).fill(0.0);
+        self.b.columns_mut(0, self.used).fill(0.0);
         self.used = 0;
     }
 }
