@@ -7,8 +7,8 @@ use gcpose::robust::loss::Loss;
 use gcpose::solve::synthetic::{Detections, Scene, SceneSpec, perturb_rig};
 use gcpose::solve::{
     BoneLengthOptions, CameraResidualFamily, FamilyOptions, Freedom, Gauge, LinearSolver, Problem,
-    ProblemOptions, RefineOptions, ReprojectionOptions, SampsonFamily, SampsonPair, SolverOptions,
-    refine, solve,
+    ProblemOptions, RefineOptions, ReprojectionOptions, SampsonFamily, SampsonPair,
+    SmoothnessOptions, SolverOptions, refine, solve,
 };
 use nalgebra::{Vector2, Vector3};
 use rand::{RngExt, SeedableRng};
@@ -266,6 +266,39 @@ fn bone_length_gauge_fixes_metric_scale() {
         with < 0.5 * without,
         "bone length spread {with} with the family, {without} without"
     );
+}
+
+/// Smoothness improves the per-frame pose (PA-MPJPE) and vanishes in the weak-prior limit.
+/// It also biases the rig along the weakly observed focal-depth direction (a smoother,
+/// slightly contracted scene costs less), so the rig-aligned MPJPE is not asserted.
+#[test]
+fn smoothness_improves_poses_and_vanishes_when_weak() {
+    let spec = SceneSpec::standard();
+    let (scene, start) = perturbed(&spec, 18);
+    let gt = gt_points(&scene);
+    let plain = refine(&start, &scene.detections, &RefineOptions::default()).expect("valid input");
+    let mut opts = RefineOptions::default();
+    opts.problem.smoothness = Some(SmoothnessOptions::default());
+    let smooth = refine(&start, &scene.detections, &opts).expect("valid input");
+    assert!(
+        smooth.report.termination.converged(),
+        "{:?}",
+        smooth.report.termination
+    );
+    let e0 = gcpose::eval::pa_mpjpe(&plain.points, &gt).expect("points");
+    let e1 = gcpose::eval::pa_mpjpe(&smooth.points, &gt).expect("points");
+    assert!(
+        e1 < 0.9 * e0,
+        "PA-MPJPE {e1} m with smoothness, {e0} m without"
+    );
+    assert!(smooth.report.rms_px > plain.report.rms_px);
+    opts.problem.smoothness = Some(SmoothnessOptions {
+        sigma_m: 1e3,
+        ..Default::default()
+    });
+    let weak = refine(&start, &scene.detections, &opts).expect("valid input");
+    let (a, b) = (weak.report.final_cost, plain.report.final_cost);
+    assert!((a - b).abs() < 1e-6 * b, "weak prior cost {a} vs {b}");
 }
 
 #[test]

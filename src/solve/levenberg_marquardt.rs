@@ -8,6 +8,7 @@
 use super::options::{LinearSolver, SolverOptions};
 use super::problem::{Problem, State};
 use super::schur::{self, clamp_diagonal};
+use super::schur_banded;
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 use std::time::Instant;
@@ -132,10 +133,16 @@ pub fn solve(problem: &Problem, state: &mut State, options: &SolverOptions) -> S
     let mut decrease_factor = 2.0;
     let mut maps = problem.layout.column_maps(&state.rig);
     let mut cache = Vec::new();
+    let mut banded_cache = schur_banded::BandedCache::default();
+    let banded = problem.smoothness.is_some();
     while summary.iterations < options.max_iterations {
         summary.iterations += 1;
         let lambda = 1.0 / radius;
-        let red = schur::reduce(problem, state, &maps, lambda, &mut cache);
+        let red = if banded {
+            schur_banded::reduce(problem, state, &maps, lambda, &mut banded_cache)
+        } else {
+            schur::reduce(problem, state, &maps, lambda, &mut cache)
+        };
         if red.gradient_max <= options.gradient_tolerance {
             summary.iterations -= 1;
             return finish(summary, Termination::GradientTolerance, cost);
@@ -148,14 +155,19 @@ pub fn solve(problem: &Problem, state: &mut State, options: &SolverOptions) -> S
                 s[(i, i)] += lambda * dc[i];
             }
             if let Some(delta_c) = solve_reduced(s, &red.rhs, linear_solver) {
-                if let Some((delta_p, dg_p, dd_p)) = schur::back_substitute(
-                    problem,
-                    state,
-                    &maps,
-                    lambda,
-                    delta_c.as_slice(),
-                    &cache,
-                ) {
+                let back = if banded {
+                    schur_banded::back_substitute(&banded_cache, delta_c.as_slice())
+                } else {
+                    schur::back_substitute(
+                        problem,
+                        state,
+                        &maps,
+                        lambda,
+                        delta_c.as_slice(),
+                        &cache,
+                    )
+                };
+                if let Some((delta_p, dg_p, dd_p)) = back {
                     // Predicted decrease -δᵀg - ½δᵀHδ = -½δᵀg + ½λδᵀDδ, from (H + λD)δ = -g.
                     let dg = delta_c.dot(&red.gc) + dg_p;
                     let dd = delta_c

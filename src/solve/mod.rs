@@ -26,6 +26,8 @@ mod reprojection;
 pub mod robust_scaling;
 pub mod sampson;
 mod schur;
+mod schur_banded;
+mod smoothness;
 mod sparse;
 pub mod synthetic;
 
@@ -33,7 +35,7 @@ pub use camera_residual::{CameraBlock, CameraResidualFamily};
 pub use levenberg_marquardt::{SolveSummary, Termination, solve};
 pub use options::{
     BoneLengthOptions, FamilyOptions, Freedom, Gauge, IntrinsicsOptions, LinearSolver,
-    ProblemOptions, RefineOptions, ReprojectionOptions, SolverOptions,
+    ProblemOptions, RefineOptions, ReprojectionOptions, SmoothnessOptions, SolverOptions,
 };
 pub use problem::{Observation, PointBlock, Problem, State};
 pub use refine::{CameraStats, Detection, Detections, RefineReport, Refinement, Round, refine};

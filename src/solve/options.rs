@@ -119,6 +119,30 @@ impl BoneLengthOptions {
     }
 }
 
+/// Temporal smoothness of each joint's trajectory: `r = (X_{t+1} - 2 X_t + X_{t-1}) / σ`
+/// (a 3-vector) wherever the joint is estimated in three consecutive frames.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct SmoothnessOptions {
+    /// Second difference that costs as much as one pixel of reprojection error, metres.
+    /// Default 0.01.
+    pub sigma_m: f64,
+    /// Weight of the family. Default 1.
+    pub weight: f64,
+    /// Robust loss on the squared (σ-scaled) norm. Default trivial.
+    #[serde(serialize_with = "loss_as_string")]
+    pub loss: Loss,
+}
+
+impl Default for SmoothnessOptions {
+    fn default() -> Self {
+        Self {
+            sigma_m: 0.01,
+            weight: 1.0,
+            loss: Loss::Trivial,
+        }
+    }
+}
+
 /// How the 7-dimensional similarity ambiguity (gauge) of the problem is removed. Both
 /// choices hold the first camera's pose (6 dimensions) exactly; they differ in the scale.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -210,6 +234,8 @@ pub struct ProblemOptions {
     pub sampson: Option<FamilyOptions>,
     /// Bone-length family; `None` (default) turns it off.
     pub bone_length: Option<BoneLengthOptions>,
+    /// Temporal smoothness family; `None` (default) turns it off.
+    pub smoothness: Option<SmoothnessOptions>,
     /// Gauge. Default [`Gauge::CameraBaseline`] with the second camera 1.
     pub gauge: Gauge,
 }
@@ -221,6 +247,7 @@ impl Default for ProblemOptions {
             reprojection: Some(ReprojectionOptions::default()),
             sampson: None,
             bone_length: None,
+            smoothness: None,
             gauge: Gauge::default(),
         }
     }
@@ -317,6 +344,11 @@ impl ProblemOptions {
         if let Some(s) = &self.sampson {
             positive("sampson.weight", s.weight)?;
             loss("sampson.loss", &s.loss)?;
+        }
+        if let Some(m) = &self.smoothness {
+            positive("smoothness.weight", m.weight)?;
+            positive("smoothness.sigma_m", m.sigma_m)?;
+            loss("smoothness.loss", &m.loss)?;
         }
         if let Some(b) = &self.bone_length {
             positive("bone_length.weight", b.weight)?;

@@ -4,7 +4,7 @@
 use super::camera_residual::CameraResidualFamily;
 use super::options::{FamilyOptions, Gauge, ProblemOptions, ReprojectionOptions};
 use super::parameterization::Layout;
-use super::{bone_length, reprojection};
+use super::{bone_length, reprojection, smoothness};
 use crate::camera::Rig;
 use crate::robust::loss::Loss;
 use crate::{Error, Result};
@@ -89,6 +89,22 @@ pub(crate) struct BoneTerm {
     pub bone: usize,
 }
 
+/// A second difference of one joint over frames `t-1, t, t+1` (point indices), with the
+/// groups of its first and last point (equal, or neighbours).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct SmoothTerm {
+    pub p: [usize; 3],
+    pub groups: [usize; 2],
+}
+
+/// The smoothness family's settings.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct SmoothSettings {
+    pub sigma: f64,
+    pub weight: f64,
+    pub loss: Loss,
+}
+
 /// The bone-length family's settings.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct BoneSettings {
@@ -99,7 +115,9 @@ pub(crate) struct BoneSettings {
 
 /// A bundle-adjustment problem. Points are grouped for the Schur elimination: one point a
 /// group when only reprojection couples them to the cameras (3x3 blocks), one frame a group
-/// when bone-length residuals tie the joints of a frame (3J x 3J blocks).
+/// when bone-length residuals tie the joints of a frame (3J x 3J blocks), two consecutive
+/// frames a group when smoothness residuals tie frames (then neighbouring groups are coupled
+/// and eliminated as a block-tridiagonal chain, see `schur_banded`).
 pub struct Problem {
     pub(crate) meta: Vec<(usize, usize)>,
     pub(crate) obs: Vec<Observation>,
@@ -107,6 +125,11 @@ pub struct Problem {
     pub(crate) groups: Vec<Range<usize>>,
     pub(crate) bone_terms: Vec<BoneTerm>,
     pub(crate) bone_start: Vec<usize>,
+    pub(crate) smooth_terms: Vec<SmoothTerm>,
+    /// CSR over groups of the smoothness terms touching each group.
+    pub(crate) smooth_start: Vec<usize>,
+    pub(crate) smooth_index: Vec<usize>,
+    pub(crate) smoothness: Option<SmoothSettings>,
     pub(crate) reprojection: ReprojectionOptions,
     pub(crate) bones: Option<BoneSettings>,
     pub(crate) camera_terms: Vec<CameraTerm>,
@@ -217,44 +240,97 @@ impl Problem {
         let mut bone_terms = Vec::new();
         let mut bone_start = vec![0];
         let mut bone_lengths = Vec::new();
+        let mut smooth_terms = Vec::new();
+        let mut smooth_start = vec![0];
+        let mut smooth_index = Vec::new();
         let bones = options.bone_length.as_ref();
-        if let Some(b) = bones {
-            if meta.windows(2).any(|w| w[1].0 < w[0].0) {
+        let smooth = options.smoothness.as_ref();
+        if bones.is_some() || smooth.is_some() {
+            if meta
+                .windows(2)
+                .any(|w| w[1].0 < w[0].0 || (w[1].0 == w[0].0 && w[1].1 == w[0].1))
+            {
                 return Err(Error::Invalid(
-                    "points must be sorted by frame when the bone-length family is on".into(),
+                    "points must be sorted by frame, without repeats, when the bone-length or smoothness family is on"
+                        .into(),
                 ));
             }
+            // Groups: one frame, or two consecutive frames (2k, 2k+1) with smoothness, whose
+            // second differences then couple only neighbouring groups.
+            let key = |f: usize| if smooth.is_some() { f / 2 } else { f };
             let mut start = 0;
             while start < meta.len() {
-                let frame = meta[start].0;
+                let k = key(meta[start].0);
                 let mut end = start;
-                while end < meta.len() && meta[end].0 == frame {
+                while end < meta.len() && key(meta[end].0) == k {
                     end += 1;
                 }
-                for (bi, [ja, jb]) in b.bones.iter().enumerate() {
-                    let find = |j: usize| (start..end).find(|&i| meta[i].1 == j);
-                    if let (Some(a), Some(c)) = (find(*ja), find(*jb)) {
-                        bone_terms.push(BoneTerm { a, b: c, bone: bi });
+                if let Some(b) = bones {
+                    let mut fs = start;
+                    while fs < end {
+                        let mut fe = fs;
+                        while fe < end && meta[fe].0 == meta[fs].0 {
+                            fe += 1;
+                        }
+                        for (bi, [ja, jb]) in b.bones.iter().enumerate() {
+                            let find = |j: usize| (fs..fe).find(|&i| meta[i].1 == j);
+                            if let (Some(a), Some(c)) = (find(*ja), find(*jb)) {
+                                bone_terms.push(BoneTerm { a, b: c, bone: bi });
+                            }
+                        }
+                        fs = fe;
                     }
                 }
                 bone_start.push(bone_terms.len());
                 groups.push(start..end);
                 start = end;
             }
-            let mut sum = vec![0.0; b.bones.len()];
-            let mut count = vec![0usize; b.bones.len()];
-            for t in &bone_terms {
-                sum[t.bone] += (positions[t.a] - positions[t.b]).norm();
-                count[t.bone] += 1;
-            }
-            for (i, (s, n)) in sum.iter().zip(&count).enumerate() {
-                if *n == 0 {
-                    return Err(Error::Degenerate(format!(
-                        "bone {i} ({:?}) is never seen: both joints are estimated in no frame",
-                        b.bones[i]
-                    )));
+            if smooth.is_some() {
+                let index: std::collections::HashMap<(usize, usize), usize> =
+                    meta.iter().enumerate().map(|(i, &fj)| (fj, i)).collect();
+                let mut point_group = vec![0; meta.len()];
+                for (g, r) in groups.iter().enumerate() {
+                    for i in r.clone() {
+                        point_group[i] = g;
+                    }
                 }
-                bone_lengths.push(s / *n as f64);
+                for (i, &(f, j)) in meta.iter().enumerate() {
+                    if f == 0 {
+                        continue;
+                    }
+                    if let (Some(&a), Some(&c)) = (index.get(&(f - 1, j)), index.get(&(f + 1, j))) {
+                        smooth_terms.push(SmoothTerm {
+                            p: [a, i, c],
+                            groups: [point_group[a], point_group[c]],
+                        });
+                    }
+                }
+                // Terms touching each group (a term spans one group or two neighbours).
+                for g in 0..groups.len() {
+                    for (t, term) in smooth_terms.iter().enumerate() {
+                        if term.groups[0] == g || term.groups[1] == g {
+                            smooth_index.push(t);
+                        }
+                    }
+                    smooth_start.push(smooth_index.len());
+                }
+            }
+            if let Some(b) = bones {
+                let mut sum = vec![0.0; b.bones.len()];
+                let mut count = vec![0usize; b.bones.len()];
+                for t in &bone_terms {
+                    sum[t.bone] += (positions[t.a] - positions[t.b]).norm();
+                    count[t.bone] += 1;
+                }
+                for (i, (s, n)) in sum.iter().zip(&count).enumerate() {
+                    if *n == 0 {
+                        return Err(Error::Degenerate(format!(
+                            "bone {i} ({:?}) is never seen: both joints are estimated in no frame",
+                            b.bones[i]
+                        )));
+                    }
+                    bone_lengths.push(s / *n as f64);
+                }
             }
         } else {
             groups = (0..meta.len()).map(|i| i..i + 1).collect();
@@ -289,6 +365,14 @@ impl Problem {
             groups,
             bone_terms,
             bone_start,
+            smooth_terms,
+            smooth_start,
+            smooth_index,
+            smoothness: smooth.map(|m| SmoothSettings {
+                sigma: m.sigma_m,
+                weight: m.weight,
+                loss: m.loss,
+            }),
             reprojection,
             bones: bones.map(|b| BoneSettings {
                 sigma: b.sigma_m,
@@ -418,6 +502,22 @@ impl Problem {
                 c
             })
             .sum();
+        let smooth_cost: f64 = match &self.smoothness {
+            Some(m) => self
+                .smooth_terms
+                .par_iter()
+                .map(|t| {
+                    let r = smoothness::residual(
+                        &state.points[t.p[0]],
+                        &state.points[t.p[1]],
+                        &state.points[t.p[2]],
+                        m.sigma,
+                    );
+                    0.5 * m.weight * m.loss.evaluate(r.norm_squared())[0]
+                })
+                .sum(),
+            None => 0.0,
+        };
         let camera_cost: f64 = self
             .camera_terms
             .iter()
@@ -433,7 +533,7 @@ impl Problem {
                     .sum::<f64>()
             })
             .sum();
-        point_cost + camera_cost
+        point_cost + smooth_cost + camera_cost
     }
 
     /// The state moved by `delta` (reduced parameters first, then 3 per point).

@@ -31,27 +31,27 @@ pub(crate) fn clamp_diagonal(d: f64) -> f64 {
 /// The normal equations of one point group over its `n3 = 3 n` point unknowns and the `m`
 /// reduced parameters `cols` it touches, column-major, in reusable buffers.
 #[derive(Default)]
-struct GroupSystem {
-    n3: usize,
-    cols: Vec<usize>,
-    cam_offset: Vec<(usize, usize)>,
-    bone_offset: Vec<(usize, usize)>,
+pub(super) struct GroupSystem {
+    pub(super) n3: usize,
+    pub(super) cols: Vec<usize>,
+    pub(super) cam_offset: Vec<(usize, usize)>,
+    pub(super) bone_offset: Vec<(usize, usize)>,
     /// `H_pp` (`n3 x n3`), then its damped Cholesky factor (lower).
-    hpp: Vec<f64>,
+    pub(super) hpp: Vec<f64>,
     /// `clamp(diag H_pp)`.
-    dp: Vec<f64>,
-    gp: Vec<f64>,
+    pub(super) dp: Vec<f64>,
+    pub(super) gp: Vec<f64>,
     /// `H_pc` (`n3 x m`), then `L⁻¹ H_pc`.
-    w: Vec<f64>,
+    pub(super) w: Vec<f64>,
     /// `H_cc` (`m x m`).
-    hcc: Vec<f64>,
-    gc: Vec<f64>,
-    jac: Vec<f64>,
+    pub(super) hcc: Vec<f64>,
+    pub(super) gc: Vec<f64>,
+    pub(super) jac: Vec<f64>,
 }
 
 impl GroupSystem {
     /// Linearizes group `g`. Without `camera_side`, `H_cc` and `g_c` are not accumulated.
-    fn build(
+    pub(super) fn build(
         &mut self,
         problem: &Problem,
         state: &State,
@@ -191,7 +191,7 @@ impl GroupSystem {
 
     /// Replaces `H_pp` by the Cholesky factor of `H_pp + λ D_p` (lower triangle, column-major);
     /// `false` when not positive definite.
-    fn factor(&mut self, lambda: f64) -> bool {
+    pub(super) fn factor(&mut self, lambda: f64) -> bool {
         let n = self.n3;
         reset(&mut self.dp, n);
         for i in 0..n {
@@ -221,7 +221,7 @@ impl GroupSystem {
     }
 
     /// `x ← L⁻¹ x` for a column `x` of length `n3`.
-    fn forward(&self, x: &mut [f64]) {
+    pub(super) fn forward(&self, x: &mut [f64]) {
         let n = self.n3;
         let l = &self.hpp;
         for i in 0..n {
@@ -256,7 +256,7 @@ pub(crate) struct Reduced {
 }
 
 impl Reduced {
-    fn zeros(n: usize) -> Self {
+    pub(super) fn zeros(n: usize) -> Self {
         Self {
             s: DMatrix::zeros(n, n),
             rhs: DVector::zeros(n),
@@ -279,7 +279,14 @@ impl Reduced {
 
     /// Adds a symmetric local block `h` (`m x m`, column-major; only its lower triangle is
     /// read) into the lower triangle of `S`, with `g_c`, `rhs` and `diag(H_cc)` entries.
-    fn scatter(&mut self, cols: &[usize], h: &[f64], hcc: &[f64], g: &[f64], rhs: &[f64]) {
+    pub(super) fn scatter(
+        &mut self,
+        cols: &[usize],
+        h: &[f64],
+        hcc: &[f64],
+        g: &[f64],
+        rhs: &[f64],
+    ) {
         let m = cols.len();
         for (a, &ga) in cols.iter().enumerate() {
             self.gc[ga] += g[a];
@@ -296,7 +303,7 @@ impl Reduced {
     }
 
     /// Adds `g_c`, `rhs` and `diag(H_cc)` of a group over its global columns.
-    fn scatter_vectors(&mut self, cols: &[usize], g: &[f64], rhs: &[f64], hcc: &[f64]) {
+    pub(super) fn scatter_vectors(&mut self, cols: &[usize], g: &[f64], rhs: &[f64], hcc: &[f64]) {
         let m = cols.len();
         for (a, &ga) in cols.iter().enumerate() {
             self.gc[ga] += g[a];
@@ -307,7 +314,7 @@ impl Reduced {
 
     /// Adds the diagonal block `h[off..off+len, off..off+len]` of a local `m x m` matrix
     /// (`m = cols.len()`) into the lower triangle of `S`.
-    fn scatter_block(&mut self, cols: &[usize], h: &[f64], off: usize, len: usize) {
+    pub(super) fn scatter_block(&mut self, cols: &[usize], h: &[f64], off: usize, len: usize) {
         let m = cols.len();
         for a in off..off + len {
             let ga = cols[a];
@@ -321,7 +328,7 @@ impl Reduced {
     }
 
     /// Copies the lower triangle of `S` to the upper.
-    fn symmetrize(&mut self) {
+    pub(super) fn symmetrize(&mut self) {
         let n = self.s.nrows();
         for j in 0..n {
             for i in j + 1..n {
@@ -525,7 +532,19 @@ pub(crate) fn reduce(
     for r in parts {
         red = red.add(r);
     }
-    // Camera-only families: straight into the reduced system.
+    add_camera_terms(problem, state, maps, &mut red);
+    red.symmetrize();
+    red.gradient_max = red.gradient_max.max(red.gc.amax());
+    red
+}
+
+/// Adds the camera-only families straight into the reduced system (lower triangle).
+pub(super) fn add_camera_terms(
+    problem: &Problem,
+    state: &State,
+    maps: &[ColumnMap],
+    red: &mut Reduced,
+) {
     for t in &problem.camera_terms {
         for b in t.family.evaluate(&state.rig, true) {
             let rows = b.residuals.len();
@@ -560,9 +579,6 @@ pub(crate) fn reduce(
             );
         }
     }
-    red.symmetrize();
-    red.gradient_max = red.gradient_max.max(red.gc.amax());
-    red
 }
 
 /// `δp = -L⁻ᵀ (z + Y δc)` for one group from its factor `l`, with `δpᵀ g_p` and `Σ D_p δp²`.
@@ -685,10 +701,10 @@ mod tests {
 
     /// A small perturbed problem with every family on: reprojection (Cauchy, confidences),
     /// bone lengths (Huber), Sampson (soft L1), free focal, principal point and k1.
-    fn small_problem(seed: u64) -> (Problem, State) {
+    fn small_problem(seed: u64, smooth: bool) -> (Problem, State) {
         let spec = SceneSpec {
             cameras: 3,
-            frames: 3,
+            frames: 5,
             joints: 8,
             sigma_px: 3.0,
             ..SceneSpec::standard()
@@ -729,6 +745,13 @@ mod tests {
             }),
             ..Default::default()
         };
+        if smooth {
+            opts.smoothness = Some(crate::solve::options::SmoothnessOptions {
+                sigma_m: 0.005,
+                weight: 0.7,
+                loss: Loss::Cauchy(1.0),
+            });
+        }
         opts.intrinsics.principal_point = Freedom::PerCamera;
         opts.intrinsics.k1 = Freedom::Shared;
         let (mut problem, state) = Problem::new(&rig, blocks, &opts).expect("valid problem");
@@ -749,7 +772,7 @@ mod tests {
     /// central differences of the cost through the parameter updates.
     #[test]
     fn reduced_gradient_matches_central_differences_of_the_cost() {
-        let (problem, state) = small_problem(41);
+        let (problem, state) = small_problem(41, false);
         let maps = problem.layout.column_maps(&state.rig);
         let red = reduce(&problem, &state, &maps, 1e-4, &mut Vec::new());
         assert!(red.ok);
@@ -771,7 +794,7 @@ mod tests {
     /// actual decrease of the cost for a small step (gain ratio close to 1).
     #[test]
     fn small_schur_steps_have_gain_ratio_near_one() {
-        let (problem, state) = small_problem(42);
+        let (problem, state) = small_problem(42, false);
         let maps = problem.layout.column_maps(&state.rig);
         let lambda = 1e3; // short step: the quadratic model is accurate.
         let mut cache = Vec::new();
@@ -810,5 +833,58 @@ mod tests {
             "gain ratio {rho}, model {model}, actual {}",
             c0 - c1
         );
+    }
+
+    /// The banded elimination (smoothness on): the reduced gradient against central
+    /// differences, and the gain ratio of a short step (the step solves the full damped
+    /// system, neighbouring groups' coupling included).
+    #[test]
+    fn banded_elimination_gradient_and_gain_ratio() {
+        use crate::solve::schur_banded;
+        let (problem, state) = small_problem(43, true);
+        assert!(!problem.smooth_terms.is_empty());
+        assert!(
+            problem
+                .smooth_terms
+                .iter()
+                .any(|t| t.groups[0] != t.groups[1])
+        );
+        let maps = problem.layout.column_maps(&state.rig);
+        let mut cache = schur_banded::BandedCache::default();
+        let red = schur_banded::reduce(&problem, &state, &maps, 1e-4, &mut cache);
+        assert!(red.ok);
+        let n = problem.layout.num_reduced;
+        let zeros = vec![Vector3::zeros(); problem.num_points()];
+        let f = |d: &DVector<f64>| {
+            DVector::from_element(1, problem.cost(&problem.plus(&state, d.as_slice(), &zeros)))
+        };
+        let num = crate::numdiff::central_jacobian(f, &DVector::zeros(n), 1e-6);
+        let analytic = DMatrix::from_row_slice(1, n, red.gc.as_slice());
+        let d = crate::numdiff::relative_discrepancy(&analytic, &num, 1e-12);
+        assert!(d < 1e-6, "relative discrepancy {d:.3e}");
+        // The point gradient: d cost / d X for every point, through a zero camera step.
+        let lambda = 1e3;
+        let red = schur_banded::reduce(&problem, &state, &maps, lambda, &mut cache);
+        let dc: DVector<f64> = red.diag.map(clamp_diagonal);
+        let mut s = red.s.clone();
+        for i in 0..n {
+            s[(i, i)] += lambda * dc[i];
+        }
+        let delta_c = -s.cholesky().expect("positive definite").solve(&red.rhs);
+        let (delta_p, dg_p, dd_p) =
+            schur_banded::back_substitute(&cache, delta_c.as_slice()).expect("solvable");
+        assert_eq!(delta_p.len(), problem.num_points());
+        let dg = delta_c.dot(&red.gc) + dg_p;
+        let dd = delta_c
+            .iter()
+            .zip(dc.iter())
+            .map(|(v, d)| d * v * v)
+            .sum::<f64>()
+            + dd_p;
+        let model = -0.5 * dg + 0.5 * lambda * dd;
+        let c0 = problem.cost(&state);
+        let c1 = problem.cost(&problem.plus(&state, delta_c.as_slice(), &delta_p));
+        let rho = (c0 - c1) / model;
+        assert!(model > 0.0 && (rho - 1.0).abs() < 0.05, "gain ratio {rho}");
     }
 }
