@@ -1,7 +1,7 @@
 //! Levenberg-Marquardt with a Ceres-style trust region (Ceres `LevenbergMarquardtStrategy`,
 //! Madsen, Nielsen & Tingleff, "Methods for non-linear least squares problems", 2004, eq. 3.15):
 //! the step solves `(JᵀJ + D/μ) δ = -Jᵀr`, `D = diag(JᵀJ)` clamped to `[1e-6, 1e32]`, through
-//! the Schur complement ([`super::schur`]). With the gain ratio `ρ` (actual over predicted
+//! the Schur complement (`schur.rs`). With the gain ratio `ρ` (actual over predicted
 //! decrease), a step is accepted when `ρ > min_relative_decrease`, and then
 //! `μ ← μ / max(1/3, 1 - (2ρ - 1)³)`, `ν ← 2` (Nielsen's rule); else `μ ← μ / ν`, `ν ← 2ν`.
 

@@ -1,18 +1,36 @@
 //! Bundle adjustment of a camera rig and 3D joints (issue #4, `gcpose refine`).
 //!
-//! Parameter blocks: per-camera intrinsics as a shared base plus per-camera updates (paper
-//! section 3.3, S+Δ; [`IntrinsicsOptions`]), rotations on SO(3) by left perturbation,
-//! translations, one 3D joint per (frame, joint), one length per bone. Residual families,
-//! each switchable, weighted and with its own robust loss: reprojection through the full
-//! camera model weighted by detection confidence; camera-only families (the Sampson error
-//! here, the Gröbner-basis families GB-2/3/4 through [`CameraResidualFamily`]); bone-length
-//! constancy over frames.
+//! Entry point: [`refine()`] (rig + detections in, refined rig + joints + [`RefineReport`]
+//! out). Lower level: [`Problem::new`] + [`Problem::add_camera_family`] + [`solve()`].
 //!
-//! Solver: Levenberg-Marquardt with a Ceres-style trust region
-//! ([`levenberg_marquardt`]), the Schur complement on point groups ([`schur`]), the reduced
-//! camera system by dense or sparse Cholesky, robust losses through Ceres' corrector
-//! ([`robust_scaling`]), analytic Jacobians everywhere. Gauge: see [`Gauge`] and
-//! [`parameterization`].
+//! **Parameter blocks.** Per-camera intrinsics as a shared base plus per-camera updates
+//! (paper section 3.3, S+Δ; [`IntrinsicsOptions`], [`Freedom`]); rotations on SO(3) by left
+//! perturbation `R' = exp(δ) R`; translations; one 3D joint per (frame, joint); one length
+//! per bone.
+//!
+//! **Residual families**, each switchable, weighted and with its own robust loss (scale in
+//! px): reprojection through the full camera model (distortion included) weighted by the
+//! detection confidence; camera-only families — the Sampson error ([`SampsonFamily`]) and
+//! the Gröbner-basis families GB-2/3/4 through the plug-in trait [`CameraResidualFamily`];
+//! bone-length constancy over frames ([`BoneLengthOptions`]); temporal smoothness of the
+//! joints ([`SmoothnessOptions`]). The cost is `½ Σ w ρ(||r||²)`.
+//!
+//! **Robust losses** enter the normal equations through Ceres' corrector (Triggs
+//! correction where `ρ'' > 0`, IRLS weighting `√ρ'` otherwise, see [`robust_scaling`]).
+//!
+//! **Gauge** (the 7-dimensional similarity null space): camera 0's pose is held, and the
+//! scale either by the distance between the centres of camera 0 and a second camera
+//! (default) or by a bone length in metres ([`Gauge`], [`parameterization`]).
+//!
+//! **Solver**: Levenberg-Marquardt with a Ceres-style trust region and Nielsen's rule
+//! ([`levenberg_marquardt`]); the points are eliminated by the Schur complement
+//! (`schur.rs`): 3x3 blocks per point, or 3J x 3J blocks per frame when bone residuals couple
+//! the joints of a frame (the bone lengths are then reduced-system parameters next to the
+//! cameras, so the point matrix stays block diagonal), or a block-tridiagonal chain of
+//! two-frame groups when smoothness residuals couple frames (`schur_banded.rs`). The reduced
+//! camera system is solved by dense Cholesky (nalgebra) or faer's sparse Cholesky
+//! ([`LinearSolver`]). Residuals, Jacobians and the reduction run in parallel (rayon) over
+//! chunks of point groups with per-chunk partial sums. Analytic Jacobians everywhere.
 
 mod bone_length;
 pub mod camera_residual;

@@ -253,7 +253,7 @@ impl Default for ProblemOptions {
     }
 }
 
-/// Options of [`crate::solve::refine`].
+/// Options of [`crate::solve::refine()`].
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct RefineOptions {
     /// The problem.
