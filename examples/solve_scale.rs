@@ -1,12 +1,12 @@
 //! Times the bundle adjustment on a synthetic scene and prints the report as JSON.
 //!
-//! `cargo run --release --example solve_scale -- [standard|dome] [huber:5] [frames=N]`
+//! `cargo run --release --example solve_scale -- [standard|dome] [huber:5] [frames=N] [dense|sparse]`
 //! (default: the dome, 31 cameras x 19 joints x 2000 frames). Peak memory:
 //! `/usr/bin/time -v target/release/examples/solve_scale dome`.
 
 use gcpose::robust::loss::Loss;
 use gcpose::solve::synthetic::{Scene, SceneSpec, perturb_rig};
-use gcpose::solve::{RefineOptions, ReprojectionOptions, refine};
+use gcpose::solve::{LinearSolver, RefineOptions, ReprojectionOptions, refine};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -18,6 +18,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             spec = SceneSpec::standard();
         } else if a == "dome" {
             spec = SceneSpec::dome();
+        } else if a == "sparse" {
+            opts.solver.linear_solver = LinearSolver::Sparse;
+        } else if a == "dense" {
+            opts.solver.linear_solver = LinearSolver::Dense;
         } else if let Some(n) = a.strip_prefix("frames=") {
             spec.frames = n.parse()?;
         } else {
@@ -36,7 +40,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = refine(&start, &scene.detections, &opts)?;
     let r = &out.report;
     eprintln!(
-        "{} cameras x {} joints x {} frames: generated in {gen_s:.2} s; refine {:.3} s (solve {:.3} s), {} iterations ({} accepted), {:?}, cost {:.6e} -> {:.6e}, rms {:.6} px, reduced system {}",
+        "{} cameras x {} joints x {} frames: generated in {gen_s:.2} s; refine {:.3} s (solve {:.3} s), {} iterations ({} accepted), {:?}, cost {:.6e} -> {:.6e}, rms {:.6} px, reduced system {} ({:?})",
         spec.cameras,
         spec.joints,
         spec.frames,
@@ -48,7 +52,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         r.initial_cost,
         r.final_cost,
         r.rms_px,
-        r.rounds[0].summary.num_reduced_parameters
+        r.rounds[0].summary.num_reduced_parameters,
+        r.rounds[0].summary.linear_solver
     );
     println!("{}", serde_json::to_string_pretty(r)?);
     Ok(())

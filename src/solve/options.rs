@@ -202,7 +202,9 @@ pub struct SolverOptions {
     pub min_relative_decrease: f64,
     /// Factorization of the reduced camera system. Default [`LinearSolver::Auto`].
     pub linear_solver: LinearSolver,
-    /// Reduced-system size from which `Auto` uses the sparse factorization. Default 400.
+    /// Reduced-system size from which `Auto` uses the sparse factorization. Default 200
+    /// (a 31-camera rig with free focals has 210). Where every camera sees every joint `S` is
+    /// dense and both factorizations take the same (negligible) time.
     pub sparse_threshold: usize,
 }
 
@@ -218,7 +220,7 @@ impl Default for SolverOptions {
             min_trust_region_radius: 1e-32,
             min_relative_decrease: 1e-3,
             linear_solver: LinearSolver::Auto,
-            sparse_threshold: 400,
+            sparse_threshold: 200,
         }
     }
 }
