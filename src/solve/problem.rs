@@ -339,6 +339,11 @@ impl Problem {
         let mut rig = rig.clone();
         if let Gauge::BoneLength { bone, length_m } = options.gauge {
             // Scale the world about camera 0's centre: camera 0 sees the same image.
+            if bone_lengths[bone].is_nan() || bone_lengths[bone] <= 0.0 {
+                return Err(Error::Degenerate(format!(
+                    "gauge: bone {bone} has zero triangulated length, it cannot set the scale"
+                )));
+            }
             let s = length_m / bone_lengths[bone];
             let c0 = rig.cameras[0].center();
             for cam in rig.cameras.iter_mut() {

@@ -10,6 +10,7 @@ use super::sampson::SampsonFamily;
 use crate::camera::Rig;
 use crate::{Error, Result};
 use nalgebra::{Vector2, Vector3};
+use rayon::prelude::*;
 use serde::Serialize;
 
 /// Per-camera reprojection statistics over the observations kept by the last round.
@@ -159,7 +160,7 @@ pub fn refine(
     }
     let mut rig_now = rig.clone();
     let mut positions: Vec<Option<Vector3<f64>>> = all
-        .iter()
+        .par_iter()
         .map(|(_, obs)| {
             let views: Vec<_> = obs
                 .iter()
@@ -172,7 +173,8 @@ pub fn refine(
         .chain(options.outlier_thresholds_px.iter().map(|&t| Some(t)))
         .collect();
     let mut rounds = Vec::new();
-    let mut kept: Vec<Vec<Observation>> = all.iter().map(|(_, o)| o.clone()).collect();
+    // The joints' ids, and their observations (moved, not copied: the dome has a million).
+    let (ids, mut kept): (Vec<(usize, usize)>, Vec<Vec<Observation>>) = all.into_iter().unzip();
     let mut last: Option<(Problem, State, Vec<usize>)> = None;
     let mut bone_lengths = Vec::new();
     for threshold in thresholds {
@@ -209,7 +211,7 @@ pub fn refine(
         }
         let mut blocks = Vec::new();
         let mut index = Vec::new();
-        for (k, (((f, j), _), obs)) in all.iter().zip(&kept).enumerate() {
+        for (k, ((f, j), obs)) in ids.iter().zip(&kept).enumerate() {
             if let (Some(x), true) = (positions[k], obs.len() >= options.min_views) {
                 blocks.push(PointBlock {
                     frame: *f,
@@ -297,7 +299,7 @@ pub fn refine(
     let total: usize = errors.iter().map(|e| e.len()).sum();
     let rms_px = (errors.iter().flatten().map(|v| v * v).sum::<f64>() / total.max(1) as f64).sqrt();
     let mut points = vec![vec![None; joints]; frames];
-    for (((f, j), _), p) in all.iter().zip(&positions) {
+    for ((f, j), p) in ids.iter().zip(&positions) {
         points[*f][*j] = *p;
     }
     let gauge = match options.problem.gauge {
