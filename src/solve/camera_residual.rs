@@ -44,3 +44,118 @@ pub trait CameraResidualFamily: Send + Sync {
     /// Every residual block at the cameras of `rig`, with Jacobians when `jacobians`.
     fn evaluate(&self, rig: &Rig, jacobians: bool) -> Vec<CameraBlock>;
 }
+
+/// A toy family over camera triples, for tests of the plug-in path with `k = 3` cameras given
+/// out of order: `r = [|C_a - C_b|² - |C_a - C_c|², f_b / f_c - 1]` (centres `C = -Rᵀ t`,
+/// focal `fx`), with `dC/dδr = -Rᵀ [t]x` and `dC/dt = -Rᵀ` under the left perturbation.
+#[cfg(test)]
+pub(crate) struct ToyTriples {
+    pub triples: Vec<[usize; 3]>,
+}
+
+#[cfg(test)]
+impl CameraResidualFamily for ToyTriples {
+    fn name(&self) -> &str {
+        "toy_triples"
+    }
+
+    fn evaluate(&self, rig: &Rig, jacobians: bool) -> Vec<CameraBlock> {
+        use crate::camera::so3::hat;
+        use nalgebra::Vector3;
+        let centre = |c: usize| rig.cameras[c].center();
+        // d C / d [δr, t] (3 x 6).
+        let dc = |c: usize| {
+            let p = &rig.cameras[c].pose;
+            let rt = p.r.transpose();
+            let mut m = DMatrix::zeros(3, 6);
+            m.view_mut((0, 0), (3, 3)).copy_from(&(-(rt * hat(&p.t))));
+            m.view_mut((0, 3), (3, 3)).copy_from(&(-rt));
+            m
+        };
+        self.triples
+            .iter()
+            .map(|&[a, b, c]| {
+                let (ca, cb, cc) = (centre(a), centre(b), centre(c));
+                let (fb, fc) = (rig.cameras[b].intrinsics.fx, rig.cameras[c].intrinsics.fx);
+                let residuals = DVector::from_vec(vec![
+                    (ca - cb).norm_squared() - (ca - cc).norm_squared(),
+                    fb / fc - 1.0,
+                ]);
+                let mut jac = Vec::new();
+                if jacobians {
+                    let row = |v: Vector3<f64>, k: usize| {
+                        let mut m = DMatrix::zeros(2, 11);
+                        let d = v.transpose() * dc(k);
+                        m.view_mut((0, 0), (1, 6)).copy_from(&d);
+                        m
+                    };
+                    let ja = row((cc - cb) * 2.0, a);
+                    let mut jb = row((ca - cb) * -2.0, b);
+                    let mut jcm = row((ca - cc) * 2.0, c);
+                    // fx is column 6; fx does not enter r0.
+                    jb[(1, 6)] = 1.0 / fc;
+                    jcm[(1, 6)] = -fb / (fc * fc);
+                    jac = vec![ja, jb, jcm];
+                }
+                CameraBlock {
+                    cameras: vec![a, b, c],
+                    residuals,
+                    jacobians: jac,
+                    weight: 0.8,
+                }
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::{Camera, Intrinsics, Pose};
+    use crate::numdiff::assert_jacobian;
+    use nalgebra::Vector3;
+
+    #[test]
+    fn toy_triple_jacobians_follow_the_contract() {
+        let rig = Rig::new(
+            (0..3)
+                .map(|i| {
+                    let a = i as f64 * 2.1;
+                    let pose = Pose::look_at(
+                        &Vector3::new(4.0 * a.cos(), 4.0 * a.sin(), 1.0 + 0.3 * i as f64),
+                        &Vector3::zeros(),
+                        &Vector3::z(),
+                    )
+                    .expect("generic");
+                    Camera::new(
+                        "c",
+                        Intrinsics::new(1000.0 + 50.0 * i as f64, 500.0, 500.0),
+                        pose,
+                        [1000.0; 2],
+                    )
+                })
+                .collect(),
+        );
+        let fam = ToyTriples {
+            triples: vec![[2, 0, 1]],
+        };
+        let b = &fam.evaluate(&rig, true)[0];
+        for (k, &cam) in b.cameras.iter().enumerate() {
+            let f = |d: &DVector<f64>| {
+                let mut r = rig.clone();
+                let c = &mut r.cameras[cam];
+                c.pose = c.pose.plus(
+                    &Vector3::new(d[0], d[1], d[2]),
+                    &Vector3::new(d[3], d[4], d[5]),
+                );
+                let mut kk = c.intrinsics.to_array();
+                for i in 0..5 {
+                    kk[i] += d[6 + i];
+                }
+                c.intrinsics = Intrinsics::from_array(&kk);
+                fam.evaluate(&r, false)[0].residuals.clone()
+            };
+            assert_jacobian(f, &DVector::zeros(11), &b.jacobians[k], 1e-6);
+        }
+    }
+}

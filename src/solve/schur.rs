@@ -758,6 +758,17 @@ mod tests {
         let fam = SampsonFamily::from_problem(&problem, &state.rig);
         problem
             .add_camera_family(
+                Box::new(crate::solve::camera_residual::ToyTriples {
+                    triples: vec![[2, 0, 1], [1, 2, 0]],
+                }),
+                FamilyOptions {
+                    weight: 2.0,
+                    loss: Loss::Cauchy(0.5),
+                },
+            )
+            .expect("valid family");
+        problem
+            .add_camera_family(
                 Box::new(fam),
                 FamilyOptions {
                     weight: 0.5,
