@@ -18,9 +18,15 @@ fn bench(c: &mut Criterion) {
     let pts = perturb_points(&scene.points, &mut rng, 0.03);
     let mut group = c.benchmark_group("solve");
     group.sample_size(20);
-    for (name, loss) in [("standard_4cam", Loss::Trivial), ("standard_4cam_huber5", Loss::Huber(5.0))] {
+    for (name, loss) in [
+        ("standard_4cam", Loss::Trivial),
+        ("standard_4cam_huber5", Loss::Huber(5.0)),
+    ] {
         let opts = ProblemOptions {
-            reprojection: Some(ReprojectionOptions { loss, ..Default::default() }),
+            reprojection: Some(ReprojectionOptions {
+                loss,
+                ..Default::default()
+            }),
             ..Default::default()
         };
         let (prob, start) = problem(&scene, &rig, &pts, &opts).expect("valid scene");
