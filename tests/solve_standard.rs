@@ -363,6 +363,50 @@ fn sampson_family_alone_refines_the_poses() {
 }
 
 #[test]
+fn dome_rig_takes_the_sparse_path_and_reaches_the_noise_floor() {
+    let spec = SceneSpec {
+        frames: 30,
+        ..SceneSpec::dome()
+    };
+    let (scene, start) = perturbed(&spec, 19);
+    let out = refine(&start, &scene.detections, &RefineOptions::default()).expect("valid input");
+    let s = &out.report.rounds[0].summary;
+    assert_eq!(s.linear_solver, LinearSolver::Sparse);
+    assert_eq!(s.num_reduced_parameters, 1 + 6 + 29 * 7);
+    assert!(
+        out.report.termination.converged(),
+        "{:?}",
+        out.report.termination
+    );
+    let nobs = out.report.rounds[0].observations as f64;
+    let expected =
+        spec.sigma_px * 2f64.sqrt() * (1.0 - s.num_parameters as f64 / (2.0 * nobs)).sqrt();
+    assert!(
+        (out.report.rms_px / expected - 1.0).abs() < 0.02,
+        "rms {} vs {expected}",
+        out.report.rms_px
+    );
+    // Without noise the rig is recovered exactly (alignment-free errors).
+    let spec = SceneSpec {
+        sigma_px: 0.0,
+        ..spec
+    };
+    let (scene, start) = perturbed(&spec, 19);
+    let mut opts = RefineOptions::default();
+    opts.solver.function_tolerance = 1e-14;
+    opts.solver.parameter_tolerance = 1e-14;
+    let out = refine(&start, &scene.detections, &opts).expect("valid input");
+    let e = compare_rigs(&out.rig, &scene.rig).expect("same size");
+    let rel = e.relative_rotation_deg.expect("pairs");
+    assert!(rel.max < 1e-6, "{rel:?}");
+    assert!(
+        e.focal_pct.expect("cameras").max < 1e-6,
+        "{:?}",
+        e.focal_pct
+    );
+}
+
+#[test]
 fn sparse_and_dense_reduced_solvers_agree() {
     let spec = SceneSpec {
         cameras: 6,
