@@ -7,8 +7,8 @@ use gcpose::robust::loss::Loss;
 use gcpose::solve::synthetic::{Detections, Scene, SceneSpec, perturb_rig};
 use gcpose::solve::{
     BoneLengthOptions, CameraResidualFamily, FamilyOptions, Freedom, Gauge, LinearSolver, Problem,
-    ProblemOptions, RefineOptions, ReprojectionOptions, SampsonFamily, SampsonPair, SolverOptions,
-    refine, solve,
+    ProblemOptions, RefineOptions, ReprojectionOptions, SampsonFamily, SampsonPair,
+    SmoothnessOptions, SolverOptions, refine, solve,
 };
 use nalgebra::{Vector2, Vector3};
 use rand::{RngExt, SeedableRng};
@@ -268,6 +268,39 @@ fn bone_length_gauge_fixes_metric_scale() {
     );
 }
 
+/// Smoothness improves the per-frame pose (PA-MPJPE) and vanishes in the weak-prior limit.
+/// It also biases the rig along the weakly observed focal-depth direction (a smoother,
+/// slightly contracted scene costs less), so the rig-aligned MPJPE is not asserted.
+#[test]
+fn smoothness_improves_poses_and_vanishes_when_weak() {
+    let spec = SceneSpec::standard();
+    let (scene, start) = perturbed(&spec, 18);
+    let gt = gt_points(&scene);
+    let plain = refine(&start, &scene.detections, &RefineOptions::default()).expect("valid input");
+    let mut opts = RefineOptions::default();
+    opts.problem.smoothness = Some(SmoothnessOptions::default());
+    let smooth = refine(&start, &scene.detections, &opts).expect("valid input");
+    assert!(
+        smooth.report.termination.converged(),
+        "{:?}",
+        smooth.report.termination
+    );
+    let e0 = gcpose::eval::pa_mpjpe(&plain.points, &gt).expect("points");
+    let e1 = gcpose::eval::pa_mpjpe(&smooth.points, &gt).expect("points");
+    assert!(
+        e1 < 0.9 * e0,
+        "PA-MPJPE {e1} m with smoothness, {e0} m without"
+    );
+    assert!(smooth.report.rms_px > plain.report.rms_px);
+    opts.problem.smoothness = Some(SmoothnessOptions {
+        sigma_m: 1e3,
+        ..Default::default()
+    });
+    let weak = refine(&start, &scene.detections, &opts).expect("valid input");
+    let (a, b) = (weak.report.final_cost, plain.report.final_cost);
+    assert!((a - b).abs() < 1e-6 * b, "weak prior cost {a} vs {b}");
+}
+
 #[test]
 fn sampson_family_alone_refines_the_poses() {
     // Camera-only problem: no points, Sampson residuals on exact correspondences.
@@ -327,6 +360,50 @@ fn sampson_family_alone_refines_the_poses() {
         e.relative_rotation_deg
     );
     assert!(e.translation_direction_deg.expect("pairs").max < 1e-4);
+}
+
+#[test]
+fn dome_rig_takes_the_sparse_path_and_reaches_the_noise_floor() {
+    let spec = SceneSpec {
+        frames: 30,
+        ..SceneSpec::dome()
+    };
+    let (scene, start) = perturbed(&spec, 19);
+    let out = refine(&start, &scene.detections, &RefineOptions::default()).expect("valid input");
+    let s = &out.report.rounds[0].summary;
+    assert_eq!(s.linear_solver, LinearSolver::Sparse);
+    assert_eq!(s.num_reduced_parameters, 1 + 6 + 29 * 7);
+    assert!(
+        out.report.termination.converged(),
+        "{:?}",
+        out.report.termination
+    );
+    let nobs = out.report.rounds[0].observations as f64;
+    let expected =
+        spec.sigma_px * 2f64.sqrt() * (1.0 - s.num_parameters as f64 / (2.0 * nobs)).sqrt();
+    assert!(
+        (out.report.rms_px / expected - 1.0).abs() < 0.02,
+        "rms {} vs {expected}",
+        out.report.rms_px
+    );
+    // Without noise the rig is recovered exactly (alignment-free errors).
+    let spec = SceneSpec {
+        sigma_px: 0.0,
+        ..spec
+    };
+    let (scene, start) = perturbed(&spec, 19);
+    let mut opts = RefineOptions::default();
+    opts.solver.function_tolerance = 1e-14;
+    opts.solver.parameter_tolerance = 1e-14;
+    let out = refine(&start, &scene.detections, &opts).expect("valid input");
+    let e = compare_rigs(&out.rig, &scene.rig).expect("same size");
+    let rel = e.relative_rotation_deg.expect("pairs");
+    assert!(rel.max < 1e-6, "{rel:?}");
+    assert!(
+        e.focal_pct.expect("cameras").max < 1e-6,
+        "{:?}",
+        e.focal_pct
+    );
 }
 
 #[test]

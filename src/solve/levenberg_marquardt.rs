@@ -1,13 +1,14 @@
 //! Levenberg-Marquardt with a Ceres-style trust region (Ceres `LevenbergMarquardtStrategy`,
 //! Madsen, Nielsen & Tingleff, "Methods for non-linear least squares problems", 2004, eq. 3.15):
 //! the step solves `(JᵀJ + D/μ) δ = -Jᵀr`, `D = diag(JᵀJ)` clamped to `[1e-6, 1e32]`, through
-//! the Schur complement ([`super::schur`]). With the gain ratio `ρ` (actual over predicted
+//! the Schur complement (`schur.rs`). With the gain ratio `ρ` (actual over predicted
 //! decrease), a step is accepted when `ρ > min_relative_decrease`, and then
 //! `μ ← μ / max(1/3, 1 - (2ρ - 1)³)`, `ν ← 2` (Nielsen's rule); else `μ ← μ / ν`, `ν ← 2ν`.
 
 use super::options::{LinearSolver, SolverOptions};
 use super::problem::{Problem, State};
 use super::schur::{self, clamp_diagonal};
+use super::schur_banded;
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 use std::time::Instant;
@@ -131,10 +132,17 @@ pub fn solve(problem: &Problem, state: &mut State, options: &SolverOptions) -> S
     let mut radius = options.initial_trust_region_radius;
     let mut decrease_factor = 2.0;
     let mut maps = problem.layout.column_maps(&state.rig);
+    let mut cache = Vec::new();
+    let mut banded_cache = schur_banded::BandedCache::default();
+    let banded = problem.smoothness.is_some();
     while summary.iterations < options.max_iterations {
         summary.iterations += 1;
         let lambda = 1.0 / radius;
-        let red = schur::reduce(problem, state, &maps, lambda);
+        let red = if banded {
+            schur_banded::reduce(problem, state, &maps, lambda, &mut banded_cache)
+        } else {
+            schur::reduce(problem, state, &maps, lambda, &mut cache)
+        };
         if red.gradient_max <= options.gradient_tolerance {
             summary.iterations -= 1;
             return finish(summary, Termination::GradientTolerance, cost);
@@ -147,9 +155,19 @@ pub fn solve(problem: &Problem, state: &mut State, options: &SolverOptions) -> S
                 s[(i, i)] += lambda * dc[i];
             }
             if let Some(delta_c) = solve_reduced(s, &red.rhs, linear_solver) {
-                if let Some((delta_p, dg_p, dd_p)) =
-                    schur::back_substitute(problem, state, &maps, lambda, delta_c.as_slice())
-                {
+                let back = if banded {
+                    schur_banded::back_substitute(&banded_cache, delta_c.as_slice())
+                } else {
+                    schur::back_substitute(
+                        problem,
+                        state,
+                        &maps,
+                        lambda,
+                        delta_c.as_slice(),
+                        &cache,
+                    )
+                };
+                if let Some((delta_p, dg_p, dd_p)) = back {
                     // Predicted decrease -δᵀg - ½δᵀHδ = -½δᵀg + ½λδᵀDδ, from (H + λD)δ = -g.
                     let dg = delta_c.dot(&red.gc) + dg_p;
                     let dd = delta_c
