@@ -13,16 +13,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let det = openpose::read_folder(&root.join("pose"), Some(Layout::Body25b))?;
     let opts = CalibrateOptions::new(vec![[1088.0, 1920.0]; det.num_cameras()]);
     let t = std::time::Instant::now();
-    let cal = calibrate(&det, &opts).map_err(|f| format!("{}: {:#?}", f.error, f.report.warnings))?;
+    let cal =
+        calibrate(&det, &opts).map_err(|f| format!("{}: {:#?}", f.error, f.report.warnings))?;
     println!("calibrated in {:.3} s", t.elapsed().as_secs_f64());
     let errors = compare_rigs(&cal.rig, &reference)?;
     println!("{}", serde_json::to_string_pretty(&errors)?);
     for (c, r) in cal.rig.cameras.iter().zip(&reference.cameras) {
-        println!("{}: f = {:.1} px (reference {:.1})", c.name, c.intrinsics.fx, r.intrinsics.fx);
+        println!(
+            "{}: f = {:.1} px (reference {:.1})",
+            c.name, c.intrinsics.fx, r.intrinsics.fx
+        );
     }
     let rep = cal.report.refinement.as_ref().expect("refined");
     for c in &rep.cameras {
-        println!("{}: median reprojection {:?} px over {}", c.name, c.median_px, c.count);
+        println!(
+            "{}: median reprojection {:?} px over {}",
+            c.name, c.median_px, c.count
+        );
     }
     println!("focal stage: {}", serde_json::to_string(&cal.report.focal)?);
     println!("warnings: {:?}", cal.report.warnings);

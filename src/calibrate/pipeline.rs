@@ -10,7 +10,9 @@ use super::{InitialRigReport, initial_rig};
 use crate::camera::{Intrinsics, Rig};
 use crate::io::openpose::Detections;
 use crate::robust::loss::Loss;
-use crate::solve::{BoneLengthOptions, Freedom, RefineOptions, RefineReport, ReprojectionOptions, refine};
+use crate::solve::{
+    BoneLengthOptions, Freedom, RefineOptions, RefineReport, ReprojectionOptions, refine,
+};
 use crate::{Error, Result};
 use nalgebra::Vector3;
 use serde::Serialize;
@@ -77,20 +79,30 @@ impl CalibrateOptions {
         }
         for (c, s) in self.image_sizes.iter().enumerate() {
             if !(s[0] > 0.0 && s[1] > 0.0 && s[0].is_finite() && s[1].is_finite()) {
-                return Err(Error::Invalid(format!("camera {c}: image size {s:?} is not positive")));
+                return Err(Error::Invalid(format!(
+                    "camera {c}: image size {s:?} is not positive"
+                )));
             }
         }
         if !(0.0..1.0).contains(&self.confidence) {
-            return Err(Error::Invalid(format!("confidence must be in [0, 1), got {}", self.confidence)));
+            return Err(Error::Invalid(format!(
+                "confidence must be in [0, 1), got {}",
+                self.confidence
+            )));
         }
         if let Some(f) = self.focal_px {
             if !(f.is_finite() && f > 0.0) {
-                return Err(Error::Invalid(format!("--focal-px must be positive, got {f}")));
+                return Err(Error::Invalid(format!(
+                    "--focal-px must be positive, got {f}"
+                )));
             }
         }
         if let Some(k) = &self.intrinsics {
             if k.len() != num_cameras {
-                return Err(Error::Invalid(format!("intrinsics for {} cameras, detections for {num_cameras}", k.len())));
+                return Err(Error::Invalid(format!(
+                    "intrinsics for {} cameras, detections for {num_cameras}",
+                    k.len()
+                )));
             }
         }
         self.loss.validate().map_err(Error::Invalid)?;
@@ -152,7 +164,11 @@ pub struct CalibrationFailure {
     pub report: CalibrationReport,
 }
 
-fn fail(mut report: CalibrationReport, error: Error, start: std::time::Instant) -> Box<CalibrationFailure> {
+fn fail(
+    mut report: CalibrationReport,
+    error: Error,
+    start: std::time::Instant,
+) -> Box<CalibrationFailure> {
     report.status = "failed".into();
     report.error = Some(error.to_string());
     report.time_s = start.elapsed().as_secs_f64();
@@ -166,13 +182,21 @@ pub const STATIC_FRACTION: f64 = 0.005;
 
 /// How well a rig explains all views at once: the median reprojection error (px) of the
 /// joints that three or more cameras see, triangulated robustly (`None` without such joints).
-fn multiview_score(rig: &Rig, det: &Detections, subjects: &[Vec<Option<usize>>], tau: f64, thr: f64) -> Option<f64> {
+fn multiview_score(
+    rig: &Rig,
+    det: &Detections,
+    subjects: &[Vec<Option<usize>>],
+    tau: f64,
+    thr: f64,
+) -> Option<f64> {
     let (points, inliers, _) = triangulate_all(rig, det, subjects, tau, thr);
     let mut errs = Vec::new();
     for (f, frame) in points.iter().enumerate() {
         for (j, p) in frame.iter().enumerate() {
             let Some(p) = p else { continue };
-            let views: Vec<usize> = (0..rig.len()).filter(|&c| observation(det, subjects, c, f, j, tau).is_some()).collect();
+            let views: Vec<usize> = (0..rig.len())
+                .filter(|&c| observation(det, subjects, c, f, j, tau).is_some())
+                .collect();
             if views.len() < 3 {
                 continue;
             }
@@ -192,7 +216,10 @@ fn multiview_score(rig: &Rig, det: &Detections, subjects: &[Vec<Option<usize>>],
 
 /// Calibrates a rig from detections alone. See the module documentation of
 /// [`crate::calibrate`] for the stages.
-pub fn calibrate(det: &Detections, opts: &CalibrateOptions) -> std::result::Result<Calibration, Box<CalibrationFailure>> {
+pub fn calibrate(
+    det: &Detections,
+    opts: &CalibrateOptions,
+) -> std::result::Result<Calibration, Box<CalibrationFailure>> {
     let start = std::time::Instant::now();
     let n = det.num_cameras();
     let mut report = CalibrationReport {
@@ -204,7 +231,10 @@ pub fn calibrate(det: &Detections, opts: &CalibrateOptions) -> std::result::Resu
     if n < 2 {
         return Err(fail(
             report,
-            Error::Degenerate(format!("{n} camera folder(s) in {}: calibration needs at least two cameras", det.folder.display())),
+            Error::Degenerate(format!(
+                "{n} camera folder(s) in {}: calibration needs at least two cameras",
+                det.folder.display()
+            )),
             start,
         ));
     }
@@ -212,13 +242,21 @@ pub fn calibrate(det: &Detections, opts: &CalibrateOptions) -> std::result::Resu
         return Err(fail(report, e, start));
     }
     let sizes = &opts.image_sizes;
-    let diag: Vec<f64> = sizes.iter().map(|s| (s[0] * s[0] + s[1] * s[1]).sqrt()).collect();
+    let diag: Vec<f64> = sizes
+        .iter()
+        .map(|s| (s[0] * s[0] + s[1] * s[1]).sqrt())
+        .collect();
     let tau = opts.confidence;
 
     // 1. Subjects.
     let mut subjects = track_subjects(det, &diag, tau);
     report.subject_motion_px = motion_extent(det, &subjects, tau);
-    if report.subject_motion_px.iter().zip(&diag).all(|(m, d)| *m < STATIC_FRACTION * d) {
+    if report
+        .subject_motion_px
+        .iter()
+        .zip(&diag)
+        .all(|(m, d)| *m < STATIC_FRACTION * d)
+    {
         let e = Error::Degenerate(format!(
             "the subject is static: its keypoints move at most {:.1} px (RMS) over {} frames; a still pose gives only as many distinct points as the layout has keypoints, too few to calibrate cameras with unknown intrinsics. Record the person walking through the scene",
             report.subject_motion_px.iter().cloned().fold(0.0, f64::max),
@@ -232,10 +270,15 @@ pub fn calibrate(det: &Detections, opts: &CalibrateOptions) -> std::result::Resu
     for i in 0..n {
         for j in i + 1..n {
             let c = correspondences(det, &subjects, i, j, tau);
-            let thr = opts.sampson_threshold_px.unwrap_or(0.006 * 0.5 * (diag[i] + diag[j]));
+            let thr = opts
+                .sampson_threshold_px
+                .unwrap_or(0.006 * 0.5 * (diag[i] + diag[j]));
             let g = estimate_pair(i, j, &c, thr, opts.min_correspondences, opts.seed);
             if let Some(why) = &g.failure {
-                report.warnings.push(format!("pair {} - {}: {why}", report.cameras[i], report.cameras[j]));
+                report.warnings.push(format!(
+                    "pair {} - {}: {why}",
+                    report.cameras[i], report.cameras[j]
+                ));
             }
             report.pairs.push(g);
             corr.push(c);
@@ -250,7 +293,11 @@ pub fn calibrate(det: &Detections, opts: &CalibrateOptions) -> std::result::Resu
     let intrinsics: Vec<Intrinsics> = (0..n)
         .map(|c| match &opts.intrinsics {
             Some(k) => k[c],
-            None => Intrinsics::new(report.focal[c].focal_px, sizes[c][0] / 2.0, sizes[c][1] / 2.0),
+            None => Intrinsics::new(
+                report.focal[c].focal_px,
+                sizes[c][0] / 2.0,
+                sizes[c][1] / 2.0,
+            ),
         })
         .collect();
 
@@ -258,12 +305,23 @@ pub fn calibrate(det: &Detections, opts: &CalibrateOptions) -> std::result::Resu
     // (Bougnoux's formula scatters by tens of percent), so a common field of view is also
     // searched, each candidate scored by how well the rig it yields explains all views at once:
     // the median reprojection error of joints triangulated from three or more cameras.
-    let thr0 = opts.outlier_thresholds_px.first().copied().unwrap_or(20.0).max(0.01 * diag[0]);
+    let thr0 = opts
+        .outlier_thresholds_px
+        .first()
+        .copied()
+        .unwrap_or(20.0)
+        .max(0.01 * diag[0]);
     let rig_for = |scale: Option<f64>| -> Option<(Rig, InitialRigReport, f64)> {
         let k: Vec<Intrinsics> = match scale {
             None => intrinsics.clone(),
             Some(s) => (0..n)
-                .map(|c| Intrinsics::new(s * sizes[c][0].max(sizes[c][1]), sizes[c][0] / 2.0, sizes[c][1] / 2.0))
+                .map(|c| {
+                    Intrinsics::new(
+                        s * sizes[c][0].max(sizes[c][1]),
+                        sizes[c][0] / 2.0,
+                        sizes[c][1] / 2.0,
+                    )
+                })
                 .collect(),
         };
         let (rig, rep) = initial_rig(&report.cameras, sizes, &k, &report.pairs, &corr).ok()?;
@@ -289,7 +347,12 @@ pub fn calibrate(det: &Detections, opts: &CalibrateOptions) -> std::result::Resu
     let Some((rig0, rig_report, _)) = best else {
         let e = initial_rig(&report.cameras, sizes, &intrinsics, &report.pairs, &corr)
             .err()
-            .unwrap_or_else(|| Error::Degenerate("no focal length gave a rig whose joints triangulate in three or more views".into()));
+            .unwrap_or_else(|| {
+                Error::Degenerate(
+                    "no focal length gave a rig whose joints triangulate in three or more views"
+                        .into(),
+                )
+            });
         return Err(fail(report, e, start));
     };
     if !rig_report.rotation_averaging.tight {
@@ -315,28 +378,45 @@ pub fn calibrate(det: &Detections, opts: &CalibrateOptions) -> std::result::Resu
             (0..det.frames.len())
                 .map(|f| {
                     (0..det.num_keypoints)
-                        .map(|j| if inliers[c][f][j] { observation(det, &subjects, c, f, j, tau) } else { None })
+                        .map(|j| {
+                            if inliers[c][f][j] {
+                                observation(det, &subjects, c, f, j, tau)
+                            } else {
+                                None
+                            }
+                        })
                         .collect()
                 })
                 .collect()
         })
         .collect();
     let mut ropts = RefineOptions::default();
-    ropts.problem.intrinsics.focal = if opts.intrinsics.is_some() || opts.focal_px.is_some() { Freedom::Fixed } else { Freedom::PerCamera };
+    ropts.problem.intrinsics.focal = if opts.intrinsics.is_some() || opts.focal_px.is_some() {
+        Freedom::Fixed
+    } else {
+        Freedom::PerCamera
+    };
     if opts.free_principal_point && opts.intrinsics.is_none() {
         ropts.problem.intrinsics.principal_point = Freedom::PerCamera;
     }
     if opts.free_k1 && opts.intrinsics.is_none() {
         ropts.problem.intrinsics.k1 = Freedom::PerCamera;
     }
-    ropts.problem.reprojection = Some(ReprojectionOptions { loss: opts.loss, ..ReprojectionOptions::default() });
+    ropts.problem.reprojection = Some(ReprojectionOptions {
+        loss: opts.loss,
+        ..ReprojectionOptions::default()
+    });
     if let Some(b) = &opts.body {
         // Bone lengths live in reconstruction units until the world-frame step: σ is 2% of the
         // mean reference bone, converted with the units-per-metre of the first triangulation.
         let mut ratios: Vec<f64> = b
             .bones
             .iter()
-            .flat_map(|&(a, c, len)| points0.iter().filter_map(move |f| Some((f[a]? - f[c]?).norm() / len)))
+            .flat_map(|&(a, c, len)| {
+                points0
+                    .iter()
+                    .filter_map(move |f| Some((f[a]? - f[c]?).norm() / len))
+            })
             .collect();
         ratios.sort_by(f64::total_cmp);
         if let Some(&units_per_m) = ratios.get(ratios.len() / 2) {
@@ -373,5 +453,9 @@ pub fn calibrate(det: &Detections, opts: &CalibrateOptions) -> std::result::Resu
     }
     report.status = "ok".into();
     report.time_s = start.elapsed().as_secs_f64();
-    Ok(Calibration { rig, points, report })
+    Ok(Calibration {
+        rig,
+        points,
+        report,
+    })
 }

@@ -5,6 +5,9 @@
 
 mod check;
 mod eval;
+mod refine;
+mod staging;
+mod synth;
 mod table;
 
 use clap::{Parser, Subcommand};
@@ -33,6 +36,12 @@ enum Command {
     /// alignment, per pair without), and estimated 3D keypoints with the truth (MPJPE,
     /// PA-MPJPE, N-MPJPE).
     Eval(eval::EvalArgs),
+    /// Synthesize a multi-view capture: a rig, a BVH motion mapped to a keypoint layout and
+    /// detector-like noise, written as OpenPose JSON, calibration, ground truth and manifest.
+    Synth(synth::SynthArgs),
+    /// Refine a calibration on keypoint detections by bundle adjustment; writes the refined
+    /// calibration, the 3D keypoints (TRC) and a report.
+    Refine(refine::RefineArgs),
 }
 
 /// Why a command failed.
@@ -55,6 +64,8 @@ pub fn run() -> ExitCode {
     let result = match cli.command {
         Command::Check(args) => check::run(&args),
         Command::Eval(args) => eval::run(&args),
+        Command::Synth(args) => synth::run(&args),
+        Command::Refine(args) => refine::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -3,6 +3,7 @@
 pub mod bvh;
 pub mod kinematics;
 pub mod mapping;
+pub mod resample;
 
 pub use bvh::{Bvh, Channel, Joint};
 pub use kinematics::{CMU_UNIT_METRES, Motion};

@@ -9,3 +9,4 @@ pub mod procedural;
 pub use h36m::{DEFAULT_SUBJECT as H36M_DEFAULT_SUBJECT, H36mCameras, h36m_rig};
 pub use panoptic::{PanopticCalibration, PanopticSensor, read_panoptic_rig};
 pub use procedural::{DomeOptions, Lens, RandomPlacement, SubjectBox, dome, random, ring};
+pub mod spec;

@@ -1,0 +1,318 @@
+//! `gcpose refine`: refine a calibration on 2D keypoint detections by bundle adjustment
+//! ([`gcpose::solve::refine`]) and write the refined calibration, the 3D keypoints and a report
+//! (issue #4).
+
+use super::staging::{Staging, output_error};
+use super::{Failure, emit};
+use gcpose::check::{CheckOptions, CheckReport, check, select_subjects};
+use gcpose::io::trc::{Axes, TrcHeader, format_trc};
+use gcpose::io::{calibration, openpose, points3d};
+use gcpose::layout::Layout;
+use gcpose::robust::loss::Loss;
+use gcpose::solve::{Detections, Freedom, IntrinsicsOptions, RefineOptions, refine};
+use nalgebra::Vector2;
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+/// Arguments of `gcpose refine`.
+#[derive(clap::Args, Debug)]
+pub struct RefineArgs {
+    /// Initial calibration (Pose2Sim/Anipose TOML).
+    #[arg(long, value_name = "INIT.toml")]
+    calibration: PathBuf,
+    /// Folder of per-camera subfolders of OpenPose JSON files (sorted by name, matched to the
+    /// calibration's tables in order).
+    #[arg(long, value_name = "DIR")]
+    keypoints: PathBuf,
+    /// Keypoint layout of the detections: coco17, h36m17, body25, body25b, coco19, halpe26.
+    #[arg(long, value_name = "L")]
+    layout: String,
+    /// Output folder (must not exist, or be empty).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Intrinsics estimated per camera, comma separated from focal, pp, k1, k2 (or `none`);
+    /// the others are held.
+    #[arg(long, value_name = "LIST", default_value = "focal")]
+    free: String,
+    /// Robust loss on the squared reprojection error: trivial, huber:A, cauchy:A, soft_l1:A,
+    /// tukey:A (A in px).
+    #[arg(long, value_name = "LOSS", default_value = "trivial")]
+    loss: String,
+    /// Gröbner-basis residual families to add (2, 3, 4). Not implemented yet: rejected.
+    #[arg(long, value_name = "LIST")]
+    gc: Option<String>,
+    /// Outlier-rejection thresholds, px, decreasing: after each solve, observations above the
+    /// next threshold are dropped and the problem solved again.
+    #[arg(long, value_name = "PX,...")]
+    outliers: Option<String>,
+    /// Keypoints are used when their confidence is above this.
+    #[arg(long, value_name = "C", default_value_t = 0.3)]
+    confidence: f64,
+    /// Frame rate written in the TRC header, Hz.
+    #[arg(long, value_name = "F", default_value_t = 60.0)]
+    fps: f64,
+    /// Print the report as JSON instead of a summary.
+    #[arg(long)]
+    json: bool,
+}
+
+/// The free intrinsics of `--free`.
+fn free_intrinsics(list: &str) -> Result<IntrinsicsOptions, Failure> {
+    let mut o = IntrinsicsOptions {
+        focal: Freedom::Fixed,
+        principal_point: Freedom::Fixed,
+        k1: Freedom::Fixed,
+        k2: Freedom::Fixed,
+        ..IntrinsicsOptions::default()
+    };
+    for item in list.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        match item {
+            "focal" => o.focal = Freedom::PerCamera,
+            "pp" => o.principal_point = Freedom::PerCamera,
+            "k1" => o.k1 = Freedom::PerCamera,
+            "k2" => o.k2 = Freedom::PerCamera,
+            "none" => {}
+            other => {
+                return Err(Failure::Input(format!(
+                    "--free: unknown parameter `{other}` (expected focal, pp, k1, k2 or none)"
+                )));
+            }
+        }
+    }
+    Ok(o)
+}
+
+fn thresholds(list: &str) -> Result<Vec<f64>, Failure> {
+    let t = list
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|s| {
+            s.parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite() && *v > 0.0)
+                .ok_or_else(|| {
+                    Failure::Input(format!("--outliers: `{s}` is not a positive number of px"))
+                })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    if t.windows(2).any(|w| w[1] > w[0]) {
+        return Err(Failure::Input(format!(
+            "--outliers {list}: thresholds must be decreasing"
+        )));
+    }
+    Ok(t)
+}
+
+/// Per camera median reprojection error before and after, as `gcpose check` measures it
+/// (DLT-triangulated joints, so both figures are computed the same way).
+#[derive(Serialize)]
+struct CameraChange {
+    name: String,
+    before_px: Option<f64>,
+    after_px: Option<f64>,
+}
+
+#[derive(Serialize)]
+struct Report<'a> {
+    calibration: String,
+    keypoints: String,
+    layout: &'static str,
+    frames: usize,
+    options: &'a RefineOptions,
+    /// Median over all cameras' reprojection observations, `gcpose check`'s figure.
+    median_reprojection_before_px: Option<f64>,
+    median_reprojection_after_px: Option<f64>,
+    median_sampson_before_px: Option<f64>,
+    median_sampson_after_px: Option<f64>,
+    cameras: Vec<CameraChange>,
+    solve: &'a gcpose::solve::RefineReport,
+}
+
+/// Runs `gcpose refine`.
+pub fn run(args: &RefineArgs) -> Result<(), Failure> {
+    if let Some(gc) = &args.gc {
+        return Err(Failure::Input(format!(
+            "--gc {gc}: the Gröbner-basis residual families are not implemented in the solver \
+             yet (only the reprojection and Sampson families plug into gcpose::solve); run \
+             without --gc"
+        )));
+    }
+    let layout =
+        Layout::from_name(&args.layout).map_err(|e| Failure::Input(format!("--layout: {e}")))?;
+    let loss: Loss = args
+        .loss
+        .parse()
+        .map_err(|e: String| Failure::Input(format!("--loss: {e}")))?;
+    if !(args.fps.is_finite() && args.fps > 0.0) {
+        return Err(Failure::Input(format!(
+            "--fps {} must be positive",
+            args.fps
+        )));
+    }
+    let check_options = CheckOptions {
+        confidence: args.confidence,
+    };
+    check_options
+        .validate()
+        .map_err(|e| Failure::Input(format!("--confidence: {e}")))?;
+    let mut options = RefineOptions {
+        min_confidence: args.confidence,
+        outlier_thresholds_px: match &args.outliers {
+            Some(list) => thresholds(list)?,
+            None => Vec::new(),
+        },
+        ..RefineOptions::default()
+    };
+    options.problem.intrinsics = free_intrinsics(&args.free)?;
+    if let Some(r) = options.problem.reprojection.as_mut() {
+        r.loss = loss;
+    }
+
+    let rig = calibration::read(&args.calibration)?;
+    let detections = openpose::read_folder(&args.keypoints, Some(layout))?;
+    if rig.len() != detections.num_cameras() {
+        return Err(Failure::Input(format!(
+            "{}: {} cameras ({}), but {} holds {} camera folders ({}); calibration tables and \
+             keypoint folders are matched in order, so the counts must agree",
+            args.calibration.display(),
+            rig.len(),
+            rig.names().join(", "),
+            args.keypoints.display(),
+            detections.num_cameras(),
+            detections.camera_names().join(", ")
+        )));
+    }
+    let subjects = select_subjects(&rig, &detections, args.confidence)?;
+    let joints = layout.num_keypoints();
+    let input: Detections = detections
+        .cameras
+        .iter()
+        .zip(&subjects)
+        .map(|(cam, chosen)| {
+            cam.frames
+                .iter()
+                .zip(chosen)
+                .map(|(people, p)| {
+                    let mut out = vec![None; joints];
+                    if let Some(person) = p.and_then(|p| people.get(p)) {
+                        for (o, k) in out.iter_mut().zip(&person.keypoints) {
+                            if k.confidence > 0.0 {
+                                *o = Some((Vector2::new(k.x, k.y), k.confidence));
+                            }
+                        }
+                    }
+                    out
+                })
+                .collect()
+        })
+        .collect();
+    let before = check(&rig, &detections, &check_options)?;
+    let refined = refine(&rig, &input, &options)?;
+    let after = check(&refined.rig, &detections, &check_options)?;
+
+    let report = Report {
+        calibration: args.calibration.display().to_string(),
+        keypoints: args.keypoints.display().to_string(),
+        layout: layout.name(),
+        frames: detections.frames.len(),
+        options: &options,
+        median_reprojection_before_px: before.median_reprojection_px,
+        median_reprojection_after_px: after.median_reprojection_px,
+        median_sampson_before_px: before.median_sampson_px,
+        median_sampson_after_px: after.median_sampson_px,
+        cameras: changes(&before, &after),
+        solve: &refined.report,
+    };
+    let mut report_text = serde_json::to_string_pretty(&report)
+        .map_err(|e| Failure::Output(std::io::Error::other(e)))?;
+    report_text.push('\n');
+    let calibration_text = calibration::to_toml_string(&refined.rig)?;
+    let header = TrcHeader {
+        markers: layout
+            .keypoint_names()
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
+        rate_hz: args.fps,
+        start_frame: detections.frames.first().copied().unwrap_or(0) as usize,
+        axes: Axes::AsIs,
+    };
+    let trc_text = format_trc("points3d.trc", &header, &refined.points)?;
+    let points = points3d::Points3d {
+        layout,
+        fps: args.fps,
+        frame_numbers: detections.frames.clone(),
+        frames: refined.points.clone(),
+    };
+    let points_text = points3d::to_json_string(&points)?;
+
+    let staging = Staging::new(&args.out)?;
+    for (name, text) in [
+        ("calibration.toml", &calibration_text),
+        ("points3d.trc", &trc_text),
+        ("points3d.json", &points_text),
+        ("report.json", &report_text),
+    ] {
+        gcpose::io::write_atomic(&staging.path().join(name), text.as_bytes())
+            .map_err(output_error)?;
+    }
+    staging.commit()?;
+    if args.json {
+        return emit(&report_text);
+    }
+    emit(&summary(args, &report))
+}
+
+fn changes(before: &CheckReport, after: &CheckReport) -> Vec<CameraChange> {
+    before
+        .cameras
+        .iter()
+        .zip(&after.cameras)
+        .map(|(b, a)| CameraChange {
+            name: b.name.clone(),
+            before_px: b.median_reprojection_px,
+            after_px: a.median_reprojection_px,
+        })
+        .collect()
+}
+
+fn px(v: Option<f64>) -> String {
+    v.map_or("-".into(), |v| format!("{v:.3}"))
+}
+
+fn summary(args: &RefineArgs, r: &Report) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{} refined on {} ({} frames): {:?} after {} iterations, cost {:.6e} -> {:.6e}",
+        args.calibration.display(),
+        args.keypoints.display(),
+        r.frames,
+        r.solve.termination,
+        r.solve.iterations,
+        r.solve.initial_cost,
+        r.solve.final_cost
+    );
+    let _ = writeln!(s, "median reprojection, px (as gcpose check measures it):");
+    let _ = writeln!(s, "  {:<16} {:>10} {:>10}", "camera", "before", "after");
+    for c in &r.cameras {
+        let _ = writeln!(
+            s,
+            "  {:<16} {:>10} {:>10}",
+            c.name,
+            px(c.before_px),
+            px(c.after_px)
+        );
+    }
+    let _ = writeln!(
+        s,
+        "  {:<16} {:>10} {:>10}",
+        "all",
+        px(r.median_reprojection_before_px),
+        px(r.median_reprojection_after_px)
+    );
+    let _ = writeln!(s, "written: {}", args.out.display());
+    s
+}

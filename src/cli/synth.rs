@@ -1,0 +1,368 @@
+//! `gcpose synth`: a synthetic multi-view capture from motion capture: a rig, a BVH motion
+//! mapped to a keypoint layout, detector-like noise; written as OpenPose JSON folders, the true
+//! calibration, the true 3D keypoints and a manifest (issue #3).
+
+use super::staging::{Staging, output_error};
+use super::{Failure, emit};
+use gcpose::camera::{Distortion, DistortionModel, Rig};
+use gcpose::io::{calibration, openpose, points3d};
+use gcpose::layout::Layout;
+use gcpose::motion::resample::resample_linear;
+use gcpose::motion::{Bvh, CMU_UNIT_METRES, Motion, mapping};
+use gcpose::rigs::spec::{RigSpec, axes_convergence};
+use gcpose::synth::noise::{BodyParts, NoiseOptions, PersonDetection, detect_sequence};
+use nalgebra::Vector3;
+use serde_json::json;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Arguments of `gcpose synth`.
+#[derive(clap::Args, Debug)]
+pub struct SynthArgs {
+    /// The rig: h36m (subject S1), h36m:S9, toml:PATH, panoptic:PATH, ring:N, dome:N.
+    #[arg(long, value_name = "SPEC")]
+    rig: String,
+    /// BVH motion-capture file (CMU skeleton).
+    #[arg(long, value_name = "FILE.bvh")]
+    motion: PathBuf,
+    /// Length of one BVH unit in metres (default: CMU's, 0.056444).
+    #[arg(long, value_name = "M", default_value_t = CMU_UNIT_METRES)]
+    unit: f64,
+    /// Keypoint layout: coco17, h36m17, body25, body25b, coco19, halpe26.
+    #[arg(long, value_name = "L")]
+    layout: String,
+    /// Number of frames to write.
+    #[arg(long, value_name = "N")]
+    frames: usize,
+    /// Output frame rate, Hz; the motion is resampled from the BVH rate by linear
+    /// interpolation (default: the BVH rate).
+    #[arg(long, value_name = "F")]
+    fps: Option<f64>,
+    /// Seed of every random draw.
+    #[arg(long, value_name = "S", default_value_t = 0)]
+    seed: u64,
+    /// No noise at all: exact projections, confidence 1.
+    #[arg(long, conflicts_with_all = ["noise", "sigma", "student_t", "outliers", "swaps", "dropout", "occlusion", "no_occlusion", "second_person"])]
+    ideal: bool,
+    /// Noise options as key=value pairs over the defaults (`ideal` starts from no noise), e.g.
+    /// `ideal,sigma_px=2`; the flags below override it.
+    #[arg(long, value_name = "KEY=V,...")]
+    noise: Option<String>,
+    /// Per-axis standard deviation of the keypoint error, px.
+    #[arg(long, value_name = "PX")]
+    sigma: Option<f64>,
+    /// Student-t degrees of freedom of the keypoint error, or `none` for Gaussian.
+    #[arg(long, value_name = "NU")]
+    student_t: Option<String>,
+    /// Outlier rate per keypoint.
+    #[arg(long, value_name = "RATE")]
+    outliers: Option<f64>,
+    /// Left/right swap rate per person and view.
+    #[arg(long, value_name = "RATE")]
+    swaps: Option<f64>,
+    /// Dropout rate per keypoint.
+    #[arg(long, value_name = "RATE")]
+    dropout: Option<f64>,
+    /// Hide keypoints behind the torso.
+    #[arg(long, conflicts_with = "no_occlusion")]
+    occlusion: bool,
+    /// Do not hide keypoints behind the torso.
+    #[arg(long)]
+    no_occlusion: bool,
+    /// Add a second person (a displaced, time-shifted copy of the subject).
+    #[arg(long)]
+    second_person: bool,
+    /// Output folder (must not exist, or be empty).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+}
+
+/// The noise options: `--ideal`, else `--noise` over the defaults, then each flag.
+fn noise_options(args: &SynthArgs) -> Result<NoiseOptions, Failure> {
+    if args.ideal {
+        return Ok(NoiseOptions::ideal());
+    }
+    let bad = |flag: &str, e: gcpose::Error| Failure::Input(format!("{flag}: {e}"));
+    let mut o: NoiseOptions = match &args.noise {
+        Some(s) => s.parse().map_err(|e| bad("--noise", e))?,
+        None => NoiseOptions::default(),
+    };
+    let flags: [(&str, &str, Option<String>); 5] = [
+        ("--sigma", "sigma_px", args.sigma.map(|v| v.to_string())),
+        ("--student-t", "student_t_nu", args.student_t.clone()),
+        (
+            "--outliers",
+            "outlier_rate",
+            args.outliers.map(|v| v.to_string()),
+        ),
+        ("--swaps", "swap_rate", args.swaps.map(|v| v.to_string())),
+        (
+            "--dropout",
+            "dropout_rate",
+            args.dropout.map(|v| v.to_string()),
+        ),
+    ];
+    for (flag, key, value) in flags {
+        if let Some(v) = value {
+            o.set(key, &v)
+                .and_then(|()| o.validate())
+                .map_err(|e| bad(flag, e))?;
+        }
+    }
+    if args.occlusion {
+        o.occlusion = true;
+    }
+    if args.no_occlusion {
+        o.occlusion = false;
+    }
+    if args.second_person {
+        o.second_person = true;
+    }
+    o.validate().map_err(|e| bad("noise options", e))?;
+    Ok(o)
+}
+
+fn noise_json(o: &NoiseOptions) -> serde_json::Value {
+    json!({
+        "sigma_px": o.sigma_px,
+        "student_t_nu": o.student_t_nu,
+        "outlier_rate": o.outlier_rate,
+        "swap_rate": o.swap_rate,
+        "whole_body_swap_fraction": o.whole_body_swap_fraction,
+        "dropout_rate": o.dropout_rate,
+        "occlusion": o.occlusion,
+        "torso_radius_m": o.torso_radius_m,
+        "confidence_scale_px": o.confidence_scale_px,
+        "confidence_noise": o.confidence_noise,
+        "second_person": o.second_person,
+        "second_person_distance_m": o.second_person_distance_m,
+        "second_person_time_shift": o.second_person_time_shift,
+    })
+}
+
+/// Camera folder and calibration names `cam_01`, `cam_02`, ... (zero-padded to the rig size)
+/// so that sorting the folders by name gives the rig order.
+fn rig_order_names(n: usize) -> Vec<String> {
+    let width = n.to_string().len().max(2);
+    (1..=n).map(|i| format!("cam_{i:0width$}")).collect()
+}
+
+/// The joints of the torso proxy: the hips and shoulders the layout has.
+fn torso(layout: Layout) -> Vec<usize> {
+    ["LHip", "RHip", "LShoulder", "RShoulder"]
+        .iter()
+        .filter_map(|k| layout.index_of(k))
+        .collect()
+}
+
+fn person(d: &PersonDetection) -> openpose::Person {
+    openpose::Person {
+        keypoints: d
+            .openpose_triplets()
+            .iter()
+            .map(|&[x, y, confidence]| openpose::Keypoint { x, y, confidence })
+            .collect(),
+    }
+}
+
+/// Runs `gcpose synth`.
+pub fn run(args: &SynthArgs) -> Result<(), Failure> {
+    let layout =
+        Layout::from_name(&args.layout).map_err(|e| Failure::Input(format!("--layout: {e}")))?;
+    let spec: RigSpec = args
+        .rig
+        .parse()
+        .map_err(|e: gcpose::Error| Failure::Input(format!("--rig: {e}")))?;
+    let noise = noise_options(args)?;
+    if args.frames == 0 {
+        return Err(Failure::Input("--frames must be at least 1".into()));
+    }
+    if !(args.unit.is_finite() && args.unit > 0.0) {
+        return Err(Failure::Input(format!(
+            "--unit {} must be positive",
+            args.unit
+        )));
+    }
+    let source_rig = spec.rig()?;
+
+    // The rig as written: cameras renamed in rig order; a distortion model that the
+    // Pose2Sim/Anipose schema cannot hold (Human3.6M's) is dropped, and the detections are
+    // projected without it, so that file and detections agree exactly.
+    let names = rig_order_names(source_rig.len());
+    let mut dropped_distortion = Vec::new();
+    let rig = Rig::new(
+        source_rig
+            .cameras
+            .iter()
+            .zip(&names)
+            .map(|(c, name)| {
+                let mut c = c.clone();
+                if c.distortion.model != DistortionModel::OpenCv {
+                    dropped_distortion.push(c.name.clone());
+                    c.distortion = Distortion::none();
+                }
+                c.name = name.clone();
+                c
+            })
+            .collect(),
+    );
+
+    let bvh = Bvh::read(&args.motion)?;
+    let motion = Motion::from_bvh(&bvh, args.unit);
+    let source_fps = bvh_rate(bvh.frame_time);
+    let fps = args.fps.unwrap_or(source_fps);
+    let keypoints = mapping::keypoints(&motion, layout)
+        .map_err(|e| Failure::Input(format!("{}: {e}", args.motion.display())))?;
+    let mut frames = resample_linear(&keypoints, source_fps, fps, args.frames)
+        .map_err(|e| Failure::Input(format!("{}: {e}", args.motion.display())))?;
+
+    // Placement: the mean hip midpoint over the frames goes horizontally to where the
+    // cameras' optical axes converge (the origin for procedural rigs); heights are kept (the
+    // BVH floor is the world floor z = 0).
+    let hips: Vec<usize> = ["LHip", "RHip"]
+        .iter()
+        .filter_map(|k| layout.index_of(k))
+        .collect();
+    let centre = frames
+        .iter()
+        .flat_map(|f| hips.iter().map(move |&j| f[j]))
+        .sum::<Vector3<f64>>()
+        / (frames.len() * hips.len()).max(1) as f64;
+    let target = axes_convergence(&rig.cameras).unwrap_or_else(Vector3::zeros);
+    let offset = Vector3::new(target.x - centre.x, target.y - centre.y, 0.0);
+    for f in frames.iter_mut() {
+        for x in f.iter_mut() {
+            *x += offset;
+        }
+    }
+
+    let pairs: Vec<(usize, usize)> = layout
+        .left_right_pairs()
+        .iter()
+        .map(|&[l, r]| (l, r))
+        .collect();
+    let torso = torso(layout);
+    let parts = BodyParts {
+        left_right: &pairs,
+        torso: &torso,
+    };
+    let views = detect_sequence(&rig, &frames, &parts, &noise, args.seed)?;
+
+    // Per-camera statistics for the manifest.
+    let mut fates: BTreeMap<String, usize> = BTreeMap::new();
+    let mut per_camera: Vec<(usize, usize)> = vec![(0, 0); rig.len()];
+    for frame in &views {
+        for (c, v) in frame.iter().enumerate() {
+            for (&fate, k) in v.subject.fate.iter().zip(&v.subject.keypoints) {
+                *fates.entry(format!("{fate:?}")).or_default() += 1;
+                per_camera[c].0 += k.is_some() as usize;
+                per_camera[c].1 += 1;
+            }
+        }
+    }
+    let manifest = json!({
+        "format": "gcpose-synth",
+        "version": 1,
+        "gcpose_version": env!("CARGO_PKG_VERSION"),
+        "command": std::env::args().collect::<Vec<_>>(),
+        "seed": args.seed,
+        "rig": {
+            "spec": args.rig,
+            "source": spec.source(),
+            "cameras": rig.cameras.iter().zip(&source_rig.cameras).zip(&per_camera)
+                .map(|((c, s), &(seen, total))| json!({
+                    "name": c.name,
+                    "source_name": s.name,
+                    "keypoint_folder": openpose::camera_folder_name(&c.name),
+                    "detected_fraction": seen as f64 / total.max(1) as f64,
+                }))
+                .collect::<Vec<_>>(),
+            "distortion": if dropped_distortion.is_empty() {
+                "as in the source rig (OpenCV model); detections are distorted pixels".to_string()
+            } else {
+                format!(
+                    "the Human3.6M distortion model of camera(s) {} cannot be written in the \
+                     Pose2Sim/Anipose schema: it is dropped, calibration.toml holds the undistorted \
+                     cameras and the detections are their exact pinhole projections",
+                    dropped_distortion.join(", ")
+                )
+            },
+        },
+        "motion": {
+            "file": args.motion.display().to_string(),
+            "unit_m": args.unit,
+            "bvh_frames": bvh.frames.len(),
+            "bvh_frame_time_s": bvh.frame_time,
+            "bvh_fps": source_fps,
+            "resampling": "linear interpolation of keypoint positions from the first BVH frame",
+            "placement": "mean hip midpoint moved horizontally to the point nearest every \
+                          camera's optical axis; heights unchanged (floor z = 0, z up)",
+            "axes_convergence_m": [target.x, target.y, target.z],
+            "offset_m": [offset.x, offset.y, offset.z],
+        },
+        "layout": layout.name(),
+        "frames": args.frames,
+        "fps": fps,
+        "noise": noise_json(&noise),
+        "fates": fates,
+        "files": {
+            "keypoints": "pose/<camera>_json/<camera>_<frame>_keypoints.json (OpenPose)",
+            "calibration": "calibration.toml (Pose2Sim/Anipose)",
+            "truth": "points3d.json (gcpose-points3d, the subject)",
+        },
+    });
+    let mut manifest_text = serde_json::to_string_pretty(&manifest)
+        .map_err(|e| Failure::Output(std::io::Error::other(e)))?;
+    manifest_text.push('\n');
+    let truth = points3d::Points3d::from_positions(layout, fps, &frames);
+    // Serialize everything before the first write, so that a bad value fails early.
+    let calibration_text = calibration::to_toml_string(&rig)?;
+    let truth_text = points3d::to_json_string(&truth)?;
+
+    let staging = Staging::new(&args.out)?;
+    let dir = staging.path();
+    let pose = dir.join("pose");
+    for (c, cam) in rig.cameras.iter().enumerate() {
+        let frames: Vec<(u64, Vec<openpose::Person>)> = views
+            .iter()
+            .enumerate()
+            .map(|(f, frame)| {
+                let v = &frame[c];
+                let mut people = vec![person(&v.subject)];
+                if let Some(s) = &v.second_person {
+                    people.push(person(s));
+                }
+                (f as u64, people)
+            })
+            .collect();
+        openpose::write_camera(&pose, &cam.name, &frames).map_err(output_error)?;
+    }
+    write(dir, "calibration.toml", &calibration_text)?;
+    write(dir, "points3d.json", &truth_text)?;
+    write(dir, "manifest.json", &manifest_text)?;
+    staging.commit()?;
+    emit(&format!(
+        "{}: {} cameras, {} frames at {fps} Hz, layout {}, seed {}\n",
+        args.out.display(),
+        rig.len(),
+        args.frames,
+        layout.name(),
+        args.seed
+    ))
+}
+
+/// The BVH frame rate `1 / frame_time`, rounded to the nearest integer when within 0.01 Hz
+/// of it: BVH files print the frame time with 6 decimals (`0.008333` for 120 Hz), and taking
+/// 120.00048 Hz literally would make every resampled frame a blend of two source frames.
+fn bvh_rate(frame_time: f64) -> f64 {
+    let rate = 1.0 / frame_time;
+    if (rate - rate.round()).abs() < 0.01 {
+        rate.round()
+    } else {
+        rate
+    }
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> Result<(), Failure> {
+    gcpose::io::write_atomic(&dir.join(name), text.as_bytes()).map_err(output_error)
+}
