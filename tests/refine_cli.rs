@@ -1,0 +1,245 @@
+//! End-to-end tests of `gcpose refine`: on the bundled Pose2Sim demo (real OpenPose
+//! detections, started from the reference Qualisys calibration), on a synthetic capture
+//! started from a perturbed rig, and on bad input.
+
+use gcpose::eval::compare_rigs;
+use gcpose::io::calibration;
+use nalgebra::Vector3;
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+const BIN: &str = env!("CARGO_BIN_EXE_gcpose");
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn demo_calibration() -> PathBuf {
+    root().join("data/pose2sim-demo/calibration/Calib_qualisys.toml")
+}
+
+fn demo_keypoints() -> PathBuf {
+    root().join("data/pose2sim-demo/pose")
+}
+
+fn gcpose(args: &[&str]) -> Output {
+    Command::new(BIN)
+        .args(args)
+        .output()
+        .expect("the gcpose binary runs")
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().expect("utf-8 path")
+}
+
+fn refine(cal: &Path, kp: &Path, out: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "refine",
+        "--calibration",
+        s(cal),
+        "--keypoints",
+        s(kp),
+        "--out",
+        s(out),
+    ];
+    args.extend_from_slice(extra);
+    gcpose(&args)
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[track_caller]
+fn assert_bad_input(o: &Output, needles: &[&str]) {
+    let err = stderr(o);
+    assert_eq!(o.status.code(), Some(2), "exit status, stderr: {err}");
+    assert!(o.stdout.is_empty(), "stdout must stay empty on error");
+    for n in needles {
+        assert!(err.contains(n), "stderr should name {n}:\n{err}");
+    }
+}
+
+fn max_relative_rotation_deg(est: &Path, reference: &Path) -> f64 {
+    let e = compare_rigs(
+        &calibration::read(est).expect("estimate"),
+        &calibration::read(reference).expect("reference"),
+    )
+    .expect("comparable rigs");
+    e.pairs
+        .iter()
+        .map(|p| p.relative_rotation_deg)
+        .fold(0.0, f64::max)
+}
+
+/// Started from the reference calibration, with intrinsics held, a Huber loss at 5 px and
+/// outlier rejection at 15, 10, 6 px: the median reprojection error (as `gcpose check`
+/// measures it) falls in every camera, and the relative rotations move by less than 1.5°.
+#[test]
+fn demo_refinement_lowers_reprojection_and_keeps_relative_rotations() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let out = tmp.path().join("refined");
+    let o = refine(
+        &demo_calibration(),
+        &demo_keypoints(),
+        &out,
+        &[
+            "--layout",
+            "body25b",
+            "--free",
+            "none",
+            "--loss",
+            "huber:5",
+            "--outliers",
+            "15,10,6",
+            "--json",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout: Value = serde_json::from_slice(&o.stdout).expect("stdout is JSON");
+    let report: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report"))
+            .expect("report.json is JSON");
+    assert_eq!(stdout, report);
+    let before = report["median_reprojection_before_px"]
+        .as_f64()
+        .expect("before");
+    let after = report["median_reprojection_after_px"]
+        .as_f64()
+        .expect("after");
+    eprintln!("median reprojection {before:.3} -> {after:.3} px");
+    assert!(after < 0.8 * before, "{before} -> {after}");
+    for c in report["cameras"].as_array().expect("cameras") {
+        let (b, a) = (
+            c["before_px"].as_f64().unwrap(),
+            c["after_px"].as_f64().unwrap(),
+        );
+        assert!(a < b, "{}: {b} -> {a}", c["name"]);
+    }
+    assert_eq!(report["solve"]["rounds"].as_array().map(Vec::len), Some(4));
+    let dr = max_relative_rotation_deg(&out.join("calibration.toml"), &demo_calibration());
+    eprintln!("largest relative rotation change {dr:.3} deg");
+    assert!(dr < 1.5, "{dr} deg");
+    // The TRC names the layout's keypoints and holds every frame.
+    let trc = std::fs::read_to_string(out.join("points3d.trc")).expect("trc");
+    let lines: Vec<&str> = trc.lines().collect();
+    assert!(
+        lines[3].contains("Nose") && lines[3].contains("RHeel"),
+        "{}",
+        lines[3]
+    );
+    assert_eq!(lines.len(), 5 + 100, "header + 100 frames");
+    assert!(out.join("points3d.json").is_file());
+}
+
+/// A synthetic capture (ring of 5, Gaussian noise 1 px) refined from its true rig with two
+/// cameras turned by 1° and their focal lengths off by 3 %: the rig comes back to within
+/// 0.1° in relative rotation and 0.5 % in focal.
+#[test]
+fn synthetic_refinement_recovers_a_perturbed_rig() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let scene = tmp.path().join("scene");
+    let o = gcpose(&[
+        "synth",
+        "--rig",
+        "ring:5",
+        "--layout",
+        "body25b",
+        "--frames",
+        "60",
+        "--fps",
+        "30",
+        "--seed",
+        "17",
+        "--motion",
+        s(&root().join("data/mocap/cmu/131_01.bvh")),
+        "--noise",
+        "ideal,sigma_px=1",
+        "--out",
+        s(&scene),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let truth = scene.join("calibration.toml");
+    let mut rig = calibration::read(&truth).expect("truth");
+    for (c, axis) in [(2, Vector3::x()), (4, Vector3::y())] {
+        let cam = &mut rig.cameras[c];
+        cam.pose = cam
+            .pose
+            .plus(&(axis * 1f64.to_radians()), &Vector3::zeros());
+        cam.intrinsics.fx *= 1.03;
+        cam.intrinsics.fy *= 1.03;
+    }
+    let init = tmp.path().join("init.toml");
+    calibration::write(&init, &rig).expect("write init");
+    let before = max_relative_rotation_deg(&init, &truth);
+    let out = tmp.path().join("refined");
+    let o = refine(&init, &scene.join("pose"), &out, &["--layout", "body25b"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let after = max_relative_rotation_deg(&out.join("calibration.toml"), &truth);
+    eprintln!("largest relative rotation error {before:.3} -> {after:.4} deg");
+    assert!(before > 0.9 && after < 0.1, "{before} -> {after}");
+    let est = calibration::read(&out.join("calibration.toml")).expect("estimate");
+    let reference = calibration::read(&truth).expect("truth");
+    for (e, t) in est.cameras.iter().zip(&reference.cameras) {
+        let rel = (e.intrinsics.fx / t.intrinsics.fx - 1.0).abs();
+        assert!(rel < 0.005, "{}: focal off by {:.3} %", e.name, 100.0 * rel);
+    }
+}
+
+#[test]
+fn bad_input_is_refused_naming_the_culprit() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let out = tmp.path().join("out");
+    let (cal, kp) = (demo_calibration(), demo_keypoints());
+    let o = refine(&cal, &kp, &out, &["--layout", "body25b", "--gc", "2,3"]);
+    assert_bad_input(&o, &["--gc", "not implemented"]);
+    let o = refine(&cal, &kp, &out, &["--layout", "coco99"]);
+    assert_bad_input(&o, &["--layout", "coco99"]);
+    let o = refine(
+        &cal,
+        &kp,
+        &out,
+        &["--layout", "body25b", "--free", "focal,k3"],
+    );
+    assert_bad_input(&o, &["--free", "k3"]);
+    let o = refine(
+        &cal,
+        &kp,
+        &out,
+        &["--layout", "body25b", "--loss", "hubber:5"],
+    );
+    assert_bad_input(&o, &["--loss", "hubber"]);
+    let o = refine(
+        &cal,
+        &kp,
+        &out,
+        &["--layout", "body25b", "--outliers", "6,10"],
+    );
+    assert_bad_input(&o, &["--outliers", "decreasing"]);
+    // Detections of another layout.
+    let o = refine(&cal, &kp, &out, &["--layout", "coco17"]);
+    assert_bad_input(&o, &["coco17"]);
+    // A calibration with fewer cameras than keypoint folders.
+    let mut rig = calibration::read(&cal).expect("demo calibration");
+    rig.cameras.truncate(3);
+    let three = tmp.path().join("three.toml");
+    calibration::write(&three, &rig).expect("write");
+    let o = refine(&three, &kp, &out, &["--layout", "body25b"]);
+    assert_bad_input(&o, &["three.toml", "3 cameras", "4 camera folders"]);
+    let o = refine(
+        &tmp.path().join("none.toml"),
+        &kp,
+        &out,
+        &["--layout", "body25b"],
+    );
+    assert_bad_input(&o, &["none.toml"]);
+    // No failed run left an output folder or a staging folder behind.
+    let mut left: Vec<_> = std::fs::read_dir(tmp.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    left.sort();
+    assert_eq!(left, ["three.toml"]);
+}
