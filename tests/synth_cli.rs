@@ -109,6 +109,41 @@ fn ideal_synth_is_read_back_by_check_with_zero_error() {
     }
 }
 
+/// A second person in every view (ideal projections): `gcpose check`'s subject selection picks
+/// the subject, and the errors stay at zero.
+#[test]
+fn ideal_synth_with_a_second_person_is_read_back_with_zero_error() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let out = tmp.path().join("two");
+    let o = synth(
+        &out,
+        &[
+            "--rig",
+            "dome:6",
+            "--layout",
+            "body25",
+            "--frames",
+            "20",
+            "--fps",
+            "20",
+            "--ideal",
+            "--second-person",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let det = openpose::read_folder(&out.join("pose"), None).expect("keypoints");
+    assert!(
+        det.cameras
+            .iter()
+            .all(|c| c.frames.iter().all(|f| f.len() == 2))
+    );
+    let report = check_json(&out, "body25");
+    for c in report["cameras"].as_array().expect("cameras") {
+        let e = c["median_reprojection_px"].as_f64().expect("figure");
+        assert!(e < 1e-6, "{}: {e} px", c["name"]);
+    }
+}
+
 /// With Gaussian pixel noise of standard deviation σ per coordinate in both views, the
 /// Sampson distance is to first order `d = ε / ||∇ε||` with `ε = x₂ᵀ F x₁` and `∇ε` its
 /// gradient in the four pixel coordinates: `ε ≈ ∇εᵀ n` with `n ~ N(0, σ² I₄)`, so `d ~ N(0,

@@ -41,8 +41,8 @@ pub struct SynthArgs {
     /// Seed of every random draw.
     #[arg(long, value_name = "S", default_value_t = 0)]
     seed: u64,
-    /// No noise at all: exact projections, confidence 1.
-    #[arg(long, conflicts_with_all = ["noise", "sigma", "student_t", "outliers", "swaps", "dropout", "occlusion", "no_occlusion", "second_person"])]
+    /// No noise at all: exact projections, confidence 1 (a second person may still be added).
+    #[arg(long, conflicts_with_all = ["noise", "sigma", "student_t", "outliers", "swaps", "dropout", "occlusion", "no_occlusion"])]
     ideal: bool,
     /// Noise options as key=value pairs over the defaults (`ideal` starts from no noise), e.g.
     /// `ideal,sigma_px=2`; the flags below override it.
@@ -77,10 +77,13 @@ pub struct SynthArgs {
     out: PathBuf,
 }
 
-/// The noise options: `--ideal`, else `--noise` over the defaults, then each flag.
+/// The noise options: `--ideal` (with `--second-person` if given), else `--noise` over the defaults, then each flag.
 fn noise_options(args: &SynthArgs) -> Result<NoiseOptions, Failure> {
     if args.ideal {
-        return Ok(NoiseOptions::ideal());
+        return Ok(NoiseOptions {
+            second_person: args.second_person,
+            ..NoiseOptions::ideal()
+        });
     }
     let bad = |flag: &str, e: gcpose::Error| Failure::Input(format!("{flag}: {e}"));
     let mut o: NoiseOptions = match &args.noise {
