@@ -283,6 +283,13 @@ fn bad_input_is_refused_naming_the_culprit() {
         ],
     );
     assert_bad_input(&o, &["--sigma"]);
+    let o = synth(
+        &out,
+        &[
+            "--rig", "ring:4", "--layout", "coco17", "--frames", "5", "--fps=0",
+        ],
+    );
+    assert_bad_input(&o, &["--fps"]);
 
     // A BVH whose hierarchy is broken: a joint block is never closed.
     let broken = tmp.path().join("broken.bvh");

@@ -77,3 +77,36 @@ impl Drop for Staging {
 pub fn output_error(e: gcpose::Error) -> Failure {
     Failure::Output(std::io::Error::other(e.to_string()))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_uncommitted_staging_folder_leaves_nothing_and_a_committed_one_moves_in_place() {
+        let tmp = tempfile::tempdir().expect("temp dir");
+        let out = tmp.path().join("out");
+        {
+            let s = Staging::new(&out).ok().expect("staging");
+            std::fs::write(s.path().join("a.txt"), "a").expect("write");
+            // Dropped without commit: as when a later step fails.
+        }
+        assert_eq!(std::fs::read_dir(tmp.path()).unwrap().count(), 0);
+        let s = Staging::new(&out).ok().expect("staging");
+        std::fs::write(s.path().join("a.txt"), "a").expect("write");
+        assert!(s.commit().is_ok());
+        assert_eq!(std::fs::read_to_string(out.join("a.txt")).unwrap(), "a");
+        let names: Vec<_> = std::fs::read_dir(tmp.path()).unwrap().collect();
+        assert_eq!(names.len(), 1);
+        // A non-empty destination is refused before anything is created.
+        assert!(matches!(Staging::new(&out), Err(Failure::Input(m)) if m.contains("not an empty")));
+        assert_eq!(std::fs::read_dir(tmp.path()).unwrap().count(), 1);
+        // An empty one is replaced.
+        let empty = tmp.path().join("empty");
+        std::fs::create_dir(&empty).unwrap();
+        let s = Staging::new(&empty).ok().expect("staging");
+        std::fs::write(s.path().join("b.txt"), "b").expect("write");
+        assert!(s.commit().is_ok());
+        assert!(empty.join("b.txt").is_file());
+    }
+}

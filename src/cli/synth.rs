@@ -180,6 +180,9 @@ pub fn run(args: &SynthArgs) -> Result<(), Failure> {
     if args.frames == 0 {
         return Err(Failure::Input("--frames must be at least 1".into()));
     }
+    if let Some(f) = args.fps.filter(|f| !(f.is_finite() && *f > 0.0)) {
+        return Err(Failure::Input(format!("--fps {f} must be positive")));
+    }
     if !(args.unit.is_finite() && args.unit > 0.0) {
         return Err(Failure::Input(format!(
             "--unit {} must be positive",
