@@ -64,10 +64,19 @@ fn assert_bad_input(o: &Output, needles: &[&str]) {
 
 #[test]
 fn ideal_synth_is_read_back_by_check_with_zero_error() {
+    // The demo's Qualisys calibration has OpenCV distortion: its detections are distorted
+    // pixels, which `check` undistorts.
+    let demo = format!(
+        "toml:{}",
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("data/pose2sim-demo/calibration/Calib_qualisys.toml")
+            .display()
+    );
     for (rig, layout) in [
         ("h36m:S9", "body25b"),
         ("dome:8", "coco17"),
         ("ring:5", "h36m17"),
+        (demo.as_str(), "halpe26"),
     ] {
         let tmp = tempfile::tempdir().expect("temp dir");
         let out = tmp.path().join("scene");

@@ -9,7 +9,7 @@ use gcpose::io::{calibration, openpose, points3d};
 use gcpose::layout::Layout;
 use gcpose::motion::resample::resample_linear;
 use gcpose::motion::{Bvh, CMU_UNIT_METRES, Motion, mapping};
-use gcpose::rigs::spec::{RigSpec, axes_convergence};
+use gcpose::rigs::spec::{RigSpec, axes_convergence, mean_camera_up};
 use gcpose::synth::noise::{BodyParts, NoiseOptions, PersonDetection, detect_sequence};
 use nalgebra::Vector3;
 use serde_json::json;
@@ -143,6 +143,10 @@ fn noise_json(o: &NoiseOptions) -> serde_json::Value {
     })
 }
 
+/// Above this angle between the cameras' mean up direction and +z, the rig's world is probably
+/// not z up: warn.
+const MAX_TILT_DEG: f64 = 30.0;
+
 /// Camera folder and calibration names `cam_01`, `cam_02`, ... (zero-padded to the rig size)
 /// so that sorting the folders by name gives the rig order.
 fn rig_order_names(n: usize) -> Vec<String> {
@@ -235,6 +239,17 @@ pub fn run(args: &SynthArgs) -> Result<(), Failure> {
         .sum::<Vector3<f64>>()
         / (frames.len() * hips.len()).max(1) as f64;
     let target = axes_convergence(&rig.cameras).unwrap_or_else(Vector3::zeros);
+    // The subject stands along +z; say so when the cameras disagree (a y-down world such as
+    // Panoptic's): the result is then a tilted subject, not an error.
+    let up = mean_camera_up(&rig.cameras).unwrap_or_else(Vector3::z);
+    let tilt_deg = up.z.clamp(-1.0, 1.0).acos().to_degrees();
+    if tilt_deg > MAX_TILT_DEG {
+        eprintln!(
+            "warning: --rig {}: the cameras' mean up direction is {tilt_deg:.0} deg from +z; the \
+             subject is placed upright along +z (z-up world assumed)",
+            args.rig
+        );
+    }
     let offset = Vector3::new(target.x - centre.x, target.y - centre.y, 0.0);
     for f in frames.iter_mut() {
         for x in f.iter_mut() {
@@ -304,6 +319,7 @@ pub fn run(args: &SynthArgs) -> Result<(), Failure> {
             "placement": "mean hip midpoint moved horizontally to the point nearest every \
                           camera's optical axis; heights unchanged (floor z = 0, z up)",
             "axes_convergence_m": [target.x, target.y, target.z],
+            "camera_up_tilt_from_z_deg": tilt_deg,
             "offset_m": [offset.x, offset.y, offset.z],
         },
         "layout": layout.name(),

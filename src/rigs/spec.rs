@@ -133,6 +133,18 @@ pub fn axes_convergence(cameras: &[Camera]) -> Option<Vector3<f64>> {
     x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
+/// The mean of the cameras' up directions in the world, normalized: camera `c`'s image `y` axis
+/// points down, so its up is `-Rᵀ e_y`. Capture rigs are mounted roughly upright, so this is
+/// the world's vertical to within a few degrees of tilt. `None` without cameras or when the
+/// directions cancel.
+pub fn mean_camera_up(cameras: &[Camera]) -> Option<Vector3<f64>> {
+    let sum: Vector3<f64> = cameras
+        .iter()
+        .map(|c| -(c.pose.r.transpose() * Vector3::y()))
+        .sum();
+    sum.try_normalize(1e-9)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -169,6 +181,25 @@ mod tests {
                 "{x}"
             );
         }
+    }
+
+    #[test]
+    fn cameras_of_z_up_rigs_point_up() {
+        for spec in [
+            RigSpec::Ring(4),
+            RigSpec::Dome(31),
+            RigSpec::H36m("S9".into()),
+        ] {
+            let up = mean_camera_up(&spec.rig().unwrap().cameras).unwrap();
+            let angle = up.z.clamp(-1.0, 1.0).acos().to_degrees();
+            assert!(angle < 10.0, "{spec:?}: {angle} deg");
+        }
+        // Upside-down cameras say so.
+        let mut rig = RigSpec::Ring(4).rig().unwrap();
+        for c in &mut rig.cameras {
+            c.pose.r = nalgebra::Matrix3::from_diagonal(&Vector3::new(-1.0, -1.0, 1.0)) * c.pose.r;
+        }
+        assert!(mean_camera_up(&rig.cameras).unwrap().z < -0.9);
     }
 
     #[test]
