@@ -193,8 +193,8 @@ fn bad_input_is_refused_naming_the_culprit() {
     let tmp = tempfile::tempdir().expect("temp dir");
     let out = tmp.path().join("out");
     let (cal, kp) = (demo_calibration(), demo_keypoints());
-    let o = refine(&cal, &kp, &out, &["--layout", "body25b", "--gc", "2,3"]);
-    assert_bad_input(&o, &["--gc", "not implemented"]);
+    let o = refine(&cal, &kp, &out, &["--layout", "body25b", "--gc", "2,5"]);
+    assert_bad_input(&o, &["--gc", "2, 3 and 4"]);
     let o = refine(&cal, &kp, &out, &["--layout", "coco99"]);
     assert_bad_input(&o, &["--layout", "coco99"]);
     let o = refine(

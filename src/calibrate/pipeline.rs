@@ -41,6 +41,11 @@ pub struct CalibrateOptions {
     /// thresholds drop a third of the observations and leave the focal lengths less well
     /// determined (relative rotations 1.78° against 1.66° with `[30]`).
     pub outlier_thresholds_px: Vec<f64>,
+    /// The Gröbner-basis families (GB-2/3/4) in the refinement, next to the reprojection
+    /// error. Default none: on the demo, GB-2 + GB-3 + GB-4 at weight 1 lowered the median
+    /// focal error from 4.3% to 3.7% (worst camera 10.8% to 3.9%) but raised the median
+    /// relative rotation error from 1.66° to 1.78°, at about three times the run time.
+    pub gc: Option<crate::solve::GcOptions>,
     /// Add the bone-length constancy family to the refinement (needs `body`). Default false:
     /// on the Pose2Sim demo (a person balancing on a beam) it pulled one focal length 14% off
     /// and raised the relative rotation error from 1.66° to 1.83°.
@@ -70,6 +75,7 @@ impl CalibrateOptions {
             min_correspondences: 30,
             loss: Loss::SoftL1(5.0),
             outlier_thresholds_px: vec![30.0],
+            gc: None,
             bone_length: false,
             principal_point: Freedom::Fixed,
             free_k1: false,
@@ -531,6 +537,7 @@ pub fn calibrate_with_progress(
             ropts.problem.bone_length = Some(bl);
         }
     }
+    ropts.problem.gc = opts.gc.clone();
     ropts.outlier_thresholds_px = opts.outlier_thresholds_px.clone();
     ropts.min_confidence = tau;
     let mut refined = match refine(&rig0, &detections, &ropts) {

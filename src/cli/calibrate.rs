@@ -50,6 +50,10 @@ pub struct CalibrateArgs {
     /// rounds).
     #[arg(long, value_name = "PX,...", default_value = "30")]
     outliers: String,
+    /// Add the Gröbner-basis families to the bundle adjustment: any of 2, 3, 4, comma
+    /// separated (weight 1 each, residuals in about pixels).
+    #[arg(long, value_name = "LIST")]
+    gc: Option<String>,
     /// Add bone-length constancy to the bundle adjustment.
     #[arg(long)]
     bone_lengths: bool,
@@ -149,6 +153,22 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
             ))
         })?;
     opts.bone_length = args.bone_lengths;
+    if let Some(list) = &args.gc {
+        let orders = list
+            .split(',')
+            .map(|t| {
+                t.trim()
+                    .parse::<usize>()
+                    .ok()
+                    .filter(|o| (2..=4).contains(o))
+            })
+            .collect::<Option<Vec<usize>>>()
+            .ok_or_else(|| Failure::Input(format!("--gc {list}: expected a list of 2, 3 and 4")))?;
+        opts.gc = Some(gcpose::solve::GcOptions {
+            orders,
+            ..Default::default()
+        });
+    }
     opts.principal_point = args.principal_point;
     opts.free_k1 = args.free_k1;
     opts.seed = args.seed;

@@ -39,9 +39,14 @@ pub struct RefineArgs {
     /// tukey:A (A in px).
     #[arg(long, value_name = "LOSS", default_value = "trivial")]
     loss: String,
-    /// Gröbner-basis residual families to add (2, 3, 4). Not implemented yet: rejected.
+    /// Gröbner-basis residual families to add next to the reprojection error: any of 2
+    /// (GB-2 over camera pairs), 3 (GB-3 over triples), 4 (GB-4 over quadruples), comma
+    /// separated.
     #[arg(long, value_name = "LIST")]
     gc: Option<String>,
+    /// Weight of each GC family (its residuals are in about pixels).
+    #[arg(long, value_name = "W", default_value_t = 1.0)]
+    gc_weight: f64,
     /// Outlier-rejection thresholds, px, decreasing: after each solve, observations above the
     /// next threshold are dropped and the problem solved again.
     #[arg(long, value_name = "PX,...")]
@@ -132,13 +137,36 @@ struct Report<'a> {
 
 /// Runs `gcpose refine`.
 pub fn run(args: &RefineArgs) -> Result<(), Failure> {
-    if let Some(gc) = &args.gc {
-        return Err(Failure::Input(format!(
-            "--gc {gc}: the Gröbner-basis residual families are not implemented in the solver \
-             yet (only the reprojection and Sampson families plug into gcpose::solve); run \
-             without --gc"
-        )));
-    }
+    let gc = match &args.gc {
+        None => None,
+        Some(list) => {
+            let orders = list
+                .split(',')
+                .map(|t| {
+                    t.trim()
+                        .parse::<usize>()
+                        .ok()
+                        .filter(|o| (2..=4).contains(o))
+                })
+                .collect::<Option<Vec<usize>>>()
+                .ok_or_else(|| {
+                    Failure::Input(format!("--gc {list}: expected a list of 2, 3 and 4"))
+                })?;
+            if !(args.gc_weight.is_finite() && args.gc_weight > 0.0) {
+                return Err(Failure::Input(format!(
+                    "--gc-weight {} must be positive",
+                    args.gc_weight
+                )));
+            }
+            Some(gcpose::solve::GcOptions {
+                orders,
+                family: gcpose::solve::FamilyOptions {
+                    weight: args.gc_weight,
+                    ..Default::default()
+                },
+            })
+        }
+    };
     let layout =
         Layout::from_name(&args.layout).map_err(|e| Failure::Input(format!("--layout: {e}")))?;
     let loss: Loss = args
@@ -166,6 +194,7 @@ pub fn run(args: &RefineArgs) -> Result<(), Failure> {
         ..RefineOptions::default()
     };
     options.problem.intrinsics = free_intrinsics(&args.free)?;
+    options.problem.gc = gc;
     if let Some(r) = options.problem.reprojection.as_mut() {
         r.loss = loss;
     }

@@ -34,6 +34,7 @@
 
 mod bone_length;
 pub mod camera_residual;
+pub mod gc_family;
 mod initial_points;
 pub mod levenberg_marquardt;
 pub mod options;
@@ -52,7 +53,7 @@ pub mod synthetic;
 pub use camera_residual::{CameraBlock, CameraResidualFamily};
 pub use levenberg_marquardt::{SolveSummary, Termination, solve};
 pub use options::{
-    BoneLengthOptions, FamilyOptions, Freedom, Gauge, IntrinsicsOptions, LinearSolver,
+    BoneLengthOptions, FamilyOptions, Freedom, Gauge, GcOptions, IntrinsicsOptions, LinearSolver,
     ProblemOptions, RefineOptions, ReprojectionOptions, SmoothnessOptions, SolverOptions,
 };
 pub use problem::{Observation, PointBlock, Problem, State};

@@ -225,6 +225,25 @@ impl Default for SolverOptions {
     }
 }
 
+/// The Gröbner-basis families GB-2, GB-3, GB-4 (paper eq. 25) in the bundle adjustment.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct GcOptions {
+    /// Which families: any of 2 (pairs), 3 (triples), 4 (quadruples). Default `[2, 3, 4]`.
+    pub orders: Vec<usize>,
+    /// Weight and robust loss of each family (residuals in about pixels, see
+    /// [`crate::solve::gc_family`]). Default weight 1, trivial loss.
+    pub family: FamilyOptions,
+}
+
+impl Default for GcOptions {
+    fn default() -> Self {
+        Self {
+            orders: vec![2, 3, 4],
+            family: FamilyOptions::default(),
+        }
+    }
+}
+
 /// Everything that defines the problem: free parameters, residual families, gauge.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct ProblemOptions {
@@ -238,6 +257,9 @@ pub struct ProblemOptions {
     pub bone_length: Option<BoneLengthOptions>,
     /// Temporal smoothness family; `None` (default) turns it off.
     pub smoothness: Option<SmoothnessOptions>,
+    /// The Gröbner-basis families ([`crate::solve::gc_family`]); `None` (default) turns them
+    /// off.
+    pub gc: Option<GcOptions>,
     /// Gauge. Default [`Gauge::CameraBaseline`] with the second camera 1.
     pub gauge: Gauge,
 }
@@ -250,6 +272,7 @@ impl Default for ProblemOptions {
             sampson: None,
             bone_length: None,
             smoothness: None,
+            gc: None,
             gauge: Gauge::default(),
         }
     }
@@ -347,6 +370,16 @@ impl ProblemOptions {
             positive("sampson.weight", s.weight)?;
             loss("sampson.loss", &s.loss)?;
         }
+        if let Some(g) = &self.gc {
+            positive("gc.weight", g.family.weight)?;
+            loss("gc.loss", &g.family.loss)?;
+            if g.orders.is_empty() || g.orders.iter().any(|o| !(2..=4).contains(o)) {
+                return Err(Error::Invalid(format!(
+                    "gc.orders must be among 2, 3, 4, got {:?}",
+                    g.orders
+                )));
+            }
+        }
         if let Some(m) = &self.smoothness {
             positive("smoothness.weight", m.weight)?;
             positive("smoothness.sigma_m", m.sigma_m)?;
@@ -364,9 +397,10 @@ impl ProblemOptions {
                 }
             }
         }
-        if self.reprojection.is_none() && self.sampson.is_none() {
+        if self.reprojection.is_none() && self.sampson.is_none() && self.gc.is_none() {
             return Err(Error::Invalid(
-                "no residual family observes the cameras: turn on reprojection or sampson".into(),
+                "no residual family observes the cameras: turn on reprojection, sampson or gc"
+                    .into(),
             ));
         }
         match self.gauge {

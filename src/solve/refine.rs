@@ -238,6 +238,15 @@ pub fn refine(
                 s,
             )?;
         }
+        if let Some(g) = &options.problem.gc {
+            for &order in &g.orders {
+                if let Some(fam) =
+                    super::gc_family::GcFamily::from_problem(&problem, &state.rig, order, 0)
+                {
+                    problem.add_camera_family(Box::new(fam), g.family)?;
+                }
+            }
+        }
         let unseen = problem.unobserved_cameras(&state);
         if !unseen.is_empty() {
             let names: Vec<&str> = unseen
