@@ -37,9 +37,8 @@ pub struct CalibrateOptions {
     /// Robust loss of the reprojection error in the refinement. Default soft-L1 at 5 px.
     pub loss: Loss,
     /// Outlier rejection thresholds of the refinement, px (Anipose-style), and the inlier
-    /// threshold of the robust triangulation. Default `[30]`: on the Pose2Sim demo, lower
-    /// thresholds drop a third of the observations and leave the focal lengths less well
-    /// determined (relative rotations 1.78° against 1.66° with `[30]`).
+    /// threshold of the robust triangulation. Default `[30]`: on the Pose2Sim demo, `[20, 12]`
+    /// gives a median relative rotation error of 1.71° against 1.66°.
     pub outlier_thresholds_px: Vec<f64>,
     /// The Gröbner-basis families (GB-2/3/4) in the refinement, next to the reprojection
     /// error. Default none: on the demo, GB-2 + GB-3 + GB-4 at weight 1 lowered the median
@@ -47,8 +46,8 @@ pub struct CalibrateOptions {
     /// relative rotation error from 1.66° to 1.78°, at about three times the run time.
     pub gc: Option<crate::solve::GcOptions>,
     /// Add the bone-length constancy family to the refinement (needs `body`). Default false:
-    /// on the Pose2Sim demo (a person balancing on a beam) it pulled one focal length 14% off
-    /// and raised the relative rotation error from 1.66° to 1.83°.
+    /// on the Pose2Sim demo (a person balancing on a beam) it left one focal length 14% off
+    /// and raised the median relative rotation error from 1.66° to 1.83°.
     pub bone_length: bool,
     /// How the principal point moves in the refinement: held at the image centre
     /// ([`Freedom::Fixed`], the default), one common offset for every camera
