@@ -216,7 +216,8 @@ fn fundamentals(rig: &Rig) -> Vec<Vec<Matrix3<f64>>> {
 }
 
 /// numpy's median: the middle value or the mean of the two middle ones; `None` when empty.
-fn median(values: &mut [f64]) -> Option<f64> {
+/// Sorts `values` in place. The one median of the crate's reports.
+pub fn median(values: &mut [f64]) -> Option<f64> {
     if values.is_empty() {
         return None;
     }

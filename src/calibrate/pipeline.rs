@@ -175,19 +175,6 @@ pub struct FinalReprojection {
     pub overall_median_px: Option<f64>,
 }
 
-fn median_of(mut v: Vec<f64>) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    Some(if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    })
-}
-
 /// Reprojection of the reconstructed joints against every confident observation.
 fn final_reprojection(
     rig: &Rig,
@@ -209,8 +196,11 @@ fn final_reprojection(
     }
     FinalReprojection {
         observations: per.iter().map(Vec::len).collect(),
-        overall_median_px: median_of(per.concat()),
-        median_px: per.into_iter().map(median_of).collect(),
+        overall_median_px: crate::check::median(&mut per.concat()),
+        median_px: per
+            .into_iter()
+            .map(|mut v| crate::check::median(&mut v))
+            .collect(),
     }
 }
 

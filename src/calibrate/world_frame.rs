@@ -16,6 +16,7 @@
 //! direction), each reported as a warning with the fraction that triggered it.
 
 use crate::camera::{Rig, so3};
+use crate::check::median;
 use crate::eval::Similarity;
 use crate::layout::{ADULT_STATURE_M, Layout};
 use crate::{Error, Result};
@@ -103,19 +104,6 @@ pub struct WorldFrameReport {
     pub facing_consistent_fraction: Option<f64>,
     /// Warnings: a rig inside out, a mirrored body, a poorly determined scale or vertical.
     pub warnings: Vec<String>,
-}
-
-fn median(v: &mut [f64]) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    Some(if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    })
 }
 
 fn mean_of(frame: &[Option<Vector3<f64>>], idx: &[usize]) -> Option<Vector3<f64>> {

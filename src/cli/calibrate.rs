@@ -153,22 +153,11 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
             ))
         })?;
     opts.bone_length = args.bone_lengths;
-    if let Some(list) = &args.gc {
-        let orders = list
-            .split(',')
-            .map(|t| {
-                t.trim()
-                    .parse::<usize>()
-                    .ok()
-                    .filter(|o| (2..=4).contains(o))
-            })
-            .collect::<Option<Vec<usize>>>()
-            .ok_or_else(|| Failure::Input(format!("--gc {list}: expected a list of 2, 3 and 4")))?;
-        opts.gc = Some(gcpose::solve::GcOptions {
-            orders,
-            ..Default::default()
-        });
-    }
+    opts.gc = args
+        .gc
+        .as_deref()
+        .map(|l| super::parse_gc(l, 1.0))
+        .transpose()?;
     opts.principal_point = args.principal_point;
     opts.free_k1 = args.free_k1;
     opts.seed = args.seed;

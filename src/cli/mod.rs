@@ -96,6 +96,32 @@ pub fn run() -> ExitCode {
     }
 }
 
+/// Parses `--gc LIST` (any of 2, 3, 4) into the solver's GC options with weight `weight`.
+pub fn parse_gc(list: &str, weight: f64) -> Result<gcpose::solve::GcOptions, Failure> {
+    let orders = list
+        .split(',')
+        .map(|t| {
+            t.trim()
+                .parse::<usize>()
+                .ok()
+                .filter(|o| (2..=4).contains(o))
+        })
+        .collect::<Option<Vec<usize>>>()
+        .ok_or_else(|| Failure::Input(format!("--gc {list}: expected a list of 2, 3 and 4")))?;
+    if !(weight.is_finite() && weight > 0.0) {
+        return Err(Failure::Input(format!(
+            "--gc-weight {weight} must be positive"
+        )));
+    }
+    Ok(gcpose::solve::GcOptions {
+        orders,
+        family: gcpose::solve::FamilyOptions {
+            weight,
+            ..Default::default()
+        },
+    })
+}
+
 /// Writes `text` to standard output in one piece, after everything has been computed.
 pub fn emit(text: &str) -> Result<(), Failure> {
     let mut out = std::io::stdout().lock();

@@ -137,36 +137,11 @@ struct Report<'a> {
 
 /// Runs `gcpose refine`.
 pub fn run(args: &RefineArgs) -> Result<(), Failure> {
-    let gc = match &args.gc {
-        None => None,
-        Some(list) => {
-            let orders = list
-                .split(',')
-                .map(|t| {
-                    t.trim()
-                        .parse::<usize>()
-                        .ok()
-                        .filter(|o| (2..=4).contains(o))
-                })
-                .collect::<Option<Vec<usize>>>()
-                .ok_or_else(|| {
-                    Failure::Input(format!("--gc {list}: expected a list of 2, 3 and 4"))
-                })?;
-            if !(args.gc_weight.is_finite() && args.gc_weight > 0.0) {
-                return Err(Failure::Input(format!(
-                    "--gc-weight {} must be positive",
-                    args.gc_weight
-                )));
-            }
-            Some(gcpose::solve::GcOptions {
-                orders,
-                family: gcpose::solve::FamilyOptions {
-                    weight: args.gc_weight,
-                    ..Default::default()
-                },
-            })
-        }
-    };
+    let gc = args
+        .gc
+        .as_deref()
+        .map(|l| super::parse_gc(l, args.gc_weight))
+        .transpose()?;
     let layout =
         Layout::from_name(&args.layout).map_err(|e| Failure::Input(format!("--layout: {e}")))?;
     let loss: Loss = args

@@ -35,7 +35,6 @@
 mod bone_length;
 pub mod camera_residual;
 pub mod gc_family;
-mod initial_points;
 pub mod levenberg_marquardt;
 pub mod options;
 pub mod parameterization;

@@ -2,7 +2,6 @@
 //! (initial joints by weighted DLT, then [`super::solve`]), with optional Anipose-style
 //! iterative outlier rejection, and a report with per-camera reprojection statistics.
 
-use super::initial_points::triangulate;
 use super::levenberg_marquardt::{SolveSummary, Termination, solve};
 use super::options::{Gauge, RefineOptions};
 use super::problem::{Observation, PointBlock, Problem, State};
@@ -12,6 +11,16 @@ use crate::{Error, Result};
 use nalgebra::{Vector2, Vector3};
 use rayon::prelude::*;
 use serde::Serialize;
+
+/// Initial joint from `(camera, pixel, confidence)` views: the confidence-weighted algebraic
+/// triangulation of [`crate::triangulation::algebraic`], kept only in front of every camera.
+fn triangulate(views: &[(&crate::camera::Camera, Vector2<f64>, f64)]) -> Option<Vector3<f64>> {
+    let cams: Vec<&crate::camera::Camera> = views.iter().map(|v| v.0).collect();
+    let px: Vec<Vector2<f64>> = views.iter().map(|v| v.1).collect();
+    let w: Vec<f64> = views.iter().map(|v| v.2).collect();
+    let x = crate::triangulation::algebraic::triangulate(&cams, &px, &w, 0.0)?;
+    cams.iter().all(|c| c.depth(&x) > 0.0).then_some(x)
+}
 
 /// Per-camera reprojection statistics over the observations kept by the last round.
 #[derive(Clone, Debug, Serialize)]
