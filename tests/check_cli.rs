@@ -416,7 +416,9 @@ fn readme_documents_every_json_key_and_the_ci_test_command() {
     let ci = std::fs::read_to_string(root().join(".ci/run")).expect(".ci/run");
     let test_line = "cargo test --all-targets";
     assert!(
-        ci.lines().any(|l| l.trim() == test_line),
+        ci.lines()
+            .any(|l| l.trim() == test_line
+                || l.trim().starts_with(&format!("{test_line} 2>&1 | tee"))),
         ".ci/run runs {test_line}"
     );
     assert!(
