@@ -277,10 +277,11 @@ mod tests {
         // Standing at the start: the tallest of the first second's frames.
         let standing = (0..120).map(|f| stature(&kp, f)).fold(0.0, f64::max);
         eprintln!(
-            "stature: standing {standing:.3} m (first frame {first:.3}, last {last:.3}), \
+            "stature: standing {standing:.5} m (first frame {first:.3}, last {last:.3}), \
              from the legs {from_legs:.3} m"
         );
-        assert!((1.55..1.75).contains(&standing), "stature {standing}");
+        // The issue's range for an adult subject.
+        assert!((1.6..=1.9).contains(&standing), "stature {standing}");
         assert!(
             (standing - from_legs).abs() < 0.05 * from_legs,
             "{standing} vs legs {from_legs}"
