@@ -147,6 +147,13 @@ fn demo_outputs_are_complete_and_in_the_pose2sim_layout() {
     for f in &rep["focal"].as_array().expect("array")[..] {
         assert!(f["determined_range_px"].is_array());
     }
+    // Every camera's focal comes with the tool's own uncertainty.
+    let unc = rep["focal_uncertainty"].as_array().expect("array");
+    assert_eq!(unc.len(), 4);
+    for u in unc {
+        let s = u["sigma_pct"].as_f64().expect("number");
+        assert!(s.is_finite() && s > 0.0, "{u}");
+    }
     // The same keys per camera table as a calibration written by Pose2Sim itself.
     let ours: toml::Table = std::fs::read_to_string(dir.path().join("calibration.toml"))
         .expect("toml")

@@ -58,6 +58,10 @@ pub struct CalibrateOptions {
     /// The body's keypoints for the world frame (scale, up, floor) and the bone-length family;
     /// `None` leaves the reconstruction's own scale and orientation, with a warning.
     pub body: Option<BodyModel>,
+    /// Estimate each focal length's uncertainty from the profile of the bundle-adjustment cost
+    /// (two more solves per camera, with every focal held, so they converge in a few
+    /// iterations). Default true.
+    pub focal_uncertainty: bool,
     /// Seed of every random choice (RANSAC). Default 0.
     pub seed: u64,
 }
@@ -75,6 +79,7 @@ impl CalibrateOptions {
             loss: Loss::SoftL1(5.0),
             outlier_thresholds_px: vec![30.0],
             gc: None,
+            focal_uncertainty: true,
             bone_length: false,
             principal_point: Freedom::Fixed,
             free_k1: false,
@@ -144,6 +149,9 @@ pub struct CalibrationReport {
     /// Stage 4: the common field-of-view search, `[focal / larger image side, median
     /// reprojection px]` per candidate (empty when focal lengths were given).
     pub focal_search: Vec<[f64; 2]>,
+    /// How well the bundle adjustment determines each focal length (with
+    /// [`CalibrateOptions::focal_uncertainty`]).
+    pub focal_uncertainty: Vec<FocalUncertainty>,
     /// Stage 4: relative poses and the rotation-averaging certificate.
     pub initial_rig: Option<InitialRigReport>,
     /// Stage 5: triangulation.
@@ -162,6 +170,75 @@ pub struct CalibrationReport {
     pub warnings: Vec<String>,
     /// Wall time of the whole run, seconds.
     pub time_s: f64,
+}
+
+/// The profile uncertainty of one focal length.
+#[derive(Clone, Debug, Serialize)]
+pub struct FocalUncertainty {
+    /// Camera name.
+    pub camera: String,
+    /// The refined focal length, px.
+    pub focal_px: f64,
+    /// `σ_f` from the profile curvature, px.
+    pub sigma_px: f64,
+    /// `σ_f / f`, percent.
+    pub sigma_pct: f64,
+}
+
+/// Step of the focal profile, as a fraction of the focal length.
+const PROFILE_STEP: f64 = 0.03;
+
+/// The profile of the bundle-adjustment cost in each camera's focal length: the focal is set
+/// to `f (1 ± 3%)` with every focal held, everything else re-optimized, and the curvature `k`
+/// of the profile cost gives `σ_f² = σ̂² / k`, with `σ̂² = 2 C / (m - n)` the residual variance
+/// (`C` the cost at the optimum, `m` residuals, `n` parameters). Unlike the curvature with
+/// everything else held, the profile counts the trade of focal length against depth.
+fn focal_profile(
+    rig: &Rig,
+    detections: &crate::solve::Detections,
+    ropts: &RefineOptions,
+) -> Vec<FocalUncertainty> {
+    let mut fixed = ropts.clone();
+    fixed.problem.intrinsics.focal = Freedom::Fixed;
+    fixed.outlier_thresholds_px.clear();
+    let cost = |r: &Rig| refine(r, detections, &fixed).ok().map(|x| x.report);
+    let Some(base) = cost(rig) else {
+        return Vec::new();
+    };
+    let Some(last) = base.rounds.last() else {
+        return Vec::new();
+    };
+    let m = 2 * last.observations;
+    let n = 3 * last.points + 6 * rig.len();
+    if m <= n {
+        return Vec::new();
+    }
+    let var = 2.0 * base.final_cost / (m - n) as f64;
+    (0..rig.len())
+        .filter_map(|c| {
+            let f = rig.cameras[c].intrinsics.fx;
+            let at = |s: f64| {
+                let mut r = rig.clone();
+                r.cameras[c].intrinsics.fx *= 1.0 + s;
+                r.cameras[c].intrinsics.fy *= 1.0 + s;
+                cost(&r).map(|x| x.final_cost)
+            };
+            let (plus, minus) = (at(PROFILE_STEP)?, at(-PROFILE_STEP)?);
+            let h = PROFILE_STEP * f;
+            let k = (plus - 2.0 * base.final_cost + minus) / (h * h);
+            let sigma = if k > 0.0 {
+                (var / k).sqrt()
+            } else {
+                f64::INFINITY
+            };
+            Some(FocalUncertainty {
+                camera: rig.cameras[c].name.clone(),
+                focal_px: f,
+                sigma_px: sigma,
+                sigma_pct: 100.0 * sigma / f,
+            })
+        })
+        .collect()
 }
 
 /// The final reprojection figures.
@@ -566,6 +643,10 @@ pub fn calibrate_with_progress(
         Err(e) => report.warnings.push(format!(
             "second refinement pass failed, keeping the first: {e}"
         )),
+    }
+    if opts.focal_uncertainty && opts.intrinsics.is_none() && opts.focal_px.is_none() {
+        progress("focal uncertainty: profile of the bundle-adjustment cost");
+        report.focal_uncertainty = focal_profile(&refined.rig, &detections, &ropts);
     }
     let mut rig = refined.rig;
     let mut points = refined.points;
