@@ -1,5 +1,7 @@
 //! Calibrates the bundled Pose2Sim demo from its keypoints alone and compares the result with
 //! the reference calibration (Qualisys): `cargo run --release --example calibrate_demo`.
+//! For ablations, `GC_THR=20,12` sets the outlier thresholds, `GC_LOSS=huber:5` the loss and
+//! `GC_BONES=1` turns the bone-length family on.
 
 use gcpose::calibrate::pipeline::{CalibrateOptions, calibrate};
 use gcpose::eval::compare_rigs;

@@ -107,9 +107,6 @@ fn run(frames: usize) -> Outcome {
     };
     let mut opts = CalibrateOptions::new(truth.cameras.iter().map(|c| c.image_size).collect());
     opts.body = BodyModel::for_layout(layout, None);
-    if std::env::var("GC_PP").is_ok() {
-        opts.principal_point = gcpose::solve::Freedom::Shared;
-    }
     let cal =
         calibrate(&det, &opts).unwrap_or_else(|f| panic!("{}: {:?}", f.error, f.report.warnings));
     let est = Rig::new(cal.rig.cameras.clone());
