@@ -11,9 +11,7 @@
 use crate::camera::so3;
 use crate::{Error, Result};
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
-};
+use clarabel::solver::SupportedConeT;
 use nalgebra::{DMatrix, Matrix3};
 use serde::Serialize;
 
@@ -159,26 +157,15 @@ pub fn average_rotations(
         SupportedConeT::ZeroConeT(nzero),
         SupportedConeT::PSDTriangleConeT(dim),
     ];
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .tol_gap_abs(1e-10)
-        .tol_gap_rel(1e-10)
-        .tol_feas(1e-10)
-        .build()
-        .map_err(|e| Error::Invalid(format!("clarabel settings: {e:?}")))?;
-    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
-        .map_err(|e| Error::Invalid(format!("rotation averaging SDP: {e:?}")))?;
-    solver.solve();
-    let sol = &solver.solution;
-    if !matches!(
-        sol.status,
-        SolverStatus::Solved | SolverStatus::AlmostSolved
-    ) {
-        return Err(Error::Degenerate(format!(
-            "rotation averaging SDP did not solve: {:?}",
-            sol.status
-        )));
-    }
+    let sol = &super::solve_conic(
+        &p,
+        &q,
+        &a,
+        &b,
+        &cones,
+        Some(1e-10),
+        "rotation averaging SDP",
+    )?;
     let mut y = DMatrix::zeros(dim, dim);
     for c in 0..dim {
         for r in 0..=c {

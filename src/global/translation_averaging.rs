@@ -9,9 +9,7 @@
 
 use crate::{Error, Result};
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
-};
+use clarabel::solver::SupportedConeT;
 use nalgebra::Vector3;
 use serde::Serialize;
 
@@ -113,23 +111,7 @@ pub fn average_translations(
         SupportedConeT::NonnegativeConeT(m),
     ];
     cones.extend((0..m).map(|_| SupportedConeT::SecondOrderConeT(4)));
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .build()
-        .map_err(|e| Error::Invalid(format!("clarabel settings: {e:?}")))?;
-    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
-        .map_err(|e| Error::Invalid(format!("translation averaging SOCP: {e:?}")))?;
-    solver.solve();
-    let sol = &solver.solution;
-    if !matches!(
-        sol.status,
-        SolverStatus::Solved | SolverStatus::AlmostSolved
-    ) {
-        return Err(Error::Degenerate(format!(
-            "translation averaging SOCP did not solve: {:?}",
-            sol.status
-        )));
-    }
+    let sol = &super::solve_conic(&p, &q, &a, &b, &cones, None, "translation averaging SOCP")?;
     let centres: Vec<Vector3<f64>> = (0..n)
         .map(|k| Vector3::new(sol.x[3 * k], sol.x[3 * k + 1], sol.x[3 * k + 2]))
         .collect();
