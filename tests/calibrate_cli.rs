@@ -2,21 +2,17 @@
 //! reference calibration from a Qualisys system), and its diagnoses on data that cannot be
 //! calibrated.
 
+mod common;
+
+use common::gcpose;
 use gcpose::eval::compare_rigs;
 use gcpose::io::calibration;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("data/pose2sim-demo")
-}
-
-fn gcpose(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gcpose"))
-        .args(args)
-        .output()
-        .expect("gcpose runs")
 }
 
 fn calibrate(keypoints: &Path, out: &Path) -> Output {

@@ -3,30 +3,12 @@
 //! `tests/fixtures/pose2sim_demo_check_reference.json` written by
 //! `scripts/reference_check.py`, and on broken copies of it built in temporary folders.
 
+mod common;
+
+use common::{demo_calibration, demo_keypoints, gcpose, json, root, stderr};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-const BIN: &str = env!("CARGO_BIN_EXE_gcpose");
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn demo_calibration() -> PathBuf {
-    root().join("data/pose2sim-demo/calibration/Calib_qualisys.toml")
-}
-
-fn demo_keypoints() -> PathBuf {
-    root().join("data/pose2sim-demo/pose")
-}
-
-fn gcpose(args: &[&str]) -> Output {
-    Command::new(BIN)
-        .args(args)
-        .output()
-        .expect("the gcpose binary runs")
-}
+use std::process::Output;
 
 fn check(cal: &Path, kp: &Path, extra: &[&str]) -> Output {
     let mut args = vec![
@@ -38,15 +20,6 @@ fn check(cal: &Path, kp: &Path, extra: &[&str]) -> Output {
     ];
     args.extend_from_slice(extra);
     gcpose(&args)
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn json(o: &Output) -> Value {
-    assert!(o.status.success(), "gcpose failed: {}", stderr(o));
-    serde_json::from_slice(&o.stdout).expect("stdout is one JSON object")
 }
 
 /// Asserts a bad-input failure: exit code 2, nothing on stdout, and every `needle` in stderr.

@@ -2,6 +2,9 @@
 //! moved to another world by a similarity (every error about 0), 3D keypoints of the bundled
 //! CMU motion mapped through the same similarity, and broken inputs.
 
+mod common;
+
+use common::{demo_calibration, gcpose, json, root, stderr};
 use gcpose::camera::{Pose, Rig, so3};
 use gcpose::eval::Similarity;
 use gcpose::io::{calibration, points3d};
@@ -10,17 +13,7 @@ use gcpose::motion::{Bvh, CMU_UNIT_METRES, Motion, mapping};
 use nalgebra::Vector3;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-const BIN: &str = env!("CARGO_BIN_EXE_gcpose");
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn demo_calibration() -> PathBuf {
-    root().join("data/pose2sim-demo/calibration/Calib_qualisys.toml")
-}
+use std::process::Output;
 
 /// The similarity from the reference world to the test's other world.
 fn other_world() -> Similarity {
@@ -61,13 +54,6 @@ fn moved_points(p: &points3d::Points3d, s: &Similarity) -> points3d::Points3d {
     out
 }
 
-fn gcpose(args: &[&str]) -> Output {
-    Command::new(BIN)
-        .args(args)
-        .output()
-        .expect("the gcpose binary runs")
-}
-
 fn path_str(p: &Path) -> &str {
     p.to_str().expect("utf-8 path")
 }
@@ -82,15 +68,6 @@ fn eval(est: &Path, reference: &Path, extra: &[&str]) -> Output {
     ];
     args.extend_from_slice(extra);
     gcpose(&args)
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn json(o: &Output) -> Value {
-    assert!(o.status.success(), "gcpose failed: {}", stderr(o));
-    serde_json::from_slice(&o.stdout).expect("stdout is one JSON object")
 }
 
 fn num(v: &Value) -> f64 {

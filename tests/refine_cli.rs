@@ -2,33 +2,15 @@
 //! detections, started from the reference Qualisys calibration), on a synthetic capture
 //! started from a perturbed rig, and on bad input.
 
+mod common;
+
+use common::{demo_calibration, demo_keypoints, gcpose, root, stderr};
 use gcpose::eval::compare_rigs;
 use gcpose::io::calibration;
 use nalgebra::Vector3;
 use serde_json::Value;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-const BIN: &str = env!("CARGO_BIN_EXE_gcpose");
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn demo_calibration() -> PathBuf {
-    root().join("data/pose2sim-demo/calibration/Calib_qualisys.toml")
-}
-
-fn demo_keypoints() -> PathBuf {
-    root().join("data/pose2sim-demo/pose")
-}
-
-fn gcpose(args: &[&str]) -> Output {
-    Command::new(BIN)
-        .args(args)
-        .output()
-        .expect("the gcpose binary runs")
-}
+use std::path::Path;
+use std::process::Output;
 
 fn s(p: &Path) -> &str {
     p.to_str().expect("utf-8 path")
@@ -46,10 +28,6 @@ fn refine(cal: &Path, kp: &Path, out: &Path, extra: &[&str]) -> Output {
     ];
     args.extend_from_slice(extra);
     gcpose(&args)
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 #[track_caller]

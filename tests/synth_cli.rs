@@ -1,27 +1,17 @@
 //! End-to-end tests of `gcpose synth`: ideal data read back by `gcpose check` with zero error,
 //! Gaussian noise measured back through the Sampson distance, and bad input.
 
+mod common;
+
+use common::{gcpose, stderr};
 use gcpose::geometry::fundamental;
 use gcpose::io::{calibration, openpose, points3d};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-const BIN: &str = env!("CARGO_BIN_EXE_gcpose");
+use std::process::Output;
 
 fn bvh() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/mocap/cmu/131_01.bvh")
-}
-
-fn gcpose(args: &[&str]) -> Output {
-    Command::new(BIN)
-        .args(args)
-        .output()
-        .expect("the gcpose binary runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 /// Runs `gcpose synth` with `--motion` the CMU walk and `--out out`, plus `extra`.
