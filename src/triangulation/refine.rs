@@ -150,31 +150,27 @@ pub fn refine_point(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::camera::{Distortion, Intrinsics, Pose};
+    use crate::camera::Distortion;
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
+    /// The ring of the tests (5 m, 1.5 m high, f = 1150 px) with strong radial distortion.
     fn ring(n: usize) -> Vec<Camera> {
-        (0..n)
-            .map(|i| {
-                let a = i as f64 * std::f64::consts::TAU / n as f64;
-                let eye = Vector3::new(5.0 * a.cos(), 5.0 * a.sin(), 1.5);
-                let pose = Pose::look_at(&eye, &Vector3::new(0.0, 0.0, 1.0), &Vector3::z())
-                    .expect("generic");
-                let mut c = Camera::new(
-                    format!("c{i}"),
-                    Intrinsics::new(1150.0, 500.0, 500.0),
-                    pose,
-                    [1000.0, 1000.0],
-                );
-                c.distortion = Distortion {
-                    k1: -0.2,
-                    k2: 0.2,
-                    ..Distortion::none()
-                };
-                c
-            })
-            .collect()
+        let lens = crate::rigs::Lens {
+            image_size: [1000.0, 1000.0],
+            focal_px: 1150.0,
+        };
+        let mut cams = crate::rigs::ring(n, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens)
+            .expect("valid ring")
+            .cameras;
+        for c in &mut cams {
+            c.distortion = Distortion {
+                k1: -0.2,
+                k2: 0.2,
+                ..Distortion::none()
+            };
+        }
+        cams
     }
 
     #[test]

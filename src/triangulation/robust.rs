@@ -126,25 +126,18 @@ pub fn triangulate(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::camera::{Intrinsics, Pose};
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
+    /// The ring of the tests: cameras 5 m from the subject, 1.5 m high, f = 1150 px.
     fn ring(n: usize) -> Vec<Camera> {
-        (0..n)
-            .map(|i| {
-                let a = i as f64 * std::f64::consts::TAU / n as f64;
-                let eye = Vector3::new(5.0 * a.cos(), 5.0 * a.sin(), 1.5);
-                let pose = Pose::look_at(&eye, &Vector3::new(0.0, 0.0, 1.0), &Vector3::z())
-                    .expect("generic");
-                Camera::new(
-                    format!("c{i}"),
-                    Intrinsics::new(1150.0, 500.0, 500.0),
-                    pose,
-                    [1000.0, 1000.0],
-                )
-            })
-            .collect()
+        let lens = crate::rigs::Lens {
+            image_size: [1000.0, 1000.0],
+            focal_px: 1150.0,
+        };
+        crate::rigs::ring(n, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens)
+            .expect("valid ring")
+            .cameras
     }
 
     #[test]
