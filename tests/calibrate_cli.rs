@@ -69,11 +69,49 @@ fn demo_focal_lengths_within_five_percent_in_the_median() {
 }
 
 #[test]
-#[ignore = "target of issue 5 not met yet: the median relative rotation error is 1.66° on the demo"]
+#[ignore = "target of issue 5 not met with nothing known: the median relative rotation error is 1.66° on the demo (1.48° with the reference's principal points given, which the detections do not determine)"]
 fn demo_relative_rotations_within_one_and_a_half_degrees() {
     let (_, e) = demo();
     let median = e.relative_rotation_deg.expect("pairs").median;
     assert!(median <= 1.5, "median relative rotation error {median:.2}°");
+}
+
+/// The principal point is what the detections leave undetermined: given the reference's
+/// (`--principal-point-px`), the rotation target is met and the points are kept as given.
+#[test]
+fn demo_with_the_principal_points_given_meets_the_rotation_target() {
+    let reference =
+        calibration::read(&root().join("calibration/Calib_qualisys.toml")).expect("reference");
+    let pp: Vec<String> = reference
+        .cameras
+        .iter()
+        .map(|c| format!("{}:{}", c.intrinsics.cx, c.intrinsics.cy))
+        .collect();
+    let dir = tempfile::tempdir().expect("temp dir");
+    let kp = root().join("pose");
+    let o = gcpose(&[
+        "calibrate",
+        "--keypoints",
+        kp.to_str().expect("utf-8"),
+        "--layout",
+        "body25b",
+        "--image-size",
+        "1088x1920",
+        "--principal-point-px",
+        &pp.join(","),
+        "--out",
+        dir.path().to_str().expect("utf-8"),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let est = calibration::read(&dir.path().join("calibration.toml")).expect("readable TOML");
+    for (e, r) in est.cameras.iter().zip(&reference.cameras) {
+        assert!((e.intrinsics.cx - r.intrinsics.cx).abs() < 1e-9);
+        assert!((e.intrinsics.cy - r.intrinsics.cy).abs() < 1e-9);
+    }
+    let e = compare_rigs(&est, &reference).expect("same size");
+    let median = e.relative_rotation_deg.expect("pairs").median;
+    assert!(median <= 1.5, "median relative rotation error {median:.3}°");
 }
 
 #[test]
@@ -205,8 +243,25 @@ fn modified_copy(edit: impl Fn(usize, usize, &mut Value)) -> tempfile::TempDir {
 }
 
 fn assert_diagnosis(keypoints: &Path, needle: &str) {
+    assert_diagnosis_with(keypoints, &[], needle);
+}
+
+fn assert_diagnosis_with(keypoints: &Path, extra: &[&str], needle: &str) {
     let out = tempfile::tempdir().expect("temp dir");
-    let o = calibrate(keypoints, out.path());
+    let mut args = vec![
+        "calibrate",
+        "--keypoints",
+        keypoints.to_str().expect("utf-8"),
+        "--layout",
+        "body25b",
+        "--image-size",
+        "1088x1920",
+        "--out",
+        out.path().to_str().expect("utf-8"),
+        "--quiet",
+    ];
+    args.extend(extra);
+    let o = gcpose(&args);
     assert_eq!(
         o.status.code(),
         Some(3),
@@ -221,6 +276,17 @@ fn assert_diagnosis(keypoints: &Path, needle: &str) {
     assert!(
         !out.path().join("calibration.toml").exists(),
         "no calibration from a failed run"
+    );
+}
+
+/// On the demo the detections do not determine the principal point: freeing it (one common
+/// offset) drives it 820 px from the centre, which is diagnosed rather than written out.
+#[test]
+fn a_principal_point_the_detections_do_not_determine_is_diagnosed() {
+    assert_diagnosis_with(
+        &root().join("pose"),
+        &["--principal-point", "shared"],
+        "the detections do not determine it",
     );
 }
 
@@ -279,6 +345,28 @@ fn bad_arguments_are_refused_naming_them() {
         (
             vec!["--image-size", "1088x1920", "--height", "17"],
             "--height",
+        ),
+        (
+            vec!["--image-size", "1088x1920", "--principal-point-px", "544"],
+            "--principal-point-px",
+        ),
+        (
+            vec![
+                "--image-size",
+                "1088x1920",
+                "--principal-point-px",
+                "5440:960",
+            ],
+            "is not inside its 1088x1920 image",
+        ),
+        (
+            vec![
+                "--image-size",
+                "1088x1920",
+                "--principal-point-px",
+                "544:960,544:960",
+            ],
+            "2 points for 4 cameras",
         ),
     ] {
         let mut all = vec![

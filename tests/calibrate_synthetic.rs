@@ -5,7 +5,7 @@
 use gcpose::calibrate::pipeline::{CalibrateOptions, calibrate};
 use gcpose::calibrate::world_frame::BodyModel;
 use gcpose::camera::{Distortion, Rig};
-use gcpose::eval::{compare_rigs, mpjpe};
+use gcpose::eval::{compare_rigs, mpjpe, umeyama};
 use gcpose::io::openpose::{CameraDetections, Detections, Keypoint, Person};
 use gcpose::layout::Layout;
 use gcpose::motion::{Bvh, CMU_UNIT_METRES, Motion, mapping};
@@ -17,10 +17,30 @@ struct Outcome {
     rotation_max_deg: f64,
     relative_rotation_median_deg: f64,
     focal_max_pct: f64,
+    /// After the rig's similarity alignment (cameras onto the true cameras).
     mpjpe_aligned_mm: f64,
+    /// In the metric frame of the world-frame step, after a rigid alignment of all the joints.
+    mpjpe_metric_mm: f64,
+    /// The same joints against the truth after a similarity alignment of all of them.
+    mpjpe_similarity_mm: f64,
+}
+
+/// The Human3.6M S9 principal points, which human motion does not determine.
+fn h36m_principal_points() -> Vec<[f64; 2]> {
+    gcpose::rigs::h36m_rig("S9")
+        .expect("bundled rig")
+        .cameras
+        .iter()
+        .map(|c| [c.intrinsics.cx, c.intrinsics.cy])
+        .collect()
 }
 
 fn run(frames: usize) -> Outcome {
+    run_with(frames, |_| {})
+}
+
+/// Calibrates the scene cut to `frames`, with the options changed by `tweak`.
+fn run_with(frames: usize, tweak: impl Fn(&mut CalibrateOptions)) -> Outcome {
     let layout = Layout::H36m17;
     let bvh = Bvh::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("data/mocap/cmu/131_01.bvh"))
         .expect("bvh");
@@ -67,6 +87,25 @@ fn run(frames: usize) -> Outcome {
         131,
     )
     .expect("noise");
+    // The floor of the 3D error: the true rig, robust triangulation of the same detections.
+    let floor_mm = {
+        use gcpose::triangulation::robust::{RobustOptions, triangulate};
+        let errors: Vec<f64> = (0..joints.len())
+            .flat_map(|f| (0..layout.num_keypoints()).map(move |j| (f, j)))
+            .filter_map(|(f, j)| {
+                let (cams, px): (Vec<_>, Vec<_>) = (0..truth.len())
+                    .filter_map(|c| {
+                        let k = views[f][c].subject.keypoints[j].as_ref()?;
+                        (k.confidence > 0.3).then_some((&truth.cameras[c], k.pixel))
+                    })
+                    .unzip();
+                let r = triangulate(&cams, &px, &RobustOptions::default())?;
+                (r.inliers.iter().filter(|&&b| b).count() >= 2)
+                    .then(|| 1e3 * (r.point - joints[f][j]).norm())
+            })
+            .collect();
+        errors.iter().sum::<f64>() / errors.len().max(1) as f64
+    };
     let cameras = (0..truth.len())
         .map(|c| CameraDetections {
             name: format!("cam{}_json", c + 1),
@@ -107,8 +146,17 @@ fn run(frames: usize) -> Outcome {
     };
     let mut opts = CalibrateOptions::new(truth.cameras.iter().map(|c| c.image_size).collect());
     opts.body = BodyModel::for_layout(layout, None);
+    tweak(&mut opts);
     let cal =
         calibrate(&det, &opts).unwrap_or_else(|f| panic!("{}: {:?}", f.error, f.report.warnings));
+    eprintln!(
+        "{frames} frames: the tool's focal uncertainty (1 σ): {:?}%",
+        cal.report
+            .focal_uncertainty
+            .iter()
+            .map(|u| (u.sigma_pct * 100.0).round() / 100.0)
+            .collect::<Vec<_>>()
+    );
     let est = Rig::new(cal.rig.cameras.clone());
     let e = compare_rigs(&est, &truth).expect("same size");
     // The 3D joints mapped into the true world by the rig's similarity alignment.
@@ -127,18 +175,39 @@ fn run(frames: usize) -> Outcome {
         .iter()
         .map(|f| f.iter().map(|p| Some(*p)).collect())
         .collect();
+    // The joints as the tool outputs them (metric, z up), aligned to the truth as one rigid
+    // body, then as one similarity.
+    let (est_all, gt_all): (Vec<Vector3<f64>>, Vec<Vector3<f64>>) = cal
+        .points
+        .iter()
+        .zip(&joints)
+        .flat_map(|(e, g)| e.iter().zip(g).filter_map(|(e, g)| Some(((*e)?, *g))))
+        .unzip();
+    let mean_error = |with_scale: bool| {
+        let s = umeyama(&est_all, &gt_all, with_scale).expect("joints");
+        1e3 * est_all
+            .iter()
+            .zip(&gt_all)
+            .map(|(e, g)| (s.apply(e) - g).norm())
+            .sum::<f64>()
+            / est_all.len() as f64
+    };
     let out = Outcome {
         rotation_max_deg: e.rotation_deg.expect("cameras").max,
         relative_rotation_median_deg: e.relative_rotation_deg.expect("pairs").median,
         focal_max_pct: e.focal_pct.expect("cameras").max,
         mpjpe_aligned_mm: 1e3 * mpjpe(&est_pts, &gt).expect("joints"),
+        mpjpe_metric_mm: mean_error(false),
+        mpjpe_similarity_mm: mean_error(true),
     };
     eprintln!(
-        "{frames} frames: rotation max {:.3} deg, relative rotation median {:.3} deg, focal max {:.2}%, MPJPE {:.1} mm (after the rig alignment), metric scale {:.3} (truth 1 / {:.3})",
+        "{frames} frames: rotation max {:.3} deg, relative rotation median {:.3} deg, focal max {:.2}%, MPJPE {:.1} mm after the rig alignment, {:.1} mm metric (rigid alignment), {:.1} mm after a similarity alignment ({floor_mm:.1} mm with the true rig); metric scale {:.3} (truth 1 / {:.3})",
         out.rotation_max_deg,
         out.relative_rotation_median_deg,
         out.focal_max_pct,
         out.mpjpe_aligned_mm,
+        out.mpjpe_metric_mm,
+        out.mpjpe_similarity_mm,
         cal.report
             .world_frame
             .as_ref()
@@ -148,8 +217,52 @@ fn run(frames: usize) -> Outcome {
     out
 }
 
+/// With the principal points given, the final refinement pass (Huber and outlier rounds
+/// scaled to the measured noise, on every detection) meets the rotation target, and without it
+/// the pipeline does not.
 #[test]
-#[ignore = "issue 5 targets not met yet: max rotation error 0.96 deg (target 0.3), max focal error 4.0% (target 2%), MPJPE 55 mm after the rig alignment (target 20); the principal point is held at the image centre, 12-20 px from Human3.6M's"]
+fn principal_points_given_rotation_within_three_tenths_of_a_degree() {
+    let pp = h36m_principal_points();
+    let with = run_with(500, |o| o.principal_points = Some(pp.clone()));
+    let without = run_with(500, |o| {
+        o.principal_points = Some(pp.clone());
+        o.final_pass = None;
+    });
+    assert!(
+        with.rotation_max_deg <= 0.3,
+        "rotation error {:.3} deg",
+        with.rotation_max_deg
+    );
+    assert!(
+        with.rotation_max_deg < without.rotation_max_deg,
+        "final pass {:.3} deg, without it {:.3} deg",
+        with.rotation_max_deg,
+        without.rotation_max_deg
+    );
+}
+
+/// The focal and MPJPE targets with the principal points given: not met (focal 2.03%, MPJPE
+/// 37 mm after a similarity alignment of the joints; with the true rig, robust triangulation
+/// of these detections already gives 27 mm).
+#[test]
+#[ignore = "issue 5 targets not met: focal 2.03% (target 2%), MPJPE 37 mm (target 20 mm; 27 mm with the true rig)"]
+fn principal_points_given_focal_and_mpjpe_targets() {
+    let pp = h36m_principal_points();
+    let o = run_with(500, |opts| opts.principal_points = Some(pp.clone()));
+    assert!(
+        o.focal_max_pct <= 2.0,
+        "focal error {:.2}%",
+        o.focal_max_pct
+    );
+    assert!(
+        o.mpjpe_similarity_mm <= 20.0,
+        "MPJPE {:.1} mm",
+        o.mpjpe_similarity_mm
+    );
+}
+
+#[test]
+#[ignore = "issue 5 targets not met with nothing known: max rotation error 1.03 deg (target 0.3), max focal error 4.2% (target 2%), MPJPE 59 mm after the rig alignment (target 20); the principal point is held at the image centre, 9-20 px from Human3.6M's, and a principal point d px off tilts its camera by about atan(d / f)"]
 fn h36m_rig_with_cmu_motion_500_frames() {
     let o = run(500);
     assert!(
@@ -170,8 +283,9 @@ fn h36m_rig_with_cmu_motion_500_frames() {
 }
 
 /// The short cuts of the same scene, reported (`cargo test --release --test
-/// calibrate_synthetic -- --ignored --nocapture`) but not required to pass: with 20 frames the
-/// pipeline must still return a rig or a diagnosis, never panic.
+/// calibrate_synthetic -- --ignored --nocapture`) but not required to pass: each must give a
+/// rig or a diagnosis, never panic. 20 frames: diagnosed (one focal length ± 117% by the
+/// profile of the cost); 5 frames: diagnosed static.
 #[test]
 #[ignore = "reports figures; slow in debug builds"]
 fn h36m_rig_with_cmu_motion_short_cuts() {

@@ -1,4 +1,5 @@
-//! Focal lengths with nothing known: principal points at the image centres, square pixels,
+//! Focal lengths with nothing known: principal points at the image centres (or where the user
+//! puts them), square pixels,
 //! focal lengths from the fundamental matrices (Bougnoux's formula per pair, fused by the
 //! median), then refined jointly by the essential-matrix constraint (equal non-zero singular
 //! values of `E = K_j^T F K_i`, Mendonça & Cipolla, CVPR 1999), which also covers cameras for
@@ -36,14 +37,10 @@ pub struct FocalEstimate {
     pub method: &'static str,
 }
 
-fn pp(size: &[f64; 2]) -> Vector2<f64> {
-    Vector2::new(size[0] / 2.0, size[1] / 2.0)
-}
-
 /// The essential-constraint cost of one pair: `((s1 - s2) / (s1 + s2))²` of `E = K_j^T F K_i`.
-fn pair_cost(g: &PairGeometry, f: &[f64], sizes: &[[f64; 2]]) -> f64 {
+fn pair_cost(g: &PairGeometry, f: &[f64], centres: &[Vector2<f64>]) -> f64 {
     let Some(fm) = g.f else { return 0.0 };
-    let (ci, cj) = (pp(&sizes[g.i]), pp(&sizes[g.j]));
+    let (ci, cj) = (centres[g.i], centres[g.j]);
     let ki = Intrinsics::new(f[g.i], ci.x, ci.y);
     let kj = Intrinsics::new(f[g.j], cj.x, cj.y);
     let mut s = essential_from_fundamental(&fm, &ki, &kj).singular_values();
@@ -52,25 +49,26 @@ fn pair_cost(g: &PairGeometry, f: &[f64], sizes: &[[f64; 2]]) -> f64 {
     r * r
 }
 
-fn total_cost(pairs: &[PairGeometry], f: &[f64], sizes: &[[f64; 2]]) -> f64 {
+fn total_cost(pairs: &[PairGeometry], f: &[f64], centres: &[Vector2<f64>]) -> f64 {
     pairs
         .iter()
-        .map(|g| (g.inliers as f64).sqrt() * pair_cost(g, f, sizes))
+        .map(|g| (g.inliers as f64).sqrt() * pair_cost(g, f, centres))
         .sum()
 }
 
-/// Estimates every camera's focal length. `given[c]` is a known focal (from `--focal-px` or an
-/// intrinsics file) that is kept as is.
+/// Estimates every camera's focal length. `centres[c]` is camera `c`'s principal point (px)
+/// and `given[c]` a known focal (from `--focal-px` or an intrinsics file) that is kept as is.
 pub fn estimate_focals(
     pairs: &[PairGeometry],
     sizes: &[[f64; 2]],
+    centres: &[Vector2<f64>],
     given: &[Option<f64>],
 ) -> Vec<FocalEstimate> {
     let n = sizes.len();
     let mut per_cam: Vec<Vec<f64>> = vec![Vec::new(); n];
     for g in pairs {
         let Some(fm) = g.f else { continue };
-        if let Some((fi, fj)) = bougnoux(&fm, &pp(&sizes[g.i]), &pp(&sizes[g.j])) {
+        if let Some((fi, fj)) = bougnoux(&fm, &centres[g.i], &centres[g.j]) {
             for (c, v) in [(g.i, fi), (g.j, fj)] {
                 let side = sizes[c][0].max(sizes[c][1]);
                 if v >= FOCAL_RANGE.0 * side && v <= FOCAL_RANGE.1 * side {
@@ -128,7 +126,7 @@ pub fn estimate_focals(
                         }
                     })
                     .collect();
-                total_cost(pairs, &fa, sizes).total_cmp(&total_cost(pairs, &fb, sizes))
+                total_cost(pairs, &fa, centres).total_cmp(&total_cost(pairs, &fb, centres))
             })
             .expect("grid is not empty");
         for c in 0..n {
@@ -145,7 +143,7 @@ pub fn estimate_focals(
                 .into_iter()
                 .map(|v| {
                     trial[c] = v;
-                    (v, total_cost(pairs, &trial, sizes))
+                    (v, total_cost(pairs, &trial, centres))
                 })
                 .min_by(|a, b| a.1.total_cmp(&b.1))
                 .expect("grid is not empty");
@@ -155,9 +153,9 @@ pub fn estimate_focals(
             for _ in 0..40 {
                 let (x1, x2) = (b - g * (b - a), a + g * (b - a));
                 trial[c] = x1.exp();
-                let c1 = total_cost(pairs, &trial, sizes);
+                let c1 = total_cost(pairs, &trial, centres);
                 trial[c] = x2.exp();
-                let c2 = total_cost(pairs, &trial, sizes);
+                let c2 = total_cost(pairs, &trial, centres);
                 if c1 < c2 { b = x2 } else { a = x1 }
             }
             f[c] = (0.5 * (a + b)).exp();
@@ -172,13 +170,13 @@ pub fn estimate_focals(
             } else {
                 "essential_search"
             };
-            let cmin = total_cost(pairs, &f, sizes);
+            let cmin = total_cost(pairs, &f, centres);
             let mut trial = f.clone();
             let within: Vec<f64> = grid(c)
                 .into_iter()
                 .filter(|&v| {
                     trial[c] = v;
-                    total_cost(pairs, &trial, sizes) <= 2.0 * cmin + 1e-12
+                    total_cost(pairs, &trial, centres) <= 2.0 * cmin + 1e-12
                 })
                 .collect();
             let range = if given[c].is_some() || within.is_empty() {

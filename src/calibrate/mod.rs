@@ -3,11 +3,12 @@
 //!
 //! 1. [`subject`]: the subject per camera and frame (tracking; later cross-view consistency);
 //! 2. [`pairwise`]: correspondences pooled over frames and a RANSAC `F` per camera pair;
-//! 3. [`intrinsics`]: focal lengths from the `F`s (principal point at the image centre);
+//! 3. [`intrinsics`]: focal lengths from the `F`s (principal point at the image centre, or
+//!    where the user puts it);
 //! 4. [`initial_rig`]: relative poses, rotation averaging (SDP) and translation averaging (LUD);
 //! 5. [`structure`]: robust triangulation of every joint;
-//! 6. refinement by bundle adjustment, with [`swaps`] repairing left/right label swaps between
-//!    its two passes;
+//! 6. refinement by bundle adjustment in three passes: [`swaps`] repairs left/right label swaps
+//!    after the first, and the third is scaled to the noise the second measured;
 //! 7. [`world_frame`]: metric scale, z up, origin on the floor.
 
 pub mod intrinsics;

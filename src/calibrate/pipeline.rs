@@ -14,7 +14,7 @@ use crate::solve::{
     BoneLengthOptions, Freedom, RefineOptions, RefineReport, ReprojectionOptions, refine,
 };
 use crate::{Error, Result};
-use nalgebra::Vector3;
+use nalgebra::{Vector2, Vector3};
 use serde::Serialize;
 
 /// Settings of [`calibrate`].
@@ -49,10 +49,21 @@ pub struct CalibrateOptions {
     /// on the Pose2Sim demo (a person balancing on a beam) it left one focal length 14% off
     /// and raised the median relative rotation error from 1.66° to 1.83°.
     pub bone_length: bool,
-    /// How the principal point moves in the refinement: held at the image centre
-    /// ([`Freedom::Fixed`], the default), one common offset for every camera
-    /// ([`Freedom::Shared`]), or one per camera ([`Freedom::PerCamera`]).
+    /// Known principal points `[cx, cy]` per camera, px (`--principal-point-px`), used in every
+    /// stage instead of the image centres. Default none (image centres). Human motion seldom
+    /// determines the principal point: on a straight walk, freeing it moves it by 100 px for a
+    /// change of the cost at the noise level, and a principal point held `d` px from the truth
+    /// tilts that camera by about `atan(d / f)`.
+    pub principal_points: Option<Vec<[f64; 2]>>,
+    /// How the principal point moves in the refinement: held at its start (the image centre
+    /// or `principal_points`; [`Freedom::Fixed`], the default), one common offset for every
+    /// camera ([`Freedom::Shared`]), or one per camera ([`Freedom::PerCamera`]).
     pub principal_point: Freedom,
+    /// The final refinement pass, scaled to the noise that the second pass measured. Default
+    /// on (Huber at 2 σ̂, thresholds 6, 4, 3 σ̂). On the synthetic Human3.6M scene with the
+    /// principal points given it took the worst rotation error from 0.72° to 0.24°; on the
+    /// Pose2Sim demo it changed the median relative rotation error by under 0.01°.
+    pub final_pass: Option<FinalPass>,
     /// Free the radial distortion `k1` in the refinement. Default false.
     pub free_k1: bool,
     /// The body's keypoints for the world frame (scale, up, floor) and the bone-length family;
@@ -81,6 +92,8 @@ impl CalibrateOptions {
             gc: None,
             focal_uncertainty: true,
             bone_length: false,
+            principal_points: None,
+            final_pass: Some(FinalPass::default()),
             principal_point: Freedom::Fixed,
             free_k1: false,
             body: None,
@@ -124,9 +137,69 @@ impl CalibrateOptions {
                 )));
             }
         }
+        if let Some(pp) = &self.principal_points {
+            if pp.len() != num_cameras {
+                return Err(Error::Invalid(format!(
+                    "principal points for {} cameras, detections for {num_cameras}",
+                    pp.len()
+                )));
+            }
+            for (c, (p, s)) in pp.iter().zip(&self.image_sizes).enumerate() {
+                if !(p[0] > 0.0 && p[0] < s[0] && p[1] > 0.0 && p[1] < s[1]) {
+                    return Err(Error::Invalid(format!(
+                        "camera {c}: principal point {p:?} is not inside its {}x{} image",
+                        s[0], s[1]
+                    )));
+                }
+            }
+        }
+        if let Some(fp) = &self.final_pass {
+            if !(fp.huber_sigmas.is_finite() && fp.huber_sigmas > 0.0)
+                || fp
+                    .threshold_sigmas
+                    .iter()
+                    .any(|k| !(k.is_finite() && *k > 0.0))
+            {
+                return Err(Error::Invalid(format!(
+                    "final pass: the Huber scale and the thresholds must be positive multiples of σ, got {fp:?}"
+                )));
+            }
+        }
         self.loss.validate().map_err(Error::Invalid)?;
         Ok(())
     }
+}
+
+/// The final refinement pass: `σ̂` is the median reprojection error of the second pass
+/// (median over cameras) over 1.1774, the median of the norm of a 2D Gaussian error of unit
+/// σ per axis; the pass runs on every detection of the subject with a Huber loss at
+/// `huber_sigmas` σ̂ and outlier rounds at `threshold_sigmas` σ̂.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FinalPass {
+    /// Huber scale in units of σ̂. Default 2.
+    pub huber_sigmas: f64,
+    /// Outlier thresholds in units of σ̂, decreasing. Default `[6, 4, 3]`.
+    pub threshold_sigmas: Vec<f64>,
+}
+
+impl Default for FinalPass {
+    fn default() -> Self {
+        Self {
+            huber_sigmas: 2.0,
+            threshold_sigmas: vec![6.0, 4.0, 3.0],
+        }
+    }
+}
+
+/// What the final refinement pass used.
+#[derive(Clone, Debug, Serialize)]
+pub struct FinalPassReport {
+    /// The noise the second pass measured, px per axis.
+    pub sigma_px: f64,
+    /// Scale of its Huber loss, px.
+    pub huber_px: f64,
+    /// Its outlier thresholds, px.
+    pub thresholds_px: Vec<f64>,
 }
 
 /// Every stage's figures.
@@ -160,6 +233,8 @@ pub struct CalibrationReport {
     pub swaps: Option<super::swaps::SwapReport>,
     /// Stage 6: the bundle adjustment, with per-camera reprojection statistics.
     pub refinement: Option<RefineReport>,
+    /// The final pass's noise estimate and settings (`refinement` is that pass's report).
+    pub final_pass: Option<FinalPassReport>,
     /// Stage 7: the world frame.
     pub world_frame: Option<WorldFrameReport>,
     /// The final rig's reprojection error against every confident observation of the
@@ -317,6 +392,16 @@ fn fail(
 /// keypoints, which cannot determine a rig with unknown intrinsics.
 pub const STATIC_FRACTION: f64 = 0.005;
 
+/// A focal length whose profile uncertainty (one σ, percent) exceeds this is not determined by
+/// the detections: a diagnosis. The Pose2Sim demo's are 0.9-1.3%; the 20-frame cut of the
+/// synthetic Human3.6M scene has 7-117%, with a rig 42° off.
+pub const MAX_FOCAL_SIGMA_PCT: f64 = 20.0;
+
+/// A free principal point that ends farther than this fraction of the larger image side from
+/// the image centre is a diagnosis (lenses put it within a few percent). On the Pose2Sim
+/// demo, `--principal-point shared` drove it 820 px off, with a rig 45° wrong.
+pub const MAX_PRINCIPAL_POINT_OFFSET: f64 = 0.1;
+
 /// The refinement's input `[camera][frame][keypoint]`: the subject's confident inlier
 /// observations.
 fn gather(
@@ -336,6 +421,36 @@ fn gather(
                             } else {
                                 None
                             }
+                        })
+                        .collect()
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// The detections that reproject within `threshold_px` of their refined joint.
+fn within(
+    rig: &Rig,
+    points: &[Vec<Option<Vector3<f64>>>],
+    detections: &crate::solve::Detections,
+    threshold_px: f64,
+) -> crate::solve::Detections {
+    detections
+        .iter()
+        .zip(&rig.cameras)
+        .map(|(frames, cam)| {
+            frames
+                .iter()
+                .zip(points)
+                .map(|(joints, pts)| {
+                    joints
+                        .iter()
+                        .zip(pts)
+                        .map(|(d, p)| {
+                            let (d, p) = ((*d)?, (*p)?);
+                            (cam.depth(&p) > 0.0 && (cam.project(&p) - d.0).norm() <= threshold_px)
+                                .then_some(d)
                         })
                         .collect()
                 })
@@ -476,15 +591,18 @@ pub fn calibrate_with_progress(
     let given: Vec<Option<f64>> = (0..n)
         .map(|c| opts.intrinsics.as_ref().map(|k| k[c].fx).or(opts.focal_px))
         .collect();
-    report.focal = estimate_focals(&report.pairs, sizes, &given);
+    let centres: Vec<Vector2<f64>> = (0..n)
+        .map(|c| match (&opts.intrinsics, &opts.principal_points) {
+            (Some(k), _) => Vector2::new(k[c].cx, k[c].cy),
+            (None, Some(p)) => Vector2::new(p[c][0], p[c][1]),
+            (None, None) => Vector2::new(sizes[c][0] / 2.0, sizes[c][1] / 2.0),
+        })
+        .collect();
+    report.focal = estimate_focals(&report.pairs, sizes, &centres, &given);
     let intrinsics: Vec<Intrinsics> = (0..n)
         .map(|c| match &opts.intrinsics {
             Some(k) => k[c],
-            None => Intrinsics::new(
-                report.focal[c].focal_px,
-                sizes[c][0] / 2.0,
-                sizes[c][1] / 2.0,
-            ),
+            None => Intrinsics::new(report.focal[c].focal_px, centres[c].x, centres[c].y),
         })
         .collect();
 
@@ -506,11 +624,7 @@ pub fn calibrate_with_progress(
             None => intrinsics.clone(),
             Some(s) => (0..n)
                 .map(|c| {
-                    Intrinsics::new(
-                        s * sizes[c][0].max(sizes[c][1]),
-                        sizes[c][0] / 2.0,
-                        sizes[c][1] / 2.0,
-                    )
+                    Intrinsics::new(s * sizes[c][0].max(sizes[c][1]), centres[c].x, centres[c].y)
                 })
                 .collect(),
         };
@@ -563,7 +677,7 @@ pub fn calibrate_with_progress(
     let (points0, inliers, structure) = triangulate_all(&rig0, det, &subjects, tau, thr0);
     report.structure = Some(structure);
 
-    progress("[6/7] bundle adjustment (two passes)");
+    progress("[6/7] bundle adjustment (three passes)");
     // 6. Refinement: reprojection (+ bone lengths) with the focal lengths free.
     let detections = gather(det, &subjects, &inliers, tau);
     let mut ropts = RefineOptions::default();
@@ -644,9 +758,57 @@ pub fn calibrate_with_progress(
             "second refinement pass failed, keeping the first: {e}"
         )),
     }
+    // Final pass: the robust loss and the shrinking outlier thresholds scaled to the noise
+    // the second pass measured, on every detection of the subject (the rounds choose the
+    // inliers again, so the gate of the rough robust triangulation no longer binds).
+    let mut profile_detections = detections;
+    let mut profile_opts = ropts.clone();
+    if let Some(fp) = &opts.final_pass {
+        let mut medians: Vec<f64> = refined
+            .report
+            .cameras
+            .iter()
+            .filter_map(|c| c.median_px)
+            .collect();
+        medians.sort_by(f64::total_cmp);
+        if let Some(&m) = medians.get(medians.len() / 2) {
+            // The median of the norm of a 2D isotropic Gaussian error is 1.1774 σ.
+            let sigma = (m / 1.1774).max(0.1);
+            let mut fopts = ropts.clone();
+            fopts.problem.reprojection = Some(ReprojectionOptions {
+                loss: Loss::Huber(fp.huber_sigmas * sigma),
+                ..ReprojectionOptions::default()
+            });
+            fopts.outlier_thresholds_px = fp.threshold_sigmas.iter().map(|k| k * sigma).collect();
+            let all: Vec<Vec<Vec<bool>>> = inliers
+                .iter()
+                .map(|c| c.iter().map(|f| vec![true; f.len()]).collect())
+                .collect();
+            let every = gather(det, &subjects, &all, tau);
+            match refine(&refined.rig, &every, &fopts) {
+                Ok(r) => {
+                    report.final_pass = Some(FinalPassReport {
+                        sigma_px: sigma,
+                        huber_px: fp.huber_sigmas * sigma,
+                        thresholds_px: fopts.outlier_thresholds_px.clone(),
+                    });
+                    let last = fopts.outlier_thresholds_px.last().copied();
+                    profile_detections = match last {
+                        Some(t) => within(&r.rig, &r.points, &every, t),
+                        None => every,
+                    };
+                    profile_opts = fopts;
+                    refined = r;
+                }
+                Err(e) => report.warnings.push(format!(
+                    "final refinement pass failed, keeping the second: {e}"
+                )),
+            }
+        }
+    }
     if opts.focal_uncertainty && opts.intrinsics.is_none() && opts.focal_px.is_none() {
         progress("focal uncertainty: profile of the bundle-adjustment cost");
-        report.focal_uncertainty = focal_profile(&refined.rig, &detections, &ropts);
+        report.focal_uncertainty = focal_profile(&refined.rig, &profile_detections, &profile_opts);
     }
     let mut rig = refined.rig;
     let mut points = refined.points;
@@ -668,6 +830,42 @@ pub fn calibrate_with_progress(
             ));
             return Err(fail(report, e, start));
         }
+    }
+    // A free principal point that wandered far from the image centre was not determined by the
+    // detections (the cost moves little as it trades against the rotation): a diagnosis.
+    if opts.principal_point != Freedom::Fixed && opts.intrinsics.is_none() {
+        for (c, cam) in rig.cameras.iter().enumerate() {
+            let side = sizes[c][0].max(sizes[c][1]);
+            let off = ((cam.intrinsics.cx - sizes[c][0] / 2.0).powi(2)
+                + (cam.intrinsics.cy - sizes[c][1] / 2.0).powi(2))
+            .sqrt();
+            if off > MAX_PRINCIPAL_POINT_OFFSET * side {
+                let e = Error::Degenerate(format!(
+                    "camera {}: the bundle adjustment moved its principal point to ({:.0}, {:.0}) px, {off:.0} px from the image centre (more than {:.0}% of the image side): the detections do not determine it; keep it fixed (the default) or give --principal-point-px",
+                    report.cameras[c],
+                    cam.intrinsics.cx,
+                    cam.intrinsics.cy,
+                    100.0 * MAX_PRINCIPAL_POINT_OFFSET
+                ));
+                return Err(fail(report, e, start));
+            }
+        }
+    }
+    // A focal length that the cost hardly constrains is a guess, and so is the rig built on it.
+    if let Some(u) = report
+        .focal_uncertainty
+        .iter()
+        .filter(|u| u.sigma_pct > MAX_FOCAL_SIGMA_PCT)
+        .max_by(|a, b| a.sigma_pct.total_cmp(&b.sigma_pct))
+    {
+        let e = Error::Degenerate(format!(
+            "camera {}: the detections ({} frames) do not determine its focal length: {:.0} px ± {:.0}% (the profile of the bundle-adjustment cost; above {MAX_FOCAL_SIGMA_PCT}% the rig is a guess); record more motion or give --focal-px",
+            u.camera,
+            det.frames.len(),
+            u.focal_px,
+            u.sigma_pct
+        ));
+        return Err(fail(report, e, start));
     }
 
     // 7. World frame.

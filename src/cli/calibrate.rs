@@ -57,10 +57,20 @@ pub struct CalibrateArgs {
     /// Add bone-length constancy to the bundle adjustment.
     #[arg(long)]
     bone_lengths: bool,
-    /// How the principal point moves in the bundle adjustment: `fixed` (at the image centre),
+    /// Known principal point(s), px: `CX:CY` for every camera, or one per camera separated by
+    /// commas. Default: the image centres. Human motion seldom determines the principal point,
+    /// and each pixel it is off tilts that camera by about 1/f rad.
+    #[arg(long, value_name = "CX:CY[,CX:CY...]", conflicts_with = "intrinsics")]
+    principal_point_px: Option<String>,
+    /// How the principal point moves in the bundle adjustment: `fixed` (at the image centre,
+    /// or at `--principal-point-px`),
     /// `shared` (one offset for every camera) or `per-camera`.
     #[arg(long, value_name = "HOW", default_value = "fixed", value_parser = parse_freedom)]
     principal_point: gcpose::solve::Freedom,
+    /// Skip the final bundle-adjustment pass (Huber at 2 σ̂ and outlier rounds at 6, 4, 3 σ̂,
+    /// σ̂ the noise the second pass measured).
+    #[arg(long)]
+    no_final_pass: bool,
     /// Free the radial distortion k1 in the bundle adjustment.
     #[arg(long)]
     free_k1: bool,
@@ -106,6 +116,33 @@ fn parse_sizes(s: &str, n: usize) -> Result<Vec<[f64; 2]>, Failure> {
         k if k == n => Ok(sizes),
         k => Err(Failure::Input(format!(
             "--image-size: {k} sizes for {n} cameras (give one for all, or one per camera)"
+        ))),
+    }
+}
+
+fn parse_principal_points(s: &str, n: usize) -> Result<Vec<[f64; 2]>, Failure> {
+    let one = |t: &str| -> Result<[f64; 2], Failure> {
+        let bad = || {
+            Failure::Input(format!(
+                "--principal-point-px: `{t}` is not CX:CY (for example 960:540)"
+            ))
+        };
+        let (x, y) = t.trim().split_once(':').ok_or_else(bad)?;
+        let (x, y): (f64, f64) = (
+            x.trim().parse().map_err(|_| bad())?,
+            y.trim().parse().map_err(|_| bad())?,
+        );
+        if !(x.is_finite() && y.is_finite()) {
+            return Err(bad());
+        }
+        Ok([x, y])
+    };
+    let pp: Vec<[f64; 2]> = s.split(',').map(one).collect::<Result<_, _>>()?;
+    match pp.len() {
+        1 => Ok(vec![pp[0]; n]),
+        k if k == n => Ok(pp),
+        k => Err(Failure::Input(format!(
+            "--principal-point-px: {k} points for {n} cameras (give one for all, or one per camera)"
         ))),
     }
 }
@@ -158,8 +195,16 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
         .as_deref()
         .map(|l| super::parse_gc(l, 1.0))
         .transpose()?;
+    opts.principal_points = args
+        .principal_point_px
+        .as_deref()
+        .map(|s| parse_principal_points(s, n))
+        .transpose()?;
     opts.principal_point = args.principal_point;
     opts.free_k1 = args.free_k1;
+    if args.no_final_pass {
+        opts.final_pass = None;
+    }
     opts.seed = args.seed;
     if let Some(h) = args.height {
         if !(h > 0.5 && h < 2.8) {
