@@ -97,6 +97,19 @@ fn demo_refinement_lowers_reprojection_and_keeps_relative_rotations() {
         assert!(a < b, "{}: {b} -> {a}", c["name"]);
     }
     assert_eq!(report["solve"]["rounds"].as_array().map(Vec::len), Some(4));
+    // The uncertainty: camera 1's pose is the gauge, the intrinsics are held (`--free none`).
+    let u = report["solve"]["uncertainty"]["cameras"]
+        .as_array()
+        .expect("uncertainty per camera");
+    assert_eq!(u.len(), 4);
+    assert!(u[0]["rotation_deg"].is_null() && u[0]["centre"].is_null());
+    for c in u {
+        assert!(c["fx_px"].is_null() && c["cx_px"].is_null(), "{c}");
+    }
+    for c in &u[1..] {
+        let r = c["rotation_deg"].as_f64().expect("free rotation");
+        assert!(r > 0.0 && r < 1.0, "{c}");
+    }
     let dr = max_relative_rotation_deg(&out.join("calibration.toml"), &demo_calibration());
     eprintln!("largest relative rotation change {dr:.3} deg");
     assert!(dr < 1.5, "{dr} deg");
@@ -110,6 +123,45 @@ fn demo_refinement_lowers_reprojection_and_keeps_relative_rotations() {
     );
     assert_eq!(lines.len(), 5 + 100, "header + 100 frames");
     assert!(out.join("points3d.json").is_file());
+}
+
+/// With the principal points free, the report shows what the detections leave undetermined:
+/// every principal point is uncertain by tens of pixels, the focal lengths by a few percent.
+#[test]
+fn demo_uncertainty_shows_the_principal_point_undetermined() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let out = tmp.path().join("refined");
+    let o = refine(
+        &demo_calibration(),
+        &demo_keypoints(),
+        &out,
+        &[
+            "--layout",
+            "body25b",
+            "--free",
+            "focal,pp",
+            "--loss",
+            "huber:5",
+            "--outliers",
+            "15,10,6",
+            "--json",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: Value = serde_json::from_slice(&o.stdout).expect("stdout is JSON");
+    let u = &report["solve"]["uncertainty"];
+    let sigma = u["sigma"].as_f64().expect("σ̂");
+    assert!(sigma > 1.0 && sigma < 6.0, "σ̂ {sigma} px");
+    for c in u["cameras"].as_array().expect("cameras") {
+        let (cx, cy) = (
+            c["cx_px"].as_f64().expect("cx"),
+            c["cy_px"].as_f64().expect("cy"),
+        );
+        let f = c["fx_pct"].as_f64().expect("fx");
+        eprintln!("{}: σ cx {cx:.1} px, cy {cy:.1} px, fx {f:.2}%", c["name"]);
+        assert!(cx > 10.0 && cy > 10.0, "{c}");
+        assert!(f > 0.1 && f < 20.0, "{c}");
+    }
 }
 
 /// A synthetic capture (ring of 5, Gaussian noise 1 px) refined from its true rig with two

@@ -317,6 +317,43 @@ fn summary(args: &RefineArgs, r: &Report) -> String {
         px(r.median_reprojection_before_px),
         px(r.median_reprojection_after_px)
     );
+    match &r.solve.uncertainty {
+        Some(u) => {
+            let _ = writeln!(
+                s,
+                "how well each camera is determined (one σ, relative to the gauge; σ̂ = {:.2} px):",
+                u.sigma
+            );
+            let _ = writeln!(
+                s,
+                "  {:<16} {:>12} {:>12} {:>10} {:>10} {:>10}",
+                "camera", "rotation °", "centre", "fx px", "fx %", "cx, cy px"
+            );
+            let f = |v: Option<f64>, p: usize| v.map_or("held".into(), |v| format!("{v:.p$}"));
+            for c in &u.cameras {
+                let pp = match (c.cx_px, c.cy_px) {
+                    (Some(x), Some(y)) => format!("{x:.1}, {y:.1}"),
+                    _ => "held".into(),
+                };
+                let _ = writeln!(
+                    s,
+                    "  {:<16} {:>12} {:>12} {:>10} {:>10} {:>10}",
+                    c.name,
+                    f(c.rotation_deg, 4),
+                    f(c.centre, 4),
+                    f(c.fx_px, 1),
+                    f(c.fx_pct, 2),
+                    pp
+                );
+            }
+        }
+        None => {
+            let _ = writeln!(
+                s,
+                "uncertainty: not available (the reduced system is singular at the solution: some parameter combination is not determined)"
+            );
+        }
+    }
     let _ = writeln!(s, "written: {}", args.out.display());
     s
 }

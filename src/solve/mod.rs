@@ -31,9 +31,15 @@
 //! camera system is solved by dense Cholesky (nalgebra) or faer's sparse Cholesky
 //! ([`LinearSolver`]). Residuals, Jacobians and the reduction run in parallel (rayon) over
 //! chunks of point groups with per-chunk partial sums. Analytic Jacobians everywhere.
+//!
+//! **Uncertainty** ([`covariance`]): at the optimum, the marginal covariance of the camera
+//! parameters `σ̂² S⁻¹` from the reduced camera system at zero damping, mapped to rotation
+//! angle, centre, focal length, principal point and distortion per camera
+//! ([`RefineReport::uncertainty`]).
 
 mod bone_length;
 pub mod camera_residual;
+pub mod covariance;
 pub mod gc_family;
 pub mod levenberg_marquardt;
 pub mod options;
@@ -50,6 +56,7 @@ mod sparse;
 pub mod synthetic;
 
 pub use camera_residual::{CameraBlock, CameraResidualFamily};
+pub use covariance::{CameraUncertainty, Uncertainty, uncertainty};
 pub use levenberg_marquardt::{SolveSummary, Termination, solve};
 pub use options::{
     BoneLengthOptions, FamilyOptions, Freedom, Gauge, GcOptions, IntrinsicsOptions, LinearSolver,

@@ -75,6 +75,9 @@ pub struct RefineReport {
     pub rounds: Vec<Round>,
     /// The gauge, in words.
     pub gauge: String,
+    /// How well the last round's solution determines each camera parameter (one σ, relative
+    /// to the gauge); `None` when the reduced system is singular there.
+    pub uncertainty: Option<super::covariance::Uncertainty>,
 }
 
 /// A detection: the pixel (distorted, as in the image) and its confidence.
@@ -287,6 +290,7 @@ pub fn refine(
         last = Some((problem, state, index));
     }
     let (problem, state, _) = last.ok_or_else(|| Error::Degenerate("no solve was run".into()))?;
+    let uncertainty = super::covariance::uncertainty(&problem, &state);
     let mut errors: Vec<Vec<f64>> = vec![Vec::new(); rig.len()];
     for i in 0..problem.num_points() {
         for o in problem.observations(i) {
@@ -346,6 +350,7 @@ pub fn refine(
         cameras,
         rounds,
         gauge,
+        uncertainty,
     };
     Ok(Refinement {
         rig: state.rig,
