@@ -436,6 +436,126 @@ fn chunk_len(groups: usize) -> usize {
     groups.div_ceil(8 * rayon::current_num_threads()).max(1)
 }
 
+/// Most free parameters of one camera (the columns of a [`ColumnMap`]).
+const MAX_CAMERA_COLS: usize = FULL_CAMERA_PARAMS;
+
+/// Eliminates one point (a group of one, no bone terms) into `red`, fixed-size throughout:
+/// the camera blocks `J_cᵀ J_c` go straight into `S`, `Y = L⁻¹ H_pc` and `z = L⁻¹ g_p` are
+/// written into the cache entry (`data`, `[L | D_p | g_p | z | Y]` as for the general
+/// groups) or into `scratch` when nothing is kept. `false` on a block that is not positive
+/// definite.
+#[allow(clippy::too_many_arguments)]
+fn eliminate_point(
+    problem: &Problem,
+    state: &State,
+    maps: &[ColumnMap],
+    i: usize,
+    lambda: f64,
+    red: &mut Reduced,
+    cols: &mut Vec<usize>,
+    data: &mut Vec<f64>,
+) -> bool {
+    let loss = problem.reprojection.loss;
+    let x = &state.points[i];
+    let obs = problem.observations(i);
+    cols.clear();
+    for o in obs {
+        cols.extend_from_slice(&maps[o.camera].cols);
+    }
+    let m = cols.len();
+    let start = data.len();
+    data.resize(start + 18 + 3 * m, 0.0);
+    let (head, y) = data[start..].split_at_mut(18);
+    let mut h = [0.0f64; 6]; // lower triangle of H_pp: 00, 10, 20, 11, 21, 22
+    let mut gp = [0.0f64; 3];
+    let mut off = 0;
+    let mut jac = [0.0f64; 2 * (3 + MAX_CAMERA_COLS)];
+    for o in obs {
+        let lin = reprojection::linearize(&state.rig.cameras[o.camera], x, &o.pixel);
+        let map = &maps[o.camera];
+        let nc = map.cols.len();
+        let jac = &mut jac[..2 * (3 + nc)];
+        jac[..6].copy_from_slice(&lin.d_point);
+        map.apply(&lin.d_camera, 2, FULL_CAMERA_PARAMS, &mut jac[6..]);
+        let mut r = lin.r;
+        let sq = r[0] * r[0] + r[1] * r[1];
+        Corrector::new(sq, loss.evaluate(sq), problem.obs_weight(o)).apply(&mut r, jac);
+        let (jp, jc) = jac.split_at(6);
+        let dot = |a: &[f64], b: &[f64]| a[0] * b[0] + a[1] * b[1];
+        let p = [&jp[0..2], &jp[2..4], &jp[4..6]];
+        for a in 0..3 {
+            gp[a] += dot(p[a], &r);
+        }
+        h[0] += dot(p[0], p[0]);
+        h[1] += dot(p[1], p[0]);
+        h[2] += dot(p[2], p[0]);
+        h[3] += dot(p[1], p[1]);
+        h[4] += dot(p[2], p[1]);
+        h[5] += dot(p[2], p[2]);
+        for b in 0..nc {
+            let cb = &jc[2 * b..2 * b + 2];
+            let col = &mut y[3 * (off + b)..3 * (off + b) + 3];
+            for a in 0..3 {
+                col[a] = dot(p[a], cb);
+            }
+            let gb = map.cols[b];
+            let g = dot(cb, &r);
+            red.gc[gb] += g;
+            red.rhs[gb] += g;
+            red.diag[gb] += dot(cb, cb);
+            for a in b..nc {
+                let ga = map.cols[a];
+                let v = dot(&jc[2 * a..2 * a + 2], cb);
+                let (ri, rj) = if ga >= gb { (ga, gb) } else { (gb, ga) };
+                red.s[(ri, rj)] += if a != b && ga == gb { 2.0 * v } else { v };
+            }
+        }
+        off += nc;
+    }
+    red.gradient_max = gp.iter().fold(red.gradient_max, |a, v| a.max(v.abs()));
+    // Cholesky of H_pp + λ D_p, 3 x 3.
+    let dp = [
+        clamp_diagonal(h[0]),
+        clamp_diagonal(h[3]),
+        clamp_diagonal(h[5]),
+    ];
+    let (a00, a11, a22) = (
+        h[0] + lambda * dp[0],
+        h[3] + lambda * dp[1],
+        h[5] + lambda * dp[2],
+    );
+    let l00 = a00.sqrt();
+    let l10 = h[1] / l00;
+    let l20 = h[2] / l00;
+    let d1 = a11 - l10 * l10;
+    let l11 = d1.sqrt();
+    let l21 = (h[4] - l20 * l10) / l11;
+    let d2 = a22 - l20 * l20 - l21 * l21;
+    let l22 = d2.sqrt();
+    if !(a00 > 0.0 && d1 > 0.0 && d2 > 0.0 && l00.is_finite() && l11.is_finite() && l22.is_finite())
+    {
+        data.truncate(start);
+        return false;
+    }
+    let forward = |v: &mut [f64]| {
+        v[0] /= l00;
+        v[1] = (v[1] - l10 * v[0]) / l11;
+        v[2] = (v[2] - l20 * v[0] - l21 * v[1]) / l22;
+    };
+    let mut z = gp;
+    forward(&mut z);
+    for (a, col) in y.chunks_exact_mut(3).enumerate() {
+        forward(col);
+        red.rhs[cols[a]] -= col[0] * z[0] + col[1] * z[1] + col[2] * z[2];
+    }
+    // [L (3 x 3, column-major lower) | D_p | g_p | z].
+    head[..9].copy_from_slice(&[l00, l10, l20, 0.0, l11, l21, 0.0, 0.0, l22]);
+    head[9..12].copy_from_slice(&dp);
+    head[12..15].copy_from_slice(&gp);
+    head[15..18].copy_from_slice(&z);
+    true
+}
+
 /// Linearizes every family at `state` and eliminates the points with damping `λ`; with
 /// `cache`, keeps the per-group factors for [`back_substitute`] (when they fit).
 pub(crate) fn reduce(
@@ -444,6 +564,18 @@ pub(crate) fn reduce(
     maps: &[ColumnMap],
     lambda: f64,
     cache: &mut Vec<ChunkCache>,
+) -> Reduced {
+    reduce_with(problem, state, maps, lambda, cache, true)
+}
+
+/// [`reduce`], with the fixed-size path for groups of one point allowed or not.
+fn reduce_with(
+    problem: &Problem,
+    state: &State,
+    maps: &[ColumnMap],
+    lambda: f64,
+    cache: &mut Vec<ChunkCache>,
+    fast: bool,
 ) -> Reduced {
     let n = problem.layout.num_reduced;
     let ng = problem.groups.len();
@@ -464,6 +596,8 @@ pub(crate) fn reduce(
         })
         .sum();
     let keep = est <= CACHE_BUDGET;
+    // Groups of one point without bone terms take the fixed-size path.
+    let single = fast && problem.bones.is_none() && problem.groups.iter().all(|r| r.len() == 1);
     let starts: Vec<usize> = (0..ng).step_by(chunk).collect();
     // One cache per chunk, reused between calls (keeps its capacity: no page faults).
     cache.resize_with(starts.len(), ChunkCache::default);
@@ -477,6 +611,37 @@ pub(crate) fn reduce(
             cc.cols.clear();
             cc.entries.clear();
             let mut sc = Scratch::default();
+            if single {
+                let mut cols = Vec::new();
+                for g in g0..(g0 + chunk).min(ng) {
+                    let i = problem.groups[g].start;
+                    let at = cc.data.len();
+                    if !eliminate_point(
+                        problem,
+                        state,
+                        maps,
+                        i,
+                        lambda,
+                        &mut red,
+                        &mut cols,
+                        &mut cc.data,
+                    ) {
+                        red.ok = false;
+                        continue;
+                    }
+                    let m = cols.len();
+                    sc.rows
+                        .push(&cols, &cc.data[at + 18..at + 18 + 3 * m], 3, &mut red.s);
+                    if keep {
+                        cc.entries.push((at, cc.cols.len(), 3, m));
+                        cc.cols.extend_from_slice(&cols);
+                    } else {
+                        cc.data.truncate(at);
+                    }
+                }
+                sc.rows.flush(&mut red.s);
+                return red;
+            }
             for g in g0..(g0 + chunk).min(ng) {
                 let sys = &mut sc.sys;
                 sys.build(problem, state, maps, g, true);
@@ -581,18 +746,23 @@ pub(super) fn add_camera_terms(
     }
 }
 
-/// `δp = -L⁻ᵀ (z + Y δc)` for one group from its factor `l`, with `δpᵀ g_p` and `Σ D_p δp²`.
+/// `δp = -L⁻ᵀ (z + Y δc)` for one group from its factor `l`, appended to `out`, with `δpᵀ g_p`
+/// and `Σ D_p δp²`; `x` is scratch.
+#[allow(clippy::too_many_arguments)]
 fn solve_group(
     l: &[f64],
     dp: &[f64],
     gp: &[f64],
-    rhs: Vec<f64>,
+    z: &[f64],
     y: &[f64],
     cols: &[usize],
     delta_c: &[f64],
-) -> (Vec<Vector3<f64>>, f64, f64) {
-    let n3 = rhs.len();
-    let mut x = rhs;
+    x: &mut Vec<f64>,
+    out: &mut Vec<Vector3<f64>>,
+) -> (f64, f64) {
+    let n3 = z.len();
+    x.clear();
+    x.extend_from_slice(z);
     for (c, &k) in cols.iter().enumerate() {
         let d = delta_c[k];
         for (xi, yi) in x.iter_mut().zip(&y[c * n3..(c + 1) * n3]) {
@@ -610,10 +780,8 @@ fn solve_group(
     x.iter_mut().for_each(|v| *v = -*v);
     let dg = x.iter().zip(gp).map(|(a, b)| a * b).sum::<f64>();
     let dd: f64 = x.iter().zip(dp).map(|(v, d)| d * v * v).sum();
-    let pts = (0..n3 / 3)
-        .map(|k| Vector3::new(x[3 * k], x[3 * k + 1], x[3 * k + 2]))
-        .collect();
-    (pts, dg, dd)
+    out.extend((0..n3 / 3).map(|k| Vector3::new(x[3 * k], x[3 * k + 1], x[3 * k + 2])));
+    (dg, dd)
 }
 
 /// Back-substitution `δp = -(H_pp + λ D_p)⁻¹ (g_p + H_pc δc)` for every point, with
@@ -629,28 +797,38 @@ pub(crate) fn back_substitute(
 ) -> Option<(Vec<Vector3<f64>>, f64, f64)> {
     type Part = (Vec<Vector3<f64>>, f64, f64);
     let parts: Option<Vec<Part>> = if !cache.is_empty() || problem.groups.is_empty() {
-        cache
-            .par_iter()
-            .flat_map_iter(|cc| {
-                cc.entries.iter().map(move |&(d, c, n3, m)| {
-                    let data = &cc.data[d..];
-                    let (l, rest) = data.split_at(n3 * n3);
-                    let (dp, rest) = rest.split_at(n3);
-                    let (gp, rest) = rest.split_at(n3);
-                    let (z, rest) = rest.split_at(n3);
-                    let y = &rest[..n3 * m];
-                    Some(solve_group(
-                        l,
-                        dp,
-                        gp,
-                        z.to_vec(),
-                        y,
-                        &cc.cols[c..c + m],
-                        delta_c,
-                    ))
+        Some(
+            cache
+                .par_iter()
+                .map(|cc| {
+                    let mut pts = Vec::with_capacity(cc.entries.len());
+                    let (mut dg, mut dd) = (0.0, 0.0);
+                    let mut x = Vec::new();
+                    for &(d, c, n3, m) in &cc.entries {
+                        let data = &cc.data[d..];
+                        let (l, rest) = data.split_at(n3 * n3);
+                        let (dp, rest) = rest.split_at(n3);
+                        let (gp, rest) = rest.split_at(n3);
+                        let (z, rest) = rest.split_at(n3);
+                        let y = &rest[..n3 * m];
+                        let (a, b) = solve_group(
+                            l,
+                            dp,
+                            gp,
+                            z,
+                            y,
+                            &cc.cols[c..c + m],
+                            delta_c,
+                            &mut x,
+                            &mut pts,
+                        );
+                        dg += a;
+                        dd += b;
+                    }
+                    (pts, dg, dd)
                 })
-            })
-            .collect()
+                .collect(),
+        )
     } else {
         problem
             .groups
@@ -669,9 +847,20 @@ pub(crate) fn back_substitute(
                 for c in 0..sys.cols.len() {
                     sys.forward(&mut y[c * n3..(c + 1) * n3]);
                 }
-                let out = solve_group(&sys.hpp, &sys.dp, &gp, z, &y, &sys.cols, delta_c);
+                let mut pts = Vec::with_capacity(n3 / 3);
+                let (a, b) = solve_group(
+                    &sys.hpp,
+                    &sys.dp,
+                    &gp,
+                    &z,
+                    &y,
+                    &sys.cols,
+                    delta_c,
+                    &mut Vec::new(),
+                    &mut pts,
+                );
                 sys.w = y;
-                Some(out)
+                Some((pts, a, b))
             })
             .collect()
     };
@@ -702,6 +891,10 @@ mod tests {
     /// A small perturbed problem with every family on: reprojection (Cauchy, confidences),
     /// bone lengths (Huber), Sampson (soft L1), free focal, principal point and k1.
     fn small_problem(seed: u64, smooth: bool) -> (Problem, State) {
+        small_problem_with(seed, smooth, true)
+    }
+
+    fn small_problem_with(seed: u64, smooth: bool, bones: bool) -> (Problem, State) {
         let spec = SceneSpec {
             cameras: 3,
             frames: 5,
@@ -739,7 +932,7 @@ mod tests {
                 loss: Loss::Cauchy(2.0),
                 use_confidence: true,
             }),
-            bone_length: Some(BoneLengthOptions {
+            bone_length: bones.then(|| BoneLengthOptions {
                 loss: Loss::Huber(1.0),
                 ..BoneLengthOptions::new(scene.bones.clone())
             }),
@@ -777,6 +970,39 @@ mod tests {
             )
             .expect("valid family");
         (problem, state)
+    }
+
+    /// The fixed-size path for groups of one point gives the general path's reduced system
+    /// and back-substitution.
+    #[test]
+    fn single_point_path_matches_the_general_groups() {
+        let (problem, state) = small_problem_with(4, false, false);
+        assert!(problem.groups.iter().all(|r| r.len() == 1));
+        let maps = problem.layout.column_maps(&state.rig);
+        let (mut c1, mut c2) = (Vec::new(), Vec::new());
+        let lambda = 1e-3;
+        let fast = reduce_with(&problem, &state, &maps, lambda, &mut c1, true);
+        let general = reduce_with(&problem, &state, &maps, lambda, &mut c2, false);
+        assert!(fast.ok && general.ok);
+        let close = |a: &[f64], b: &[f64], what: &str| {
+            let scale = b.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+            for (k, (x, y)) in a.iter().zip(b).enumerate() {
+                assert!((x - y).abs() <= 1e-12 * scale, "{what}[{k}]: {x} vs {y}");
+            }
+        };
+        close(fast.s.as_slice(), general.s.as_slice(), "S");
+        close(fast.rhs.as_slice(), general.rhs.as_slice(), "rhs");
+        close(fast.gc.as_slice(), general.gc.as_slice(), "g_c");
+        close(fast.diag.as_slice(), general.diag.as_slice(), "diag");
+        assert!((fast.gradient_max - general.gradient_max).abs() <= 1e-12 * general.gradient_max);
+        let delta_c: Vec<f64> = (0..problem.layout.num_reduced)
+            .map(|k| 1e-3 * ((k as f64) * 0.7).sin())
+            .collect();
+        let a = back_substitute(&problem, &state, &maps, lambda, &delta_c, &c1).expect("fast");
+        let b = back_substitute(&problem, &state, &maps, lambda, &delta_c, &c2).expect("general");
+        let flat = |v: &[Vector3<f64>]| v.iter().flat_map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>();
+        close(&flat(&a.0), &flat(&b.0), "δp");
+        close(&[a.1, a.2], &[b.1, b.2], "model terms");
     }
 
     /// The reduced gradient `g_c` (every family, robust losses and weights included) against
