@@ -439,6 +439,40 @@ fn chunk_len(groups: usize) -> usize {
 /// Most free parameters of one camera (the columns of a [`ColumnMap`]).
 const MAX_CAMERA_COLS: usize = FULL_CAMERA_PARAMS;
 
+/// One camera's `J_cᵀ J_c` (lower triangle, `MAX_CAMERA_COLS` leading dimension) and
+/// `J_cᵀ r`, summed over the observations of a chunk before they go into `S`.
+#[derive(Clone)]
+struct CameraBlockSums {
+    h: [f64; MAX_CAMERA_COLS * MAX_CAMERA_COLS],
+    g: [f64; MAX_CAMERA_COLS],
+}
+
+impl Default for CameraBlockSums {
+    fn default() -> Self {
+        Self {
+            h: [0.0; MAX_CAMERA_COLS * MAX_CAMERA_COLS],
+            g: [0.0; MAX_CAMERA_COLS],
+        }
+    }
+}
+
+impl CameraBlockSums {
+    /// Adds the sums into `red` over the camera's global columns `cols` (two local entries
+    /// on one global diagonal entry when shared parameters make them equal).
+    fn scatter(&self, cols: &[usize], red: &mut Reduced) {
+        for (b, &gb) in cols.iter().enumerate() {
+            red.gc[gb] += self.g[b];
+            red.rhs[gb] += self.g[b];
+            red.diag[gb] += self.h[b + MAX_CAMERA_COLS * b];
+            for (a, &ga) in cols.iter().enumerate().skip(b) {
+                let v = self.h[a + MAX_CAMERA_COLS * b];
+                let (ri, rj) = if ga >= gb { (ga, gb) } else { (gb, ga) };
+                red.s[(ri, rj)] += if a != b && ga == gb { 2.0 * v } else { v };
+            }
+        }
+    }
+}
+
 /// Eliminates one point (a group of one, no bone terms) into `red`, fixed-size throughout:
 /// the camera blocks `J_cᵀ J_c` go straight into `S`, `Y = L⁻¹ H_pc` and `z = L⁻¹ g_p` are
 /// written into the cache entry (`data`, `[L | D_p | g_p | z | Y]` as for the general
@@ -452,6 +486,7 @@ fn eliminate_point(
     i: usize,
     lambda: f64,
     red: &mut Reduced,
+    blocks: &mut [CameraBlockSums],
     cols: &mut Vec<usize>,
     data: &mut Vec<f64>,
 ) -> bool {
@@ -498,16 +533,13 @@ fn eliminate_point(
             for a in 0..3 {
                 col[a] = dot(p[a], cb);
             }
-            let gb = map.cols[b];
-            let g = dot(cb, &r);
-            red.gc[gb] += g;
-            red.rhs[gb] += g;
-            red.diag[gb] += dot(cb, cb);
+        }
+        let blk = &mut blocks[o.camera];
+        for b in 0..nc {
+            let cb = &jc[2 * b..2 * b + 2];
+            blk.g[b] += dot(cb, &r);
             for a in b..nc {
-                let ga = map.cols[a];
-                let v = dot(&jc[2 * a..2 * a + 2], cb);
-                let (ri, rj) = if ga >= gb { (ga, gb) } else { (gb, ga) };
-                red.s[(ri, rj)] += if a != b && ga == gb { 2.0 * v } else { v };
+                blk.h[a + MAX_CAMERA_COLS * b] += dot(&jc[2 * a..2 * a + 2], cb);
             }
         }
         off += nc;
@@ -613,6 +645,7 @@ fn reduce_with(
             let mut sc = Scratch::default();
             if single {
                 let mut cols = Vec::new();
+                let mut blocks = vec![CameraBlockSums::default(); maps.len()];
                 for g in g0..(g0 + chunk).min(ng) {
                     let i = problem.groups[g].start;
                     let at = cc.data.len();
@@ -623,6 +656,7 @@ fn reduce_with(
                         i,
                         lambda,
                         &mut red,
+                        &mut blocks,
                         &mut cols,
                         &mut cc.data,
                     ) {
@@ -640,6 +674,9 @@ fn reduce_with(
                     }
                 }
                 sc.rows.flush(&mut red.s);
+                for (b, map) in blocks.iter().zip(maps) {
+                    b.scatter(&map.cols, &mut red);
+                }
                 return red;
             }
             for g in g0..(g0 + chunk).min(ng) {
@@ -784,6 +821,33 @@ fn solve_group(
     (dg, dd)
 }
 
+/// [`solve_group`] for one point (`n3 = 3`), on the stack.
+fn solve_point(
+    l: &[f64],
+    dp: &[f64],
+    gp: &[f64],
+    z: &[f64],
+    y: &[f64],
+    cols: &[usize],
+    delta_c: &[f64],
+) -> (Vector3<f64>, [f64; 2]) {
+    let mut x = [z[0], z[1], z[2]];
+    for (yc, &k) in y.chunks_exact(3).zip(cols) {
+        let d = delta_c[k];
+        x[0] += yc[0] * d;
+        x[1] += yc[1] * d;
+        x[2] += yc[2] * d;
+    }
+    // L⁻ᵀ, L lower (column-major 3 x 3).
+    x[2] /= l[8];
+    x[1] = (x[1] - l[5] * x[2]) / l[4];
+    x[0] = (x[0] - l[1] * x[1] - l[2] * x[2]) / l[0];
+    let v = Vector3::new(-x[0], -x[1], -x[2]);
+    let dg = v.x * gp[0] + v.y * gp[1] + v.z * gp[2];
+    let dd = dp[0] * v.x * v.x + dp[1] * v.y * v.y + dp[2] * v.z * v.z;
+    (v, [dg, dd])
+}
+
 /// Back-substitution `δp = -(H_pp + λ D_p)⁻¹ (g_p + H_pc δc)` for every point, with
 /// `Σ δpᵀ g_p` and `Σ D_p δp²` for the model reduction, from the cache of [`reduce`] or by
 /// re-linearizing. `None` on a singular block.
@@ -811,6 +875,13 @@ pub(crate) fn back_substitute(
                         let (gp, rest) = rest.split_at(n3);
                         let (z, rest) = rest.split_at(n3);
                         let y = &rest[..n3 * m];
+                        if n3 == 3 {
+                            let (a, b) = solve_point(l, dp, gp, z, y, &cc.cols[c..c + m], delta_c);
+                            pts.push(a);
+                            dg += b[0];
+                            dd += b[1];
+                            continue;
+                        }
                         let (a, b) = solve_group(
                             l,
                             dp,
@@ -1003,6 +1074,10 @@ mod tests {
         let flat = |v: &[Vector3<f64>]| v.iter().flat_map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>();
         close(&flat(&a.0), &flat(&b.0), "δp");
         close(&[a.1, a.2], &[b.1, b.2], "model terms");
+        // Without a cache the back-substitution re-linearizes through the general groups.
+        let c = back_substitute(&problem, &state, &maps, lambda, &delta_c, &[]).expect("no cache");
+        close(&flat(&a.0), &flat(&c.0), "δp, re-linearized");
+        close(&[a.1, a.2], &[c.1, c.2], "model terms, re-linearized");
     }
 
     /// The reduced gradient `g_c` (every family, robust losses and weights included) against
