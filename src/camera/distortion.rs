@@ -74,6 +74,7 @@ impl Distortion {
     }
 
     /// Distorts a normalized point.
+    #[inline]
     pub fn distort(&self, xn: &Vector2<f64>) -> Vector2<f64> {
         let (x, y) = (xn.x, xn.y);
         let r2 = x * x + y * y;
@@ -91,6 +92,7 @@ impl Distortion {
     }
 
     /// `d distort / d xn`.
+    #[inline]
     pub fn d_distort_d_point(&self, xn: &Vector2<f64>) -> Matrix2<f64> {
         let (x, y) = (xn.x, xn.y);
         let r2 = x * x + y * y;
@@ -119,6 +121,7 @@ impl Distortion {
     }
 
     /// `d distort / d [k1, k2, p1, p2, k3]`.
+    #[inline]
     pub fn d_distort_d_params(&self, xn: &Vector2<f64>) -> Matrix2x5<f64> {
         let (x, y) = (xn.x, xn.y);
         let r2 = x * x + y * y;

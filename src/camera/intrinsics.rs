@@ -88,6 +88,7 @@ impl Intrinsics {
     }
 
     /// Pixel of a (distorted) normalized image point.
+    #[inline]
     pub fn to_pixel(&self, xn: &Vector2<f64>) -> Vector2<f64> {
         Vector2::new(
             self.fx * xn.x + self.skew * xn.y + self.cx,
@@ -102,11 +103,13 @@ impl Intrinsics {
     }
 
     /// `d pixel / d xn`.
+    #[inline]
     pub fn d_pixel_d_normalized(&self) -> Matrix2<f64> {
         Matrix2::new(self.fx, self.skew, 0.0, self.fy)
     }
 
     /// `d pixel / d [fx, fy, cx, cy, skew]` at the normalized point `xn`.
+    #[inline]
     pub fn d_pixel_d_params(&self, xn: &Vector2<f64>) -> Matrix2x5<f64> {
         Matrix2x5::new(xn.x, 0.0, 1.0, 0.0, xn.y, 0.0, xn.y, 0.0, 1.0, 0.0)
     }

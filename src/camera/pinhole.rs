@@ -101,6 +101,7 @@ impl Camera {
 
     /// Projects a world point to a pixel, through the distortion. No cheirality test: check
     /// [`Camera::depth`] when the point may lie behind the camera.
+    #[inline]
     pub fn project(&self, x: &Vector3<f64>) -> Vector2<f64> {
         let xc = self.pose.transform(x);
         let xn = Vector2::new(xc.x / xc.z, xc.y / xc.z);
@@ -108,6 +109,7 @@ impl Camera {
     }
 
     /// Projects a world point and returns every analytic derivative.
+    #[inline]
     pub fn project_with_jacobians(&self, x: &Vector3<f64>) -> ProjectionJacobians {
         let rx = self.pose.r * x;
         let xc = rx + self.pose.t;

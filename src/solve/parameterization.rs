@@ -65,6 +65,7 @@ pub(crate) struct ColumnMap {
 impl ColumnMap {
     /// Free-parameter Jacobian (`rows × cols.len()`, column-major into `out`) from a full
     /// Jacobian given column-major with `full_cols` columns (16 or 11; columns beyond are 0).
+    #[inline]
     pub fn apply(&self, full: &[f64], rows: usize, full_cols: usize, out: &mut [f64]) {
         debug_assert_eq!(out.len(), rows * self.cols.len());
         for (q, terms) in self.recipe.iter().enumerate() {

@@ -17,12 +17,14 @@ pub(crate) struct Reprojection {
 }
 
 /// The residual alone.
+#[inline]
 pub(crate) fn residual(cam: &Camera, x: &Vector3<f64>, m: &Vector2<f64>) -> [f64; 2] {
     let p = cam.project(x) - m;
     [p.x, p.y]
 }
 
 /// The residual with its Jacobians.
+#[inline]
 pub(crate) fn linearize(cam: &Camera, x: &Vector3<f64>, m: &Vector2<f64>) -> Reprojection {
     let j = cam.project_with_jacobians(x);
     let mut d_camera = [0.0; 2 * FULL_CAMERA_PARAMS];

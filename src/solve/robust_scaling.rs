@@ -24,6 +24,7 @@ pub struct Corrector {
 impl Corrector {
     /// The corrector for a block of squared norm `s`, loss values `rho = [ρ, ρ', ρ'']` and
     /// weight `w >= 0`.
+    #[inline]
     pub fn new(s: f64, rho: [f64; 3], w: f64) -> Self {
         let sqrt_rho1 = (w * rho[1]).max(0.0).sqrt();
         if s == 0.0 || rho[2] <= 0.0 || rho[1] <= 0.0 {
@@ -49,6 +50,7 @@ impl Corrector {
 
     /// Rescales a residual `r` (length `m`) and its Jacobian `jac` (column-major, `m` rows),
     /// in place.
+    #[inline]
     pub fn apply(&self, r: &mut [f64], jac: &mut [f64]) {
         let m = r.len();
         debug_assert_eq!(jac.len() % m.max(1), 0);
