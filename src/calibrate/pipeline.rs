@@ -41,9 +41,11 @@ pub struct CalibrateOptions {
     /// gives a median relative rotation error of 1.71° against 1.66°.
     pub outlier_thresholds_px: Vec<f64>,
     /// The Gröbner-basis families (GB-2/3/4) in the refinement, next to the reprojection
-    /// error. Default none: on the demo, GB-2 + GB-3 + GB-4 at weight 1 lowered the median
-    /// focal error from 4.3% to 3.7% (worst camera 10.8% to 3.9%) but raised the median
-    /// relative rotation error from 1.66° to 1.78°, at about three times the run time.
+    /// error. Default none. On the demo, GB-2 + GB-3 + GB-4 at weight 1 with the soft-L1
+    /// loss (as `gcpose calibrate --gc` sets it) lowered the median relative rotation error
+    /// from 1.66° to 1.56° and the median focal error from 3.4% to 1.7%, at ten times the run
+    /// time; on the synthetic Human3.6M scene (10% uniform outliers) GB-2 drove the rig to a
+    /// degenerate solution (focal lengths 196% off), which the focal-profile diagnosis stops.
     pub gc: Option<crate::solve::GcOptions>,
     /// Add the bone-length constancy family to the refinement (needs `body`). Default false:
     /// on the Pose2Sim demo (a person balancing on a beam) it left one focal length 14% off

@@ -190,11 +190,17 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
             ))
         })?;
     opts.bone_length = args.bone_lengths;
+    // The Gröbner-basis residuals take the reprojection's robust loss: with a trivial loss,
+    // gross outliers in the detections drive the rig to a degenerate solution.
     opts.gc = args
         .gc
         .as_deref()
         .map(|l| super::parse_gc(l, 1.0))
-        .transpose()?;
+        .transpose()?
+        .map(|mut g| {
+            g.family.loss = opts.loss;
+            g
+        });
     opts.principal_points = args
         .principal_point_px
         .as_deref()
