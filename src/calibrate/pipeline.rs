@@ -404,12 +404,12 @@ pub const MAX_FOCAL_SIGMA_PCT: f64 = 20.0;
 /// demo, `--principal-point shared` drove it 820 px off, with a rig 45° wrong.
 pub const MAX_PRINCIPAL_POINT_OFFSET: f64 = 0.1;
 
-/// The refinement's input `[camera][frame][keypoint]`: the subject's confident inlier
-/// observations.
+/// The refinement's input `[camera][frame][keypoint]`: the subject's confident observations,
+/// only the inliers (`inliers[c][f][j]`) when given.
 fn gather(
     det: &Detections,
     subjects: &[Vec<Option<usize>>],
-    inliers: &[Vec<Vec<bool>>],
+    inliers: Option<&[Vec<Vec<bool>>]>,
     tau: f64,
 ) -> crate::solve::Detections {
     (0..det.num_cameras())
@@ -418,7 +418,7 @@ fn gather(
                 .map(|f| {
                     (0..det.num_keypoints)
                         .map(|j| {
-                            if inliers[c][f][j] {
+                            if inliers.is_none_or(|i| i[c][f][j]) {
                                 observation(det, subjects, c, f, j, tau)
                             } else {
                                 None
@@ -681,7 +681,7 @@ pub fn calibrate_with_progress(
 
     progress("[6/7] bundle adjustment (three passes)");
     // 6. Refinement: reprojection (+ bone lengths) with the focal lengths free.
-    let detections = gather(det, &subjects, &inliers, tau);
+    let detections = gather(det, &subjects, Some(&inliers), tau);
     let mut ropts = RefineOptions::default();
     ropts.problem.intrinsics.focal = if opts.intrinsics.is_some() || opts.focal_px.is_some() {
         Freedom::Fixed
@@ -753,7 +753,7 @@ pub fn calibrate_with_progress(
     let det = &repaired;
     let (_, inliers, structure) = triangulate_all(&refined.rig, det, &subjects, tau, thr0);
     report.structure = Some(structure);
-    let detections = gather(det, &subjects, &inliers, tau);
+    let detections = gather(det, &subjects, Some(&inliers), tau);
     match refine(&refined.rig, &detections, &ropts) {
         Ok(r) => refined = r,
         Err(e) => report.warnings.push(format!(
@@ -782,11 +782,7 @@ pub fn calibrate_with_progress(
                 ..ReprojectionOptions::default()
             });
             fopts.outlier_thresholds_px = fp.threshold_sigmas.iter().map(|k| k * sigma).collect();
-            let all: Vec<Vec<Vec<bool>>> = inliers
-                .iter()
-                .map(|c| c.iter().map(|f| vec![true; f.len()]).collect())
-                .collect();
-            let every = gather(det, &subjects, &all, tau);
+            let every = gather(det, &subjects, None, tau);
             match refine(&refined.rig, &every, &fopts) {
                 Ok(r) => {
                     report.final_pass = Some(FinalPassReport {
