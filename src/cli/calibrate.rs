@@ -96,55 +96,58 @@ fn parse_layout(s: &str) -> Result<Layout, String> {
     Layout::from_name(s).map_err(|e| e.to_string())
 }
 
-fn parse_sizes(s: &str, n: usize) -> Result<Vec<[f64; 2]>, Failure> {
-    let one = |t: &str| -> Result<[f64; 2], Failure> {
-        let bad = || {
-            Failure::Input(format!(
-                "--image-size: `{t}` is not WxH (for example 1920x1080)"
-            ))
-        };
-        let (w, h) = t.trim().split_once(['x', 'X']).ok_or_else(bad)?;
-        let (w, h): (f64, f64) = (w.parse().map_err(|_| bad())?, h.parse().map_err(|_| bad())?);
-        if !(w > 0.0 && h > 0.0 && w.is_finite() && h.is_finite()) {
-            return Err(bad());
-        }
-        Ok([w, h])
-    };
-    let sizes: Vec<[f64; 2]> = s.split(',').map(one).collect::<Result<_, _>>()?;
-    match sizes.len() {
-        1 => Ok(vec![sizes[0]; n]),
-        k if k == n => Ok(sizes),
+/// A comma-separated list of one value for every camera, or one per camera: each item read by
+/// `one` (`None` when malformed, reported as not `form`); `noun` names the items in the count
+/// error.
+fn per_camera(
+    s: &str,
+    n: usize,
+    flag: &str,
+    form: &str,
+    noun: &str,
+    one: impl Fn(&str) -> Option<[f64; 2]>,
+) -> Result<Vec<[f64; 2]>, Failure> {
+    let items: Vec<[f64; 2]> = s
+        .split(',')
+        .map(|t| one(t).ok_or_else(|| Failure::Input(format!("{flag}: `{t}` is not {form}"))))
+        .collect::<Result<_, _>>()?;
+    match items.len() {
+        1 => Ok(vec![items[0]; n]),
+        k if k == n => Ok(items),
         k => Err(Failure::Input(format!(
-            "--image-size: {k} sizes for {n} cameras (give one for all, or one per camera)"
+            "{flag}: {k} {noun} for {n} cameras (give one for all, or one per camera)"
         ))),
     }
 }
 
+fn parse_sizes(s: &str, n: usize) -> Result<Vec<[f64; 2]>, Failure> {
+    per_camera(
+        s,
+        n,
+        "--image-size",
+        "WxH (for example 1920x1080)",
+        "sizes",
+        |t| {
+            let (w, h) = t.trim().split_once(['x', 'X'])?;
+            let (w, h): (f64, f64) = (w.parse().ok()?, h.parse().ok()?);
+            (w > 0.0 && h > 0.0 && w.is_finite() && h.is_finite()).then_some([w, h])
+        },
+    )
+}
+
 fn parse_principal_points(s: &str, n: usize) -> Result<Vec<[f64; 2]>, Failure> {
-    let one = |t: &str| -> Result<[f64; 2], Failure> {
-        let bad = || {
-            Failure::Input(format!(
-                "--principal-point-px: `{t}` is not CX:CY (for example 960:540)"
-            ))
-        };
-        let (x, y) = t.trim().split_once(':').ok_or_else(bad)?;
-        let (x, y): (f64, f64) = (
-            x.trim().parse().map_err(|_| bad())?,
-            y.trim().parse().map_err(|_| bad())?,
-        );
-        if !(x.is_finite() && y.is_finite()) {
-            return Err(bad());
-        }
-        Ok([x, y])
-    };
-    let pp: Vec<[f64; 2]> = s.split(',').map(one).collect::<Result<_, _>>()?;
-    match pp.len() {
-        1 => Ok(vec![pp[0]; n]),
-        k if k == n => Ok(pp),
-        k => Err(Failure::Input(format!(
-            "--principal-point-px: {k} points for {n} cameras (give one for all, or one per camera)"
-        ))),
-    }
+    per_camera(
+        s,
+        n,
+        "--principal-point-px",
+        "CX:CY (for example 960:540)",
+        "points",
+        |t| {
+            let (x, y) = t.trim().split_once(':')?;
+            let (x, y): (f64, f64) = (x.trim().parse().ok()?, y.trim().parse().ok()?);
+            (x.is_finite() && y.is_finite()).then_some([x, y])
+        },
+    )
 }
 
 #[derive(Serialize)]
