@@ -16,7 +16,12 @@ fn root() -> PathBuf {
 }
 
 fn calibrate(keypoints: &Path, out: &Path) -> Output {
-    gcpose(&[
+    calibrate_with(keypoints, out, &[])
+}
+
+/// `gcpose calibrate` on the demo's layout and image size, with `extra` arguments.
+fn calibrate_with(keypoints: &Path, out: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
         "calibrate",
         "--keypoints",
         keypoints.to_str().expect("utf-8"),
@@ -27,7 +32,9 @@ fn calibrate(keypoints: &Path, out: &Path) -> Output {
         "--out",
         out.to_str().expect("utf-8"),
         "--quiet",
-    ])
+    ];
+    args.extend(extra);
+    gcpose(&args)
 }
 
 fn report(out: &Path) -> Value {
@@ -88,21 +95,12 @@ fn demo_with_the_principal_points_given_meets_the_rotation_target() {
         .map(|c| format!("{}:{}", c.intrinsics.cx, c.intrinsics.cy))
         .collect();
     let dir = tempfile::tempdir().expect("temp dir");
-    let kp = root().join("pose");
-    let o = gcpose(&[
-        "calibrate",
-        "--keypoints",
-        kp.to_str().expect("utf-8"),
-        "--layout",
-        "body25b",
-        "--image-size",
-        "1088x1920",
-        "--principal-point-px",
-        &pp.join(","),
-        "--out",
-        dir.path().to_str().expect("utf-8"),
-        "--quiet",
-    ]);
+    let pp = pp.join(",");
+    let o = calibrate_with(
+        &root().join("pose"),
+        dir.path(),
+        &["--principal-point-px", &pp],
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let est = calibration::read(&dir.path().join("calibration.toml")).expect("readable TOML");
     for (e, r) in est.cameras.iter().zip(&reference.cameras) {
@@ -248,20 +246,7 @@ fn assert_diagnosis(keypoints: &Path, needle: &str) {
 
 fn assert_diagnosis_with(keypoints: &Path, extra: &[&str], needle: &str) {
     let out = tempfile::tempdir().expect("temp dir");
-    let mut args = vec![
-        "calibrate",
-        "--keypoints",
-        keypoints.to_str().expect("utf-8"),
-        "--layout",
-        "body25b",
-        "--image-size",
-        "1088x1920",
-        "--out",
-        out.path().to_str().expect("utf-8"),
-        "--quiet",
-    ];
-    args.extend(extra);
-    let o = gcpose(&args);
+    let o = calibrate_with(keypoints, out.path(), extra);
     assert_eq!(
         o.status.code(),
         Some(3),
