@@ -95,6 +95,28 @@ fn parameter_norm(state: &State) -> f64 {
     s.sqrt()
 }
 
+/// The decrease of the cost that the linear model predicts for the step `(δc, δp)`:
+/// `-δᵀg - ½δᵀHδ = -½δᵀg + ½λδᵀDδ`, from `(H + λD)δ = -g`. The camera side comes from `δc`,
+/// the gradient `g_c` and the clamped diagonal `D_c`; the point side from the
+/// back-substitution's `δpᵀg_p` and `Σ D_p δp²`.
+pub(crate) fn model_decrease(
+    delta_c: &DVector<f64>,
+    gc: &DVector<f64>,
+    dc: &DVector<f64>,
+    dg_p: f64,
+    dd_p: f64,
+    lambda: f64,
+) -> f64 {
+    let dg = delta_c.dot(gc) + dg_p;
+    let dd = delta_c
+        .iter()
+        .zip(dc.iter())
+        .map(|(v, d)| d * v * v)
+        .sum::<f64>()
+        + dd_p;
+    -0.5 * dg + 0.5 * lambda * dd
+}
+
 /// Minimizes the problem's cost from `state` (updated in place).
 pub fn solve(problem: &Problem, state: &mut State, options: &SolverOptions) -> SolveSummary {
     let start = Instant::now();
@@ -168,15 +190,7 @@ pub fn solve(problem: &Problem, state: &mut State, options: &SolverOptions) -> S
                     )
                 };
                 if let Some((delta_p, dg_p, dd_p)) = back {
-                    // Predicted decrease -δᵀg - ½δᵀHδ = -½δᵀg + ½λδᵀDδ, from (H + λD)δ = -g.
-                    let dg = delta_c.dot(&red.gc) + dg_p;
-                    let dd = delta_c
-                        .iter()
-                        .zip(dc.iter())
-                        .map(|(v, d)| d * v * v)
-                        .sum::<f64>()
-                        + dd_p;
-                    let model = -0.5 * dg + 0.5 * lambda * dd;
+                    let model = model_decrease(&delta_c, &red.gc, &dc, dg_p, dd_p, lambda);
                     let step_norm = (delta_c.norm_squared()
                         + delta_p.iter().map(|p| p.norm_squared()).sum::<f64>())
                     .sqrt();

@@ -950,6 +950,7 @@ pub(crate) fn back_substitute(
 mod tests {
     use super::*;
     use crate::robust::loss::Loss;
+    use crate::solve::levenberg_marquardt::model_decrease;
     use crate::solve::options::{
         BoneLengthOptions, FamilyOptions, Freedom, ProblemOptions, ReprojectionOptions,
     };
@@ -1121,14 +1122,7 @@ mod tests {
         let (delta_p, dg_p, dd_p) =
             back_substitute(&problem, &state, &maps, lambda, delta_c.as_slice(), &cache)
                 .expect("blocks positive definite");
-        let dg = delta_c.dot(&red.gc) + dg_p;
-        let dd = delta_c
-            .iter()
-            .zip(dc.iter())
-            .map(|(v, d)| d * v * v)
-            .sum::<f64>()
-            + dd_p;
-        let model = -0.5 * dg + 0.5 * lambda * dd;
+        let model = model_decrease(&delta_c, &red.gc, &dc, dg_p, dd_p, lambda);
         let c0 = problem.cost(&state);
         let c1 = problem.cost(&problem.plus(&state, delta_c.as_slice(), &delta_p));
         let rho = (c0 - c1) / model;
@@ -1186,14 +1180,7 @@ mod tests {
         let (delta_p, dg_p, dd_p) =
             schur_banded::back_substitute(&cache, delta_c.as_slice()).expect("solvable");
         assert_eq!(delta_p.len(), problem.num_points());
-        let dg = delta_c.dot(&red.gc) + dg_p;
-        let dd = delta_c
-            .iter()
-            .zip(dc.iter())
-            .map(|(v, d)| d * v * v)
-            .sum::<f64>()
-            + dd_p;
-        let model = -0.5 * dg + 0.5 * lambda * dd;
+        let model = model_decrease(&delta_c, &red.gc, &dc, dg_p, dd_p, lambda);
         let c0 = problem.cost(&state);
         let c1 = problem.cost(&problem.plus(&state, delta_c.as_slice(), &delta_p));
         let rho = (c0 - c1) / model;
