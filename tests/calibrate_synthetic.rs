@@ -39,8 +39,17 @@ fn run(frames: usize) -> Outcome {
     run_with(frames, |_| {})
 }
 
-/// Calibrates the scene cut to `frames`, with the options changed by `tweak`.
-fn run_with(frames: usize, tweak: impl Fn(&mut CalibrateOptions)) -> Outcome {
+/// The synthetic scene: the true rig, the true joints `[frame][joint]` (metres, z up) and the
+/// noisy detections `[frame][camera]`.
+struct Scene {
+    layout: Layout,
+    truth: Rig,
+    joints: Vec<Vec<Vector3<f64>>>,
+    views: Vec<Vec<gcpose::synth::noise::ViewDetections>>,
+}
+
+/// The scene cut to `frames`.
+fn scene(frames: usize) -> Scene {
     let layout = Layout::H36m17;
     let bvh = Bvh::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("data/mocap/cmu/131_01.bvh"))
         .expect("bvh");
@@ -87,6 +96,22 @@ fn run_with(frames: usize, tweak: impl Fn(&mut CalibrateOptions)) -> Outcome {
         131,
     )
     .expect("noise");
+    Scene {
+        layout,
+        truth,
+        joints,
+        views,
+    }
+}
+
+/// Calibrates the scene cut to `frames`, with the options changed by `tweak`.
+fn run_with(frames: usize, tweak: impl Fn(&mut CalibrateOptions)) -> Outcome {
+    let Scene {
+        layout,
+        truth,
+        joints,
+        views,
+    } = scene(frames);
     // The floor of the 3D error: the true rig, robust triangulation of the same detections.
     let floor_mm = {
         use gcpose::triangulation::robust::{RobustOptions, triangulate};
@@ -300,4 +325,66 @@ fn h36m_rig_with_cmu_motion_short_cuts() {
             }
         );
     }
+}
+
+/// The bone-length family is relative, so it does not pull the scene's scale. Started from the
+/// true rig with the focal lengths free, on every detection of the 500 frames, it keeps every
+/// focal length within 5% (2.3% measured, 1.0% without the family) and every bone within 3%
+/// of its true length. Its absolute form `(|X_a - X_b| - L) / σ_m`, which falls as the skeleton
+/// shrinks, drove one focal length 226% off and the bones to 45% of their length here.
+///
+/// The family still biases the rig on this scene (camera 0's focal length 2.3% short; 14% at
+/// 200 frames), which is why `calibrate` leaves it out of the rig's refinement by default.
+#[test]
+fn bone_lengths_from_the_true_rig_keep_the_focal_lengths() {
+    use gcpose::robust::loss::Loss;
+    use gcpose::solve::{BoneLengthOptions, RefineOptions, ReprojectionOptions, refine};
+    let s = scene(500);
+    let body = BodyModel::for_layout(s.layout, None).expect("a layout with bones");
+    let mut opts = RefineOptions::default();
+    opts.problem.reprojection = Some(ReprojectionOptions {
+        loss: Loss::SoftL1(5.0),
+        ..ReprojectionOptions::default()
+    });
+    opts.problem.bone_length = Some(BoneLengthOptions {
+        loss: Loss::Huber(3.0),
+        ..BoneLengthOptions::new(body.bones.iter().map(|&(a, c, _)| [a, c]).collect())
+    });
+    opts.outlier_thresholds_px = vec![18.0, 12.0, 9.0];
+    opts.min_confidence = 0.3;
+    let out = refine(&s.truth, &solver_detections(&s), &opts).expect("refine");
+    let e = compare_rigs(&Rig::new(out.rig.cameras.clone()), &s.truth).expect("same size");
+    let focal = e.focal_pct.expect("cameras").max;
+    assert!(focal < 5.0, "focal error {focal:.2}%");
+    // The baseline gauge holds the true distance between cameras 0 and 1, so the bones keep
+    // the true scale.
+    for (k, (&(a, c, _), l)) in body.bones.iter().zip(&out.bone_lengths).enumerate() {
+        let t = (s.joints[0][a] - s.joints[0][c]).norm();
+        assert!(
+            (l / t - 1.0).abs() < 0.03,
+            "bone {k}: {l:.3} m, truth {t:.3} m"
+        );
+    }
+}
+
+/// The detections as the solver takes them, `[camera][frame][joint]`, above confidence 0.3.
+fn solver_detections(s: &Scene) -> gcpose::solve::Detections {
+    (0..s.truth.len())
+        .map(|c| {
+            s.views
+                .iter()
+                .map(|v| {
+                    v[c].subject
+                        .keypoints
+                        .iter()
+                        .map(|k| {
+                            k.as_ref()
+                                .filter(|k| k.confidence > 0.3)
+                                .map(|k| (k.pixel, k.confidence))
+                        })
+                        .collect()
+                })
+                .collect()
+        })
+        .collect()
 }

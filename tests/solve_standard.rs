@@ -225,9 +225,10 @@ fn bone_length_gauge_fixes_metric_scale() {
         c.pose.t *= 1.3;
     }
     let mut opts = RefineOptions::default();
-    // A strong prior (1 mm costs 1 px) so that its effect on the joints is visible.
+    // A strong prior (0.3% of the length costs 1 px) so that its effect on the joints is
+    // visible.
     opts.problem.bone_length = Some(BoneLengthOptions {
-        sigma_m: 0.001,
+        sigma_rel: 0.003,
         ..BoneLengthOptions::new(bones.clone())
     });
     opts.problem.gauge = Gauge::BoneLength {

@@ -47,9 +47,12 @@ pub struct CalibrateOptions {
     /// time; on the synthetic Human3.6M scene (10% uniform outliers) GB-2 drove the rig to a
     /// degenerate solution (focal lengths 196% off), which the focal-profile diagnosis stops.
     pub gc: Option<crate::solve::GcOptions>,
-    /// Add the bone-length constancy family to the refinement (needs `body`). Default false:
-    /// on the Pose2Sim demo (a person balancing on a beam) it left one focal length 14% off
-    /// and raised the median relative rotation error from 1.66° to 1.83°.
+    /// Add the bone-length constancy family to the refinement (needs `body`). Default false.
+    /// On the Pose2Sim demo it lowers the median relative rotation error from 1.66° to 1.56°
+    /// and the worst focal error from 12.3% to 11.5%, at 2.4 times the run time; on the
+    /// synthetic Human3.6M scene it biases the rig (worst rotation error 0.34° against 0.24°
+    /// with the principal points given; from the true rig, camera 0's focal length comes out
+    /// 2.3% short against 0.2% without the family, and 14% short at 200 frames).
     pub bone_length: bool,
     /// Known principal points `[cx, cy]` per camera, px (`--principal-point-px`), used in every
     /// stage instead of the image centres. Default none (image centres). Human motion seldom
@@ -676,7 +679,7 @@ pub fn calibrate_with_progress(
 
     // 5. Structure.
     progress("[5/7] robust triangulation");
-    let (points0, inliers, structure) = triangulate_all(&rig0, det, &subjects, tau, thr0);
+    let (_, inliers, structure) = triangulate_all(&rig0, det, &subjects, tau, thr0);
     report.structure = Some(structure);
 
     progress("[6/7] bundle adjustment (three passes)");
@@ -699,25 +702,11 @@ pub fn calibrate_with_progress(
         ..ReprojectionOptions::default()
     });
     if let Some(b) = opts.body.as_ref().filter(|_| opts.bone_length) {
-        // Bone lengths live in reconstruction units until the world-frame step: σ is 2% of the
-        // mean reference bone, converted with the units-per-metre of the first triangulation.
-        let mut ratios: Vec<f64> = b
-            .bones
-            .iter()
-            .flat_map(|&(a, c, len)| {
-                points0
-                    .iter()
-                    .filter_map(move |f| Some((f[a]? - f[c]?).norm() / len))
-            })
-            .collect();
-        ratios.sort_by(f64::total_cmp);
-        if let Some(&units_per_m) = ratios.get(ratios.len() / 2) {
-            let mean_len = b.bones.iter().map(|b| b.2).sum::<f64>() / b.bones.len() as f64;
-            let mut bl = BoneLengthOptions::new(b.bones.iter().map(|&(a, c, _)| [a, c]).collect());
-            bl.sigma_m = 0.02 * mean_len * units_per_m;
-            bl.loss = Loss::Huber(3.0);
-            ropts.problem.bone_length = Some(bl);
-        }
+        // σ is 2% of each bone's length: the residual is relative, so the reconstruction's
+        // arbitrary units before the world-frame step do not matter.
+        let mut bl = BoneLengthOptions::new(b.bones.iter().map(|&(a, c, _)| [a, c]).collect());
+        bl.loss = Loss::Huber(3.0);
+        ropts.problem.bone_length = Some(bl);
     }
     ropts.problem.gc = opts.gc.clone();
     ropts.outlier_thresholds_px = opts.outlier_thresholds_px.clone();

@@ -1,12 +1,20 @@
-//! Bone-length constancy over frames: `r = (||X_a - X_b|| - L) / σ`, with one unknown length
-//! `L` per bone shared by every frame, and its analytic Jacobians.
+//! Bone-length constancy over frames: `r = (||X_a - X_b|| - L) / (σ L)`, with one unknown
+//! length `L` per bone shared by every frame and `σ` a fraction of it, and its analytic
+//! Jacobians.
+//!
+//! The residual is relative, so the family's cost does not change when the whole scene is
+//! scaled. An absolute residual `(||X_a - X_b|| - L) / σ_m` falls with the scale of the
+//! skeleton, and wherever the gauge lets the skeleton shrink against the rig (free focal
+//! lengths trade depth for zoom) it pulls the reconstruction there: on the synthetic
+//! Human3.6M scene, started from the true rig with the focal lengths free, it drove one focal
+//! length 226% off and the bones to 45% of their length.
 
 use nalgebra::Vector3;
 
 /// A bone residual and its Jacobians.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct BoneResidual {
-    /// `(||X_a - X_b|| - L) / σ`.
+    /// `(||X_a - X_b|| - L) / (σ L)`.
     pub r: f64,
     /// `d r / d X_a` (`d r / d X_b` is its negative).
     pub d_a: Vector3<f64>,
@@ -14,9 +22,9 @@ pub(crate) struct BoneResidual {
     pub d_length: f64,
 }
 
-/// The residual alone.
+/// The residual alone; `sigma` is relative to `length`.
 pub(crate) fn residual(xa: &Vector3<f64>, xb: &Vector3<f64>, length: f64, sigma: f64) -> f64 {
-    ((xa - xb).norm() - length) / sigma
+    ((xa - xb).norm() - length) / (sigma * length)
 }
 
 /// The residual with its Jacobians. A zero-length bone (`X_a = X_b`) has no direction: its
@@ -29,15 +37,16 @@ pub(crate) fn linearize(
 ) -> BoneResidual {
     let d = xa - xb;
     let n = d.norm();
+    let s = sigma * length;
     let d_a = if n > 0.0 {
-        d / (n * sigma)
+        d / (n * s)
     } else {
         Vector3::zeros()
     };
     BoneResidual {
-        r: (n - length) / sigma,
+        r: (n - length) / s,
         d_a,
-        d_length: -1.0 / sigma,
+        d_length: -n / (s * length),
     }
 }
 
@@ -76,5 +85,26 @@ mod tests {
         }
         a[(0, 6)] = lin.d_length;
         assert_jacobian(f, &x, &a, 1e-7);
+    }
+
+    /// Scaling both joints and the length leaves the residual unchanged, and the length's
+    /// derivative is the one that keeps it so: `d r / d X · X + d r / d L · L = 0`.
+    #[test]
+    fn the_residual_does_not_change_with_the_scale_of_the_scene() {
+        let (xa, xb, l, s) = (
+            Vector3::new(0.1, 0.4, 1.2),
+            Vector3::new(-0.1, 0.3, 0.9),
+            0.35,
+            0.02,
+        );
+        let r = residual(&xa, &xb, l, s);
+        assert!(r.abs() > 1.0, "a bone off its length: r = {r}");
+        for k in [0.01, 0.5, 3.0, 250.0] {
+            let rk = residual(&(xa * k), &(xb * k), l * k, s);
+            assert!((rk - r).abs() < 1e-12 * r.abs(), "scale {k}: {rk} vs {r}");
+        }
+        let lin = linearize(&xa, &xb, l, s);
+        let radial = lin.d_a.dot(&xa) - lin.d_a.dot(&xb) + lin.d_length * l;
+        assert!(radial.abs() < 1e-12 * r.abs(), "{radial}");
     }
 }

@@ -91,15 +91,16 @@ impl Default for FamilyOptions {
     }
 }
 
-/// Bone-length constancy over frames: `r = (||X_a - X_b|| - L_bone) / σ`, one unknown length
-/// `L_bone` per bone.
+/// Bone-length constancy over frames: `r = (||X_a - X_b|| - L_bone) / (σ L_bone)`, one unknown
+/// length `L_bone` per bone. The residual is relative, so that the family does not pull the
+/// scene's scale (see the bone-length module).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct BoneLengthOptions {
     /// Bones as joint index pairs `[a, b]`.
     pub bones: Vec<[usize; 2]>,
-    /// Length deviation that costs as much as one pixel of reprojection error, metres.
-    /// Default 0.01.
-    pub sigma_m: f64,
+    /// Length deviation that costs as much as one pixel of reprojection error, as a fraction
+    /// of the bone's length. Default 0.02.
+    pub sigma_rel: f64,
     /// Weight of the family. Default 1.
     pub weight: f64,
     /// Robust loss on the squared (σ-scaled) residual. Default trivial.
@@ -112,7 +113,7 @@ impl BoneLengthOptions {
     pub fn new(bones: Vec<[usize; 2]>) -> Self {
         Self {
             bones,
-            sigma_m: 0.01,
+            sigma_rel: 0.02,
             weight: 1.0,
             loss: Loss::Trivial,
         }
@@ -387,7 +388,7 @@ impl ProblemOptions {
         }
         if let Some(b) = &self.bone_length {
             positive("bone_length.weight", b.weight)?;
-            positive("bone_length.sigma_m", b.sigma_m)?;
+            positive("bone_length.sigma_rel", b.sigma_rel)?;
             loss("bone_length.loss", &b.loss)?;
             for (i, [a, c]) in b.bones.iter().enumerate() {
                 if *a >= num_joints || *c >= num_joints || a == c {

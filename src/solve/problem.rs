@@ -380,7 +380,7 @@ impl Problem {
             }),
             reprojection,
             bones: bones.map(|b| BoneSettings {
-                sigma: b.sigma_m,
+                sigma: b.sigma_rel,
                 weight: b.weight,
                 loss: b.loss,
             }),
