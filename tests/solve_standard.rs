@@ -486,3 +486,34 @@ fn bad_input_is_an_error_naming_the_culprit() {
             .contains("cam_02")
     );
 }
+
+/// With [`Gauge::Rig`] and the intrinsics held, the refinement moves the joints alone: every
+/// camera comes back bit for bit, and the joints reach the noise floor of triangulation.
+#[test]
+fn a_held_rig_refines_the_structure_alone() {
+    let spec = SceneSpec {
+        frames: 60,
+        ..SceneSpec::standard()
+    };
+    let scene = Scene::generate(&spec, 22);
+    let mut opts = RefineOptions::default();
+    opts.problem.gauge = Gauge::Rig;
+    opts.problem.intrinsics.focal = Freedom::Fixed;
+    opts.problem.bone_length = Some(BoneLengthOptions::new(scene.bones.clone()));
+    let out = refine(&scene.rig, &scene.detections, &opts).expect("valid input");
+    assert!(
+        out.report.termination.converged(),
+        "{:?}",
+        out.report.termination
+    );
+    for (a, b) in out.rig.cameras.iter().zip(&scene.rig.cameras) {
+        assert_eq!(a.pose.r, b.pose.r);
+        assert_eq!(a.pose.t, b.pose.t);
+        assert_eq!(a.intrinsics, b.intrinsics);
+    }
+    assert_eq!(out.report.gauge, "every camera pose held");
+    assert!(out.report.final_cost < out.report.initial_cost);
+    // 2 px at 5 m with f = 1150 px is about 9 mm per view; four views average it down.
+    let e = mpjpe(&out.points, &gt_points(&scene)).expect("points");
+    assert!(e < 0.01, "MPJPE {:.1} mm", 1e3 * e);
+}

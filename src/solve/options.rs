@@ -144,8 +144,9 @@ impl Default for SmoothnessOptions {
     }
 }
 
-/// How the 7-dimensional similarity ambiguity (gauge) of the problem is removed. Both
-/// choices hold the first camera's pose (6 dimensions) exactly; they differ in the scale.
+/// How the 7-dimensional similarity ambiguity (gauge) of the problem is removed. The first two
+/// choices hold the first camera's pose (6 dimensions) exactly and differ in the scale; the
+/// third holds every pose.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub enum Gauge {
     /// Hold the distance between the centres of camera 0 and camera `second` (its centre
@@ -163,6 +164,11 @@ pub enum Gauge {
         /// Its length, metres.
         length_m: f64,
     },
+    /// Hold every camera's pose: the rig fixes the gauge. With the intrinsics held too the
+    /// refinement is structure-only, for instance the 3D motion under bone-length and
+    /// smoothness priors once a calibration is settled (the smoothness family is in metres,
+    /// so it needs the scene's scale held).
+    Rig,
 }
 
 impl Default for Gauge {
@@ -421,6 +427,7 @@ impl ProblemOptions {
                     )));
                 }
             }
+            Gauge::Rig => {}
         }
         Ok(())
     }

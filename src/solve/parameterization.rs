@@ -10,7 +10,8 @@
 //! Gauge (the 7-dimensional similarity null space of the problem): camera 0's pose is held
 //! (no pose parameters), and the scale either by the baseline camera, whose centre `C` moves
 //! on the sphere `|C - C_0| = d` (two tangent parameters; its rotation is then perturbed about
-//! its own centre), or by a held bone length (see [`crate::solve::Gauge`]).
+//! its own centre), or by a held bone length (see [`crate::solve::Gauge`]); or every pose is
+//! held ([`crate::solve::Gauge::Rig`]).
 
 use super::options::{Freedom, Gauge, IntrinsicsOptions};
 use crate::camera::{Camera, Rig, so3};
@@ -126,13 +127,14 @@ impl Layout {
                     distance: (rig.cameras[second].center() - anchor).norm(),
                 })
             }
-            Gauge::BoneLength { .. } => None,
+            Gauge::BoneLength { .. } | Gauge::Rig => None,
         };
+        let poses_free = *gauge != Gauge::Rig;
         let mut shared: Vec<(CameraParam, usize)> = Vec::new();
         let mut cameras = Vec::with_capacity(rig.len());
         for c in 0..rig.len() {
             let mut p = Vec::new();
-            if c != 0 {
+            if c != 0 && poses_free {
                 if baseline.is_some_and(|b| b.camera == c) {
                     for i in 0..3 {
                         p.push((CameraParam::RotationAboutCentre(i), alloc(1)));
@@ -183,7 +185,7 @@ impl Layout {
         }
         let held_bone = match *gauge {
             Gauge::BoneLength { bone, .. } => Some(bone),
-            Gauge::CameraBaseline { .. } => None,
+            Gauge::CameraBaseline { .. } | Gauge::Rig => None,
         };
         let bones = (0..num_bones)
             .map(|b| (Some(b) != held_bone).then(|| alloc(1)))
@@ -365,6 +367,16 @@ mod tests {
             .collect();
         assert!(focal.iter().all(|&g| g == focal[0]));
         assert_eq!(l.bones[1], None);
+        // A held rig: no pose parameters, the shared focal and the k1s stay, every bone free.
+        let l = Layout::new(&r, &intr, &Gauge::Rig, 3);
+        assert_eq!(l.num_reduced, 1 + 3 + 3);
+        assert!(l.baseline.is_none());
+        assert!(
+            l.cameras
+                .iter()
+                .flatten()
+                .all(|(k, _)| matches!(k, CameraParam::Focal | CameraParam::K1))
+        );
     }
 
     /// Every free column (recipe over the full Jacobian) against central differences of the

@@ -335,6 +335,7 @@ pub fn refine(
                 rig.cameras[0].name
             )
         }
+        Gauge::Rig => "every camera pose held".to_string(),
     };
     let first = &rounds[0].summary;
     let lastr = &rounds[rounds.len() - 1].summary;
