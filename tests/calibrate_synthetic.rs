@@ -23,6 +23,8 @@ struct Outcome {
     mpjpe_metric_mm: f64,
     /// The same joints against the truth after a similarity alignment of all of them.
     mpjpe_similarity_mm: f64,
+    /// The mean error of robust per-frame triangulation with the true rig, mm.
+    floor_mm: f64,
 }
 
 /// The Human3.6M S9 principal points, which human motion does not determine.
@@ -224,6 +226,7 @@ fn run_with(frames: usize, tweak: impl Fn(&mut CalibrateOptions)) -> Outcome {
         mpjpe_aligned_mm: 1e3 * mpjpe(&est_pts, &gt).expect("joints"),
         mpjpe_metric_mm: mean_error(false),
         mpjpe_similarity_mm: mean_error(true),
+        floor_mm,
     };
     eprintln!(
         "{frames} frames: rotation max {:.3} deg, relative rotation median {:.3} deg, focal max {:.2}%, MPJPE {:.1} mm after the rig alignment, {:.1} mm metric (rigid alignment), {:.1} mm after a similarity alignment ({floor_mm:.1} mm with the true rig); metric scale {:.3} (truth 1 / {:.3})",
@@ -266,14 +269,24 @@ fn principal_points_given_rotation_within_three_tenths_of_a_degree() {
     );
 }
 
-/// The focal and MPJPE targets with the principal points given: not met (focal 2.03%, MPJPE
-/// 37 mm after a similarity alignment of the joints; with the true rig, robust triangulation
-/// of these detections already gives 27 mm).
+/// The focal and MPJPE targets with the principal points and the frame rate given (the motion
+/// pass smooths at 20 m/s²): the MPJPE is met (15 mm after a similarity alignment of the
+/// joints), the focal target is not (2.02 to 2.03% from run to run).
 #[test]
-#[ignore = "issue 5 targets not met: focal 2.03% (target 2%), MPJPE 37 mm (target 20 mm; 27 mm with the true rig)"]
+#[ignore = "issue 5 target not met: focal 2.02-2.03% (target 2%); the MPJPE (15 mm, target 20 mm) is met"]
 fn principal_points_given_focal_and_mpjpe_targets() {
+    use gcpose::calibrate::pipeline::{MotionPass, Smoothness};
     let pp = h36m_principal_points();
-    let o = run_with(500, |opts| opts.principal_points = Some(pp.clone()));
+    let o = run_with(500, |opts| {
+        opts.principal_points = Some(pp.clone());
+        opts.motion = Some(MotionPass {
+            smoothness: Some(Smoothness {
+                frame_rate_hz: 120.0,
+                acceleration_m_s2: 20.0,
+            }),
+            ..MotionPass::default()
+        });
+    });
     assert!(
         o.focal_max_pct <= 2.0,
         "focal error {:.2}%",
@@ -287,7 +300,7 @@ fn principal_points_given_focal_and_mpjpe_targets() {
 }
 
 #[test]
-#[ignore = "issue 5 targets not met with nothing known: max rotation error 1.03 deg (target 0.3), max focal error 4.2% (target 2%), MPJPE 59 mm after the rig alignment (target 20); the principal point is held at the image centre, 9-20 px from Human3.6M's, and a principal point d px off tilts its camera by about atan(d / f)"]
+#[ignore = "issue 5 targets not met with nothing known: max rotation error 1.03 deg (target 0.3), max focal error 4.2% (target 2%), MPJPE 56 mm after the rig alignment (target 20; 25 mm after a similarity alignment of the joints); the principal point is held at the image centre, 9-20 px from Human3.6M's, and a principal point d px off tilts its camera by about atan(d / f)"]
 fn h36m_rig_with_cmu_motion_500_frames() {
     let o = run(500);
     assert!(
@@ -387,4 +400,33 @@ fn solver_detections(s: &Scene) -> gcpose::solve::Detections {
                 .collect()
         })
         .collect()
+}
+
+/// The motion pass with temporal smoothness (the frame rate known: 120 Hz; 20 m/s²) on top of
+/// bone-length constancy takes the joints below the floor of per-frame triangulation with the
+/// *true* rig (27.9 mm), to 13 mm once aligned by one similarity (which leaves out the metric
+/// scale's error, see the nothing-known test), with nothing known. Without the pass: 35 mm.
+#[test]
+fn the_motion_pass_takes_the_joints_below_the_triangulation_floor() {
+    use gcpose::calibrate::pipeline::{MotionPass, Smoothness};
+    let o = run_with(500, |o| {
+        o.motion = Some(MotionPass {
+            smoothness: Some(Smoothness {
+                frame_rate_hz: 120.0,
+                acceleration_m_s2: 20.0,
+            }),
+            ..MotionPass::default()
+        })
+    });
+    assert!(
+        o.mpjpe_similarity_mm < o.floor_mm,
+        "{:.1} mm, the true rig's triangulation {:.1} mm",
+        o.mpjpe_similarity_mm,
+        o.floor_mm
+    );
+    assert!(
+        o.mpjpe_similarity_mm <= 20.0,
+        "MPJPE {:.1} mm",
+        o.mpjpe_similarity_mm
+    );
 }

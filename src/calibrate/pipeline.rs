@@ -3,7 +3,7 @@
 
 use super::intrinsics::{FocalEstimate, estimate_focals};
 use super::pairwise::{Correspondences, PairGeometry, correspondences, estimate_pair};
-use super::structure::{StructureReport, observation, triangulate_all};
+use super::structure::{Points, StructureReport, observation, triangulate_all};
 use super::subject::{motion_extent, track_subjects};
 use super::world_frame::{self, BodyModel, WorldFrameReport};
 use super::{InitialRigReport, initial_rig};
@@ -69,6 +69,10 @@ pub struct CalibrateOptions {
     /// principal points given it took the worst rotation error from 0.72° to 0.24°; on the
     /// Pose2Sim demo it changed the median relative rotation error by under 0.01°.
     pub final_pass: Option<FinalPass>,
+    /// The motion pass: the 3D joints refined once more on the settled rig, under bone-length
+    /// constancy and, when asked, temporal smoothness. Default on, bones only. `None` leaves
+    /// the joints of the rig's refinement.
+    pub motion: Option<MotionPass>,
     /// Free the radial distortion `k1` in the refinement. Default false.
     pub free_k1: bool,
     /// The body's keypoints for the world frame (scale, up, floor) and the bone-length family;
@@ -99,6 +103,7 @@ impl CalibrateOptions {
             bone_length: false,
             principal_points: None,
             final_pass: Some(FinalPass::default()),
+            motion: Some(MotionPass::default()),
             principal_point: Freedom::Fixed,
             free_k1: false,
             body: None,
@@ -170,6 +175,28 @@ impl CalibrateOptions {
                 )));
             }
         }
+        if let Some(m) = &self.motion {
+            if m.bone_sigma_rel
+                .is_some_and(|s| !(s.is_finite() && s > 0.0))
+            {
+                return Err(Error::Invalid(format!(
+                    "motion pass: the bone-length σ must be a positive fraction, got {:?}",
+                    m.bone_sigma_rel
+                )));
+            }
+            if let Some(sm) = &m.smoothness {
+                for (name, v) in [
+                    ("frame rate (--fps)", sm.frame_rate_hz),
+                    ("acceleration σ (--smooth)", sm.acceleration_m_s2),
+                ] {
+                    if !(v.is_finite() && v > 0.0) {
+                        return Err(Error::Invalid(format!(
+                            "motion pass: the {name} must be positive, got {v}"
+                        )));
+                    }
+                }
+            }
+        }
         self.loss.validate().map_err(Error::Invalid)?;
         Ok(())
     }
@@ -194,6 +221,60 @@ impl Default for FinalPass {
             threshold_sigmas: vec![6.0, 4.0, 3.0],
         }
     }
+}
+
+/// The motion pass: once the rig is settled and in metres (after the world frame), the
+/// subject's joints are refined with every camera held ([`crate::solve::Gauge::Rig`], the
+/// intrinsics fixed), on the final pass's inliers with its robust loss, under bone-length
+/// constancy and, when asked, temporal smoothness. The rig does not move, so these priors
+/// cannot bias it (in the rig's refinement, bone-length constancy biases the synthetic
+/// Human3.6M rig, see [`CalibrateOptions::bone_length`]); they only pull the joints towards
+/// a rigid, smoothly moving body. On the synthetic Human3.6M scene (principal points given)
+/// the bones take the mean joint error from 37 mm to 23 mm, and the bones with smoothness
+/// at 20 m/s² (120 Hz) to 11 mm.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MotionPass {
+    /// Bone-length constancy (needs a body model): `σ` as a fraction of each bone's length,
+    /// with a Huber loss at 3 σ. Default `Some(0.02)`.
+    pub bone_sigma_rel: Option<f64>,
+    /// Temporal smoothness of every joint's trajectory. Default `None` (it needs the frame
+    /// rate).
+    pub smoothness: Option<Smoothness>,
+}
+
+impl Default for MotionPass {
+    fn default() -> Self {
+        Self {
+            bone_sigma_rel: Some(0.02),
+            smoothness: None,
+        }
+    }
+}
+
+/// Temporal smoothness in the motion pass: the second difference of each joint's trajectory
+/// costs one pixel of reprojection error at `acceleration_m_s2 / frame_rate_hz²` metres, with
+/// a Cauchy loss at 3 σ so that impacts (a foot striking the floor) are not smoothed away.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Smoothness {
+    /// Frame rate of the synchronized cameras, Hz.
+    pub frame_rate_hz: f64,
+    /// Acceleration that costs as much as one pixel of reprojection error, m/s².
+    pub acceleration_m_s2: f64,
+}
+
+/// What the motion pass did.
+#[derive(Clone, Debug, Serialize)]
+pub struct MotionPassReport {
+    /// Bone-length σ, fraction of the length (`None`: off).
+    pub bone_sigma_rel: Option<f64>,
+    /// The subject's bone lengths the pass estimated, metres, with the keypoint names.
+    pub bone_lengths_m: Vec<(String, String, f64)>,
+    /// Smoothness σ of the second difference per frame, metres (`None`: off).
+    pub smoothness_sigma_m: Option<f64>,
+    /// RMS reprojection error of the inliers before (the rig's refinement) and after, px.
+    pub rms_px: [f64; 2],
+    /// Wall time, seconds.
+    pub time_s: f64,
 }
 
 /// What the final refinement pass used.
@@ -240,6 +321,8 @@ pub struct CalibrationReport {
     pub refinement: Option<RefineReport>,
     /// The final pass's noise estimate and settings (`refinement` is that pass's report).
     pub final_pass: Option<FinalPassReport>,
+    /// The motion pass on the settled rig, when it ran.
+    pub motion_pass: Option<MotionPassReport>,
     /// Stage 7: the world frame.
     pub world_frame: Option<WorldFrameReport>,
     /// The final rig's reprojection error against every confident observation of the
@@ -462,6 +545,94 @@ fn within(
                 .collect()
         })
         .collect()
+}
+
+/// The motion pass ([`MotionPass`]) on `rig`, which is held; `None` when it has nothing to add
+/// (no body model: neither bones nor a metric scale for the smoothness).
+fn motion_pass(
+    rig: &Rig,
+    detections: &crate::solve::Detections,
+    ropts: &RefineOptions,
+    pass: &MotionPass,
+    body: Option<&BodyModel>,
+    layout: Option<crate::layout::Layout>,
+) -> Result<Option<(Points, MotionPassReport)>> {
+    let Some(body) = body else {
+        return Ok(None);
+    };
+    if pass.bone_sigma_rel.is_none() && pass.smoothness.is_none() {
+        return Ok(None);
+    }
+    let start = std::time::Instant::now();
+    let mut o = ropts.clone();
+    o.problem.gauge = crate::solve::Gauge::Rig;
+    o.problem.intrinsics = crate::solve::IntrinsicsOptions {
+        focal: Freedom::Fixed,
+        principal_point: Freedom::Fixed,
+        k1: Freedom::Fixed,
+        k2: Freedom::Fixed,
+        ..crate::solve::IntrinsicsOptions::default()
+    };
+    // Camera-only families are constant on a held rig.
+    o.problem.gc = None;
+    o.problem.sampson = None;
+    o.outlier_thresholds_px.clear();
+    o.problem.bone_length = pass.bone_sigma_rel.map(|s| BoneLengthOptions {
+        sigma_rel: s,
+        loss: Loss::Huber(3.0),
+        ..BoneLengthOptions::new(body.bones.iter().map(|&(a, c, _)| [a, c]).collect())
+    });
+    let smoothness_sigma_m = pass
+        .smoothness
+        .map(|s| s.acceleration_m_s2 / (s.frame_rate_hz * s.frame_rate_hz));
+    o.problem.smoothness = smoothness_sigma_m.map(|sigma_m| crate::solve::SmoothnessOptions {
+        sigma_m,
+        weight: 1.0,
+        loss: Loss::Cauchy(3.0),
+    });
+    let r = refine(rig, detections, &o)?;
+    let name = |k: usize| {
+        layout
+            .and_then(|l| l.keypoint_names().get(k).copied())
+            .map_or_else(|| k.to_string(), str::to_string)
+    };
+    let bone_lengths_m = if o.problem.bone_length.is_some() {
+        body.bones
+            .iter()
+            .zip(&r.bone_lengths)
+            .map(|(&(a, c, _), &l)| (name(a), name(c), l))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let report = MotionPassReport {
+        bone_sigma_rel: pass.bone_sigma_rel,
+        bone_lengths_m,
+        smoothness_sigma_m,
+        rms_px: [f64::NAN; 2],
+        time_s: start.elapsed().as_secs_f64(),
+    };
+    Ok(Some((r.points, report)))
+}
+
+/// RMS reprojection error (px) of `points` over the detections whose joint is estimated.
+fn rms_px(
+    rig: &Rig,
+    points: &[Vec<Option<Vector3<f64>>>],
+    detections: &crate::solve::Detections,
+) -> f64 {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for (frames, cam) in detections.iter().zip(&rig.cameras) {
+        for (joints, pts) in frames.iter().zip(points) {
+            for (d, p) in joints.iter().zip(pts) {
+                if let (Some((px, _)), Some(p)) = (d, p) {
+                    sum += (cam.project(p) - px).norm_squared();
+                    n += 1;
+                }
+            }
+        }
+    }
+    (sum / n.max(1) as f64).sqrt()
 }
 
 /// How well a rig explains all views at once: the median reprojection error (px) of the
@@ -879,6 +1050,28 @@ pub fn calibrate_with_progress(
         None => report.warnings.push(
             "no body model (layout) was given: the rig keeps the reconstruction's arbitrary scale and orientation".into(),
         ),
+    }
+    if let Some(m) = &opts.motion {
+        progress("motion pass: the joints on the settled rig, under bone-length constancy");
+        let rms_before = rms_px(&rig, &points, &profile_detections);
+        match motion_pass(
+            &rig,
+            &profile_detections,
+            &profile_opts,
+            m,
+            opts.body.as_ref(),
+            det.layout,
+        ) {
+            Ok(Some((p, mut r))) => {
+                r.rms_px = [rms_before, rms_px(&rig, &p, &profile_detections)];
+                points = p;
+                report.motion_pass = Some(r);
+            }
+            Ok(None) => {}
+            Err(e) => report
+                .warnings
+                .push(format!("motion pass failed, keeping the rig's joints: {e}")),
+        }
     }
     report.final_reprojection = Some(final_reprojection(&rig, det, &subjects, &points, tau));
     report.status = "ok".into();

@@ -20,7 +20,8 @@
 //!
 //! **Gauge** (the 7-dimensional similarity null space): camera 0's pose is held, and the
 //! scale either by the distance between the centres of camera 0 and a second camera
-//! (default) or by a bone length in metres ([`Gauge`], [`parameterization`]).
+//! (default) or by a bone length in metres ([`Gauge`], [`parameterization`]); or every
+//! camera pose is held ([`Gauge::Rig`]), for the joints alone on a settled rig.
 //!
 //! **Solver**: Levenberg-Marquardt with a Ceres-style trust region and Nielsen's rule
 //! ([`levenberg_marquardt`]); the points are eliminated by the Schur complement
