@@ -213,6 +213,85 @@ fn demo_outputs_are_complete_and_in_the_pose2sim_layout() {
     );
     let wf = &rep["world_frame"];
     assert!(wf["in_front_fraction"].as_f64().expect("number") > 0.99);
+    // The motion pass ran (bones, no smoothness by default) and reports the subject's bones in
+    // metres: an adult's thigh.
+    let m = &rep["motion_pass"];
+    assert_eq!(m["bone_sigma_rel"], 0.02);
+    assert!(m["smoothness_sigma_m"].is_null());
+    let thigh = m["bone_lengths_m"]
+        .as_array()
+        .expect("array")
+        .iter()
+        .find(|b| b[0] == "LHip" && b[1] == "LKnee")
+        .expect("the left thigh")[2]
+        .as_f64()
+        .expect("number");
+    assert!((0.3..0.6).contains(&thigh), "thigh {thigh} m");
+}
+
+/// `--smooth` adds temporal smoothness to the motion pass at the `--fps` time step (σ of the
+/// second difference `A / fps²`); the joints then move more smoothly (mean |second
+/// difference| 6.8 mm against 10.3 mm at 20 m/s² and 50 Hz), the rig is the same as without
+/// it, and `--fps` is the TRC file's data rate.
+#[test]
+fn smoothness_at_the_given_frame_rate_smooths_the_joints_and_leaves_the_rig() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let o = calibrate_with(
+        &root().join("pose"),
+        dir.path(),
+        &["--fps", "50", "--smooth", "20"],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rep = report(dir.path());
+    let sigma = rep["motion_pass"]["smoothness_sigma_m"]
+        .as_f64()
+        .expect("number");
+    assert!((sigma - 20.0 / 2500.0).abs() < 1e-12, "{sigma}");
+    let trc = |d: &Path| std::fs::read_to_string(d.join("points3d.trc")).expect("trc");
+    let rate = |t: &str| {
+        t.lines()
+            .nth(2)
+            .expect("header")
+            .split('\t')
+            .next()
+            .map(str::to_owned)
+    };
+    assert_eq!(rate(&trc(dir.path())).as_deref(), Some("50"));
+    let (plain, _) = demo();
+    let same = |name: &str| {
+        std::fs::read_to_string(dir.path().join(name)).expect("file")
+            == std::fs::read_to_string(plain.path().join(name)).expect("file")
+    };
+    assert!(same("calibration.toml"), "the rig moved");
+    // Mean second difference of every joint's trajectory, from the TRC rows.
+    let roughness = |t: &str| {
+        let rows: Vec<Vec<f64>> = t
+            .lines()
+            .skip(5)
+            .map(|l| {
+                l.split('\t')
+                    .skip(2)
+                    .map(|v| v.parse().unwrap_or(f64::NAN))
+                    .collect()
+            })
+            .collect();
+        let (mut sum, mut n) = (0.0, 0usize);
+        for w in rows.windows(3) {
+            for ((a, b), c) in w[0].iter().zip(&w[1]).zip(&w[2]) {
+                let d = a - 2.0 * b + c;
+                if d.is_finite() {
+                    sum += d.abs();
+                    n += 1;
+                }
+            }
+        }
+        sum / n as f64
+    };
+    let (smooth, rough) = (roughness(&trc(dir.path())), roughness(&trc(plain.path())));
+    assert!(
+        smooth < rough,
+        "mean |second difference| {smooth:.5} m with --smooth, {rough:.5} m without"
+    );
 }
 
 /// A copy of the demo's keypoints, modified by `edit(camera index, frame index, json)`.
@@ -352,6 +431,21 @@ fn bad_arguments_are_refused_naming_them() {
                 "544:960,544:960",
             ],
             "2 points for 4 cameras",
+        ),
+        (vec!["--image-size", "1088x1920", "--fps", "0"], "--fps"),
+        (
+            vec!["--image-size", "1088x1920", "--smooth", "0"],
+            "--smooth",
+        ),
+        (
+            vec![
+                "--image-size",
+                "1088x1920",
+                "--smooth",
+                "20",
+                "--no-motion-pass",
+            ],
+            "--no-motion-pass",
         ),
     ] {
         let mut all = vec![

@@ -1,7 +1,9 @@
 //! `gcpose calibrate`: a rig and the 3D motion from keypoint detections alone.
 
 use super::Failure;
-use gcpose::calibrate::pipeline::{CalibrateOptions, CalibrationReport, calibrate_with_progress};
+use gcpose::calibrate::pipeline::{
+    CalibrateOptions, CalibrationReport, MotionPass, Smoothness, calibrate_with_progress,
+};
 use gcpose::calibrate::world_frame::BodyModel;
 use gcpose::figure::{FigureOptions, Skeleton, rig_svg};
 use gcpose::io::trc::{Axes, TrcHeader, format_trc};
@@ -74,6 +76,19 @@ pub struct CalibrateArgs {
     /// Free the radial distortion k1 in the bundle adjustment.
     #[arg(long)]
     free_k1: bool,
+    /// Frame rate of the cameras, Hz: the `DataRate` of points3d.trc, and the time step of
+    /// `--smooth`.
+    #[arg(long, value_name = "HZ", default_value_t = 60.0)]
+    fps: f64,
+    /// Add temporal smoothness to the motion pass: an acceleration of A m/s² costs as much as
+    /// one pixel of reprojection error (Cauchy loss at 3 A, so impacts stay). The time step
+    /// is 1 / --fps, so give the true frame rate.
+    #[arg(long, value_name = "A")]
+    smooth: Option<f64>,
+    /// Skip the motion pass (the joints refined once more on the settled rig under
+    /// bone-length constancy, and --smooth).
+    #[arg(long, conflicts_with = "smooth")]
+    no_motion_pass: bool,
     /// Seed of the random choices.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -214,6 +229,28 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
     if args.no_final_pass {
         opts.final_pass = None;
     }
+    if !(args.fps.is_finite() && args.fps > 0.0) {
+        return Err(Failure::Input(format!(
+            "--fps: {} is not a positive frame rate",
+            args.fps
+        )));
+    }
+    if args.no_motion_pass {
+        opts.motion = None;
+    } else if let Some(a) = args.smooth {
+        if !(a.is_finite() && a > 0.0) {
+            return Err(Failure::Input(format!(
+                "--smooth: {a} is not a positive acceleration (m/s²)"
+            )));
+        }
+        opts.motion = Some(MotionPass {
+            smoothness: Some(Smoothness {
+                frame_rate_hz: args.fps,
+                acceleration_m_s2: a,
+            }),
+            ..MotionPass::default()
+        });
+    }
     opts.seed = args.seed;
     if let Some(h) = args.height {
         if !(h > 0.5 && h < 2.8) {
@@ -259,7 +296,7 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
                     .iter()
                     .map(|s| s.to_string())
                     .collect(),
-                rate_hz: 60.0,
+                rate_hz: args.fps,
                 start_frame: det.frames.first().copied().unwrap_or(0) as usize,
                 axes: Axes::AsIs,
             };
