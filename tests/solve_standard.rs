@@ -517,3 +517,60 @@ fn a_held_rig_refines_the_structure_alone() {
     let e = mpjpe(&out.points, &gt_points(&scene)).expect("points");
     assert!(e < 0.01, "MPJPE {:.1} mm", 1e3 * e);
 }
+
+/// `Refinement::inliers` is the data the last round solved on: it holds what the rounds kept
+/// (as many observations as that round reports), drops the displaced detections and keeps
+/// the clean ones, and a refinement on it alone, from the result, ends at the same cost.
+#[test]
+fn the_inliers_are_the_last_rounds_data() {
+    let spec = SceneSpec {
+        frames: 100,
+        ..SceneSpec::standard()
+    };
+    let (scene, start) = perturbed(&spec, 17);
+    let mut rng = ChaCha8Rng::seed_from_u64(17);
+    let (det, n_out) = with_outliers(&scene.detections, &mut rng, 0.05);
+    let opts = RefineOptions {
+        outlier_thresholds_px: vec![15.0, 10.0, 6.0],
+        ..RefineOptions::default()
+    };
+    let out = refine(&start, &det, &opts).expect("valid input");
+    let last = out.report.rounds.last().expect("rounds");
+    let kept = out.inliers.iter().flatten().flatten().flatten().count();
+    assert_eq!(kept, last.observations);
+    let (mut outliers_kept, mut clean_dropped, mut clean) = (0, 0, 0);
+    for ((d, c), i) in det.iter().zip(&scene.detections).zip(&out.inliers) {
+        for ((d, c), i) in d.iter().zip(c).zip(i) {
+            for ((d, c), i) in d.iter().zip(c).zip(i) {
+                let Some(d) = d else { continue };
+                if let Some(i) = i {
+                    assert_eq!(i, d, "an inlier is the input's detection");
+                }
+                if c.is_some_and(|c| c.0 != d.0) {
+                    outliers_kept += usize::from(i.is_some());
+                } else {
+                    clean += 1;
+                    clean_dropped += usize::from(i.is_none());
+                }
+            }
+        }
+    }
+    // As in the rounds' own test: at least 90% of the outliers go (a joint that two cameras
+    // see cannot tell which view is wrong when the error lies along the epipolar line).
+    assert!(
+        outliers_kept * 10 < n_out,
+        "{outliers_kept} of {n_out} outliers kept"
+    );
+    assert!(
+        clean_dropped * 50 < clean,
+        "{clean_dropped} of {clean} clean ones dropped"
+    );
+    // (It re-triangulates the joints, so it starts above that optimum and returns to it.)
+    let again = refine(&out.rig, &out.inliers, &RefineOptions::default()).expect("valid input");
+    assert!(
+        (again.report.final_cost - last.summary.final_cost).abs() < 1e-4 * last.summary.final_cost,
+        "{} vs {}",
+        again.report.final_cost,
+        last.summary.final_cost
+    );
+}

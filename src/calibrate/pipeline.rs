@@ -517,36 +517,6 @@ fn gather(
         .collect()
 }
 
-/// The detections that reproject within `threshold_px` of their refined joint.
-fn within(
-    rig: &Rig,
-    points: &[Vec<Option<Vector3<f64>>>],
-    detections: &crate::solve::Detections,
-    threshold_px: f64,
-) -> crate::solve::Detections {
-    detections
-        .iter()
-        .zip(&rig.cameras)
-        .map(|(frames, cam)| {
-            frames
-                .iter()
-                .zip(points)
-                .map(|(joints, pts)| {
-                    joints
-                        .iter()
-                        .zip(pts)
-                        .map(|(d, p)| {
-                            let (d, p) = ((*d)?, (*p)?);
-                            (cam.depth(&p) > 0.0 && (cam.project(&p) - d.0).norm() <= threshold_px)
-                                .then_some(d)
-                        })
-                        .collect()
-                })
-                .collect()
-        })
-        .collect()
-}
-
 /// The motion pass ([`MotionPass`]) on `rig`, which is held; `None` when it has nothing to add
 /// (no body model: neither bones nor a metric scale for the smoothness).
 fn motion_pass(
@@ -923,7 +893,7 @@ pub fn calibrate_with_progress(
     // Final pass: the robust loss and the shrinking outlier thresholds scaled to the noise
     // the second pass measured, on every detection of the subject (the rounds choose the
     // inliers again, so the gate of the rough robust triangulation no longer binds).
-    let mut profile_detections = detections;
+    let mut profile_detections = refined.inliers.clone();
     let mut profile_opts = ropts.clone();
     if let Some(fp) = &opts.final_pass {
         let mut medians: Vec<f64> = refined
@@ -950,11 +920,7 @@ pub fn calibrate_with_progress(
                         huber_px: fp.huber_sigmas * sigma,
                         thresholds_px: fopts.outlier_thresholds_px.clone(),
                     });
-                    let last = fopts.outlier_thresholds_px.last().copied();
-                    profile_detections = match last {
-                        Some(t) => within(&r.rig, &r.points, &every, t),
-                        None => every,
-                    };
+                    profile_detections = r.inliers.clone();
                     profile_opts = fopts;
                     refined = r;
                 }

@@ -95,6 +95,10 @@ pub struct Refinement {
     pub points: Vec<Vec<Option<Vector3<f64>>>>,
     /// Bone lengths, metres, when the bone-length family is on.
     pub bone_lengths: Vec<f64>,
+    /// The detections the last round used, indexed as the input (`[camera][frame][joint]`):
+    /// the input's, less those at or below `min_confidence`, those of joints seen by fewer
+    /// than `min_views` cameras, and the outliers the rounds dropped.
+    pub inliers: Detections,
     /// The report.
     pub report: RefineReport,
 }
@@ -289,7 +293,15 @@ pub fn refine(
         bone_lengths = state.bone_lengths.clone();
         last = Some((problem, state, index));
     }
-    let (problem, state, _) = last.ok_or_else(|| Error::Degenerate("no solve was run".into()))?;
+    let (problem, state, index) =
+        last.ok_or_else(|| Error::Degenerate("no solve was run".into()))?;
+    let mut inliers: Detections = vec![vec![vec![None; joints]; frames]; rig.len()];
+    for (i, &k) in index.iter().enumerate() {
+        let (f, j) = ids[k];
+        for o in problem.observations(i) {
+            inliers[o.camera][f][j] = detections[o.camera][f].get(j).copied().flatten();
+        }
+    }
     let uncertainty = super::covariance::uncertainty(&problem, &state);
     let mut errors: Vec<Vec<f64>> = vec![Vec::new(); rig.len()];
     for i in 0..problem.num_points() {
@@ -357,6 +369,7 @@ pub fn refine(
         rig: state.rig,
         points,
         bone_lengths,
+        inliers,
         report,
     })
 }
