@@ -574,3 +574,56 @@ fn the_inliers_are_the_last_rounds_data() {
         last.summary.final_cost
     );
 }
+
+/// The refinement is reproducible to the bit: twice on the same input, and on 1 or 2 threads
+/// (rayon's work splitting decides no rounding: partial sums are added in a fixed order).
+/// A parallel float `sum` in the cost once made two runs of `calibrate` on the synthetic
+/// Human3.6M scene differ by 0.013° of rotation and 0.1% of focal length.
+#[test]
+fn the_refinement_is_the_same_to_the_bit_on_any_number_of_threads() {
+    let spec = SceneSpec {
+        frames: 120,
+        ..SceneSpec::standard()
+    };
+    let (scene, start) = perturbed(&spec, 19);
+    let mut rng = ChaCha8Rng::seed_from_u64(19);
+    let (det, _) = with_outliers(&scene.detections, &mut rng, 0.05);
+    let mut opts = RefineOptions {
+        outlier_thresholds_px: vec![15.0, 10.0, 6.0],
+        ..RefineOptions::default()
+    };
+    opts.problem.reprojection = Some(ReprojectionOptions {
+        loss: Loss::Huber(5.0),
+        ..Default::default()
+    });
+    let on = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("a thread pool")
+            .install(|| refine(&start, &det, &opts).expect("valid input"))
+    };
+    let bits = |r: &gcpose::solve::Refinement| -> Vec<u64> {
+        r.rig
+            .cameras
+            .iter()
+            .flat_map(|c| {
+                let mut v: Vec<f64> = c.pose.r.iter().chain(c.pose.t.iter()).copied().collect();
+                v.extend(c.intrinsics.to_array());
+                v
+            })
+            .chain(
+                r.points
+                    .iter()
+                    .flatten()
+                    .flatten()
+                    .flat_map(|p| p.iter().copied()),
+            )
+            .chain([r.report.final_cost])
+            .map(f64::to_bits)
+            .collect()
+    };
+    let one = bits(&on(1));
+    assert_eq!(one, bits(&on(2)), "1 and 2 threads differ");
+    assert_eq!(one, bits(&on(2)), "two runs on 2 threads differ");
+}

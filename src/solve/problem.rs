@@ -474,10 +474,13 @@ impl Problem {
         (0..seen.len()).filter(|&c| !seen[c]).collect()
     }
 
-    /// The cost `½ Σ w ρ(||r||²)` over every family at `state`.
+    /// The cost `½ Σ w ρ(||r||²)` over every family at `state`. The terms are computed in
+    /// parallel and summed in a fixed order, so the cost (and every accept/reject decision of
+    /// the solver) does not depend on how rayon splits the work: a parallel `sum` of floats
+    /// rounds differently from run to run.
     pub fn cost(&self, state: &State) -> f64 {
         let loss = self.reprojection.loss;
-        let point_cost: f64 = self
+        let point_costs: Vec<f64> = self
             .groups
             .par_iter()
             .enumerate()
@@ -506,7 +509,8 @@ impl Problem {
                 }
                 c
             })
-            .sum();
+            .collect();
+        let point_cost: f64 = point_costs.iter().sum();
         let smooth_cost: f64 = match &self.smoothness {
             Some(m) => self
                 .smooth_terms
@@ -520,6 +524,8 @@ impl Problem {
                     );
                     0.5 * m.weight * m.loss.evaluate(r.norm_squared())[0]
                 })
+                .collect::<Vec<f64>>()
+                .iter()
                 .sum(),
             None => 0.0,
         };

@@ -7,8 +7,9 @@
 //! A group is one point (a 3x3 block of `H_pp`) when only reprojection touches points, or one
 //! frame (a 3J x 3J block) when bone-length residuals couple the joints of a frame; the bone
 //! lengths are reduced-system parameters like the cameras, so `H_pp` stays block diagonal.
-//! Groups are linearized in parallel (rayon) with per-thread partial sums of `S` and
-//! per-thread scratch buffers (no allocation per group). Jacobians are evaluated on the fly
+//! Groups are linearized in parallel (rayon) in a fixed number of chunks, whose partial sums of
+//! `S` are added in chunk order (the same bits on any number of threads), with per-chunk
+//! scratch buffers (no allocation per group). Jacobians are evaluated on the fly
 //! and not stored, so the memory is that of `S` and the state; the back-substitution
 //! re-evaluates them.
 
@@ -431,9 +432,15 @@ pub(crate) struct ChunkCache {
 /// Most `f64`s kept for the back-substitution (128 MiB); above, it re-linearizes instead.
 const CACHE_BUDGET: usize = 16 << 20;
 
+/// Parallel chunks of groups, whatever the number of threads: each chunk's partial sums are
+/// added in chunk order, so the reduced system is the same to the bit on any machine (chunks
+/// that followed the thread count made a run on 2 threads round differently from one on 16).
+/// 64 chunks keep 16 threads busy with 4 each.
+const CHUNKS: usize = 64;
+
 /// Groups per parallel chunk.
 fn chunk_len(groups: usize) -> usize {
-    groups.div_ceil(8 * rayon::current_num_threads()).max(1)
+    groups.div_ceil(CHUNKS).max(1)
 }
 
 /// Most free parameters of one camera (the columns of a [`ColumnMap`]).
