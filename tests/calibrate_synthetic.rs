@@ -270,10 +270,11 @@ fn principal_points_given_rotation_within_three_tenths_of_a_degree() {
 }
 
 /// The focal and MPJPE targets with the principal points and the frame rate given (the motion
-/// pass smooths at 20 m/s²): the MPJPE is met (15 mm after a similarity alignment of the
-/// joints), the focal target is not (2.02 to 2.03% from run to run).
+/// pass smooths at 20 m/s²): MPJPE 14.6 mm after a similarity alignment of the joints, worst
+/// focal error 1.97%. The focal target is met by a thin margin: before the solver was made
+/// reproducible, runs that differed only in floating-point rounding gave 1.96 to 2.06%, and
+/// the tool's own σ of each focal length is 0.6 to 1.3%.
 #[test]
-#[ignore = "issue 5 target not met: focal 2.02-2.03% (target 2%); the MPJPE (15 mm, target 20 mm) is met"]
 fn principal_points_given_focal_and_mpjpe_targets() {
     use gcpose::calibrate::pipeline::{MotionPass, Smoothness};
     let pp = h36m_principal_points();

@@ -50,7 +50,7 @@ pub struct CalibrateOptions {
     /// Add the bone-length constancy family to the refinement (needs `body`). Default false.
     /// On the Pose2Sim demo it lowers the median relative rotation error from 1.66° to 1.56°
     /// and the worst focal error from 12.3% to 11.5%, at 2.4 times the run time; on the
-    /// synthetic Human3.6M scene it biases the rig (worst rotation error 0.34° against 0.24°
+    /// synthetic Human3.6M scene it biases the rig (worst rotation error 0.34° against 0.25°
     /// with the principal points given; from the true rig, camera 0's focal length comes out
     /// 2.3% short against 0.2% without the family, and 14% short at 200 frames).
     pub bone_length: bool,
@@ -66,7 +66,7 @@ pub struct CalibrateOptions {
     pub principal_point: Freedom,
     /// The final refinement pass, scaled to the noise that the second pass measured. Default
     /// on (Huber at 2 σ̂, thresholds 6, 4, 3 σ̂). On the synthetic Human3.6M scene with the
-    /// principal points given it took the worst rotation error from 0.72° to 0.24°; on the
+    /// principal points given it took the worst rotation error from 0.75° to 0.25°; on the
     /// Pose2Sim demo it changed the median relative rotation error by under 0.01°.
     pub final_pass: Option<FinalPass>,
     /// The motion pass: the 3D joints refined once more on the settled rig, under bone-length
