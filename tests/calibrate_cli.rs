@@ -231,7 +231,7 @@ fn demo_outputs_are_complete_and_in_the_pose2sim_layout() {
 
 /// `--smooth` adds temporal smoothness to the motion pass at the `--fps` time step (σ of the
 /// second difference `A / fps²`); the joints then move more smoothly (mean |second
-/// difference| 6.8 mm against 10.3 mm at 20 m/s² and 50 Hz), the rig is the same as without
+/// difference| 5.6 mm against 10.2 mm at 20 m/s² and 50 Hz), the rig is the same as without
 /// it, and `--fps` is the TRC file's data rate.
 #[test]
 fn smoothness_at_the_given_frame_rate_smooths_the_joints_and_leaves_the_rig() {

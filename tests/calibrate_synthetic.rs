@@ -270,7 +270,7 @@ fn principal_points_given_rotation_within_three_tenths_of_a_degree() {
 }
 
 /// The focal and MPJPE targets with the principal points and the frame rate given (the motion
-/// pass smooths at 20 m/s²): MPJPE 14.6 mm after a similarity alignment of the joints, worst
+/// pass smooths at 20 m/s²): MPJPE 6.9 mm after a similarity alignment of the joints, worst
 /// focal error 1.97%. The focal target is met by a thin margin: before the solver was made
 /// reproducible, runs that differed only in floating-point rounding gave 1.96 to 2.06%, and
 /// the tool's own σ of each focal length is 0.6 to 1.3%.
@@ -405,7 +405,7 @@ fn solver_detections(s: &Scene) -> gcpose::solve::Detections {
 
 /// The motion pass with temporal smoothness (the frame rate known: 120 Hz; 20 m/s²) on top of
 /// bone-length constancy takes the joints below the floor of per-frame triangulation with the
-/// *true* rig (27.9 mm), to 13 mm once aligned by one similarity (which leaves out the metric
+/// *true* rig (27.9 mm), to 6.7 mm once aligned by one similarity (which leaves out the metric
 /// scale's error, see the nothing-known test), with nothing known. Without the pass: 35 mm.
 #[test]
 fn the_motion_pass_takes_the_joints_below_the_triangulation_floor() {

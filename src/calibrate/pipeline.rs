@@ -230,8 +230,8 @@ impl Default for FinalPass {
 /// cannot bias it (in the rig's refinement, bone-length constancy biases the synthetic
 /// Human3.6M rig, see [`CalibrateOptions::bone_length`]); they only pull the joints towards
 /// a rigid, smoothly moving body. On the synthetic Human3.6M scene (principal points given)
-/// the bones take the mean joint error from 37 mm to 23 mm, and the bones with smoothness
-/// at 20 m/s² (120 Hz) to 11 mm.
+/// the bones take the mean joint error (after a similarity alignment) from 37 mm to 26 mm,
+/// and the bones with smoothness at 20 m/s² (120 Hz) to 7 mm.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MotionPass {
     /// Bone-length constancy (needs a body model): `σ` as a fraction of each bone's length,
@@ -253,7 +253,9 @@ impl Default for MotionPass {
 
 /// Temporal smoothness in the motion pass: the second difference of each joint's trajectory
 /// costs one pixel of reprojection error at `acceleration_m_s2 / frame_rate_hz²` metres, with
-/// a Cauchy loss at 3 σ so that impacts (a foot striking the floor) are not smoothed away.
+/// a Huber loss at 3 σ, so that an impact (a foot striking the floor) pulls linearly, not
+/// quadratically. (A Cauchy loss at 3 σ took 20 iterations instead of 6 on the synthetic
+/// Human3.6M scene, and ended at 13 mm of joint error instead of 7.)
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Smoothness {
     /// Frame rate of the synchronized cameras, Hz.
@@ -558,7 +560,7 @@ fn motion_pass(
     o.problem.smoothness = smoothness_sigma_m.map(|sigma_m| crate::solve::SmoothnessOptions {
         sigma_m,
         weight: 1.0,
-        loss: Loss::Cauchy(3.0),
+        loss: Loss::Huber(3.0),
     });
     let r = refine(rig, detections, &o)?;
     let name = |k: usize| {

@@ -81,7 +81,7 @@ pub struct CalibrateArgs {
     #[arg(long, value_name = "HZ", default_value_t = 60.0)]
     fps: f64,
     /// Add temporal smoothness to the motion pass: an acceleration of A m/s² costs as much as
-    /// one pixel of reprojection error (Cauchy loss at 3 A, so impacts stay). The time step
+    /// one pixel of reprojection error (Huber loss at 3 A, so impacts pull linearly). The time step
     /// is 1 / --fps, so give the true frame rate.
     #[arg(long, value_name = "A")]
     smooth: Option<f64>,
