@@ -112,6 +112,24 @@ fn demo_with_the_principal_points_given_meets_the_rotation_target() {
     assert!(median <= 1.5, "median relative rotation error {median:.3}°");
 }
 
+/// With `--focal shared` (the demo's four cameras are one model: the reference's focal lengths
+/// are 1674-1682 px) the median relative rotation error is 1.30°, within the 1.5°,
+/// and the rig has one focal length (5.0% above the reference's).
+#[test]
+fn demo_with_one_focal_length_meets_the_rotation_target() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let o = calibrate_with(&root().join("pose"), dir.path(), &["--focal", "shared"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let est = calibration::read(&dir.path().join("calibration.toml")).expect("readable TOML");
+    let fx: Vec<f64> = est.cameras.iter().map(|c| c.intrinsics.fx).collect();
+    assert!(fx.iter().all(|&f| f == fx[0]), "{fx:?}");
+    let reference =
+        calibration::read(&root().join("calibration/Calib_qualisys.toml")).expect("reference");
+    let e = compare_rigs(&est, &reference).expect("same size");
+    let rot = e.relative_rotation_deg.expect("pairs").median;
+    assert!(rot <= 1.5, "median relative rotation error {rot:.2}°");
+}
+
 #[test]
 fn demo_median_reprojection_is_at_most_six_px() {
     let (dir, _) = demo();
@@ -433,6 +451,10 @@ fn bad_arguments_are_refused_naming_them() {
             "2 points for 4 cameras",
         ),
         (vec!["--image-size", "1088x1920", "--fps", "0"], "--fps"),
+        (
+            vec!["--image-size", "1088x1920", "--focal", "fixed"],
+            "--focal-px",
+        ),
         (
             vec!["--image-size", "1088x1920", "--smooth", "0"],
             "--smooth",

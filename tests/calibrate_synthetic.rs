@@ -431,3 +431,17 @@ fn the_motion_pass_takes_the_joints_below_the_triangulation_floor() {
         o.mpjpe_similarity_mm
     );
 }
+
+/// One focal length for the rig (`CalibrateOptions::focal = Freedom::Shared`: the four
+/// Human3.6M cameras are one model, 1145-1150 px) meets the focal target with nothing else
+/// known: 0.91% (4.2% with one focal length per camera). The rotation stays limited by the
+/// principal point (0.98°; 0.11° with the principal points given).
+#[test]
+fn one_focal_length_for_one_camera_model_meets_the_focal_target() {
+    let o = run_with(500, |o| o.focal = gcpose::solve::Freedom::Shared);
+    assert!(
+        o.focal_max_pct <= 2.0,
+        "focal error {:.2}%",
+        o.focal_max_pct
+    );
+}

@@ -60,6 +60,12 @@ pub struct CalibrateOptions {
     /// change of the cost at the noise level, and a principal point held `d` px from the truth
     /// tilts that camera by about `atan(d / f)`.
     pub principal_points: Option<Vec<[f64; 2]>>,
+    /// How the focal lengths move in the refinement: one per camera ([`Freedom::PerCamera`],
+    /// the default) or one shared by every camera ([`Freedom::Shared`]: cameras of one model
+    /// at one zoom; they start at the median field of view of the initial rig). Ignored when
+    /// the focal length or the intrinsics are given. [`Freedom::Fixed`] is refused (give
+    /// `focal_px`).
+    pub focal: Freedom,
     /// How the principal point moves in the refinement: held at its start (the image centre
     /// or `principal_points`; [`Freedom::Fixed`], the default), one common offset for every
     /// camera ([`Freedom::Shared`]), or one per camera ([`Freedom::PerCamera`]).
@@ -105,6 +111,7 @@ impl CalibrateOptions {
             final_pass: Some(FinalPass::default()),
             motion: Some(MotionPass::default()),
             principal_point: Freedom::Fixed,
+            focal: Freedom::PerCamera,
             free_k1: false,
             body: None,
             seed: 0,
@@ -174,6 +181,11 @@ impl CalibrateOptions {
                     "final pass: the Huber scale and the thresholds must be positive multiples of σ, got {fp:?}"
                 )));
             }
+        }
+        if self.focal == Freedom::Fixed {
+            return Err(Error::Invalid(
+                "the focal lengths are held only when given: set focal_px or the intrinsics".into(),
+            ));
         }
         if let Some(m) = &self.motion {
             if m.bone_sigma_rel
@@ -796,7 +808,7 @@ pub fn calibrate_with_progress(
         }
     }
     report.focal_search = searched;
-    let Some((rig0, rig_report, _)) = best else {
+    let Some((mut rig0, rig_report, _)) = best else {
         let e = initial_rig(&report.cameras, sizes, &intrinsics, &report.pairs, &corr)
             .err()
             .unwrap_or_else(|| {
@@ -832,8 +844,25 @@ pub fn calibrate_with_progress(
     ropts.problem.intrinsics.focal = if opts.intrinsics.is_some() || opts.focal_px.is_some() {
         Freedom::Fixed
     } else {
-        Freedom::PerCamera
+        opts.focal
     };
+    if ropts.problem.intrinsics.focal == Freedom::Shared {
+        // One focal length for every camera (one field of view where the image sizes differ):
+        // start them all at the initial rig's median.
+        let mut fov: Vec<f64> = rig0
+            .cameras
+            .iter()
+            .zip(sizes)
+            .map(|(c, s)| c.intrinsics.fx / s[0].max(s[1]))
+            .collect();
+        if let Some(m) = crate::check::median(&mut fov) {
+            for (c, s) in rig0.cameras.iter_mut().zip(sizes) {
+                let f = m * s[0].max(s[1]);
+                c.intrinsics.fx = f;
+                c.intrinsics.fy = f;
+            }
+        }
+    }
     if opts.intrinsics.is_none() {
         ropts.problem.intrinsics.principal_point = opts.principal_point;
     }
@@ -1049,4 +1078,52 @@ pub fn calibrate_with_progress(
         points,
         report,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every field that `validate` checks is refused with a message naming it.
+    #[test]
+    fn validate_names_the_bad_field() {
+        let ok = CalibrateOptions::new(vec![[1000.0, 800.0]; 3]);
+        assert!(ok.validate(3).is_ok());
+        let refused = |edit: &dyn Fn(&mut CalibrateOptions), needle: &str| {
+            let mut o = ok.clone();
+            edit(&mut o);
+            let e = o.validate(3).expect_err("refused").to_string();
+            assert!(e.contains(needle), "{e}");
+        };
+        refused(&|o| o.focal = Freedom::Fixed, "focal_px");
+        refused(
+            &|o| o.image_sizes.truncate(2),
+            "2 image sizes for 3 cameras",
+        );
+        refused(
+            &|o| o.principal_points = Some(vec![[1500.0, 400.0]; 3]),
+            "camera 0: principal point",
+        );
+        refused(
+            &|o| {
+                o.motion = Some(MotionPass {
+                    smoothness: Some(Smoothness {
+                        frame_rate_hz: 0.0,
+                        acceleration_m_s2: 20.0,
+                    }),
+                    ..MotionPass::default()
+                })
+            },
+            "frame rate",
+        );
+        refused(
+            &|o| {
+                o.motion = Some(MotionPass {
+                    bone_sigma_rel: Some(-0.1),
+                    ..MotionPass::default()
+                })
+            },
+            "bone-length σ",
+        );
+    }
 }

@@ -64,6 +64,10 @@ pub struct CalibrateArgs {
     /// and each pixel it is off tilts that camera by about 1/f rad.
     #[arg(long, value_name = "CX:CY[,CX:CY...]", conflicts_with = "intrinsics")]
     principal_point_px: Option<String>,
+    /// How the focal lengths move in the bundle adjustment: `per-camera`, or `shared` (one
+    /// focal length for cameras of one model at one zoom).
+    #[arg(long, value_name = "HOW", default_value = "per-camera", value_parser = parse_focal_freedom)]
+    focal: gcpose::solve::Freedom,
     /// How the principal point moves in the bundle adjustment: `fixed` (at the image centre,
     /// or at `--principal-point-px`),
     /// `shared` (one offset for every camera) or `per-camera`.
@@ -104,6 +108,15 @@ fn parse_freedom(s: &str) -> Result<gcpose::solve::Freedom, String> {
         "shared" => Ok(Freedom::Shared),
         "per-camera" => Ok(Freedom::PerCamera),
         other => Err(format!("`{other}`: expected fixed, shared or per-camera")),
+    }
+}
+
+fn parse_focal_freedom(s: &str) -> Result<gcpose::solve::Freedom, String> {
+    match parse_freedom(s)? {
+        gcpose::solve::Freedom::Fixed => {
+            Err("`fixed`: give the focal length with --focal-px instead".into())
+        }
+        f => Ok(f),
     }
 }
 
@@ -225,6 +238,7 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
         .map(|s| parse_principal_points(s, n))
         .transpose()?;
     opts.principal_point = args.principal_point;
+    opts.focal = args.focal;
     opts.free_k1 = args.free_k1;
     if args.no_final_pass {
         opts.final_pass = None;
