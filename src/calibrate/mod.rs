@@ -9,7 +9,9 @@
 //! 5. [`structure`]: robust triangulation of every joint;
 //! 6. refinement by bundle adjustment in three passes: [`swaps`] repairs left/right label swaps
 //!    after the first, and the third is scaled to the noise the second measured;
-//! 7. [`world_frame`]: metric scale, z up, origin on the floor.
+//! 7. [`world_frame`]: metric scale, z up, origin on the floor;
+//! 8. the motion pass: the joints once more on the settled rig under bone-length constancy
+//!    and, when the frame rate is known, smoothness ([`pipeline::MotionPass`]).
 
 pub mod intrinsics;
 pub mod pairwise;

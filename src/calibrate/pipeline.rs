@@ -335,7 +335,7 @@ pub struct CalibrationReport {
     pub refinement: Option<RefineReport>,
     /// The final pass's noise estimate and settings (`refinement` is that pass's report).
     pub final_pass: Option<FinalPassReport>,
-    /// The motion pass on the settled rig, when it ran.
+    /// Stage 8: the motion pass on the settled rig, when it ran.
     pub motion_pass: Option<MotionPassReport>,
     /// Stage 7: the world frame.
     pub world_frame: Option<WorldFrameReport>,
@@ -531,10 +531,12 @@ fn gather(
         .collect()
 }
 
-/// The motion pass ([`MotionPass`]) on `rig`, which is held; `None` when it has nothing to add
-/// (no body model: neither bones nor a metric scale for the smoothness).
+/// The motion pass ([`MotionPass`]) on `rig`, which is held (`points` are the rig's
+/// refinement's joints, for the RMS before); `None` when it has nothing to add (no body
+/// model: neither bones nor a metric scale for the smoothness).
 fn motion_pass(
     rig: &Rig,
+    points: &Points,
     detections: &crate::solve::Detections,
     ropts: &RefineOptions,
     pass: &MotionPass,
@@ -593,7 +595,10 @@ fn motion_pass(
         bone_sigma_rel: pass.bone_sigma_rel,
         bone_lengths_m,
         smoothness_sigma_m,
-        rms_px: [f64::NAN; 2],
+        rms_px: [
+            rms_px(rig, points, detections),
+            rms_px(rig, &r.points, detections),
+        ],
         time_s: start.elapsed().as_secs_f64(),
     };
     Ok(Some((r.points, report)))
@@ -703,7 +708,7 @@ pub fn calibrate_with_progress(
 
     // 1. Subjects.
     progress(&format!(
-        "[1/7] subjects: {n} cameras, {} frames",
+        "[1/8] subjects: {n} cameras, {} frames",
         det.frames.len()
     ));
     let mut subjects = track_subjects(det, &diag, tau);
@@ -724,7 +729,7 @@ pub fn calibrate_with_progress(
 
     // 2. Pairwise geometry.
     progress(&format!(
-        "[2/7] RANSAC F for {} camera pairs",
+        "[2/8] RANSAC F for {} camera pairs",
         n * (n - 1) / 2
     ));
     let mut corr: Vec<Correspondences> = Vec::new();
@@ -747,7 +752,7 @@ pub fn calibrate_with_progress(
     }
 
     // 3. Intrinsics.
-    progress("[3/7] focal lengths from the fundamental matrices");
+    progress("[3/8] focal lengths from the fundamental matrices");
     let given: Vec<Option<f64>> = (0..n)
         .map(|c| opts.intrinsics.as_ref().map(|k| k[c].fx).or(opts.focal_px))
         .collect();
@@ -767,7 +772,7 @@ pub fn calibrate_with_progress(
         .collect();
 
     progress(
-        "[4/7] initial rig: rotation averaging (SDP), translation averaging (LUD), field-of-view search",
+        "[4/8] initial rig: rotation averaging (SDP), translation averaging (LUD), field-of-view search",
     );
     // 4. Initial rig. The focal lengths from two-view geometry are fragile on human keypoints
     // (Bougnoux's formula scatters by tens of percent), so a common field of view is also
@@ -833,11 +838,11 @@ pub fn calibrate_with_progress(
     }
 
     // 5. Structure.
-    progress("[5/7] robust triangulation");
+    progress("[5/8] robust triangulation");
     let (_, inliers, structure) = triangulate_all(&rig0, det, &subjects, tau, thr0);
     report.structure = Some(structure);
 
-    progress("[6/7] bundle adjustment (three passes)");
+    progress("[6/8] bundle adjustment (three passes)");
     // 6. Refinement: reprojection (+ bone lengths) with the focal lengths free.
     let detections = gather(det, &subjects, Some(&inliers), tau);
     let mut ropts = RefineOptions::default();
@@ -1024,7 +1029,7 @@ pub fn calibrate_with_progress(
     }
 
     // 7. World frame.
-    progress("[7/7] world frame: metric scale, z up, origin on the floor");
+    progress("[7/8] world frame: metric scale, z up, origin on the floor");
     match &opts.body {
         Some(body) => match world_frame::estimate(&rig, &points, body) {
             Ok((sim, wf)) => {
@@ -1049,18 +1054,21 @@ pub fn calibrate_with_progress(
         ),
     }
     if let Some(m) = &opts.motion {
-        progress("motion pass: the joints on the settled rig, under bone-length constancy");
-        let rms_before = rms_px(&rig, &points, &profile_detections);
+        progress(if m.smoothness.is_some() {
+            "[8/8] motion pass: the joints on the settled rig, bones rigid, motion smooth"
+        } else {
+            "[8/8] motion pass: the joints on the settled rig, bones rigid"
+        });
         match motion_pass(
             &rig,
+            &points,
             &profile_detections,
             &profile_opts,
             m,
             opts.body.as_ref(),
             det.layout,
         ) {
-            Ok(Some((p, mut r))) => {
-                r.rms_px = [rms_before, rms_px(&rig, &p, &profile_detections)];
+            Ok(Some((p, r))) => {
                 points = p;
                 report.motion_pass = Some(r);
             }
