@@ -62,7 +62,9 @@ pub struct CalibrateOptions {
     pub principal_points: Option<Vec<[f64; 2]>>,
     /// How the focal lengths move in the refinement: one per camera ([`Freedom::PerCamera`],
     /// the default) or one shared by every camera ([`Freedom::Shared`]: cameras of one model
-    /// at one zoom; they start at the median field of view of the initial rig). Ignored when
+    /// at one zoom; they start at the median field of view of the initial rig, and move by
+    /// one common number of pixels, so cameras of different image sizes keep their start's
+    /// difference in pixels, not their ratio). Ignored when
     /// the focal length or the intrinsics are given. [`Freedom::Fixed`] is refused (give
     /// `focal_px`).
     pub focal: Freedom,
