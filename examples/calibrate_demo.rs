@@ -1,7 +1,8 @@
 //! Calibrates the bundled Pose2Sim demo from its keypoints alone and compares the result with
 //! the reference calibration (Qualisys): `cargo run --release --example calibrate_demo`.
-//! For ablations, `GC_THR=20,12` sets the outlier thresholds, `GC_LOSS=huber:5` the loss and
-//! `GC_BONES=1` turns the bone-length family on.
+//! For ablations, `GC_THR=20,12` sets the outlier thresholds, `GC_LOSS=huber:5` the loss,
+//! `GC_BONES=1` turns the bone-length family on and `GC_SHARED=1` estimates one focal length
+//! for the rig (the demo's cameras are one model).
 
 use gcpose::calibrate::pipeline::{CalibrateOptions, calibrate};
 use gcpose::eval::compare_rigs;
@@ -27,6 +28,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     if std::env::var("GC_BONES").is_ok() {
         opts.bone_length = true;
+    }
+    if std::env::var("GC_SHARED").is_ok() {
+        opts.focal = gcpose::solve::Freedom::Shared;
     }
     let t = std::time::Instant::now();
     let cal =
