@@ -130,6 +130,39 @@ fn demo_with_one_focal_length_meets_the_rotation_target() {
     assert!(rot <= 1.5, "median relative rotation error {rot:.2}°");
 }
 
+/// With one focal length for the rig and bone-length constancy in the refinement (`--focal
+/// shared --bone-lengths`) every demo target of issue 5 is met at once: median relative
+/// rotation 1.33° (≤ 1.5°), camera centres within 0.39% of the rig diameter (≤ 5%), every
+/// focal length within 4.87% of the reference (≤ 5%), median reprojection 5.42 px (≤ 6 px);
+/// the run takes 1.71 s (criterion `calibrate/pose2sim_demo_shared_focal_bones`, < 2 s).
+#[test]
+fn demo_with_one_focal_length_and_rigid_bones_meets_every_target() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let o = calibrate_with(
+        &root().join("pose"),
+        dir.path(),
+        &["--focal", "shared", "--bone-lengths"],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let est = calibration::read(&dir.path().join("calibration.toml")).expect("readable TOML");
+    let reference =
+        calibration::read(&root().join("calibration/Calib_qualisys.toml")).expect("reference");
+    let e = compare_rigs(&est, &reference).expect("same size");
+    let rot = e.relative_rotation_deg.expect("pairs").median;
+    assert!(rot <= 1.5, "median relative rotation error {rot:.2}°");
+    let centre = e.centre_pct.expect("cameras").max;
+    assert!(centre <= 5.0, "camera centre {centre:.2}% of the diameter");
+    let focal = e.focal_pct.expect("cameras").max;
+    assert!(focal <= 5.0, "worst focal error {focal:.2}%");
+    let reprojection = report(dir.path())["final_reprojection"]["overall_median_px"]
+        .as_f64()
+        .expect("number");
+    assert!(
+        reprojection <= 6.0,
+        "median reprojection {reprojection:.2} px"
+    );
+}
+
 #[test]
 fn demo_median_reprojection_is_at_most_six_px() {
     let (dir, _) = demo();

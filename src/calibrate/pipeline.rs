@@ -371,12 +371,16 @@ const PROFILE_STEP: f64 = 0.03;
 /// to `f (1 ± 3%)` with every focal held, everything else re-optimized, and the curvature `k`
 /// of the profile cost gives `σ_f² = σ̂² / k`, with `σ̂² = 2 C / (m - n)` the residual variance
 /// (`C` the cost at the optimum, `m` residuals, `n` parameters). Unlike the curvature with
-/// everything else held, the profile counts the trade of focal length against depth.
+/// everything else held, the profile counts the trade of focal length against depth. With a
+/// focal length shared by the rig (`ropts`' focal [`Freedom::Shared`]) the one parameter is
+/// profiled, every camera's focal scaled together (two solves instead of two per camera), and
+/// each camera reports its share of it (the same relative σ).
 fn focal_profile(
     rig: &Rig,
     detections: &crate::solve::Detections,
     ropts: &RefineOptions,
 ) -> Vec<FocalUncertainty> {
+    let shared = ropts.problem.intrinsics.focal == Freedom::Shared;
     let mut fixed = ropts.clone();
     fixed.problem.intrinsics.focal = Freedom::Fixed;
     fixed.outlier_thresholds_px.clear();
@@ -393,28 +397,37 @@ fn focal_profile(
         return Vec::new();
     }
     let var = 2.0 * base.final_cost / (m - n) as f64;
-    (0..rig.len())
-        .filter_map(|c| {
-            let f = rig.cameras[c].intrinsics.fx;
-            let at = |s: f64| {
-                let mut r = rig.clone();
+    // The relative σ of the focal lengths of `cameras`, scaled together.
+    let profile = |cameras: &[usize]| -> Option<f64> {
+        let at = |s: f64| {
+            let mut r = rig.clone();
+            for &c in cameras {
                 r.cameras[c].intrinsics.fx *= 1.0 + s;
                 r.cameras[c].intrinsics.fy *= 1.0 + s;
-                cost(&r).map(|x| x.final_cost)
-            };
-            let (plus, minus) = (at(PROFILE_STEP)?, at(-PROFILE_STEP)?);
-            let h = PROFILE_STEP * f;
-            let k = (plus - 2.0 * base.final_cost + minus) / (h * h);
-            let sigma = if k > 0.0 {
-                (var / k).sqrt()
-            } else {
-                f64::INFINITY
-            };
+            }
+            cost(&r).map(|x| x.final_cost)
+        };
+        let (plus, minus) = (at(PROFILE_STEP)?, at(-PROFILE_STEP)?);
+        // The cost's curvature in the relative focal change.
+        let k = (plus - 2.0 * base.final_cost + minus) / (PROFILE_STEP * PROFILE_STEP);
+        Some(if k > 0.0 {
+            (var / k).sqrt()
+        } else {
+            f64::INFINITY
+        })
+    };
+    let every: Vec<usize> = (0..rig.len()).collect();
+    let common = if shared { profile(&every) } else { None };
+    every
+        .iter()
+        .filter_map(|&c| {
+            let f = rig.cameras[c].intrinsics.fx;
+            let rel = if shared { common? } else { profile(&[c])? };
             Some(FocalUncertainty {
                 camera: rig.cameras[c].name.clone(),
                 focal_px: f,
-                sigma_px: sigma,
-                sigma_pct: 100.0 * sigma / f,
+                sigma_px: rel * f,
+                sigma_pct: 100.0 * rel,
             })
         })
         .collect()
