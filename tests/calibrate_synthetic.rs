@@ -445,3 +445,41 @@ fn one_focal_length_for_one_camera_model_meets_the_focal_target() {
         o.focal_max_pct
     );
 }
+
+/// With the principal points given, one focal length for the rig (the four cameras are one
+/// model) and the frame rate known (`--smooth 20` at 120 Hz), every synthetic target of
+/// issue 5 is met with room: worst rotation 0.11° (≤ 0.3°), worst focal 0.64% (≤ 2%), MPJPE
+/// 8.4 mm after the rig's similarity alignment and 6.9 mm after the joints' own (≤ 20 mm; in
+/// the metric frame the anthropometric scale, 22% off for this subject, dominates).
+#[test]
+fn principal_points_one_focal_length_and_the_frame_rate_meet_every_target() {
+    use gcpose::calibrate::pipeline::{MotionPass, Smoothness};
+    let pp = h36m_principal_points();
+    let o = run_with(500, |opts| {
+        opts.principal_points = Some(pp.clone());
+        opts.focal = gcpose::solve::Freedom::Shared;
+        opts.motion = Some(MotionPass {
+            smoothness: Some(Smoothness {
+                frame_rate_hz: 120.0,
+                acceleration_m_s2: 20.0,
+            }),
+            ..MotionPass::default()
+        });
+    });
+    assert!(
+        o.rotation_max_deg <= 0.3,
+        "rotation error {:.3} deg",
+        o.rotation_max_deg
+    );
+    assert!(
+        o.focal_max_pct <= 2.0,
+        "focal error {:.2}%",
+        o.focal_max_pct
+    );
+    assert!(
+        o.mpjpe_aligned_mm <= 20.0 && o.mpjpe_similarity_mm <= 20.0,
+        "MPJPE {:.1} mm after the rig's alignment, {:.1} mm after the joints'",
+        o.mpjpe_aligned_mm,
+        o.mpjpe_similarity_mm
+    );
+}
