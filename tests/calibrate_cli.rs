@@ -120,6 +120,7 @@ fn demo_with_one_focal_length_meets_the_rotation_target() {
     let dir = tempfile::tempdir().expect("temp dir");
     let o = calibrate_with(&root().join("pose"), dir.path(), &["--focal", "shared"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(report(dir.path())["hints"], serde_json::json!([]));
     let est = calibration::read(&dir.path().join("calibration.toml")).expect("readable TOML");
     let fx: Vec<f64> = est.cameras.iter().map(|c| c.intrinsics.fx).collect();
     assert!(fx.iter().all(|&f| f == fx[0]), "{fx:?}");
@@ -278,6 +279,14 @@ fn demo_outputs_are_complete_and_in_the_pose2sim_layout() {
         .as_f64()
         .expect("number");
     assert!((0.3..0.6).contains(&thigh), "thigh {thigh} m");
+    // The four cameras of one size whose focal lengths came out within 9% get the hint.
+    let hints = rep["hints"].as_array().expect("array");
+    assert!(
+        hints
+            .iter()
+            .any(|h| h.as_str().is_some_and(|h| h.contains("--focal shared"))),
+        "{hints:?}"
+    );
 }
 
 /// `--smooth` adds temporal smoothness to the motion pass at the `--fps` time step (σ of the

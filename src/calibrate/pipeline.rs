@@ -347,6 +347,9 @@ pub struct CalibrationReport {
     pub final_reprojection: Option<FinalReprojection>,
     /// Warnings from every stage.
     pub warnings: Vec<String>,
+    /// Options that the data suggest (for instance one focal length for a rig whose cameras
+    /// look alike); nothing is wrong with the run.
+    pub hints: Vec<String>,
     /// Wall time of the whole run, seconds.
     pub time_s: f64,
 }
@@ -513,6 +516,11 @@ pub const STATIC_FRACTION: f64 = 0.005;
 /// the detections: a diagnosis. The Pose2Sim demo's are 0.9-1.3%; the 20-frame cut of the
 /// synthetic Human3.6M scene has 7-117%, with a rig 42° off.
 pub const MAX_FOCAL_SIGMA_PCT: f64 = 20.0;
+
+/// Per-camera focal lengths within this ratio of each other, with one image size, make
+/// `calibrate` suggest one focal length for the rig. The Pose2Sim demo's four identical cameras
+/// come out 9% apart (the reference's agree within 0.5%).
+pub const SIMILAR_FOCAL_RATIO: f64 = 1.15;
 
 /// A free principal point that ends farther than this fraction of the larger image side from
 /// the image centre is a diagnosis (lenses put it within a few percent). On the Pose2Sim
@@ -1041,6 +1049,20 @@ pub fn calibrate_with_progress(
             u.sigma_pct
         ));
         return Err(fail(report, e, start));
+    }
+
+    // Cameras of one image size whose focal lengths came out close are likely one model.
+    if opts.focal == Freedom::PerCamera && opts.intrinsics.is_none() && opts.focal_px.is_none() {
+        let f: Vec<f64> = rig.cameras.iter().map(|c| c.intrinsics.fx).collect();
+        let (lo, hi) = f
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(a, b), &v| (a.min(v), b.max(v)));
+        if sizes.iter().all(|s| *s == sizes[0]) && hi <= SIMILAR_FOCAL_RATIO * lo {
+            report.hints.push(format!(
+                "the cameras share one image size and their focal lengths agree within {:.0}%: if they are one model at one zoom, --focal shared (CalibrateOptions::focal) estimates one focal length for the rig, which the detections determine better (on the Pose2Sim demo it took the median relative rotation error from 1.66° to 1.30°)",
+                100.0 * (hi / lo - 1.0)
+            ));
+        }
     }
 
     // 7. World frame.

@@ -354,6 +354,9 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
                 for w in &cal.report.warnings {
                     eprintln!("gcpose calibrate: warning: {w}");
                 }
+                for h in &cal.report.hints {
+                    eprintln!("gcpose calibrate: hint: {h}");
+                }
             }
             Ok(())
         }
