@@ -238,6 +238,17 @@ fn bad_input_is_refused_naming_the_culprit() {
         &cal,
         &kp,
         &out,
+        &[
+            "--layout", "body25b", "--free", "focal", "--shared", "focal",
+        ],
+    );
+    assert_bad_input(&o, &["`focal` is in both --free and --shared"]);
+    let o = refine(&cal, &kp, &out, &["--layout", "body25b", "--shared", "f"]);
+    assert_bad_input(&o, &["--shared", "`f`"]);
+    let o = refine(
+        &cal,
+        &kp,
+        &out,
         &["--layout", "body25b", "--loss", "hubber:5"],
     );
     assert_bad_input(&o, &["--loss", "hubber"]);
@@ -272,4 +283,41 @@ fn bad_input_is_refused_naming_the_culprit() {
         .collect();
     left.sort();
     assert_eq!(left, ["three.toml"]);
+}
+
+/// `--shared focal` moves every camera's focal length by one common update: the differences
+/// between the cameras stay as given (to rounding), and the common update is not zero.
+#[test]
+fn a_shared_focal_length_moves_every_camera_together() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let out = tmp.path().join("refined");
+    let o = refine(
+        &demo_calibration(),
+        &demo_keypoints(),
+        &out,
+        &[
+            "--layout", "body25b", "--free", "none", "--shared", "focal", "--loss", "huber:5",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let before = calibration::read(&demo_calibration()).expect("reference");
+    let after = calibration::read(&out.join("calibration.toml")).expect("refined");
+    let update: Vec<f64> = after
+        .cameras
+        .iter()
+        .zip(&before.cameras)
+        .map(|(a, b)| a.intrinsics.fx - b.intrinsics.fx)
+        .collect();
+    assert!(
+        update[0].abs() > 1.0,
+        "the shared focal moved by {} px",
+        update[0]
+    );
+    for (c, u) in update.iter().enumerate() {
+        assert!(
+            (u - update[0]).abs() < 1e-6,
+            "camera {c}: {u} px against {} px",
+            update[0]
+        );
+    }
 }

@@ -35,6 +35,11 @@ pub struct RefineArgs {
     /// the others are held.
     #[arg(long, value_name = "LIST", default_value = "focal")]
     free: String,
+    /// Intrinsics estimated as one update shared by every camera (the paper's shared base of
+    /// S+Δ: the differences between the cameras stay as given), from the same names; a name
+    /// may not be in both lists. For a rig of one camera model.
+    #[arg(long, value_name = "LIST", default_value = "")]
+    shared: String,
     /// Robust loss on the squared reprojection error: trivial, huber:A, cauchy:A, soft_l1:A,
     /// tukey:A (A in px).
     #[arg(long, value_name = "LOSS", default_value = "trivial")]
@@ -62,8 +67,8 @@ pub struct RefineArgs {
     json: bool,
 }
 
-/// The free intrinsics of `--free`.
-fn free_intrinsics(list: &str) -> Result<IntrinsicsOptions, Failure> {
+/// The estimated intrinsics: per camera from `--free`, shared by the rig from `--shared`.
+fn free_intrinsics(free: &str, shared: &str) -> Result<IntrinsicsOptions, Failure> {
     let mut o = IntrinsicsOptions {
         focal: Freedom::Fixed,
         principal_point: Freedom::Fixed,
@@ -71,18 +76,29 @@ fn free_intrinsics(list: &str) -> Result<IntrinsicsOptions, Failure> {
         k2: Freedom::Fixed,
         ..IntrinsicsOptions::default()
     };
-    for item in list.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-        match item {
-            "focal" => o.focal = Freedom::PerCamera,
-            "pp" => o.principal_point = Freedom::PerCamera,
-            "k1" => o.k1 = Freedom::PerCamera,
-            "k2" => o.k2 = Freedom::PerCamera,
-            "none" => {}
-            other => {
+    for (flag, list, how) in [
+        ("--free", free, Freedom::PerCamera),
+        ("--shared", shared, Freedom::Shared),
+    ] {
+        for item in list.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+            let slot = match item {
+                "focal" => &mut o.focal,
+                "pp" => &mut o.principal_point,
+                "k1" => &mut o.k1,
+                "k2" => &mut o.k2,
+                "none" => continue,
+                other => {
+                    return Err(Failure::Input(format!(
+                        "{flag}: unknown parameter `{other}` (expected focal, pp, k1, k2 or none)"
+                    )));
+                }
+            };
+            if *slot != Freedom::Fixed {
                 return Err(Failure::Input(format!(
-                    "--free: unknown parameter `{other}` (expected focal, pp, k1, k2 or none)"
+                    "`{item}` is in both --free and --shared: it is estimated per camera or shared, not both"
                 )));
             }
+            *slot = how;
         }
     }
     Ok(o)
@@ -168,7 +184,7 @@ pub fn run(args: &RefineArgs) -> Result<(), Failure> {
         },
         ..RefineOptions::default()
     };
-    options.problem.intrinsics = free_intrinsics(&args.free)?;
+    options.problem.intrinsics = free_intrinsics(&args.free, &args.shared)?;
     options.problem.gc = gc;
     if let Some(r) = options.problem.reprojection.as_mut() {
         r.loss = loss;
