@@ -76,7 +76,7 @@ fn demo_focal_lengths_within_five_percent_in_the_median() {
 }
 
 #[test]
-#[ignore = "target of issue 5 not met with nothing known: the median relative rotation error is 1.66° on the demo (1.48° with the reference's principal points given, which the detections do not determine)"]
+#[ignore = "target of issue 5 not met with nothing known: the median relative rotation error is 1.66° on the demo (1.48° with the reference's principal points given, which the detections do not determine; 1.30° with --focal shared, tested in demo_with_one_focal_length_meets_the_rotation_target)"]
 fn demo_relative_rotations_within_one_and_a_half_degrees() {
     let (_, e) = demo();
     let median = e.relative_rotation_deg.expect("pairs").median;

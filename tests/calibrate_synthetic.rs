@@ -301,7 +301,7 @@ fn principal_points_given_focal_and_mpjpe_targets() {
 }
 
 #[test]
-#[ignore = "issue 5 targets not met with nothing known: max rotation error 1.03 deg (target 0.3), max focal error 4.2% (target 2%), MPJPE 56 mm after the rig alignment (target 20; 25 mm after a similarity alignment of the joints); the principal point is held at the image centre, 9-20 px from Human3.6M's, and a principal point d px off tilts its camera by about atan(d / f)"]
+#[ignore = "issue 5 targets not met with nothing known: max rotation error 1.03 deg (target 0.3), max focal error 4.2% (target 2%), MPJPE 56 mm after the rig alignment (target 20; 25 mm after a similarity alignment of the joints); with one focal length for the rig the focal target is met (0.91%, tested) and the rotation is 0.98 deg; the principal point is held at the image centre, 9-20 px from Human3.6M's, and a principal point d px off tilts its camera by about atan(d / f)"]
 fn h36m_rig_with_cmu_motion_500_frames() {
     let o = run(500);
     assert!(
