@@ -321,3 +321,80 @@ fn a_shared_focal_length_moves_every_camera_together() {
         );
     }
 }
+
+/// Mean |second difference| of every coordinate of every joint in a TRC file, metres.
+fn roughness(trc: &Path) -> f64 {
+    let text = std::fs::read_to_string(trc).expect("trc");
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .skip(5)
+        .map(|l| {
+            l.split('\t')
+                .skip(2)
+                .map(|v| v.parse().unwrap_or(f64::NAN))
+                .collect()
+        })
+        .collect();
+    let (mut sum, mut n) = (0.0, 0usize);
+    for w in rows.windows(3) {
+        for ((a, b), c) in w[0].iter().zip(&w[1]).zip(&w[2]) {
+            let d = a - 2.0 * b + c;
+            if d.is_finite() {
+                sum += d.abs();
+                n += 1;
+            }
+        }
+    }
+    sum / n as f64
+}
+
+/// `--hold-rig --free none` refines the 3D motion alone on a settled calibration: the rig
+/// comes back as given, and with `--bone-lengths --smooth 20` the joints move more smoothly
+/// than without the priors. `--smooth` without a held rig is refused, naming why.
+#[test]
+fn a_held_rig_refines_the_motion_alone() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let (cal, kp) = (demo_calibration(), demo_keypoints());
+    let run = |name: &str, extra: &[&str]| {
+        let out = tmp.path().join(name);
+        let mut args = vec!["--layout", "body25b", "--hold-rig", "--free", "none"];
+        args.extend_from_slice(extra);
+        let o = refine(&cal, &kp, &out, &args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        out
+    };
+    let plain = run("plain", &[]);
+    let priors = run("priors", &["--bone-lengths", "--smooth", "20"]);
+    let given = calibration::read(&cal).expect("reference");
+    for out in [&plain, &priors] {
+        let back = calibration::read(&out.join("calibration.toml")).expect("refined");
+        for (a, b) in back.cameras.iter().zip(&given.cameras) {
+            assert!(
+                (a.pose.r - b.pose.r).amax() < 1e-12,
+                "{}: rotation moved",
+                a.name
+            );
+            assert!(
+                (a.pose.t - b.pose.t).amax() < 1e-12,
+                "{}: translation moved",
+                a.name
+            );
+            assert_eq!(a.intrinsics, b.intrinsics, "{}", a.name);
+        }
+    }
+    let (rough, smooth) = (
+        roughness(&plain.join("points3d.trc")),
+        roughness(&priors.join("points3d.trc")),
+    );
+    assert!(
+        smooth < rough,
+        "mean |second difference| {smooth:.5} m with the priors, {rough:.5} m without"
+    );
+    let o = refine(
+        &cal,
+        &kp,
+        &tmp.path().join("refused"),
+        &["--layout", "body25b", "--smooth", "20"],
+    );
+    assert_bad_input(&o, &["--smooth needs --hold-rig and --free none"]);
+}

@@ -59,9 +59,21 @@ pub struct RefineArgs {
     /// Keypoints are used when their confidence is above this.
     #[arg(long, value_name = "C", default_value_t = 0.3)]
     confidence: f64,
-    /// Frame rate written in the TRC header, Hz.
+    /// Frame rate, Hz: written in the TRC header, and the time step of `--smooth`.
     #[arg(long, value_name = "F", default_value_t = 60.0)]
     fps: f64,
+    /// Hold every camera pose (and, with `--free none`, the whole rig): the 3D motion alone is
+    /// refined on a settled calibration.
+    #[arg(long)]
+    hold_rig: bool,
+    /// Add bone-length constancy over frames (the layout's bones, σ = 2% of each length).
+    #[arg(long)]
+    bone_lengths: bool,
+    /// Add temporal smoothness: an acceleration of A m/s² costs as much as one pixel (σ of the
+    /// second difference A / fps², Huber loss at 3 σ). It is in metres, so it needs the scale
+    /// held: only with `--hold-rig` and `--free none`.
+    #[arg(long, value_name = "A")]
+    smooth: Option<f64>,
     /// Print the report as JSON instead of a summary.
     #[arg(long)]
     json: bool,
@@ -185,6 +197,46 @@ pub fn run(args: &RefineArgs) -> Result<(), Failure> {
         ..RefineOptions::default()
     };
     options.problem.intrinsics = free_intrinsics(&args.free, &args.shared)?;
+    if args.hold_rig {
+        options.problem.gauge = gcpose::solve::Gauge::Rig;
+    }
+    if args.bone_lengths {
+        let body = gcpose::calibrate::world_frame::BodyModel::for_layout(layout, None).ok_or_else(
+            || {
+                Failure::Input(format!(
+                    "--bone-lengths: layout {} has no bones",
+                    layout.name()
+                ))
+            },
+        )?;
+        options.problem.bone_length = Some(gcpose::solve::BoneLengthOptions {
+            loss: Loss::Huber(3.0),
+            ..gcpose::solve::BoneLengthOptions::new(
+                body.bones.iter().map(|&(a, c, _)| [a, c]).collect(),
+            )
+        });
+    }
+    if let Some(a) = args.smooth {
+        if !(a.is_finite() && a > 0.0) {
+            return Err(Failure::Input(format!(
+                "--smooth: {a} is not a positive acceleration (m/s²)"
+            )));
+        }
+        let i = &options.problem.intrinsics;
+        let held = [i.focal, i.principal_point, i.k1, i.k2]
+            .iter()
+            .all(|f| *f == Freedom::Fixed);
+        if !(args.hold_rig && held) {
+            return Err(Failure::Input(
+                "--smooth needs --hold-rig and --free none: the smoothness is in metres, and a rig whose poses or focal lengths move lets the scene shrink under it".into(),
+            ));
+        }
+        options.problem.smoothness = Some(gcpose::solve::SmoothnessOptions {
+            sigma_m: a / (args.fps * args.fps),
+            weight: 1.0,
+            loss: Loss::Huber(3.0),
+        });
+    }
     options.problem.gc = gc;
     if let Some(r) = options.problem.reprojection.as_mut() {
         r.loss = loss;
