@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::gcpose;
+use common::{gcpose, trc_roughness};
 use gcpose::eval::compare_rigs;
 use gcpose::io::calibration;
 use serde_json::Value;
@@ -323,31 +323,10 @@ fn smoothness_at_the_given_frame_rate_smooths_the_joints_and_leaves_the_rig() {
             == std::fs::read_to_string(plain.path().join(name)).expect("file")
     };
     assert!(same("calibration.toml"), "the rig moved");
-    // Mean second difference of every joint's trajectory, from the TRC rows.
-    let roughness = |t: &str| {
-        let rows: Vec<Vec<f64>> = t
-            .lines()
-            .skip(5)
-            .map(|l| {
-                l.split('\t')
-                    .skip(2)
-                    .map(|v| v.parse().unwrap_or(f64::NAN))
-                    .collect()
-            })
-            .collect();
-        let (mut sum, mut n) = (0.0, 0usize);
-        for w in rows.windows(3) {
-            for ((a, b), c) in w[0].iter().zip(&w[1]).zip(&w[2]) {
-                let d = a - 2.0 * b + c;
-                if d.is_finite() {
-                    sum += d.abs();
-                    n += 1;
-                }
-            }
-        }
-        sum / n as f64
-    };
-    let (smooth, rough) = (roughness(&trc(dir.path())), roughness(&trc(plain.path())));
+    let (smooth, rough) = (
+        trc_roughness(&dir.path().join("points3d.trc")),
+        trc_roughness(&plain.path().join("points3d.trc")),
+    );
     assert!(
         smooth < rough,
         "mean |second difference| {smooth:.5} m with --smooth, {rough:.5} m without"

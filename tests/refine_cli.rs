@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{demo_calibration, demo_keypoints, gcpose, root, stderr};
+use common::{demo_calibration, demo_keypoints, gcpose, root, stderr, trc_roughness};
 use gcpose::eval::compare_rigs;
 use gcpose::io::calibration;
 use nalgebra::Vector3;
@@ -322,32 +322,6 @@ fn a_shared_focal_length_moves_every_camera_together() {
     }
 }
 
-/// Mean |second difference| of every coordinate of every joint in a TRC file, metres.
-fn roughness(trc: &Path) -> f64 {
-    let text = std::fs::read_to_string(trc).expect("trc");
-    let rows: Vec<Vec<f64>> = text
-        .lines()
-        .skip(5)
-        .map(|l| {
-            l.split('\t')
-                .skip(2)
-                .map(|v| v.parse().unwrap_or(f64::NAN))
-                .collect()
-        })
-        .collect();
-    let (mut sum, mut n) = (0.0, 0usize);
-    for w in rows.windows(3) {
-        for ((a, b), c) in w[0].iter().zip(&w[1]).zip(&w[2]) {
-            let d = a - 2.0 * b + c;
-            if d.is_finite() {
-                sum += d.abs();
-                n += 1;
-            }
-        }
-    }
-    sum / n as f64
-}
-
 /// `--hold-rig --free none` refines the 3D motion alone on a settled calibration: the rig
 /// comes back as given, and with `--bone-lengths --smooth 20` the joints move more smoothly
 /// than without the priors. `--smooth` without a held rig is refused, naming why.
@@ -383,8 +357,8 @@ fn a_held_rig_refines_the_motion_alone() {
         }
     }
     let (rough, smooth) = (
-        roughness(&plain.join("points3d.trc")),
-        roughness(&priors.join("points3d.trc")),
+        trc_roughness(&plain.join("points3d.trc")),
+        trc_roughness(&priors.join("points3d.trc")),
     );
     assert!(
         smooth < rough,

@@ -3,7 +3,7 @@
 #![allow(dead_code)]
 
 use serde_json::Value;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 /// The repository root.
@@ -38,4 +38,31 @@ pub fn stderr(o: &Output) -> String {
 pub fn json(o: &Output) -> Value {
     assert!(o.status.success(), "gcpose failed: {}", stderr(o));
     serde_json::from_slice(&o.stdout).expect("stdout is one JSON object")
+}
+
+/// Mean |second difference| of every coordinate of every joint in a TRC file, metres (the
+/// roughness of the trajectories; missing markers are skipped).
+pub fn trc_roughness(trc: &Path) -> f64 {
+    let text = std::fs::read_to_string(trc).expect("trc");
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .skip(5)
+        .map(|l| {
+            l.split('\t')
+                .skip(2)
+                .map(|v| v.parse().unwrap_or(f64::NAN))
+                .collect()
+        })
+        .collect();
+    let (mut sum, mut n) = (0.0, 0usize);
+    for w in rows.windows(3) {
+        for ((a, b), c) in w[0].iter().zip(&w[1]).zip(&w[2]) {
+            let d = a - 2.0 * b + c;
+            if d.is_finite() {
+                sum += d.abs();
+                n += 1;
+            }
+        }
+    }
+    sum / n as f64
 }
