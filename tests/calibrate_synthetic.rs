@@ -2,7 +2,7 @@
 //! subject S9) filming CMU motion 131_01 mapped to the Human3.6M-17 layout, with detector-like
 //! noise (sigma 3 px, 10% outliers, 5% left/right swaps, occlusion and dropout).
 
-use gcpose::calibrate::pipeline::{CalibrateOptions, calibrate};
+use gcpose::calibrate::pipeline::{CalibrateOptions, MotionPass, Smoothness, calibrate};
 use gcpose::calibrate::world_frame::BodyModel;
 use gcpose::camera::{Distortion, Rig};
 use gcpose::eval::{compare_rigs, mpjpe, umeyama};
@@ -35,6 +35,18 @@ fn h36m_principal_points() -> Vec<[f64; 2]> {
         .iter()
         .map(|c| [c.intrinsics.cx, c.intrinsics.cy])
         .collect()
+}
+
+/// The motion pass with smoothness at the scene's frame rate (CMU's 120 Hz), an acceleration
+/// of 20 m/s² costing one pixel (`gcpose calibrate --fps 120 --smooth 20`).
+fn smoothed() -> MotionPass {
+    MotionPass {
+        smoothness: Some(Smoothness {
+            frame_rate_hz: 120.0,
+            acceleration_m_s2: 20.0,
+        }),
+        ..MotionPass::default()
+    }
 }
 
 fn run(frames: usize) -> Outcome {
@@ -276,17 +288,10 @@ fn principal_points_given_rotation_within_three_tenths_of_a_degree() {
 /// the tool's own σ of each focal length is 0.6 to 1.3%.
 #[test]
 fn principal_points_given_focal_and_mpjpe_targets() {
-    use gcpose::calibrate::pipeline::{MotionPass, Smoothness};
     let pp = h36m_principal_points();
     let o = run_with(500, |opts| {
         opts.principal_points = Some(pp.clone());
-        opts.motion = Some(MotionPass {
-            smoothness: Some(Smoothness {
-                frame_rate_hz: 120.0,
-                acceleration_m_s2: 20.0,
-            }),
-            ..MotionPass::default()
-        });
+        opts.motion = Some(smoothed());
     });
     assert!(
         o.focal_max_pct <= 2.0,
@@ -409,16 +414,7 @@ fn solver_detections(s: &Scene) -> gcpose::solve::Detections {
 /// scale's error, see the nothing-known test), with nothing known. Without the pass: 35 mm.
 #[test]
 fn the_motion_pass_takes_the_joints_below_the_triangulation_floor() {
-    use gcpose::calibrate::pipeline::{MotionPass, Smoothness};
-    let o = run_with(500, |o| {
-        o.motion = Some(MotionPass {
-            smoothness: Some(Smoothness {
-                frame_rate_hz: 120.0,
-                acceleration_m_s2: 20.0,
-            }),
-            ..MotionPass::default()
-        })
-    });
+    let o = run_with(500, |o| o.motion = Some(smoothed()));
     assert!(
         o.mpjpe_similarity_mm < o.floor_mm,
         "{:.1} mm, the true rig's triangulation {:.1} mm",
@@ -453,18 +449,11 @@ fn one_focal_length_for_one_camera_model_meets_the_focal_target() {
 /// the metric frame the anthropometric scale, 22% off for this subject, dominates).
 #[test]
 fn principal_points_one_focal_length_and_the_frame_rate_meet_every_target() {
-    use gcpose::calibrate::pipeline::{MotionPass, Smoothness};
     let pp = h36m_principal_points();
     let o = run_with(500, |opts| {
         opts.principal_points = Some(pp.clone());
         opts.focal = gcpose::solve::Freedom::Shared;
-        opts.motion = Some(MotionPass {
-            smoothness: Some(Smoothness {
-                frame_rate_hz: 120.0,
-                acceleration_m_s2: 20.0,
-            }),
-            ..MotionPass::default()
-        });
+        opts.motion = Some(smoothed());
     });
     assert!(
         o.rotation_max_deg <= 0.3,
