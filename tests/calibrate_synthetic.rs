@@ -357,7 +357,7 @@ fn h36m_rig_with_cmu_motion_short_cuts() {
 #[test]
 fn bone_lengths_from_the_true_rig_keep_the_focal_lengths() {
     use gcpose::robust::loss::Loss;
-    use gcpose::solve::{BoneLengthOptions, RefineOptions, ReprojectionOptions, refine};
+    use gcpose::solve::{RefineOptions, ReprojectionOptions, refine};
     let s = scene(500);
     let body = BodyModel::for_layout(s.layout, None).expect("a layout with bones");
     let mut opts = RefineOptions::default();
@@ -365,10 +365,7 @@ fn bone_lengths_from_the_true_rig_keep_the_focal_lengths() {
         loss: Loss::SoftL1(5.0),
         ..ReprojectionOptions::default()
     });
-    opts.problem.bone_length = Some(BoneLengthOptions {
-        loss: Loss::Huber(3.0),
-        ..BoneLengthOptions::new(body.bones.iter().map(|&(a, c, _)| [a, c]).collect())
-    });
+    opts.problem.bone_length = Some(body.bone_length_family());
     opts.outlier_thresholds_px = vec![18.0, 12.0, 9.0];
     opts.min_confidence = 0.3;
     let out = refine(&s.truth, &solver_detections(&s), &opts).expect("refine");

@@ -278,6 +278,18 @@ pub struct Smoothness {
     pub acceleration_m_s2: f64,
 }
 
+impl Smoothness {
+    /// The solver's smoothness family: σ of the second difference
+    /// `acceleration_m_s2 / frame_rate_hz²` metres, Huber loss at 3 σ.
+    pub fn family(&self) -> crate::solve::SmoothnessOptions {
+        crate::solve::SmoothnessOptions {
+            sigma_m: self.acceleration_m_s2 / (self.frame_rate_hz * self.frame_rate_hz),
+            weight: 1.0,
+            loss: Loss::Huber(3.0),
+        }
+    }
+}
+
 /// What the motion pass did.
 #[derive(Clone, Debug, Serialize)]
 pub struct MotionPassReport {
@@ -588,17 +600,10 @@ fn motion_pass(
     o.outlier_thresholds_px.clear();
     o.problem.bone_length = pass.bone_sigma_rel.map(|s| BoneLengthOptions {
         sigma_rel: s,
-        loss: Loss::Huber(3.0),
-        ..BoneLengthOptions::new(body.bones.iter().map(|&(a, c, _)| [a, c]).collect())
+        ..body.bone_length_family()
     });
-    let smoothness_sigma_m = pass
-        .smoothness
-        .map(|s| s.acceleration_m_s2 / (s.frame_rate_hz * s.frame_rate_hz));
-    o.problem.smoothness = smoothness_sigma_m.map(|sigma_m| crate::solve::SmoothnessOptions {
-        sigma_m,
-        weight: 1.0,
-        loss: Loss::Huber(3.0),
-    });
+    o.problem.smoothness = pass.smoothness.map(|s| s.family());
+    let smoothness_sigma_m = o.problem.smoothness.map(|s| s.sigma_m);
     let r = refine(rig, detections, &o)?;
     let name = |k: usize| {
         layout
@@ -904,9 +909,7 @@ pub fn calibrate_with_progress(
     if let Some(b) = opts.body.as_ref().filter(|_| opts.bone_length) {
         // σ is 2% of each bone's length: the residual is relative, so the reconstruction's
         // arbitrary units before the world-frame step do not matter.
-        let mut bl = BoneLengthOptions::new(b.bones.iter().map(|&(a, c, _)| [a, c]).collect());
-        bl.loss = Loss::Huber(3.0);
-        ropts.problem.bone_length = Some(bl);
+        ropts.problem.bone_length = Some(b.bone_length_family());
     }
     ropts.problem.gc = opts.gc.clone();
     ropts.outlier_thresholds_px = opts.outlier_thresholds_px.clone();

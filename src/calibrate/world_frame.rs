@@ -19,6 +19,8 @@ use crate::camera::{Rig, so3};
 use crate::check::median;
 use crate::eval::Similarity;
 use crate::layout::{ADULT_STATURE_M, Layout};
+use crate::robust::loss::Loss;
+use crate::solve::BoneLengthOptions;
 use crate::{Error, Result};
 use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
@@ -54,6 +56,17 @@ pub const MIN_IN_FRONT_FRACTION: f64 = 0.9;
 pub const MIN_SCALE_BONE_M: f64 = 0.2;
 
 impl BodyModel {
+    /// Bone-length constancy on this body's bones, as `calibrate` and `refine` use it: one
+    /// unknown length per bone, σ the family's default fraction of it
+    /// ([`BoneLengthOptions::new`]), and a Huber loss at 3 σ so that a joint the detector put
+    /// on the wrong limb pulls linearly.
+    pub fn bone_length_family(&self) -> BoneLengthOptions {
+        BoneLengthOptions {
+            loss: Loss::Huber(3.0),
+            ..BoneLengthOptions::new(self.bones.iter().map(|&(a, c, _)| [a, c]).collect())
+        }
+    }
+
     /// The body model of a keypoint layout: its bones of at least [`MIN_SCALE_BONE_M`] with
     /// their default adult lengths ([`crate::layout::Segment`], Winter's fractions of
     /// stature) scaled to `stature_m` (default [`ADULT_STATURE_M`]), its vertical, feet,

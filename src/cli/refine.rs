@@ -209,12 +209,7 @@ pub fn run(args: &RefineArgs) -> Result<(), Failure> {
                 ))
             },
         )?;
-        options.problem.bone_length = Some(gcpose::solve::BoneLengthOptions {
-            loss: Loss::Huber(3.0),
-            ..gcpose::solve::BoneLengthOptions::new(
-                body.bones.iter().map(|&(a, c, _)| [a, c]).collect(),
-            )
-        });
+        options.problem.bone_length = Some(body.bone_length_family());
     }
     if let Some(a) = args.smooth {
         if !(a.is_finite() && a > 0.0) {
@@ -231,11 +226,11 @@ pub fn run(args: &RefineArgs) -> Result<(), Failure> {
                 "--smooth needs --hold-rig and --free none: the smoothness is in metres, and a rig whose poses or focal lengths move lets the scene shrink under it".into(),
             ));
         }
-        options.problem.smoothness = Some(gcpose::solve::SmoothnessOptions {
-            sigma_m: a / (args.fps * args.fps),
-            weight: 1.0,
-            loss: Loss::Huber(3.0),
-        });
+        let smoothness = gcpose::calibrate::pipeline::Smoothness {
+            frame_rate_hz: args.fps,
+            acceleration_m_s2: a,
+        };
+        options.problem.smoothness = Some(smoothness.family());
     }
     options.problem.gc = gc;
     if let Some(r) = options.problem.reprojection.as_mut() {
