@@ -252,11 +252,7 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
     if args.no_motion_pass {
         opts.motion = None;
     } else if let Some(a) = args.smooth {
-        if !(a.is_finite() && a > 0.0) {
-            return Err(Failure::Input(format!(
-                "--smooth: {a} is not a positive acceleration (m/s²)"
-            )));
-        }
+        // `validate` below refuses a non-positive acceleration, naming --smooth.
         opts.motion = Some(MotionPass {
             smoothness: Some(Smoothness {
                 frame_rate_hz: args.fps,
