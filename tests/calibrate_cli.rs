@@ -76,15 +76,99 @@ fn demo_focal_lengths_within_five_percent_in_the_median() {
 }
 
 #[test]
-#[ignore = "target of issue 5 not met with nothing known: the median relative rotation error is 1.66° on the demo (1.48° with the reference's principal points given, which the detections do not determine; 1.30° with --focal shared, tested in demo_with_one_focal_length_meets_the_rotation_target)"]
+#[ignore = "target of issue 5 not met with nothing known: the median relative rotation error is 1.66° on the demo, the floor of the model (a bundle adjustment started at the reference ends there too: demo_from_nothing_ends_where_a_bundle_adjustment_started_at_the_reference_ends; 1.48° with the reference's principal points given, which the detections do not determine; 1.30° with --focal shared, tested in demo_with_one_focal_length_meets_the_rotation_target)"]
 fn demo_relative_rotations_within_one_and_a_half_degrees() {
     let (_, e) = demo();
     let median = e.relative_rotation_deg.expect("pairs").median;
     assert!(median <= 1.5, "median relative rotation error {median:.2}°");
 }
 
+/// The reference rig refined on the demo's detections by `gcpose refine` with the objective of
+/// the final pass of the calibration in `out` (focal lengths free, Huber at 2 σ̂, outliers
+/// above 6, 4, 3 σ̂, as its report gives them); with `centred`, its principal points are first
+/// moved to the image centres (what `gcpose calibrate` assumes when nothing is known).
+fn refined_from_reference(out: &Path, centred: bool) -> gcpose::camera::Rig {
+    let pass = &report(out)["final_pass"];
+    let number = |v: &Value| v.as_f64().expect("number");
+    let thresholds: Vec<String> = pass["thresholds_px"]
+        .as_array()
+        .expect("thresholds")
+        .iter()
+        .map(|t| format!("{}", number(t)))
+        .collect();
+    let mut start =
+        calibration::read(&root().join("calibration/Calib_qualisys.toml")).expect("reference");
+    if centred {
+        for c in &mut start.cameras {
+            c.intrinsics.cx = c.image_size[0] / 2.0;
+            c.intrinsics.cy = c.image_size[1] / 2.0;
+        }
+    }
+    let work = tempfile::tempdir().expect("temp dir");
+    let start_path = work.path().join("start.toml");
+    calibration::write(&start_path, &start).expect("written");
+    let refined = work.path().join("refined");
+    let o = gcpose(&[
+        "refine",
+        "--calibration",
+        start_path.to_str().expect("utf-8"),
+        "--keypoints",
+        root().join("pose").to_str().expect("utf-8"),
+        "--layout",
+        "body25b",
+        "--out",
+        refined.to_str().expect("utf-8"),
+        "--free",
+        "focal",
+        "--loss",
+        &format!("huber:{}", number(&pass["huber_px"])),
+        "--outliers",
+        &thresholds.join(","),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    calibration::read(&refined.join("calibration.toml")).expect("refined TOML")
+}
+
+/// Asserts that the calibration in `out` is the optimum that [`refined_from_reference`]
+/// reaches (relative rotations within 0.1°, focal lengths within 0.5%), and returns that
+/// optimum's median relative rotation error against the reference.
+fn assert_reaches_the_optimum_from_the_reference(out: &Path, centred: bool) -> f64 {
+    let from_reference = refined_from_reference(out, centred);
+    let est = calibration::read(&out.join("calibration.toml")).expect("readable TOML");
+    let between = compare_rigs(&est, &from_reference).expect("same size");
+    let rot = between.relative_rotation_deg.expect("pairs").max;
+    let focal = between.focal_pct.expect("cameras").max;
+    let reference =
+        calibration::read(&root().join("calibration/Calib_qualisys.toml")).expect("reference");
+    let floor = compare_rigs(&from_reference, &reference).expect("same size");
+    let floor = floor.relative_rotation_deg.expect("pairs").median;
+    println!(
+        "started at the reference: {floor:.3}° from it; from nothing: {rot:.3}° and {focal:.3}% from that optimum"
+    );
+    assert!(rot < 0.1, "the two optima are {rot:.3}° apart");
+    assert!(focal < 0.5, "their focal lengths are {focal:.3}% apart");
+    floor
+}
+
+/// What the 1.66° above is: the floor of the model the tool fits when nothing is known, not a
+/// shortfall of its initialization. The reference rig, with its principal points moved to the
+/// image centres, refined with the objective of calibrate's final pass ends 1.66° from the
+/// reference; `gcpose calibrate` from nothing ends within 0.03° of that same optimum (focal
+/// lengths within 0.13%).
+#[test]
+fn demo_from_nothing_ends_where_a_bundle_adjustment_started_at_the_reference_ends() {
+    let (dir, from_nothing) = demo();
+    let floor = assert_reaches_the_optimum_from_the_reference(dir.path(), true);
+    let reached = from_nothing.relative_rotation_deg.expect("pairs").median;
+    assert!(
+        (floor - reached).abs() < 0.1,
+        "{floor:.3}° started at the reference, {reached:.3}° from nothing"
+    );
+}
+
 /// The principal point is what the detections leave undetermined: given the reference's
-/// (`--principal-point-px`), the rotation target is met and the points are kept as given.
+/// (`--principal-point-px`), the rotation target is met, the points are kept as given, and the
+/// run ends at the optimum a bundle adjustment started at the reference reaches.
 #[test]
 fn demo_with_the_principal_points_given_meets_the_rotation_target() {
     let reference =
@@ -110,6 +194,9 @@ fn demo_with_the_principal_points_given_meets_the_rotation_target() {
     let e = compare_rigs(&est, &reference).expect("same size");
     let median = e.relative_rotation_deg.expect("pairs").median;
     assert!(median <= 1.5, "median relative rotation error {median:.3}°");
+    // With the reference's own principal points, the optimum of the detections is 1.49° from
+    // the reference (the floor of what they determine), and the run ends at it.
+    assert_reaches_the_optimum_from_the_reference(dir.path(), false);
 }
 
 /// With `--focal shared` (the demo's four cameras are one model: the reference's focal lengths
