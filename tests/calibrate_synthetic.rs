@@ -120,12 +120,14 @@ fn scene(frames: usize) -> Scene {
 
 /// Calibrates the scene cut to `frames`, with the options changed by `tweak`.
 fn run_with(frames: usize, tweak: impl Fn(&mut CalibrateOptions)) -> Outcome {
+    let s = scene(frames);
+    let det = detections(&s);
     let Scene {
         layout,
         truth,
         joints,
         views,
-    } = scene(frames);
+    } = s;
     // The floor of the 3D error: the true rig, robust triangulation of the same detections.
     let floor_mm = {
         use gcpose::triangulation::robust::{RobustOptions, triangulate};
@@ -144,44 +146,6 @@ fn run_with(frames: usize, tweak: impl Fn(&mut CalibrateOptions)) -> Outcome {
             })
             .collect();
         errors.iter().sum::<f64>() / errors.len().max(1) as f64
-    };
-    let cameras = (0..truth.len())
-        .map(|c| CameraDetections {
-            name: format!("cam{}_json", c + 1),
-            folder: Path::new("synthetic").to_path_buf(),
-            frames: views
-                .iter()
-                .map(|v| {
-                    vec![Person {
-                        keypoints: v[c]
-                            .subject
-                            .keypoints
-                            .iter()
-                            .map(|k| match k {
-                                Some(k) => Keypoint {
-                                    x: k.pixel.x,
-                                    y: k.pixel.y,
-                                    confidence: k.confidence,
-                                },
-                                None => Keypoint {
-                                    x: 0.0,
-                                    y: 0.0,
-                                    confidence: 0.0,
-                                },
-                            })
-                            .collect(),
-                    }]
-                })
-                .collect(),
-        })
-        .collect();
-    let det = Detections {
-        folder: Path::new("synthetic").to_path_buf(),
-        layout: Some(layout),
-        num_keypoints: layout.num_keypoints(),
-        frames: (0..frames as u64).collect(),
-        dropped_frames: Vec::new(),
-        cameras,
     };
     let mut opts = CalibrateOptions::new(truth.cameras.iter().map(|c| c.image_size).collect());
     opts.body = BodyModel::for_layout(layout, None);
@@ -257,6 +221,49 @@ fn run_with(frames: usize, tweak: impl Fn(&mut CalibrateOptions)) -> Outcome {
     out
 }
 
+/// The scene's detections as `gcpose calibrate` reads them: one person per camera and frame.
+fn detections(s: &Scene) -> Detections {
+    let cameras = (0..s.truth.len())
+        .map(|c| CameraDetections {
+            name: format!("cam{}_json", c + 1),
+            folder: Path::new("synthetic").to_path_buf(),
+            frames: s
+                .views
+                .iter()
+                .map(|v| {
+                    vec![Person {
+                        keypoints: v[c]
+                            .subject
+                            .keypoints
+                            .iter()
+                            .map(|k| match k {
+                                Some(k) => Keypoint {
+                                    x: k.pixel.x,
+                                    y: k.pixel.y,
+                                    confidence: k.confidence,
+                                },
+                                None => Keypoint {
+                                    x: 0.0,
+                                    y: 0.0,
+                                    confidence: 0.0,
+                                },
+                            })
+                            .collect(),
+                    }]
+                })
+                .collect(),
+        })
+        .collect();
+    Detections {
+        folder: Path::new("synthetic").to_path_buf(),
+        layout: Some(s.layout),
+        num_keypoints: s.layout.num_keypoints(),
+        frames: (0..s.views.len() as u64).collect(),
+        dropped_frames: Vec::new(),
+        cameras,
+    }
+}
+
 /// With the principal points given, the final refinement pass (Huber and outlier rounds
 /// scaled to the measured noise, on every detection) meets the rotation target, and without it
 /// the pipeline does not.
@@ -306,7 +313,7 @@ fn principal_points_given_focal_and_mpjpe_targets() {
 }
 
 #[test]
-#[ignore = "issue 5 targets not met with nothing known: max rotation error 1.03 deg (target 0.3), max focal error 4.2% (target 2%), MPJPE 56 mm after the rig alignment (target 20; 25 mm after a similarity alignment of the joints); with one focal length for the rig the focal target is met (0.91%, tested) and the rotation is 0.98 deg; the principal point is held at the image centre, 9-20 px from Human3.6M's, and a principal point d px off tilts its camera by about atan(d / f)"]
+#[ignore = "issue 5 targets not met with nothing known: max rotation error 1.03 deg (target 0.3), max focal error 4.2% (target 2%), MPJPE 56 mm after the rig alignment (target 20; 25 mm after a similarity alignment of the joints); with one focal length for the rig the focal target is met (0.91%, tested) and the rotation is 0.98 deg; the principal point is held at the image centre, 9-20 px from Human3.6M's, and a principal point d px off tilts its camera by about atan(d / f); a bundle adjustment started at the true rig with the principal points centred ends at 1.01° and 4.0% (from_nothing_ends_where_a_bundle_adjustment_started_at_the_true_rig_ends)"]
 fn h36m_rig_with_cmu_motion_500_frames() {
     let o = run(500);
     assert!(
@@ -467,5 +474,60 @@ fn principal_points_one_focal_length_and_the_frame_rate_meet_every_target() {
         "MPJPE {:.1} mm after the rig's alignment, {:.1} mm after the joints'",
         o.mpjpe_aligned_mm,
         o.mpjpe_similarity_mm
+    );
+}
+
+/// What limits the rotation with nothing known is the model, not the initialization. The true
+/// rig with its principal points moved to the image centres (what the tool assumes when
+/// nothing is known), refined on the same detections with the objective of calibrate's final
+/// pass (focal lengths free, Huber at 2 σ̂, outliers above 6, 4, 3 σ̂), ends as far from the
+/// truth as `calibrate` from nothing does, and the two rigs agree: 1.01° and 4.0% (worst
+/// camera) started at the truth, 1.03° and 4.2% from nothing, 0.05° and 0.22% apart. The
+/// targets of 0.3° and 2% are below the floor of that model.
+#[test]
+fn from_nothing_ends_where_a_bundle_adjustment_started_at_the_true_rig_ends() {
+    use gcpose::robust::loss::Loss;
+    use gcpose::solve::{RefineOptions, ReprojectionOptions, refine};
+    let s = scene(500);
+    let mut opts = CalibrateOptions::new(s.truth.cameras.iter().map(|c| c.image_size).collect());
+    opts.body = BodyModel::for_layout(s.layout, None);
+    let cal = calibrate(&detections(&s), &opts)
+        .unwrap_or_else(|f| panic!("{}: {:?}", f.error, f.report.warnings));
+    let pass = cal.report.final_pass.as_ref().expect("a final pass");
+    let mut start = s.truth.clone();
+    for c in &mut start.cameras {
+        c.intrinsics.cx = c.image_size[0] / 2.0;
+        c.intrinsics.cy = c.image_size[1] / 2.0;
+    }
+    let mut ropts = RefineOptions::default();
+    ropts.problem.reprojection = Some(ReprojectionOptions {
+        loss: Loss::Huber(pass.huber_px),
+        ..ReprojectionOptions::default()
+    });
+    ropts.outlier_thresholds_px = pass.thresholds_px.clone();
+    ropts.min_confidence = 0.3;
+    let optimum = refine(&start, &solver_detections(&s), &ropts).expect("refine");
+    let optimum = Rig::new(optimum.rig.cameras.clone());
+    let est = Rig::new(cal.rig.cameras.clone());
+    let between = compare_rigs(&est, &optimum).expect("same size");
+    let floor = compare_rigs(&optimum, &s.truth).expect("same size");
+    let reached = compare_rigs(&est, &s.truth).expect("same size");
+    let worst = |e: &gcpose::eval::RigErrors| {
+        (
+            e.rotation_deg.expect("cameras").max,
+            e.focal_pct.expect("cameras").max,
+        )
+    };
+    let (rot, focal) = worst(&between);
+    let (floor_rot, floor_focal) = worst(&floor);
+    let (reached_rot, reached_focal) = worst(&reached);
+    eprintln!(
+        "started at the true rig: {floor_rot:.3}°, {floor_focal:.2}% from it; from nothing: {reached_rot:.3}°, {reached_focal:.2}%; {rot:.3}° and {focal:.3}% between the two"
+    );
+    assert!(rot < 0.1, "the two optima are {rot:.3}° apart");
+    assert!(focal < 0.5, "their focal lengths are {focal:.3}% apart");
+    assert!(
+        (floor_rot - reached_rot).abs() < 0.1,
+        "{floor_rot:.3}° started at the true rig, {reached_rot:.3}° from nothing"
     );
 }
