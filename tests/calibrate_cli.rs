@@ -207,7 +207,14 @@ fn demo_with_one_focal_length_meets_the_rotation_target() {
     let dir = tempfile::tempdir().expect("temp dir");
     let o = calibrate_with(&root().join("pose"), dir.path(), &["--focal", "shared"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(report(dir.path())["hints"], serde_json::json!([]));
+    let hints = report(dir.path())["hints"].clone();
+    let hints = hints.as_array().expect("array");
+    assert!(
+        !hints
+            .iter()
+            .any(|h| h.as_str().is_some_and(|h| h.contains("--focal shared"))),
+        "{hints:?}"
+    );
     let est = calibration::read(&dir.path().join("calibration.toml")).expect("readable TOML");
     let fx: Vec<f64> = est.cameras.iter().map(|c| c.intrinsics.fx).collect();
     assert!(fx.iter().all(|&f| f == fx[0]), "{fx:?}");
@@ -366,13 +373,61 @@ fn demo_outputs_are_complete_and_in_the_pose2sim_layout() {
         .as_f64()
         .expect("number");
     assert!((0.3..0.6).contains(&thigh), "thigh {thigh} m");
-    // The four cameras of one size whose focal lengths came out within 9% get the hint.
+    // The four cameras of one size whose focal lengths came out within 9% get the hint, and
+    // the scale from a default adult's bones gets the subject's standing height.
     let hints = rep["hints"].as_array().expect("array");
-    assert!(
+    let hinted = |needle: &str| {
         hints
             .iter()
-            .any(|h| h.as_str().is_some_and(|h| h.contains("--focal shared"))),
+            .any(|h| h.as_str().is_some_and(|h| h.contains(needle)))
+    };
+    assert!(hinted("--focal shared"), "{hints:?}");
+    assert!(hinted("--height M"), "{hints:?}");
+    let wf = &rep["world_frame"];
+    assert_eq!(wf["scale_from"], "bones");
+    let tall = wf["standing_height_m"].as_f64().expect("number");
+    assert!((1.4..2.2).contains(&tall), "standing height {tall} m");
+}
+
+/// `--height` takes the metric scale from the subject's standing height: the reconstructed
+/// subject then stands that tall (head top above the heels and toes), the bones' scale is
+/// reported next to it, and the height hint is gone. With the standing height the reference
+/// calibration gives this subject (1.67 m, measured the same way on its triangulation), the
+/// rig's scale error against the reference goes from 15% (default adult bones) to 6.3%: the
+/// rest is the rig's own, the camera distances against the body's size, which the focal
+/// lengths set.
+#[test]
+fn a_known_height_sets_the_metric_scale() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let o = calibrate_with(&root().join("pose"), dir.path(), &["--height", "1.67"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rep = report(dir.path());
+    let wf = &rep["world_frame"];
+    assert_eq!(wf["scale_from"], "stature");
+    assert!(wf["bones_scale"].as_f64().is_some());
+    let tall = wf["standing_height_m"].as_f64().expect("number");
+    assert!((tall - 1.67).abs() < 1e-9, "standing height {tall} m");
+    let hints = rep["hints"].as_array().expect("array");
+    assert!(
+        !hints
+            .iter()
+            .any(|h| h.as_str().is_some_and(|h| h.contains("--height"))),
         "{hints:?}"
+    );
+    let est = calibration::read(&dir.path().join("calibration.toml")).expect("readable TOML");
+    let reference =
+        calibration::read(&root().join("calibration/Calib_qualisys.toml")).expect("reference");
+    let with_height = compare_rigs(&est, &reference)
+        .expect("same size")
+        .alignment
+        .scale;
+    let (_, default) = demo();
+    let without = default.alignment.scale;
+    assert!(
+        (with_height - 1.0).abs() < (without - 1.0).abs(),
+        "scale error {:.1}% with the height, {:.1}% without",
+        100.0 * (1.0 - with_height),
+        100.0 * (1.0 - without)
     );
 }
 

@@ -2,11 +2,16 @@
 //! person's vertical, and the origin on the floor under the subject (issue: world frame).
 //!
 //! A keypoint-only reconstruction is known up to a similarity. This step fixes it:
-//! 1. **Scale**: for each bone with a reference length, the median over frames of its
-//!    reconstructed length; the scale is the median over bones of reference / reconstructed.
-//! 2. **Up**: the mean over frames of the unit vector from the mean of the `lower` keypoints
+//! 1. **Up**: the mean over frames of the unit vector from the mean of the `lower` keypoints
 //!    (ankles) to the mean of the `upper` keypoints (shoulders), rotated onto +z by the smallest
 //!    rotation. Heading is kept: the rotation is about the axis `u × z`.
+//! 2. **Scale**, from the subject's stature when it is known (`--height`): the height of the
+//!    `top` keypoints (the head top, else the eyes) above the floor in the frames where they
+//!    are highest (95th percentile, the subject upright), against the stature less what lies
+//!    above them and the feet keypoints' standing height. The subject's own proportions do not
+//!    enter. Otherwise from the bones: for each bone with a reference length (default adult
+//!    anthropometry), the median over frames of its reconstructed length; the scale is the
+//!    median over bones of reference / reconstructed. Both are reported when both exist.
 //! 3. **Origin**: x and y at the median over frames of the subject's centroid; z = 0 at the
 //!    floor, the 5th percentile of the height of the `feet` keypoints less their standing
 //!    height (an ankle height when the layout's feet are its ankles).
@@ -45,11 +50,27 @@ pub struct BodyModel {
     pub feet_height_m: f64,
     /// Left/right keypoint pairs `[left, right]`, for the repair of label swaps.
     pub left_right: Vec<[usize; 2]>,
+    /// The subject's stature when it is known, metres: the scale then comes from it.
+    pub stature_m: Option<f64>,
+    /// Keypoints whose mean is the top of the measured standing height: the head top, else
+    /// the eyes.
+    pub top: Vec<usize>,
+    /// The height of the `top` keypoints when standing, as a fraction of the stature: 1 for the
+    /// head top, 0.936 for the eyes (Winter).
+    pub top_height_fraction: f64,
 }
 
 /// Fewer (point, camera) pairs in front of the camera than this fraction means a rig turned
 /// inside out.
 pub const MIN_IN_FRONT_FRACTION: f64 = 0.9;
+
+/// Percentile over frames of the `top` keypoints' height that is taken as the standing height
+/// (the subject upright; walking lowers the head by a few centimetres).
+pub const STANDING_PERCENTILE: f64 = 0.95;
+
+/// A scale from the stature that differs from the bones' (at that stature) by more than this
+/// fraction is reported: the subject never stood upright, or the height is wrong.
+pub const STATURE_BONES_DISAGREE: f64 = 0.25;
 
 /// Bones shorter than this are left out of the scale estimate: face and foot segments are a
 /// few centimetres, where a detector's pixel noise is a large fraction of the length.
@@ -70,7 +91,8 @@ impl BodyModel {
     /// The body model of a keypoint layout: its bones of at least [`MIN_SCALE_BONE_M`] with
     /// their default adult lengths ([`crate::layout::Segment`], Winter's fractions of
     /// stature) scaled to `stature_m` (default [`ADULT_STATURE_M`]), its vertical, feet,
-    /// shoulders and nose. `None` when the layout lacks shoulders.
+    /// shoulders and nose. `stature_m` is also kept as the subject's known stature, from which
+    /// [`estimate`] takes the scale. `None` when the layout lacks shoulders.
     pub fn for_layout(layout: Layout, stature_m: Option<f64>) -> Option<Self> {
         let h = stature_m.unwrap_or(ADULT_STATURE_M);
         let bones = layout
@@ -84,6 +106,20 @@ impl BodyModel {
         let ankles_only = feet
             .iter()
             .all(|&i| layout.keypoint_names()[i].contains("Ankle"));
+        let head_top = layout
+            .index_of("HeadTop")
+            .or_else(|| layout.index_of("Head"));
+        let (top, top_height_fraction) = match head_top {
+            Some(i) => (vec![i], 1.0),
+            None => (
+                ["LEye", "REye"]
+                    .iter()
+                    .filter_map(|n| layout.index_of(n))
+                    .collect(),
+                // Eye level: 0.936 H (Winter).
+                0.936,
+            ),
+        };
         Some(Self {
             bones,
             lower: vertical.bottom,
@@ -94,6 +130,9 @@ impl BodyModel {
             // Ankle height: 0.039 H (Winter).
             feet_height_m: if ankles_only { 0.039 * h } else { 0.0 },
             left_right: layout.left_right_pairs(),
+            stature_m,
+            top,
+            top_height_fraction,
         })
     }
 }
@@ -103,7 +142,16 @@ impl BodyModel {
 pub struct WorldFrameReport {
     /// Metres per reconstruction unit.
     pub scale: f64,
-    /// Bones that entered the scale estimate.
+    /// What the scale comes from: `"stature"` (the known height) or `"bones"`.
+    pub scale_from: &'static str,
+    /// The scale the bones give, at the known stature or the default adult's (`None` when no
+    /// bone was reconstructed).
+    pub bones_scale: Option<f64>,
+    /// The subject's standing height as reconstructed, metres at `scale` (the `top`
+    /// keypoints' height above the floor in the highest frames, plus what the body model puts
+    /// above them); `None` when they were never reconstructed.
+    pub standing_height_m: Option<f64>,
+    /// Bones that entered the bones' scale estimate.
     pub bones_used: usize,
     /// Spread of the per-bone scale estimates: median absolute deviation over the median.
     pub scale_spread: f64,
@@ -156,36 +204,7 @@ pub fn estimate(
     body: &BodyModel,
 ) -> Result<(Similarity, WorldFrameReport)> {
     let mut warnings = Vec::new();
-    // 1. Scale.
-    let mut per_bone = Vec::new();
-    for &(a, b, len) in &body.bones {
-        let mut lengths: Vec<f64> = points
-            .iter()
-            .filter_map(|f| {
-                Some((f.get(a).copied().flatten()? - f.get(b).copied().flatten()?).norm())
-            })
-            .filter(|l| *l > 0.0)
-            .collect();
-        if let Some(m) = median(&mut lengths) {
-            per_bone.push(len / m);
-        }
-    }
-    let bones_used = per_bone.len();
-    let scale = median(&mut per_bone.clone()).ok_or_else(|| {
-        Error::Degenerate(
-            "no bone of the layout was reconstructed in any frame: the metric scale is unknown"
-                .into(),
-        )
-    })?;
-    let mut dev: Vec<f64> = per_bone.iter().map(|s| (s - scale).abs()).collect();
-    let scale_spread = median(&mut dev).unwrap_or(0.0) / scale;
-    if scale_spread > 0.15 {
-        warnings.push(format!(
-            "bone lengths disagree on the scale (spread {:.0}%): check the layout or --height",
-            100.0 * scale_spread
-        ));
-    }
-    // 2. Up.
+    // 1. Up.
     let verticals: Vec<Vector3<f64>> = points
         .iter()
         .filter_map(|f| {
@@ -209,25 +228,91 @@ pub fn estimate(
     if vertical_spread_deg > 25.0 {
         warnings.push(format!("the person's vertical varies by {vertical_spread_deg:.0}° on average: the up direction is uncertain"));
     }
-    let r = rotation_between(&up, &Vector3::z());
-    // 3. Origin: after rotation and scale.
-    let map = |p: &Vector3<f64>| r * p * scale;
+    // 2. Scale: from the bones, and from the stature when it is known.
+    let mut per_bone = Vec::new();
+    for &(a, b, len) in &body.bones {
+        let mut lengths: Vec<f64> = points
+            .iter()
+            .filter_map(|f| {
+                Some((f.get(a).copied().flatten()? - f.get(b).copied().flatten()?).norm())
+            })
+            .filter(|l| *l > 0.0)
+            .collect();
+        if let Some(m) = median(&mut lengths) {
+            per_bone.push(len / m);
+        }
+    }
+    let bones_used = per_bone.len();
+    let bones_scale = median(&mut per_bone.clone());
+    let scale_spread = bones_scale.map_or(0.0, |m| {
+        let mut dev: Vec<f64> = per_bone.iter().map(|s| (s - m).abs()).collect();
+        median(&mut dev).unwrap_or(0.0) / m
+    });
+    // The top keypoints' standing height above the feet, in reconstruction units.
+    let height_of = |p: &Vector3<f64>| up.dot(p);
+    let mut top_z: Vec<f64> = points
+        .iter()
+        .filter_map(|f| mean_of(f, &body.top).map(|p| height_of(&p)))
+        .collect();
     let mut feet_z: Vec<f64> = points
         .iter()
         .flat_map(|f| {
             body.feet
                 .iter()
                 .filter_map(|&i| f.get(i).copied().flatten())
-                .map(|p| map(&p).z)
-                .collect::<Vec<_>>()
         })
+        .map(|p| height_of(&p))
         .collect();
+    top_z.sort_by(f64::total_cmp);
     feet_z.sort_by(f64::total_cmp);
-    let floor = if feet_z.is_empty() {
-        0.0
-    } else {
-        feet_z[(feet_z.len() as f64 * 0.05) as usize]
+    let percentile = |v: &[f64], q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+    let standing_units = (!top_z.is_empty() && !feet_z.is_empty())
+        .then(|| percentile(&top_z, STANDING_PERCENTILE) - percentile(&feet_z, 0.05))
+        .filter(|d| *d > 0.0);
+    let (scale, scale_from) = match (body.stature_m, standing_units, bones_scale) {
+        (Some(h), Some(d), _) => {
+            let s = (h * body.top_height_fraction - body.feet_height_m) / d;
+            if let Some(b) = bones_scale.filter(|b| (s / b - 1.0).abs() > STATURE_BONES_DISAGREE) {
+                warnings.push(format!(
+                    "the stature of {h:.2} m and the bones disagree on the scale ({:+.0}%): the subject may never stand upright, or the height is wrong",
+                    100.0 * (s / b - 1.0)
+                ));
+            }
+            (s, "stature")
+        }
+        (stature, _, Some(b)) => {
+            if stature.is_some() {
+                warnings.push(
+                    "the subject's head top (or eyes) and feet were never reconstructed together: the scale comes from the bones at the given height".into(),
+                );
+            }
+            (b, "bones")
+        }
+        (_, _, None) => {
+            return Err(Error::Degenerate(
+                "no bone of the layout was reconstructed in any frame: the metric scale is unknown"
+                    .into(),
+            ));
+        }
     };
+    if scale_from == "bones" && scale_spread > 0.15 {
+        warnings.push(format!(
+            "bone lengths disagree on the scale (spread {:.0}%): check the layout or --height",
+            100.0 * scale_spread
+        ));
+    }
+    let standing_height_m = standing_units.map(|d| {
+        d * scale
+            + body.feet_height_m
+            + (1.0 - body.top_height_fraction) * body.stature_m.unwrap_or(ADULT_STATURE_M)
+    });
+    let r = rotation_between(&up, &Vector3::z());
+    // 3. Origin: after rotation and scale.
+    let map = |p: &Vector3<f64>| r * p * scale;
+    // The floor lies the feet keypoints' standing height below their 5th percentile.
+    let floor = feet_z.first().map_or(0.0, |_| {
+        scale * percentile(&feet_z, 0.05) - body.feet_height_m
+    });
     let (mut cx, mut cy): (Vec<f64>, Vec<f64>) = points
         .iter()
         .filter_map(|f| {
@@ -300,6 +385,9 @@ pub fn estimate(
         sim,
         WorldFrameReport {
             scale,
+            scale_from,
+            bones_scale,
+            standing_height_m,
             bones_used,
             scale_spread,
             frames_used: verticals.len(),
@@ -357,6 +445,9 @@ mod tests {
             nose: Some(4),
             feet_height_m: 0.0,
             left_right: vec![[0, 1], [2, 3]],
+            stature_m: None,
+            top: vec![4],
+            top_height_fraction: 1.0,
         }
     }
 
@@ -408,6 +499,59 @@ mod tests {
             assert!((d(e) - d(t)).abs() < 1e-9);
         }
         assert!(rep.facing_consistent_fraction.expect("nose") > 0.99);
+    }
+
+    /// With the stature known the scale comes from the standing height, whatever the bones'
+    /// proportions; the feet keypoints stand their standing height above the floor; and a
+    /// stature the bones contradict by more than [`STATURE_BONES_DISAGREE`] is reported.
+    #[test]
+    fn a_known_stature_gives_the_scale_whatever_the_proportions() {
+        let truth: Vec<Vec<Option<Vector3<f64>>>> = (0..10)
+            .map(|k| figure(Vector3::new(0.05 * k as f64, 0.0, 0.0)))
+            .collect();
+        let scramble = Similarity {
+            scale: 0.31,
+            r: so3::exp(&Vector3::new(1.2, -0.4, 2.2)),
+            t: Vector3::new(3.0, -1.0, 7.0),
+        };
+        for (proportions, disagree) in [(1.2, false), (1.5, true)] {
+            let mut body = body();
+            for b in &mut body.bones {
+                b.2 *= proportions;
+            }
+            // The figure's nose, 1.6 m up, stands for the head top; its ankles are 0.05 m up.
+            body.stature_m = Some(1.6);
+            body.feet_height_m = 0.05;
+            let (mut rig, mut pts) = (ring(), truth.clone());
+            apply(&scramble, &mut rig, &mut pts);
+            let (sim, rep) = estimate(&rig, &pts, &body).expect("measurable");
+            assert_eq!(rep.scale_from, "stature");
+            assert!((rep.scale - 1.0 / 0.31).abs() < 1e-9, "{rep:?}");
+            let bones = rep.bones_scale.expect("bones");
+            assert!((bones - proportions / 0.31).abs() < 1e-9, "{rep:?}");
+            assert!((rep.standing_height_m.expect("measured") - 1.6).abs() < 1e-9);
+            assert_eq!(
+                rep.warnings.iter().any(|w| w.contains("disagree")),
+                disagree,
+                "{rep:?}"
+            );
+            apply(&sim, &mut rig, &mut pts);
+            for (e, t) in pts.iter().zip(&truth) {
+                for (pe, pt) in e.iter().flatten().zip(t.iter().flatten()) {
+                    assert!((pe.z - pt.z).abs() < 1e-9, "{} against {}", pe.z, pt.z);
+                }
+            }
+        }
+        // Without the stature the bones set the scale, and the standing height is measured.
+        let mut body = body();
+        body.feet_height_m = 0.05;
+        let (mut rig, mut pts) = (ring(), truth);
+        apply(&scramble, &mut rig, &mut pts);
+        let (_, rep) = estimate(&rig, &pts, &body).expect("measurable");
+        assert_eq!(rep.scale_from, "bones");
+        assert!((rep.scale - 1.0 / 0.31).abs() < 1e-9, "{rep:?}");
+        // 1.55 m from ankles to nose, the ankles' 0.05 m, and nothing above the "head top".
+        assert!((rep.standing_height_m.expect("measured") - 1.6).abs() < 1e-9);
     }
 
     #[test]
