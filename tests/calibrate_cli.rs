@@ -653,3 +653,87 @@ fn bad_arguments_are_refused_naming_them() {
         );
     }
 }
+
+/// `--height` in every layout: the scale comes from the head top, or the eyes where the layout
+/// has no head top, with nothing else known. On `gcpose synth` scenes of the Human3.6M S9 rig
+/// filming CMU 131_01 (300 frames, the default noise), the calibrated rig's scale against the
+/// true rig came out within 0.5% in each of the six layouts, asserted within 1.5% (about the
+/// scale error that the 20 mm MPJPE allows); the default adult's bones at the same
+/// height are 0.2 to 12% off, as `world_frame.bones_scale` shows.
+#[test]
+fn a_known_height_gives_the_scale_in_every_layout() {
+    let work = tempfile::tempdir().expect("temp dir");
+    let motion = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/mocap/cmu/131_01.bvh");
+    let mut stature = None;
+    for layout in ["h36m17", "coco17", "body25", "body25b", "coco19", "halpe26"] {
+        let scene = work.path().join(format!("scene-{layout}"));
+        let o = gcpose(&[
+            "synth",
+            "--rig",
+            "h36m:S9",
+            "--motion",
+            motion.to_str().expect("utf-8"),
+            "--layout",
+            layout,
+            "--frames",
+            "300",
+            "--seed",
+            "1",
+            "--out",
+            scene.to_str().expect("utf-8"),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        // The subject's stature: the head top's height in the first frame, where they stand.
+        let stature = *stature.get_or_insert_with(|| {
+            let truth: Value = serde_json::from_str(
+                &std::fs::read_to_string(scene.join("points3d.json")).expect("ground truth"),
+            )
+            .expect("JSON");
+            let head = truth["keypoints"]
+                .as_array()
+                .expect("names")
+                .iter()
+                .position(|n| n == "Head")
+                .expect("a head top");
+            truth["frames"][0][head][2].as_f64().expect("number")
+        });
+        let truth = calibration::read(&scene.join("calibration.toml")).expect("true rig");
+        let sizes: Vec<String> = truth
+            .cameras
+            .iter()
+            .map(|c| format!("{}x{}", c.image_size[0], c.image_size[1]))
+            .collect();
+        let out = work.path().join(format!("calibrated-{layout}"));
+        let o = gcpose(&[
+            "calibrate",
+            "--keypoints",
+            scene.join("pose").to_str().expect("utf-8"),
+            "--layout",
+            layout,
+            "--image-size",
+            &sizes.join(","),
+            "--height",
+            &format!("{stature}"),
+            "--out",
+            out.to_str().expect("utf-8"),
+            "--quiet",
+        ]);
+        assert!(
+            o.status.success(),
+            "{layout}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert_eq!(report(&out)["world_frame"]["scale_from"], "stature");
+        let est = calibration::read(&out.join("calibration.toml")).expect("readable TOML");
+        let scale = compare_rigs(&est, &truth)
+            .expect("same size")
+            .alignment
+            .scale;
+        println!("{layout}: the rig's scale against the truth {scale:.4}");
+        assert!(
+            (scale - 1.0).abs() < 0.015,
+            "{layout}: the rig's scale is {:.1}% off",
+            100.0 * (scale - 1.0)
+        );
+    }
+}
