@@ -6,6 +6,37 @@ use nalgebra::{Matrix3, Rotation3, Vector3};
 /// One CMU motion-capture unit in metres (CMU BVH files are in these units).
 pub const CMU_UNIT_METRES: f64 = 0.056444;
 
+/// The joints whose names differ between the two namings of CMU's skeleton: `(bvh11, cgspeed)`
+/// (131_01 against 01_01). Every other joint (`Hips`, `LHipJoint`, `Head`, `Head_End`, ...) has
+/// one name in both.
+pub const CMU_NAMINGS: [(&str, &str); 25] = [
+    ("LeftHip", "LeftUpLeg"),
+    ("LeftKnee", "LeftLeg"),
+    ("LeftAnkle", "LeftFoot"),
+    ("LeftToe", "LeftToeBase"),
+    ("LeftToe_End", "LeftToeBase_End"),
+    ("RightHip", "RightUpLeg"),
+    ("RightKnee", "RightLeg"),
+    ("RightAnkle", "RightFoot"),
+    ("RightToe", "RightToeBase"),
+    ("RightToe_End", "RightToeBase_End"),
+    ("lowerback", "LowerBack"),
+    ("Chest", "Spine"),
+    ("Chest2", "Spine1"),
+    ("lowerneck", "Neck"),
+    ("Neck", "Neck1"),
+    ("LeftCollar", "LeftShoulder"),
+    ("LeftShoulder", "LeftArm"),
+    ("LeftElbow", "LeftForeArm"),
+    ("LeftWrist", "LeftHand"),
+    ("lhand", "LeftFingerBase"),
+    ("RightCollar", "RightShoulder"),
+    ("RightShoulder", "RightArm"),
+    ("RightElbow", "RightForeArm"),
+    ("RightWrist", "RightHand"),
+    ("rhand", "RightFingerBase"),
+];
+
 /// Joint trajectories: world positions of every BVH joint (end sites included) per frame.
 /// World frame: metres, z up (BVH's y-up frame mapped by `(x, y, z) -> (x, -z, y)`, a proper
 /// rotation).
@@ -92,6 +123,26 @@ impl Motion {
     /// Index of the joint named `name`.
     pub fn joint(&self, name: &str) -> Option<usize> {
         self.names.iter().position(|n| n == name)
+    }
+
+    /// Index of a CMU joint named as in the bvh11 conversion of CMU's database (131_01:
+    /// `LeftHip`, `LeftKnee`, `Chest`, `Neck`, ...), whichever of the two namings in
+    /// circulation the file uses: in the other one (cgspeed's conversion, which fairmotion
+    /// ships: `LeftUpLeg`, `LeftLeg`, `Spine`, `Neck1`, ...) the joint is found by its name
+    /// there ([`CMU_NAMINGS`]). Both name the same joints of the same ASF skeleton, each at the
+    /// start of its bone, but some names mean different joints (`LeftShoulder` is the
+    /// glenohumeral joint in one and the clavicle's start in the other; so is `Neck`), so the
+    /// naming is told from the whole skeleton, not name by name.
+    pub fn cmu_joint(&self, name: &str) -> Option<usize> {
+        if self.joint("LeftUpLeg").is_some() && self.joint("LeftHip").is_none() {
+            let other = CMU_NAMINGS
+                .iter()
+                .find(|(bvh11, _)| *bvh11 == name)
+                .map_or(name, |&(_, cgspeed)| cgspeed);
+            self.joint(other)
+        } else {
+            self.joint(name)
+        }
     }
 
     /// Number of frames.

@@ -16,6 +16,10 @@
 //! ([`stature_from_legs`]); Winter's proportions would put that subject's nose about 0.04 m
 //! higher than `Head_End`, so the head top may be low by that much.
 //!
+//! The joint names are bvh11's (CMU 131_01). Files in cgspeed's naming (fairmotion's 01_01:
+//! `LeftUpLeg`, `LeftLeg`, `LeftFoot`, `LeftArm`, `Spine`, `Neck1`, ...) name the same joints
+//! of the same ASF skeleton and are read through [`Motion::cmu_joint`].
+//!
 //! | keypoint | source |
 //! |---|---|
 //! | `LShoulder`, `LElbow`, `LWrist`, `LHip`, `LKnee`, `LAnkle` (and `R`) | the joint `Left<part>` (`Right<part>`) |
@@ -36,6 +40,7 @@
 //! foot and the toes.
 
 use super::Motion;
+use super::kinematics::CMU_NAMINGS;
 use crate::layout::{Layout, adult};
 use crate::{Error, Result};
 use nalgebra::Vector3;
@@ -136,10 +141,16 @@ fn resolve(motion: &Motion, layout: Layout, keypoint: &str) -> Result<Resolved> 
         ))
     })?;
     let find = |j: &str| {
-        motion.joint(j).ok_or_else(|| {
+        motion.cmu_joint(j).ok_or_else(|| {
+            let other = CMU_NAMINGS
+                .iter()
+                .find(|(bvh11, _)| *bvh11 == j)
+                .map_or(String::new(), |(_, cgspeed)| {
+                    format!(", '{cgspeed}' in cgspeed's naming")
+                });
             Error::Invalid(format!(
-                "layout {layout}, keypoint {keypoint}: the skeleton has no joint '{j}' (a CMU \
-                 skeleton is expected)"
+                "layout {layout}, keypoint {keypoint}: the skeleton has no joint '{j}'{other} \
+                 (a CMU skeleton is expected)"
             ))
         })
     };
@@ -208,7 +219,7 @@ pub fn stature_from_legs(motion: &Motion) -> Result<f64> {
     for side in ["Left", "Right"] {
         let j = |p: &str| {
             motion
-                .joint(&format!("{side}{p}"))
+                .cmu_joint(&format!("{side}{p}"))
                 .ok_or_else(|| Error::Invalid(format!("the skeleton has no joint '{side}{p}'")))
         };
         let (hip, knee, ankle) = (j("Hip")?, j("Knee")?, j("Ankle")?);
@@ -228,6 +239,17 @@ mod tests {
         static M: OnceLock<Motion> = OnceLock::new();
         M.get_or_init(|| {
             let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/mocap/cmu/131_01.bvh");
+            Motion::from_bvh(&Bvh::read(&path).expect("valid"), CMU_UNIT_METRES)
+        })
+    }
+
+    /// The first 360 frames (3 s: standing, a crouch, a jump) of CMU 01_01 in cgspeed's naming
+    /// (fairmotion's copy).
+    fn cmu_01_01() -> &'static Motion {
+        static M: OnceLock<Motion> = OnceLock::new();
+        M.get_or_init(|| {
+            let path =
+                Path::new(env!("CARGO_MANIFEST_DIR")).join("data/mocap/cmu/01_01_first360.bvh");
             Motion::from_bvh(&Bvh::read(&path).expect("valid"), CMU_UNIT_METRES)
         })
     }
@@ -449,5 +471,73 @@ mod tests {
         let top = kp[f][at(l, "Head")];
         let up = m.rotations[f][m.joint("Head").expect("joint")] * Vector3::z();
         assert!((top - j("Head_End") - up * adult::HEAD_TOP_ABOVE_NOSE).norm() < 1e-12);
+    }
+
+    /// A file in cgspeed's naming (01_01: `LeftUpLeg`, `LeftArm`, `Neck1`, ...) maps to the same
+    /// CMU joints as one in bvh11's (131_01: `LeftHip`, `LeftShoulder`, `Neck`, ...), though
+    /// some names mean other joints there, and gives a body of the same build: standing
+    /// stature within 5% of the legs' prediction, left keypoints on the left, feet on the
+    /// floor.
+    #[test]
+    fn both_namings_of_the_cmu_skeleton_map_to_the_same_joints() {
+        let (cg, b11) = (cmu_01_01(), cmu_131_01());
+        let id = |m: &Motion, n: &str| m.joint(n).expect("joint");
+        for (canonical, cgspeed) in [
+            ("LeftHip", "LeftUpLeg"),
+            ("LeftShoulder", "LeftArm"),
+            ("Neck", "Neck1"),
+            ("RightToe_End", "RightToeBase_End"),
+            ("Head_End", "Head_End"),
+        ] {
+            assert_eq!(
+                cg.cmu_joint(canonical),
+                Some(id(cg, cgspeed)),
+                "{canonical}"
+            );
+            assert_eq!(
+                b11.cmu_joint(canonical),
+                Some(id(b11, canonical)),
+                "{canonical}"
+            );
+        }
+        let l = Layout::H36m17;
+        let kp = keypoints(cg, l).expect("CMU skeleton");
+        let f = 100;
+        assert_eq!(kp[f][at(l, "LKnee")], cg.positions[f][id(cg, "LeftLeg")]);
+        assert_eq!(kp[f][at(l, "RWrist")], cg.positions[f][id(cg, "RightHand")]);
+        assert_eq!(kp[f][at(l, "Thorax")], cg.positions[f][id(cg, "Neck1")]);
+        for l in Layout::ALL {
+            let kp = keypoints(cg, l).expect("CMU skeleton");
+            assert_eq!(kp.len(), cg.len());
+            let hips = id(cg, "Hips");
+            for (f, p) in kp.iter().enumerate() {
+                let left = cg.rotations[f][hips] * Vector3::x();
+                let (ls, rs) = (at(l, "LShoulder"), at(l, "RShoulder"));
+                assert!((p[ls] - p[rs]).dot(&left) > 0.2, "{l} frame {f}");
+            }
+        }
+        let kp = keypoints(cg, Layout::Body25b).expect("CMU skeleton");
+        let standing = stature(&kp, 0);
+        let from_legs = stature_from_legs(cg).expect("legs");
+        assert!(
+            (standing - from_legs).abs() < 0.05 * from_legs,
+            "{standing} vs legs {from_legs}"
+        );
+        let lowest = Layout::Body25b
+            .feet()
+            .iter()
+            .map(|&k| kp[0][k].z)
+            .fold(f64::INFINITY, f64::min);
+        assert!(lowest.abs() < 0.03, "lowest foot point {lowest}");
+        // A skeleton in neither naming is refused, naming the joint in bvh11's.
+        let mut broken = cg.clone();
+        broken.names[id(cg, "LeftLeg")] = "LeftShin".into();
+        let e = keypoints(&broken, Layout::Coco17)
+            .expect_err("no knee")
+            .to_string();
+        assert!(
+            e.contains("'LeftKnee', 'LeftLeg' in cgspeed's naming"),
+            "{e}"
+        );
     }
 }
