@@ -390,23 +390,23 @@ fn demo_outputs_are_complete_and_in_the_pose2sim_layout() {
 }
 
 /// `--height` takes the metric scale from the subject's standing height: the reconstructed
-/// subject then stands that tall (head top above the heels and toes), the bones' scale is
+/// subject then stands that tall (head top above the lower heel), the bones' scale is
 /// reported next to it, and the height hint is gone. With the standing height the reference
-/// calibration gives this subject (1.67 m, measured the same way on its triangulation), the
-/// rig's scale error against the reference goes from 15% (default adult bones) to 6.3%: the
-/// rest is the rig's own, the camera distances against the body's size, which the focal
-/// lengths set.
+/// calibration gives this subject (1.63 m, measured the same way on the detections
+/// triangulated with it), the rig's scale error against the reference goes from 15% (default
+/// adult bones) to 10.5%: the rest is the rig's own, the camera distances against the body's
+/// size, which the focal lengths (3 to 12% off) set.
 #[test]
 fn a_known_height_sets_the_metric_scale() {
     let dir = tempfile::tempdir().expect("temp dir");
-    let o = calibrate_with(&root().join("pose"), dir.path(), &["--height", "1.67"]);
+    let o = calibrate_with(&root().join("pose"), dir.path(), &["--height", "1.63"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let rep = report(dir.path());
     let wf = &rep["world_frame"];
     assert_eq!(wf["scale_from"], "stature");
     assert!(wf["bones_scale"].as_f64().is_some());
     let tall = wf["standing_height_m"].as_f64().expect("number");
-    assert!((tall - 1.67).abs() < 1e-9, "standing height {tall} m");
+    assert!((tall - 1.63).abs() < 1e-9, "standing height {tall} m");
     let hints = rep["hints"].as_array().expect("array");
     assert!(
         !hints
@@ -654,81 +654,125 @@ fn bad_arguments_are_refused_naming_them() {
     }
 }
 
+/// `gcpose synth` of `motion` (the Human3.6M S9 rig, `frames` frames, seed 1, default noise)
+/// in `layout`, written under `work`; returns the scene's folder and the subject's stature
+/// (the head top's height in the first frame, where the subject stands; from the ground truth
+/// of the same scene in Human3.6M-17, whose `Head` is the head top).
+fn synthetic_scene(work: &Path, motion: &str, layout: &str, frames: usize) -> (PathBuf, f64) {
+    let motion = Path::new(env!("CARGO_MANIFEST_DIR")).join(motion);
+    let synth = |layout: &str| {
+        let scene = work.join(format!("scene-{layout}"));
+        if !scene.exists() {
+            let o = gcpose(&[
+                "synth",
+                "--rig",
+                "h36m:S9",
+                "--motion",
+                motion.to_str().expect("utf-8"),
+                "--layout",
+                layout,
+                "--frames",
+                &frames.to_string(),
+                "--seed",
+                "1",
+                "--out",
+                scene.to_str().expect("utf-8"),
+            ]);
+            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        }
+        scene
+    };
+    let truth: Value = serde_json::from_str(
+        &std::fs::read_to_string(synth("h36m17").join("points3d.json")).expect("ground truth"),
+    )
+    .expect("JSON");
+    let head = truth["keypoints"]
+        .as_array()
+        .expect("names")
+        .iter()
+        .position(|n| n == "Head")
+        .expect("a head top");
+    let stature = truth["frames"][0][head][2].as_f64().expect("number");
+    (synth(layout), stature)
+}
+
+/// `gcpose calibrate --height` of a [`synthetic_scene`], nothing else known; returns the
+/// calibrated rig's scale against the true rig (1 when exact).
+fn scale_with_height(scene: &Path, layout: &str, stature: f64, out: &Path) -> f64 {
+    let truth = calibration::read(&scene.join("calibration.toml")).expect("true rig");
+    let sizes: Vec<String> = truth
+        .cameras
+        .iter()
+        .map(|c| format!("{}x{}", c.image_size[0], c.image_size[1]))
+        .collect();
+    let o = gcpose(&[
+        "calibrate",
+        "--keypoints",
+        scene.join("pose").to_str().expect("utf-8"),
+        "--layout",
+        layout,
+        "--image-size",
+        &sizes.join(","),
+        "--height",
+        &format!("{stature}"),
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--quiet",
+    ]);
+    assert!(
+        o.status.success(),
+        "{layout}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert_eq!(report(out)["world_frame"]["scale_from"], "stature");
+    let est = calibration::read(&out.join("calibration.toml")).expect("readable TOML");
+    compare_rigs(&est, &truth)
+        .expect("same size")
+        .alignment
+        .scale
+}
+
+/// The standing height is measured per frame above the lower heel (or ankle), so a jump does
+/// not inflate it. On CMU 01_01's first 3 s (standing, a crouch, a jump whose head top rises
+/// 0.22 m above the standing height), the rig's scale came out 1.5% off in BODY_25B (heels)
+/// and 1.8% in Human3.6M-17 (ankles), asserted within 5%; with the head top's 95th
+/// percentile above the floor over the whole take it was 13% off (seed 3). What is left is
+/// posture: the subject stands fully upright in few frames.
+#[test]
+fn a_jump_does_not_inflate_the_standing_height() {
+    let work = tempfile::tempdir().expect("temp dir");
+    for layout in ["body25b", "h36m17"] {
+        let (scene, stature) = synthetic_scene(
+            work.path(),
+            "data/mocap/cmu/01_01_first360.bvh",
+            layout,
+            360,
+        );
+        let out = work.path().join(format!("calibrated-{layout}"));
+        let scale = scale_with_height(&scene, layout, stature, &out);
+        println!("{layout}: the rig's scale against the truth {scale:.4}");
+        assert!(
+            (scale - 1.0).abs() < 0.05,
+            "{layout}: the rig's scale is {:.1}% off",
+            100.0 * (scale - 1.0)
+        );
+    }
+}
+
 /// `--height` in every layout: the scale comes from the head top, or the eyes where the layout
 /// has no head top, with nothing else known. On `gcpose synth` scenes of the Human3.6M S9 rig
 /// filming CMU 131_01 (300 frames, the default noise), the calibrated rig's scale against the
-/// true rig came out within 0.5% in each of the six layouts, asserted within 1.5% (about the
+/// true rig came out within 0.5 to 1.1% in the six layouts, asserted within 1.5% (about the
 /// scale error that the 20 mm MPJPE allows); the default adult's bones at the same
 /// height are 0.2 to 12% off, as `world_frame.bones_scale` shows.
 #[test]
 fn a_known_height_gives_the_scale_in_every_layout() {
     let work = tempfile::tempdir().expect("temp dir");
-    let motion = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/mocap/cmu/131_01.bvh");
-    let mut stature = None;
     for layout in ["h36m17", "coco17", "body25", "body25b", "coco19", "halpe26"] {
-        let scene = work.path().join(format!("scene-{layout}"));
-        let o = gcpose(&[
-            "synth",
-            "--rig",
-            "h36m:S9",
-            "--motion",
-            motion.to_str().expect("utf-8"),
-            "--layout",
-            layout,
-            "--frames",
-            "300",
-            "--seed",
-            "1",
-            "--out",
-            scene.to_str().expect("utf-8"),
-        ]);
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        // The subject's stature: the head top's height in the first frame, where they stand.
-        let stature = *stature.get_or_insert_with(|| {
-            let truth: Value = serde_json::from_str(
-                &std::fs::read_to_string(scene.join("points3d.json")).expect("ground truth"),
-            )
-            .expect("JSON");
-            let head = truth["keypoints"]
-                .as_array()
-                .expect("names")
-                .iter()
-                .position(|n| n == "Head")
-                .expect("a head top");
-            truth["frames"][0][head][2].as_f64().expect("number")
-        });
-        let truth = calibration::read(&scene.join("calibration.toml")).expect("true rig");
-        let sizes: Vec<String> = truth
-            .cameras
-            .iter()
-            .map(|c| format!("{}x{}", c.image_size[0], c.image_size[1]))
-            .collect();
+        let (scene, stature) =
+            synthetic_scene(work.path(), "data/mocap/cmu/131_01.bvh", layout, 300);
         let out = work.path().join(format!("calibrated-{layout}"));
-        let o = gcpose(&[
-            "calibrate",
-            "--keypoints",
-            scene.join("pose").to_str().expect("utf-8"),
-            "--layout",
-            layout,
-            "--image-size",
-            &sizes.join(","),
-            "--height",
-            &format!("{stature}"),
-            "--out",
-            out.to_str().expect("utf-8"),
-            "--quiet",
-        ]);
-        assert!(
-            o.status.success(),
-            "{layout}: {}",
-            String::from_utf8_lossy(&o.stderr)
-        );
-        assert_eq!(report(&out)["world_frame"]["scale_from"], "stature");
-        let est = calibration::read(&out.join("calibration.toml")).expect("readable TOML");
-        let scale = compare_rigs(&est, &truth)
-            .expect("same size")
-            .alignment
-            .scale;
+        let scale = scale_with_height(&scene, layout, stature, &out);
         println!("{layout}: the rig's scale against the truth {scale:.4}");
         assert!(
             (scale - 1.0).abs() < 0.015,

@@ -313,7 +313,7 @@ fn principal_points_given_focal_and_mpjpe_targets() {
 }
 
 #[test]
-#[ignore = "issue 5 targets not met with nothing known: max rotation error 1.03 deg (target 0.3), max focal error 4.2% (target 2%), MPJPE 56 mm after the rig alignment (target 20; 25 mm after a similarity alignment of the joints; with the subject's height given and --smooth, 7.2 mm in the metric frame, tested); with one focal length for the rig the focal target is met (0.91%, tested) and the rotation is 0.98 deg; the principal point is held at the image centre, 9-20 px from Human3.6M's, and a principal point d px off tilts its camera by about atan(d / f); a bundle adjustment started at the true rig with the principal points centred ends at 1.01° and 4.0% (from_nothing_ends_where_a_bundle_adjustment_started_at_the_true_rig_ends)"]
+#[ignore = "issue 5 targets not met with nothing known: max rotation error 1.03 deg (target 0.3), max focal error 4.2% (target 2%), MPJPE 56 mm after the rig alignment (target 20; 25 mm after a similarity alignment of the joints; with the subject's height given and --smooth, 12.5 mm in the metric frame, tested); with one focal length for the rig the focal target is met (0.91%, tested) and the rotation is 0.98 deg; the principal point is held at the image centre, 9-20 px from Human3.6M's, and a principal point d px off tilts its camera by about atan(d / f); a bundle adjustment started at the true rig with the principal points centred ends at 1.01° and 4.0% (from_nothing_ends_where_a_bundle_adjustment_started_at_the_true_rig_ends)"]
 fn h36m_rig_with_cmu_motion_500_frames() {
     let o = run(500);
     assert!(
@@ -535,8 +535,9 @@ fn from_nothing_ends_where_a_bundle_adjustment_started_at_the_true_rig_ends() {
 /// The issue's metric-frame target with the one thing a biomechanics user knows, the
 /// subject's height (`--height`; here the head top's height in the first frame of 131_01,
 /// where the subject stands): nothing else known, with `--smooth 20` at 120 Hz, the joints in
-/// the tool's metric frame are 7.2 mm from the truth after a rigid alignment (22 mm without
-/// the smoothness); the default adult's bones leave 111 mm, their scale 22% off.
+/// the tool's metric frame are 12.5 mm from the truth after a rigid alignment (25.6 mm without
+/// the smoothness; the scale 1.6% off); the default adult's bones leave 111 mm, their scale
+/// 22% off.
 #[test]
 fn the_subjects_height_meets_the_metric_mpjpe_target() {
     let s = scene(500);

@@ -1077,7 +1077,7 @@ pub fn calibrate_with_progress(
                 report.warnings.extend(wf.warnings.iter().cloned());
                 if let (None, Some(h)) = (body.stature_m, wf.standing_height_m) {
                     report.hints.push(format!(
-                        "the metric scale comes from a default adult's bone lengths, and the subject comes out {h:.2} m tall standing: if you know their height, --height M takes the scale from it (on the synthetic Human3.6M scene it took the scale error from 22% to 0.6%)"
+                        "the metric scale comes from a default adult's bone lengths, and the subject comes out {h:.2} m tall standing: if you know their height, --height M takes the scale from it (on the synthetic Human3.6M scene it took the scale error from 22% to 1.6%)"
                     ));
                 }
                 let inside_out = wf.in_front_fraction < world_frame::MIN_IN_FRONT_FRACTION;

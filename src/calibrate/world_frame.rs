@@ -5,10 +5,11 @@
 //! 1. **Up**: the mean over frames of the unit vector from the mean of the `lower` keypoints
 //!    (ankles) to the mean of the `upper` keypoints (shoulders), rotated onto +z by the smallest
 //!    rotation. Heading is kept: the rotation is about the axis `u × z`.
-//! 2. **Scale**, from the subject's stature when it is known (`--height`): the height of the
-//!    `top` keypoints (the head top, else the eyes) above the floor in the frames where they
-//!    are highest (95th percentile, the subject upright), against the stature less what lies
-//!    above them and the feet keypoints' standing height. The subject's own proportions do not
+//! 2. **Scale**, from the subject's stature when it is known (`--height`): per frame, the
+//!    height of the `top` keypoints (the head top, else the eyes) above the lower heel (else
+//!    ankle), which rising on tiptoe or jumping with straight legs leaves unchanged; its 95th
+//!    percentile over frames (the subject upright) against the stature less what lies above
+//!    the top keypoints and below the heels or ankles. The subject's own proportions do not
 //!    enter. Otherwise from the bones: for each bone with a reference length (default adult
 //!    anthropometry), the median over frames of its reconstructed length; the scale is the
 //!    median over bones of reference / reconstructed. Both are reported when both exist.
@@ -58,6 +59,12 @@ pub struct BodyModel {
     /// The height of the `top` keypoints when standing, as a fraction of the stature: 1 for the
     /// head top, 0.936 for the eyes (Winter).
     pub top_height_fraction: f64,
+    /// Keypoints from which the standing height is measured, per frame from the lowest: the
+    /// heels, else the ankles (points that rise with the body on tiptoe, unlike the toes).
+    pub base: Vec<usize>,
+    /// Height of the `base` keypoints above the floor when standing, metres: 0 for heels, an
+    /// ankle height (0.039 H, Winter) for ankles.
+    pub base_height_m: f64,
 }
 
 /// Fewer (point, camera) pairs in front of the camera than this fraction means a rig turned
@@ -109,6 +116,15 @@ impl BodyModel {
         let head_top = layout
             .index_of("HeadTop")
             .or_else(|| layout.index_of("Head"));
+        let heels: Vec<usize> = ["LHeel", "RHeel"]
+            .iter()
+            .filter_map(|n| layout.index_of(n))
+            .collect();
+        let (base, base_height_m) = if heels.len() == 2 {
+            (heels, 0.0)
+        } else {
+            (vertical.bottom.clone(), 0.039 * h)
+        };
         let (top, top_height_fraction) = match head_top {
             Some(i) => (vec![i], 1.0),
             None => (
@@ -133,6 +149,8 @@ impl BodyModel {
             stature_m,
             top,
             top_height_fraction,
+            base,
+            base_height_m,
         })
     }
 }
@@ -248,11 +266,22 @@ pub fn estimate(
         let mut dev: Vec<f64> = per_bone.iter().map(|s| (s - m).abs()).collect();
         median(&mut dev).unwrap_or(0.0) / m
     });
-    // The top keypoints' standing height above the feet, in reconstruction units.
     let height_of = |p: &Vector3<f64>| up.dot(p);
+    // Per frame, the top keypoints above the lower heel (or ankle): that height does not
+    // change when the subject rises on tiptoe or jumps with straight legs, so its high
+    // percentile is the upright, straight-legged frames.
     let mut top_z: Vec<f64> = points
         .iter()
-        .filter_map(|f| mean_of(f, &body.top).map(|p| height_of(&p)))
+        .filter_map(|f| {
+            let top = height_of(&mean_of(f, &body.top)?);
+            let base = body
+                .base
+                .iter()
+                .filter_map(|&i| f.get(i).copied().flatten())
+                .map(|p| height_of(&p))
+                .reduce(f64::min)?;
+            Some(top - base)
+        })
         .collect();
     let mut feet_z: Vec<f64> = points
         .iter()
@@ -266,12 +295,12 @@ pub fn estimate(
     top_z.sort_by(f64::total_cmp);
     feet_z.sort_by(f64::total_cmp);
     let percentile = |v: &[f64], q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
-    let standing_units = (!top_z.is_empty() && !feet_z.is_empty())
-        .then(|| percentile(&top_z, STANDING_PERCENTILE) - percentile(&feet_z, 0.05))
+    let standing_units = (!top_z.is_empty())
+        .then(|| percentile(&top_z, STANDING_PERCENTILE))
         .filter(|d| *d > 0.0);
     let (scale, scale_from) = match (body.stature_m, standing_units, bones_scale) {
         (Some(h), Some(d), _) => {
-            let s = (h * body.top_height_fraction - body.feet_height_m) / d;
+            let s = (h * body.top_height_fraction - body.base_height_m) / d;
             if let Some(b) = bones_scale.filter(|b| (s / b - 1.0).abs() > STATURE_BONES_DISAGREE) {
                 warnings.push(format!(
                     "the stature of {h:.2} m and the bones disagree on the scale ({:+.0}%): the subject may never stand upright, or the height is wrong",
@@ -303,7 +332,7 @@ pub fn estimate(
     }
     let standing_height_m = standing_units.map(|d| {
         d * scale
-            + body.feet_height_m
+            + body.base_height_m
             + (1.0 - body.top_height_fraction) * body.stature_m.unwrap_or(ADULT_STATURE_M)
     });
     let r = rotation_between(&up, &Vector3::z());
@@ -448,6 +477,8 @@ mod tests {
             stature_m: None,
             top: vec![4],
             top_height_fraction: 1.0,
+            base: vec![0, 1],
+            base_height_m: 0.0,
         }
     }
 
@@ -522,6 +553,7 @@ mod tests {
             // The figure's nose, 1.6 m up, stands for the head top; its ankles are 0.05 m up.
             body.stature_m = Some(1.6);
             body.feet_height_m = 0.05;
+            body.base_height_m = 0.05;
             let (mut rig, mut pts) = (ring(), truth.clone());
             apply(&scramble, &mut rig, &mut pts);
             let (sim, rep) = estimate(&rig, &pts, &body).expect("measurable");
@@ -545,6 +577,7 @@ mod tests {
         // Without the stature the bones set the scale, and the standing height is measured.
         let mut body = body();
         body.feet_height_m = 0.05;
+        body.base_height_m = 0.05;
         let (mut rig, mut pts) = (ring(), truth);
         apply(&scramble, &mut rig, &mut pts);
         let (_, rep) = estimate(&rig, &pts, &body).expect("measurable");

@@ -39,9 +39,9 @@ pub struct CalibrateArgs {
     #[arg(long, value_name = "FILE")]
     intrinsics: Option<PathBuf>,
     /// The subject's height in metres: the metric scale then comes from their standing height
-    /// (the head top's, or the eyes', height above the feet in the frames where it is highest,
-    /// so the subject should stand upright at some point), not from a default adult's bone
-    /// lengths (1.75 m), whatever their proportions.
+    /// (per frame, the head top's, or the eyes', height above the lower heel or ankle; its 95th
+    /// percentile over frames, so the subject should stand upright at some point), not from a
+    /// default adult's bone lengths (1.75 m), whatever their proportions.
     #[arg(long, value_name = "M")]
     height: Option<f64>,
     /// Keypoints are used when their confidence is above this.
