@@ -3,7 +3,7 @@
 
 use super::intrinsics::{FocalEstimate, estimate_focals};
 use super::pairwise::{Correspondences, PairGeometry, correspondences, estimate_pair};
-use super::structure::{Points, StructureReport, observation, triangulate_all};
+use super::structure::{Points, StructureReport, observation, triangulate_all, triangulate_frame};
 use super::subject::{motion_extent, track_subjects};
 use super::world_frame::{self, BodyModel, WorldFrameReport};
 use super::{InitialRigReport, initial_rig};
@@ -15,6 +15,7 @@ use crate::solve::{
 };
 use crate::{Error, Result};
 use nalgebra::{Vector2, Vector3};
+use rayon::prelude::*;
 use serde::Serialize;
 
 /// Settings of [`calibrate`].
@@ -652,8 +653,15 @@ fn rms_px(
     (sum / n.max(1) as f64).sqrt()
 }
 
+/// At most this many frames, evenly spaced, score a candidate rig of the field-of-view search
+/// ([`multiview_score`]): a median over 300 frames of 17 to 25 joints seen by three or more
+/// cameras is one over thousands of observations, and a long take (2700 frames) then costs
+/// no more to score than a short one.
+pub const SCORE_FRAMES: usize = 300;
+
 /// How well a rig explains all views at once: the median reprojection error (px) of the
-/// joints that three or more cameras see, triangulated robustly (`None` without such joints).
+/// joints that three or more cameras see, triangulated robustly, over at most
+/// [`SCORE_FRAMES`] evenly spaced frames (`None` without such joints).
 fn multiview_score(
     rig: &Rig,
     det: &Detections,
@@ -661,24 +669,29 @@ fn multiview_score(
     tau: f64,
     thr: f64,
 ) -> Option<f64> {
-    let (points, inliers, _) = triangulate_all(rig, det, subjects, tau, thr);
-    let mut errs = Vec::new();
-    for (f, frame) in points.iter().enumerate() {
-        for (j, p) in frame.iter().enumerate() {
-            let Some(p) = p else { continue };
-            let views: Vec<usize> = (0..rig.len())
-                .filter(|&c| observation(det, subjects, c, f, j, tau).is_some())
-                .collect();
-            if views.len() < 3 {
-                continue;
-            }
-            for &c in &views {
-                let (px, _) = observation(det, subjects, c, f, j, tau)?;
-                let e = (rig.cameras[c].project(p) - px).norm();
-                errs.push(if inliers[c][f][j] { e } else { e.max(thr) });
-            }
-        }
-    }
+    let nf = det.frames.len();
+    let frames: Vec<usize> = (0..nf).step_by(nf.div_ceil(SCORE_FRAMES).max(1)).collect();
+    let mut errs: Vec<f64> = frames
+        .into_par_iter()
+        .flat_map_iter(|f| {
+            triangulate_frame(rig, det, subjects, f, tau, thr)
+                .into_iter()
+                .filter_map(move |(j, t)| {
+                    let p = t.point?;
+                    (t.views.len() >= 3).then(|| {
+                        t.views
+                            .into_iter()
+                            .filter_map(move |(c, inlier)| {
+                                let (px, _) = observation(det, subjects, c, f, j, tau)?;
+                                let e = (rig.cameras[c].project(&p) - px).norm();
+                                Some(if inlier { e } else { e.max(thr) })
+                            })
+                            .collect::<Vec<_>>()
+                    })
+                })
+                .flatten()
+        })
+        .collect();
     if errs.is_empty() {
         return None;
     }

@@ -4,6 +4,7 @@ use crate::camera::{Camera, Rig};
 use crate::io::openpose::Detections;
 use crate::triangulation::robust::{RobustOptions, triangulate};
 use nalgebra::{Vector2, Vector3};
+use rayon::prelude::*;
 use serde::Serialize;
 
 /// What the triangulation reports.
@@ -39,8 +40,68 @@ pub fn observation(
     k.is_confident(threshold).then(|| (k.pixel(), k.confidence))
 }
 
-/// Triangulates every joint of every frame from the subject's confident keypoints, dropping
-/// views that reproject farther than `threshold_px` from the consensus.
+/// One joint triangulated robustly: its point and, per view `(camera, inlier)`.
+pub struct TriangulatedJoint {
+    /// The point, `None` when fewer than two views agree.
+    pub point: Option<Vector3<f64>>,
+    /// The cameras that saw the joint confidently, each with whether it is an inlier (empty
+    /// when the views gave no point at all).
+    pub views: Vec<(usize, bool)>,
+}
+
+/// Triangulates every keypoint of frame `f` from the subject's confident keypoints, dropping
+/// views that reproject farther than `threshold_px` from the consensus. Joints seen by fewer
+/// than two cameras are left out.
+pub fn triangulate_frame(
+    rig: &Rig,
+    det: &Detections,
+    subjects: &[Vec<Option<usize>>],
+    f: usize,
+    confidence: f64,
+    threshold_px: f64,
+) -> Vec<(usize, TriangulatedJoint)> {
+    let opts = RobustOptions {
+        threshold_px,
+        refine: true,
+    };
+    (0..det.num_keypoints)
+        .filter_map(|j| {
+            let views: Vec<(usize, Vector2<f64>)> = (0..rig.len())
+                .filter_map(|c| {
+                    observation(det, subjects, c, f, j, confidence).map(|(p, _)| (c, p))
+                })
+                .collect();
+            if views.len() < 2 {
+                return None;
+            }
+            let cams: Vec<&Camera> = views.iter().map(|&(c, _)| &rig.cameras[c]).collect();
+            let px: Vec<Vector2<f64>> = views.iter().map(|&(_, p)| p).collect();
+            let joint = match triangulate(&cams, &px, &opts) {
+                Some(r) if r.inliers.iter().filter(|&&b| b).count() >= 2 => TriangulatedJoint {
+                    point: Some(r.point),
+                    views: views
+                        .iter()
+                        .zip(&r.inliers)
+                        .map(|(&(c, _), &b)| (c, b))
+                        .collect(),
+                },
+                // Fewer than two views agree: every view is rejected.
+                Some(_) => TriangulatedJoint {
+                    point: None,
+                    views: views.iter().map(|&(c, _)| (c, false)).collect(),
+                },
+                // No point at all (degenerate views): none is judged.
+                None => TriangulatedJoint {
+                    point: None,
+                    views: Vec::new(),
+                },
+            };
+            Some((j, joint))
+        })
+        .collect()
+}
+
+/// Triangulates every joint of every frame ([`triangulate_frame`], frames in parallel).
 /// Returns `points[frame][keypoint]` and, per observation kept, `inliers[c][f][j]`.
 pub fn triangulate_all(
     rig: &Rig,
@@ -49,48 +110,32 @@ pub fn triangulate_all(
     confidence: f64,
     threshold_px: f64,
 ) -> (Points, InlierMask, StructureReport) {
-    let n = rig.len();
     let (nf, nk) = (det.frames.len(), det.num_keypoints);
-    let mut inliers = vec![vec![vec![false; nk]; nf]; n];
+    let per_frame: Vec<Vec<(usize, TriangulatedJoint)>> = (0..nf)
+        .into_par_iter()
+        .map(|f| triangulate_frame(rig, det, subjects, f, confidence, threshold_px))
+        .collect();
+    let mut inliers = vec![vec![vec![false; nk]; nf]; rig.len()];
     let mut report = StructureReport {
         candidates: 0,
         triangulated: 0,
         rejected_observations: 0,
         kept_observations: 0,
     };
-    let opts = RobustOptions {
-        threshold_px,
-        refine: true,
-    };
     let mut points = vec![vec![None; nk]; nf];
-    for f in 0..nf {
-        for j in 0..nk {
-            let views: Vec<(usize, Vector2<f64>)> = (0..n)
-                .filter_map(|c| {
-                    observation(det, subjects, c, f, j, confidence).map(|(p, _)| (c, p))
-                })
-                .collect();
-            if views.len() < 2 {
-                continue;
-            }
+    for (f, joints) in per_frame.into_iter().enumerate() {
+        for (j, joint) in joints {
             report.candidates += 1;
-            let cams: Vec<&Camera> = views.iter().map(|&(c, _)| &rig.cameras[c]).collect();
-            let px: Vec<Vector2<f64>> = views.iter().map(|&(_, p)| p).collect();
-            let Some(r) = triangulate(&cams, &px, &opts) else {
-                continue;
-            };
-            let kept = r.inliers.iter().filter(|&&b| b).count();
-            if kept < 2 {
-                report.rejected_observations += views.len();
-                continue;
-            }
-            report.triangulated += 1;
+            let kept = joint.views.iter().filter(|v| v.1).count();
             report.kept_observations += kept;
-            report.rejected_observations += views.len() - kept;
-            for (k, &(c, _)) in views.iter().enumerate() {
-                inliers[c][f][j] = r.inliers[k];
+            report.rejected_observations += joint.views.len() - kept;
+            if joint.point.is_some() {
+                report.triangulated += 1;
+                for (c, b) in joint.views {
+                    inliers[c][f][j] = b;
+                }
             }
-            points[f][j] = Some(r.point);
+            points[f][j] = joint.point;
         }
     }
     (points, inliers, report)
