@@ -2,11 +2,18 @@
 //! start 2° / 5 cm / 5% focal / 3 cm points off the truth): `solve/standard_4cam` (least
 //! squares) and `solve/standard_4cam_huber5` (Huber, 5 px). Accuracy is printed beside the
 //! time: final RMS reprojection error and iterations.
+//!
+//! `solve/held_rig_bones_500f`: the motion pass's problem (`calibrate` stage 8) on the same
+//! scene, every camera held and bone-length constancy on, one dense `3J x 3J` block per frame;
+//! the joints' MPJPE against the truth is printed beside it.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use gcpose::robust::loss::Loss;
 use gcpose::solve::synthetic::{Scene, SceneSpec, perturb_points, perturb_rig, problem};
-use gcpose::solve::{ProblemOptions, ReprojectionOptions, SolverOptions, solve};
+use gcpose::solve::{
+    BoneLengthOptions, Freedom, Gauge, ProblemOptions, RefineOptions, ReprojectionOptions,
+    SolverOptions, refine, solve,
+};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
@@ -48,6 +55,28 @@ fn bench(c: &mut Criterion) {
             })
         });
     }
+    let mut opts = RefineOptions::default();
+    opts.problem.gauge = Gauge::Rig;
+    opts.problem.intrinsics.focal = Freedom::Fixed;
+    opts.problem.bone_length = Some(BoneLengthOptions::new(scene.bones.clone()));
+    let out = refine(&scene.rig, &scene.detections, &opts).expect("valid scene");
+    let (mut sum, mut n) = (0.0, 0usize);
+    for (est, gt) in out.points.iter().zip(&scene.points) {
+        for (e, g) in est.iter().zip(gt) {
+            if let Some(e) = e {
+                sum += (e - g).norm();
+                n += 1;
+            }
+        }
+    }
+    eprintln!(
+        "solve/held_rig_bones_500f: {} iterations, MPJPE {:.3} mm over {n} joints",
+        out.report.iterations,
+        1e3 * sum / n as f64
+    );
+    group.bench_function("held_rig_bones_500f", |b| {
+        b.iter(|| black_box(refine(&scene.rig, &scene.detections, &opts).expect("valid")))
+    });
     group.finish();
 }
 

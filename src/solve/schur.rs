@@ -18,6 +18,12 @@ use super::parameterization::{ColumnMap, FULL_CAMERA_PARAMS, PROJECTION_PARAMS};
 use super::problem::{Problem, State};
 use super::reprojection;
 use super::robust_scaling::Corrector;
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt::factor::{cholesky_in_place, cholesky_in_place_scratch};
+use faer::linalg::triangular_solve::{
+    solve_lower_triangular_in_place, solve_upper_triangular_in_place,
+};
+use faer::{MatMut, MatRef, Par};
 use nalgebra::{DMatrix, DVector, Vector3};
 use rayon::prelude::*;
 
@@ -48,6 +54,8 @@ pub(super) struct GroupSystem {
     pub(super) hcc: Vec<f64>,
     pub(super) gc: Vec<f64>,
     pub(super) jac: Vec<f64>,
+    /// faer's scratch for the Cholesky factorization, and the order it was sized for.
+    scratch: Option<(usize, MemBuffer)>,
 }
 
 impl GroupSystem {
@@ -199,39 +207,39 @@ impl GroupSystem {
             self.dp[i] = clamp_diagonal(self.hpp[i + n * i]);
             self.hpp[i + n * i] += lambda * self.dp[i];
         }
-        let a = &mut self.hpp;
-        for j in 0..n {
-            let mut d = a[j + n * j];
-            for k in 0..j {
-                d -= a[j + n * k] * a[j + n * k];
-            }
-            if !(d > 0.0 && d.is_finite()) {
-                return false;
-            }
-            let d = d.sqrt();
-            a[j + n * j] = d;
-            for i in j + 1..n {
-                let mut v = a[i + n * j];
-                for k in 0..j {
-                    v -= a[i + n * k] * a[j + n * k];
-                }
-                a[i + n * j] = v / d;
-            }
+        if self.scratch.as_ref().is_none_or(|(m, _)| *m != n) {
+            let req = cholesky_in_place_scratch::<f64>(n, Par::Seq, Default::default());
+            self.scratch = Some((n, MemBuffer::new(req)));
         }
-        true
+        let Some((_, buffer)) = self.scratch.as_mut() else {
+            return false;
+        };
+        let a = MatMut::from_column_major_slice_mut(&mut self.hpp[..n * n], n, n);
+        cholesky_in_place(
+            a,
+            Default::default(),
+            Par::Seq,
+            MemStack::new(buffer),
+            Default::default(),
+        )
+        .is_ok()
+            && (0..n).all(|i| self.hpp[i + n * i].is_finite())
     }
 
-    /// `x ← L⁻¹ x` for a column `x` of length `n3`.
-    pub(super) fn forward(&self, x: &mut [f64]) {
+    /// The factor `L` of [`GroupSystem::factor`], as a faer view.
+    fn factor_ref(&self) -> MatRef<'_, f64> {
+        MatRef::from_column_major_slice(&self.hpp[..self.n3 * self.n3], self.n3, self.n3)
+    }
+
+    /// `X ← L⁻¹ X` for the `n3 x k` column-major block `X` (`x.len() = k n3`).
+    pub(super) fn forward_columns(&self, x: &mut [f64]) {
         let n = self.n3;
-        let l = &self.hpp;
-        for i in 0..n {
-            let mut v = x[i];
-            for k in 0..i {
-                v -= l[i + n * k] * x[k];
-            }
-            x[i] = v / l[i + n * i];
+        if n == 0 || x.is_empty() {
+            return;
         }
+        let k = x.len() / n;
+        let rhs = MatMut::from_column_major_slice_mut(&mut x[..n * k], n, k);
+        solve_lower_triangular_in_place(self.factor_ref(), rhs, Par::Seq);
     }
 }
 
@@ -697,12 +705,10 @@ fn reduce_with(
                 let (n3, m) = (sys.n3, sys.cols.len());
                 // Y = L⁻¹ W, z = L⁻¹ g_p.
                 let mut w = std::mem::take(&mut sys.w);
-                for c in 0..m {
-                    sys.forward(&mut w[c * n3..(c + 1) * n3]);
-                }
+                sys.forward_columns(&mut w[..n3 * m]);
                 let gp = if keep { sys.gp.clone() } else { Vec::new() };
                 let mut z = std::mem::take(&mut sys.gp);
-                sys.forward(&mut z);
+                sys.forward_columns(&mut z);
                 // rhs = g_c - Yᵀ z; H_cc by camera blocks (it couples no two cameras).
                 reset(&mut sc.rhs, m);
                 for (a, r) in sc.rhs.iter_mut().enumerate() {
@@ -814,13 +820,12 @@ fn solve_group(
         }
     }
     // L⁻ᵀ in place.
-    for i in (0..n3).rev() {
-        let mut v = x[i];
-        for k in i + 1..n3 {
-            v -= l[k + n3 * i] * x[k];
-        }
-        x[i] = v / l[i + n3 * i];
-    }
+    let l = MatRef::from_column_major_slice(&l[..n3 * n3], n3, n3);
+    solve_upper_triangular_in_place(
+        l.transpose(),
+        MatMut::from_column_major_slice_mut(&mut x[..], n3, 1),
+        Par::Seq,
+    );
     x.iter_mut().for_each(|v| *v = -*v);
     let dg = x.iter().zip(gp).map(|(a, b)| a * b).sum::<f64>();
     let dd: f64 = x.iter().zip(dp).map(|(v, d)| d * v * v).sum();
@@ -919,12 +924,10 @@ pub(crate) fn back_substitute(
                     return None;
                 }
                 let mut z = gp.clone();
-                sys.forward(&mut z);
+                sys.forward_columns(&mut z);
                 let n3 = sys.n3;
                 let mut y = std::mem::take(&mut sys.w);
-                for c in 0..sys.cols.len() {
-                    sys.forward(&mut y[c * n3..(c + 1) * n3]);
-                }
+                sys.forward_columns(&mut y[..n3 * sys.cols.len()]);
                 let mut pts = Vec::with_capacity(n3 / 3);
                 let (a, b) = solve_group(
                     &sys.hpp,
