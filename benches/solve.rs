@@ -5,14 +5,16 @@
 //!
 //! `solve/held_rig_bones_500f`: the motion pass's problem (`calibrate` stage 8) on the same
 //! scene, every camera held and bone-length constancy on, one dense `3J x 3J` block per frame;
-//! the joints' MPJPE against the truth is printed beside it.
+//! the joints' MPJPE against the truth is printed beside it. `solve/held_rig_bones_smooth_500f`
+//! adds temporal smoothness (σ of the second difference 1 cm), which takes the banded path
+//! (block tridiagonal `H_pp` over two-frame groups).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use gcpose::robust::loss::Loss;
 use gcpose::solve::synthetic::{Scene, SceneSpec, perturb_points, perturb_rig, problem};
 use gcpose::solve::{
     BoneLengthOptions, Freedom, Gauge, ProblemOptions, RefineOptions, ReprojectionOptions,
-    SolverOptions, refine, solve,
+    SmoothnessOptions, SolverOptions, refine, solve,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -59,24 +61,31 @@ fn bench(c: &mut Criterion) {
     opts.problem.gauge = Gauge::Rig;
     opts.problem.intrinsics.focal = Freedom::Fixed;
     opts.problem.bone_length = Some(BoneLengthOptions::new(scene.bones.clone()));
-    let out = refine(&scene.rig, &scene.detections, &opts).expect("valid scene");
-    let (mut sum, mut n) = (0.0, 0usize);
-    for (est, gt) in out.points.iter().zip(&scene.points) {
-        for (e, g) in est.iter().zip(gt) {
-            if let Some(e) = e {
-                sum += (e - g).norm();
-                n += 1;
+    let mut smooth = opts.clone();
+    smooth.problem.smoothness = Some(SmoothnessOptions::default());
+    for (name, opts) in [
+        ("held_rig_bones_500f", opts),
+        ("held_rig_bones_smooth_500f", smooth),
+    ] {
+        let out = refine(&scene.rig, &scene.detections, &opts).expect("valid scene");
+        let (mut sum, mut n) = (0.0, 0usize);
+        for (est, gt) in out.points.iter().zip(&scene.points) {
+            for (e, g) in est.iter().zip(gt) {
+                if let Some(e) = e {
+                    sum += (e - g).norm();
+                    n += 1;
+                }
             }
         }
+        eprintln!(
+            "solve/{name}: {} iterations, MPJPE {:.3} mm over {n} joints",
+            out.report.iterations,
+            1e3 * sum / n as f64
+        );
+        group.bench_function(name, |b| {
+            b.iter(|| black_box(refine(&scene.rig, &scene.detections, &opts).expect("valid")))
+        });
     }
-    eprintln!(
-        "solve/held_rig_bones_500f: {} iterations, MPJPE {:.3} mm over {n} joints",
-        out.report.iterations,
-        1e3 * sum / n as f64
-    );
-    group.bench_function("held_rig_bones_500f", |b| {
-        b.iter(|| black_box(refine(&scene.rig, &scene.detections, &opts).expect("valid")))
-    });
     group.finish();
 }
 

@@ -16,7 +16,58 @@ use super::problem::{Problem, State};
 use super::robust_scaling::Corrector;
 use super::schur::{GroupSystem, Reduced, add_camera_terms, clamp_diagonal};
 use super::smoothness::{self, COEFFS};
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt::factor::{cholesky_in_place, cholesky_in_place_scratch};
+use faer::linalg::triangular_solve::{
+    solve_lower_triangular_in_place, solve_upper_triangular_in_place,
+};
+use faer::{MatMut, MatRef, Par};
 use nalgebra::{DMatrix, DVector, Vector3};
+
+/// The lower Cholesky factor `L` of `a = L Lᵀ` (faer, in place; the strict upper triangle
+/// zeroed), `None` when `a` is not positive definite.
+fn cholesky(mut a: DMatrix<f64>) -> Option<DMatrix<f64>> {
+    let n = a.nrows();
+    let mut buffer = MemBuffer::new(cholesky_in_place_scratch::<f64>(
+        n,
+        Par::Seq,
+        Default::default(),
+    ));
+    let view = MatMut::from_column_major_slice_mut(a.as_mut_slice(), n, n);
+    cholesky_in_place(
+        view,
+        Default::default(),
+        Par::Seq,
+        MemStack::new(&mut buffer),
+        Default::default(),
+    )
+    .ok()?;
+    a.fill_upper_triangle(0.0, 1);
+    (0..n).all(|i| a[(i, i)].is_finite()).then_some(a)
+}
+
+/// `L` as a faer view.
+fn view(l: &DMatrix<f64>) -> MatRef<'_, f64> {
+    MatRef::from_column_major_slice(l.as_slice(), l.nrows(), l.ncols())
+}
+
+/// `B ← L⁻¹ B` in place (faer).
+fn solve_lower(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
+    let (r, c) = b.shape();
+    if r * c > 0 {
+        let rhs = MatMut::from_column_major_slice_mut(b.as_mut_slice(), r, c);
+        solve_lower_triangular_in_place(view(l), rhs, Par::Seq);
+    }
+}
+
+/// `x ← L⁻ᵀ x` in place (faer).
+fn solve_lower_transpose(l: &DMatrix<f64>, x: &mut DVector<f64>) {
+    let n = x.len();
+    if n > 0 {
+        let rhs = MatMut::from_column_major_slice_mut(x.as_mut_slice(), n, 1);
+        solve_upper_triangular_in_place(view(l).transpose(), rhs, Par::Seq);
+    }
+}
 
 /// What the backward sweep needs of one group.
 struct Group {
@@ -139,10 +190,8 @@ pub(crate) fn reduce(
                 return red;
             };
             // C Lᵀ_{g-1} = B.
-            let Some(ct) = p.l.solve_lower_triangular(&b.transpose()) else {
-                red.ok = false;
-                return red;
-            };
+            let mut ct = b.transpose();
+            solve_lower(&p.l, &mut ct);
             let c = ct.transpose();
             a -= &c * c.transpose();
             w -= &c * &p.y;
@@ -151,18 +200,14 @@ pub(crate) fn reduce(
         } else {
             None
         };
-        let Some(chol) = a.cholesky() else {
+        let Some(l) = cholesky(a) else {
             red.ok = false;
             return red;
         };
-        let l = chol.l();
-        let (Some(y), Some(z)) = (
-            l.solve_lower_triangular(&w),
-            l.solve_lower_triangular(&zsrc),
-        ) else {
-            red.ok = false;
-            return red;
-        };
+        let (mut y, mut z) = (w, DMatrix::from_column_slice(n3, 1, zsrc.as_slice()));
+        solve_lower(&l, &mut y);
+        solve_lower(&l, &mut z);
+        let z = DVector::from_column_slice(z.as_slice());
         red.s -= y.transpose() * &y;
         red.rhs -= y.transpose() * &z;
         cache.groups.push(Group { l, c, z, y, dp, gp });
@@ -189,7 +234,11 @@ pub(crate) fn back_substitute(
                 v -= c.transpose() * &x[g + 1];
             }
         }
-        x[g] = grp.l.transpose().solve_upper_triangular(&v)?;
+        solve_lower_transpose(&grp.l, &mut v);
+        if !v.iter().all(|e| e.is_finite()) {
+            return None;
+        }
+        x[g] = v;
     }
     let mut out = Vec::new();
     let (mut dg, mut dd) = (0.0, 0.0);
