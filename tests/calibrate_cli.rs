@@ -229,7 +229,7 @@ fn demo_with_one_focal_length_meets_the_rotation_target() {
 /// shared --bone-lengths`) every demo target of issue 5 is met at once: median relative
 /// rotation 1.33° (≤ 1.5°), camera centres within 0.39% of the rig diameter (≤ 5%), every
 /// focal length within 4.87% of the reference (≤ 5%), median reprojection 5.42 px (≤ 6 px);
-/// the run takes 1.71 s (criterion `calibrate/pose2sim_demo_shared_focal_bones`, < 2 s).
+/// the run takes 0.96 s (criterion `calibrate/pose2sim_demo_shared_focal_bones`, < 2 s).
 #[test]
 fn demo_with_one_focal_length_and_rigid_bones_meets_every_target() {
     let dir = tempfile::tempdir().expect("temp dir");
