@@ -389,6 +389,29 @@ fn demo_outputs_are_complete_and_in_the_pose2sim_layout() {
     assert!((1.4..2.2).contains(&tall), "standing height {tall} m");
 }
 
+/// On the demo the Gröbner-basis pass (`--gc 2`) stays with the detections and is kept: the
+/// median reprojection error over every confident observation moves by under 10%, and the
+/// rig is that pass's (it differs from the reprojection-only one).
+#[test]
+fn demo_gc_pass_is_kept() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let o = calibrate_with(&root().join("pose"), dir.path(), &["--gc", "2"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rep = report(dir.path());
+    let pass = &rep["gc_pass"];
+    assert_eq!(pass["accepted"], true, "{pass}");
+    let m = |k: usize| pass["median_px"][k].as_f64().expect("number");
+    assert!(m(1) < 1.1 * m(0), "{pass}");
+    let est = calibration::read(&dir.path().join("calibration.toml")).expect("readable TOML");
+    let (default, _) = demo();
+    let plain = calibration::read(&default.path().join("calibration.toml")).expect("TOML");
+    let moved = compare_rigs(&est, &plain).expect("same size");
+    assert!(
+        moved.focal_pct.expect("cameras").max > 0.1,
+        "the GC pass left the rig"
+    );
+}
+
 /// `--height` takes the metric scale from the subject's standing height: the reconstructed
 /// subject then stands that tall (head top above the lower heel), the bones' scale is
 /// reported next to it, and the height hint is gone. With the standing height the reference

@@ -553,3 +553,45 @@ fn the_subjects_height_meets_the_metric_mpjpe_target() {
         o.mpjpe_metric_mm
     );
 }
+
+/// The Gröbner-basis pass is checked against the detections: on this scene GB-2 (soft-L1 at
+/// 5 px, as `gcpose calibrate --gc 2` sets it) drives the rig to a degenerate solution (worst
+/// rotation 29°, focal 87% off when it ran in every pass, and written as a calibration), which
+/// fits the detections worse (median reprojection 2.49 -> 3.30 px, 88% of the observations
+/// kept). The pass is rejected with a warning, and the rig is the reprojection-only one, to
+/// the bit.
+#[test]
+fn gc_families_that_drive_the_rig_away_are_rejected() {
+    use gcpose::robust::loss::Loss;
+    use gcpose::solve::{FamilyOptions, GcOptions};
+    let s = scene(500);
+    let det = detections(&s);
+    let mut opts = CalibrateOptions::new(s.truth.cameras.iter().map(|c| c.image_size).collect());
+    opts.body = BodyModel::for_layout(s.layout, None);
+    let without = calibrate(&det, &opts).unwrap_or_else(|f| panic!("{}", f.error));
+    opts.gc = Some(GcOptions {
+        orders: vec![2],
+        family: FamilyOptions {
+            weight: 1.0,
+            loss: Loss::SoftL1(5.0),
+        },
+    });
+    let with = calibrate(&det, &opts).unwrap_or_else(|f| panic!("{}", f.error));
+    let pass = with.report.gc_pass.as_ref().expect("a GC pass");
+    assert!(!pass.accepted, "{pass:?}");
+    let [a, b] = pass.median_px;
+    assert!(b.expect("median") > 1.1 * a.expect("median"), "{pass:?}");
+    assert!(
+        with.report
+            .warnings
+            .iter()
+            .any(|w| w.contains("Gröbner-basis") && w.contains("rejected")),
+        "{:?}",
+        with.report.warnings
+    );
+    for (x, y) in with.rig.cameras.iter().zip(&without.rig.cameras) {
+        assert_eq!(x.pose.r, y.pose.r);
+        assert_eq!(x.pose.t, y.pose.t);
+        assert_eq!(x.intrinsics, y.intrinsics);
+    }
+}

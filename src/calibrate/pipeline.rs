@@ -41,12 +41,16 @@ pub struct CalibrateOptions {
     /// threshold of the robust triangulation. Default `[30]`: on the Pose2Sim demo, `[20, 12]`
     /// gives a median relative rotation error of 1.71° against 1.66°.
     pub outlier_thresholds_px: Vec<f64>,
-    /// The Gröbner-basis families (GB-2/3/4) in the refinement, next to the reprojection
-    /// error. Default none. On the demo, GB-2 + GB-3 + GB-4 at weight 1 with the soft-L1
-    /// loss (as `gcpose calibrate --gc` sets it) lowered the median relative rotation error
-    /// from 1.66° to 1.56° and the median focal error from 3.4% to 1.7%, at ten times the run
-    /// time; on the synthetic Human3.6M scene (10% uniform outliers) GB-2 drove the rig to a
-    /// degenerate solution (focal lengths 196% off), which the focal-profile diagnosis stops.
+    /// The Gröbner-basis families (GB-2/3/4) of the Gröbner-basis pass: the last refinement
+    /// pass once more with them next to the reprojection error, from the reprojection-only
+    /// rig, kept only when the median reprojection error rises by under
+    /// [`GC_MAX_REPROJECTION_RISE`] and [`GC_MIN_OBSERVATIONS_KEPT`] of the joints'
+    /// observations stay reconstructed ([`GcPassReport`]). Default none. On the demo, GB-2 +
+    /// GB-3 + GB-4 at weight 1 with the soft-L1 loss (as `gcpose calibrate --gc` sets it)
+    /// lowered the median relative rotation error from 1.66° to 1.55° and the median focal
+    /// error from 3.4% to 1.8%, at ten times the run time; on the synthetic Human3.6M scene
+    /// (10% uniform outliers) GB-2 drives the rig to a degenerate solution (29°, focal 87%
+    /// off), and the pass is rejected.
     pub gc: Option<crate::solve::GcOptions>,
     /// Add the bone-length constancy family to the refinement (needs `body`). Default false.
     /// On the Pose2Sim demo it lowers the median relative rotation error from 1.66° to 1.56°
@@ -306,6 +310,30 @@ pub struct MotionPassReport {
     pub time_s: f64,
 }
 
+/// A Gröbner-basis pass whose median reprojection error (every confident observation of the
+/// reconstructed joints) rises above this factor of the reprojection-only pass's is rejected.
+/// On the Pose2Sim demo GB-2 + GB-3 + GB-4 raised it by under 2%; on the synthetic Human3.6M
+/// scene GB-2 drove the rig 29° and 87% (focal) off with a rise of 53%.
+pub const GC_MAX_REPROJECTION_RISE: f64 = 1.1;
+
+/// A Gröbner-basis pass that reconstructs fewer than this fraction of the reprojection-only
+/// pass's joint observations is rejected (the degenerate synthetic rig kept 88%).
+pub const GC_MIN_OBSERVATIONS_KEPT: f64 = 0.95;
+
+/// What the Gröbner-basis pass did.
+#[derive(Clone, Debug, Serialize)]
+pub struct GcPassReport {
+    /// Whether its rig was kept.
+    pub accepted: bool,
+    /// Median reprojection error over every confident observation of the reconstructed
+    /// joints, `[without, with]` the GC families, px.
+    pub median_px: [Option<f64>; 2],
+    /// Those observations, `[without, with]`.
+    pub observations: [usize; 2],
+    /// Wall time of the pass, seconds.
+    pub time_s: f64,
+}
+
 /// What the final refinement pass used.
 #[derive(Clone, Debug, Serialize)]
 pub struct FinalPassReport {
@@ -350,6 +378,8 @@ pub struct CalibrationReport {
     pub refinement: Option<RefineReport>,
     /// The final pass's noise estimate and settings (`refinement` is that pass's report).
     pub final_pass: Option<FinalPassReport>,
+    /// The Gröbner-basis pass, when the GC families were asked for.
+    pub gc_pass: Option<GcPassReport>,
     /// Stage 8: the motion pass on the settled rig, when it ran.
     pub motion_pass: Option<MotionPassReport>,
     /// Stage 7: the world frame.
@@ -924,7 +954,6 @@ pub fn calibrate_with_progress(
         // arbitrary units before the world-frame step do not matter.
         ropts.problem.bone_length = Some(b.bone_length_family());
     }
-    ropts.problem.gc = opts.gc.clone();
     ropts.outlier_thresholds_px = opts.outlier_thresholds_px.clone();
     ropts.min_confidence = tau;
     let mut refined = match refine(&rig0, &detections, &ropts) {
@@ -1003,6 +1032,53 @@ pub fn calibrate_with_progress(
                     "final refinement pass failed, keeping the second: {e}"
                 )),
             }
+        }
+    }
+    // The Gröbner-basis pass: the last pass once more with the GC families next to the
+    // reprojection error, from the reprojection-only rig; kept only when it stays with the
+    // detections (an algebraic family can drive a rig to a degenerate solution that fits
+    // them worse).
+    if let Some(gc) = &opts.gc {
+        progress("Gröbner-basis pass: the last pass with the GC families");
+        let pass_start = std::time::Instant::now();
+        let mut gopts = profile_opts.clone();
+        gopts.problem.gc = Some(gc.clone());
+        let every = gather(det, &subjects, None, tau);
+        let without = final_reprojection(&refined.rig, det, &subjects, &refined.points, tau);
+        match refine(&refined.rig, &every, &gopts) {
+            Ok(r) => {
+                let with = final_reprojection(&r.rig, det, &subjects, &r.points, tau);
+                let count = |f: &FinalReprojection| f.observations.iter().sum::<usize>();
+                let (n0, n1) = (count(&without), count(&with));
+                let accepted = match (without.overall_median_px, with.overall_median_px) {
+                    (Some(a), Some(b)) => {
+                        b <= GC_MAX_REPROJECTION_RISE * a
+                            && n1 as f64 >= GC_MIN_OBSERVATIONS_KEPT * n0 as f64
+                    }
+                    _ => false,
+                };
+                let gp = GcPassReport {
+                    accepted,
+                    median_px: [without.overall_median_px, with.overall_median_px],
+                    observations: [n0, n1],
+                    time_s: pass_start.elapsed().as_secs_f64(),
+                };
+                if accepted {
+                    profile_detections = r.inliers.clone();
+                    profile_opts = gopts;
+                    refined = r;
+                } else {
+                    report.warnings.push(format!(
+                        "the Gröbner-basis families drove the rig away from the detections (median reprojection {:.2} -> {:.2} px, joints' observations {n0} -> {n1}): their pass was rejected, the rig is the reprojection-only one",
+                        gp.median_px[0].unwrap_or(f64::NAN),
+                        gp.median_px[1].unwrap_or(f64::NAN),
+                    ));
+                }
+                report.gc_pass = Some(gp);
+            }
+            Err(e) => report.warnings.push(format!(
+                "the Gröbner-basis pass failed, keeping the reprojection-only rig: {e}"
+            )),
         }
     }
     if opts.focal_uncertainty && opts.intrinsics.is_none() && opts.focal_px.is_none() {

@@ -54,8 +54,9 @@ pub struct CalibrateArgs {
     /// rounds).
     #[arg(long, value_name = "PX,...", default_value = "30")]
     outliers: String,
-    /// Add the Gröbner-basis families to the bundle adjustment: any of 2, 3, 4, comma
-    /// separated (weight 1 each, residuals in about pixels).
+    /// Add a Gröbner-basis pass: the last bundle-adjustment pass once more with the families
+    /// any of 2, 3, 4, comma separated (weight 1 each, residuals in about pixels, the `--loss`
+    /// robust loss), kept only when it stays with the detections (`report.json` `gc_pass`).
     #[arg(long, value_name = "LIST")]
     gc: Option<String>,
     /// Add bone-length constancy to the bundle adjustment.
