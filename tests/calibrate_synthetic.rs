@@ -2,6 +2,8 @@
 //! subject S9) filming CMU motion 131_01 mapped to the Human3.6M-17 layout, with detector-like
 //! noise (sigma 3 px, 10% outliers, 5% left/right swaps, occlusion and dropout).
 
+mod common;
+
 use gcpose::calibrate::pipeline::{CalibrateOptions, MotionPass, Smoothness, calibrate};
 use gcpose::calibrate::world_frame::BodyModel;
 use gcpose::camera::{Distortion, Rig};
@@ -589,9 +591,5 @@ fn gc_families_that_drive_the_rig_away_are_rejected() {
         "{:?}",
         with.report.warnings
     );
-    for (x, y) in with.rig.cameras.iter().zip(&without.rig.cameras) {
-        assert_eq!(x.pose.r, y.pose.r);
-        assert_eq!(x.pose.t, y.pose.t);
-        assert_eq!(x.intrinsics, y.intrinsics);
-    }
+    common::assert_same_cameras(&with.rig, &without.rig);
 }

@@ -1,5 +1,7 @@
 //! End-to-end tests of the bundle adjustment (`gcpose::solve`) on synthetic scenes.
 
+mod common;
+
 use gcpose::camera::Rig;
 use gcpose::eval::Similarity;
 use gcpose::eval::{compare_rigs, mpjpe};
@@ -506,11 +508,7 @@ fn a_held_rig_refines_the_structure_alone() {
         "{:?}",
         out.report.termination
     );
-    for (a, b) in out.rig.cameras.iter().zip(&scene.rig.cameras) {
-        assert_eq!(a.pose.r, b.pose.r);
-        assert_eq!(a.pose.t, b.pose.t);
-        assert_eq!(a.intrinsics, b.intrinsics);
-    }
+    common::assert_same_cameras(&out.rig, &scene.rig);
     assert_eq!(out.report.gauge, "every camera pose held");
     assert!(out.report.final_cost < out.report.initial_cost);
     // 2 px at 5 m with f = 1150 px is about 9 mm per view; four views average it down.

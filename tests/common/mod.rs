@@ -66,3 +66,14 @@ pub fn trc_roughness(trc: &Path) -> f64 {
     }
     sum / n as f64
 }
+
+/// Asserts that two rigs have the same cameras to the bit: rotations, translations and
+/// intrinsics.
+pub fn assert_same_cameras(a: &gcpose::camera::Rig, b: &gcpose::camera::Rig) {
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.cameras.iter().zip(&b.cameras) {
+        assert_eq!(x.pose.r, y.pose.r, "{}", x.name);
+        assert_eq!(x.pose.t, y.pose.t, "{}", x.name);
+        assert_eq!(x.intrinsics, y.intrinsics, "{}", x.name);
+    }
+}
