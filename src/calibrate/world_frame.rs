@@ -71,8 +71,8 @@ pub struct BodyModel {
 /// inside out.
 pub const MIN_IN_FRONT_FRACTION: f64 = 0.9;
 
-/// Percentile over frames of the `top` keypoints' height that is taken as the standing height
-/// (the subject upright; walking lowers the head by a few centimetres).
+/// Percentile over frames of the `top` keypoints' height above the lower `base` keypoint that
+/// is taken as the standing height (the subject upright; walking and bending lower it).
 pub const STANDING_PERCENTILE: f64 = 0.95;
 
 /// A scale from the stature that differs from the bones' (at that stature) by more than this
@@ -165,9 +165,10 @@ pub struct WorldFrameReport {
     /// The scale the bones give, at the known stature or the default adult's (`None` when no
     /// bone was reconstructed).
     pub bones_scale: Option<f64>,
-    /// The subject's standing height as reconstructed, metres at `scale` (the `top`
-    /// keypoints' height above the floor in the highest frames, plus what the body model puts
-    /// above them); `None` when they were never reconstructed.
+    /// The subject's standing height as reconstructed, metres at `scale`: the
+    /// [`STANDING_PERCENTILE`] over frames of the `top` keypoints' height above the lower
+    /// `base` keypoint, plus what the body model puts above the one and below the other;
+    /// `None` when they were never reconstructed together.
     pub standing_height_m: Option<f64>,
     /// Bones that entered the bones' scale estimate.
     pub bones_used: usize,
@@ -270,7 +271,7 @@ pub fn estimate(
     // Per frame, the top keypoints above the lower heel (or ankle): that height does not
     // change when the subject rises on tiptoe or jumps with straight legs, so its high
     // percentile is the upright, straight-legged frames.
-    let mut top_z: Vec<f64> = points
+    let mut standing: Vec<f64> = points
         .iter()
         .filter_map(|f| {
             let top = height_of(&mean_of(f, &body.top)?);
@@ -292,11 +293,11 @@ pub fn estimate(
         })
         .map(|p| height_of(&p))
         .collect();
-    top_z.sort_by(f64::total_cmp);
+    standing.sort_by(f64::total_cmp);
     feet_z.sort_by(f64::total_cmp);
     let percentile = |v: &[f64], q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
-    let standing_units = (!top_z.is_empty())
-        .then(|| percentile(&top_z, STANDING_PERCENTILE))
+    let standing_units = (!standing.is_empty())
+        .then(|| percentile(&standing, STANDING_PERCENTILE))
         .filter(|d| *d > 0.0);
     let (scale, scale_from) = match (body.stature_m, standing_units, bones_scale) {
         (Some(h), Some(d), _) => {
@@ -312,7 +313,7 @@ pub fn estimate(
         (stature, _, Some(b)) => {
             if stature.is_some() {
                 warnings.push(
-                    "the subject's head top (or eyes) and feet were never reconstructed together: the scale comes from the bones at the given height".into(),
+                    "the subject's head top (or eyes) and heels (or ankles) were never reconstructed together: the scale comes from the bones at the given height".into(),
                 );
             }
             (b, "bones")
