@@ -782,6 +782,67 @@ fn a_jump_does_not_inflate_the_standing_height() {
     }
 }
 
+/// Two people in every view (`gcpose synth --second-person`: a displaced, time-shifted copy of
+/// the subject 2 m away), on the Human3.6M S1 rig. Started from the most confident person in
+/// each camera, the views disagreed on who the subject is, and the run was diagnosed (a focal
+/// length driven to 72355 px). Each camera's second track is now weighed against the others'
+/// by the fundamental matrices' RANSAC inliers before any geometry exists: the run calibrates
+/// (worst rotation 1.56°, worst focal 9.9%; one person alone does better, which is not yet
+/// understood).
+#[test]
+fn a_second_person_in_every_view_is_told_apart() {
+    let work = tempfile::tempdir().expect("temp dir");
+    let scene = work.path().join("scene");
+    let motion = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/mocap/cmu/131_01.bvh");
+    let o = gcpose(&[
+        "synth",
+        "--rig",
+        "h36m:S1",
+        "--motion",
+        motion.to_str().expect("utf-8"),
+        "--layout",
+        "body25b",
+        "--frames",
+        "300",
+        "--seed",
+        "5",
+        "--second-person",
+        "--out",
+        scene.to_str().expect("utf-8"),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let truth = calibration::read(&scene.join("calibration.toml")).expect("true rig");
+    let sizes: Vec<String> = truth
+        .cameras
+        .iter()
+        .map(|c| format!("{}x{}", c.image_size[0], c.image_size[1]))
+        .collect();
+    let out = work.path().join("calibrated");
+    let o = gcpose(&[
+        "calibrate",
+        "--keypoints",
+        scene.join("pose").to_str().expect("utf-8"),
+        "--layout",
+        "body25b",
+        "--image-size",
+        &sizes.join(","),
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let tracks = report(&out)["subject_tracks"].clone();
+    assert_eq!(tracks.as_array().expect("array").len(), 4, "{tracks}");
+    let est = calibration::read(&out.join("calibration.toml")).expect("readable TOML");
+    let e = compare_rigs(&est, &truth).expect("same size");
+    let rot = e.rotation_deg.expect("cameras").max;
+    let focal = e.focal_pct.expect("cameras").max;
+    assert!(
+        rot < 2.5 && focal < 12.0,
+        "rotation {rot:.2}°, focal {focal:.1}%"
+    );
+}
+
 /// `--height` in every layout: the scale comes from the head top, or the eyes where the layout
 /// has no head top, with nothing else known. On `gcpose synth` scenes of the Human3.6M S9 rig
 /// filming CMU 131_01 (300 frames, the default noise), the calibrated rig's scale against the

@@ -4,7 +4,7 @@
 use super::intrinsics::{FocalEstimate, estimate_focals};
 use super::pairwise::{Correspondences, PairGeometry, correspondences, estimate_pair};
 use super::structure::{Points, StructureReport, observation, triangulate_all, triangulate_frame};
-use super::subject::{motion_extent, track_subjects};
+use super::subject::{consistent_tracks, motion_extent, second_tracks, track_subjects};
 use super::world_frame::{self, BodyModel, WorldFrameReport};
 use super::{InitialRigReport, initial_rig};
 use crate::camera::{Intrinsics, Rig};
@@ -358,6 +358,11 @@ pub struct CalibrationReport {
     pub frames: usize,
     /// Per camera: how far the subject's keypoints move over the sequence (median RMS, px).
     pub subject_motion_px: Vec<f64>,
+    /// When several people are in view: per camera, the track taken as the subject (0 the
+    /// one started from the most confident person, 1 the other person's), chosen so that the
+    /// views agree (the most RANSAC inliers of the pairwise fundamental matrices). Empty when
+    /// every camera sees one person.
+    pub subject_tracks: Vec<usize>,
     /// Stage 2: per pair, correspondences, RANSAC inliers and residual.
     pub pairs: Vec<PairGeometry>,
     /// Stage 3: focal estimates, with how well each is determined.
@@ -783,6 +788,25 @@ pub fn calibrate_with_progress(
         det.frames.len()
     ));
     let mut subjects = track_subjects(det, &diag, tau);
+    // Several people: the subject must be the same person in every view.
+    let second = second_tracks(det, &subjects, tau);
+    if second.iter().any(Option::is_some) {
+        let thr = |i: usize, j: usize| {
+            opts.sampson_threshold_px
+                .unwrap_or(0.006 * 0.5 * (diag[i] + diag[j]))
+        };
+        let (s, chosen) = consistent_tracks(
+            det,
+            &subjects,
+            &second,
+            &thr,
+            tau,
+            opts.min_correspondences,
+            opts.seed,
+        );
+        subjects = s;
+        report.subject_tracks = chosen;
+    }
     report.subject_motion_px = motion_extent(det, &subjects, tau);
     if report
         .subject_motion_px

@@ -2,6 +2,7 @@
 //! over time, started from the most confident person. Once a first rig exists,
 //! [`crate::check::select_subjects`] re-picks by cross-view epipolar consistency.
 
+use super::pairwise::{correspondences, estimate_pair};
 use crate::io::openpose::{Detections, Person, most_confident};
 use nalgebra::Vector2;
 
@@ -98,4 +99,150 @@ pub fn motion_extent(
             spreads.get(spreads.len() / 2).copied().unwrap_or(0.0)
         })
         .collect()
+}
+
+/// A camera's second track is considered when a second person is there in at least this
+/// fraction of its frames.
+pub const MIN_SECOND_PERSON_FRACTION: f64 = 0.1;
+
+/// Per camera, a second track when a second person is there often enough
+/// ([`MIN_SECOND_PERSON_FRACTION`]): in every frame with two or more people, the person
+/// nearest to the track's previous position among those that `first` did not take (the
+/// second most confident where the track has no position yet). `None` for a camera that
+/// holds one person.
+pub fn second_tracks(
+    detections: &Detections,
+    first: &[Vec<Option<usize>>],
+    threshold: f64,
+) -> Vec<Option<Vec<Option<usize>>>> {
+    detections
+        .cameras
+        .iter()
+        .zip(first)
+        .map(|(cam, first)| {
+            let crowded = cam.frames.iter().filter(|p| p.len() >= 2).count();
+            if (crowded as f64) < MIN_SECOND_PERSON_FRACTION * cam.frames.len().max(1) as f64 {
+                return None;
+            }
+            let mut prev: Option<Vector2<f64>> = None;
+            Some(
+                cam.frames
+                    .iter()
+                    .zip(first)
+                    .map(|(people, taken)| {
+                        let others = people
+                            .iter()
+                            .enumerate()
+                            .filter(|(i, _)| Some(*i) != *taken)
+                            .filter_map(|(i, q)| Some((i, centroid(q, threshold)?)));
+                        let pick = match prev {
+                            Some(p) => {
+                                others.min_by(|a, b| (a.1 - p).norm().total_cmp(&(b.1 - p).norm()))
+                            }
+                            None => others.max_by(|a, b| {
+                                confidence(&people[a.0]).total_cmp(&confidence(&people[b.0]))
+                            }),
+                        };
+                        pick.map(|(i, c)| {
+                            prev = Some(c);
+                            i
+                        })
+                    })
+                    .collect(),
+            )
+        })
+        .collect()
+}
+
+fn confidence(p: &Person) -> f64 {
+    p.keypoints.iter().map(|k| k.confidence).sum()
+}
+
+/// Chooses, per camera, between its first track and its second ([`second_tracks`]) so that
+/// the subject is the same person in every view: each pair of cameras scores each pair of
+/// tracks by the RANSAC inliers of the fundamental matrix on their pooled correspondences
+/// (`threshold_px` per pair, at least `min_corr` correspondences), and the choice with the
+/// highest total score over all pairs wins (every choice tried up to 256 of them, else
+/// coordinate ascent from the first tracks). Returns the subjects and, per camera, the track
+/// chosen (0 the first, 1 the second).
+pub fn consistent_tracks(
+    detections: &Detections,
+    first: &[Vec<Option<usize>>],
+    second: &[Option<Vec<Option<usize>>>],
+    threshold_px: &dyn Fn(usize, usize) -> f64,
+    threshold: f64,
+    min_corr: usize,
+    seed: u64,
+) -> (Vec<Vec<Option<usize>>>, Vec<usize>) {
+    let n = first.len();
+    let options: Vec<Vec<&Vec<Option<usize>>>> = (0..n)
+        .map(|c| {
+            std::iter::once(&first[c])
+                .chain(second[c].as_ref())
+                .collect()
+        })
+        .collect();
+    let mut choice = vec![0usize; n];
+    if options.iter().all(|o| o.len() == 1) {
+        return (first.to_vec(), choice);
+    }
+    // score[(i, j)][a][b]: inliers with track a in camera i and track b in camera j.
+    let mut score = Vec::new();
+    for i in 0..n {
+        for j in i + 1..n {
+            let mut s = vec![vec![0usize; options[j].len()]; options[i].len()];
+            for (a, ta) in options[i].iter().enumerate() {
+                for (b, tb) in options[j].iter().enumerate() {
+                    let mut subjects = first.to_vec();
+                    subjects[i] = (*ta).clone();
+                    subjects[j] = (*tb).clone();
+                    let corr = correspondences(detections, &subjects, i, j, threshold);
+                    s[a][b] =
+                        estimate_pair(i, j, &corr, threshold_px(i, j), min_corr, seed).inliers;
+                }
+            }
+            score.push(((i, j), s));
+        }
+    }
+    let total = |choice: &[usize]| -> usize {
+        score
+            .iter()
+            .map(|((i, j), s)| s[choice[*i]][choice[*j]])
+            .sum()
+    };
+    let combos: usize = options.iter().map(Vec::len).product();
+    if combos <= 256 {
+        let mut best = (total(&choice), choice.clone());
+        for k in 1..combos {
+            let (mut rest, mut c) = (k, vec![0usize; n]);
+            for (cam, o) in options.iter().enumerate() {
+                c[cam] = rest % o.len();
+                rest /= o.len();
+            }
+            let t = total(&c);
+            if t > best.0 {
+                best = (t, c);
+            }
+        }
+        choice = best.1;
+    } else {
+        loop {
+            let mut improved = false;
+            for cam in 0..n {
+                for alt in 0..options[cam].len() {
+                    let mut c = choice.clone();
+                    c[cam] = alt;
+                    if total(&c) > total(&choice) {
+                        choice = c;
+                        improved = true;
+                    }
+                }
+            }
+            if !improved {
+                break;
+            }
+        }
+    }
+    let subjects = (0..n).map(|c| options[c][choice[c]].clone()).collect();
+    (subjects, choice)
 }
