@@ -277,6 +277,7 @@ fn select_with(
     und: &Undistorted,
     f: &[Vec<Matrix3<f64>>],
     threshold: f64,
+    current: Option<&[Vec<Option<usize>>]>,
 ) -> Vec<Vec<Option<usize>>> {
     let n_cams = detections.num_cameras();
     let mut out = vec![vec![None; detections.frames.len()]; n_cams];
@@ -285,7 +286,13 @@ fn select_with(
         let anchors: Vec<Option<usize>> = detections
             .cameras
             .iter()
-            .map(|c| openpose::most_confident(&c.frames[fi], threshold))
+            .enumerate()
+            .map(|(c, cam)| {
+                current
+                    .and_then(|s| s.get(c)?.get(fi).copied().flatten())
+                    .filter(|&p| p < cam.frames[fi].len())
+                    .or_else(|| openpose::most_confident(&cam.frames[fi], threshold))
+            })
             .collect();
         for c in 0..n_cams {
             let people = &detections.cameras[c].frames[fi];
@@ -334,7 +341,34 @@ pub fn select_subjects(
 ) -> Result<Vec<Vec<Option<usize>>>> {
     check_shapes(rig, detections)?;
     let und = undistort_all(rig, detections, threshold);
-    Ok(select_with(detections, &und, &fundamentals(rig), threshold))
+    Ok(select_with(
+        detections,
+        &und,
+        &fundamentals(rig),
+        threshold,
+        None,
+    ))
+}
+
+/// [`select_subjects`], with each frame's candidates scored against the subjects `current`
+/// holds in the other cameras instead of their most confident people (which, with two people
+/// in view, can be the other person). A camera with no current subject in a frame falls back
+/// to its most confident person there.
+pub fn select_subjects_from(
+    rig: &Rig,
+    detections: &Detections,
+    threshold: f64,
+    current: &[Vec<Option<usize>>],
+) -> Result<Vec<Vec<Option<usize>>>> {
+    check_shapes(rig, detections)?;
+    let und = undistort_all(rig, detections, threshold);
+    Ok(select_with(
+        detections,
+        &und,
+        &fundamentals(rig),
+        threshold,
+        Some(current),
+    ))
 }
 
 /// Computes the [`CheckReport`] of a rig on detections (cameras matched by position; see the
@@ -349,7 +383,7 @@ pub fn check(rig: &Rig, detections: &Detections, options: &CheckOptions) -> Resu
     let n_frames = detections.frames.len();
     let und = undistort_all(rig, detections, tau);
     let f = fundamentals(rig);
-    let subjects = select_with(detections, &und, &f, tau);
+    let subjects = select_with(detections, &und, &f, tau, None);
     let mut notes = Vec::new();
 
     if !detections.dropped_frames.is_empty() {

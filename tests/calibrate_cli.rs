@@ -786,9 +786,11 @@ fn a_jump_does_not_inflate_the_standing_height() {
 /// the subject 2 m away), on the Human3.6M S1 rig. Started from the most confident person in
 /// each camera, the views disagreed on who the subject is, and the run was diagnosed (a focal
 /// length driven to 72355 px). Each camera's second track is now weighed against the others'
-/// by the fundamental matrices' RANSAC inliers before any geometry exists: the run calibrates
-/// (worst rotation 1.56°, worst focal 9.9%; one person alone does better, which is not yet
-/// understood).
+/// by the fundamental matrices' RANSAC inliers before any geometry exists, and once a rig
+/// exists each frame's subject is scored against the other cameras' current subjects (not
+/// their most confident people, which can be the other person). The run calibrates: worst
+/// rotation 1.36°, worst focal 5.0% (1.56° and 9.9% with the most confident people as the
+/// anchors; the same scene with one person: 1.15°, 3.2%).
 #[test]
 fn a_second_person_in_every_view_is_told_apart() {
     let work = tempfile::tempdir().expect("temp dir");
@@ -838,7 +840,7 @@ fn a_second_person_in_every_view_is_told_apart() {
     let rot = e.rotation_deg.expect("cameras").max;
     let focal = e.focal_pct.expect("cameras").max;
     assert!(
-        rot < 2.5 && focal < 12.0,
+        rot < 2.0 && focal < 7.5,
         "rotation {rot:.2}°, focal {focal:.1}%"
     );
 }

@@ -928,7 +928,7 @@ pub fn calibrate_with_progress(
     report.initial_rig = Some(rig_report);
 
     // Cross-view subject selection now that a geometry exists.
-    if let Ok(s) = crate::check::select_subjects(&rig0, det, tau) {
+    if let Ok(s) = crate::check::select_subjects_from(&rig0, det, tau, &subjects) {
         subjects = s;
     }
 
@@ -987,7 +987,7 @@ pub fn calibrate_with_progress(
     // Second pass: the first rig's inlier sets were chosen on a rough geometry; choose them
     // again on the refined rig (subjects too), repair left/right label swaps against the
     // refined joints, and refine once more from it.
-    if let Ok(s) = crate::check::select_subjects(&refined.rig, det, tau) {
+    if let Ok(s) = crate::check::select_subjects_from(&refined.rig, det, tau, &subjects) {
         subjects = s;
     }
     let mut repaired = det.clone();
