@@ -246,3 +246,71 @@ pub fn consistent_tracks(
     let subjects = (0..n).map(|c| options[c][choice[c]].clone()).collect();
     (subjects, choice)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::io::openpose::{CameraDetections, Keypoint};
+    use std::path::PathBuf;
+
+    /// A person of three keypoints around `(x, y)`, each of confidence `c`.
+    fn person(x: f64, y: f64, c: f64) -> Person {
+        Person {
+            keypoints: (0..3)
+                .map(|k| Keypoint {
+                    x: x + 10.0 * k as f64,
+                    y,
+                    confidence: c,
+                })
+                .collect(),
+        }
+    }
+
+    fn detections(cameras: Vec<Vec<Vec<Person>>>) -> Detections {
+        let frames = cameras[0].len();
+        Detections {
+            folder: PathBuf::from("test"),
+            layout: None,
+            num_keypoints: 3,
+            frames: (0..frames as u64).collect(),
+            dropped_frames: Vec::new(),
+            cameras: cameras
+                .into_iter()
+                .enumerate()
+                .map(|(i, frames)| CameraDetections {
+                    name: format!("cam{i}"),
+                    folder: PathBuf::from("test"),
+                    frames,
+                })
+                .collect(),
+        }
+    }
+
+    /// The second track takes the person the first did not, follows them by position when the
+    /// detector lists the two in the other order, and is absent for a camera of one person.
+    #[test]
+    fn the_second_track_follows_the_other_person() {
+        // Camera 0: A walks right from x = 100, B stands at x = 600; from frame 3 on the
+        // detector lists B first. Camera 1: A alone.
+        let cam0: Vec<Vec<Person>> = (0..6)
+            .map(|f| {
+                let a = person(100.0 + 5.0 * f as f64, 300.0, 0.9);
+                let b = person(600.0, 300.0, 0.8);
+                if f < 3 { vec![a, b] } else { vec![b, a] }
+            })
+            .collect();
+        let cam1: Vec<Vec<Person>> = (0..6).map(|_| vec![person(200.0, 200.0, 0.9)]).collect();
+        let det = detections(vec![cam0, cam1]);
+        let first = track_subjects(&det, &[1000.0, 1000.0], 0.3);
+        assert_eq!(
+            first[0],
+            vec![Some(0), Some(0), Some(0), Some(1), Some(1), Some(1)]
+        );
+        let second = second_tracks(&det, &first, 0.3);
+        assert_eq!(
+            second[0].as_deref(),
+            Some(&[Some(1), Some(1), Some(1), Some(0), Some(0), Some(0)][..])
+        );
+        assert!(second[1].is_none());
+    }
+}
