@@ -339,15 +339,7 @@ pub fn select_subjects(
     detections: &Detections,
     threshold: f64,
 ) -> Result<Vec<Vec<Option<usize>>>> {
-    check_shapes(rig, detections)?;
-    let und = undistort_all(rig, detections, threshold);
-    Ok(select_with(
-        detections,
-        &und,
-        &fundamentals(rig),
-        threshold,
-        None,
-    ))
+    select_in(rig, detections, threshold, None)
 }
 
 /// [`select_subjects`], with each frame's candidates scored against the subjects `current`
@@ -360,6 +352,15 @@ pub fn select_subjects_from(
     threshold: f64,
     current: &[Vec<Option<usize>>],
 ) -> Result<Vec<Vec<Option<usize>>>> {
+    select_in(rig, detections, threshold, Some(current))
+}
+
+fn select_in(
+    rig: &Rig,
+    detections: &Detections,
+    threshold: f64,
+    current: Option<&[Vec<Option<usize>>]>,
+) -> Result<Vec<Vec<Option<usize>>>> {
     check_shapes(rig, detections)?;
     let und = undistort_all(rig, detections, threshold);
     Ok(select_with(
@@ -367,7 +368,7 @@ pub fn select_subjects_from(
         &und,
         &fundamentals(rig),
         threshold,
-        Some(current),
+        current,
     ))
 }
 

@@ -682,28 +682,15 @@ fn bad_arguments_are_refused_naming_them() {
 /// (the head top's height in the first frame, where the subject stands; from the ground truth
 /// of the same scene in Human3.6M-17, whose `Head` is the head top).
 fn synthetic_scene(work: &Path, motion: &str, layout: &str, frames: usize) -> (PathBuf, f64) {
-    let motion = Path::new(env!("CARGO_MANIFEST_DIR")).join(motion);
     let synth = |layout: &str| {
-        let scene = work.join(format!("scene-{layout}"));
-        if !scene.exists() {
-            let o = gcpose(&[
-                "synth",
-                "--rig",
-                "h36m:S9",
-                "--motion",
-                motion.to_str().expect("utf-8"),
-                "--layout",
-                layout,
-                "--frames",
-                &frames.to_string(),
-                "--seed",
-                "1",
-                "--out",
-                scene.to_str().expect("utf-8"),
-            ]);
-            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        }
-        scene
+        synth_scene(
+            work,
+            &format!("scene-{layout}"),
+            motion,
+            layout,
+            frames,
+            &[],
+        )
     };
     let truth: Value = serde_json::from_str(
         &std::fs::read_to_string(synth("h36m17").join("points3d.json")).expect("ground truth"),
@@ -719,36 +706,89 @@ fn synthetic_scene(work: &Path, motion: &str, layout: &str, frames: usize) -> (P
     (synth(layout), stature)
 }
 
-/// `gcpose calibrate --height` of a [`synthetic_scene`], nothing else known; returns the
-/// calibrated rig's scale against the true rig (1 when exact).
-fn scale_with_height(scene: &Path, layout: &str, stature: f64, out: &Path) -> f64 {
+/// `gcpose synth` of `motion` (the Human3.6M rig and seed in `args` or S9 and 1, default
+/// noise, `frames` frames) in `layout` into `work/name`, unless it is there already.
+fn synth_scene(
+    work: &Path,
+    name: &str,
+    motion: &str,
+    layout: &str,
+    frames: usize,
+    args: &[&str],
+) -> PathBuf {
+    let scene = work.join(name);
+    if !scene.exists() {
+        let motion = Path::new(env!("CARGO_MANIFEST_DIR")).join(motion);
+        let frames = frames.to_string();
+        let mut all = vec![
+            "synth",
+            "--motion",
+            motion.to_str().expect("utf-8"),
+            "--layout",
+            layout,
+            "--frames",
+            &frames,
+            "--out",
+            scene.to_str().expect("utf-8"),
+        ];
+        if !args.contains(&"--rig") {
+            all.extend(["--rig", "h36m:S9"]);
+        }
+        if !args.contains(&"--seed") {
+            all.extend(["--seed", "1"]);
+        }
+        all.extend(args);
+        let o = gcpose(&all);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    scene
+}
+
+/// `gcpose calibrate` of a synthetic scene with `extra` arguments (the image sizes from its
+/// true rig) into `out`; returns the calibrated rig and the true one.
+fn calibrate_scene(
+    scene: &Path,
+    layout: &str,
+    extra: &[&str],
+    out: &Path,
+) -> (gcpose::camera::Rig, gcpose::camera::Rig) {
     let truth = calibration::read(&scene.join("calibration.toml")).expect("true rig");
     let sizes: Vec<String> = truth
         .cameras
         .iter()
         .map(|c| format!("{}x{}", c.image_size[0], c.image_size[1]))
         .collect();
-    let o = gcpose(&[
+    let sizes = sizes.join(",");
+    let keypoints = scene.join("pose");
+    let mut args = vec![
         "calibrate",
         "--keypoints",
-        scene.join("pose").to_str().expect("utf-8"),
+        keypoints.to_str().expect("utf-8"),
         "--layout",
         layout,
         "--image-size",
-        &sizes.join(","),
-        "--height",
-        &format!("{stature}"),
+        &sizes,
         "--out",
         out.to_str().expect("utf-8"),
         "--quiet",
-    ]);
+    ];
+    args.extend(extra);
+    let o = gcpose(&args);
     assert!(
         o.status.success(),
         "{layout}: {}",
         String::from_utf8_lossy(&o.stderr)
     );
-    assert_eq!(report(out)["world_frame"]["scale_from"], "stature");
     let est = calibration::read(&out.join("calibration.toml")).expect("readable TOML");
+    (est, truth)
+}
+
+/// `gcpose calibrate --height` of a [`synthetic_scene`], nothing else known; returns the
+/// calibrated rig's scale against the true rig (1 when exact).
+fn scale_with_height(scene: &Path, layout: &str, stature: f64, out: &Path) -> f64 {
+    let height = format!("{stature}");
+    let (est, truth) = calibrate_scene(scene, layout, &["--height", &height], out);
+    assert_eq!(report(out)["world_frame"]["scale_from"], "stature");
     compare_rigs(&est, &truth)
         .expect("same size")
         .alignment
@@ -794,48 +834,18 @@ fn a_jump_does_not_inflate_the_standing_height() {
 #[test]
 fn a_second_person_in_every_view_is_told_apart() {
     let work = tempfile::tempdir().expect("temp dir");
-    let scene = work.path().join("scene");
-    let motion = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/mocap/cmu/131_01.bvh");
-    let o = gcpose(&[
-        "synth",
-        "--rig",
-        "h36m:S1",
-        "--motion",
-        motion.to_str().expect("utf-8"),
-        "--layout",
+    let scene = synth_scene(
+        work.path(),
+        "scene",
+        "data/mocap/cmu/131_01.bvh",
         "body25b",
-        "--frames",
-        "300",
-        "--seed",
-        "5",
-        "--second-person",
-        "--out",
-        scene.to_str().expect("utf-8"),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let truth = calibration::read(&scene.join("calibration.toml")).expect("true rig");
-    let sizes: Vec<String> = truth
-        .cameras
-        .iter()
-        .map(|c| format!("{}x{}", c.image_size[0], c.image_size[1]))
-        .collect();
+        300,
+        &["--rig", "h36m:S1", "--seed", "5", "--second-person"],
+    );
     let out = work.path().join("calibrated");
-    let o = gcpose(&[
-        "calibrate",
-        "--keypoints",
-        scene.join("pose").to_str().expect("utf-8"),
-        "--layout",
-        "body25b",
-        "--image-size",
-        &sizes.join(","),
-        "--out",
-        out.to_str().expect("utf-8"),
-        "--quiet",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (est, truth) = calibrate_scene(&scene, "body25b", &[], &out);
     let tracks = report(&out)["subject_tracks"].clone();
     assert_eq!(tracks.as_array().expect("array").len(), 4, "{tracks}");
-    let est = calibration::read(&out.join("calibration.toml")).expect("readable TOML");
     let e = compare_rigs(&est, &truth).expect("same size");
     let rot = e.rotation_deg.expect("cameras").max;
     let focal = e.focal_pct.expect("cameras").max;
