@@ -48,13 +48,13 @@ pub struct CalibrateOptions {
     /// observations stay reconstructed ([`GcPassReport`]). Default none. On the demo, GB-2 +
     /// GB-3 + GB-4 at weight 1 with the soft-L1 loss (as `gcpose calibrate --gc` sets it)
     /// lowered the median relative rotation error from 1.66° to 1.55° and the median focal
-    /// error from 3.4% to 1.8%, at ten times the run time; on the synthetic Human3.6M scene
-    /// (10% uniform outliers) GB-2 drives the rig to a degenerate solution (29°, focal 87%
-    /// off), and the pass is rejected.
+    /// error from 3.4% to 1.8%, at eleven times the run time (8.9 s); on the synthetic
+    /// Human3.6M scene (10% uniform outliers) GB-2 drives the rig to a degenerate solution
+    /// (29°, focal 87% off), and the pass is rejected.
     pub gc: Option<crate::solve::GcOptions>,
     /// Add the bone-length constancy family to the refinement (needs `body`). Default false.
     /// On the Pose2Sim demo it lowers the median relative rotation error from 1.66° to 1.56°
-    /// and the worst focal error from 12.3% to 11.5%, at 2.4 times the run time; on the
+    /// and the worst focal error from 12.3% to 11.5%, at 1.3 times the run time; on the
     /// synthetic Human3.6M scene it biases the rig (worst rotation error 0.34° against 0.25°
     /// with the principal points given; from the true rig, camera 0's focal length comes out
     /// 2.3% short against 0.2% without the family, and 14% short at 200 frames).
