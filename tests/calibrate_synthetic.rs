@@ -29,6 +29,37 @@ struct Outcome {
     floor_mm: f64,
 }
 
+/// Issue 5's synthetic targets: worst camera rotation error, worst focal error, MPJPE.
+const ROTATION_TARGET_DEG: f64 = 0.3;
+const FOCAL_TARGET_PCT: f64 = 2.0;
+const MPJPE_TARGET_MM: f64 = 20.0;
+
+impl Outcome {
+    fn assert_rotation_target(&self) {
+        assert!(
+            self.rotation_max_deg <= ROTATION_TARGET_DEG,
+            "worst rotation error {:.3}° (target {ROTATION_TARGET_DEG}°)",
+            self.rotation_max_deg
+        );
+    }
+
+    fn assert_focal_target(&self) {
+        assert!(
+            self.focal_max_pct <= FOCAL_TARGET_PCT,
+            "worst focal error {:.2}% (target {FOCAL_TARGET_PCT}%)",
+            self.focal_max_pct
+        );
+    }
+}
+
+/// Asserts the MPJPE target on `mm`, an MPJPE measured as `what` says.
+fn assert_mpjpe_target(mm: f64, what: &str) {
+    assert!(
+        mm <= MPJPE_TARGET_MM,
+        "MPJPE {mm:.1} mm {what} (target {MPJPE_TARGET_MM} mm)"
+    );
+}
+
 /// The Human3.6M S9 principal points, which human motion does not determine.
 fn h36m_principal_points() -> Vec<[f64; 2]> {
     gcpose::rigs::h36m_rig("S9")
@@ -277,11 +308,7 @@ fn principal_points_given_rotation_within_three_tenths_of_a_degree() {
         o.principal_points = Some(pp.clone());
         o.final_pass = None;
     });
-    assert!(
-        with.rotation_max_deg <= 0.3,
-        "rotation error {:.3} deg",
-        with.rotation_max_deg
-    );
+    with.assert_rotation_target();
     assert!(
         with.rotation_max_deg < without.rotation_max_deg,
         "final pass {:.3} deg, without it {:.3} deg",
@@ -302,15 +329,10 @@ fn principal_points_given_focal_and_mpjpe_targets() {
         opts.principal_points = Some(pp.clone());
         opts.motion = Some(smoothed());
     });
-    assert!(
-        o.focal_max_pct <= 2.0,
-        "focal error {:.2}%",
-        o.focal_max_pct
-    );
-    assert!(
-        o.mpjpe_similarity_mm <= 20.0,
-        "MPJPE {:.1} mm",
-        o.mpjpe_similarity_mm
+    o.assert_focal_target();
+    assert_mpjpe_target(
+        o.mpjpe_similarity_mm,
+        "after a similarity alignment of the joints",
     );
 }
 
@@ -318,21 +340,9 @@ fn principal_points_given_focal_and_mpjpe_targets() {
 #[ignore = "issue 5 targets not met with nothing known: max rotation error 1.03 deg (target 0.3), max focal error 4.2% (target 2%), MPJPE 56 mm after the rig alignment (target 20; 25 mm after a similarity alignment of the joints; with the subject's height given and --smooth, 12.5 mm in the metric frame, tested); with one focal length for the rig the focal target is met (0.91%, tested) and the rotation is 0.98 deg; the principal point is held at the image centre, 9-20 px from Human3.6M's, and a principal point d px off tilts its camera by about atan(d / f); a bundle adjustment started at the true rig with the principal points centred ends at 1.01° and 4.0% (from_nothing_ends_where_a_bundle_adjustment_started_at_the_true_rig_ends)"]
 fn h36m_rig_with_cmu_motion_500_frames() {
     let o = run(500);
-    assert!(
-        o.rotation_max_deg <= 0.3,
-        "rotation error {:.3} deg",
-        o.rotation_max_deg
-    );
-    assert!(
-        o.focal_max_pct <= 2.0,
-        "focal error {:.2}%",
-        o.focal_max_pct
-    );
-    assert!(
-        o.mpjpe_aligned_mm <= 20.0,
-        "MPJPE {:.1} mm",
-        o.mpjpe_aligned_mm
-    );
+    o.assert_rotation_target();
+    o.assert_focal_target();
+    assert_mpjpe_target(o.mpjpe_aligned_mm, "after the rig's similarity alignment");
 }
 
 /// The short cuts of the same scene, reported (`cargo test --release --test
@@ -427,10 +437,9 @@ fn the_motion_pass_takes_the_joints_below_the_triangulation_floor() {
         o.mpjpe_similarity_mm,
         o.floor_mm
     );
-    assert!(
-        o.mpjpe_similarity_mm <= 20.0,
-        "MPJPE {:.1} mm",
-        o.mpjpe_similarity_mm
+    assert_mpjpe_target(
+        o.mpjpe_similarity_mm,
+        "after a similarity alignment of the joints",
     );
 }
 
@@ -441,11 +450,7 @@ fn the_motion_pass_takes_the_joints_below_the_triangulation_floor() {
 #[test]
 fn one_focal_length_for_one_camera_model_meets_the_focal_target() {
     let o = run_with(500, |o| o.focal = gcpose::solve::Freedom::Shared);
-    assert!(
-        o.focal_max_pct <= 2.0,
-        "focal error {:.2}%",
-        o.focal_max_pct
-    );
+    o.assert_focal_target();
 }
 
 /// With the principal points given, one focal length for the rig (the four cameras are one
@@ -461,21 +466,12 @@ fn principal_points_one_focal_length_and_the_frame_rate_meet_every_target() {
         opts.focal = gcpose::solve::Freedom::Shared;
         opts.motion = Some(smoothed());
     });
-    assert!(
-        o.rotation_max_deg <= 0.3,
-        "rotation error {:.3} deg",
-        o.rotation_max_deg
-    );
-    assert!(
-        o.focal_max_pct <= 2.0,
-        "focal error {:.2}%",
-        o.focal_max_pct
-    );
-    assert!(
-        o.mpjpe_aligned_mm <= 20.0 && o.mpjpe_similarity_mm <= 20.0,
-        "MPJPE {:.1} mm after the rig's alignment, {:.1} mm after the joints'",
-        o.mpjpe_aligned_mm,
-        o.mpjpe_similarity_mm
+    o.assert_rotation_target();
+    o.assert_focal_target();
+    assert_mpjpe_target(o.mpjpe_aligned_mm, "after the rig's similarity alignment");
+    assert_mpjpe_target(
+        o.mpjpe_similarity_mm,
+        "after a similarity alignment of the joints",
     );
 }
 
@@ -549,11 +545,7 @@ fn the_subjects_height_meets_the_metric_mpjpe_target() {
         o.body = BodyModel::for_layout(s.layout, Some(stature));
         o.motion = Some(smoothed());
     });
-    assert!(
-        o.mpjpe_metric_mm <= 20.0,
-        "MPJPE {:.1} mm in the metric frame",
-        o.mpjpe_metric_mm
-    );
+    assert_mpjpe_target(o.mpjpe_metric_mm, "in the metric frame");
 }
 
 /// The Gröbner-basis pass is checked against the detections: on this scene GB-2 (soft-L1 at
