@@ -56,14 +56,18 @@ mod tests {
     use crate::numdiff::assert_jacobian;
     use nalgebra::{DMatrix, DVector};
 
-    #[test]
-    fn jacobians_match_central_differences() {
-        let (xa, xb, l, s) = (
+    /// Two joints 0.37 m apart and a bone length of 0.35 m.
+    fn bone() -> (Vector3<f64>, Vector3<f64>, f64) {
+        (
             Vector3::new(0.1, 0.4, 1.2),
             Vector3::new(-0.1, 0.3, 0.9),
             0.35,
-            0.01,
-        );
+        )
+    }
+
+    #[test]
+    fn jacobians_match_central_differences() {
+        let ((xa, xb, l), s) = (bone(), 0.01);
         let lin = linearize(&xa, &xb, l, s);
         assert_eq!(lin.r, residual(&xa, &xb, l, s));
         let f = |p: &DVector<f64>| {
@@ -91,12 +95,7 @@ mod tests {
     /// derivative is the one that keeps it so: `d r / d X · X + d r / d L · L = 0`.
     #[test]
     fn the_residual_does_not_change_with_the_scale_of_the_scene() {
-        let (xa, xb, l, s) = (
-            Vector3::new(0.1, 0.4, 1.2),
-            Vector3::new(-0.1, 0.3, 0.9),
-            0.35,
-            0.02,
-        );
+        let ((xa, xb, l), s) = (bone(), 0.02);
         let r = residual(&xa, &xb, l, s);
         assert!(r.abs() > 1.0, "a bone off its length: r = {r}");
         for k in [0.01, 0.5, 3.0, 250.0] {
