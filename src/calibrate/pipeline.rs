@@ -787,19 +787,20 @@ pub fn calibrate_with_progress(
         "[1/8] subjects: {n} cameras, {} frames",
         det.frames.len()
     ));
+    // The RANSAC threshold of camera pair (i, j) on the Sampson distance, px.
+    let sampson_threshold = |i: usize, j: usize| {
+        opts.sampson_threshold_px
+            .unwrap_or(0.006 * 0.5 * (diag[i] + diag[j]))
+    };
     let mut subjects = track_subjects(det, &diag, tau);
     // Several people: the subject must be the same person in every view.
     let second = second_tracks(det, &subjects, tau);
     if second.iter().any(Option::is_some) {
-        let thr = |i: usize, j: usize| {
-            opts.sampson_threshold_px
-                .unwrap_or(0.006 * 0.5 * (diag[i] + diag[j]))
-        };
         let (s, chosen) = consistent_tracks(
             det,
             &subjects,
             &second,
-            &thr,
+            &sampson_threshold,
             tau,
             opts.min_correspondences,
             opts.seed,
@@ -831,10 +832,14 @@ pub fn calibrate_with_progress(
     for i in 0..n {
         for j in i + 1..n {
             let c = correspondences(det, &subjects, i, j, tau);
-            let thr = opts
-                .sampson_threshold_px
-                .unwrap_or(0.006 * 0.5 * (diag[i] + diag[j]));
-            let g = estimate_pair(i, j, &c, thr, opts.min_correspondences, opts.seed);
+            let g = estimate_pair(
+                i,
+                j,
+                &c,
+                sampson_threshold(i, j),
+                opts.min_correspondences,
+                opts.seed,
+            );
             if let Some(why) = &g.failure {
                 report.warnings.push(format!(
                     "pair {} - {}: {why}",
@@ -1023,6 +1028,8 @@ pub fn calibrate_with_progress(
     // inliers again, so the gate of the rough robust triangulation no longer binds).
     let mut profile_detections = refined.inliers.clone();
     let mut profile_opts = ropts.clone();
+    // Every confident detection of the subject, for the final and the Gröbner-basis passes.
+    let every = gather(det, &subjects, None, tau);
     if let Some(fp) = &opts.final_pass {
         let mut medians: Vec<f64> = refined
             .report
@@ -1040,7 +1047,6 @@ pub fn calibrate_with_progress(
                 ..ReprojectionOptions::default()
             });
             fopts.outlier_thresholds_px = fp.threshold_sigmas.iter().map(|k| k * sigma).collect();
-            let every = gather(det, &subjects, None, tau);
             match refine(&refined.rig, &every, &fopts) {
                 Ok(r) => {
                     report.final_pass = Some(FinalPassReport {
@@ -1067,7 +1073,6 @@ pub fn calibrate_with_progress(
         let pass_start = std::time::Instant::now();
         let mut gopts = profile_opts.clone();
         gopts.problem.gc = Some(gc.clone());
-        let every = gather(det, &subjects, None, tau);
         let without = final_reprojection(&refined.rig, det, &subjects, &refined.points, tau);
         match refine(&refined.rig, &every, &gopts) {
             Ok(r) => {
