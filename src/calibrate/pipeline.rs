@@ -204,16 +204,8 @@ impl CalibrateOptions {
                 )));
             }
             if let Some(sm) = &m.smoothness {
-                for (name, v) in [
-                    ("frame rate (--fps)", sm.frame_rate_hz),
-                    ("acceleration σ (--smooth)", sm.acceleration_m_s2),
-                ] {
-                    if !(v.is_finite() && v > 0.0) {
-                        return Err(Error::Invalid(format!(
-                            "motion pass: the {name} must be positive, got {v}"
-                        )));
-                    }
-                }
+                sm.validate()
+                    .map_err(|e| Error::Invalid(format!("motion pass: {e}")))?;
             }
         }
         self.loss.validate().map_err(Error::Invalid)?;
@@ -284,6 +276,22 @@ pub struct Smoothness {
 }
 
 impl Smoothness {
+    /// Errors, naming the field, when the frame rate or the acceleration is not a positive
+    /// number.
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [
+            ("frame rate (--fps)", self.frame_rate_hz),
+            ("acceleration σ (--smooth)", self.acceleration_m_s2),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::Invalid(format!(
+                    "the {name} must be positive, got {v}"
+                )));
+            }
+        }
+        Ok(())
+    }
+
     /// The solver's smoothness family: σ of the second difference
     /// `acceleration_m_s2 / frame_rate_hz²` metres, Huber loss at 3 σ.
     pub fn family(&self) -> crate::solve::SmoothnessOptions {

@@ -212,11 +212,13 @@ pub fn run(args: &RefineArgs) -> Result<(), Failure> {
         options.problem.bone_length = Some(body.bone_length_family());
     }
     if let Some(a) = args.smooth {
-        if !(a.is_finite() && a > 0.0) {
-            return Err(Failure::Input(format!(
-                "--smooth: {a} is not a positive acceleration (m/s²)"
-            )));
-        }
+        let smoothness = gcpose::calibrate::pipeline::Smoothness {
+            frame_rate_hz: args.fps,
+            acceleration_m_s2: a,
+        };
+        smoothness
+            .validate()
+            .map_err(|e| Failure::Input(format!("--smooth: {e}")))?;
         let i = &options.problem.intrinsics;
         let held = [i.focal, i.principal_point, i.k1, i.k2]
             .iter()
@@ -226,10 +228,6 @@ pub fn run(args: &RefineArgs) -> Result<(), Failure> {
                 "--smooth needs --hold-rig and --free none: the smoothness is in metres, and a rig whose poses or focal lengths move lets the scene shrink under it".into(),
             ));
         }
-        let smoothness = gcpose::calibrate::pipeline::Smoothness {
-            frame_rate_hz: args.fps,
-            acceleration_m_s2: a,
-        };
         options.problem.smoothness = Some(smoothness.family());
     }
     options.problem.gc = gc;
