@@ -31,6 +31,7 @@ pub mod geometry;
 pub mod global;
 pub mod io;
 pub mod layout;
+pub mod learned;
 pub mod motion;
 pub mod numdiff;
 pub mod rigs;

@@ -1,0 +1,10 @@
+//! The learned half of the paper: the Triangulation with Transformer Regressor (TTR, section
+//! 3.3) and the Temporal Equivariant Rectifier (TER, section 3.5), trained with the GC loss on
+//! synthetic scenes made from real motion capture.
+//!
+//! Learning is an optional refinement that feeds the classical solver and is measured against
+//! it. The models need libtorch and live behind the cargo feature `learned` (off by default);
+//! the data split in [`split`] is always compiled, so that benchmarks without the feature hold
+//! out the same rigs and motions.
+
+pub mod split;
