@@ -379,6 +379,7 @@ fn select_in(
 pub fn check(rig: &Rig, detections: &Detections, options: &CheckOptions) -> Result<CheckReport> {
     options.validate()?;
     check_shapes(rig, detections)?;
+    rig.check_baselines()?;
     let tau = options.confidence;
     let n_cams = rig.len();
     let n_frames = detections.frames.len();

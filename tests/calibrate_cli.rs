@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{gcpose, trc_roughness};
+use common::{gcpose, stderr, trc_roughness};
 use gcpose::eval::compare_rigs;
 use gcpose::io::calibration;
 use serde_json::Value;
@@ -876,4 +876,98 @@ fn a_known_height_gives_the_scale_in_every_layout() {
             100.0 * (scale - 1.0)
         );
     }
+}
+
+/// A copy of the demo's keypoints with the files of camera folder `cam` (e.g. `cam1_json`)
+/// removed where `drop(position in sorted order)` holds.
+fn thinned_copy(drops: &[(&str, fn(usize) -> bool)]) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().expect("temp dir");
+    for cam in ["cam1_json", "cam2_json", "cam3_json", "cam4_json"] {
+        let src = root().join("pose").join(cam);
+        let dst = dir.path().join(cam);
+        std::fs::create_dir_all(&dst).expect("mkdir");
+        let mut files: Vec<PathBuf> = std::fs::read_dir(&src)
+            .expect("dir")
+            .map(|e| e.expect("entry").path())
+            .collect();
+        files.sort();
+        for (k, p) in files.iter().enumerate() {
+            if drops.iter().any(|(c, drop)| *c == cam && drop(k)) {
+                continue;
+            }
+            std::fs::copy(p, dst.join(p.file_name().expect("name"))).expect("copy");
+        }
+    }
+    dir
+}
+
+/// Issue 14: with every third frame of cam1 and every fourth of cam4 deleted (49 common
+/// frames), the run wrote a rig 25° off with `status: ok`: cam3 kept 35 of its 990
+/// observations, at a median of 693 px against all of them, and the final pass drove a focal
+/// length below zero. Whatever the run does now, it must not write a rig that its own report
+/// shows to be wrong: either every camera agrees with its detections and the rig is close to
+/// the reference, or the run is diagnosed naming the camera.
+#[test]
+fn frames_missing_in_some_cameras_never_give_a_wrong_rig_marked_ok() {
+    let keypoints = thinned_copy(&[("cam1_json", |k| k % 3 == 0), ("cam4_json", |k| k % 4 == 1)]);
+    let out = tempfile::tempdir().expect("temp dir");
+    let o = calibrate(keypoints.path(), out.path());
+    let rep = report(out.path());
+    let warnings = rep["warnings"].to_string();
+    assert!(
+        !warnings.contains("not finite or the focal length is not positive"),
+        "no pass may step to a non-positive focal length: {warnings}"
+    );
+    let medians: Vec<f64> = rep["final_reprojection"]["median_px"]
+        .as_array()
+        .expect("per camera")
+        .iter()
+        .filter_map(Value::as_f64)
+        .collect();
+    match o.status.code() {
+        Some(0) => {
+            assert_eq!(rep["status"], "ok");
+            let diag = (1088.0f64.powi(2) + 1920.0f64.powi(2)).sqrt();
+            assert!(medians.iter().all(|m| *m < 0.03 * diag), "{medians:?}");
+            let est = calibration::read(&out.path().join("calibration.toml")).expect("TOML");
+            let reference = calibration::read(&root().join("calibration/Calib_qualisys.toml"))
+                .expect("reference");
+            let e = compare_rigs(&est, &reference).expect("same size");
+            let worst = e.relative_rotation_deg.expect("pairs").max;
+            assert!(worst < 5.0, "an ok rig {worst:.1}° off");
+        }
+        Some(3) => {
+            assert_eq!(rep["status"], "failed");
+            let err = rep["error"].as_str().expect("diagnosis");
+            assert!(
+                err.contains("camera cam") && err.contains("wrong for it"),
+                "{err}"
+            );
+            assert!(!out.path().join("calibration.toml").exists());
+        }
+        c => panic!("exit {c:?}: {}", String::from_utf8_lossy(&o.stderr)),
+    }
+}
+
+/// Issue 14: `--image-size` with width and height exchanged on the portrait demo put 18% of
+/// the keypoints outside the declared image and gave a rig 22° off with exit 0. It is refused
+/// before any geometry, naming the option and the keypoints' extent.
+#[test]
+fn exchanged_image_sizes_are_refused_before_any_geometry() {
+    let out = tempfile::tempdir().expect("temp dir");
+    let o = gcpose(&[
+        "calibrate",
+        "--keypoints",
+        root().join("pose").to_str().expect("utf-8"),
+        "--layout",
+        "body25b",
+        "--image-size",
+        "1920x1088",
+        "--out",
+        out.path().to_str().expect("utf-8"),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("--image-size") && e.contains("extent"), "{e}");
+    assert!(!out.path().join("calibration.toml").exists());
 }

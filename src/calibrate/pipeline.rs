@@ -328,6 +328,102 @@ pub const GC_MAX_REPROJECTION_RISE: f64 = 1.1;
 /// pass's joint observations is rejected (the degenerate synthetic rig kept 88%).
 pub const GC_MIN_OBSERVATIONS_KEPT: f64 = 0.95;
 
+/// The test of one focal length for the rig (`--focal shared`) against one per camera, on
+/// the final pass's inliers: both fits are solved from the shared rig with the same loss, and
+/// `2 (C_shared - C_free) / σ̂²` (σ̂² = 2 C_free / (m - n), the free fit's residual variance)
+/// is a likelihood ratio, χ² with `cameras - 1` degrees of freedom when the cameras do share
+/// a focal length and the errors are Gaussian. Keypoint errors are neither independent nor
+/// Gaussian, so the statistic alone flags even identical cameras; the decision also needs the
+/// free fit's focal lengths to spread apart ([`SHARED_FOCAL_WARN_SPREAD`],
+/// [`SHARED_FOCAL_REFUSE_SPREAD`]).
+#[derive(Clone, Debug, Serialize)]
+pub struct SharedFocalTest {
+    /// The likelihood-ratio statistic.
+    pub statistic: f64,
+    /// Its degrees of freedom, `cameras - 1`.
+    pub dof: usize,
+    /// The χ² quantile at 0.999 for `dof` (Wilson-Hilferty).
+    pub critical: f64,
+    /// The per-camera fit's focal lengths, px.
+    pub free_focal_px: Vec<f64>,
+    /// Their spread, `max / min - 1`, percent.
+    pub spread_pct: f64,
+    /// `ok`, `warned` or `refused`.
+    pub verdict: String,
+}
+
+/// With `--focal shared`, a per-camera fit whose focal lengths spread by more than this
+/// (`max / min - 1`), with a significant likelihood ratio, draws a warning: the cameras may
+/// not share one focal length.
+pub const SHARED_FOCAL_WARN_SPREAD: f64 = 0.10;
+
+/// ... and by more than this, a diagnosis: forcing one focal length on cameras this different
+/// bends the rig (four webcams 40% apart gave a rig 10.7° off).
+pub const SHARED_FOCAL_REFUSE_SPREAD: f64 = 0.25;
+
+/// The χ² quantile at probability 0.999 with `dof` degrees of freedom: tabulated to 10 (the
+/// Wilson-Hilferty approximation is 3% high at 1), Wilson-Hilferty above (0.54% high at 11,
+/// less beyond).
+fn chi2_999(dof: usize) -> f64 {
+    const TABLE: [f64; 10] = [
+        10.828, 13.816, 16.266, 18.467, 20.515, 22.458, 24.322, 26.124, 27.877, 29.588,
+    ];
+    if (1..=10).contains(&dof) {
+        return TABLE[dof - 1];
+    }
+    let k = dof.max(1) as f64;
+    let z = 3.090_232_306;
+    let a = 2.0 / (9.0 * k);
+    k * (1.0 - a + z * a.sqrt()).powi(3)
+}
+
+/// [`SharedFocalTest`] of the rig `rig`, refined with one focal length by `ropts` on
+/// `detections`; `None` when a solve fails or there are too few residuals.
+fn shared_focal_test(
+    rig: &Rig,
+    detections: &crate::solve::Detections,
+    ropts: &RefineOptions,
+) -> Option<SharedFocalTest> {
+    let mut shared = ropts.clone();
+    shared.outlier_thresholds_px.clear();
+    shared.problem.intrinsics.focal = Freedom::Shared;
+    let mut free = shared.clone();
+    free.problem.intrinsics.focal = Freedom::PerCamera;
+    let s = refine(rig, detections, &shared).ok()?;
+    let f = refine(&s.rig, detections, &free).ok()?;
+    let last = f.report.rounds.last()?;
+    let m = 2 * last.observations;
+    let n = 3 * last.points + 7 * rig.len();
+    if m <= n || rig.len() < 2 {
+        return None;
+    }
+    let var = 2.0 * f.report.final_cost / (m - n) as f64;
+    let statistic = (2.0 * (s.report.final_cost - f.report.final_cost) / var).max(0.0);
+    let free_focal_px: Vec<f64> = f.rig.cameras.iter().map(|c| c.intrinsics.fx).collect();
+    let (lo, hi) = free_focal_px
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(a, b), &v| (a.min(v), b.max(v)));
+    let spread = hi / lo - 1.0;
+    let dof = rig.len() - 1;
+    let critical = chi2_999(dof);
+    let significant = statistic > critical;
+    let verdict = if significant && spread > SHARED_FOCAL_REFUSE_SPREAD {
+        "refused"
+    } else if significant && spread > SHARED_FOCAL_WARN_SPREAD {
+        "warned"
+    } else {
+        "ok"
+    };
+    Some(SharedFocalTest {
+        statistic,
+        dof,
+        critical,
+        free_focal_px,
+        spread_pct: 100.0 * spread,
+        verdict: verdict.into(),
+    })
+}
+
 /// What the Gröbner-basis pass did.
 #[derive(Clone, Debug, Serialize)]
 pub struct GcPassReport {
@@ -393,6 +489,8 @@ pub struct CalibrationReport {
     pub final_pass: Option<FinalPassReport>,
     /// The Gröbner-basis pass, when the GC families were asked for.
     pub gc_pass: Option<GcPassReport>,
+    /// With one focal length for the rig: the test of that assumption against the data.
+    pub shared_focal_test: Option<SharedFocalTest>,
     /// Stage 8: the motion pass on the settled rig, when it ran.
     pub motion_pass: Option<MotionPassReport>,
     /// Stage 7: the world frame.
@@ -530,6 +628,65 @@ fn final_reprojection(
             .map(|mut v| crate::check::median(&mut v))
             .collect(),
     }
+}
+
+/// A camera whose final median reprojection error exceeds this fraction of its image
+/// diagonal is not calibrated: the rig is wrong for it, whatever the other cameras show. On
+/// the Pose2Sim demo every camera ends below 0.4% (4 to 8 px of 2200).
+pub const MAX_CAMERA_REPROJECTION_FRACTION: f64 = 0.03;
+
+/// A camera whose final median reprojection error exceeds this many times the median of the
+/// other cameras' (and 1% of its image diagonal) disagrees with the rest of the rig.
+pub const MAX_CAMERA_REPROJECTION_RATIO: f64 = 4.0;
+
+/// A camera whose last bundle-adjustment round kept fewer than this fraction of its
+/// confident observations of the reconstructed joints fits only the few that agree with a
+/// wrong pose. On the Pose2Sim demo every camera keeps over 80%; on the demo with every third
+/// frame of cam1 and every fourth of cam4 deleted, cam3 kept 35 of 990 while its median
+/// against all of them was 693 px.
+pub const MIN_CAMERA_KEPT_FRACTION: f64 = 0.25;
+
+/// The diagnosis of a final rig that its own figures show to be wrong for a camera: a median
+/// reprojection error far above the image's scale or the other cameras', or a bundle
+/// adjustment that kept only a small share of the camera's observations (`kept[c]`, against
+/// `fr.observations[c]`). `None` when every camera is consistent with its detections.
+fn bad_camera(
+    fr: &FinalReprojection,
+    kept: &[usize],
+    diag: &[f64],
+    names: &[String],
+) -> Option<Error> {
+    let medians: Vec<Option<f64>> = fr.median_px.clone();
+    for (c, m) in medians.iter().enumerate() {
+        let Some(m) = *m else { continue };
+        let mut others: Vec<f64> = medians
+            .iter()
+            .enumerate()
+            .filter(|&(k, _)| k != c)
+            .filter_map(|(_, v)| *v)
+            .collect();
+        let others = crate::check::median(&mut others);
+        let kept_fraction = kept
+            .get(c)
+            .map(|&k| k as f64 / fr.observations[c].max(1) as f64);
+        let far = m > MAX_CAMERA_REPROJECTION_FRACTION * diag[c]
+            || others.is_some_and(|o| m > MAX_CAMERA_REPROJECTION_RATIO * o && m > 0.01 * diag[c]);
+        let starved = kept_fraction.is_some_and(|f| f < MIN_CAMERA_KEPT_FRACTION);
+        if far || starved {
+            return Some(Error::Degenerate(format!(
+                "camera {}: the final rig is wrong for it: its median reprojection error over {} confident detections of the subject is {m:.1} px ({}), and the bundle adjustment kept {} of them ({:.0}%); the other cameras agree with their detections. Check that this camera's frames are synchronized with the others' and show the same person; --seed changes the random samples of the pairwise geometry",
+                names.get(c).map_or_else(|| c.to_string(), String::clone),
+                fr.observations[c],
+                others.map_or_else(
+                    || "no other camera to compare".to_string(),
+                    |o| format!("the other cameras' median is {o:.1} px")
+                ),
+                kept.get(c).copied().unwrap_or(0),
+                100.0 * kept_fraction.unwrap_or(0.0),
+            )));
+        }
+    }
+    None
 }
 
 /// A finished calibration.
@@ -781,6 +938,11 @@ pub fn calibrate_with_progress(
         ));
     }
     if let Err(e) = opts.validate(n) {
+        return Err(fail(report, e, start));
+    }
+    // Keypoints that do not lie in the declared images: a wrong image size (or keypoints
+    // that are not pixels) would be fitted with a wrong principal point and field of view.
+    if let Err(e) = det.check_image_extent(&opts.image_sizes, opts.confidence) {
         return Err(fail(report, e, start));
     }
     let sizes = &opts.image_sizes;
@@ -1122,6 +1284,36 @@ pub fn calibrate_with_progress(
         progress("focal uncertainty: profile of the bundle-adjustment cost");
         report.focal_uncertainty = focal_profile(&refined.rig, &profile_detections, &profile_opts);
     }
+    if ropts.problem.intrinsics.focal == Freedom::Shared {
+        progress("one focal length: tested against one per camera");
+        report.shared_focal_test =
+            shared_focal_test(&refined.rig, &profile_detections, &profile_opts);
+        if let Some(t) = &report.shared_focal_test {
+            let what = format!(
+                "--focal shared: fitted one per camera, the focal lengths spread {:.0}% apart ({}) and the fit improves far beyond chance (likelihood ratio {:.0} against {:.0} at p = 0.001)",
+                t.spread_pct,
+                t.free_focal_px
+                    .iter()
+                    .map(|f| format!("{f:.0}"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                t.statistic,
+                t.critical
+            );
+            match t.verdict.as_str() {
+                "refused" => {
+                    let e = Error::Degenerate(format!(
+                        "{what}: the cameras do not share one focal length, and forcing one bends the rig; run with --focal per-camera"
+                    ));
+                    return Err(fail(report, e, start));
+                }
+                "warned" => report.warnings.push(format!(
+                    "{what}: the cameras may not share one focal length; compare with --focal per-camera"
+                )),
+                _ => {}
+            }
+        }
+    }
     let mut rig = refined.rig;
     let mut points = refined.points;
     report.refinement = Some(refined.report);
@@ -1249,7 +1441,17 @@ pub fn calibrate_with_progress(
                 .push(format!("motion pass failed, keeping the rig's joints: {e}")),
         }
     }
-    report.final_reprojection = Some(final_reprojection(&rig, det, &subjects, &points, tau));
+    let fr = final_reprojection(&rig, det, &subjects, &points, tau);
+    let kept: Vec<usize> = report
+        .refinement
+        .as_ref()
+        .map(|r| r.cameras.iter().map(|c| c.count).collect())
+        .unwrap_or_default();
+    let bad = bad_camera(&fr, &kept, &diag, &report.cameras);
+    report.final_reprojection = Some(fr);
+    if let Some(e) = bad {
+        return Err(fail(report, e, start));
+    }
     report.status = "ok".into();
     report.time_s = start.elapsed().as_secs_f64();
     Ok(Calibration {
@@ -1262,6 +1464,51 @@ pub fn calibrate_with_progress(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The figures of the run that wrote a rig 25° off as `ok` (issue 14: the demo with frames
+    /// missing in cam1 and cam4, before the cost refused non-positive focal lengths), and of
+    /// the demo's own run.
+    #[test]
+    fn a_final_rig_that_its_own_figures_show_wrong_is_diagnosed() {
+        let names: Vec<String> = (1..=4).map(|c| format!("cam{c}")).collect();
+        let diag = vec![(1088.0f64.powi(2) + 1920.0f64.powi(2)).sqrt(); 4];
+        let wrong = FinalReprojection {
+            median_px: vec![Some(3.29), Some(4.60), Some(692.6), Some(4.94)],
+            observations: vec![1162, 1164, 990, 1032],
+            overall_median_px: Some(6.1),
+        };
+        let e = bad_camera(&wrong, &[1038, 1144, 35, 860], &diag, &names)
+            .expect("cam3 is wrong")
+            .to_string();
+        assert!(e.contains("camera cam3") && e.contains("692.6 px"), "{e}");
+        // The same medians, but cam3 kept its observations: still far from the others.
+        assert!(bad_camera(&wrong, &[1038, 1144, 900, 860], &diag, &names).is_some());
+        // A camera that kept 3.5% of its observations, even where its median looks fine.
+        let starved = FinalReprojection {
+            median_px: vec![Some(3.3), Some(4.6), Some(5.0), Some(4.9)],
+            ..wrong.clone()
+        };
+        let e = bad_camera(&starved, &[1038, 1144, 35, 860], &diag, &names)
+            .expect("starved")
+            .to_string();
+        assert!(e.contains("camera cam3") && e.contains("(4%)"), "{e}");
+        let demo = FinalReprojection {
+            median_px: vec![Some(4.47), Some(5.51), Some(6.68), Some(5.22)],
+            observations: vec![2361, 2427, 2086, 2111],
+            overall_median_px: Some(5.3),
+        };
+        assert!(bad_camera(&demo, &[2223, 2147, 1618, 1856], &diag, &names).is_none());
+    }
+
+    #[test]
+    fn the_chi_square_quantile_matches_tables() {
+        // χ²(0.999) tables beyond the tabulated range: 31.264 (11), 45.315 (20), 59.703 (30).
+        for (dof, want) in [(11, 31.264), (20, 45.315), (30, 59.703)] {
+            let got = chi2_999(dof);
+            assert!((got - want).abs() < 0.006 * want, "dof {dof}: {got}");
+        }
+        assert!(chi2_999(10) < chi2_999(11));
+    }
 
     /// Every field that `validate` checks is refused with a message naming it.
     #[test]

@@ -1,6 +1,7 @@
 //! A rig: an ordered set of named cameras.
 
 use super::Camera;
+use crate::{Error, Result};
 use nalgebra::Matrix3x4;
 
 /// An ordered set of named cameras. The order is the order of the calibration file's sections
@@ -40,5 +41,79 @@ impl Rig {
     /// The pinhole projection matrices `K [R | t]`, in order.
     pub fn projection_matrices(&self) -> Vec<Matrix3x4<f64>> {
         self.cameras.iter().map(Camera::projection_matrix).collect()
+    }
+
+    /// Checks that the rig can triangulate at all: its camera centres are finite and at least
+    /// two of them are apart (by more than [`MIN_BASELINE_FRACTION`] of the centres' distance
+    /// from the origin, and 1 µm). Cameras that share one centre see every joint along the
+    /// same ray, so no joint has a depth: `Err(Degenerate)` says so, naming the cameras.
+    pub fn check_baselines(&self) -> Result<()> {
+        let centres: Vec<_> = self.cameras.iter().map(Camera::center).collect();
+        for (c, x) in self.cameras.iter().zip(&centres) {
+            if !x.iter().all(|v| v.is_finite()) {
+                return Err(Error::Degenerate(format!(
+                    "camera `{}`: its centre is not finite (a rotation or translation is not)",
+                    c.name
+                )));
+            }
+        }
+        let apart = |a: usize, b: usize| {
+            let d = (centres[a] - centres[b]).norm();
+            d > 1e-6 && d > MIN_BASELINE_FRACTION * centres[a].norm().max(centres[b].norm())
+        };
+        let any_baseline = (0..centres.len()).any(|a| (a + 1..centres.len()).any(|b| apart(a, b)));
+        if centres.len() >= 2 && !any_baseline {
+            return Err(Error::Degenerate(format!(
+                "the rig is degenerate: every camera ({}) has the same centre, so no joint can be triangulated",
+                self.names().join(", ")
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Two camera centres closer than this fraction of their distance from the origin coincide
+/// ([`Rig::check_baselines`]): a baseline of 1e-9 of the rig's size triangulates nothing.
+pub const MIN_BASELINE_FRACTION: f64 = 1e-9;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::{Intrinsics, Pose};
+    use nalgebra::{Matrix3, Vector3};
+
+    fn camera(name: &str, t: Vector3<f64>) -> Camera {
+        Camera::new(
+            name,
+            Intrinsics::new(1000.0, 500.0, 500.0),
+            Pose::new(Matrix3::identity(), t),
+            [1000.0, 1000.0],
+        )
+    }
+
+    #[test]
+    fn a_rig_whose_centres_coincide_is_degenerate() {
+        let t = Vector3::new(0.3, -0.2, 4.0);
+        let same = Rig::new(vec![
+            camera("a", t),
+            camera("b", t),
+            camera("c", t + Vector3::repeat(1e-15)),
+        ]);
+        let e = same.check_baselines().unwrap_err().to_string();
+        assert!(e.contains("degenerate") && e.contains("a, b, c"), "{e}");
+        let one_apart = Rig::new(vec![
+            camera("a", t),
+            camera("b", t),
+            camera("c", t + Vector3::x()),
+        ]);
+        assert!(one_apart.check_baselines().is_ok());
+        let mut bad = one_apart.clone();
+        bad.cameras[1].pose.t.y = f64::NAN;
+        assert!(
+            bad.check_baselines()
+                .unwrap_err()
+                .to_string()
+                .contains("`b`")
+        );
     }
 }

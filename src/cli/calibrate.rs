@@ -204,6 +204,8 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
     let det = openpose::read_folder(&args.keypoints, Some(args.layout))?;
     let n = det.num_cameras();
     let sizes = parse_sizes(&args.image_size, n)?;
+    // Before any geometry: a wrong --image-size is bad input (exit 2), not a diagnosis.
+    det.check_image_extent(&sizes, args.confidence)?;
     let mut opts = CalibrateOptions::new(sizes.clone());
     opts.confidence = args.confidence;
     opts.focal_px = args.focal_px;

@@ -223,6 +223,9 @@ pub fn run(args: &SynthArgs) -> Result<(), Failure> {
     let fps = args.fps.unwrap_or(source_fps);
     let keypoints = mapping::keypoints(&motion, layout)
         .map_err(|e| Failure::Input(format!("{}: {e}", args.motion.display())))?;
+    if let Some(e) = gcpose::motion::mapping::implausible_keypoint(&keypoints, layout) {
+        return Err(Failure::Input(format!("{}: {e}", args.motion.display())));
+    }
     let mut frames = resample_linear(&keypoints, source_fps, fps, args.frames)
         .map_err(|e| Failure::Input(format!("{}: {e}", args.motion.display())))?;
 

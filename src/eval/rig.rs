@@ -150,6 +150,12 @@ pub fn compare_rigs(est: &Rig, reference: &Rig) -> Result<RigErrors> {
             reference.len()
         )));
     }
+    // Centre errors are percentages of the reference's diameter: a reference whose centres
+    // coincide has none, and every percentage would read 0.
+    reference.check_baselines().map_err(|e| match e {
+        Error::Degenerate(m) => Error::Degenerate(format!("the reference rig: {m}")),
+        e => e,
+    })?;
     let (sim, method) = alignment(est, reference);
     let centres: Vec<Vector3<f64>> = reference.cameras.iter().map(|c| c.center()).collect();
     let mut diameter: f64 = 0.0;

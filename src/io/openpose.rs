@@ -135,6 +135,130 @@ impl Detections {
     pub fn camera_names(&self) -> Vec<&str> {
         self.cameras.iter().map(|c| c.name.as_str()).collect()
     }
+
+    /// Per camera, where its confident keypoints (every person, confidence above
+    /// `confidence`) lie against its declared image `sizes[c] = [width, height]` px: how many
+    /// fall outside the image widened by [`IMAGE_MARGIN`] of its larger side on every edge,
+    /// and their extent. Errors when `sizes` does not have one entry per camera.
+    pub fn image_extent(&self, sizes: &[[f64; 2]], confidence: f64) -> Result<Vec<ImageExtent>> {
+        if sizes.len() != self.cameras.len() {
+            return Err(Error::Invalid(format!(
+                "{} image size(s) for {} cameras in {}",
+                sizes.len(),
+                self.cameras.len(),
+                self.folder.display()
+            )));
+        }
+        Ok(self
+            .cameras
+            .iter()
+            .zip(sizes)
+            .map(|(cam, &[w, h])| {
+                let m = IMAGE_MARGIN * w.max(h);
+                let mut e = ImageExtent {
+                    camera: cam.name.clone(),
+                    size: [w, h],
+                    keypoints: 0,
+                    outside: 0,
+                    non_finite: 0,
+                    min: [f64::INFINITY; 2],
+                    max: [f64::NEG_INFINITY; 2],
+                };
+                for k in cam
+                    .frames
+                    .iter()
+                    .flatten()
+                    .flat_map(|p| &p.keypoints)
+                    .filter(|k| k.is_confident(confidence))
+                {
+                    e.keypoints += 1;
+                    if !(k.x.is_finite() && k.y.is_finite()) {
+                        e.non_finite += 1;
+                        e.outside += 1;
+                        continue;
+                    }
+                    e.min = [e.min[0].min(k.x), e.min[1].min(k.y)];
+                    e.max = [e.max[0].max(k.x), e.max[1].max(k.y)];
+                    if k.x < -m || k.x > w + m || k.y < -m || k.y > h + m {
+                        e.outside += 1;
+                    }
+                }
+                e
+            })
+            .collect())
+    }
+
+    /// [`Detections::image_extent`], refused when a camera has more than
+    /// [`MAX_OUTSIDE_FRACTION`] of its confident keypoints outside its declared image: the
+    /// image size is wrong (width and height exchanged, another resolution) or the keypoints
+    /// are not pixels of that image. The error names the camera, the declared size, the share
+    /// outside and the keypoints' extent, and says to check `--image-size`
+    /// ([`crate::calibrate::CalibrateOptions::image_sizes`]). Returns the extents otherwise.
+    pub fn check_image_extent(
+        &self,
+        sizes: &[[f64; 2]],
+        confidence: f64,
+    ) -> Result<Vec<ImageExtent>> {
+        let extents = self.image_extent(sizes, confidence)?;
+        for (c, e) in extents.iter().enumerate() {
+            if e.outside as f64 > MAX_OUTSIDE_FRACTION * e.keypoints as f64 {
+                let extent = if e.min[0] <= e.max[0] {
+                    format!(
+                        "x {:.0} to {:.0}, y {:.0} to {:.0} px",
+                        e.min[0], e.max[0], e.min[1], e.max[1]
+                    )
+                } else {
+                    "none finite".to_string()
+                };
+                return Err(Error::Invalid(format!(
+                    "camera {} ({}): {} of its {} confident keypoints ({:.1}%) lie outside the declared {}x{} image{}; their extent is {extent}: check --image-size (given per camera as WxH, in the order of the camera folders)",
+                    c + 1,
+                    self.cameras[c].folder.display(),
+                    e.outside,
+                    e.keypoints,
+                    100.0 * e.outside as f64 / e.keypoints.max(1) as f64,
+                    e.size[0],
+                    e.size[1],
+                    if e.non_finite > 0 {
+                        format!(" ({} not finite)", e.non_finite)
+                    } else {
+                        String::new()
+                    },
+                )));
+            }
+        }
+        Ok(extents)
+    }
+}
+
+/// Keypoints may lie this fraction of the larger image side outside the image before they
+/// count as outside it: detectors extrapolate a limb that leaves the frame a little.
+pub const IMAGE_MARGIN: f64 = 0.05;
+
+/// More than this fraction of a camera's confident keypoints outside its declared image
+/// (with [`IMAGE_MARGIN`]) means the declared size does not belong to the keypoints. On the
+/// Pose2Sim demo with width and height exchanged, 1054 of its 12 469 confident keypoints
+/// (8.5%) are outside (18% with no margin); with the right size, none.
+pub const MAX_OUTSIDE_FRACTION: f64 = 0.02;
+
+/// Where one camera's confident keypoints lie against its declared image
+/// ([`Detections::image_extent`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ImageExtent {
+    /// The camera's folder name.
+    pub camera: String,
+    /// The declared image size `[width, height]`, px.
+    pub size: [f64; 2],
+    /// Confident keypoints counted.
+    pub keypoints: usize,
+    /// Of those, outside the image widened by [`IMAGE_MARGIN`] (non-finite ones included).
+    pub outside: usize,
+    /// Of those, with a non-finite coordinate.
+    pub non_finite: usize,
+    /// Smallest finite `[x, y]`, px (`+inf` when there is none).
+    pub min: [f64; 2],
+    /// Largest finite `[x, y]`, px (`-inf` when there is none).
+    pub max: [f64; 2],
 }
 
 #[derive(Deserialize)]
@@ -446,6 +570,56 @@ mod tests {
         assert_eq!(frame_number("7.json"), Some(7));
         assert_eq!(frame_number("frame.json"), None);
         assert_eq!(frame_number("99999999999999999999999.json"), None);
+    }
+
+    #[test]
+    fn the_demo_lies_in_its_images_and_exchanged_sizes_are_refused() {
+        let d = read_folder(Path::new(DEMO), Some(Layout::Body25b)).expect("demo reads");
+        let right = vec![[1088.0, 1920.0]; 4];
+        let extents = d
+            .check_image_extent(&right, 0.3)
+            .expect("the demo's own size");
+        assert!(
+            extents
+                .iter()
+                .all(|e| e.keypoints > 1000 && e.non_finite == 0)
+        );
+        let within: usize = extents.iter().map(|e| e.outside).sum();
+        let total: usize = extents.iter().map(|e| e.keypoints).sum();
+        assert!((within as f64) < 0.005 * total as f64, "{extents:?}");
+        // Width and height exchanged: the portrait keypoints run below the landscape image.
+        let swapped = vec![[1920.0, 1088.0]; 4];
+        let e = d.check_image_extent(&swapped, 0.3).unwrap_err().to_string();
+        assert!(e.contains("--image-size") && e.contains("1920x1088"), "{e}");
+        assert!(e.contains("cam1_json"), "names the camera's folder: {e}");
+        let outside: usize = d
+            .image_extent(&swapped, 0.3)
+            .expect("sizes per camera")
+            .iter()
+            .map(|e| e.outside)
+            .sum();
+        assert!(outside as f64 > 0.05 * total as f64, "{outside} of {total}");
+        assert!(d.image_extent(&right[..3], 0.3).is_err());
+    }
+
+    #[test]
+    fn non_finite_keypoints_count_as_outside_the_image() {
+        let tmp = tempfile::tempdir().expect("tmp");
+        let mut vals = vec![100.0, 100.0, 0.9].repeat(24);
+        vals.extend([f64::MAX, -f64::MAX, 0.9]);
+        let text = format!("{{\"people\":[{}]}}", person(&vals));
+        for f in 0..3 {
+            write(tmp.path(), &format!("cam1_json/c.{f}.json"), &text);
+        }
+        let d = read_folder(tmp.path(), None).expect("reads");
+        let e = &d.image_extent(&[[640.0, 480.0]], 0.3).expect("one size")[0];
+        assert_eq!((e.keypoints, e.outside), (75, 3));
+        assert_eq!(e.max, [f64::MAX, 100.0]);
+        let msg = d
+            .check_image_extent(&[[640.0, 480.0]], 0.3)
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("camera 1") && msg.contains("4.0%"), "{msg}");
     }
 
     #[test]

@@ -165,6 +165,58 @@ fn resolve(motion: &Motion, layout: Layout, keypoint: &str) -> Result<Resolved> 
     })
 }
 
+/// A keypoint farther than this from the motion's median position (in any frame) is not a
+/// person's: a corrupt channel value of the BVH. A subject walks a few metres in a take.
+pub const MAX_MOTION_EXTENT_M: f64 = 100.0;
+
+/// The first keypoint of `keypoints` (`[frame][keypoint]`, metres, as [`keypoints`] returns
+/// them) that is not finite or lies farther than [`MAX_MOTION_EXTENT_M`] from the median of
+/// every keypoint, as a message naming the frame (of the motion's `MOTION` section, from 0) and
+/// the keypoint; `None` when every keypoint is plausible.
+pub fn implausible_keypoint(keypoints: &[Vec<Vector3<f64>>], layout: Layout) -> Option<String> {
+    let names = layout.keypoint_names();
+    let name = |j: usize| {
+        names
+            .get(j)
+            .map_or_else(|| j.to_string(), |n| n.to_string())
+    };
+    let mut axes: [Vec<f64>; 3] = Default::default();
+    for x in keypoints.iter().flatten() {
+        if x.iter().all(|v| v.is_finite()) {
+            for (a, v) in axes.iter_mut().zip(x.iter()) {
+                a.push(*v);
+            }
+        }
+    }
+    let mut median = Vector3::zeros();
+    for (k, a) in axes.iter_mut().enumerate() {
+        a.sort_by(f64::total_cmp);
+        median[k] = a.get(a.len() / 2).copied().unwrap_or(0.0);
+    }
+    for (f, frame) in keypoints.iter().enumerate() {
+        for (j, x) in frame.iter().enumerate() {
+            let finite = x.iter().all(|v| v.is_finite());
+            if !finite || (x - median).norm() > MAX_MOTION_EXTENT_M {
+                return Some(format!(
+                    "frame {f} (of the MOTION section, from 0): keypoint {} is at ({:.3e}, {:.3e}, {:.3e}) m, {}: a corrupt channel value",
+                    name(j),
+                    x.x,
+                    x.y,
+                    x.z,
+                    if finite {
+                        format!(
+                            "more than {MAX_MOTION_EXTENT_M} m from the motion's median position"
+                        )
+                    } else {
+                        "not finite".to_string()
+                    }
+                ));
+            }
+        }
+    }
+    None
+}
+
 /// The keypoints of `layout`, `[frame][keypoint]`, in the motion's world (metres, z up), by
 /// the rules of the module documentation. Errors when the skeleton lacks a CMU joint that a
 /// keypoint needs, or when the motion's rotations do not match its positions.
@@ -234,6 +286,26 @@ mod tests {
     use crate::motion::{Bvh, CMU_UNIT_METRES};
     use std::path::Path;
     use std::sync::OnceLock;
+
+    #[test]
+    fn a_corrupt_channel_value_is_named_by_frame_and_keypoint() {
+        let layout = Layout::Body25b;
+        let kp = keypoints(cmu_131_01(), layout).expect("maps");
+        assert!(implausible_keypoint(&kp, layout).is_none());
+        let mut bad = kp.clone();
+        bad[17][3] = Vector3::new(1e308 * CMU_UNIT_METRES, 0.0, 1.0);
+        let e = implausible_keypoint(&bad, layout).expect("implausible");
+        assert!(
+            e.starts_with("frame 17 ") && e.contains(layout.keypoint_names()[3]),
+            "{e}"
+        );
+        bad[17][3].x = f64::NAN;
+        assert!(
+            implausible_keypoint(&bad, layout)
+                .expect("NaN")
+                .contains("not finite")
+        );
+    }
 
     fn cmu_131_01() -> &'static Motion {
         static M: OnceLock<Motion> = OnceLock::new();

@@ -479,6 +479,12 @@ impl Problem {
     /// the solver) does not depend on how rayon splits the work: a parallel `sum` of floats
     /// rounds differently from run to run.
     pub fn cost(&self, state: &State) -> f64 {
+        // Outside the parameters' domain (a focal length at or below zero, a non-finite
+        // parameter) the cost is infinite, so that the solver rejects the step there rather
+        // than accept a rig that projects through a negative focal length.
+        if validate_rig(&state.rig).is_err() {
+            return f64::INFINITY;
+        }
         let loss = self.reprojection.loss;
         let point_costs: Vec<f64> = self
             .groups
@@ -562,5 +568,38 @@ impl Problem {
             }
         }
         next
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::solve::ProblemOptions;
+    use crate::solve::synthetic::{Scene, SceneSpec, problem};
+
+    /// The solver rejects a step whose cost is not finite, so an infinite cost outside the
+    /// parameters' domain keeps every accepted state there: a focal length that crosses zero
+    /// would otherwise project every joint through the image centre, mirrored, at a finite
+    /// cost (a final pass on the demo with frames missing did that).
+    #[test]
+    fn the_cost_is_infinite_outside_the_parameters_domain() {
+        let scene = Scene::generate(
+            &SceneSpec {
+                frames: 5,
+                ..SceneSpec::standard()
+            },
+            71,
+        );
+        let truth: Vec<Vec<_>> = scene.points.clone();
+        let (p, state) =
+            problem(&scene, &scene.rig, &truth, &ProblemOptions::default()).expect("problem");
+        assert!(p.cost(&state).is_finite());
+        for bad in [0.0, -1150.0, f64::NAN] {
+            let mut s = state.clone();
+            s.rig.cameras[2].intrinsics.fx = bad;
+            assert_eq!(p.cost(&s), f64::INFINITY, "fx = {bad}");
+        }
+        let mut s = state.clone();
+        s.rig.cameras[1].pose.t.x = f64::INFINITY;
+        assert_eq!(p.cost(&s), f64::INFINITY);
     }
 }

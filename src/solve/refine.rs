@@ -122,6 +122,9 @@ pub fn refine(
         )));
     }
     super::problem::validate_rig(rig)?;
+    // Cameras that share one centre triangulate nothing: without this, a rig of identical
+    // cameras "refines" at an unchanged cost.
+    rig.check_baselines()?;
     let frames = detections.first().map_or(0, |d| d.len());
     for (c, d) in detections.iter().enumerate() {
         if d.len() != frames {
