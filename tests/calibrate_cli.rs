@@ -971,3 +971,74 @@ fn exchanged_image_sizes_are_refused_before_any_geometry() {
     assert!(e.contains("--image-size") && e.contains("extent"), "{e}");
     assert!(!out.path().join("calibration.toml").exists());
 }
+
+/// Issue 14: `--focal shared` on cameras whose focal lengths differ by 40% wrote a rig 10.7°
+/// off with exit 0. The assumption is now tested against a per-camera fit (a likelihood ratio
+/// and the spread of the free focal lengths) and, this far off, refused; the same scene
+/// calibrates with per-camera focal lengths.
+#[test]
+fn one_focal_length_forced_on_cameras_forty_percent_apart_is_refused() {
+    let work = tempfile::tempdir().expect("temp dir");
+    let base = synth_scene(
+        work.path(),
+        "base",
+        "data/mocap/cmu/131_01.bvh",
+        "body25b",
+        300,
+        &["--seed", "3"],
+    );
+    // The Human3.6M S9 rig with its focal lengths scaled by 1, 1.4, 1.2 and 0.9.
+    let mut rig = calibration::read(&base.join("calibration.toml")).expect("true rig");
+    for (c, s) in rig.cameras.iter_mut().zip([1.0, 1.4, 1.2, 0.9]) {
+        c.intrinsics.fx *= s;
+        c.intrinsics.fy *= s;
+    }
+    let toml = work.path().join("apart.toml");
+    std::fs::write(&toml, calibration::to_toml_string(&rig).expect("TOML")).expect("write");
+    let spec = format!("toml:{}", toml.display());
+    let scene = synth_scene(
+        work.path(),
+        "apart",
+        "data/mocap/cmu/131_01.bvh",
+        "body25b",
+        300,
+        &["--seed", "3", "--rig", &spec],
+    );
+    let out = work.path().join("shared");
+    let keypoints = scene.join("pose");
+    let sizes: Vec<String> = rig
+        .cameras
+        .iter()
+        .map(|c| format!("{}x{}", c.image_size[0], c.image_size[1]))
+        .collect();
+    let sizes = sizes.join(",");
+    let o = gcpose(&[
+        "calibrate",
+        "--keypoints",
+        keypoints.to_str().expect("utf-8"),
+        "--layout",
+        "body25b",
+        "--image-size",
+        &sizes,
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--quiet",
+        "--focal",
+        "shared",
+    ]);
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    let rep = report(&out);
+    let t = &rep["shared_focal_test"];
+    assert_eq!(t["verdict"], "refused", "{t}");
+    assert!(t["spread_pct"].as_f64().expect("spread") > 25.0, "{t}");
+    assert!(
+        rep["error"]
+            .as_str()
+            .expect("diagnosis")
+            .contains("--focal per-camera")
+    );
+    assert!(!out.join("calibration.toml").exists());
+    let (est, truth) = calibrate_scene(&scene, "body25b", &[], &work.path().join("free"));
+    let e = compare_rigs(&est, &truth).expect("same size");
+    assert!(e.rotation_deg.expect("cameras").max < 2.0);
+}

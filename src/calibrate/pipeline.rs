@@ -860,7 +860,8 @@ fn rms_px(
 pub const SCORE_FRAMES: usize = 300;
 
 /// How well a rig explains all views at once: the median reprojection error (px) of the
-/// joints that three or more cameras see, triangulated robustly, over at most
+/// joints that three or more cameras see (both cameras of a stereo pair), triangulated
+/// robustly, over at most
 /// [`SCORE_FRAMES`] evenly spaced frames (`None` without such joints).
 fn multiview_score(
     rig: &Rig,
@@ -870,6 +871,8 @@ fn multiview_score(
     thr: f64,
 ) -> Option<f64> {
     let nf = det.frames.len();
+    // Three views over-determine a joint more than two; a stereo pair has only two.
+    let min_views = 3.min(rig.len());
     let frames: Vec<usize> = (0..nf).step_by(nf.div_ceil(SCORE_FRAMES).max(1)).collect();
     let mut errs: Vec<f64> = frames
         .into_par_iter()
@@ -878,7 +881,7 @@ fn multiview_score(
                 .into_iter()
                 .filter_map(move |(j, t)| {
                     let p = t.point?;
-                    (t.views.len() >= 3).then(|| {
+                    (t.views.len() >= min_views).then(|| {
                         t.views
                             .into_iter()
                             .filter_map(move |(c, inlier)| {
@@ -1088,7 +1091,7 @@ pub fn calibrate_with_progress(
             .err()
             .unwrap_or_else(|| {
                 Error::Degenerate(
-                    "no focal length gave a rig whose joints triangulate in three or more views"
+                    "no focal length gave a rig whose joints triangulate in three or more views (both views of a stereo pair)"
                         .into(),
                 )
             });
