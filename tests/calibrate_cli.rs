@@ -1042,3 +1042,62 @@ fn one_focal_length_forced_on_cameras_forty_percent_apart_is_refused() {
     let e = compare_rigs(&est, &truth).expect("same size");
     assert!(e.rotation_deg.expect("cameras").max < 2.0);
 }
+
+/// Issue 14: two cameras could not be calibrated even with the focal length given ("no focal
+/// length gave a rig whose joints triangulate in three or more views"). A stereo pair now
+/// calibrates with its focal length known; without it, the flat field-of-view search is the
+/// diagnosis (the pair's optical axes meet at the subject, so its epipolar geometry cannot
+/// give a focal length), not a rig 15° off.
+#[test]
+fn a_stereo_pair_calibrates_with_its_focal_length_and_is_diagnosed_without() {
+    let work = tempfile::tempdir().expect("temp dir");
+    let scene = synth_scene(
+        work.path(),
+        "pair",
+        "data/mocap/cmu/131_01.bvh",
+        "body25b",
+        300,
+        &["--seed", "3", "--rig", "ring:2"],
+    );
+    let truth = calibration::read(&scene.join("calibration.toml")).expect("true rig");
+    let f = format!("{}", truth.cameras[0].intrinsics.fx);
+    let (est, truth) = calibrate_scene(
+        &scene,
+        "body25b",
+        &["--focal-px", &f],
+        &work.path().join("known"),
+    );
+    let e = compare_rigs(&est, &truth).expect("same size");
+    assert!(e.relative_rotation_deg.expect("pair").max < 1.0, "{e:?}");
+    for extra in [&[][..], &["--focal", "shared"][..]] {
+        let out = work.path().join(format!("unknown{}", extra.len()));
+        let sizes = format!(
+            "{}x{}",
+            truth.cameras[0].image_size[0], truth.cameras[0].image_size[1]
+        );
+        let keypoints = scene.join("pose");
+        let mut args = vec![
+            "calibrate",
+            "--keypoints",
+            keypoints.to_str().expect("utf-8"),
+            "--layout",
+            "body25b",
+            "--image-size",
+            &sizes,
+            "--out",
+            out.to_str().expect("utf-8"),
+            "--quiet",
+        ];
+        args.extend(extra);
+        let o = gcpose(&args);
+        assert_eq!(o.status.code(), Some(3), "{extra:?}: {}", stderr(&o));
+        let err = report(&out)["error"]
+            .as_str()
+            .expect("diagnosis")
+            .to_string();
+        assert!(
+            err.contains("do not determine the field of view") && err.contains("--focal-px"),
+            "{err}"
+        );
+    }
+}

@@ -630,6 +630,12 @@ fn final_reprojection(
     }
 }
 
+/// A field-of-view search whose candidates' scores (the median multi-view reprojection error)
+/// all lie within this ratio of each other has not determined the field of view. On a
+/// two-camera ring (`gcpose synth --rig ring:2`) they span 1.2723 to 1.2738 px (0.12%), and the
+/// rig built on its pick was 15° off; on the Pose2Sim demo they span 16 to 28 px.
+pub const FLAT_SEARCH_RATIO: f64 = 0.02;
+
 /// A camera whose final median reprojection error exceeds this fraction of its image
 /// diagonal is not calibrated: the rig is wrong for it, whatever the other cameras show. On
 /// the Pose2Sim demo every camera ends below 0.4% (4 to 8 px of 2200).
@@ -1085,7 +1091,34 @@ pub fn calibrate_with_progress(
             }
         }
     }
+    // A search whose every candidate explains the views equally has found nothing: the
+    // detections do not determine the field of view (two cameras whose optical axes meet, as a
+    // stereo pair aimed at one subject does, cannot; nor can a degenerate motion), and any rig
+    // built on a focal length picked from it is a guess that the focal profile does not flag.
+    let flat = searched.len() >= 3 && {
+        let (lo, hi) = searched.iter().fold((f64::INFINITY, 0.0f64), |(a, b), s| {
+            (a.min(s[1]), b.max(s[1]))
+        });
+        hi <= (1.0 + FLAT_SEARCH_RATIO) * lo
+    };
     report.focal_search = searched;
+    if flat {
+        let (lo, hi) = report
+            .focal_search
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(a, b), s| {
+                (a.min(s[1]), b.max(s[1]))
+            });
+        let e = Error::Degenerate(format!(
+            "the detections do not determine the field of view: every focal length from 0.4 to 2.5 times the image side explains the views equally (median reprojection {lo:.3} to {hi:.3} px){}; give --focal-px or --intrinsics",
+            if n == 2 {
+                ": two cameras whose optical axes meet, as a stereo pair aimed at one subject, cannot determine a focal length from their epipolar geometry"
+            } else {
+                ""
+            }
+        ));
+        return Err(fail(report, e, start));
+    }
     let Some((mut rig0, rig_report, _)) = best else {
         let e = initial_rig(&report.cameras, sizes, &intrinsics, &report.pairs, &corr)
             .err()
