@@ -934,8 +934,9 @@ pub fn calibrate_with_progress(
     };
     if !rig_report.rotation_averaging.tight {
         report.warnings.push(format!(
-            "the rotation-averaging relaxation is not tight (λ4/λ3 = {:.2e}): the relative rotations disagree",
-            rig_report.rotation_averaging.rank_ratio
+            "the rotation-averaging relaxation is not tight (dual certificate λ_min = {:.2e}, gap up to {:.2e}): the relative rotations disagree",
+            rig_report.rotation_averaging.certificate_min_eigenvalue,
+            rig_report.rotation_averaging.duality_gap
         ));
     }
     report.initial_rig = Some(rig_report);

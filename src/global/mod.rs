@@ -1,7 +1,13 @@
 //! Global rig estimation from pairwise relative poses: rotation averaging (a semidefinite
-//! relaxation) and translation averaging (least unsquared deviations), both convex and solved
-//! with Clarabel.
+//! relaxation, solved by block coordinate descent and certified by its dual) and translation
+//! averaging (least unsquared deviations, a second-order cone program solved with Clarabel).
+//! Both are convex; neither needs BLAS/LAPACK unless the `sdp-clarabel` feature adds
+//! Clarabel's SDP solver as a reference for the first.
 
+mod chordal_bcd;
+mod chordal_certificate;
+#[cfg(feature = "sdp-clarabel")]
+mod chordal_clarabel;
 pub mod rotation_averaging;
 pub mod translation_averaging;
 
