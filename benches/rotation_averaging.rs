@@ -60,14 +60,16 @@ fn clarabel(n: usize, rels: &[RelativeRotation]) -> (Vec<Matrix3<f64>>, Rotation
 }
 
 fn bench(c: &mut Criterion) {
-    let mut solvers: Vec<(&str, Solver)> = vec![("block_coordinate", block_coordinate)];
-    #[cfg(feature = "sdp-clarabel")]
-    solvers.push(("clarabel", clarabel));
+    let solvers: &[(&str, Solver)] = &[
+        ("block_coordinate", block_coordinate),
+        #[cfg(feature = "sdp-clarabel")]
+        ("clarabel", clarabel),
+    ];
     let mut group = c.benchmark_group("rotation_averaging");
     group.sample_size(10);
     for n in [4, 16, 31] {
         let (truth, rels) = problem(n, n as u64);
-        for &(name, solve) in &solvers {
+        for &(name, solve) in solvers {
             let (est, rep) = solve(n, &rels);
             let err = (0..n)
                 .map(|k| so3::angle_between(&est[k], &truth[k]).to_degrees())
