@@ -1,6 +1,7 @@
 //! `gcpose calibrate`: a rig and the 3D motion from keypoint detections alone.
 
-use super::Failure;
+use super::staging::{Replacing, output_error};
+use super::{Failure, say};
 use gcpose::calibrate::pipeline::{
     CalibrateOptions, CalibrationReport, MotionPass, Smoothness, calibrate_with_progress,
 };
@@ -31,8 +32,8 @@ pub struct CalibrateArgs {
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
     /// A known focal length (px) shared by every camera: the focal search is skipped and the
-    /// focal lengths stay fixed.
-    #[arg(long, value_name = "F")]
+    /// focal lengths stay fixed. Not with `--intrinsics`, which gives them.
+    #[arg(long, value_name = "F", conflicts_with = "intrinsics")]
     focal_px: Option<f64>,
     /// Known intrinsics: a Pose2Sim/Anipose calibration whose `matrix` entries are used (and
     /// held fixed) for the cameras in order; its extrinsics are ignored.
@@ -181,6 +182,29 @@ fn parse_principal_points(s: &str, n: usize) -> Result<Vec<[f64; 2]>, Failure> {
     )
 }
 
+/// Every principal point inside its camera's image; the error names `--principal-point-px`,
+/// the camera as the user counts them (from 1) and its folder.
+fn principal_points_inside(
+    pp: &[[f64; 2]],
+    sizes: &[[f64; 2]],
+    det: &openpose::Detections,
+) -> Result<(), Failure> {
+    for (c, ((p, s), cam)) in pp.iter().zip(sizes).zip(&det.cameras).enumerate() {
+        if !(p[0] > 0.0 && p[0] < s[0] && p[1] > 0.0 && p[1] < s[1]) {
+            return Err(Failure::Input(format!(
+                "--principal-point-px: {}:{} for camera {} ({}) is not inside its {}x{} image",
+                p[0],
+                p[1],
+                c + 1,
+                cam.folder.display(),
+                s[0],
+                s[1]
+            )));
+        }
+    }
+    Ok(())
+}
+
 #[derive(Serialize)]
 struct ReportFile<'a> {
     keypoints: String,
@@ -198,10 +222,22 @@ fn write_json(path: &Path, value: &impl Serialize) -> Result<(), Failure> {
         .map_err(|e| Failure::Output(std::io::Error::other(e.to_string())))
 }
 
-/// Runs `gcpose calibrate`. A failed calibration (a diagnosis such as a static subject)
-/// writes `report.json` with the diagnosis and nothing else, and exits with status 3.
+/// The diagnosis of a failed run in a folder that holds an earlier run's results.
+const FAILED_REPORT: &str = "report.failed.json";
+
+/// Runs `gcpose calibrate`. A successful run replaces `calibration.toml`, `points3d.trc`,
+/// `rig.svg` and `report.json` in `--out` (other files stay), all four only once everything
+/// is computed. A failed calibration (a diagnosis such as a static subject) exits with status
+/// 3 and writes only its diagnosis: `report.json` in a folder without an earlier
+/// calibration, [`FAILED_REPORT`] beside an earlier run's results, which it leaves as they
+/// were.
 pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
-    let det = openpose::read_folder(&args.keypoints, Some(args.layout))?;
+    let (det, notes) = openpose::read_folder_with_notes(&args.keypoints, Some(args.layout))?;
+    if !args.quiet {
+        for m in notes.messages() {
+            say(&format!("gcpose calibrate: note: {m}"));
+        }
+    }
     let n = det.num_cameras();
     let sizes = parse_sizes(&args.image_size, n)?;
     let mut opts = CalibrateOptions::new(sizes.clone());
@@ -240,6 +276,9 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
         .as_deref()
         .map(|s| parse_principal_points(s, n))
         .transpose()?;
+    if let Some(pp) = &opts.principal_points {
+        principal_points_inside(pp, &sizes, &det)?;
+    }
     opts.principal_point = args.principal_point;
     opts.focal = args.focal;
     opts.free_k1 = args.free_k1;
@@ -286,16 +325,12 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
         opts.intrinsics = Some(rig.cameras.iter().map(|c| c.intrinsics).collect());
     }
     opts.validate(n)?;
-    std::fs::create_dir_all(&args.out).map_err(|e| {
-        Failure::Output(std::io::Error::new(
-            e.kind(),
-            format!("{}: {e}", args.out.display()),
-        ))
-    })?;
+    // The new files are staged and replace the old ones only when this run succeeds.
+    let staging = Replacing::new(&args.out)?;
     let quiet = args.quiet;
     let result = calibrate_with_progress(&det, &opts, &mut |msg| {
         if !quiet {
-            eprintln!("gcpose calibrate: {msg}");
+            say(&format!("gcpose calibrate: {msg}"));
         }
     });
     let file = |name: &str| args.out.join(name);
@@ -333,48 +368,61 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
                     .as_ref(),
                 &FigureOptions::default(),
             );
-            // Everything is computed: now write, each file atomically.
-            write_atomic(&file("calibration.toml"), text.as_bytes())?;
-            write_atomic(&file("points3d.trc"), trc.as_bytes())?;
-            write_atomic(&file("rig.svg"), svg.as_bytes())?;
+            // Everything is computed: now write, into the staging folder, then replace.
+            let staged = |name: &str| staging.path().join(name);
+            write_atomic(&staged("calibration.toml"), text.as_bytes()).map_err(output_error)?;
+            write_atomic(&staged("points3d.trc"), trc.as_bytes()).map_err(output_error)?;
+            write_atomic(&staged("rig.svg"), svg.as_bytes()).map_err(output_error)?;
             let rep = ReportFile {
                 keypoints: args.keypoints.display().to_string(),
                 layout: args.layout.name(),
                 image_sizes: &sizes,
                 report: &cal.report,
             };
-            write_json(&file("report.json"), &rep)?;
+            write_json(&staged("report.json"), &rep)?;
+            staging.commit()?;
+            // The diagnosis of an earlier failed run no longer applies.
+            let _ = std::fs::remove_file(file(FAILED_REPORT));
             if !quiet {
-                eprintln!(
+                say(&format!(
                     "gcpose calibrate: done in {:.2} s; wrote {}",
                     cal.report.time_s,
                     args.out.display()
-                );
+                ));
                 for w in &cal.report.warnings {
-                    eprintln!("gcpose calibrate: warning: {w}");
+                    say(&format!("gcpose calibrate: warning: {w}"));
                 }
                 for h in &cal.report.hints {
-                    eprintln!("gcpose calibrate: hint: {h}");
+                    say(&format!("gcpose calibrate: hint: {h}"));
                 }
             }
             Ok(())
         }
         Err(failure) => {
-            // Leave no calibration from an earlier run that could be mistaken for this one's.
-            for name in ["calibration.toml", "points3d.trc", "rig.svg"] {
-                let _ = std::fs::remove_file(file(name));
-            }
+            drop(staging);
+            // An earlier run's results stay, untouched; the diagnosis goes beside them.
+            let earlier = file("calibration.toml").exists();
+            let name = if earlier {
+                FAILED_REPORT
+            } else {
+                "report.json"
+            };
             let rep = ReportFile {
                 keypoints: args.keypoints.display().to_string(),
                 layout: args.layout.name(),
                 image_sizes: &sizes,
                 report: &failure.report,
             };
-            write_json(&file("report.json"), &rep)?;
+            write_json(&file(name), &rep)?;
             Err(Failure::Calibration(format!(
-                "{} (diagnosis in {})",
+                "{} (diagnosis in {}{})",
                 failure.error,
-                file("report.json").display()
+                file(name).display(),
+                if earlier {
+                    "; the earlier results beside it are kept"
+                } else {
+                    ""
+                }
             )))
         }
     }

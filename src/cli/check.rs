@@ -1,6 +1,6 @@
 //! `gcpose check`: read a calibration and a keypoint folder, print the check report.
 
-use super::{Failure, emit, table};
+use super::{Failure, emit, say, table};
 use gcpose::check::{CheckOptions, CheckReport};
 use gcpose::io::{calibration, openpose};
 use gcpose::layout::Layout;
@@ -51,7 +51,10 @@ pub fn run(args: &CheckArgs) -> Result<(), Failure> {
         .validate()
         .map_err(|e| Failure::Input(format!("--confidence: {e}")))?;
     let rig = calibration::read(&args.calibration)?;
-    let detections = openpose::read_folder(&args.keypoints, args.layout)?;
+    let (detections, notes) = openpose::read_folder_with_notes(&args.keypoints, args.layout)?;
+    for m in notes.messages() {
+        say(&format!("gcpose check: note: {m}"));
+    }
     if rig.len() != detections.num_cameras() {
         return Err(Failure::Input(format!(
             "{}: {} cameras ({}), but {} holds {} camera folders ({}); calibration tables and \

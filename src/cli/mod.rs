@@ -4,6 +4,12 @@
 //! inputs, bad arguments: the message names the file), 1 when the output cannot be written,
 //! 3 when a calibration stops with a diagnosis (static subject, cameras that share nothing,
 //! too few cameras, an inside-out or mirrored solution).
+//!
+//! Progress and messages go to standard error through [`say`], which ignores a failed write:
+//! a closed or full stderr (`2>&1 | head -1`, `2>/dev/full`) never changes what a run does or
+//! its exit status. A closed stdout (`| head`) is not an error; a stdout that cannot be written
+//! otherwise (`>/dev/full`) is exit 1, with a message that names standard output and, for
+//! `synth` and `refine`, says that `--out` is complete.
 
 mod calibrate;
 mod check;
@@ -81,19 +87,26 @@ pub fn run() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(Failure::Input(message)) => {
-            eprintln!("error: {message}");
+            say(&format!("error: {message}"));
             ExitCode::from(EXIT_BAD_INPUT)
         }
         Err(Failure::Calibration(message)) => {
-            eprintln!("error: calibration failed: {message}");
+            say(&format!("error: calibration failed: {message}"));
             ExitCode::from(EXIT_CALIBRATION_FAILED)
         }
         Err(Failure::Output(e)) if e.kind() == std::io::ErrorKind::BrokenPipe => ExitCode::SUCCESS,
         Err(Failure::Output(e)) => {
-            eprintln!("error: cannot write the output: {e}");
+            say(&format!("error: cannot write the output: {e}"));
             ExitCode::from(EXIT_OUTPUT)
         }
     }
+}
+
+/// Writes one line to standard error, ignoring a failed write: progress and messages never
+/// decide a run's outcome (`eprintln!` panics when stderr is closed or full).
+pub fn say(line: &str) {
+    let mut err = std::io::stderr().lock();
+    let _ = writeln!(err, "{line}").and_then(|()| err.flush());
 }
 
 /// Parses `--gc LIST` (any of 2, 3, 4) into the solver's GC options with weight `weight`.
@@ -122,10 +135,32 @@ pub fn parse_gc(list: &str, weight: f64) -> Result<gcpose::solve::GcOptions, Fai
     })
 }
 
-/// Writes `text` to standard output in one piece, after everything has been computed.
+/// Writes `text` to standard output in one piece, after everything has been computed. The
+/// error names standard output (its kind is kept: a closed pipe is not a failure).
 pub fn emit(text: &str) -> Result<(), Failure> {
+    write_stdout(text).map_err(|e| {
+        Failure::Output(std::io::Error::new(
+            e.kind(),
+            format!("standard output: {e}"),
+        ))
+    })
+}
+
+/// [`emit`] after a command has committed its output folder `out`: the error says that the
+/// results in `out` are complete, and only the summary on standard output is lost.
+pub fn emit_after(text: &str, out: &std::path::Path) -> Result<(), Failure> {
+    write_stdout(text).map_err(|e| {
+        Failure::Output(std::io::Error::new(
+            e.kind(),
+            format!(
+                "standard output: {e} (the results in {} are complete; only this summary is lost)",
+                out.display()
+            ),
+        ))
+    })
+}
+
+fn write_stdout(text: &str) -> std::io::Result<()> {
     let mut out = std::io::stdout().lock();
-    out.write_all(text.as_bytes())
-        .and_then(|()| out.flush())
-        .map_err(Failure::Output)
+    out.write_all(text.as_bytes()).and_then(|()| out.flush())
 }

@@ -3,7 +3,7 @@
 //! (issue #4).
 
 use super::staging::{Staging, output_error};
-use super::{Failure, emit};
+use super::{Failure, emit_after, say};
 use gcpose::check::{CheckOptions, CheckReport, check, select_subjects};
 use gcpose::io::trc::{Axes, TrcHeader, format_trc};
 use gcpose::io::{calibration, openpose, points3d};
@@ -236,7 +236,10 @@ pub fn run(args: &RefineArgs) -> Result<(), Failure> {
     }
 
     let rig = calibration::read(&args.calibration)?;
-    let detections = openpose::read_folder(&args.keypoints, Some(layout))?;
+    let (detections, notes) = openpose::read_folder_with_notes(&args.keypoints, Some(layout))?;
+    for m in notes.messages() {
+        say(&format!("gcpose refine: note: {m}"));
+    }
     if rig.len() != detections.num_cameras() {
         return Err(Failure::Input(format!(
             "{}: {} cameras ({}), but {} holds {} camera folders ({}); calibration tables and \
@@ -325,9 +328,9 @@ pub fn run(args: &RefineArgs) -> Result<(), Failure> {
     }
     staging.commit()?;
     if args.json {
-        return emit(&report_text);
+        return emit_after(&report_text, &args.out);
     }
-    emit(&summary(args, &report))
+    emit_after(&summary(args, &report), &args.out)
 }
 
 fn changes(before: &CheckReport, after: &CheckReport) -> Vec<CameraChange> {

@@ -3,7 +3,7 @@
 //! calibration, the true 3D keypoints and a manifest (issue #3).
 
 use super::staging::{Staging, output_error};
-use super::{Failure, emit};
+use super::{Failure, emit_after, say};
 use gcpose::camera::{Distortion, DistortionModel, Rig};
 use gcpose::io::{calibration, openpose, points3d};
 use gcpose::layout::Layout;
@@ -244,11 +244,11 @@ pub fn run(args: &SynthArgs) -> Result<(), Failure> {
     let up = mean_camera_up(&rig.cameras).unwrap_or_else(Vector3::z);
     let tilt_deg = up.z.clamp(-1.0, 1.0).acos().to_degrees();
     if tilt_deg > MAX_TILT_DEG {
-        eprintln!(
+        say(&format!(
             "warning: --rig {}: the cameras' mean up direction is {tilt_deg:.0} deg from +z; the \
              subject is placed upright along +z (z-up world assumed)",
             args.rig
-        );
+        ));
     }
     let offset = Vector3::new(target.x - centre.x, target.y - centre.y, 0.0);
     for f in frames.iter_mut() {
@@ -363,14 +363,17 @@ pub fn run(args: &SynthArgs) -> Result<(), Failure> {
     write(dir, "points3d.json", &truth_text)?;
     write(dir, "manifest.json", &manifest_text)?;
     staging.commit()?;
-    emit(&format!(
-        "{}: {} cameras, {} frames at {fps} Hz, layout {}, seed {}\n",
-        args.out.display(),
-        rig.len(),
-        args.frames,
-        layout.name(),
-        args.seed
-    ))
+    emit_after(
+        &format!(
+            "{}: {} cameras, {} frames at {fps} Hz, layout {}, seed {}\n",
+            args.out.display(),
+            rig.len(),
+            args.frames,
+            layout.name(),
+            args.seed
+        ),
+        &args.out,
+    )
 }
 
 /// The BVH frame rate `1 / frame_time`, rounded to the nearest integer when within 0.01 Hz

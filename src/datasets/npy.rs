@@ -108,6 +108,15 @@ fn decode(dtype: Dtype, bytes: &[u8], count: usize) -> std::result::Result<Array
     })
 }
 
+/// The number of elements of an array of `shape`; an error when it overflows (a corrupt
+/// header), before any buffer is sized by it.
+fn element_count(shape: &[usize]) -> std::result::Result<usize, String> {
+    shape
+        .iter()
+        .try_fold(1usize, |n, &d| n.checked_mul(d))
+        .ok_or_else(|| format!("shape {shape:?}: too many elements"))
+}
+
 /// Reorders Fortran-order (column-major) elements into C order.
 fn fortran_to_c<T: Clone>(v: &[T], shape: &[usize]) -> Vec<T> {
     if shape.len() < 2 {
@@ -210,7 +219,7 @@ pub fn parse_npy(bytes: &[u8]) -> std::result::Result<NdArray, String> {
     }
     let header = String::from_utf8_lossy(&bytes[start..end]);
     let (dtype, fortran, shape) = parse_header(&header)?;
-    let count: usize = shape.iter().product();
+    let count = element_count(&shape)?;
     let body = &bytes[end..];
     if dtype == Dtype::Object {
         let value = pickle::loads(body)?;
@@ -301,7 +310,7 @@ pub fn ndarray_from_pickle(v: &Value) -> std::result::Result<NdArray, String> {
         .ok_or("numpy array shape holds a non-integer")?;
     let dtype = dtype_of(&pickled_descr(&st[1])?)?;
     let fortran = matches!(st[2], Value::Bool(true) | Value::Int(1));
-    let count: usize = shape.iter().product();
+    let count = element_count(&shape)?;
     let data = match (&st[3], dtype) {
         (Value::List(items), Dtype::Object) => {
             if items.len() != count {
@@ -362,7 +371,8 @@ impl Npz {
                 format!("no array `{key}` in the archive (it holds: {keys})"),
             )
         })?;
-        let mut bytes = Vec::with_capacity(entry.size() as usize);
+        // The declared size only sizes the buffer (capped: a corrupt header may claim any).
+        let mut bytes = Vec::with_capacity(entry.size().min(1 << 26) as usize);
         entry
             .read_to_end(&mut bytes)
             .map_err(|e| Error::parse(&self.path, format!("array `{key}`: {e}")))?;

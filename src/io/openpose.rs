@@ -11,7 +11,12 @@
 //!   matched to the calibration's tables by position. Hidden folders (`.name`) are skipped.
 //! - A camera's frames are its `*.json` files (hidden ones skipped); the frame number is the last run of digits in the
 //!   file name (`cam01.0042.json` is frame 42). Other files are ignored.
-//! - `0 0 0` is a missing keypoint (confidence 0).
+//! - `0 0 0` is a missing keypoint (confidence 0). A person whose `pose_keypoints_2d` is empty
+//!   (`[]`, as Pose2Sim's demo trials have next to real people) is no detection: skipped, and
+//!   counted in [`ReadNotes`].
+//! - A keypoint with confidence above 0 must be a pixel: finite, and within
+//!   [`MAX_PIXEL`] of the origin; anything else is an error naming the file, the person and
+//!   the keypoint (it would otherwise sink the whole calibration).
 //! - Only the frames that every camera has are kept; the others are counted in
 //!   [`Detections::dropped_frames`].
 //!
@@ -137,6 +142,33 @@ impl Detections {
     }
 }
 
+/// The largest |x| or |y| of a detected keypoint, px: no camera has a million pixels across,
+/// so a coordinate beyond is a corrupt value, not a detection far outside the image.
+pub const MAX_PIXEL: f64 = 1e6;
+
+/// What [`read_folder_with_notes`] skipped without failing.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ReadNotes {
+    /// People with an empty `pose_keypoints_2d` (no detection), skipped.
+    pub empty_people: usize,
+    /// The first file that holds one.
+    pub first_empty: Option<PathBuf>,
+}
+
+impl ReadNotes {
+    /// One line per note, for the user (empty when there is nothing to say).
+    pub fn messages(&self) -> Vec<String> {
+        match &self.first_empty {
+            Some(first) if self.empty_people > 0 => vec![format!(
+                "skipped {} people with an empty pose_keypoints_2d (no detection; the first in {})",
+                self.empty_people,
+                first.display()
+            )],
+            _ => Vec::new(),
+        }
+    }
+}
+
 #[derive(Deserialize)]
 struct FrameJson {
     people: Vec<PersonJson>,
@@ -150,27 +182,54 @@ struct PersonJson {
 /// The frame number of a file name: the last run of ASCII digits before the extension
 /// (`cam01.0042.json` -> 42). `None` when there is no digit or the number overflows.
 pub fn frame_number(file_name: &str) -> Option<u64> {
+    parse_frame_number(file_name).ok()
+}
+
+/// [`frame_number`], with the reason when there is none.
+fn parse_frame_number(file_name: &str) -> std::result::Result<u64, String> {
     let stem = file_name
         .rsplit_once('.')
         .map_or(file_name, |(stem, _)| stem);
     let bytes = stem.as_bytes();
-    let end = bytes.iter().rposition(u8::is_ascii_digit)? + 1;
+    let end = bytes
+        .iter()
+        .rposition(u8::is_ascii_digit)
+        .ok_or("no frame number in the file name (expected e.g. cam01.0042.json)")?
+        + 1;
     let start = bytes[..end]
         .iter()
         .rposition(|b| !b.is_ascii_digit())
         .map_or(0, |i| i + 1);
-    stem[start..end].parse().ok()
+    let digits = &stem[start..end];
+    digits.parse().map_err(|_| {
+        format!(
+            "the frame number {digits} in the file name is too large (at most {})",
+            u64::MAX
+        )
+    })
 }
 
 /// Reads one OpenPose JSON file: the people and their `pose_keypoints_2d`. Each person must
-/// have a multiple of 3 values. Errors name the file and the person.
+/// have a multiple of 3 values, and each keypoint with a confidence above 0 must be a pixel
+/// (finite, within [`MAX_PIXEL`]); a person with no value at all is skipped (no detection).
+/// Errors name the file, the person and the keypoint.
 pub fn read_frame(path: &Path) -> Result<Vec<Person>> {
+    read_frame_counted(path).map(|(people, _)| people)
+}
+
+/// [`read_frame`], and the number of people skipped for an empty `pose_keypoints_2d`.
+fn read_frame_counted(path: &Path) -> Result<(Vec<Person>, usize)> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     let frame: FrameJson = serde_json::from_str(&text)
         .map_err(|e| Error::parse(path, format!("malformed OpenPose JSON: {e}")))?;
     let mut people = Vec::with_capacity(frame.people.len());
+    let mut empty = 0;
     for (i, p) in frame.people.into_iter().enumerate() {
         let v = p.pose_keypoints_2d;
+        if v.is_empty() {
+            empty += 1;
+            continue;
+        }
         if v.len() % 3 != 0 {
             return Err(Error::parse(
                 path,
@@ -180,7 +239,7 @@ pub fn read_frame(path: &Path) -> Result<Vec<Person>> {
                 ),
             ));
         }
-        let keypoints = v
+        let keypoints: Vec<Keypoint> = v
             .chunks_exact(3)
             .map(|t| Keypoint {
                 x: t[0],
@@ -188,9 +247,24 @@ pub fn read_frame(path: &Path) -> Result<Vec<Person>> {
                 confidence: t[2],
             })
             .collect();
+        for (k, kp) in keypoints.iter().enumerate() {
+            let pixel = |v: f64| v.is_finite() && v.abs() <= MAX_PIXEL;
+            if !kp.confidence.is_finite() || (kp.confidence > 0.0 && !(pixel(kp.x) && pixel(kp.y)))
+            {
+                return Err(Error::parse(
+                    path,
+                    format!(
+                        "people[{i}].pose_keypoints_2d keypoint {k}: ({:e}, {:e}) with confidence \
+                         {} is not a detection (a keypoint with a confidence above 0 needs \
+                         |x| and |y| at most {MAX_PIXEL:e} px)",
+                        kp.x, kp.y, kp.confidence
+                    ),
+                ));
+            }
+        }
         people.push(Person { keypoints });
     }
-    Ok(people)
+    Ok((people, empty))
 }
 
 /// Reads a keypoint folder (see the module documentation). With a `layout`, every person must
@@ -201,8 +275,18 @@ pub fn read_frame(path: &Path) -> Result<Vec<Person>> {
 /// subfolder; a camera subfolder holds no `.json` file; a file name without a frame number; two
 /// files with the same frame number; malformed JSON or a missing `people` field; a keypoint
 /// count that is not a multiple of 3 or disagrees with the layout or with the other files; no
-/// frame that every camera has.
+/// frame that every camera has. People with an empty `pose_keypoints_2d` are skipped:
+/// [`read_folder_with_notes`] counts them.
 pub fn read_folder(dir: &Path, layout: Option<Layout>) -> Result<Detections> {
+    read_folder_with_notes(dir, layout).map(|(d, _)| d)
+}
+
+/// [`read_folder`], and what it skipped without failing.
+pub fn read_folder_with_notes(
+    dir: &Path,
+    layout: Option<Layout>,
+) -> Result<(Detections, ReadNotes)> {
+    let mut notes = ReadNotes::default();
     let mut folders: Vec<(String, PathBuf)> = Vec::new();
     for entry in std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))? {
         let entry = entry.map_err(|e| Error::io(dir, e))?;
@@ -240,19 +324,18 @@ pub fn read_folder(dir: &Path, layout: Option<Layout>) -> Result<Detections> {
         let mut frames: BTreeMap<u64, Vec<Person>> = BTreeMap::new();
         let mut sources: BTreeMap<u64, PathBuf> = BTreeMap::new();
         for (name, path) in files {
-            let number = frame_number(&name).ok_or_else(|| {
-                Error::parse(
-                    &path,
-                    "no frame number in the file name (expected e.g. cam01.0042.json)",
-                )
-            })?;
+            let number = parse_frame_number(&name).map_err(|m| Error::parse(&path, m))?;
             if let Some(other) = sources.get(&number) {
                 return Err(Error::parse(
                     &path,
                     format!("frame {number} is also in {}", other.display()),
                 ));
             }
-            let people = read_frame(&path)?;
+            let (people, empty) = read_frame_counted(&path)?;
+            if empty > 0 {
+                notes.empty_people += empty;
+                notes.first_empty.get_or_insert_with(|| path.clone());
+            }
             for (i, person) in people.iter().enumerate() {
                 let n = person.keypoints.len();
                 let what = |m: String| {
@@ -307,14 +390,17 @@ pub fn read_folder(dir: &Path, layout: Option<Layout>) -> Result<Detections> {
                 .collect(),
         })
         .collect();
-    Ok(Detections {
-        folder: dir.to_path_buf(),
-        layout,
-        num_keypoints,
-        frames: common,
-        dropped_frames: dropped,
-        cameras,
-    })
+    Ok((
+        Detections {
+            folder: dir.to_path_buf(),
+            layout,
+            num_keypoints,
+            frames: common,
+            dropped_frames: dropped,
+            cameras,
+        },
+        notes,
+    ))
 }
 
 /// The folder of a camera's OpenPose files: `<camera>_json`.
@@ -568,6 +654,83 @@ mod tests {
             err.contains("2 keypoints, but layout coco17 has 17"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn empty_people_are_skipped_and_counted() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let one = person(&[1.0, 2.0, 0.9, 3.0, 4.0, 0.8]);
+        let empty = "{\"person_id\":[-1],\"pose_keypoints_2d\":[]}";
+        write(
+            dir.path(),
+            "a/a.0001.json",
+            &format!("{{\"people\":[{one}]}}"),
+        );
+        write(
+            dir.path(),
+            "b/b.0001.json",
+            &format!("{{\"people\":[{empty},{one},{empty}]}}"),
+        );
+        let (d, notes) =
+            read_folder_with_notes(dir.path(), None).expect("an empty person is no detection");
+        assert_eq!(d.cameras[1].frames[0].len(), 1);
+        assert_eq!(d.num_keypoints, 2);
+        assert_eq!(notes.empty_people, 2);
+        assert_eq!(
+            notes.first_empty.as_deref(),
+            Some(dir.path().join("b/b.0001.json").as_path())
+        );
+        let m = notes.messages().join("\n");
+        assert!(
+            m.contains("skipped 2 people") && m.contains("b.0001.json"),
+            "{m}"
+        );
+        // With a layout too: an empty person is not a person of 0 keypoints.
+        let err = read_folder(dir.path(), Some(Layout::Coco17))
+            .expect_err("2 != 17")
+            .to_string();
+        assert!(err.contains("a.0001.json"), "{err}");
+    }
+
+    #[test]
+    fn absurd_coordinates_and_overflowing_frame_numbers_are_named() {
+        let ok = format!(
+            "{{\"people\":[{}]}}",
+            person(&[1.0, 2.0, 0.9, 3.0, 4.0, 0.8])
+        );
+        for (rel, text, needle) in [
+            (
+                "b/b.0001.json",
+                "{\"people\":[{\"pose_keypoints_2d\":[1,2,0.9,1e300,-1e300,0.8]}]}",
+                "people[0].pose_keypoints_2d keypoint 1: (1e300, -1e300)",
+            ),
+            (
+                "b/b.0001.json",
+                "{\"people\":[{\"pose_keypoints_2d\":[1,2,0.9,1e12,3,0.8]}]}",
+                "keypoint 1: (1e12, 3e0)",
+            ),
+            (
+                "b/b.99999999999999999999999.json",
+                &ok,
+                "frame number 99999999999999999999999 in the file name is too large",
+            ),
+        ] {
+            let dir = tempfile::tempdir().expect("tmp");
+            write(dir.path(), "a/a.0001.json", &ok);
+            write(dir.path(), rel, text);
+            let err = read_folder(dir.path(), None).expect_err(needle).to_string();
+            let file = dir.path().join(rel).display().to_string();
+            assert!(err.contains(&file) && err.contains(needle), "{err}");
+        }
+        // A far-off coordinate of a missing keypoint (confidence 0) is never used: read.
+        let dir = tempfile::tempdir().expect("tmp");
+        write(dir.path(), "a/a.0001.json", &ok);
+        write(
+            dir.path(),
+            "b/b.0001.json",
+            "{\"people\":[{\"pose_keypoints_2d\":[1,2,0.9,1e300,3,0]}]}",
+        );
+        assert!(read_folder(dir.path(), None).is_ok());
     }
 
     #[test]

@@ -48,13 +48,13 @@ pub fn format_trc(
     let m = header.markers.len();
     if !(header.rate_hz.is_finite() && header.rate_hz > 0.0) {
         return Err(Error::Invalid(format!(
-            "TRC rate must be positive, got {}",
+            "{file_name}: TRC rate must be positive, got {}",
             header.rate_hz
         )));
     }
     if let Some((f, fr)) = frames.iter().enumerate().find(|(_, fr)| fr.len() != m) {
         return Err(Error::Invalid(format!(
-            "TRC frame {f} has {} markers, the header names {m}",
+            "{file_name}: TRC frame {f} has {} markers, the header names {m}",
             fr.len()
         )));
     }
@@ -64,10 +64,16 @@ pub fn format_trc(
         .find(|n| n.contains(['\t', '\n', '\r']))
     {
         return Err(Error::Invalid(format!(
-            "TRC marker name {name:?} contains a tab or newline"
+            "{file_name}: TRC marker name {name:?} contains a tab or newline"
         )));
     }
     let n = frames.len();
+    let end_frame = header.start_frame.checked_add(n).ok_or_else(|| {
+        Error::Invalid(format!(
+            "{file_name}: OrigDataStartFrame {} + {n} frames overflows",
+            header.start_frame
+        ))
+    })?;
     let rate = header.rate_hz;
     let mut s = String::new();
     // Writing to a String cannot fail.
@@ -79,8 +85,7 @@ pub fn format_trc(
     let _ = writeln!(
         s,
         "{rate}\t{rate}\t{n}\t{m}\tm\t{rate}\t{}\t{}",
-        header.start_frame,
-        header.start_frame + n
+        header.start_frame, end_frame
     );
     let _ = writeln!(s, "Frame#\tTime\t{}\t\t\t", header.markers.join("\t\t\t"));
     let xyz: Vec<String> = (1..=m).map(|i| format!("X{i}\tY{i}\tZ{i}")).collect();

@@ -116,7 +116,7 @@ impl Bvh {
                 ));
             }
         }
-        parse_joint(&mut tok, None, &mut joints, &mut num_channels)?;
+        parse_joint(&mut tok, None, &mut joints, &mut num_channels, 0)?;
         match tok.next() {
             Some((_, w)) if w.eq_ignore_ascii_case("MOTION") => {}
             other => {
@@ -145,11 +145,12 @@ impl Bvh {
         let frame_time: f64 = tok
             .next()
             .and_then(|(_, w)| w.parse().ok())
-            .filter(|t: &f64| *t > 0.0)
+            .filter(|t: &f64| t.is_finite() && *t > 0.0)
             .ok_or_else(|| format!("line {}: Frame Time: needs a positive number", tok.line()))?;
         // Frame rows are whole lines: a row with the wrong number of values is an error.
         let motion_start = tok.line();
-        let mut frames = Vec::with_capacity(n_frames);
+        // The declared count only sizes the buffer, so a corrupt one cannot exhaust memory.
+        let mut frames = Vec::with_capacity(n_frames.min(text.len() / 2 + 1));
         for (i, line) in text.lines().enumerate().skip(motion_start) {
             if line.trim().is_empty() {
                 continue;
@@ -157,6 +158,16 @@ impl Bvh {
             let vals: std::result::Result<Vec<f64>, _> =
                 line.split_whitespace().map(str::parse).collect();
             let vals = vals.map_err(|_| format!("line {}: frame values must be numbers", i + 1))?;
+            // `f64::from_str` reads `NaN`, `inf` and overflows to infinity: none is a pose.
+            if let Some(k) = vals.iter().position(|v| !v.is_finite()) {
+                return Err(format!(
+                    "line {}: frame {}, channel {}: {} is not a finite number",
+                    i + 1,
+                    frames.len(),
+                    k + 1,
+                    line.split_whitespace().nth(k).unwrap_or("?")
+                ));
+            }
             if vals.len() != num_channels {
                 return Err(format!(
                     "line {}: frame {} has {} values but the hierarchy declares {} channels",
@@ -204,17 +215,32 @@ fn parse_offset(tok: &mut Tokens) -> std::result::Result<[f64; 3], String> {
         *v = tok
             .next()
             .and_then(|(_, w)| w.parse().ok())
-            .ok_or_else(|| format!("line {}: OFFSET needs three numbers", tok.line()))?;
+            .filter(|v: &f64| v.is_finite())
+            .ok_or_else(|| format!("line {}: OFFSET needs three finite numbers", tok.line()))?;
     }
     Ok(o)
 }
+
+/// A joint has at most 6 channels; the bound only sizes buffers.
+const MAX_CHANNELS: usize = 6;
+
+/// The deepest joint nesting read (a human skeleton is about 10 deep): deeper is a corrupt
+/// file, refused before the recursion could exhaust the stack.
+const MAX_DEPTH: usize = 256;
 
 fn parse_joint(
     tok: &mut Tokens,
     parent: Option<usize>,
     joints: &mut Vec<Joint>,
     num_channels: &mut usize,
+    depth: usize,
 ) -> std::result::Result<(), String> {
+    if depth > MAX_DEPTH {
+        return Err(format!(
+            "line {}: joints nested more than {MAX_DEPTH} deep",
+            tok.line()
+        ));
+    }
     let name = tok
         .next()
         .ok_or("unexpected end of file after ROOT/JOINT")?
@@ -245,7 +271,7 @@ fn parse_joint(
         .next()
         .and_then(|(_, w)| w.parse().ok())
         .ok_or_else(|| format!("line {}: joint {name}: CHANNELS needs a count", tok.line()))?;
-    let mut channels = Vec::with_capacity(n);
+    let mut channels = Vec::with_capacity(n.min(MAX_CHANNELS));
     for _ in 0..n {
         let (line, w) = tok.next().ok_or("unexpected end of file in CHANNELS")?;
         channels.push(Channel::parse(w).ok_or_else(|| {
@@ -264,7 +290,7 @@ fn parse_joint(
     loop {
         match tok.next() {
             Some((_, "}")) => return Ok(()),
-            Some((_, "JOINT")) => parse_joint(tok, Some(index), joints, num_channels)?,
+            Some((_, "JOINT")) => parse_joint(tok, Some(index), joints, num_channels, depth + 1)?,
             Some((_, "End")) => {
                 match tok.next() {
                     Some((_, "Site")) => {}
@@ -307,6 +333,46 @@ mod tests {
     use super::*;
 
     const SMALL: &str = "HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation\n JOINT Knee\n {\n  OFFSET 0 -2 0\n  CHANNELS 3 Zrotation Yrotation Xrotation\n  End Site\n  {\n   OFFSET 0 -2 0\n  }\n }\n}\nMOTION\nFrames: 2\nFrame Time: 0.5\n0 1 0 0 0 0 0 0 0\n1 1 0 0 0 0 90 0 0\n";
+
+    #[test]
+    fn non_finite_values_are_refused_naming_the_line() {
+        for (bad, line, needle) in [
+            (
+                "0 1 0 0 0 0 NaN 0 0",
+                20,
+                "line 20: frame 1, channel 7: NaN",
+            ),
+            (
+                "inf 1 0 0 0 0 0 0 0",
+                20,
+                "line 20: frame 1, channel 1: inf",
+            ),
+            (
+                "0 1e400 0 0 0 0 0 0 0",
+                20,
+                "line 20: frame 1, channel 2: 1e400",
+            ),
+        ] {
+            let text = SMALL.replace("1 1 0 0 0 0 90 0 0", bad);
+            let e = Bvh::parse(&text).expect_err(needle);
+            assert!(e.contains(needle), "{e}");
+            assert!(e.starts_with(&format!("line {line}:")), "{e}");
+        }
+        let e =
+            Bvh::parse(&SMALL.replace("OFFSET 0 -2 0\n  CHANNELS", "OFFSET 0 nan 0\n  CHANNELS"))
+                .expect_err("NaN offset");
+        assert!(
+            e.contains("line 8: OFFSET needs three finite numbers"),
+            "{e}"
+        );
+        // Deep nesting is refused, not a stack overflow.
+        let mut deep = String::from("HIERARCHY\nROOT a\n{\nOFFSET 0 0 0\nCHANNELS 0\n");
+        for _ in 0..100_000 {
+            deep.push_str("JOINT b { OFFSET 0 0 0 CHANNELS 0\n");
+        }
+        let e = Bvh::parse(&deep).expect_err("too deep");
+        assert!(e.contains("nested more than"), "{e}");
+    }
 
     #[test]
     fn parses_a_small_hierarchy() {

@@ -239,6 +239,26 @@ pub fn refine(
             }
         }
         if blocks.is_empty() {
+            let seen = kept.iter().filter(|o| o.len() >= options.min_views).count();
+            if seen > 0 {
+                // Seen, yet no ray pair meets: the rig, not the detections, is at fault.
+                let centres: Vec<Vector3<f64>> =
+                    rig_now.cameras.iter().map(|c| c.pose.center()).collect();
+                let spread = centres
+                    .iter()
+                    .flat_map(|a| centres.iter().map(move |b| (a - b).norm()))
+                    .fold(0.0, f64::max);
+                return Err(Error::Degenerate(format!(
+                    "the rig is degenerate: {seen} joints are seen by at least {} cameras, but \
+                     none triangulates (the camera centres are at most {spread:.3e} apart{})",
+                    options.min_views,
+                    if spread <= 1e-9 * centres.iter().map(|c| c.norm()).fold(1.0, f64::max) {
+                        ": they coincide"
+                    } else {
+                        ""
+                    }
+                )));
+            }
             return Err(Error::Degenerate(format!(
                 "no joint is seen by at least {} cameras{}",
                 options.min_views,
