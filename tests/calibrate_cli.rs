@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{gcpose, trc_roughness};
+use common::{gcpose, modified_copy, trc_roughness};
 use gcpose::eval::compare_rigs;
 use gcpose::io::calibration;
 use serde_json::Value;
@@ -496,31 +496,6 @@ fn smoothness_at_the_given_frame_rate_smooths_the_joints_and_leaves_the_rig() {
         smooth < rough,
         "mean |second difference| {smooth:.5} m with --smooth, {rough:.5} m without"
     );
-}
-
-/// A copy of the demo's keypoints, modified by `edit(camera index, frame index, json)`.
-fn modified_copy(edit: impl Fn(usize, usize, &mut Value)) -> tempfile::TempDir {
-    let dir = tempfile::tempdir().expect("temp dir");
-    for (c, cam) in ["cam1_json", "cam2_json", "cam3_json", "cam4_json"]
-        .iter()
-        .enumerate()
-    {
-        let src = root().join("pose").join(cam);
-        let dst = dir.path().join(cam);
-        std::fs::create_dir_all(&dst).expect("mkdir");
-        let mut files: Vec<PathBuf> = std::fs::read_dir(&src)
-            .expect("dir")
-            .map(|e| e.expect("entry").path())
-            .collect();
-        files.sort();
-        for (f, p) in files.iter().enumerate() {
-            let mut v: Value =
-                serde_json::from_str(&std::fs::read_to_string(p).expect("json")).expect("JSON");
-            edit(c, f, &mut v);
-            std::fs::write(dst.join(p.file_name().expect("name")), v.to_string()).expect("write");
-        }
-    }
-    dir
 }
 
 fn assert_diagnosis(keypoints: &Path, needle: &str) {

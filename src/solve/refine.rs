@@ -103,11 +103,42 @@ pub struct Refinement {
     pub report: RefineReport,
 }
 
+/// The largest distance between two camera centres of `rig`, and whether the centres
+/// coincide: within 1e-9 of the rig's scale (its farthest centre from the origin, at least 1).
+fn centre_spread(rig: &Rig) -> (f64, bool) {
+    let centres: Vec<Vector3<f64>> = rig.cameras.iter().map(|c| c.pose.center()).collect();
+    let spread = centres
+        .iter()
+        .flat_map(|a| centres.iter().map(move |b| (a - b).norm()))
+        .fold(0.0, f64::max);
+    let scale = centres.iter().map(|c| c.norm()).fold(1.0, f64::max);
+    (spread, spread <= 1e-9 * scale)
+}
+
+/// A rig of two or more cameras whose centres coincide has no baseline: no joint can be
+/// triangulated, whatever the detections.
+fn coincident_centres(rig: &Rig) -> Result<()> {
+    if rig.len() >= 2 && centre_spread(rig).1 {
+        let c = rig.cameras[0].pose.center();
+        return Err(Error::Degenerate(format!(
+            "the rig is degenerate: the centres of all {} cameras coincide (at {:.6}, {:.6}, \
+             {:.6}), so no joint can be triangulated; check the calibration's translations",
+            rig.len(),
+            c.x,
+            c.y,
+            c.z
+        )));
+    }
+    Ok(())
+}
+
 /// Refines `rig` on `detections[camera][frame][joint] = Some((pixel, confidence))`.
 ///
 /// Errors: invalid options; detections for a different number of cameras, or cameras with
 /// different numbers of frames; a non-finite pixel or confidence (naming camera, frame and
-/// joint); no joint seen by `min_views` cameras; a camera that sees no estimated joint.
+/// joint); a degenerate rig (camera centres that coincide, or joints seen by `min_views`
+/// cameras of which none triangulates); no joint seen by `min_views` cameras; a camera that
+/// sees no estimated joint.
 pub fn refine(
     rig: &Rig,
     detections: &[Vec<Vec<Option<Detection>>>],
@@ -122,6 +153,7 @@ pub fn refine(
         )));
     }
     super::problem::validate_rig(rig)?;
+    coincident_centres(rig)?;
     let frames = detections.first().map_or(0, |d| d.len());
     for (c, d) in detections.iter().enumerate() {
         if d.len() != frames {
@@ -242,21 +274,11 @@ pub fn refine(
             let seen = kept.iter().filter(|o| o.len() >= options.min_views).count();
             if seen > 0 {
                 // Seen, yet no ray pair meets: the rig, not the detections, is at fault.
-                let centres: Vec<Vector3<f64>> =
-                    rig_now.cameras.iter().map(|c| c.pose.center()).collect();
-                let spread = centres
-                    .iter()
-                    .flat_map(|a| centres.iter().map(move |b| (a - b).norm()))
-                    .fold(0.0, f64::max);
+                let (spread, _) = centre_spread(&rig_now);
                 return Err(Error::Degenerate(format!(
                     "the rig is degenerate: {seen} joints are seen by at least {} cameras, but \
-                     none triangulates (the camera centres are at most {spread:.3e} apart{})",
+                     none triangulates (the camera centres are at most {spread:.3e} apart)",
                     options.min_views,
-                    if spread <= 1e-9 * centres.iter().map(|c| c.norm()).fold(1.0, f64::max) {
-                        ": they coincide"
-                    } else {
-                        ""
-                    }
                 )));
             }
             return Err(Error::Degenerate(format!(

@@ -77,3 +77,28 @@ pub fn assert_same_cameras(a: &gcpose::camera::Rig, b: &gcpose::camera::Rig) {
         assert_eq!(x.intrinsics, y.intrinsics, "{}", x.name);
     }
 }
+
+/// The demo's camera folders, in order.
+pub const DEMO_CAMERAS: [&str; 4] = ["cam1_json", "cam2_json", "cam3_json", "cam4_json"];
+
+/// A copy of the demo's keypoints, modified by `edit(camera index, frame index, json)`.
+pub fn modified_copy(edit: impl Fn(usize, usize, &mut Value)) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().expect("temp dir");
+    for (c, cam) in DEMO_CAMERAS.iter().enumerate() {
+        let src = demo_keypoints().join(cam);
+        let dst = dir.path().join(cam);
+        std::fs::create_dir_all(&dst).expect("mkdir");
+        let mut files: Vec<PathBuf> = std::fs::read_dir(&src)
+            .expect("dir")
+            .map(|e| e.expect("entry").path())
+            .collect();
+        files.sort();
+        for (f, p) in files.iter().enumerate() {
+            let mut v: Value =
+                serde_json::from_str(&std::fs::read_to_string(p).expect("json")).expect("JSON");
+            edit(c, f, &mut v);
+            std::fs::write(dst.join(p.file_name().expect("name")), v.to_string()).expect("write");
+        }
+    }
+    dir
+}
