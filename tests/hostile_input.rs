@@ -207,7 +207,7 @@ fn s3_empty_people_are_no_detection_in_check_refine_and_calibrate() {
     let kp = modified_copy(with_empty_people);
     let cal = demo_calibration();
     let note = "skipped 100 people with an empty pose_keypoints_2d";
-    run_captured(&[
+    let r = run_captured(&[
         "check",
         "--calibration",
         s(&cal),
@@ -215,8 +215,11 @@ fn s3_empty_people_are_no_detection_in_check_refine_and_calibrate() {
         s(kp.path()),
         "--layout",
         "body25b",
-    ])
-    .expect(0, &[note]);
+        "--json",
+    ]);
+    r.expect(0, &[note]);
+    let report: Value = serde_json::from_str(&r.stdout).expect("check's JSON");
+    assert_eq!(report["cameras"].as_array().map(Vec::len), Some(4));
     let out = tempfile::tempdir().expect("temp dir");
     let refined = out.path().join("refined");
     run_captured(&[

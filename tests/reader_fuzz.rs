@@ -113,7 +113,7 @@ fn numbers(b: &[u8]) -> Vec<(usize, usize)> {
 }
 
 /// Removes the `nth` (modulo their count) object key met depth first; `false` if none.
-fn drop_key(v: &mut serde_json::Value, nth: &mut usize, total: usize) -> bool {
+fn drop_key(v: &mut serde_json::Value, nth: &mut usize) -> bool {
     match v {
         serde_json::Value::Object(m) => {
             let keys: Vec<String> = m.keys().cloned().collect();
@@ -124,14 +124,14 @@ fn drop_key(v: &mut serde_json::Value, nth: &mut usize, total: usize) -> bool {
                 }
                 *nth -= 1;
                 if let Some(child) = m.get_mut(&k) {
-                    if drop_key(child, nth, total) {
+                    if drop_key(child, nth) {
                         return true;
                     }
                 }
             }
             false
         }
-        serde_json::Value::Array(a) => a.iter_mut().any(|x| drop_key(x, nth, total)),
+        serde_json::Value::Array(a) => a.iter_mut().any(|x| drop_key(x, nth)),
         _ => false,
     }
 }
@@ -199,7 +199,7 @@ fn apply(bytes: &[u8], muts: &[Mutation]) -> Vec<u8> {
                     let total = count_keys(&v);
                     if total > 0 {
                         let mut k = nth % total;
-                        drop_key(&mut v, &mut k, total);
+                        drop_key(&mut v, &mut k);
                         b = serde_json::to_vec(&v).unwrap_or_default();
                     }
                 }
