@@ -484,3 +484,76 @@ fn s5_intrinsics_with_a_focal_length_are_refused() {
     ))
     .expect(2, &["--intrinsics", "--focal-px"]);
 }
+
+#[test]
+fn s5_image_sizes_far_too_small_or_large_are_refused_before_any_geometry() {
+    let out = tempfile::tempdir().expect("temp dir");
+    let kp = demo_keypoints();
+    for (size, needle) in [
+        ("1x1", "lie outside the declared 1x1 image"),
+        (
+            "1088000x1920000",
+            "less than 1% of the declared 1088000x1920000 image",
+        ),
+    ] {
+        let mut a = calibrate_args(&kp, out.path(), &["--quiet"]);
+        let i = a.iter().position(|x| *x == "1088x1920").expect("size");
+        a[i] = size;
+        run_captured(&a).expect(2, &[needle, "--image-size", "camera 1", "cam1_json"]);
+    }
+    assert!(!out.path().join("report.json").exists());
+}
+
+#[test]
+fn s5_negated_coordinates_in_cam1_are_blamed_on_cam1() {
+    // The first 50 files of cam1 with every coordinate negated.
+    let kp = modified_copy(|c, f, v| {
+        if c == 0 && f < 50 {
+            if let Some(people) = v["people"].as_array_mut() {
+                for p in people {
+                    if let Some(k) = p["pose_keypoints_2d"].as_array_mut() {
+                        for (i, x) in k.iter_mut().enumerate() {
+                            if i % 3 != 2 {
+                                *x = serde_json::json!(-x.as_f64().unwrap_or(0.0));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    });
+    let out = tempfile::tempdir().expect("temp dir");
+    let r = run_captured(&calibrate_args(kp.path(), out.path(), &["--quiet"]));
+    r.expect(2, &["camera 1 (", "cam1_json", "--image-size"]);
+    assert!(!r.stderr.contains("cam3"), "{}", r.stderr);
+}
+
+#[test]
+fn s5_check_and_refine_test_the_keypoints_against_the_calibration_sizes() {
+    let work = tempfile::tempdir().expect("temp dir");
+    let mut rig = gcpose::io::calibration::read(&demo_calibration()).expect("demo rig");
+    for cam in rig.cameras.iter_mut() {
+        cam.image_size = [cam.image_size[1], cam.image_size[0]];
+    }
+    let cal = work.path().join("swapped.toml");
+    gcpose::io::calibration::write(&cal, &rig).expect("write");
+    let kp = demo_keypoints();
+    let needles = [
+        "camera 1",
+        "outside the declared 1920x1088 image",
+        "`size` entries of",
+    ];
+    run_captured(&["check", "--calibration", s(&cal), "--keypoints", s(&kp)]).expect(2, &needles);
+    run_captured(&[
+        "refine",
+        "--calibration",
+        s(&cal),
+        "--keypoints",
+        s(&kp),
+        "--layout",
+        "body25b",
+        "--out",
+        s(&work.path().join("out")),
+    ])
+    .expect(2, &needles);
+}

@@ -67,6 +67,16 @@ pub fn run(args: &CheckArgs) -> Result<(), Failure> {
             detections.camera_names().join(", ")
         )));
     }
+    // The keypoints must be pixels of the calibration's images (its `size` entries).
+    let sizes: Vec<[f64; 2]> = rig.cameras.iter().map(|c| c.image_size).collect();
+    detections.check_image_extent_from(
+        &sizes,
+        args.confidence,
+        &format!(
+            "the `size` entries of {} (matched to the camera folders in order)",
+            args.calibration.display()
+        ),
+    )?;
     let report = gcpose::check::check(&rig, &detections, &options)?;
     let text = if args.json {
         let out = JsonOutput {

@@ -252,6 +252,16 @@ pub fn run(args: &RefineArgs) -> Result<(), Failure> {
             detections.camera_names().join(", ")
         )));
     }
+    // The keypoints must be pixels of the calibration's images (its `size` entries).
+    let sizes: Vec<[f64; 2]> = rig.cameras.iter().map(|c| c.image_size).collect();
+    detections.check_image_extent_from(
+        &sizes,
+        args.confidence,
+        &format!(
+            "the `size` entries of {} (matched to the camera folders in order)",
+            args.calibration.display()
+        ),
+    )?;
     let subjects = select_subjects(&rig, &detections, args.confidence)?;
     let joints = layout.num_keypoints();
     let input: Detections = detections

@@ -103,33 +103,13 @@ pub struct Refinement {
     pub report: RefineReport,
 }
 
-/// The largest distance between two camera centres of `rig`, and whether the centres
-/// coincide: within 1e-9 of the rig's scale (its farthest centre from the origin, at least 1).
-fn centre_spread(rig: &Rig) -> (f64, bool) {
+/// The largest distance between two camera centres of `rig`.
+fn centre_spread(rig: &Rig) -> f64 {
     let centres: Vec<Vector3<f64>> = rig.cameras.iter().map(|c| c.pose.center()).collect();
-    let spread = centres
+    centres
         .iter()
         .flat_map(|a| centres.iter().map(move |b| (a - b).norm()))
-        .fold(0.0, f64::max);
-    let scale = centres.iter().map(|c| c.norm()).fold(1.0, f64::max);
-    (spread, spread <= 1e-9 * scale)
-}
-
-/// A rig of two or more cameras whose centres coincide has no baseline: no joint can be
-/// triangulated, whatever the detections.
-fn coincident_centres(rig: &Rig) -> Result<()> {
-    if rig.len() >= 2 && centre_spread(rig).1 {
-        let c = rig.cameras[0].pose.center();
-        return Err(Error::Degenerate(format!(
-            "the rig is degenerate: the centres of all {} cameras coincide (at {:.6}, {:.6}, \
-             {:.6}), so no joint can be triangulated; check the calibration's translations",
-            rig.len(),
-            c.x,
-            c.y,
-            c.z
-        )));
-    }
-    Ok(())
+        .fold(0.0, f64::max)
 }
 
 /// Refines `rig` on `detections[camera][frame][joint] = Some((pixel, confidence))`.
@@ -153,7 +133,9 @@ pub fn refine(
         )));
     }
     super::problem::validate_rig(rig)?;
-    coincident_centres(rig)?;
+    // Cameras that share one centre triangulate nothing: without this, a rig of identical
+    // cameras "refines" at an unchanged cost.
+    rig.check_baselines()?;
     let frames = detections.first().map_or(0, |d| d.len());
     for (c, d) in detections.iter().enumerate() {
         if d.len() != frames {
@@ -274,7 +256,7 @@ pub fn refine(
             let seen = kept.iter().filter(|o| o.len() >= options.min_views).count();
             if seen > 0 {
                 // Seen, yet no ray pair meets: the rig, not the detections, is at fault.
-                let (spread, _) = centre_spread(&rig_now);
+                let spread = centre_spread(&rig_now);
                 return Err(Error::Degenerate(format!(
                     "the rig is degenerate: {seen} joints are seen by at least {} cameras, but \
                      none triangulates (the camera centres are at most {spread:.3e} apart)",
