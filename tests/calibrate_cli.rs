@@ -853,9 +853,12 @@ fn a_known_height_gives_the_scale_in_every_layout() {
     }
 }
 
+/// A camera folder and which of its files (by position in sorted order) to remove.
+type FileDrop<'a> = (&'a str, fn(usize) -> bool);
+
 /// A copy of the demo's keypoints with the files of camera folder `cam` (e.g. `cam1_json`)
 /// removed where `drop(position in sorted order)` holds.
-fn thinned_copy(drops: &[(&str, fn(usize) -> bool)]) -> tempfile::TempDir {
+fn thinned_copy(drops: &[FileDrop]) -> tempfile::TempDir {
     let dir = tempfile::tempdir().expect("temp dir");
     for cam in ["cam1_json", "cam2_json", "cam3_json", "cam4_json"] {
         let src = root().join("pose").join(cam);

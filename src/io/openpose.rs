@@ -775,7 +775,7 @@ mod tests {
         let tmp = tempfile::tempdir().expect("tmp");
         // The reader refuses coordinates beyond MAX_PIXEL; detections built in code may hold
         // any, and the check counts them the same way.
-        let mut vals = vec![100.0, 100.0, 0.9].repeat(23);
+        let mut vals = [100.0, 100.0, 0.9].repeat(23);
         vals.extend([300.0, 200.0, 0.9]);
         vals.extend([MAX_PIXEL, -MAX_PIXEL, 0.9]);
         let text = format!("{{\"people\":[{}]}}", person(&vals));
