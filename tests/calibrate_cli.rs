@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{gcpose, stderr, trc_roughness};
+use common::{gcpose, modified_copy, stderr, trc_roughness};
 use gcpose::eval::compare_rigs;
 use gcpose::io::calibration;
 use serde_json::Value;
@@ -498,31 +498,6 @@ fn smoothness_at_the_given_frame_rate_smooths_the_joints_and_leaves_the_rig() {
     );
 }
 
-/// A copy of the demo's keypoints, modified by `edit(camera index, frame index, json)`.
-fn modified_copy(edit: impl Fn(usize, usize, &mut Value)) -> tempfile::TempDir {
-    let dir = tempfile::tempdir().expect("temp dir");
-    for (c, cam) in ["cam1_json", "cam2_json", "cam3_json", "cam4_json"]
-        .iter()
-        .enumerate()
-    {
-        let src = root().join("pose").join(cam);
-        let dst = dir.path().join(cam);
-        std::fs::create_dir_all(&dst).expect("mkdir");
-        let mut files: Vec<PathBuf> = std::fs::read_dir(&src)
-            .expect("dir")
-            .map(|e| e.expect("entry").path())
-            .collect();
-        files.sort();
-        for (f, p) in files.iter().enumerate() {
-            let mut v: Value =
-                serde_json::from_str(&std::fs::read_to_string(p).expect("json")).expect("JSON");
-            edit(c, f, &mut v);
-            std::fs::write(dst.join(p.file_name().expect("name")), v.to_string()).expect("write");
-        }
-    }
-    dir
-}
-
 fn assert_diagnosis(keypoints: &Path, needle: &str) {
     assert_diagnosis_with(keypoints, &[], needle);
 }
@@ -878,9 +853,12 @@ fn a_known_height_gives_the_scale_in_every_layout() {
     }
 }
 
+/// A camera folder and which of its files (by position in sorted order) to remove.
+type FileDrop<'a> = (&'a str, fn(usize) -> bool);
+
 /// A copy of the demo's keypoints with the files of camera folder `cam` (e.g. `cam1_json`)
 /// removed where `drop(position in sorted order)` holds.
-fn thinned_copy(drops: &[(&str, fn(usize) -> bool)]) -> tempfile::TempDir {
+fn thinned_copy(drops: &[FileDrop]) -> tempfile::TempDir {
     let dir = tempfile::tempdir().expect("temp dir");
     for cam in ["cam1_json", "cam2_json", "cam3_json", "cam4_json"] {
         let src = root().join("pose").join(cam);

@@ -11,7 +11,12 @@
 //!   matched to the calibration's tables by position. Hidden folders (`.name`) are skipped.
 //! - A camera's frames are its `*.json` files (hidden ones skipped); the frame number is the last run of digits in the
 //!   file name (`cam01.0042.json` is frame 42). Other files are ignored.
-//! - `0 0 0` is a missing keypoint (confidence 0).
+//! - `0 0 0` is a missing keypoint (confidence 0). A person whose `pose_keypoints_2d` is empty
+//!   (`[]`, as Pose2Sim's demo trials have next to real people) is no detection: skipped, and
+//!   counted in [`ReadNotes`].
+//! - A keypoint with confidence above 0 must be a pixel: finite, and within
+//!   [`MAX_PIXEL`] of the origin; anything else is an error naming the file, the person and
+//!   the keypoint (it would otherwise sink the whole calibration).
 //! - Only the frames that every camera has are kept; the others are counted in
 //!   [`Detections::dropped_frames`].
 //!
@@ -194,13 +199,54 @@ impl Detections {
     /// are not pixels of that image. The error names the camera, the declared size, the share
     /// outside and the keypoints' extent, and says to check `--image-size`
     /// ([`crate::calibrate::CalibrateOptions::image_sizes`]). Returns the extents otherwise.
+    ///
+    /// Also refused: a camera whose confident keypoints span less than
+    /// [`MIN_EXTENT_FRACTION`] of its declared image's larger side (a size far too large makes
+    /// a moving subject look static).
     pub fn check_image_extent(
         &self,
         sizes: &[[f64; 2]],
         confidence: f64,
     ) -> Result<Vec<ImageExtent>> {
+        self.check_image_extent_from(
+            sizes,
+            confidence,
+            "--image-size (given per camera as WxH, in the order of the camera folders)",
+        )
+    }
+
+    /// [`Detections::check_image_extent`] for sizes that come from `source` (named in the
+    /// error: `--image-size`, or the calibration's `size` entries for `check` and `refine`).
+    pub fn check_image_extent_from(
+        &self,
+        sizes: &[[f64; 2]],
+        confidence: f64,
+        source: &str,
+    ) -> Result<Vec<ImageExtent>> {
         let extents = self.image_extent(sizes, confidence)?;
         for (c, e) in extents.iter().enumerate() {
+            let span = (e.max[0] - e.min[0]).max(e.max[1] - e.min[1]);
+            let side = e.size[0].max(e.size[1]);
+            if e.keypoints >= MIN_EXTENT_KEYPOINTS
+                && span.is_finite()
+                && span < MIN_EXTENT_FRACTION * side
+            {
+                return Err(Error::Invalid(format!(
+                    "camera {} ({}): its {} confident keypoints span {span:.0} px (x {:.0} to \
+                     {:.0}, y {:.0} to {:.0}), less than {:.0}% of the declared {}x{} image: \
+                     check {source}",
+                    c + 1,
+                    self.cameras[c].folder.display(),
+                    e.keypoints,
+                    e.min[0],
+                    e.max[0],
+                    e.min[1],
+                    e.max[1],
+                    100.0 * MIN_EXTENT_FRACTION,
+                    e.size[0],
+                    e.size[1],
+                )));
+            }
             if e.outside as f64 > MAX_OUTSIDE_FRACTION * e.keypoints as f64 {
                 let extent = if e.min[0] <= e.max[0] {
                     format!(
@@ -211,7 +257,7 @@ impl Detections {
                     "none finite".to_string()
                 };
                 return Err(Error::Invalid(format!(
-                    "camera {} ({}): {} of its {} confident keypoints ({:.1}%) lie outside the declared {}x{} image{}; their extent is {extent}: check --image-size (given per camera as WxH, in the order of the camera folders)",
+                    "camera {} ({}): {} of its {} confident keypoints ({:.1}%) lie outside the declared {}x{} image{}; their extent is {extent}: check {source}",
                     c + 1,
                     self.cameras[c].folder.display(),
                     e.outside,
@@ -241,6 +287,17 @@ pub const IMAGE_MARGIN: f64 = 0.05;
 /// (8.5%) are outside (18% with no margin); with the right size, none.
 pub const MAX_OUTSIDE_FRACTION: f64 = 0.02;
 
+/// A camera's confident keypoints spanning less than this fraction of its declared image's
+/// larger side (over the whole sequence, every person) means the declared size is far too
+/// large: a person 1% of a 4K frame tall is 38 px, too small for any detector to place joints.
+/// The Pose2Sim demo's confident keypoints (above 0.3, every person) span 44-54% of their
+/// 1920 px side, per camera.
+pub const MIN_EXTENT_FRACTION: f64 = 0.01;
+
+/// The extent test of [`MIN_EXTENT_FRACTION`] needs this many confident keypoints in the camera
+/// (a camera that glimpses a few joints once says nothing about the image size).
+pub const MIN_EXTENT_KEYPOINTS: usize = 100;
+
 /// Where one camera's confident keypoints lie against its declared image
 /// ([`Detections::image_extent`]).
 #[derive(Clone, Debug, PartialEq)]
@@ -261,6 +318,33 @@ pub struct ImageExtent {
     pub max: [f64; 2],
 }
 
+/// The largest |x| or |y| of a detected keypoint, px: no camera has a million pixels across,
+/// so a coordinate beyond is a corrupt value, not a detection far outside the image.
+pub const MAX_PIXEL: f64 = 1e6;
+
+/// What [`read_folder_with_notes`] skipped without failing.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ReadNotes {
+    /// People with an empty `pose_keypoints_2d` (no detection), skipped.
+    pub empty_people: usize,
+    /// The first file that holds one.
+    pub first_empty: Option<PathBuf>,
+}
+
+impl ReadNotes {
+    /// One line per note, for the user (empty when there is nothing to say).
+    pub fn messages(&self) -> Vec<String> {
+        match &self.first_empty {
+            Some(first) if self.empty_people > 0 => vec![format!(
+                "skipped {} people with an empty pose_keypoints_2d (no detection; the first in {})",
+                self.empty_people,
+                first.display()
+            )],
+            _ => Vec::new(),
+        }
+    }
+}
+
 #[derive(Deserialize)]
 struct FrameJson {
     people: Vec<PersonJson>,
@@ -274,27 +358,54 @@ struct PersonJson {
 /// The frame number of a file name: the last run of ASCII digits before the extension
 /// (`cam01.0042.json` -> 42). `None` when there is no digit or the number overflows.
 pub fn frame_number(file_name: &str) -> Option<u64> {
+    parse_frame_number(file_name).ok()
+}
+
+/// [`frame_number`], with the reason when there is none.
+fn parse_frame_number(file_name: &str) -> std::result::Result<u64, String> {
     let stem = file_name
         .rsplit_once('.')
         .map_or(file_name, |(stem, _)| stem);
     let bytes = stem.as_bytes();
-    let end = bytes.iter().rposition(u8::is_ascii_digit)? + 1;
+    let end = bytes
+        .iter()
+        .rposition(u8::is_ascii_digit)
+        .ok_or("no frame number in the file name (expected e.g. cam01.0042.json)")?
+        + 1;
     let start = bytes[..end]
         .iter()
         .rposition(|b| !b.is_ascii_digit())
         .map_or(0, |i| i + 1);
-    stem[start..end].parse().ok()
+    let digits = &stem[start..end];
+    digits.parse().map_err(|_| {
+        format!(
+            "the frame number {digits} in the file name is too large (at most {})",
+            u64::MAX
+        )
+    })
 }
 
 /// Reads one OpenPose JSON file: the people and their `pose_keypoints_2d`. Each person must
-/// have a multiple of 3 values. Errors name the file and the person.
+/// have a multiple of 3 values, and each keypoint with a confidence above 0 must be a pixel
+/// (finite, within [`MAX_PIXEL`]); a person with no value at all is skipped (no detection).
+/// Errors name the file, the person and the keypoint.
 pub fn read_frame(path: &Path) -> Result<Vec<Person>> {
+    read_frame_counted(path).map(|(people, _)| people)
+}
+
+/// [`read_frame`], and the number of people skipped for an empty `pose_keypoints_2d`.
+fn read_frame_counted(path: &Path) -> Result<(Vec<Person>, usize)> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     let frame: FrameJson = serde_json::from_str(&text)
         .map_err(|e| Error::parse(path, format!("malformed OpenPose JSON: {e}")))?;
     let mut people = Vec::with_capacity(frame.people.len());
+    let mut empty = 0;
     for (i, p) in frame.people.into_iter().enumerate() {
         let v = p.pose_keypoints_2d;
+        if v.is_empty() {
+            empty += 1;
+            continue;
+        }
         if v.len() % 3 != 0 {
             return Err(Error::parse(
                 path,
@@ -304,7 +415,7 @@ pub fn read_frame(path: &Path) -> Result<Vec<Person>> {
                 ),
             ));
         }
-        let keypoints = v
+        let keypoints: Vec<Keypoint> = v
             .chunks_exact(3)
             .map(|t| Keypoint {
                 x: t[0],
@@ -312,9 +423,24 @@ pub fn read_frame(path: &Path) -> Result<Vec<Person>> {
                 confidence: t[2],
             })
             .collect();
+        for (k, kp) in keypoints.iter().enumerate() {
+            let pixel = |v: f64| v.is_finite() && v.abs() <= MAX_PIXEL;
+            if !kp.confidence.is_finite() || (kp.confidence > 0.0 && !(pixel(kp.x) && pixel(kp.y)))
+            {
+                return Err(Error::parse(
+                    path,
+                    format!(
+                        "people[{i}].pose_keypoints_2d keypoint {k}: ({:e}, {:e}) with confidence \
+                         {} is not a detection (a keypoint with a confidence above 0 needs \
+                         |x| and |y| at most {MAX_PIXEL:e} px)",
+                        kp.x, kp.y, kp.confidence
+                    ),
+                ));
+            }
+        }
         people.push(Person { keypoints });
     }
-    Ok(people)
+    Ok((people, empty))
 }
 
 /// Reads a keypoint folder (see the module documentation). With a `layout`, every person must
@@ -325,8 +451,18 @@ pub fn read_frame(path: &Path) -> Result<Vec<Person>> {
 /// subfolder; a camera subfolder holds no `.json` file; a file name without a frame number; two
 /// files with the same frame number; malformed JSON or a missing `people` field; a keypoint
 /// count that is not a multiple of 3 or disagrees with the layout or with the other files; no
-/// frame that every camera has.
+/// frame that every camera has. People with an empty `pose_keypoints_2d` are skipped:
+/// [`read_folder_with_notes`] counts them.
 pub fn read_folder(dir: &Path, layout: Option<Layout>) -> Result<Detections> {
+    read_folder_with_notes(dir, layout).map(|(d, _)| d)
+}
+
+/// [`read_folder`], and what it skipped without failing.
+pub fn read_folder_with_notes(
+    dir: &Path,
+    layout: Option<Layout>,
+) -> Result<(Detections, ReadNotes)> {
+    let mut notes = ReadNotes::default();
     let mut folders: Vec<(String, PathBuf)> = Vec::new();
     for entry in std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))? {
         let entry = entry.map_err(|e| Error::io(dir, e))?;
@@ -364,19 +500,18 @@ pub fn read_folder(dir: &Path, layout: Option<Layout>) -> Result<Detections> {
         let mut frames: BTreeMap<u64, Vec<Person>> = BTreeMap::new();
         let mut sources: BTreeMap<u64, PathBuf> = BTreeMap::new();
         for (name, path) in files {
-            let number = frame_number(&name).ok_or_else(|| {
-                Error::parse(
-                    &path,
-                    "no frame number in the file name (expected e.g. cam01.0042.json)",
-                )
-            })?;
+            let number = parse_frame_number(&name).map_err(|m| Error::parse(&path, m))?;
             if let Some(other) = sources.get(&number) {
                 return Err(Error::parse(
                     &path,
                     format!("frame {number} is also in {}", other.display()),
                 ));
             }
-            let people = read_frame(&path)?;
+            let (people, empty) = read_frame_counted(&path)?;
+            if empty > 0 {
+                notes.empty_people += empty;
+                notes.first_empty.get_or_insert_with(|| path.clone());
+            }
             for (i, person) in people.iter().enumerate() {
                 let n = person.keypoints.len();
                 let what = |m: String| {
@@ -431,14 +566,17 @@ pub fn read_folder(dir: &Path, layout: Option<Layout>) -> Result<Detections> {
                 .collect(),
         })
         .collect();
-    Ok(Detections {
-        folder: dir.to_path_buf(),
-        layout,
-        num_keypoints,
-        frames: common,
-        dropped_frames: dropped,
-        cameras,
-    })
+    Ok((
+        Detections {
+            folder: dir.to_path_buf(),
+            layout,
+            num_keypoints,
+            frames: common,
+            dropped_frames: dropped,
+            cameras,
+        },
+        notes,
+    ))
 }
 
 /// The folder of a camera's OpenPose files: `<camera>_json`.
@@ -603,10 +741,43 @@ mod tests {
     }
 
     #[test]
+    fn a_declared_image_far_larger_than_the_keypoints_is_refused() {
+        let d = read_folder(Path::new(DEMO), Some(Layout::Body25b)).expect("demo reads");
+        let spans: Vec<f64> = d
+            .image_extent(&[[1088.0, 1920.0]; 4], 0.3)
+            .expect("extents")
+            .iter()
+            .map(|e| (e.max[0] - e.min[0]).max(e.max[1] - e.min[1]) / 1920.0)
+            .collect();
+        // The demo's subject spans a large part of every image: far from the bound.
+        assert!(
+            spans.iter().all(|&s| s > 20.0 * MIN_EXTENT_FRACTION),
+            "{spans:?}"
+        );
+        let huge = [[1088e3, 1920e3]; 4];
+        let e = d
+            .check_image_extent_from(&huge, 0.3, "the `size` of cal.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("camera 1")
+                && e.contains("cam1_json")
+                && e.contains("less than 1% of the declared 1088000x1920000 image")
+                && e.contains("check the `size` of cal.toml"),
+            "{e}"
+        );
+        // Ten times the true size is still a plausible image: not refused.
+        assert!(d.check_image_extent(&[[10880.0, 19200.0]; 4], 0.3).is_ok());
+    }
+
+    #[test]
     fn non_finite_keypoints_count_as_outside_the_image() {
         let tmp = tempfile::tempdir().expect("tmp");
-        let mut vals = vec![100.0, 100.0, 0.9].repeat(24);
-        vals.extend([f64::MAX, -f64::MAX, 0.9]);
+        // The reader refuses coordinates beyond MAX_PIXEL; detections built in code may hold
+        // any, and the check counts them the same way.
+        let mut vals = [100.0, 100.0, 0.9].repeat(23);
+        vals.extend([300.0, 200.0, 0.9]);
+        vals.extend([MAX_PIXEL, -MAX_PIXEL, 0.9]);
         let text = format!("{{\"people\":[{}]}}", person(&vals));
         for f in 0..3 {
             write(tmp.path(), &format!("cam1_json/c.{f}.json"), &text);
@@ -614,7 +785,7 @@ mod tests {
         let d = read_folder(tmp.path(), None).expect("reads");
         let e = &d.image_extent(&[[640.0, 480.0]], 0.3).expect("one size")[0];
         assert_eq!((e.keypoints, e.outside), (75, 3));
-        assert_eq!(e.max, [f64::MAX, 100.0]);
+        assert_eq!(e.max, [MAX_PIXEL, 200.0]);
         let msg = d
             .check_image_extent(&[[640.0, 480.0]], 0.3)
             .unwrap_err()
@@ -742,6 +913,83 @@ mod tests {
             err.contains("2 keypoints, but layout coco17 has 17"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn empty_people_are_skipped_and_counted() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let one = person(&[1.0, 2.0, 0.9, 3.0, 4.0, 0.8]);
+        let empty = "{\"person_id\":[-1],\"pose_keypoints_2d\":[]}";
+        write(
+            dir.path(),
+            "a/a.0001.json",
+            &format!("{{\"people\":[{one}]}}"),
+        );
+        write(
+            dir.path(),
+            "b/b.0001.json",
+            &format!("{{\"people\":[{empty},{one},{empty}]}}"),
+        );
+        let (d, notes) =
+            read_folder_with_notes(dir.path(), None).expect("an empty person is no detection");
+        assert_eq!(d.cameras[1].frames[0].len(), 1);
+        assert_eq!(d.num_keypoints, 2);
+        assert_eq!(notes.empty_people, 2);
+        assert_eq!(
+            notes.first_empty.as_deref(),
+            Some(dir.path().join("b/b.0001.json").as_path())
+        );
+        let m = notes.messages().join("\n");
+        assert!(
+            m.contains("skipped 2 people") && m.contains("b.0001.json"),
+            "{m}"
+        );
+        // With a layout too: an empty person is not a person of 0 keypoints.
+        let err = read_folder(dir.path(), Some(Layout::Coco17))
+            .expect_err("2 != 17")
+            .to_string();
+        assert!(err.contains("a.0001.json"), "{err}");
+    }
+
+    #[test]
+    fn absurd_coordinates_and_overflowing_frame_numbers_are_named() {
+        let ok = format!(
+            "{{\"people\":[{}]}}",
+            person(&[1.0, 2.0, 0.9, 3.0, 4.0, 0.8])
+        );
+        for (rel, text, needle) in [
+            (
+                "b/b.0001.json",
+                "{\"people\":[{\"pose_keypoints_2d\":[1,2,0.9,1e300,-1e300,0.8]}]}",
+                "people[0].pose_keypoints_2d keypoint 1: (1e300, -1e300)",
+            ),
+            (
+                "b/b.0001.json",
+                "{\"people\":[{\"pose_keypoints_2d\":[1,2,0.9,1e12,3,0.8]}]}",
+                "keypoint 1: (1e12, 3e0)",
+            ),
+            (
+                "b/b.99999999999999999999999.json",
+                &ok,
+                "frame number 99999999999999999999999 in the file name is too large",
+            ),
+        ] {
+            let dir = tempfile::tempdir().expect("tmp");
+            write(dir.path(), "a/a.0001.json", &ok);
+            write(dir.path(), rel, text);
+            let err = read_folder(dir.path(), None).expect_err(needle).to_string();
+            let file = dir.path().join(rel).display().to_string();
+            assert!(err.contains(&file) && err.contains(needle), "{err}");
+        }
+        // A far-off coordinate of a missing keypoint (confidence 0) is never used: read.
+        let dir = tempfile::tempdir().expect("tmp");
+        write(dir.path(), "a/a.0001.json", &ok);
+        write(
+            dir.path(),
+            "b/b.0001.json",
+            "{\"people\":[{\"pose_keypoints_2d\":[1,2,0.9,1e300,3,0]}]}",
+        );
+        assert!(read_folder(dir.path(), None).is_ok());
     }
 
     #[test]

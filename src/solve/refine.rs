@@ -103,11 +103,22 @@ pub struct Refinement {
     pub report: RefineReport,
 }
 
+/// The largest distance between two camera centres of `rig`.
+fn centre_spread(rig: &Rig) -> f64 {
+    let centres: Vec<Vector3<f64>> = rig.cameras.iter().map(|c| c.pose.center()).collect();
+    centres
+        .iter()
+        .flat_map(|a| centres.iter().map(move |b| (a - b).norm()))
+        .fold(0.0, f64::max)
+}
+
 /// Refines `rig` on `detections[camera][frame][joint] = Some((pixel, confidence))`.
 ///
 /// Errors: invalid options; detections for a different number of cameras, or cameras with
 /// different numbers of frames; a non-finite pixel or confidence (naming camera, frame and
-/// joint); no joint seen by `min_views` cameras; a camera that sees no estimated joint.
+/// joint); a degenerate rig (camera centres that coincide, or joints seen by `min_views`
+/// cameras of which none triangulates); no joint seen by `min_views` cameras; a camera that
+/// sees no estimated joint.
 pub fn refine(
     rig: &Rig,
     detections: &[Vec<Vec<Option<Detection>>>],
@@ -242,6 +253,16 @@ pub fn refine(
             }
         }
         if blocks.is_empty() {
+            let seen = kept.iter().filter(|o| o.len() >= options.min_views).count();
+            if seen > 0 {
+                // Seen, yet no ray pair meets: the rig, not the detections, is at fault.
+                let spread = centre_spread(&rig_now);
+                return Err(Error::Degenerate(format!(
+                    "the rig is degenerate: {seen} joints are seen by at least {} cameras, but \
+                     none triangulates (the camera centres are at most {spread:.3e} apart)",
+                    options.min_views,
+                )));
+            }
             return Err(Error::Degenerate(format!(
                 "no joint is seen by at least {} cameras{}",
                 options.min_views,
