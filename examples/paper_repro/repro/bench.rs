@@ -16,6 +16,9 @@ use gcpose::synth::noise::{BodyParts, NoiseOptions, ViewDetections, detect_seque
 use nalgebra::Vector3;
 use std::path::{Path, PathBuf};
 
+/// True joints `[frame][joint]`, metres.
+pub type Joints = Vec<Vec<Vector3<f64>>>;
+
 /// The rig family a scene belongs to (the paper's two datasets).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Group {
@@ -359,7 +362,7 @@ fn user_h36m(
     subject: &str,
     frames: usize,
     quick: bool,
-) -> Result<Vec<(String, Vec<Vec<Vector3<f64>>>)>, String> {
+) -> Result<Vec<(String, Joints)>, String> {
     let poses = gcpose::datasets::h36m::H36mPoses3d::read(path)
         .and_then(|p| p.to_17_joints())
         .map_err(|e| format!("--h36m {}: {e}", path.display()))?;
@@ -386,7 +389,7 @@ fn user_h36m(
 /// The user's Panoptic sequence folder: `calibration_<name>.json` (its 4 HD evaluation views
 /// `00_03`, `00_06`, `00_12`, `00_13`, those of the usual 4-view protocol) and
 /// `hdPose3d_stage1_coco19/`, first body of each frame.
-fn user_panoptic(dir: &Path, frames: usize) -> Result<(Rig, Vec<Vec<Vector3<f64>>>), String> {
+fn user_panoptic(dir: &Path, frames: usize) -> Result<(Rig, Joints), String> {
     let bad = |e: String| format!("--panoptic {}: {e}", dir.display());
     let calib = std::fs::read_dir(dir)
         .map_err(|e| bad(e.to_string()))?
