@@ -4,7 +4,10 @@
 //!
 //! Learning is an optional refinement that feeds the classical solver and is measured against
 //! it. The models need libtorch and live behind the cargo feature `learned` (off by default);
-//! the data split in [`split`] is always compiled, so that benchmarks without the feature hold
-//! out the same rigs and motions.
+//! the data split in [`split`] and the scene generator in [`scenes`] are always compiled, so
+//! that benchmarks without the feature hold out the same rigs and motions and draw the same
+//! scenes.
 
+pub mod scenes;
 pub mod split;
+

@@ -27,13 +27,13 @@ pub const HELD_OUT_MOTIONS: [&str; 6] = ["01_01", "131_03", "05_02", "06_01", "1
 /// is held out.
 pub fn is_held_out_motion(path_or_stem: &str) -> bool {
     let stem = clip_stem(path_or_stem);
-    HELD_OUT_MOTIONS.iter().any(|m| stem == *m)
+    HELD_OUT_MOTIONS.contains(&stem)
 }
 
 /// Whether a motion file may be used in training: it names a training clip.
 pub fn is_training_motion(path_or_stem: &str) -> bool {
     let stem = clip_stem(path_or_stem);
-    TRAIN_MOTIONS.iter().any(|m| stem == *m)
+    TRAIN_MOTIONS.contains(&stem)
 }
 
 /// The CMU clip a file name stands for: `01_01` for `dir/01_01.bvh` and for
