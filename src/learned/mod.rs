@@ -11,3 +11,11 @@
 pub mod scenes;
 pub mod split;
 
+#[cfg(feature = "learned")]
+pub mod gc_loss;
+#[cfg(feature = "learned")]
+pub mod train;
+#[cfg(feature = "learned")]
+pub mod triangulation;
+#[cfg(feature = "learned")]
+pub mod ttr;

@@ -1,0 +1,652 @@
+//! Training of the TTR: a seeded loop over a [`SceneSource`], Adam written out here so that
+//! its moments go into the checkpoint (a resumed run continues exactly where it stopped), a
+//! held-out evaluation, and a manifest beside every weight file.
+//!
+//! Determinism. Step `s` trains on scenes `s k .. s k + k - 1` of the source (`k` =
+//! [`TrainOptions::scenes_per_step`]); weights start from [`init_weights`] with the seed; libtorch
+//! runs on one thread ([`train`] sets it). So a seed gives the same weights bit for bit, and a
+//! run resumed from a checkpoint gives the weights of the uninterrupted run (tested).
+//!
+//! Files. `--out W.safetensors` gets the weights (written atomically), `W.manifest.json` the
+//! manifest (command, seed, split, commit, configuration, options, metrics), and
+//! `W.ckpt.safetensors` with `W.ckpt.json` the checkpoint (weights, Adam moments, step),
+//! rewritten every [`TrainOptions::checkpoint_every`] steps and kept after the run, so that a
+//! longer run with the same options resumes from it.
+
+use super::scenes::{SceneOptions, SceneSource};
+use super::ttr::{self, Config, LossWeights, Targets, Ttr, Views};
+use crate::{Error, Result};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use tch::{Device, Tensor, nn};
+
+/// Options of a training run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainOptions {
+    /// The model.
+    pub config: Config,
+    /// The loss.
+    pub loss: LossWeights,
+    /// Optimizer steps. Default 2000.
+    pub steps: usize,
+    /// Seed of the weights' initialization and of the scenes. Default 0.
+    pub seed: u64,
+    /// Adam's learning rate (the paper's 4e-4; more suits short CPU runs). Default 1e-3.
+    pub learning_rate: f64,
+    /// Scenes whose gradients are summed per step. Default 4.
+    pub scenes_per_step: usize,
+    /// Steps between checkpoints. Default 100.
+    pub checkpoint_every: usize,
+    /// Held-out scenes of the final evaluation. Default 32.
+    pub eval_scenes: usize,
+}
+
+impl Default for TrainOptions {
+    fn default() -> Self {
+        Self {
+            config: Config::default(),
+            loss: LossWeights::default(),
+            steps: 2000,
+            seed: 0,
+            learning_rate: 1e-3,
+            scenes_per_step: 4,
+            checkpoint_every: 100,
+            eval_scenes: 32,
+        }
+    }
+}
+
+impl TrainOptions {
+    /// A valid configuration, at least one step and scene, a positive learning rate.
+    pub fn validate(&self) -> Result<()> {
+        self.config.validate()?;
+        if self.steps == 0 || self.scenes_per_step == 0 || self.checkpoint_every == 0 {
+            return Err(Error::Invalid(format!(
+                "train options: steps {}, scenes_per_step {} and checkpoint_every {} must be \
+                 at least 1",
+                self.steps, self.scenes_per_step, self.checkpoint_every
+            )));
+        }
+        if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
+            return Err(Error::Invalid(format!(
+                "train options: learning_rate {} must be positive",
+                self.learning_rate
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// One step's figures, for a progress bar.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct StepReport {
+    /// Steps done.
+    pub step: usize,
+    /// Of how many.
+    pub steps: usize,
+    /// Mean total loss over the step's scenes.
+    pub loss: f64,
+    /// Mean `L_POSE`.
+    pub pose: f64,
+    /// Mean `L_GC` per joint.
+    pub gc: f64,
+    /// Mean camera supervision.
+    pub camera: f64,
+    /// Steps skipped so far in this run (a non-finite loss or gradient).
+    pub skipped: usize,
+}
+
+/// The held-out figures of a model.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct HeldOutMetrics {
+    /// Scenes evaluated.
+    pub scenes: usize,
+    /// Mean training loss on them.
+    pub loss: f64,
+    /// Median over scenes of the worst camera rotation error, degrees (camera variants).
+    pub median_worst_rotation_deg: f64,
+    /// Median over scenes of the worst relative focal error.
+    pub median_worst_focal: f64,
+    /// Mean MPJPE of the TTR's own 3D joints, mm.
+    pub mean_mpjpe_mm: f64,
+    /// Fraction of scenes with worst rotation <= 2 degrees and worst focal <= 5 %.
+    pub success_rate: f64,
+}
+
+/// The manifest written beside a weight file.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Manifest {
+    /// `gcpose-ttr-weights`.
+    pub format: String,
+    /// The command line that produced the weights.
+    pub command: Vec<String>,
+    /// The seed.
+    pub seed: u64,
+    /// The git commit of the source (`GCPOSE_COMMIT` at build time, else `git rev-parse
+    /// HEAD` at run time, else `unknown`).
+    pub commit: String,
+    /// The training options (model configuration included).
+    pub options: TrainOptions,
+    /// The training data (the source's description: split, clips, rigs, options).
+    pub train_data: serde_json::Value,
+    /// The held-out data the metrics come from.
+    pub held_out_data: serde_json::Value,
+    /// Held-out figures of the final weights.
+    pub metrics: HeldOutMetrics,
+    /// Loss of the last step.
+    pub final_loss: f64,
+    /// The step a resumed run started from (0 for a fresh run).
+    pub resumed_from: usize,
+}
+
+/// Where the manifest of a weight file goes: `W.manifest.json` beside `W.safetensors`.
+pub fn manifest_path(weights: &Path) -> PathBuf {
+    weights.with_extension("manifest.json")
+}
+
+fn checkpoint_paths(weights: &Path) -> (PathBuf, PathBuf) {
+    (
+        weights.with_extension("ckpt.safetensors"),
+        weights.with_extension("ckpt.json"),
+    )
+}
+
+fn commit() -> String {
+    if let Some(c) = option_env!("GCPOSE_COMMIT") {
+        return c.to_string();
+    }
+    std::process::Command::new("git")
+        .args(["rev-parse", "HEAD"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// Adam (Kingma & Ba 2015, β = (0.9, 0.999), ε = 1e-8) over named variables, with its
+/// moments kept by name for checkpoints.
+struct Adam {
+    names: Vec<String>,
+    vars: Vec<Tensor>,
+    m: Vec<Tensor>,
+    v: Vec<Tensor>,
+    t: i64,
+    lr: f64,
+}
+
+impl Adam {
+    fn new(vs: &nn::VarStore, lr: f64) -> Self {
+        let mut named: Vec<(String, Tensor)> = vs.variables().into_iter().collect();
+        named.sort_by(|a, b| a.0.cmp(&b.0));
+        let (names, vars): (Vec<_>, Vec<_>) = named.into_iter().unzip();
+        let m = vars.iter().map(Tensor::zeros_like).collect();
+        let v = vars.iter().map(Tensor::zeros_like).collect();
+        Self {
+            names,
+            vars,
+            m,
+            v,
+            t: 0,
+            lr,
+        }
+    }
+
+    fn zero_grad(&mut self) {
+        for x in &mut self.vars {
+            let mut g = x.grad();
+            if g.defined() {
+                let _ = g.zero_();
+            }
+        }
+    }
+
+    /// The global norm of the gradients (`NaN` when one is not finite).
+    fn grad_norm(&self) -> f64 {
+        let mut sq = 0.0;
+        for x in &self.vars {
+            let g = x.grad();
+            if g.defined() {
+                sq += f64::try_from(g.square().sum(tch::Kind::Double)).unwrap_or(f64::NAN);
+            }
+        }
+        sq.sqrt()
+    }
+
+    /// Scales every gradient by `s`.
+    fn scale_grad(&mut self, s: f64) {
+        tch::no_grad(|| {
+            for x in &self.vars {
+                let mut g = x.grad();
+                if g.defined() {
+                    let _ = g.g_mul_scalar_(s);
+                }
+            }
+        });
+    }
+
+    fn step(&mut self) {
+        let (b1, b2, eps) = (0.9, 0.999, 1e-8);
+        self.t += 1;
+        let c1 = 1.0 - powi(b1, self.t);
+        let c2 = 1.0 - powi(b2, self.t);
+        tch::no_grad(|| {
+            for ((x, m), v) in self.vars.iter_mut().zip(&mut self.m).zip(&mut self.v) {
+                let g = x.grad();
+                if !g.defined() {
+                    continue;
+                }
+                let _ = m.g_mul_scalar_(b1).g_add_(&(&g * (1.0 - b1)));
+                let _ = v.g_mul_scalar_(b2).g_add_(&(g.square() * (1.0 - b2)));
+                let update = (&*m / c1) / ((&*v / c2).sqrt() + eps) * self.lr;
+                let _ = x.g_sub_(&update);
+            }
+        });
+    }
+
+    fn tensors(&self) -> Vec<(String, Tensor)> {
+        let mut out = Vec::new();
+        for (i, n) in self.names.iter().enumerate() {
+            out.push((format!("param/{n}"), self.vars[i].detach()));
+            out.push((format!("adam_m/{n}"), self.m[i].shallow_clone()));
+            out.push((format!("adam_v/{n}"), self.v[i].shallow_clone()));
+        }
+        out
+    }
+
+    fn restore(&mut self, saved: &[(String, Tensor)], t: i64) -> Result<()> {
+        let find = |key: String| {
+            saved
+                .iter()
+                .find(|(n, _)| *n == key)
+                .map(|(_, t)| t.shallow_clone())
+                .ok_or_else(|| Error::Invalid(format!("checkpoint lacks tensor `{key}`")))
+        };
+        for i in 0..self.names.len() {
+            let n = &self.names[i];
+            let (p, m, v) = (
+                find(format!("param/{n}"))?,
+                find(format!("adam_m/{n}"))?,
+                find(format!("adam_v/{n}"))?,
+            );
+            if p.size() != self.vars[i].size() {
+                return Err(Error::Invalid(format!(
+                    "checkpoint tensor `{n}` has shape {:?}, the model {:?}",
+                    p.size(),
+                    self.vars[i].size()
+                )));
+            }
+            tch::no_grad(|| self.vars[i].copy_(&p));
+            self.m[i] = m;
+            self.v[i] = v;
+        }
+        self.t = t;
+        Ok(())
+    }
+}
+
+/// Initializes every weight from a `ChaCha8Rng` seeded with `seed` (not from libtorch's
+/// global generator, which other threads of the process may draw from), variables in name
+/// order: matrices `U(±1/√fan_in)` (PyTorch's default bound for linear layers; the joint
+/// embedding included), vectors `U(±0.02)` (biases and the query tokens), layer norms at
+/// weight 1 and bias 0, the shared `K` at its prior.
+pub fn init_weights(vs: &nn::VarStore, seed: u64) {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut named: Vec<(String, Tensor)> = vs.variables().into_iter().collect();
+    named.sort_by(|a, b| a.0.cmp(&b.0));
+    for (name, mut t) in named {
+        if name.ends_with("k_shared") || name.split('.').any(|p| p.starts_with("ln")) {
+            continue;
+        }
+        let size = t.size();
+        let n: i64 = size.iter().product();
+        let bound = match size.as_slice() {
+            [_, fan_in] => 1.0 / (*fan_in as f64).sqrt(),
+            _ => 0.02,
+        };
+        let v: Vec<f32> = (0..n)
+            .map(|_| rng.random_range(-bound..bound) as f32)
+            .collect();
+        tch::no_grad(|| t.copy_(&Tensor::from_slice(&v).reshape(size.as_slice())));
+    }
+}
+
+/// Largest global gradient norm of a step; larger ones are scaled down to it.
+pub const MAX_GRAD_NORM: f64 = 5.0;
+
+fn powi(b: f64, t: i64) -> f64 {
+    b.powi(t as i32)
+}
+
+#[derive(Serialize, Deserialize)]
+struct CheckpointState {
+    step: usize,
+    options: TrainOptions,
+    last_loss: f64,
+}
+
+/// The loss and figures of one scene (forward and loss, no backward).
+fn scene_loss(
+    model: &Ttr,
+    source: &dyn SceneSource,
+    index: u64,
+    w: &LossWeights,
+) -> Result<(ttr::Loss, Views, Targets, ttr::Output)> {
+    let scene = source.scene(index)?;
+    let views = Views::from_scene(&scene)?;
+    let targets = Targets::from_scene(&scene)?;
+    let out = model.forward(&views);
+    let l = ttr::loss(&out, &views, &targets, w, index);
+    Ok((l, views, targets, out))
+}
+
+/// Evaluates `model` on the first `scenes` scenes of `source`.
+pub fn evaluate(
+    model: &Ttr,
+    source: &dyn SceneSource,
+    scenes: usize,
+    w: &LossWeights,
+) -> Result<HeldOutMetrics> {
+    let mut rot = Vec::new();
+    let mut foc = Vec::new();
+    let (mut mpjpe, mut loss, mut ok) = (0.0, 0.0, 0usize);
+    tch::no_grad(|| -> Result<()> {
+        for i in 0..scenes as u64 {
+            let (l, views, targets, out) = scene_loss(model, source, i, w)?;
+            loss += f64::try_from(&l.total).unwrap_or(f64::NAN);
+            let e = ttr::camera_errors(&out, &views, &targets).unwrap_or_default();
+            mpjpe += e.mpjpe_mm;
+            if model.config().variant.predicts_cameras() {
+                rot.push(e.worst_rotation_deg);
+                foc.push(e.worst_focal);
+                ok += (e.worst_rotation_deg <= 2.0 && e.worst_focal <= 0.05) as usize;
+            }
+        }
+        Ok(())
+    })?;
+    let median = |v: &mut Vec<f64>| {
+        if v.is_empty() {
+            return f64::NAN;
+        }
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let n = scenes.max(1) as f64;
+    Ok(HeldOutMetrics {
+        scenes,
+        loss: loss / n,
+        median_worst_rotation_deg: median(&mut rot),
+        median_worst_focal: median(&mut foc),
+        mean_mpjpe_mm: mpjpe / n,
+        success_rate: ok as f64 / n,
+    })
+}
+
+/// Trains a TTR on `train` and writes `out` (weights), its manifest and checkpoints; resumes
+/// from `out`'s checkpoint when one with the same options (but for the step count) exists.
+/// `progress` is called after every step. Errors name the file that cannot be written.
+pub fn train(
+    options: &TrainOptions,
+    train: &dyn SceneSource,
+    held_out: &dyn SceneSource,
+    out: &Path,
+    command: Vec<String>,
+    mut progress: impl FnMut(&StepReport),
+) -> Result<Manifest> {
+    options.validate()?;
+    tch::set_num_threads(1);
+    let vs = nn::VarStore::new(Device::Cpu);
+    let model = Ttr::new(&vs.root(), options.config)?;
+    init_weights(&vs, options.seed);
+    let mut adam = Adam::new(&vs, options.learning_rate);
+    let (ckpt, ckpt_json) = checkpoint_paths(out);
+    let mut start = 0;
+    let mut last = StepReport::default();
+    if let Ok(text) = std::fs::read_to_string(&ckpt_json) {
+        let state: CheckpointState =
+            serde_json::from_str(&text).map_err(|e| Error::parse(&ckpt_json, e.to_string()))?;
+        let same = TrainOptions {
+            steps: options.steps,
+            ..state.options.clone()
+        };
+        if same == *options && state.step <= options.steps {
+            let saved =
+                Tensor::read_safetensors(&ckpt).map_err(|e| Error::parse(&ckpt, e.to_string()))?;
+            adam.restore(&saved, state.step as i64)?;
+            start = state.step;
+            last.loss = state.last_loss;
+        } else {
+            return Err(Error::Invalid(format!(
+                "{} holds a checkpoint of other training options (or more steps); remove it \
+                 or choose another --out",
+                ckpt_json.display()
+            )));
+        }
+    }
+    let k = options.scenes_per_step;
+    let mut skipped = 0;
+    for step in start..options.steps {
+        adam.zero_grad();
+        let mut r = StepReport {
+            step: step + 1,
+            steps: options.steps,
+            ..StepReport::default()
+        };
+        for i in 0..k {
+            let index = (step * k + i) as u64;
+            let (l, ..) = scene_loss(&model, train, index, &options.loss)?;
+            let total = &l.total / k as f64;
+            r.loss += f64::try_from(&total).unwrap_or(f64::NAN);
+            r.pose += l.pose / k as f64;
+            r.gc += l.gc / k as f64;
+            r.camera += l.camera / k as f64;
+            total.backward();
+        }
+        // A step whose loss or gradient is not finite (the triangulation's eigenvectors are
+        // ill-determined when two eigenvalues meet) is skipped; gradients are clipped to
+        // MAX_GRAD_NORM.
+        let norm = adam.grad_norm();
+        if r.loss.is_finite() && norm.is_finite() {
+            if norm > MAX_GRAD_NORM {
+                adam.scale_grad(MAX_GRAD_NORM / norm);
+            }
+            adam.step();
+        } else {
+            skipped += 1;
+            if skipped > options.steps / 10 + 5 {
+                return Err(Error::Degenerate(format!(
+                    "training diverged: {skipped} steps with a non-finite loss or gradient, the \
+                     last at step {} (loss {}, gradient norm {norm})",
+                    step + 1,
+                    r.loss
+                )));
+            }
+        }
+        r.skipped = skipped;
+        last = r;
+        progress(&r);
+        if (step + 1) % options.checkpoint_every == 0 || step + 1 == options.steps {
+            write_checkpoint(&adam, options, step + 1, r.loss, &ckpt, &ckpt_json)?;
+        }
+    }
+    let metrics = evaluate(&model, held_out, options.eval_scenes, &options.loss)?;
+    let manifest = Manifest {
+        format: "gcpose-ttr-weights".into(),
+        command,
+        seed: options.seed,
+        commit: commit(),
+        options: options.clone(),
+        train_data: train.describe(),
+        held_out_data: held_out.describe(),
+        metrics,
+        final_loss: last.loss,
+        resumed_from: start,
+    };
+    save_weights(&vs, out)?;
+    let text = serde_json::to_string_pretty(&manifest)
+        .map_err(|e| Error::Invalid(format!("manifest: {e}")))?;
+    crate::io::write_atomic(&manifest_path(out), text.as_bytes())?;
+    Ok(manifest)
+}
+
+fn write_checkpoint(
+    adam: &Adam,
+    options: &TrainOptions,
+    step: usize,
+    loss: f64,
+    ckpt: &Path,
+    ckpt_json: &Path,
+) -> Result<()> {
+    let tmp = ckpt.with_extension("tmp.safetensors");
+    Tensor::write_safetensors(&adam.tensors(), &tmp)
+        .map_err(|e| Error::Invalid(format!("cannot write {}: {e}", tmp.display())))?;
+    std::fs::rename(&tmp, ckpt).map_err(|e| Error::io(ckpt, e))?;
+    let state = CheckpointState {
+        step,
+        options: options.clone(),
+        last_loss: loss,
+    };
+    let text = serde_json::to_string_pretty(&state)
+        .map_err(|e| Error::Invalid(format!("checkpoint: {e}")))?;
+    crate::io::write_atomic(ckpt_json, text.as_bytes())
+}
+
+fn save_weights(vs: &nn::VarStore, out: &Path) -> Result<()> {
+    let tmp = out.with_extension("tmp.safetensors");
+    vs.save(&tmp)
+        .map_err(|e| Error::Invalid(format!("cannot write {}: {e}", tmp.display())))?;
+    std::fs::rename(&tmp, out).map_err(|e| Error::io(out, e))
+}
+
+/// A trained TTR with its manifest.
+pub struct Trained {
+    /// The weights (keep alive while the model is used).
+    pub vs: nn::VarStore,
+    /// The model.
+    pub model: Ttr,
+    /// The manifest read beside the weights.
+    pub manifest: Manifest,
+}
+
+/// Loads weights written by [`train`] and the manifest beside them. Errors name the file.
+pub fn load(weights: &Path) -> Result<Trained> {
+    let mpath = manifest_path(weights);
+    let text = std::fs::read_to_string(&mpath).map_err(|e| Error::io(&mpath, e))?;
+    let manifest: Manifest =
+        serde_json::from_str(&text).map_err(|e| Error::parse(&mpath, e.to_string()))?;
+    let mut vs = nn::VarStore::new(Device::Cpu);
+    let model = Ttr::new(&vs.root(), manifest.options.config)?;
+    vs.load(weights)
+        .map_err(|e| Error::parse(weights, e.to_string()))?;
+    Ok(Trained {
+        vs,
+        model,
+        manifest,
+    })
+}
+
+/// The scene options of the shipped weights' held-out metric (what [`train`] evaluates on
+/// unless told otherwise): the defaults of [`SceneOptions`].
+pub fn held_out_scene_options() -> SceneOptions {
+    SceneOptions::default()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::learned::scenes::{Split, SyntheticScenes, motion_dir_for_tests};
+
+    fn small() -> TrainOptions {
+        TrainOptions {
+            config: Config {
+                dim: 16,
+                heads: 2,
+                blocks: 1,
+                hidden: 16,
+                ..Config::default()
+            },
+            steps: 6,
+            scenes_per_step: 2,
+            checkpoint_every: 3,
+            eval_scenes: 2,
+            seed: 5,
+            ..TrainOptions::default()
+        }
+    }
+
+    fn weights_of(path: &Path) -> Vec<(String, Vec<f32>)> {
+        let mut v: Vec<(String, Vec<f32>)> = Tensor::read_safetensors(path)
+            .unwrap()
+            .into_iter()
+            .map(|(n, t)| (n, Vec::<f32>::try_from(t.flatten(0, -1)).unwrap()))
+            .collect();
+        v.sort_by(|a, b| a.0.cmp(&b.0));
+        v
+    }
+
+    #[test]
+    fn training_is_deterministic_and_resumes_exactly() {
+        let Some(dir) = motion_dir_for_tests() else {
+            return;
+        };
+        let tr = SyntheticScenes::new(Split::Train, &dir, SceneOptions::default(), 5).unwrap();
+        let ho = SyntheticScenes::new(Split::HeldOut, &dir, SceneOptions::default(), 5).unwrap();
+        let tmp = tempfile::tempdir().unwrap();
+        let a = tmp.path().join("a.safetensors");
+        let b = tmp.path().join("b.safetensors");
+        let ma = train(&small(), &tr, &ho, &a, vec!["test".into()], |_| {}).unwrap();
+        // b: 3 steps, then resumed to 6.
+        let three = TrainOptions {
+            steps: 3,
+            ..small()
+        };
+        train(&three, &tr, &ho, &b, vec!["test".into()], |_| {}).unwrap();
+        let mb = train(&small(), &tr, &ho, &b, vec!["test".into()], |_| {}).unwrap();
+        assert_eq!(mb.resumed_from, 3);
+        assert_eq!(weights_of(&a), weights_of(&b));
+        assert_eq!(ma.final_loss, mb.final_loss);
+        assert_eq!(ma.metrics, mb.metrics);
+        // The manifest is there and the weights load back to the same metric.
+        let loaded = load(&a).unwrap();
+        assert_eq!(loaded.manifest.seed, 5);
+        let m = evaluate(&loaded.model, &ho, 2, &small().loss).unwrap();
+        assert_eq!(m, ma.metrics);
+        // Other options do not silently resume a foreign checkpoint.
+        let other = TrainOptions { seed: 6, ..small() };
+        let e = train(&other, &tr, &ho, &a, vec![], |_| {})
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("checkpoint"), "{e}");
+    }
+
+    #[test]
+    fn a_few_steps_lower_the_training_loss() {
+        let Some(dir) = motion_dir_for_tests() else {
+            return;
+        };
+        let tr = SyntheticScenes::new(Split::Train, &dir, SceneOptions::default(), 9).unwrap();
+        let ho = SyntheticScenes::new(Split::HeldOut, &dir, SceneOptions::default(), 9).unwrap();
+        let tmp = tempfile::tempdir().unwrap();
+        let opts = TrainOptions {
+            steps: 40,
+            checkpoint_every: 40,
+            learning_rate: 3e-3,
+            ..small()
+        };
+        let mut losses = Vec::new();
+        train(
+            &opts,
+            &tr,
+            &ho,
+            &tmp.path().join("w.safetensors"),
+            vec![],
+            |r| losses.push(r.loss),
+        )
+        .unwrap();
+        let first: f64 = losses[..10].iter().sum::<f64>() / 10.0;
+        let last: f64 = losses[30..].iter().sum::<f64>() / 10.0;
+        assert!(last < first, "loss {first} -> {last}");
+    }
+}

@@ -1,0 +1,215 @@
+//! Iskakov's confidence-weighted algebraic triangulation in tch tensors, batched and
+//! differentiable (Iskakov et al., "Learnable Triangulation of Human Pose", ICCV 2019, sec.
+//! 3.1): the tensor twin of [`crate::triangulation::algebraic`].
+//!
+//! Per joint and view the two DLT rows `u p3 - p1`, `v p3 - p2` are scaled to unit norm (as
+//! [`crate::triangulation::dlt`] does, for invariance to the scale of each `P`) and multiplied
+//! by the view's weight; `X` is the eigenvector of the smallest eigenvalue of `AᵀA` (the right
+//! singular vector of `A` of its smallest singular value), from `linalg_eigh`, whose gradient
+//! is defined while the two smallest eigenvalues differ (a point seen by two or more views in
+//! general position). A weight of 0 removes a view.
+
+use tch::Tensor;
+
+/// Floor of a DLT row's norm (a row of zeros stays zero instead of becoming NaN).
+const ROW_FLOOR: f64 = 1e-12;
+
+/// Triangulated points `[B, N, 3]` from cameras `p` `[B, C, 3, 4]`, pixels `[B, C, N, 2]`
+/// (in the coordinates `p` maps to) and weights `[B, C, N]` (Iskakov's confidences; 0 for a
+/// missing detection). Joints with fewer than two weighted views get an arbitrary point: mask
+/// them out downstream.
+pub fn triangulate(p: &Tensor, pixels: &Tensor, weights: &Tensor) -> Tensor {
+    let s = p.size();
+    let (b, c) = (s[0], s[1]);
+    let n = pixels.size()[2];
+    let p = p.unsqueeze(2); // [B, C, 1, 3, 4]
+    let p3 = p.select(-2, 2); // [B, C, 1, 4]
+    let rows: Vec<Tensor> = (0..2)
+        .map(|r| pixels.select(-1, r).unsqueeze(-1) * &p3 - p.select(-2, r)) // [B, C, N, 4]
+        .collect();
+    let a = Tensor::stack(&rows, 3); // [B, C, N, 2, 4]
+    let norm = a
+        .square()
+        .sum_dim_intlist([-1i64].as_slice(), true, None)
+        .sqrt()
+        .clamp_min(ROW_FLOOR);
+    let a = a / norm * weights.unsqueeze(-1).unsqueeze(-1);
+    let a = a.permute([0, 2, 1, 3, 4]).reshape([b, n, 2 * c, 4]); // [B, N, 2C, 4]
+    // Non-finite entries (from cameras a diverging model predicts) become zero rows rather
+    // than failing the eigensolver.
+    let a = a.nan_to_num(0.0, 0.0, 0.0);
+    let ata = a.transpose(-1, -2).matmul(&a); // [B, N, 4, 4]
+    let (_, vecs) = ata.linalg_eigh("L"); // ascending eigenvalues, vectors in columns
+    let h = vecs.select(-1, 0); // [B, N, 4]
+    // A point at infinity (w ~ 0) is kept finite, far away on its side: the loss then sees
+    // a large but finite error instead of a NaN.
+    let w = h.narrow(-1, 3, 1);
+    let side = w.ge(0.0).to_kind(w.kind()) * 2.0 - 1.0;
+    let w = w.abs().clamp_min(W_FLOOR) * side;
+    h.narrow(-1, 0, 3) / w
+}
+
+/// Smallest `|w|` of the homogeneous solution divided by (a point at `1 / W_FLOOR` of the
+/// unit of `X` or nearer).
+const W_FLOOR: f64 = 1e-6;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::{Camera, Intrinsics, Pose};
+    use crate::learned::gc_loss::tensor_from_matrix;
+    use crate::triangulation::algebraic;
+    use nalgebra::{Vector2, Vector3};
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+    use tch::Kind;
+
+    fn rig() -> Vec<Camera> {
+        (0..4)
+            .map(|i| {
+                let a = 0.4 + i as f64 * 1.3;
+                let eye = Vector3::new(4.5 * a.cos(), 4.5 * a.sin(), 1.6);
+                let pose =
+                    Pose::look_at(&eye, &Vector3::new(0.0, 0.0, 1.0), &Vector3::z()).unwrap();
+                Camera::new(
+                    format!("c{i}"),
+                    Intrinsics::new(1100.0 + 40.0 * i as f64, 520.0, 480.0),
+                    pose,
+                    [1000.0, 1000.0],
+                )
+            })
+            .collect()
+    }
+
+    /// Noisy pixels and confidences of `n` joints; view `c` misses joint `j` when `j % 5 == c`.
+    fn observations(
+        cams: &[Camera],
+        n: usize,
+        seed: u64,
+    ) -> (Vec<Vector3<f64>>, Vec<Vec<Vector2<f64>>>, Vec<Vec<f64>>) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let pts: Vec<Vector3<f64>> = (0..n)
+            .map(|_| {
+                Vector3::new(
+                    rng.random_range(-0.4..0.4),
+                    rng.random_range(-0.4..0.4),
+                    rng.random_range(0.1..1.9),
+                )
+            })
+            .collect();
+        let mut px = Vec::new();
+        let mut w = Vec::new();
+        for (c, cam) in cams.iter().enumerate() {
+            px.push(
+                pts.iter()
+                    .map(|x| {
+                        cam.project(x)
+                            + Vector2::new(rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0))
+                    })
+                    .collect(),
+            );
+            w.push(
+                (0..n)
+                    .map(|j| {
+                        if j % 5 == c {
+                            0.0
+                        } else {
+                            rng.random_range(0.2..1.0)
+                        }
+                    })
+                    .collect(),
+            );
+        }
+        (pts, px, w)
+    }
+
+    fn tensors(
+        cams: &[Camera],
+        px: &[Vec<Vector2<f64>>],
+        w: &[Vec<f64>],
+    ) -> (Tensor, Tensor, Tensor) {
+        let c = cams.len() as i64;
+        let n = px[0].len() as i64;
+        let p = Tensor::stack(
+            &cams
+                .iter()
+                .map(|c| tensor_from_matrix(&c.projection_matrix()))
+                .collect::<Vec<_>>(),
+            0,
+        )
+        .unsqueeze(0);
+        let flat: Vec<f64> = px.iter().flatten().flat_map(|v| [v.x, v.y]).collect();
+        let ws: Vec<f64> = w.iter().flatten().copied().collect();
+        (
+            p,
+            Tensor::from_slice(&flat).view([1, c, n, 2]),
+            Tensor::from_slice(&ws).view([1, c, n]),
+        )
+    }
+
+    #[test]
+    fn matches_the_f64_algebraic_triangulation() {
+        let cams = rig();
+        let (truth, px, w) = observations(&cams, 12, 0x7a1);
+        let (p, x, wt) = tensors(&cams, &px, &w);
+        let got = Vec::<f64>::try_from(triangulate(&p, &x, &wt).flatten(0, -1)).unwrap();
+        let refs: Vec<&Camera> = cams.iter().collect();
+        for j in 0..12 {
+            let pix: Vec<Vector2<f64>> = px.iter().map(|v| v[j]).collect();
+            let conf: Vec<f64> = w.iter().map(|v| v[j]).collect();
+            let want = algebraic::triangulate(&refs, &pix, &conf, 0.0).unwrap();
+            let g = Vector3::new(got[3 * j], got[3 * j + 1], got[3 * j + 2]);
+            assert!((g - want).norm() < 1e-6 * want.norm(), "{j}: {g} vs {want}");
+            // Noise of 3 px moves the point by millimetres, not metres.
+            assert!((g - truth[j]).norm() < 0.05);
+        }
+        // The weights matter: uniform weights give another point.
+        let ones = Tensor::ones_like(&wt);
+        let plain = Vec::<f64>::try_from(triangulate(&p, &x, &ones).flatten(0, -1)).unwrap();
+        assert!((plain[0] - got[0]).abs() + (plain[1] - got[1]).abs() > 1e-7);
+    }
+
+    #[test]
+    fn gradient_matches_central_differences() {
+        let cams = rig();
+        let (_, px, w) = observations(&cams, 4, 0x7a2);
+        let (p, x, wt) = tensors(&cams, &px, &w);
+        // A fixed random linear functional of the points, differentiated w.r.t. pixels,
+        // weights and cameras.
+        let dir = Tensor::from_slice(&[
+            0.3, -1.1, 0.7, 0.2, 0.9, -0.4, 1.3, 0.5, -0.8, 0.1, 0.6, -1.2,
+        ])
+        .view([1, 4, 3]);
+        let f =
+            |p: &Tensor, x: &Tensor, w: &Tensor| (triangulate(p, x, w) * &dir).sum(Kind::Double);
+        for which in 0..3 {
+            let inputs = [&p, &x, &wt];
+            let v = inputs[which].detach().copy().set_requires_grad(true);
+            let args = |t: &Tensor| -> [Tensor; 3] {
+                let mut a = [p.shallow_clone(), x.shallow_clone(), wt.shallow_clone()];
+                a[which] = t.shallow_clone();
+                a
+            };
+            let [a0, a1, a2] = args(&v);
+            f(&a0, &a1, &a2).backward();
+            let g = Vec::<f64>::try_from(v.grad().flatten(0, -1)).unwrap();
+            let base = Vec::<f64>::try_from(inputs[which].flatten(0, -1)).unwrap();
+            let scale = g.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            assert!(scale > 0.0);
+            let mut worst: f64 = 0.0;
+            for i in (0..base.len()).step_by(3) {
+                let h = 1e-6 * base[i].abs().max(1.0);
+                let eval = |d: f64| {
+                    let mut b = base.clone();
+                    b[i] += d;
+                    let t = Tensor::from_slice(&b).view(inputs[which].size().as_slice());
+                    let [a0, a1, a2] = args(&t);
+                    f(&a0, &a1, &a2).double_value(&[])
+                };
+                let fd = (eval(h) - eval(-h)) / (2.0 * h);
+                worst = worst.max((fd - g[i]).abs() / scale);
+            }
+            assert!(worst < 1e-5, "input {which}: worst relative error {worst}");
+        }
+    }
+}
