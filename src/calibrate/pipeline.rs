@@ -7,7 +7,7 @@ use super::structure::{Points, StructureReport, observation, triangulate_all, tr
 use super::subject::{consistent_tracks, motion_extent, second_tracks, track_subjects};
 use super::world_frame::{self, BodyModel, WorldFrameReport};
 use super::{InitialRigReport, initial_rig};
-use crate::camera::{Intrinsics, Rig};
+use crate::camera::{Camera, Intrinsics, Rig};
 use crate::io::openpose::Detections;
 use crate::robust::loss::Loss;
 use crate::solve::{
@@ -97,6 +97,11 @@ pub struct CalibrateOptions {
     pub focal_uncertainty: bool,
     /// Seed of every random choice (RANSAC). Default 0.
     pub seed: u64,
+    /// A candidate initial rig from elsewhere (`calibrate --init ttr`: the TTR's), named:
+    /// scored with the classical candidates of stage 4 by the same multi-view score, the
+    /// better one starts the bundle adjustment ([`InitializationReport`]). Its scale and
+    /// world frame do not matter. Default none.
+    pub initial_candidate: Option<(String, Rig)>,
 }
 
 impl CalibrateOptions {
@@ -122,6 +127,7 @@ impl CalibrateOptions {
             free_k1: false,
             body: None,
             seed: 0,
+            initial_candidate: None,
         }
     }
 
@@ -383,6 +389,9 @@ pub struct CalibrationReport {
     pub focal_uncertainty: Vec<FocalUncertainty>,
     /// Stage 4: relative poses and the rotation-averaging certificate.
     pub initial_rig: Option<InitialRigReport>,
+    /// Stage 4, when [`CalibrateOptions::initial_candidate`] was given: which initial rig
+    /// won and why.
+    pub initialization: Option<InitializationReport>,
     /// Stage 5: triangulation.
     pub structure: Option<StructureReport>,
     /// Stage 6: left/right label swaps repaired between the two bundle-adjustment passes.
@@ -408,6 +417,20 @@ pub struct CalibrationReport {
     pub hints: Vec<String>,
     /// Wall time of the whole run, seconds.
     pub time_s: f64,
+}
+
+/// Which initial rig started the bundle adjustment, when another candidate was given.
+#[derive(Clone, Debug, Serialize)]
+pub struct InitializationReport {
+    /// `classical` or the candidate's name (`ttr`).
+    pub chosen: String,
+    /// The classical rig's multi-view score (median reprojection px), `None` when stage 4
+    /// found no classical rig.
+    pub classical_score_px: Option<f64>,
+    /// The candidate's score, `None` when its joints do not triangulate in three views.
+    pub candidate_score_px: Option<f64>,
+    /// Why, in words.
+    pub reason: String,
 }
 
 /// The profile uncertainty of one focal length.
@@ -921,24 +944,72 @@ pub fn calibrate_with_progress(
         }
     }
     report.focal_search = searched;
-    let Some((mut rig0, rig_report, _)) = best else {
-        let e = initial_rig(&report.cameras, sizes, &intrinsics, &report.pairs, &corr)
-            .err()
-            .unwrap_or_else(|| {
-                Error::Degenerate(
-                    "no focal length gave a rig whose joints triangulate in three or more views"
-                        .into(),
-                )
-            });
-        return Err(fail(report, e, start));
-    };
-    if !rig_report.rotation_averaging.tight {
-        report.warnings.push(format!(
-            "the rotation-averaging relaxation is not tight (λ4/λ3 = {:.2e}): the relative rotations disagree",
-            rig_report.rotation_averaging.rank_ratio
-        ));
+    let mut candidate_rig: Option<Rig> = None;
+    if let Some((name, cand)) = &opts.initial_candidate {
+        let score = multiview_score(cand, det, &subjects, tau, thr0);
+        let classical = best.as_ref().map(|b| b.2);
+        let wins = match (score, classical) {
+            (Some(s), Some(c)) => s < c,
+            (Some(_), None) => true,
+            (None, _) => false,
+        };
+        let reason = match (score, classical) {
+            (Some(s), Some(c)) => format!(
+                "median multi-view reprojection {s:.2} px ({name}) against {c:.2} px (classical)"
+            ),
+            (Some(s), None) => format!("no classical rig; {name} scores {s:.2} px"),
+            (None, _) => format!("the {name} rig triangulates no joint in three views"),
+        };
+        report.initialization = Some(InitializationReport {
+            chosen: if wins {
+                name.clone()
+            } else {
+                "classical".into()
+            },
+            classical_score_px: classical,
+            candidate_score_px: score,
+            reason,
+        });
+        if wins {
+            // The candidate, named as the detections' cameras; the classical stage-4 report
+            // stays as a record of what it found.
+            let rig = Rig::new(
+                cand.cameras
+                    .iter()
+                    .zip(&report.cameras)
+                    .map(|(c, n)| Camera {
+                        name: n.clone(),
+                        ..c.clone()
+                    })
+                    .collect(),
+            );
+            report.initial_rig = best.take().map(|b| b.1);
+            candidate_rig = Some(rig);
+        }
     }
-    report.initial_rig = Some(rig_report);
+    let mut rig0 = if let Some(rig) = candidate_rig {
+        rig
+    } else {
+        let Some((rig0, rig_report, _)) = best else {
+            let e = initial_rig(&report.cameras, sizes, &intrinsics, &report.pairs, &corr)
+                .err()
+                .unwrap_or_else(|| {
+                    Error::Degenerate(
+                        "no focal length gave a rig whose joints triangulate in three or more views"
+                            .into(),
+                    )
+                });
+            return Err(fail(report, e, start));
+        };
+        if !rig_report.rotation_averaging.tight {
+            report.warnings.push(format!(
+                "the rotation-averaging relaxation is not tight (λ4/λ3 = {:.2e}): the relative rotations disagree",
+                rig_report.rotation_averaging.rank_ratio
+            ));
+        }
+        report.initial_rig = Some(rig_report);
+        rig0
+    };
 
     // Cross-view subject selection now that a geometry exists.
     if let Ok(s) = crate::check::select_subjects_from(&rig0, det, tau, &subjects) {

@@ -99,6 +99,15 @@ pub struct CalibrateArgs {
     /// Seed of the random choices.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Initial rig: `classical` (pairwise geometry, rotation and translation averaging) or
+    /// `ttr` (the TTR's rig is scored beside the classical one, the better starts the bundle
+    /// adjustment; report.json `initialization` says which and why). `ttr` needs the cargo
+    /// feature `learned`.
+    #[arg(long, value_name = "HOW", default_value = "classical")]
+    init: String,
+    /// TTR weights for `--init ttr` (default: the shipped `weights/ttr.safetensors`).
+    #[arg(long, value_name = "FILE")]
+    weights: Option<PathBuf>,
     /// No progress on stderr.
     #[arg(long)]
     quiet: bool,
@@ -198,6 +207,77 @@ fn write_json(path: &Path, value: &impl Serialize) -> Result<(), Failure> {
         .map_err(|e| Failure::Output(std::io::Error::other(e.to_string())))
 }
 
+#[cfg(not(feature = "learned"))]
+fn ttr_rig(
+    _: &CalibrateArgs,
+    _: &openpose::Detections,
+    _: &[[f64; 2]],
+) -> Result<gcpose::camera::Rig, Failure> {
+    Err(Failure::Input(
+        "--init ttr needs the cargo feature `learned` (libtorch): build with `cargo build \
+         --release --features learned` (see README, Learned path)"
+            .into(),
+    ))
+}
+
+/// Frames the TTR reads at most (evenly spaced over the take).
+#[cfg(feature = "learned")]
+const TTR_FRAMES: usize = 100;
+
+/// The TTR's rig from the detections: per camera and frame the most confident person.
+#[cfg(feature = "learned")]
+fn ttr_rig(
+    args: &CalibrateArgs,
+    det: &openpose::Detections,
+    sizes: &[[f64; 2]],
+) -> Result<gcpose::camera::Rig, Failure> {
+    use gcpose::learned::{train, ttr};
+    let path = args
+        .weights
+        .clone()
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("weights/ttr.safetensors"));
+    let trained = train::load(&path)?;
+    let joints = trained.model.config().joints as usize;
+    if det.num_keypoints != joints {
+        return Err(Failure::Input(format!(
+            "--init ttr: {} was trained on {joints} keypoints per person ({}), the detections \
+             have {}",
+            path.display(),
+            trained.manifest.options.config.joints,
+            det.num_keypoints
+        )));
+    }
+    let nf = det.frames.len();
+    let step = nf.div_ceil(TTR_FRAMES).max(1);
+    let obs: Vec<Vec<[f64; 3]>> = det
+        .cameras
+        .iter()
+        .map(|c| {
+            (0..nf)
+                .step_by(step)
+                .flat_map(|f| {
+                    let best = c.frames[f]
+                        .iter()
+                        .max_by(|a, b| a.confidence_score(0.0).total_cmp(&b.confidence_score(0.0)));
+                    (0..joints).map(move |j| {
+                        best.and_then(|p| p.keypoints.get(j))
+                            .map_or([0.0; 3], |k| [k.x, k.y, k.confidence])
+                    })
+                })
+                .collect()
+        })
+        .collect();
+    let views = ttr::Views::new(&obs, sizes, joints)?;
+    let out = tch::no_grad(|| trained.model.forward(&views));
+    ttr::predicted_rig(&out, sizes, 1.0).ok_or_else(|| {
+        Failure::Input(format!(
+            "--init ttr: the model in {} ({:?}) predicts no cameras",
+            path.display(),
+            trained.manifest.options.config.variant
+        ))
+    })
+}
+
 /// Runs `gcpose calibrate`. A failed calibration (a diagnosis such as a static subject)
 /// writes `report.json` with the diagnosis and nothing else, and exits with status 3.
 pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
@@ -284,6 +364,15 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
             )));
         }
         opts.intrinsics = Some(rig.cameras.iter().map(|c| c.intrinsics).collect());
+    }
+    match args.init.as_str() {
+        "classical" => {}
+        "ttr" => opts.initial_candidate = Some(("ttr".into(), ttr_rig(args, &det, &sizes)?)),
+        other => {
+            return Err(Failure::Input(format!(
+                "--init {other}: expected classical or ttr"
+            )));
+        }
     }
     opts.validate(n)?;
     std::fs::create_dir_all(&args.out).map_err(|e| {
