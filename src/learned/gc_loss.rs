@@ -302,10 +302,10 @@ pub fn gc_loss(p: &Tensor, m: &Tensor, mask: &Tensor, terms: &GcTerms, seed: u64
             if terms.gb2 != 0.0 {
                 let (r, det) = gb2_residuals(&p1, &p2, &m1, &m2);
                 let any = w.amax([-1i64].as_slice(), false);
-                gb2 = gb2 + sum_n(r.square() * &w) + any * (det.square() + terms.epsilon);
+                gb2 += sum_n(r.square() * &w) + any * (det.square() + terms.epsilon);
             }
             if terms.sampson != 0.0 {
-                sampson = sampson + sum_n(sampson_squared(&p1, &p2, &m1, &m2) * &w);
+                sampson += sum_n(sampson_squared(&p1, &p2, &m1, &m2) * &w);
             }
         }
     }
@@ -316,7 +316,7 @@ pub fn gc_loss(p: &Tensor, m: &Tensor, mask: &Tensor, terms: &GcTerms, seed: u64
             let ps = [cam(p, s[0]), cam(p, s[1]), cam(p, s[2])];
             let ms = [cam(m, s[0]), cam(m, s[1]), cam(m, s[2])];
             let r = gb3_residuals([&ps[0], &ps[1], &ps[2]], [&ms[0], &ms[1], &ms[2]]);
-            gb3 = gb3 + sum_n(sum_n(r.square()) * &w);
+            gb3 += sum_n(sum_n(r.square()) * &w);
         }
     }
     let mut gb4 = zero.shallow_clone();
@@ -329,7 +329,7 @@ pub fn gc_loss(p: &Tensor, m: &Tensor, mask: &Tensor, terms: &GcTerms, seed: u64
                 [&ps[0], &ps[1], &ps[2], &ps[3]],
                 [&ms[0], &ms[1], &ms[2], &ms[3]],
             );
-            gb4 = gb4 + sum_n(sum_n(r.square()) * &w);
+            gb4 += sum_n(sum_n(r.square()) * &w);
         }
     }
     let total = &gb2 * terms.gb2 + &gb3 * terms.gb3 + &gb4 * terms.gb4 + &sampson * terms.sampson;
@@ -401,7 +401,9 @@ mod tests {
 
     /// Random generic cameras and random points (a random scene), or a realistic rig and the
     /// exact normalized projections of a person (an exact scene).
-    fn scenes(seed: u64) -> Vec<(Vec<Matrix3x4<f64>>, Vec<Vec<Vector3<f64>>>)> {
+    type Scene = (Vec<Matrix3x4<f64>>, Vec<Vec<Vector3<f64>>>);
+
+    fn scenes(seed: u64) -> Vec<Scene> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let random: [Matrix3x4<f64>; 4] = random_generic_cameras(&mut rng);
         let pts: Vec<Vec<Vector3<f64>>> = (0..4)

@@ -81,12 +81,10 @@ mod tests {
             .collect()
     }
 
+    type Observations = (Vec<Vector3<f64>>, Vec<Vec<Vector2<f64>>>, Vec<Vec<f64>>);
+
     /// Noisy pixels and confidences of `n` joints; view `c` misses joint `j` when `j % 5 == c`.
-    fn observations(
-        cams: &[Camera],
-        n: usize,
-        seed: u64,
-    ) -> (Vec<Vector3<f64>>, Vec<Vec<Vector2<f64>>>, Vec<Vec<f64>>) {
+    fn observations(cams: &[Camera], n: usize, seed: u64) -> Observations {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let pts: Vec<Vector3<f64>> = (0..n)
             .map(|_| {

@@ -787,7 +787,7 @@ pub fn loss(out: &Output, v: &Views, tg: &Targets, w: &LossWeights, seed: u64) -
             let mi = v.m.select(0, i);
             let fi = f.select(0, i - 1);
             let e = (mi.matmul(&fi) * &m0).sum_dim_intlist([-1i64].as_slice(), false, None);
-            r2 = r2 + (e.square() * mask.select(0, 0) * mask.select(0, i)).sum(Kind::Float);
+            r2 += (e.square() * mask.select(0, 0) * mask.select(0, i)).sum(Kind::Float);
         }
         let r2 = r2 / n;
         cam = f64::try_from(&lf).unwrap_or(f64::NAN);
@@ -814,7 +814,7 @@ pub fn loss(out: &Output, v: &Views, tg: &Targets, w: &LossWeights, seed: u64) -
         let seen = seen.to_kind(Kind::Float);
         let l = (e * &seen).sum(Kind::Float) / seen.sum(Kind::Float).clamp_min(1.0);
         pose = f64::try_from(&l).unwrap_or(f64::NAN);
-        total = total + l * w.pose;
+        total += l * w.pose;
     }
     if let (Some(k), Some(r), Some(t)) = (&out.k, &out.r, &out.t) {
         let lk = |k: &Tensor| {
@@ -832,14 +832,14 @@ pub fn loss(out: &Output, v: &Views, tg: &Targets, w: &LossWeights, seed: u64) -
             + (t - &tg.t).abs().mean(Kind::Float)
             + (lk(k) - lk(&tg.k)).abs().mean(Kind::Float);
         cam = f64::try_from(&lc).unwrap_or(f64::NAN);
-        total = total + lc * w.camera;
+        total += lc * w.camera;
         let g = &w.gc;
         if g.gb2 != 0.0 || g.gb3 != 0.0 || g.gb4 != 0.0 || g.sampson != 0.0 {
             let p = gc_loss::projection(k, r, t).unsqueeze(0);
             let parts = gc_loss::gc_loss(&p, &v.m.unsqueeze(0), &v.mask().unsqueeze(0), g, seed);
             let l = parts.total.squeeze_dim(0) / n;
             gc = f64::try_from(&l).unwrap_or(f64::NAN);
-            total = total + l;
+            total += l;
         }
     }
     Loss {
