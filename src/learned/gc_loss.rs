@@ -293,8 +293,8 @@ pub fn gc_loss(p: &Tensor, m: &Tensor, mask: &Tensor, terms: &GcTerms, seed: u64
             .expect("non-empty subset")
     };
     let sum_n = |x: Tensor| x.sum_dim_intlist([-1i64].as_slice(), false, None);
-    let mut gb2 = zero.shallow_clone();
-    let mut sampson = zero.shallow_clone();
+    let mut gb2 = zero.copy();
+    let mut sampson = zero.copy();
     if terms.gb2 != 0.0 || terms.sampson != 0.0 {
         for s in subsets(2) {
             let w = seen(&s); // [B, N]
@@ -309,7 +309,7 @@ pub fn gc_loss(p: &Tensor, m: &Tensor, mask: &Tensor, terms: &GcTerms, seed: u64
             }
         }
     }
-    let mut gb3 = zero.shallow_clone();
+    let mut gb3 = zero.copy();
     if terms.gb3 != 0.0 && c >= 3 {
         for s in subsets(3) {
             let w = seen(&s);
@@ -319,7 +319,7 @@ pub fn gc_loss(p: &Tensor, m: &Tensor, mask: &Tensor, terms: &GcTerms, seed: u64
             gb3 += sum_n(sum_n(r.square()) * &w);
         }
     }
-    let mut gb4 = zero.shallow_clone();
+    let mut gb4 = zero.copy();
     if terms.gb4 != 0.0 && c >= 4 {
         for s in subsets(4) {
             let w = seen(&s);

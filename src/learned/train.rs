@@ -636,9 +636,11 @@ mod tests {
         let ho = SyntheticScenes::new(Split::HeldOut, &dir, SceneOptions::default(), 0).unwrap();
         let got = evaluate(&t.model, &ho, m.metrics.scenes, &m.options.loss).unwrap();
         let close = |a: f64, b: f64| (a - b).abs() <= 1e-4 * b.abs().max(1e-3);
-        // The mean loss is not compared: on the shipped (poor) weights it came out 1.424 in
-        // the release CLI and 1.590 here, every camera figure equal (an open question; the GC
-        // term of a near-degenerate rig is ill-conditioned in f32).
+        assert!(
+            close(got.loss, m.metrics.loss),
+            "{got:?} vs {:?}",
+            m.metrics
+        );
         assert!(close(got.mean_mpjpe_mm, m.metrics.mean_mpjpe_mm), "{got:?}");
         assert!(close(
             got.median_worst_rotation_deg,
