@@ -1,5 +1,6 @@
 //! Human motion: BVH motion-capture files and their forward kinematics.
 
+pub mod butterworth;
 pub mod bvh;
 pub mod kinematics;
 pub mod mapping;
