@@ -11,7 +11,8 @@
 //!    after the first, and the third is scaled to the noise the second measured;
 //! 7. [`world_frame`]: metric scale, z up, origin on the floor;
 //! 8. the motion pass: the joints once more on the settled rig under bone-length constancy
-//!    and, when the frame rate is known, smoothness ([`pipeline::MotionPass`]).
+//!    and, when the frame rate is known, smoothness ([`pipeline::MotionPass`]), then, when
+//!    asked, a temporal filter: Pose2Sim's Butterworth or the learned TER ([`temporal`]).
 
 pub mod intrinsics;
 pub mod pairwise;
@@ -19,6 +20,7 @@ pub mod pipeline;
 pub mod structure;
 pub mod subject;
 pub mod swaps;
+pub mod temporal;
 pub mod world_frame;
 
 use crate::camera::{Camera, Intrinsics, Pose, Rig};

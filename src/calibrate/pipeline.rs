@@ -207,6 +207,10 @@ impl CalibrateOptions {
                 sm.validate()
                     .map_err(|e| Error::Invalid(format!("motion pass: {e}")))?;
             }
+            if let Some(t) = &m.temporal {
+                super::temporal::validate(t)
+                    .map_err(|e| Error::Invalid(format!("motion pass: {e}")))?;
+            }
         }
         self.loss.validate().map_err(Error::Invalid)?;
         Ok(())
@@ -251,6 +255,9 @@ pub struct MotionPass {
     /// Temporal smoothness of every joint's trajectory. Default `None` (it needs the frame
     /// rate).
     pub smoothness: Option<Smoothness>,
+    /// A temporal filter of the joints after the pass (`--temporal`): Pose2Sim's Butterworth
+    /// or the learned TER ([`super::temporal`]). Default `None`.
+    pub temporal: Option<super::temporal::Temporal>,
 }
 
 impl Default for MotionPass {
@@ -258,6 +265,7 @@ impl Default for MotionPass {
         Self {
             bone_sigma_rel: Some(0.02),
             smoothness: None,
+            temporal: None,
         }
     }
 }
@@ -395,6 +403,8 @@ pub struct CalibrationReport {
     pub gc_pass: Option<GcPassReport>,
     /// Stage 8: the motion pass on the settled rig, when it ran.
     pub motion_pass: Option<MotionPassReport>,
+    /// Stage 8: the temporal filter after the motion pass (`--temporal`), when asked for.
+    pub temporal: Option<super::temporal::TemporalReport>,
     /// Stage 7: the world frame.
     pub world_frame: Option<WorldFrameReport>,
     /// The final rig's reprojection error against every confident observation of the
@@ -1247,6 +1257,17 @@ pub fn calibrate_with_progress(
             Err(e) => report
                 .warnings
                 .push(format!("motion pass failed, keeping the rig's joints: {e}")),
+        }
+        if let Some(t) = &m.temporal {
+            match t.apply(&points) {
+                Ok((p, r)) => {
+                    points = p;
+                    report.temporal = Some(r);
+                }
+                Err(e) => report.warnings.push(format!(
+                    "the temporal filter failed, keeping the motion pass's joints: {e}"
+                )),
+            }
         }
     }
     report.final_reprojection = Some(final_reprojection(&rig, det, &subjects, &points, tau));

@@ -4,6 +4,7 @@ use super::Failure;
 use gcpose::calibrate::pipeline::{
     CalibrateOptions, CalibrationReport, MotionPass, Smoothness, calibrate_with_progress,
 };
+use gcpose::calibrate::temporal::Temporal;
 use gcpose::calibrate::world_frame::BodyModel;
 use gcpose::figure::{FigureOptions, Skeleton, rig_svg};
 use gcpose::io::trc::{Axes, TrcHeader, format_trc};
@@ -94,8 +95,17 @@ pub struct CalibrateArgs {
     smooth: Option<f64>,
     /// Skip the motion pass (the joints refined once more on the settled rig under
     /// bone-length constancy, and --smooth).
-    #[arg(long, conflicts_with = "smooth")]
+    #[arg(long, conflicts_with_all = ["smooth", "temporal"])]
     no_motion_pass: bool,
+    /// A temporal filter of the 3D joints after the motion pass: `butterworth` (Pose2Sim's
+    /// zero-phase 4th-order low-pass at 6 Hz, at --fps) or `ter` (the learned Temporal
+    /// Equivariant Rectifier; needs the cargo feature `learned`).
+    #[arg(long, value_name = "NAME")]
+    temporal: Option<String>,
+    /// The TER's weights (with their manifest NAME.json beside them). Default: the shipped
+    /// weights/ter.safetensors.
+    #[arg(long, value_name = "FILE", requires = "temporal")]
+    ter_weights: Option<PathBuf>,
     /// Seed of the random choices.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -120,6 +130,32 @@ fn parse_focal_freedom(s: &str) -> Result<gcpose::solve::Freedom, String> {
             Err("`fixed`: give the focal length with --focal-px instead".into())
         }
         f => Ok(f),
+    }
+}
+
+/// `--temporal` and `--ter-weights`. Without the feature `learned`, `--temporal ter` is bad
+/// input (exit 2) whose message names the feature.
+fn temporal(args: &CalibrateArgs) -> Result<Option<Temporal>, Failure> {
+    match args.temporal.as_deref() {
+        None => Ok(None),
+        Some("butterworth") => Ok(Some(Temporal::Butterworth {
+            cutoff_hz: gcpose::motion::butterworth::POSE2SIM_CUTOFF_HZ,
+            frame_rate_hz: args.fps,
+        })),
+        Some("ter") => {
+            if !cfg!(feature = "learned") {
+                return Err(Failure::Input(
+                    "--temporal ter needs the cargo feature `learned` (libtorch): build with --features learned, see README \"Learned path\"".into(),
+                ));
+            }
+            let weights = args.ter_weights.clone().unwrap_or_else(|| {
+                Path::new(env!("CARGO_MANIFEST_DIR")).join("weights/ter.safetensors")
+            });
+            Ok(Some(Temporal::Ter { weights }))
+        }
+        Some(other) => Err(Failure::Input(format!(
+            "--temporal {other}: expected butterworth or ter"
+        ))),
     }
 }
 
@@ -254,15 +290,17 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
     }
     if args.no_motion_pass {
         opts.motion = None;
-    } else if let Some(a) = args.smooth {
-        // `validate` below refuses a non-positive acceleration, naming --smooth.
-        opts.motion = Some(MotionPass {
-            smoothness: Some(Smoothness {
+    } else {
+        let mut pass = MotionPass::default();
+        if let Some(a) = args.smooth {
+            // `validate` below refuses a non-positive acceleration, naming --smooth.
+            pass.smoothness = Some(Smoothness {
                 frame_rate_hz: args.fps,
                 acceleration_m_s2: a,
-            }),
-            ..MotionPass::default()
-        });
+            });
+        }
+        pass.temporal = temporal(args)?;
+        opts.motion = Some(pass);
     }
     opts.seed = args.seed;
     if let Some(h) = args.height {
@@ -286,6 +324,9 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
         opts.intrinsics = Some(rig.cameras.iter().map(|c| c.intrinsics).collect());
     }
     opts.validate(n)?;
+    if let Some(t) = opts.motion.as_ref().and_then(|m| m.temporal.as_ref()) {
+        gcpose::calibrate::temporal::validate_keypoints(t, det.num_keypoints)?;
+    }
     std::fs::create_dir_all(&args.out).map_err(|e| {
         Failure::Output(std::io::Error::new(
             e.kind(),

@@ -12,6 +12,7 @@ mod refine;
 mod staging;
 mod synth;
 mod table;
+mod train;
 
 use clap::{Parser, Subcommand};
 use std::io::Write;
@@ -50,6 +51,9 @@ enum Command {
     /// Refine a calibration on keypoint detections by bundle adjustment; writes the refined
     /// calibration, the 3D keypoints (TRC) and a report.
     Refine(refine::RefineArgs),
+    /// Train a learned model (cargo feature `learned`) on synthetic scenes: weights and a
+    /// manifest (command, seed, data split, commit, held-out metrics).
+    Train(train::TrainArgs),
 }
 
 /// Why a command failed.
@@ -77,6 +81,7 @@ pub fn run() -> ExitCode {
         Command::Eval(args) => eval::run(&args),
         Command::Synth(args) => synth::run(&args),
         Command::Refine(args) => refine::run(&args),
+        Command::Train(args) => train::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -47,7 +47,7 @@ pub const MIN_CONFIDENCE: f64 = 0.01;
 /// Options of the detector model (see the module documentation for the model itself).
 /// Every field parses from a string (`f64`, `bool`, `usize`; `student_t_nu` also from
 /// `none`), and the whole struct from `key=value` pairs, see [`NoiseOptions::from_str`].
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct NoiseOptions {
     /// Per-axis standard deviation of the keypoint error, px. Default 3 (a good detector on
     /// 1000 px images).

@@ -1,0 +1,231 @@
+//! `gcpose train`: trains a learned model (feature `learned`) on synthetic scenes and writes
+//! its weights with a manifest beside them.
+
+use super::Failure;
+use std::path::PathBuf;
+
+/// Arguments of `gcpose train`.
+#[derive(clap::Args, Debug)]
+pub struct TrainArgs {
+    #[command(subcommand)]
+    model: Model,
+}
+
+#[derive(clap::Subcommand, Debug)]
+enum Model {
+    /// The Temporal Equivariant Rectifier (paper section 3.5) on triangulated joints.
+    Ter(TerArgs),
+}
+
+/// Arguments of `gcpose train ter`.
+#[derive(clap::Args, Debug)]
+pub struct TerArgs {
+    /// The weights file to write (NAME.safetensors); the manifest goes to NAME.json beside it.
+    /// A checkpoint NAME.checkpoint.safetensors is written as training goes, and a run with
+    /// the same arguments resumes from it.
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+    /// Ablation variant: plain-gru, no-dynamic-input, no-innovation-gate, no-decomposition,
+    /// no-equivariance, no-smoothness, full.
+    #[arg(long, value_name = "NAME", default_value = "full")]
+    variant: String,
+    /// Optimizer steps.
+    #[arg(long, value_name = "N", default_value_t = 4000)]
+    steps: usize,
+    /// Seed of the weights, the scenes and the batches.
+    #[arg(long, value_name = "S", default_value_t = 0)]
+    seed: u64,
+    /// Training scenes (64 frames at 60 Hz each), triangulated once before training.
+    #[arg(long, value_name = "N", default_value_t = 1200)]
+    scenes: u64,
+    /// Hidden state size d_h.
+    #[arg(long, value_name = "D", default_value_t = 96)]
+    hidden: usize,
+    /// Steps between checkpoints.
+    #[arg(long, value_name = "N", default_value_t = 250)]
+    checkpoint_every: usize,
+    /// Folder of the CMU BVH clips (default: $GCPOSE_MOCAP_DIR or shared/data/mocap/cmu).
+    #[arg(long, value_name = "DIR")]
+    motion_dir: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// Runs `gcpose train`.
+pub fn run(args: &TrainArgs) -> Result<(), Failure> {
+    match &args.model {
+        Model::Ter(a) => ter(a),
+    }
+}
+
+#[cfg(not(feature = "learned"))]
+fn ter(_: &TerArgs) -> Result<(), Failure> {
+    Err(Failure::Input(
+        "gcpose train ter needs the cargo feature `learned` (libtorch): build with `cargo build --release --features learned`, see README \"Learned path\"".into(),
+    ))
+}
+
+#[cfg(feature = "learned")]
+fn ter(args: &TerArgs) -> Result<(), Failure> {
+    use gcpose::io::write_atomic;
+    use gcpose::learned::scenes::default_motion_dir;
+    use gcpose::learned::ter::{Config, Variant};
+    use gcpose::learned::ter_train::{
+        HELD_OUT_SCENES, HELD_OUT_SEED, TrainOptions, Trainer, evaluate, held_out_set, prepare,
+        training_set,
+    };
+    use gcpose::learned::split;
+    use indicatif::{ProgressBar, ProgressStyle};
+    use serde_json::json;
+
+    let start = std::time::Instant::now();
+    let variant = Variant::from_name(&args.variant)?;
+    if args.steps == 0 || args.scenes == 0 || args.checkpoint_every == 0 {
+        return Err(Failure::Input(
+            "--steps, --scenes and --checkpoint-every must be at least 1".into(),
+        ));
+    }
+    let motion_dir = match &args.motion_dir {
+        Some(d) => d.clone(),
+        None => default_motion_dir().ok_or_else(|| {
+            Failure::Input(
+                "no motion folder: give --motion-dir or set GCPOSE_MOCAP_DIR to the CMU clips".into(),
+            )
+        })?,
+    };
+    let config = Config {
+        hidden: args.hidden,
+        variant,
+        ..Config::new(gcpose::layout::Layout::H36m17.num_keypoints())
+    };
+    let opts = TrainOptions::new(config, args.steps, args.seed);
+    let manifest_path = gcpose::learned::ter_train::manifest_path(&args.out);
+    let ckpt = args.out.with_extension("checkpoint.safetensors");
+    let ckpt_opts = args.out.with_extension("checkpoint.json");
+    let opts_json = serde_json::to_value((&opts, args.scenes))
+        .map_err(|e| Failure::Input(format!("options: {e}")))?;
+
+    let say = |m: &str| {
+        if !args.quiet {
+            eprintln!("gcpose train ter: {m}");
+        }
+    };
+    say(&format!(
+        "triangulating {} training scenes and {HELD_OUT_SCENES} held-out scenes",
+        args.scenes
+    ));
+    let (train, describe) = training_set(&motion_dir, args.scenes, args.seed)?;
+    let data = prepare(&train)?;
+    let held_out = held_out_set(&motion_dir)?;
+
+    let mut trainer = if ckpt.exists() {
+        let saved: serde_json::Value = std::fs::read_to_string(&ckpt_opts)
+            .ok()
+            .and_then(|s| serde_json::from_str(&s).ok())
+            .ok_or_else(|| {
+                Failure::Input(format!(
+                    "{}: a checkpoint without its options file {}: remove it to start afresh",
+                    ckpt.display(),
+                    ckpt_opts.display()
+                ))
+            })?;
+        if saved != opts_json {
+            return Err(Failure::Input(format!(
+                "{}: the checkpoint was written with other options ({saved}); remove it, or run with those",
+                ckpt.display()
+            )));
+        }
+        let t = Trainer::resume(opts.clone(), &ckpt)?;
+        say(&format!("resuming at step {}", t.steps_done()));
+        t
+    } else {
+        Trainer::new(opts.clone())?
+    };
+
+    let bar = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(args.steps as u64)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{bar:30} {pos}/{len} steps  {per_sec}  left {eta}  {msg}",
+        )
+        .map_err(|e| Failure::Input(e.to_string()))?,
+    );
+    bar.set_position(trainer.steps_done() as u64);
+    let mut last = None;
+    while trainer.steps_done() < args.steps {
+        let l = trainer.step(&data);
+        if !l.total.is_finite() {
+            return Err(Failure::Input(format!(
+                "training diverged at step {} (loss {l:?})",
+                trainer.steps_done()
+            )));
+        }
+        bar.set_message(format!("loss {:.5} (L_POSE {:.5} m)", l.total, l.pose));
+        bar.inc(1);
+        if trainer.steps_done() % args.checkpoint_every == 0 {
+            trainer.save_checkpoint(&ckpt)?;
+            write_atomic(&ckpt_opts, format!("{opts_json}\n").as_bytes())?;
+        }
+        last = Some(l);
+    }
+    bar.finish_and_clear();
+    let metrics = evaluate(trainer.ter(), &held_out)?;
+    say(&format!(
+        "held-out MPJPE: per-frame {:.2} mm, Butterworth 6 Hz {:.2} mm, TER {:.2} mm",
+        metrics.per_frame_mm, metrics.butterworth_mm, metrics.ter_mm
+    ));
+    let commit = std::process::Command::new("git")
+        .args(["rev-parse", "HEAD"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_else(|| "unknown".into());
+    let manifest = json!({
+        "model": "ter",
+        "weights": args.out.file_name().map(|n| n.to_string_lossy().into_owned()),
+        "command": std::env::args().collect::<Vec<_>>().join(" "),
+        "seed": args.seed,
+        "commit": commit,
+        "config": config,
+        "train_options": opts,
+        "training_scenes": args.scenes,
+        "training_sequences_used": args.scenes as usize - data.skipped,
+        "data": {
+            "train": describe,
+            "held_out": {
+                "seed": HELD_OUT_SEED,
+                "scenes": HELD_OUT_SCENES,
+                "h36m_subjects": split::HELD_OUT_H36M_SUBJECTS,
+                "motions": split::HELD_OUT_MOTIONS,
+            },
+            "split": {
+                "train_h36m_subjects": split::TRAIN_H36M_SUBJECTS,
+                "train_motions": split::TRAIN_MOTIONS,
+            },
+        },
+        "metrics": {
+            "held_out": metrics,
+            "last_step_losses": last,
+        },
+        "threads": 1,
+        "time_s": start.elapsed().as_secs_f64(),
+    });
+    trainer.save_weights(&args.out)?;
+    let text = serde_json::to_string_pretty(&manifest)
+        .map_err(|e| Failure::Output(std::io::Error::other(e)))?;
+    write_atomic(&manifest_path, format!("{text}\n").as_bytes())?;
+    let _ = std::fs::remove_file(&ckpt);
+    let _ = std::fs::remove_file(&ckpt_opts);
+    say(&format!(
+        "wrote {} and {} in {:.0} s",
+        args.out.display(),
+        manifest_path.display(),
+        start.elapsed().as_secs_f64()
+    ));
+    Ok(())
+}
