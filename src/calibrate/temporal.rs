@@ -49,10 +49,8 @@ impl Temporal {
                 cutoff_hz,
                 frame_rate_hz,
             } => {
-                let f = crate::motion::butterworth::Butterworth::low_pass(
-                    *cutoff_hz,
-                    *frame_rate_hz,
-                )?;
+                let f =
+                    crate::motion::butterworth::Butterworth::low_pass(*cutoff_hz, *frame_rate_hz)?;
                 (
                     crate::motion::butterworth::smooth_trajectories(&f, points)?,
                     "butterworth",
@@ -93,7 +91,8 @@ fn ter(weights: &std::path::Path, points: &Points) -> Result<Points> {
 #[cfg(not(feature = "learned"))]
 fn ter(_: &std::path::Path, _: &Points) -> Result<Points> {
     Err(Error::Invalid(
-        "the TER (--temporal ter) needs the cargo feature `learned`: build with --features learned".into(),
+        "the TER (--temporal ter) needs the cargo feature `learned`: build with --features learned"
+            .into(),
     ))
 }
 

@@ -22,7 +22,7 @@ enum Model {
 pub struct TerArgs {
     /// The weights file to write (NAME.safetensors); the manifest goes to NAME.json beside it.
     /// A checkpoint NAME.checkpoint.safetensors is written as training goes, and a run with
-    /// the same arguments resumes from it.
+    /// the same arguments (--steps may differ) resumes from it.
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
     /// Ablation variant: plain-gru, no-dynamic-input, no-innovation-gate, no-decomposition,
@@ -70,12 +70,12 @@ fn ter(_: &TerArgs) -> Result<(), Failure> {
 fn ter(args: &TerArgs) -> Result<(), Failure> {
     use gcpose::io::write_atomic;
     use gcpose::learned::scenes::default_motion_dir;
+    use gcpose::learned::split;
     use gcpose::learned::ter::{Config, Variant};
     use gcpose::learned::ter_train::{
         HELD_OUT_SCENES, HELD_OUT_SEED, TrainOptions, Trainer, evaluate, held_out_set, prepare,
         training_set,
     };
-    use gcpose::learned::split;
     use indicatif::{ProgressBar, ProgressStyle};
     use serde_json::json;
 
@@ -90,7 +90,8 @@ fn ter(args: &TerArgs) -> Result<(), Failure> {
         Some(d) => d.clone(),
         None => default_motion_dir().ok_or_else(|| {
             Failure::Input(
-                "no motion folder: give --motion-dir or set GCPOSE_MOCAP_DIR to the CMU clips".into(),
+                "no motion folder: give --motion-dir or set GCPOSE_MOCAP_DIR to the CMU clips"
+                    .into(),
             )
         })?,
     };
@@ -130,13 +131,30 @@ fn ter(args: &TerArgs) -> Result<(), Failure> {
                     ckpt_opts.display()
                 ))
             })?;
-        if saved != opts_json {
+        // The step count only says where to stop (the learning rate is constant): a run may
+        // be resumed towards another count, as long as it has not passed it.
+        let without_steps = |v: &serde_json::Value| {
+            let mut v = v.clone();
+            if let Some(o) = v.get_mut(0).and_then(|o| o.as_object_mut()) {
+                o.remove("steps");
+            }
+            v
+        };
+        if without_steps(&saved) != without_steps(&opts_json) {
             return Err(Failure::Input(format!(
                 "{}: the checkpoint was written with other options ({saved}); remove it, or run with those",
                 ckpt.display()
             )));
         }
         let t = Trainer::resume(opts.clone(), &ckpt)?;
+        if t.steps_done() > args.steps {
+            return Err(Failure::Input(format!(
+                "{}: the checkpoint is at step {}, past --steps {}",
+                ckpt.display(),
+                t.steps_done(),
+                args.steps
+            )));
+        }
         say(&format!("resuming at step {}", t.steps_done()));
         t
     } else {
@@ -149,10 +167,8 @@ fn ter(args: &TerArgs) -> Result<(), Failure> {
         ProgressBar::new(args.steps as u64)
     };
     bar.set_style(
-        ProgressStyle::with_template(
-            "{bar:30} {pos}/{len} steps  {per_sec}  left {eta}  {msg}",
-        )
-        .map_err(|e| Failure::Input(e.to_string()))?,
+        ProgressStyle::with_template("{bar:30} {pos}/{len} steps  {per_sec}  left {eta}  {msg}")
+            .map_err(|e| Failure::Input(e.to_string()))?,
     );
     bar.set_position(trainer.steps_done() as u64);
     let mut last = None;

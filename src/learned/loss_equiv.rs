@@ -93,7 +93,11 @@ mod tests {
 
     fn frames(seq: &[Vec<f64>]) -> Vec<Vec<Vector3<f64>>> {
         seq.iter()
-            .map(|f| f.chunks(3).map(|c| Vector3::new(c[0], c[1], c[2])).collect())
+            .map(|f| {
+                f.chunks(3)
+                    .map(|c| Vector3::new(c[0], c[1], c[2]))
+                    .collect()
+            })
             .collect()
     }
 

@@ -12,9 +12,11 @@ pub fn jerk(y: &Tensor) -> Tensor {
     }
     let n = t - 3;
     // [B, T-3, D]
-    let d = y.narrow(1, 3, n) - y.narrow(1, 2, n) * 3.0 + y.narrow(1, 1, n) * 3.0
-        - y.narrow(1, 0, n);
-    d.square().sum_dim_intlist(-1, false, y.kind()).mean(y.kind())
+    let d =
+        y.narrow(1, 3, n) - y.narrow(1, 2, n) * 3.0 + y.narrow(1, 1, n) * 3.0 - y.narrow(1, 0, n);
+    d.square()
+        .sum_dim_intlist(-1, false, y.kind())
+        .mean(y.kind())
 }
 
 /// The f64 version of [`jerk`] for one sequence `y[t][k]`.

@@ -10,7 +10,9 @@ pub fn velocity(y: &Tensor) -> Tensor {
         return y.sum(y.kind()) * 0.0;
     }
     let d = y.narrow(1, 1, t - 1) - y.narrow(1, 0, t - 1); // [B, T-1, D]
-    d.square().sum_dim_intlist(-1, false, y.kind()).mean(y.kind())
+    d.square()
+        .sum_dim_intlist(-1, false, y.kind())
+        .mean(y.kind())
 }
 
 /// The f64 version of [`velocity`] for one sequence `y[t][k]`.
@@ -20,7 +22,12 @@ pub fn velocity_f64(y: &[Vec<f64>]) -> f64 {
     }
     let s: f64 = y
         .windows(2)
-        .map(|w| w[1].iter().zip(&w[0]).map(|(a, b)| (a - b).powi(2)).sum::<f64>())
+        .map(|w| {
+            w[1].iter()
+                .zip(&w[0])
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+        })
         .sum();
     s / (y.len() - 1) as f64
 }

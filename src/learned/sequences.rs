@@ -159,7 +159,10 @@ mod tests {
         let f = fill_gaps(&points).unwrap();
         let close = |j: usize, want: [f64; 6]| {
             for (r, w) in f.iter().zip(want) {
-                assert!((r[j].x - w).abs() < 1e-12 && r[j].z == 1.0, "joint {j}: {f:?}");
+                assert!(
+                    (r[j].x - w).abs() < 1e-12 && r[j].z == 1.0,
+                    "joint {j}: {f:?}"
+                );
             }
         };
         close(0, [1.0, 1.0, 2.0, 3.0, 4.0, 4.0]);

@@ -40,10 +40,10 @@ pub fn exp(w: &Tensor) -> Tensor {
 mod tests {
     use super::*;
     use crate::camera::so3;
-    use tch::Kind;
     use nalgebra::Vector3;
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
+    use tch::Kind;
 
     fn tensor3(v: &Vector3<f64>) -> Tensor {
         Tensor::from_slice(&[v.x, v.y, v.z])
@@ -78,7 +78,10 @@ mod tests {
             }
         }
         // A batch of any leading shape.
-        assert_eq!(exp(&t.view([-1, 1, 3])).size(), vec![ws.len() as i64, 1, 3, 3]);
+        assert_eq!(
+            exp(&t.view([-1, 1, 3])).size(),
+            vec![ws.len() as i64, 1, 3, 3]
+        );
     }
 
     /// The gradient of `<C, exp(ω)>` for a fixed `C`, by autograd against central differences
@@ -111,7 +114,11 @@ mod tests {
                 m[k] -= h;
                 let fd = (f(&p) - f(&m)) / (2.0 * h);
                 assert!(g[k].is_finite(), "{w:?}: gradient {g:?}");
-                assert!((g[k] - fd).abs() < 1e-7, "{w:?} d{k}: autograd {} fd {fd}", g[k]);
+                assert!(
+                    (g[k] - fd).abs() < 1e-7,
+                    "{w:?} d{k}: autograd {} fd {fd}",
+                    g[k]
+                );
             }
         }
     }

@@ -435,7 +435,11 @@ mod tests {
     #[test]
     fn translation_equivariance_is_exact_and_the_variants_differ() {
         let mut outs = Vec::new();
-        for v in [Variant::Full, Variant::NoInnovationGate, Variant::NoDynamicInput] {
+        for v in [
+            Variant::Full,
+            Variant::NoInnovationGate,
+            Variant::NoDynamicInput,
+        ] {
             let (vs, ter) = model(v, 5);
             perturb(&vs, 9);
             let m = sequence(53, 2, 6, 5);
@@ -449,7 +453,10 @@ mod tests {
             let d = (k - &a * 2.5).abs().max().double_value(&[]);
             assert!(d < 1e-12, "{v:?}: scale moved the output by {d}");
             let moved = (&a - &m).abs().max().double_value(&[]);
-            assert!(moved > 1e-3, "{v:?}: perturbed weights left the input ({moved})");
+            assert!(
+                moved > 1e-3,
+                "{v:?}: perturbed weights left the input ({moved})"
+            );
             outs.push(a);
         }
         for k in 1..outs.len() {
@@ -466,9 +473,17 @@ mod tests {
         let a = ter.forward(&m).joints;
         let bump = Tensor::zeros([1, 6, 5, 3], (Kind::Double, Device::Cpu));
         let _ = bump.narrow(1, 5, 1).fill_(0.3);
-        let b = ter.forward(&(&m + bump * Tensor::from_slice(&[1.0f64, 0.0, 0.0]))).joints;
-        let d_past = (a.narrow(1, 0, 5) - b.narrow(1, 0, 5)).abs().max().double_value(&[]);
-        let d_last = (a.narrow(1, 5, 1) - b.narrow(1, 5, 1)).abs().max().double_value(&[]);
+        let b = ter
+            .forward(&(&m + bump * Tensor::from_slice(&[1.0f64, 0.0, 0.0])))
+            .joints;
+        let d_past = (a.narrow(1, 0, 5) - b.narrow(1, 0, 5))
+            .abs()
+            .max()
+            .double_value(&[]);
+        let d_last = (a.narrow(1, 5, 1) - b.narrow(1, 5, 1))
+            .abs()
+            .max()
+            .double_value(&[]);
         assert!(d_past == 0.0 && d_last > 1e-3, "{d_past} {d_last}");
     }
 }

@@ -332,7 +332,12 @@ impl Trainer {
     /// atomically.
     pub fn save_checkpoint(&self, path: &Path) -> Result<()> {
         let mut named: Vec<(String, Tensor)> = Vec::new();
-        for ((name, p), (m, v)) in self.names.iter().zip(&self.params).zip(self.m.iter().zip(&self.v)) {
+        for ((name, p), (m, v)) in self
+            .names
+            .iter()
+            .zip(&self.params)
+            .zip(self.m.iter().zip(&self.v))
+        {
             named.push((format!("param/{name}"), p.detach()));
             named.push((format!("adam_m/{name}"), m.shallow_clone()));
             named.push((format!("adam_v/{name}"), v.shallow_clone()));
@@ -365,7 +370,11 @@ impl Trainer {
                     if src.size() != dst.size() {
                         return Err(Error::parse(
                             path,
-                            format!("`{prefix}/{name}` has shape {:?}, the model {:?}", src.size(), dst.size()),
+                            format!(
+                                "`{prefix}/{name}` has shape {:?}, the model {:?}",
+                                src.size(),
+                                dst.size()
+                            ),
                         ));
                     }
                     dst.copy_(src);
@@ -425,7 +434,10 @@ pub fn load_with_manifest(weights: &Path) -> Result<(nn::VarStore, Ter)> {
 
 /// The TER on one sequence of triangulated joints `points[frame][joint]` (metres): missing
 /// joints are filled ([`fill_gaps`]) for the model, and stay missing in the output.
-pub fn rectify(ter: &Ter, points: &[Vec<Option<Vector3<f64>>>]) -> Result<Vec<Vec<Option<Vector3<f64>>>>> {
+pub fn rectify(
+    ter: &Ter,
+    points: &[Vec<Option<Vector3<f64>>>],
+) -> Result<Vec<Vec<Option<Vector3<f64>>>>> {
     let j = ter.config().num_joints;
     if let Some((f, p)) = points.iter().enumerate().find(|(_, p)| p.len() != j) {
         return Err(Error::Invalid(format!(
@@ -503,7 +515,11 @@ pub fn evaluate(ter: &Ter, seqs: &[Sequence]) -> Result<Metrics> {
 
 /// A training source: the triangulated sequences of the first `scenes` training scenes of
 /// `seed`.
-pub fn training_set(motion_dir: &Path, scenes: u64, seed: u64) -> Result<(Vec<Sequence>, serde_json::Value)> {
+pub fn training_set(
+    motion_dir: &Path,
+    scenes: u64,
+    seed: u64,
+) -> Result<(Vec<Sequence>, serde_json::Value)> {
     let src = SyntheticScenes::new(Split::Train, motion_dir, scene_options(), seed)?;
     let seqs = sequences(&src, 0..scenes, &TriangulationOptions::default())?;
     Ok((seqs, src.describe()))

@@ -339,6 +339,11 @@ mod tests {
         assert!(Butterworth::low_pass(6.0, f64::NAN).is_err());
         let e = Butterworth::low_pass(6.0, 10.0).unwrap_err().to_string();
         assert!(e.contains("half the frame rate"), "{e}");
-        assert!(Butterworth::low_pass(6.0, 60.0).unwrap().filtfilt(&[1.0; PADLEN]).is_none());
+        assert!(
+            Butterworth::low_pass(6.0, 60.0)
+                .unwrap()
+                .filtfilt(&[1.0; PADLEN])
+                .is_none()
+        );
     }
 }
