@@ -20,7 +20,9 @@ use gcpose::layout::Layout;
 use gcpose::learned::scenes::{SceneSource, Split, SyntheticScenes, default_motion_dir};
 use gcpose::learned::sequences::{Sequence, TriangulationOptions, triangulate_scene};
 use gcpose::learned::ter::Variant;
-use gcpose::learned::ter_train::{HELD_OUT_SCENES, HELD_OUT_SEED, evaluate, load_with_manifest, scene_options};
+use gcpose::learned::ter_train::{
+    HELD_OUT_SCENES, HELD_OUT_SEED, evaluate, load_with_manifest, scene_options,
+};
 use gcpose::robust::loss::Loss;
 use gcpose::solve::{
     BoneLengthOptions, Freedom, Gauge, IntrinsicsOptions, RefineOptions, ReprojectionOptions,
@@ -31,7 +33,11 @@ use std::path::PathBuf;
 
 type Points = Vec<Vec<Option<Vector3<f64>>>>;
 
-fn motion_pass(rig: &Rig, detections: &gcpose::solve::Detections, fps: f64) -> gcpose::Result<Points> {
+fn motion_pass(
+    rig: &Rig,
+    detections: &gcpose::solve::Detections,
+    fps: f64,
+) -> gcpose::Result<Points> {
     let body = BodyModel::for_layout(Layout::H36m17, None)
         .ok_or_else(|| gcpose::Error::Invalid("no body model for h36m17".into()))?;
     let mut o = RefineOptions::default();
@@ -69,8 +75,9 @@ fn main() -> gcpose::Result<()> {
             .and_then(|i| args.get(i + 1))
             .map(PathBuf::from)
     };
-    let weights = flag("--weights")
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("weights/ter.safetensors"));
+    let weights = flag("--weights").unwrap_or_else(|| {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("weights/ter.safetensors")
+    });
     let dir = default_motion_dir()
         .ok_or_else(|| gcpose::Error::Invalid("no CMU motion folder (GCPOSE_MOCAP_DIR)".into()))?;
     let src = SyntheticScenes::new(Split::HeldOut, &dir, scene_options(), HELD_OUT_SEED)?;
@@ -130,8 +137,16 @@ fn main() -> gcpose::Result<()> {
     let row = |name: &str, v: f64, base: f64| {
         println!("| {name} | {v:.2} | {:+.1}% |", 100.0 * (v / base - 1.0));
     };
-    row("(a) per-frame triangulation", m.per_frame_mm, m.per_frame_mm);
-    row("Butterworth 6 Hz (Pose2Sim)", m.butterworth_mm, m.per_frame_mm);
+    row(
+        "(a) per-frame triangulation",
+        m.per_frame_mm,
+        m.per_frame_mm,
+    );
+    row(
+        "Butterworth 6 Hz (Pose2Sim)",
+        m.butterworth_mm,
+        m.per_frame_mm,
+    );
     row(
         &format!("TER ({})", ter.config().variant.name()),
         m.ter_mm,
@@ -145,7 +160,9 @@ fn main() -> gcpose::Result<()> {
         100.0 * (mp / pf_mp - 1.0)
     );
     if let Some(vdir) = flag("--variants") {
-        println!("\nTER ablation (rows b-h):\n\n| row | variant | MPJPE (mm) | vs per-frame |\n|---|---|---|---|");
+        println!(
+            "\nTER ablation (rows b-h):\n\n| row | variant | MPJPE (mm) | vs per-frame |\n|---|---|---|---|"
+        );
         for v in Variant::ALL {
             let path = vdir.join(format!("ter-{}.safetensors", v.name()));
             if !path.is_file() {

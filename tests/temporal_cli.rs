@@ -29,7 +29,10 @@ fn butterworth_filters_the_joints_and_leaves_the_rig() {
     let (plain, filtered) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     let o = calibrate(plain.path(), &["--fps", "60"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let o = calibrate(filtered.path(), &["--fps", "60", "--temporal", "butterworth"]);
+    let o = calibrate(
+        filtered.path(),
+        &["--fps", "60", "--temporal", "butterworth"],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let rep: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(filtered.path().join("report.json")).unwrap(),
@@ -87,7 +90,19 @@ fn ter_weights_for_another_layout_are_refused_before_the_run() {
     let o = calibrate(dir.path(), &["--temporal", "ter"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("25"), "{}", stderr(&o));
-    let o = calibrate(dir.path(), &["--temporal", "ter", "--ter-weights", "/nonexistent.safetensors"]);
+    let o = calibrate(
+        dir.path(),
+        &[
+            "--temporal",
+            "ter",
+            "--ter-weights",
+            "/nonexistent.safetensors",
+        ],
+    );
     assert_eq!(o.status.code(), Some(2));
-    assert!(stderr(&o).contains("/nonexistent.safetensors"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("/nonexistent.safetensors"),
+        "{}",
+        stderr(&o)
+    );
 }

@@ -21,16 +21,24 @@ fn shipped_ter_weights_reproduce_their_held_out_metric() {
         );
         return;
     };
-    let want: Metrics =
-        serde_json::from_value(manifest["metrics"]["held_out"].clone()).unwrap();
+    let want: Metrics = serde_json::from_value(manifest["metrics"]["held_out"].clone()).unwrap();
     tch::set_num_threads(1);
     let (_vs, ter) = load_with_manifest(&weights).unwrap();
     let got = evaluate(&ter, &held_out_set(&dir).unwrap()).unwrap();
     assert_eq!(got.sequences, want.sequences);
     // The data and the classical baselines are f64 and deterministic; the TER runs in f32.
-    assert!((got.per_frame_mm - want.per_frame_mm).abs() < 1e-6, "{got:?} vs {want:?}");
-    assert!((got.butterworth_mm - want.butterworth_mm).abs() < 1e-6, "{got:?} vs {want:?}");
-    assert!((got.ter_mm - want.ter_mm).abs() < 0.01, "{got:?} vs {want:?}");
+    assert!(
+        (got.per_frame_mm - want.per_frame_mm).abs() < 1e-6,
+        "{got:?} vs {want:?}"
+    );
+    assert!(
+        (got.butterworth_mm - want.butterworth_mm).abs() < 1e-6,
+        "{got:?} vs {want:?}"
+    );
+    assert!(
+        (got.ter_mm - want.ter_mm).abs() < 0.01,
+        "{got:?} vs {want:?}"
+    );
     // And the shipped TER does what it is for: it improves on per-frame triangulation.
     assert!(got.ter_mm < got.per_frame_mm, "{got:?}");
     // The weights stay within the size the issue allows for them.
