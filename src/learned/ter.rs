@@ -299,7 +299,7 @@ impl Ter {
             let mut zr = gx_t.narrow(1, 0, 2 * dh) + h.matmul(&self.u_zr); // [B, 2 d_h]
             if let (Some(q), Some(g)) = (&self.q_zr, &self.g) {
                 let delta = y.select(1, k) - g.forward(&h); // [B, 3J]
-                zr = zr + delta.matmul(q);
+                zr += delta.matmul(q);
             }
             let zr = zr.sigmoid();
             let (z, r) = (zr.narrow(1, 0, dh), zr.narrow(1, dh, dh));
@@ -374,9 +374,9 @@ mod tests {
         let yv = Vec::<f64>::try_from(y.flatten(0, -1)).unwrap();
         let cv = Vec::<f64>::try_from(c.flatten(0, -1)).unwrap();
         let sv = Vec::<f64>::try_from(sc.flatten(0, -1)).unwrap();
-        for bb in 0..b {
-            for tt in 0..t {
-                let p: Vec<Vector3<f64>> = s[bb][tt]
+        for (bb, seq) in s.iter().enumerate() {
+            for (tt, frame) in seq.iter().enumerate() {
+                let p: Vec<Vector3<f64>> = frame
                     .chunks(3)
                     .map(|q| Vector3::new(q[0], q[1], q[2]))
                     .collect();
