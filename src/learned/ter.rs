@@ -299,7 +299,7 @@ impl Ter {
             let mut zr = gx_t.narrow(1, 0, 2 * dh) + h.matmul(&self.u_zr); // [B, 2 d_h]
             if let (Some(q), Some(g)) = (&self.q_zr, &self.g) {
                 let delta = y.select(1, k) - g.forward(&h); // [B, 3J]
-                zr += delta.matmul(q);
+                zr = &zr + delta.matmul(q);
             }
             let zr = zr.sigmoid();
             let (z, r) = (zr.narrow(1, 0, dh), zr.narrow(1, dh, dh));

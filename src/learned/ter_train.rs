@@ -271,7 +271,7 @@ impl Trainer {
             let (lv, lj) = (velocity(&out.normalized), jerk(&out.normalized));
             losses.vel = lv.double_value(&[]);
             losses.jerk = lj.double_value(&[]);
-            total += lv * w.vel + lj * w.jerk;
+            total = &total + lv * w.vel + lj * w.jerk;
         }
         if w.equiv > 0.0 {
             let g = random_rigid(
@@ -283,7 +283,7 @@ impl Trainer {
             let moved = self.ter.forward(&apply_rigid(&input, &g)).joints;
             let le = equivariance(&moved, &out.joints, &g);
             losses.equiv = le.double_value(&[]);
-            total += le * w.equiv;
+            total = &total + le * w.equiv;
         }
         losses.pose = pose.double_value(&[]);
         losses.total = total.double_value(&[]);
