@@ -57,8 +57,8 @@ enum Command {
     /// Refine a calibration on keypoint detections by bundle adjustment; writes the refined
     /// calibration, the 3D keypoints (TRC) and a report.
     Refine(refine::RefineArgs),
-    /// Train a learned model (the TTR) on synthetic scenes from the CMU clips; needs the
-    /// cargo feature `learned`.
+    /// Train a learned model (cargo feature `learned`) on synthetic scenes: weights and a
+    /// manifest (command, seed, data split, commit, held-out metrics).
     Train(train::TrainArgs),
 }
 
