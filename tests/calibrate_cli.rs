@@ -719,14 +719,9 @@ fn synth_scene(
     scene
 }
 
-/// `gcpose calibrate` of a synthetic scene with `extra` arguments (the image sizes from its
-/// true rig) into `out`; returns the calibrated rig and the true one.
-fn calibrate_scene(
-    scene: &Path,
-    layout: &str,
-    extra: &[&str],
-    out: &Path,
-) -> (gcpose::camera::Rig, gcpose::camera::Rig) {
+/// Runs `gcpose calibrate` on a synthetic scene with `extra` arguments, the image sizes
+/// taken from its true rig, into `out`.
+fn run_calibrate_scene(scene: &Path, layout: &str, extra: &[&str], out: &Path) -> Output {
     let truth = calibration::read(&scene.join("calibration.toml")).expect("true rig");
     let sizes: Vec<String> = truth
         .cameras
@@ -748,12 +743,24 @@ fn calibrate_scene(
         "--quiet",
     ];
     args.extend(extra);
-    let o = gcpose(&args);
+    gcpose(&args)
+}
+
+/// `gcpose calibrate` of a synthetic scene with `extra` arguments (the image sizes from its
+/// true rig) into `out`; returns the calibrated rig and the true one.
+fn calibrate_scene(
+    scene: &Path,
+    layout: &str,
+    extra: &[&str],
+    out: &Path,
+) -> (gcpose::camera::Rig, gcpose::camera::Rig) {
+    let o = run_calibrate_scene(scene, layout, extra, out);
     assert!(
         o.status.success(),
         "{layout}: {}",
         String::from_utf8_lossy(&o.stderr)
     );
+    let truth = calibration::read(&scene.join("calibration.toml")).expect("true rig");
     let est = calibration::read(&out.join("calibration.toml")).expect("readable TOML");
     (est, truth)
 }
@@ -983,27 +990,7 @@ fn one_focal_length_forced_on_cameras_forty_percent_apart_is_refused() {
         &["--seed", "3", "--rig", &spec],
     );
     let out = work.path().join("shared");
-    let keypoints = scene.join("pose");
-    let sizes: Vec<String> = rig
-        .cameras
-        .iter()
-        .map(|c| format!("{}x{}", c.image_size[0], c.image_size[1]))
-        .collect();
-    let sizes = sizes.join(",");
-    let o = gcpose(&[
-        "calibrate",
-        "--keypoints",
-        keypoints.to_str().expect("utf-8"),
-        "--layout",
-        "body25b",
-        "--image-size",
-        &sizes,
-        "--out",
-        out.to_str().expect("utf-8"),
-        "--quiet",
-        "--focal",
-        "shared",
-    ]);
+    let o = run_calibrate_scene(&scene, "body25b", &["--focal", "shared"], &out);
     assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
     let rep = report(&out);
     let t = &rep["shared_focal_test"];
@@ -1049,25 +1036,7 @@ fn a_stereo_pair_calibrates_with_its_focal_length_and_is_diagnosed_without() {
     assert!(e.relative_rotation_deg.expect("pair").max < 1.0, "{e:?}");
     for extra in [&[][..], &["--focal", "shared"][..]] {
         let out = work.path().join(format!("unknown{}", extra.len()));
-        let sizes = format!(
-            "{}x{}",
-            truth.cameras[0].image_size[0], truth.cameras[0].image_size[1]
-        );
-        let keypoints = scene.join("pose");
-        let mut args = vec![
-            "calibrate",
-            "--keypoints",
-            keypoints.to_str().expect("utf-8"),
-            "--layout",
-            "body25b",
-            "--image-size",
-            &sizes,
-            "--out",
-            out.to_str().expect("utf-8"),
-            "--quiet",
-        ];
-        args.extend(extra);
-        let o = gcpose(&args);
+        let o = run_calibrate_scene(&scene, "body25b", extra, &out);
         assert_eq!(o.status.code(), Some(3), "{extra:?}: {}", stderr(&o));
         let err = report(&out)["error"]
             .as_str()
