@@ -36,3 +36,14 @@ pub mod train;
 pub mod triangulation;
 #[cfg(feature = "learned")]
 pub mod ttr;
+
+/// Holds libtorch's global random generator for one seeded draw. The generator is shared by
+/// every thread of the process, so a `tch::manual_seed` followed by draws from it (a model's
+/// default initialization, `randn`) is reproducible only while no other thread draws in
+/// between: every such sequence in the crate and its tests holds this lock.
+#[cfg(feature = "learned")]
+pub fn torch_rng_lock() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}

@@ -339,6 +339,7 @@ mod tests {
     }
 
     fn model(variant: Variant, j: usize) -> (nn::VarStore, Ter) {
+        let _rng = crate::learned::torch_rng_lock();
         tch::manual_seed(5);
         let mut vs = nn::VarStore::new(Device::Cpu);
         let ter = Ter::new(
@@ -356,6 +357,7 @@ mod tests {
 
     /// Perturbs every weight, so that the heads are no longer zero.
     fn perturb(vs: &nn::VarStore, seed: i64) {
+        let _rng = crate::learned::torch_rng_lock();
         tch::manual_seed(seed);
         tch::no_grad(|| {
             for (_, mut v) in vs.variables() {

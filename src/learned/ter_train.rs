@@ -216,9 +216,12 @@ impl Trainer {
     /// A fresh TER (weights from `opts.seed`), on one CPU thread.
     pub fn new(opts: TrainOptions) -> Result<Self> {
         tch::set_num_threads(1);
-        tch::manual_seed(opts.seed as i64);
         let vs = nn::VarStore::new(Device::Cpu);
-        let ter = Ter::new(&vs.root(), opts.config)?;
+        let ter = {
+            let _rng = super::torch_rng_lock();
+            tch::manual_seed(opts.seed as i64);
+            Ter::new(&vs.root(), opts.config)?
+        };
         let mut vars: Vec<(String, Tensor)> = vs.variables().into_iter().collect();
         vars.sort_by(|a, b| a.0.cmp(&b.0));
         let (names, params): (Vec<String>, Vec<Tensor>) = vars.into_iter().unzip();
@@ -409,7 +412,10 @@ fn write_atomic_tensors(path: &Path, named: &[(String, Tensor)]) -> Result<()> {
 /// A trained TER loaded from `path` (written by [`Trainer::save_weights`]) for `config`.
 pub fn load(path: &Path, config: Config) -> Result<(nn::VarStore, Ter)> {
     let mut vs = nn::VarStore::new(Device::Cpu);
-    let ter = Ter::new(&vs.root(), config)?;
+    let ter = {
+        let _rng = super::torch_rng_lock();
+        Ter::new(&vs.root(), config)?
+    };
     vs.load(path)
         .map_err(|e| Error::parse(path, format!("not TER weights for {config:?}: {e}")))?;
     Ok((vs, ter))

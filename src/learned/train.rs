@@ -401,7 +401,10 @@ pub fn train(
     options.validate()?;
     tch::set_num_threads(1);
     let vs = nn::VarStore::new(Device::Cpu);
-    let model = Ttr::new(&vs.root(), options.config)?;
+    let model = {
+        let _rng = super::torch_rng_lock();
+        Ttr::new(&vs.root(), options.config)?
+    };
     init_weights(&vs, options.seed);
     let mut adam = Adam::new(&vs, options.learning_rate);
     let (ckpt, ckpt_json) = checkpoint_paths(out);
@@ -540,7 +543,10 @@ pub fn load(weights: &Path) -> Result<Trained> {
     let manifest: Manifest =
         serde_json::from_str(&text).map_err(|e| Error::parse(&mpath, e.to_string()))?;
     let mut vs = nn::VarStore::new(Device::Cpu);
-    let model = Ttr::new(&vs.root(), manifest.options.config)?;
+    let model = {
+        let _rng = super::torch_rng_lock();
+        Ttr::new(&vs.root(), manifest.options.config)?
+    };
     vs.load(weights)
         .map_err(|e| Error::parse(weights, e.to_string()))?;
     Ok(Trained {

@@ -967,8 +967,11 @@ mod tests {
 
     #[test]
     fn gram_schmidt_gives_rotations() {
-        tch::manual_seed(1);
-        let x = Tensor::randn([5, 6], (Kind::Float, Device::Cpu));
+        let x = {
+            let _rng = crate::learned::torch_rng_lock();
+            tch::manual_seed(1);
+            Tensor::randn([5, 6], (Kind::Float, Device::Cpu))
+        };
         let r = rotation_from_6d(&x);
         let rtr = r.transpose(-1, -2).matmul(&r);
         let eye = Tensor::eye(3, (Kind::Float, Device::Cpu));
@@ -1027,7 +1030,6 @@ mod tests {
         let tg = Targets::from_scene(&sc).unwrap();
         for variant in Variant::ALL {
             assert_eq!(Variant::from_name(variant.name()).unwrap(), variant);
-            tch::manual_seed(0);
             let vs = nn::VarStore::new(Device::Cpu);
             let cfg = Config {
                 variant,
@@ -1037,7 +1039,11 @@ mod tests {
                 hidden: 16,
                 ..Config::default()
             };
-            let m = Ttr::new(&vs.root(), cfg).unwrap();
+            let m = {
+                let _rng = crate::learned::torch_rng_lock();
+                tch::manual_seed(0);
+                Ttr::new(&vs.root(), cfg).unwrap()
+            };
             let out = m.forward(&v);
             assert_eq!(out.k.is_some(), variant.predicts_cameras(), "{variant:?}");
             let l = loss(&out, &v, &tg, &LossWeights::default(), 0);
