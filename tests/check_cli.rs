@@ -387,7 +387,7 @@ fn readme_documents_every_json_key_and_the_ci_test_command() {
     );
 
     let ci = std::fs::read_to_string(root().join(".ci/run")).expect(".ci/run");
-    let test_line = "cargo test --all-targets";
+    let test_line = "cargo test --all-targets --all-features";
     assert!(
         ci.lines()
             .any(|l| l.trim() == test_line
