@@ -59,6 +59,9 @@ fn clarabel(n: usize, rels: &[RelativeRotation]) -> (Vec<Matrix3<f64>>, Rotation
         .expect("solvable")
 }
 
+/// The largest rig Clarabel's SDP is benchmarked on.
+const CLARABEL_MAX_CAMERAS: usize = 16;
+
 fn bench(c: &mut Criterion) {
     let solvers: &[(&str, Solver)] = &[
         ("block_coordinate", block_coordinate),
@@ -70,6 +73,11 @@ fn bench(c: &mut Criterion) {
     for n in [4, 16, 31] {
         let (truth, rels) = problem(n, n as u64);
         for &(name, solve) in solvers {
+            // Clarabel's interior point on the 93 x 93 SDP of 31 cameras runs for minutes per
+            // solve (16 cameras: 7 s at load 16); its 4- and 16-camera rows make the comparison.
+            if name == "clarabel" && n > CLARABEL_MAX_CAMERAS {
+                continue;
+            }
             let (est, rep) = solve(n, &rels);
             let err = (0..n)
                 .map(|k| so3::angle_between(&est[k], &truth[k]).to_degrees())
