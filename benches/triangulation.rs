@@ -42,9 +42,11 @@ fn bench(c: &mut Criterion) {
             .collect();
         (e.iter().map(|v| v * v).sum::<f64>() / e.len() as f64).sqrt()
     };
-    let dlt_f = |px: &[Vector2<f64>]| dlt::triangulate(&ps, px, None);
+    let dlt_f = |px: &[Vector2<f64>]| dlt::triangulate_dlt(&ps, px, None).ok();
     let rob_f = |px: &[Vector2<f64>]| {
-        robust::triangulate(&cams, px, &robust::RobustOptions::default()).map(|r| r.point)
+        robust::triangulate_robust(&cams, px, &robust::RobustOptions::default())
+            .ok()
+            .map(|r| r.point)
     };
     println!(
         "dlt/4_views: RMS 3D error {:.2} mm over 500 points (sigma 2 px)",
@@ -56,11 +58,11 @@ fn bench(c: &mut Criterion) {
     );
     let (_, px) = &points[0];
     c.bench_function("dlt/4_views", |b| {
-        b.iter(|| dlt::triangulate(black_box(&ps), black_box(px), None))
+        b.iter(|| dlt::triangulate_dlt(black_box(&ps), black_box(px), None))
     });
     c.bench_function("robust/4_views", |b| {
         b.iter(|| {
-            robust::triangulate(
+            robust::triangulate_robust(
                 black_box(&cams),
                 black_box(px),
                 &robust::RobustOptions::default(),

@@ -14,8 +14,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/pose2sim-demo");
     let reference = calibration::read(&root.join("calibration/Calib_qualisys.toml"))?;
     let det = openpose::read_folder(&root.join("pose"), Some(Layout::Body25b))?;
-    let mut opts = CalibrateOptions::new(vec![[1088.0, 1920.0]; det.num_cameras()]);
-    opts.body = gcpose::calibrate::world_frame::BodyModel::for_layout(Layout::Body25b, None);
+    let mut opts =
+        CalibrateOptions::for_layout(Layout::Body25b, vec![[1088.0, 1920.0]; det.num_cameras()]);
     if let Ok(t) = std::env::var("GC_THR") {
         opts.outlier_thresholds_px = t
             .split(',')

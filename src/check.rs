@@ -9,7 +9,7 @@
 //!   [`fundamental::sampson`]) in px of every joint confident in both views, over all frames,
 //!   on pixels undistorted with each camera's distortion ([`Camera::undistort_pixel`]), with
 //!   `F = K_d^-T [t]x R K_c^-1` from the calibration ([`fundamental::from_calibrated`]).
-//! - **Per camera**: each joint of each frame is DLT-triangulated ([`dlt::triangulate`],
+//! - **Per camera**: each joint of each frame is DLT-triangulated ([`dlt::triangulate_dlt`],
 //!   unweighted) from the undistorted pixels of every view where it is confident, when there
 //!   are at least two; it is reprojected into each of those views with [`Camera::project`]
 //!   (distortion included) and the Euclidean distance to the raw detection is one observation.
@@ -245,31 +245,7 @@ fn check_shapes(rig: &Rig, detections: &Detections) -> Result<()> {
     }
     // Detections built by hand (not by `read_folder`) may be inconsistent; every index below
     // relies on these shapes.
-    let n_frames = detections.frames.len();
-    for cam in &detections.cameras {
-        if cam.frames.len() != n_frames {
-            return Err(Error::Invalid(format!(
-                "camera folder {}: {} frames, but the detections list {n_frames}",
-                cam.name,
-                cam.frames.len()
-            )));
-        }
-        for (fi, people) in cam.frames.iter().enumerate() {
-            if let Some(i) = people
-                .iter()
-                .position(|p| p.keypoints.len() != detections.num_keypoints)
-            {
-                return Err(Error::Invalid(format!(
-                    "camera folder {}, frame {}: person {i} has {} keypoints, expected {}",
-                    cam.name,
-                    detections.frames[fi],
-                    people[i].keypoints.len(),
-                    detections.num_keypoints
-                )));
-            }
-        }
-    }
-    Ok(())
+    detections.validate()
 }
 
 fn select_with(
@@ -465,7 +441,7 @@ pub fn check(rig: &Rig, detections: &Detections, options: &CheckOptions) -> Resu
             if views.len() < 2 {
                 continue;
             }
-            let Some(point) = dlt::triangulate(&ps, &xs, None) else {
+            let Ok(point) = dlt::triangulate_dlt(&ps, &xs, None) else {
                 failed += 1;
                 continue;
             };

@@ -8,15 +8,94 @@
 //! GB-4 (paper eqs. 16-25) are available both as scalar losses and as residual vectors with
 //! analytic Jacobians, next to the classical tools of multi-view geometry.
 //!
-//! Module map (one concept per file, named after the math):
-//! - [`camera`]: pinhole intrinsics, OpenCV distortion, poses on SO(3), projection with Jacobians.
+//! ## Worked examples, one per user
+//!
+//! **From the command line**: `gcpose calibrate --keypoints DIR --layout body25b
+//! --image-size 1088x1920 --out OUT` (README "Quick start"); every command is a thin layer
+//! over a library function below.
+//!
+//! **Calibrating from keypoints in code** (a lab's own tooling): read or build
+//! [`io::openpose::Detections`], then [`calibrate::pipeline::calibrate`] with the command
+//! line's defaults ([`calibrate::pipeline::CalibrateOptions::for_layout`]); a failure is a
+//! [`calibrate::pipeline::CalibrationFailure`] that `?` carries:
+//!
+//! ```no_run
+//! use gcpose::prelude::*;
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let det = read_folder("data/pose2sim-demo/pose".as_ref(), Some(Layout::Body25b))?;
+//! let opts = CalibrateOptions::for_layout(Layout::Body25b, vec![[1088.0, 1920.0]; det.num_cameras()]);
+//! let cal = calibrate(&det, &opts)?;
+//! gcpose::io::calibration::write("calibration.toml".as_ref(), &cal.rig)?;
+//! # Ok(()) }
+//! ```
+//!
+//! **Inside a structure-from-motion pipeline**: the numerical core on the pipeline's own data
+//! (`&[Vector2]` slices, a rig and camera indices, a `(camera, point, pixel)` list). A robust
+//! `F` from matches with outliers:
+//!
+//! ```
+//! use gcpose::prelude::*;
+//! use gcpose::synth::scene::ReferenceScene;
+//! let scene = ReferenceScene::standard(1); // σ = 2 px, 10% outliers per view
+//! let m = scene.pair(0, 1);
+//! let (_f, report) = estimate_fundamental(&m.x1, &m.x2, &RansacOptions::default())?;
+//! let good = m.bad.iter().filter(|b| !**b).count();
+//! assert!(report.num_inliers >= good * 9 / 10 && report.num_inliers <= m.x1.len());
+//! # Ok::<(), gcpose::Error>(())
+//! ```
+//!
+//! then [`triangulation::robust::triangulate_robust`], bundle adjustment of the pipeline's
+//! observations ([`solve::observations::BundleAdjustment`]) and the GB residuals on cameras and
+//! raw pixels ([`gc::calibrated`]); `examples/sfm_pipeline.rs` runs all six steps on the demo.
+//!
+//! **Research on the multi-view residuals**: GB-2/3/4 on normalized cameras with analytic
+//! Jacobians ([`gc::bilinear::Gb2`], [`gc::trilinear::Gb3`], [`gc::quadrilinear::Gb4`]),
+//! `L_GC` ([`gc::corrector::gc_loss`]), as bundle-adjustment families ([`solve::GcOptions`]),
+//! and, with the feature `argmin`, any [`solve::Problem`] through argmin's solvers
+//! (`solve::argmin_adapter`).
+//!
+//! **From Python**: the bindings under `python/` (README "Python") wrap these same calls.
+//!
+//! ## Module map
+//!
+//! One concept per file, named after the math. The pipeline, top down:
+//! - [`calibrate`]: the whole calibration from keypoints (`gcpose calibrate`) as stages, each a
+//!   library function with its report ([`calibrate::pipeline::calibrate`]).
+//! - [`check`]: how well a calibration explains a set of detections (`gcpose check`).
+//! - [`solve`]: sparse bundle adjustment (Levenberg-Marquardt with the Schur complement) of
+//!   reprojection, Sampson, GB-2/3/4, bone-length and smoothness residuals (`gcpose refine`).
+//! - [`global`]: rotation averaging (chordal SDP with a dual certificate) and translation
+//!   averaging (LUD).
+//!
+//! The geometry underneath:
+//! - [`camera`]: pinhole intrinsics, OpenCV distortion, poses on SO(3), projection with
+//!   Jacobians, the rig.
 //! - [`geometry`]: fundamental matrix (7- and 8-point), essential matrix, focal from `F`,
 //!   trifocal and quadrifocal tensors.
 //! - [`gc`]: the Gröbner-basis corrector residuals GB-2, GB-3, GB-4 and `L_GC`.
 //! - [`triangulation`]: DLT, confidence-weighted algebraic triangulation, refinement, robust.
-//! - [`robust`]: generic RANSAC with MSAC scoring and the fundamental-matrix estimator.
-//! - [`io`]: Pose2Sim/Anipose calibration TOML and OpenPose JSON.
-//! - [`check`]: how well a calibration explains a set of detections (`gcpose check`).
+//! - [`robust`]: generic RANSAC with MSAC scoring, the fundamental-matrix estimator, robust
+//!   losses.
+//!
+//! Data in and out:
+//! - [`io`]: Pose2Sim/Anipose calibration TOML, OpenPose JSON, TRC and 3D points.
+//! - [`layout`]: keypoint layouts (COCO-17, Human3.6M-17, BODY_25, BODY_25B, COCO-19,
+//!   HALPE-26): names, bones, left/right pairs.
+//! - [`datasets`]: readers for Human3.6M (`.npz`) and CMU Panoptic 3D bodies.
+//! - [`rigs`]: the Human3.6M rig, Panoptic calibrations, procedural rigs (ring, dome, random).
+//! - [`motion`]: BVH motion capture, forward kinematics, resampling, the Butterworth filter.
+//! - [`synth`]: seeded synthetic scenes and detector-like noise.
+//! - [`figure`]: the rig and skeleton as SVG.
+//!
+//! Evaluation and the learned half:
+//! - [`eval`]: MPJPE, PA-MPJPE, N-MPJPE and rig-against-rig errors after alignment.
+//! - [`learned`]: the TTR and TER networks and the GC loss on libtorch (feature `learned`;
+//!   without it the module holds only what needs no libtorch).
+//! - [`numdiff`]: the central-difference checker every analytic Jacobian is tested against.
+//! - [`error`]: the crate's [`Error`]; every message names the file, camera, frame or field.
+//!
+//! [`prelude`] gathers the names a caller uses most, and [`nalgebra`] is re-exported, so a
+//! caller need not pin the same nalgebra version: `use gcpose::nalgebra::Vector2;`.
 #![warn(missing_docs)]
 
 pub mod calibrate;
@@ -42,3 +121,25 @@ pub mod synth;
 pub mod triangulation;
 
 pub use error::{Error, Result};
+/// The linear algebra crate of every public type (`Vector2`, `Matrix3x4`, ...), re-exported
+/// so that callers use the same version.
+pub use nalgebra;
+
+/// The names a caller uses most: `use gcpose::prelude::*;`.
+pub mod prelude {
+    pub use crate::calibrate::pipeline::{
+        CalibrateOptions, Calibration, CalibrationFailure, calibrate,
+    };
+    pub use crate::camera::{Camera, Distortion, Intrinsics, Pose, Rig};
+    pub use crate::check::{CheckOptions, CheckReport, check};
+    pub use crate::io::openpose::{Detections, read_folder};
+    pub use crate::layout::Layout;
+    pub use crate::robust::fundamental::estimate_fundamental;
+    pub use crate::robust::ransac::RansacOptions;
+    pub use crate::solve::{RefineOptions, Refinement, refine};
+    pub use crate::triangulation::algebraic::triangulate_weighted;
+    pub use crate::triangulation::dlt::triangulate_dlt;
+    pub use crate::triangulation::robust::{RobustOptions, triangulate_robust};
+    pub use crate::{Error, Result};
+    pub use nalgebra::{Matrix3, Matrix3x4, Vector2, Vector3};
+}

@@ -163,7 +163,7 @@ fn run_with(frames: usize, tweak: impl Fn(&mut CalibrateOptions)) -> Outcome {
     } = s;
     // The floor of the 3D error: the true rig, robust triangulation of the same detections.
     let floor_mm = {
-        use gcpose::triangulation::robust::{RobustOptions, triangulate};
+        use gcpose::triangulation::robust::{RobustOptions, triangulate_robust};
         let errors: Vec<f64> = (0..joints.len())
             .flat_map(|f| (0..layout.num_keypoints()).map(move |j| (f, j)))
             .filter_map(|(f, j)| {
@@ -173,7 +173,7 @@ fn run_with(frames: usize, tweak: impl Fn(&mut CalibrateOptions)) -> Outcome {
                         (k.confidence > 0.3).then_some((&truth.cameras[c], k.pixel))
                     })
                     .unzip();
-                let r = triangulate(&cams, &px, &RobustOptions::default())?;
+                let r = triangulate_robust(&cams, &px, &RobustOptions::default()).ok()?;
                 (r.inliers.iter().filter(|&&b| b).count() >= 2)
                     .then(|| 1e3 * (r.point - joints[f][j]).norm())
             })

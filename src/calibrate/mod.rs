@@ -14,6 +14,7 @@
 //!    and, when the frame rate is known, smoothness ([`pipeline::MotionPass`]), then, when
 //!    asked, a temporal filter: Pose2Sim's Butterworth or the learned TER ([`temporal`]).
 
+pub mod api;
 pub mod intrinsics;
 pub mod pairwise;
 pub mod pipeline;
@@ -21,6 +22,7 @@ pub mod structure;
 pub mod subject;
 pub mod swaps;
 pub mod temporal;
+pub mod validate;
 pub mod world_frame;
 
 use crate::camera::{Camera, Intrinsics, Pose, Rig};

@@ -979,7 +979,7 @@ pub fn calibrate_with_progress(
             start,
         ));
     }
-    if let Err(e) = opts.validate(n) {
+    if let Err(e) = super::validate::validate_input(det, opts) {
         return Err(fail(report, e, start));
     }
     // Keypoints that do not lie in the declared images: a wrong image size (or keypoints

@@ -2,7 +2,7 @@
 
 use crate::camera::{Camera, Rig};
 use crate::io::openpose::Detections;
-use crate::triangulation::robust::{RobustOptions, triangulate};
+use crate::triangulation::robust::{RobustOptions, triangulate_robust};
 use nalgebra::{Vector2, Vector3};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -76,7 +76,7 @@ pub fn triangulate_frame(
             }
             let cams: Vec<&Camera> = views.iter().map(|&(c, _)| &rig.cameras[c]).collect();
             let px: Vec<Vector2<f64>> = views.iter().map(|&(_, p)| p).collect();
-            let joint = match triangulate(&cams, &px, &opts) {
+            let joint = match triangulate_robust(&cams, &px, &opts).ok() {
                 Some(r) if r.inliers.iter().filter(|&&b| b).count() >= 2 => TriangulatedJoint {
                     point: Some(r.point),
                     views: views

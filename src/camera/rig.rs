@@ -33,6 +33,30 @@ impl Rig {
         self.cameras.iter().find(|c| c.name == name)
     }
 
+    /// The cameras at `indices`, in that order, for the functions that take `&[&Camera]` (the
+    /// triangulators): a pipeline keeps a rig and camera indices per observation. Errors when
+    /// an index is outside the rig, naming it.
+    ///
+    /// ```
+    /// use gcpose::camera::Rig;
+    /// use gcpose::nalgebra::Vector3;
+    /// use gcpose::rigs::{Lens, ring};
+    /// let lens = Lens { image_size: [1000.0, 1000.0], focal_px: 1150.0 };
+    /// let rig = ring(4, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens).unwrap();
+    /// assert_eq!(rig.cameras_at(&[3, 1]).unwrap()[0].name, rig.cameras[3].name);
+    /// assert!(rig.cameras_at(&[0, 4]).is_err());
+    /// ```
+    pub fn cameras_at(&self, indices: &[usize]) -> Result<Vec<&Camera>> {
+        indices
+            .iter()
+            .map(|&i| {
+                self.cameras.get(i).ok_or_else(|| {
+                    Error::Invalid(format!("camera index {i}, but the rig has {} cameras", self.len()))
+                })
+            })
+            .collect()
+    }
+
     /// The camera names, in order.
     pub fn names(&self) -> Vec<&str> {
         self.cameras.iter().map(|c| c.name.as_str()).collect()

@@ -358,7 +358,7 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
     let sizes = parse_sizes(&args.image_size, n)?;
     // Before any geometry: a wrong --image-size is bad input (exit 2), not a diagnosis.
     det.check_image_extent(&sizes, args.confidence)?;
-    let mut opts = CalibrateOptions::new(sizes.clone());
+    let mut opts = CalibrateOptions::for_layout(args.layout, sizes.clone());
     opts.confidence = args.confidence;
     opts.focal_px = args.focal_px;
     opts.loss = args
@@ -431,7 +431,9 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
             )));
         }
     }
-    opts.body = BodyModel::for_layout(args.layout, args.height);
+    if args.height.is_some() {
+        opts.body = BodyModel::for_layout(args.layout, args.height);
+    }
     if let Some(path) = &args.intrinsics {
         let rig = calibration::read(path)?;
         if rig.len() != n {

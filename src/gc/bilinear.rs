@@ -78,15 +78,20 @@ fn split2(g: &SMatrix<f64, 1, 24>) -> [Matrix3x4<f64>; 2] {
 }
 
 impl Gb2 {
-    /// Precomputes `F` (eq. 7), `||F||` and `dF/dP`. `Err(Degenerate)` when `F = 0` (the two
-    /// cameras share their centre or are rank-deficient).
+    /// Precomputes `F` (eq. 7), `||F||` and `dF/dP`. `Err(Degenerate)` when `F` vanishes
+    /// relative to its cameras: `||F|| <= DEGENERACY_TOL ||P̃1||² ||P̃2||²` (each entry of `F`
+    /// is a 4x4 determinant of two rows of each camera, so the ratio does not depend on their
+    /// scales). The two cameras then share their centre or are rank-deficient; the same camera
+    /// twice gives `||F|| ~ 1e-15` in rounding, which an exact `F = 0` test would let through.
     pub fn new(p1: &Matrix3x4<f64>, p2: &Matrix3x4<f64>) -> Result<Self> {
         let f = fundamental::from_projections(p1, p2);
         let norm = f.norm();
-        if !(norm.is_finite() && norm > 0.0) {
-            return Err(Error::Degenerate(
-                "GB-2: the fundamental matrix of the pair vanishes".into(),
-            ));
+        let scale = p1.norm_squared() * p2.norm_squared();
+        if !(norm.is_finite() && norm > super::DEGENERACY_TOL * scale) {
+            return Err(Error::Degenerate(format!(
+                "GB-2: the fundamental matrix of the pair vanishes (||F|| = {norm:.1e}, relative {:.1e}): the cameras share their centre",
+                norm / scale
+            )));
         }
         Ok(Self {
             f,
@@ -181,6 +186,27 @@ mod tests {
     use nalgebra::{DMatrix, DVector};
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn the_same_camera_twice_is_degenerate_at_any_scale() {
+        // A realistic normalized camera: F of (P, P) is rounding (about 1e-15), not zero.
+        let cam = &crate::gc::testing::realistic_rig(3, 7)[0];
+        let n = crate::gc::view::NormalizedCamera::from_camera(cam).expect("valid");
+        let f = fundamental::from_projections(&n.p, &n.p);
+        assert!(f.norm() > 0.0 && f.norm() < 1e-12, "{}", f.norm());
+        for scale in [1e-3, 1.0, 1e3] {
+            let p = n.p * scale;
+            assert!(matches!(Gb2::new(&p, &p), Err(Error::Degenerate(_))));
+            assert!(crate::gc::trilinear::Gb3::new([&p, &p, &p]).is_err());
+            assert!(crate::gc::quadrilinear::Gb4::new([&p, &p, &p, &p]).is_err());
+        }
+        // A second camera of the rig at any scale is not degenerate.
+        let m = crate::gc::view::NormalizedCamera::from_camera(&crate::gc::testing::realistic_rig(3, 7)[1])
+            .expect("valid");
+        for scale in [1e-3, 1.0, 1e3] {
+            assert!(Gb2::new(&(n.p * scale), &(m.p * scale)).is_ok());
+        }
+    }
 
     #[test]
     fn fundamental_jacobian_matches_central_differences() {

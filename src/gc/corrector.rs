@@ -5,7 +5,7 @@
 //! Subsets: every pair, triple and quadruple when the rig has at most
 //! [`CorrectorOptions::exhaustive_up_to`] cameras (6 by default: 15 pairs, 20 triples, 15
 //! quadruples); above, a seeded uniform sample without repetition of
-//! [`FamilyOptions::sample_size`] subsets per family (defaults 64 pairs, 64 triples, 32
+//! [`SubsetFamilyOptions::sample_size`] subsets per family (defaults 64 pairs, 64 triples, 32
 //! quadruples), or all of them when there are fewer.
 //!
 //! Observations: per camera a slice of `Option<Vector2<f64>>` pixels, one per joint (all
@@ -25,7 +25,7 @@ use std::collections::HashSet;
 
 /// Options of one family (pairs, triples or quadruples) of `L_GC`.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct FamilyOptions {
+pub struct SubsetFamilyOptions {
     /// Whether the family enters `L_GC`. Default `true`.
     pub enabled: bool,
     /// Weight of the family in eq. 25 (the paper uses 1). Finite and `>= 0`.
@@ -39,12 +39,12 @@ pub struct FamilyOptions {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CorrectorOptions {
     /// GB-2 over pairs. Default: enabled, weight 1, 64 sampled pairs.
-    pub pairs: FamilyOptions,
+    pub pairs: SubsetFamilyOptions,
     /// GB-3 over triples. Default: enabled, weight 1, 64 sampled triples.
-    pub triples: FamilyOptions,
+    pub triples: SubsetFamilyOptions,
     /// GB-4 over quadruples. Default: enabled, weight 1, 32 sampled quadruples (each costs
     /// about eight times a triple).
-    pub quadruples: FamilyOptions,
+    pub quadruples: SubsetFamilyOptions,
     /// Rigs with at most this many cameras use every subset. Default 6.
     pub exhaustive_up_to: usize,
     /// Seed of the subset sampler. Default 0.
@@ -56,7 +56,7 @@ pub struct CorrectorOptions {
 
 impl Default for CorrectorOptions {
     fn default() -> Self {
-        let family = |sample_size| FamilyOptions {
+        let family = |sample_size| SubsetFamilyOptions {
             enabled: true,
             weight: 1.0,
             sample_size,
@@ -566,17 +566,17 @@ mod tests {
         }
         let views = NormalizedViews::new(&p, &sizes, &det).expect("valid");
         let opts = CorrectorOptions {
-            pairs: FamilyOptions {
+            pairs: SubsetFamilyOptions {
                 enabled: true,
                 weight: 2.0,
                 sample_size: 10,
             },
-            triples: FamilyOptions {
+            triples: SubsetFamilyOptions {
                 enabled: true,
                 weight: 0.5,
                 sample_size: 12,
             },
-            quadruples: FamilyOptions {
+            quadruples: SubsetFamilyOptions {
                 enabled: false,
                 weight: 1.0,
                 sample_size: 5,

@@ -7,6 +7,7 @@
 //! with respect to any parameters `θ` of the cameras, given `dP̃/dθ`.
 
 pub mod bilinear;
+pub mod calibrated;
 pub mod corrector;
 pub mod exterior;
 pub mod quadrilinear;
@@ -14,3 +15,9 @@ pub mod quadrilinear;
 pub(crate) mod testing;
 pub mod trilinear;
 pub mod view;
+
+/// A multi-view tensor (`F`, `T`, `Q`) whose norm is at most this fraction of the product of
+/// its cameras' norms (each to the degree the tensor has in it) is taken as zero: the cameras
+/// share a centre. Rounding leaves about `1e-15` for the same camera twice; a baseline of
+/// `1e-6` of the scene's scale still gives about `1e-6`.
+pub const DEGENERACY_TOL: f64 = 1e-12;

@@ -91,14 +91,19 @@ const INDEX: [[[usize; 27]; 3]; 4] = {
 
 impl Gb4 {
     /// Precomputes `Q` (eq. 21), `η = ||M4||_F = 4 ||Q||` and `d ln η / dP̃`.
-    /// `Err(Degenerate)` when `Q = 0`.
+    /// `Err(Degenerate)` when `Q` vanishes relative to its cameras:
+    /// `||Q|| <= DEGENERACY_TOL Π_k ||P̃k||` (each entry is a 4x4 determinant of one row of
+    /// each camera), so that rounding is refused like an exact zero.
     pub fn new(p: [&Matrix3x4<f64>; 4]) -> Result<Self> {
         let q = quadrifocal::from_projections(p);
         let qn2 = q.norm_squared();
-        if !(qn2.is_finite() && qn2 > 0.0) {
-            return Err(Error::Degenerate(
-                "GB-4: the quadrifocal tensor of the quadruple vanishes".into(),
-            ));
+        let scale: f64 = p.iter().map(|m| m.norm()).product();
+        let tol = super::DEGENERACY_TOL * scale;
+        if !(qn2.is_finite() && qn2 > tol * tol) {
+            return Err(Error::Degenerate(format!(
+                "GB-4: the quadrifocal tensor of the quadruple vanishes (relative norm {:.1e}): the cameras share their centre",
+                qn2.sqrt() / scale
+            )));
         }
         let g = q.transpose() * quadrifocal::jacobian(p) / qn2;
         let grad_log_eta = std::array::from_fn(|k| {

@@ -62,14 +62,20 @@ pub struct Gb3 {
 
 impl Gb3 {
     /// Precomputes `T` (eq. 17), `η = ||M3||_F = 2 ||T||` and `d ln η / dP̃`.
-    /// `Err(Degenerate)` when `T = 0`.
+    /// `Err(Degenerate)` when `T` vanishes relative to its cameras:
+    /// `||T|| <= DEGENERACY_TOL ||P̃1||² ||P̃2|| ||P̃3||` (each entry is a 4x4 determinant of
+    /// two rows of the first camera and one of each other), so that rounding (`||T|| ~ 1e-15`
+    /// for cameras that share one centre) is refused like an exact zero.
     pub fn new(p: [&Matrix3x4<f64>; 3]) -> Result<Self> {
         let t = trifocal::from_projections(p[0], p[1], p[2]);
         let tn2 = trifocal::norm_squared(&t);
-        if !(tn2.is_finite() && tn2 > 0.0) {
-            return Err(Error::Degenerate(
-                "GB-3: the trifocal tensor of the triple vanishes".into(),
-            ));
+        let scale = p[0].norm_squared() * p[1].norm() * p[2].norm();
+        let tol = super::DEGENERACY_TOL * scale;
+        if !(tn2.is_finite() && tn2 > tol * tol) {
+            return Err(Error::Degenerate(format!(
+                "GB-3: the trifocal tensor of the triple vanishes (relative norm {:.1e}): the cameras share their centre",
+                tn2.sqrt() / scale
+            )));
         }
         let rows1: [Vector4<f64>; 3] = std::array::from_fn(|i| p[0].row(i).transpose());
         let b = std::array::from_fn(|i| {

@@ -141,6 +141,87 @@ impl Detections {
         self.cameras.iter().map(|c| c.name.as_str()).collect()
     }
 
+    /// Checks the shapes that every index of the library relies on, for detections built in
+    /// code (those of [`read_folder`] always pass): every camera has one entry per frame of
+    /// [`Detections::frames`], every person has [`Detections::num_keypoints`] keypoints (the
+    /// layout's count when a layout is given), and every keypoint's confidence is finite and,
+    /// when above 0, its pixel is finite. The error names the camera folder,
+    /// frame, person and keypoint.
+    ///
+    /// ```
+    /// use gcpose::io::openpose::{CameraDetections, Detections, Keypoint, Person};
+    /// let person = |n| Person { keypoints: vec![Keypoint { x: 1.0, y: 2.0, confidence: 0.9 }; n] };
+    /// let camera = |name: &str, n| CameraDetections {
+    ///     name: name.into(),
+    ///     folder: name.into(),
+    ///     frames: vec![vec![person(n)]],
+    /// };
+    /// let mut det = Detections {
+    ///     folder: "in-memory".into(),
+    ///     layout: None,
+    ///     num_keypoints: 17,
+    ///     frames: vec![0],
+    ///     dropped_frames: vec![],
+    ///     cameras: vec![camera("cam1", 17), camera("cam2", 17)],
+    /// };
+    /// assert!(det.validate().is_ok());
+    /// det.cameras[1] = camera("cam2", 12);
+    /// let e = det.validate().unwrap_err().to_string();
+    /// assert!(e.contains("cam2") && e.contains("12 keypoints"), "{e}");
+    /// ```
+    pub fn validate(&self) -> Result<()> {
+        if let Some(l) = self.layout {
+            if l.num_keypoints() != self.num_keypoints {
+                return Err(Error::Invalid(format!(
+                    "{}: the detections have {} keypoints per person, but their layout {} has {}",
+                    self.folder.display(),
+                    self.num_keypoints,
+                    l.name(),
+                    l.num_keypoints()
+                )));
+            }
+        }
+        let n_frames = self.frames.len();
+        for cam in &self.cameras {
+            if cam.frames.len() != n_frames {
+                return Err(Error::Invalid(format!(
+                    "camera folder {}: {} frames, but the detections list {n_frames}",
+                    cam.name,
+                    cam.frames.len()
+                )));
+            }
+            for (fi, people) in cam.frames.iter().enumerate() {
+                for (i, p) in people.iter().enumerate() {
+                    if p.keypoints.len() != self.num_keypoints {
+                        return Err(Error::Invalid(format!(
+                            "camera folder {}, frame {}: person {i} has {} keypoints, expected {}",
+                            cam.name,
+                            self.frames[fi],
+                            p.keypoints.len(),
+                            self.num_keypoints
+                        )));
+                    }
+                    let bad = p.keypoints.iter().position(|k| {
+                        !k.confidence.is_finite()
+                            || (k.confidence > 0.0 && !(k.x.is_finite() && k.y.is_finite()))
+                    });
+                    if let Some(j) = bad {
+                        let k = p.keypoints[j];
+                        let name = self
+                            .layout
+                            .and_then(|l| l.keypoint_names().get(j).copied())
+                            .map_or_else(String::new, |n| format!(" ({n})"));
+                        return Err(Error::Invalid(format!(
+                            "camera folder {}, frame {}, person {i}, keypoint {j}{name}: pixel ({}, {}) with confidence {} (a confidence must be finite, and a keypoint with a confidence above 0 a finite pixel)",
+                            cam.name, self.frames[fi], k.x, k.y, k.confidence
+                        )));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// Per camera, where its confident keypoints (every person, confidence above
     /// `confidence`) lie against its declared image `sizes[c] = [width, height]` px: how many
     /// fall outside the image widened by [`IMAGE_MARGIN`] of its larger side on every edge,

@@ -8,7 +8,7 @@
 
 use super::scenes::{Scene, SceneSource};
 use crate::camera::Camera;
-use crate::triangulation::robust::{RobustOptions, triangulate};
+use crate::triangulation::robust::{RobustOptions, triangulate_robust};
 use crate::{Error, Result};
 use nalgebra::{Vector2, Vector3};
 use rayon::prelude::*;
@@ -76,7 +76,7 @@ pub fn triangulate_scene(scene: &Scene, opts: &TriangulationOptions) -> Sequence
                             (k.confidence > opts.confidence).then_some((cam, k.pixel))
                         })
                         .unzip();
-                    let r = triangulate(&cams, &px, &robust)?;
+                    let r = triangulate_robust(&cams, &px, &robust).ok()?;
                     (r.inliers.iter().filter(|&&b| b).count() >= 2).then_some(r.point)
                 })
                 .collect()

@@ -155,7 +155,7 @@ mod tests {
         for j in 0..12 {
             let pix: Vec<Vector2<f64>> = px.iter().map(|v| v[j]).collect();
             let conf: Vec<f64> = w.iter().map(|v| v[j]).collect();
-            let want = algebraic::triangulate(&refs, &pix, &conf, 0.0).unwrap();
+            let want = algebraic::triangulate_weighted(&refs, &pix, &conf, 0.0).unwrap();
             let g = Vector3::new(got[3 * j], got[3 * j + 1], got[3 * j + 2]);
             assert!((g - want).norm() < 1e-6 * want.norm(), "{j}: {g} vs {want}");
             // Noise of 3 px moves the point by millimetres, not metres.

@@ -154,7 +154,7 @@ pub fn estimate_fundamental_with(
 
 /// What [`refine_fundamental`] did.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct RefineReport {
+pub struct FundamentalRefineReport {
     /// Truncated Sampson cost `sum_i min(d_i², τ²)` at the start, px².
     pub initial_cost: f64,
     /// The same cost at the end, px².
@@ -177,7 +177,7 @@ pub fn refine_fundamental(
     x2: &[Vector2<f64>],
     threshold: Option<f64>,
     max_iterations: usize,
-) -> Result<(Matrix3<f64>, RefineReport)> {
+) -> Result<(Matrix3<f64>, FundamentalRefineReport)> {
     if let Some(t) = threshold.filter(|t| !(t.is_finite() && *t > 0.0)) {
         return Err(Error::Invalid(format!(
             "refine fundamental: threshold must be finite and > 0, got {t}"
@@ -486,7 +486,7 @@ fn levenberg_marquardt(
     idx: &[usize],
     tau_sq: Option<f64>,
     max_iterations: usize,
-) -> (Matrix3<f64>, RefineReport) {
+) -> (Matrix3<f64>, FundamentalRefineReport) {
     let cap = tau_sq.unwrap_or(f64::INFINITY);
     let mut p = Rank2Fundamental::from_matrix(f0);
     let mut f = p.matrix();
@@ -528,7 +528,7 @@ fn levenberg_marquardt(
     }
     (
         normalized(&f),
-        RefineReport {
+        FundamentalRefineReport {
             initial_cost,
             final_cost: c,
             iterations,

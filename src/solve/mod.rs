@@ -38,11 +38,14 @@
 //! angle, centre, focal length, principal point and distortion per camera
 //! ([`RefineReport::uncertainty`]).
 
+#[cfg(feature = "argmin")]
+pub mod argmin_adapter;
 mod bone_length;
 pub mod camera_residual;
 pub mod covariance;
 pub mod gc_family;
 pub mod levenberg_marquardt;
+pub mod observations;
 pub mod options;
 pub mod parameterization;
 pub mod problem;

@@ -8,36 +8,68 @@
 
 use super::dlt;
 use crate::camera::Camera;
+use crate::{Error, Result};
 use nalgebra::{Matrix3x4, Vector2, Vector3};
 
 /// Triangulates one joint from its detections in several cameras: `pixels[i]` (raw, distorted)
 /// with confidence `confidences[i]` in `cameras[i]`. Views with confidence `<= min_confidence`
-/// or whose pixel cannot be undistorted are left out. `None` when fewer than two views remain
-/// or the rays do not determine a point.
-pub fn triangulate(
+/// or whose pixel cannot be undistorted are left out.
+///
+/// Errors: [`Error::Invalid`] when the three slices differ in length;
+/// [`Error::Degenerate`] when fewer than two views remain (naming how many were below the
+/// confidence and how many could not be undistorted) or the rays do not determine a point
+/// ([`dlt::triangulate_dlt`]).
+pub fn triangulate_weighted(
     cameras: &[&Camera],
     pixels: &[Vector2<f64>],
     confidences: &[f64],
     min_confidence: f64,
-) -> Option<Vector3<f64>> {
+) -> Result<Vector3<f64>> {
     if cameras.len() != pixels.len() || cameras.len() != confidences.len() {
-        return None;
+        return Err(Error::Invalid(format!(
+            "triangulation: {} cameras, {} pixels, {} confidences: one of each per view",
+            cameras.len(),
+            pixels.len(),
+            confidences.len()
+        )));
     }
     let mut ps: Vec<Matrix3x4<f64>> = Vec::with_capacity(cameras.len());
     let mut xs = Vec::with_capacity(cameras.len());
     let mut ws = Vec::with_capacity(cameras.len());
+    let (mut unconfident, mut not_undistorted) = (0, 0);
     for ((cam, px), &c) in cameras.iter().zip(pixels).zip(confidences) {
         if c.is_nan() || c <= min_confidence {
+            unconfident += 1;
             continue;
         }
         let Some(u) = cam.undistort_pixel(px) else {
+            not_undistorted += 1;
             continue;
         };
         ps.push(cam.projection_matrix());
         xs.push(u);
         ws.push(c);
     }
-    dlt::triangulate(&ps, &xs, Some(&ws))
+    if ps.len() < 2 {
+        return Err(Error::Degenerate(format!(
+            "triangulation: {} usable view(s) of {} ({unconfident} at or below confidence {min_confidence}, {not_undistorted} not undistortable), need two",
+            ps.len(),
+            cameras.len()
+        )));
+    }
+    dlt::triangulate_dlt(&ps, &xs, Some(&ws))
+}
+
+/// [`triangulate_weighted`] as an `Option` (the reason dropped). Transitional: kept while
+/// `solve::refine`'s initial joints call it by this name.
+#[doc(hidden)]
+pub fn triangulate(
+    cameras: &[&Camera],
+    pixels: &[Vector2<f64>],
+    confidences: &[f64],
+    min_confidence: f64,
+) -> Option<Vector3<f64>> {
+    triangulate_weighted(cameras, pixels, confidences, min_confidence).ok()
 }
 
 #[cfg(test)]
@@ -74,7 +106,7 @@ mod tests {
         let refs: Vec<&Camera> = cams.iter().collect();
         let x = Vector3::new(0.2, -0.1, 1.3);
         let px: Vec<Vector2<f64>> = cams.iter().map(|c| c.project(&x)).collect();
-        let est = triangulate(&refs, &px, &[0.9, 0.8, 0.7, 0.95], 0.3).expect("four views");
+        let est = triangulate_weighted(&refs, &px, &[0.9, 0.8, 0.7, 0.95], 0.3).expect("four views");
         assert!((est - x).norm() < 1e-9);
     }
 
@@ -86,12 +118,12 @@ mod tests {
         let mut px: Vec<Vector2<f64>> = cams.iter().map(|c| c.project(&x)).collect();
         px[3] += Vector2::new(60.0, -40.0);
         // View 3 is wrong: below the threshold it is dropped and the point is exact again.
-        let dropped = triangulate(&refs, &px, &[0.9, 0.9, 0.9, 0.2], 0.3).expect("three views");
+        let dropped = triangulate_weighted(&refs, &px, &[0.9, 0.9, 0.9, 0.2], 0.3).expect("three views");
         assert!((dropped - x).norm() < 1e-9);
         // Kept with a low weight it pulls less than with a high one.
-        let low = triangulate(&refs, &px, &[0.9, 0.9, 0.9, 0.35], 0.3).expect("four views");
-        let high = triangulate(&refs, &px, &[0.9, 0.9, 0.9, 0.9], 0.3).expect("four views");
+        let low = triangulate_weighted(&refs, &px, &[0.9, 0.9, 0.9, 0.35], 0.3).expect("four views");
+        let high = triangulate_weighted(&refs, &px, &[0.9, 0.9, 0.9, 0.9], 0.3).expect("four views");
         assert!((low - x).norm() < (high - x).norm());
-        assert!(triangulate(&refs, &px, &[0.9, 0.1, 0.1, 0.1], 0.3).is_none());
+        assert!(triangulate_weighted(&refs, &px, &[0.9, 0.1, 0.1, 0.1], 0.3).is_err());
     }
 }

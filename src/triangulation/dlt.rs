@@ -7,6 +7,7 @@
 //! weight when weights are given. `X` is the right singular vector of `A` of the smallest
 //! singular value.
 
+use crate::{Error, Result};
 use nalgebra::{DMatrix, Matrix3x4, RowVector4, Vector2, Vector3, Vector4};
 
 /// Below this ratio of the third to the first singular value of `A` the null space of `A` is
@@ -19,17 +20,37 @@ const INFINITY_TOL: f64 = 1e-12;
 /// Triangulates one point by DLT from `projections[i]` and undistorted `pixels[i]`.
 ///
 /// `weights`, when given, multiply each view's two (unit-normalized) rows; a weight of 0 removes
-/// the view. Returns `None` when fewer than two views have a positive weight, when an input is
-/// not finite, when the lengths disagree, when the rays do not determine a unique point (rank
-/// deficiency) or when the point is at infinity. No cheirality test is made.
-pub fn triangulate(
+/// the view. No cheirality test is made.
+///
+/// Errors: [`Error::Invalid`] when the lengths disagree or an input of a used view is not
+/// finite (naming the view); [`Error::Degenerate`] when fewer than two views have a positive
+/// weight, when a view's rows vanish (a pixel on the camera's principal plane), when the rays
+/// do not determine a unique point (rank deficiency: coincident rays) or when the point is at
+/// infinity (parallel rays).
+///
+/// ```
+/// use gcpose::nalgebra::{Matrix3x4, Vector2, Vector3};
+/// use gcpose::triangulation::dlt::triangulate_dlt;
+/// let p0 = Matrix3x4::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0);
+/// let p1 = Matrix3x4::new(1.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0);
+/// let x = Vector3::new(0.2, -0.1, 4.0);
+/// let pixel = |p: &Matrix3x4<f64>| (p * x.push(1.0)).xy() / (p * x.push(1.0)).z;
+/// let got = triangulate_dlt(&[p0, p1], &[pixel(&p0), pixel(&p1)], None).unwrap();
+/// assert!((got - x).norm() < 1e-12);
+/// assert!(triangulate_dlt(&[p0, p0], &[pixel(&p0), pixel(&p0)], None).is_err());
+/// ```
+pub fn triangulate_dlt(
     projections: &[Matrix3x4<f64>],
     pixels: &[Vector2<f64>],
     weights: Option<&[f64]>,
-) -> Option<Vector3<f64>> {
+) -> Result<Vector3<f64>> {
     let n = projections.len();
     if pixels.len() != n || weights.is_some_and(|w| w.len() != n) {
-        return None;
+        return Err(Error::Invalid(format!(
+            "triangulation: {n} projection matrices, {} pixels{}: one of each per view",
+            pixels.len(),
+            weights.map_or_else(String::new, |w| format!(", {} weights", w.len()))
+        )));
     }
     let weight = |i: usize| weights.map_or(1.0, |w| w[i]);
     let used: Vec<usize> = (0..n)
@@ -39,41 +60,51 @@ pub fn triangulate(
         })
         .collect();
     if used.len() < 2 {
-        return None;
+        return Err(Error::Degenerate(format!(
+            "triangulation: {} view(s) with a positive weight, need two",
+            used.len()
+        )));
     }
     let mut a = DMatrix::zeros(2 * used.len(), 4);
     for (k, &i) in used.iter().enumerate() {
         let p = &projections[i];
         let x = &pixels[i];
         if !p.iter().chain(x.iter()).all(|v| v.is_finite()) {
-            return None;
+            return Err(Error::Invalid(format!(
+                "triangulation: view {i}: its projection matrix or pixel is not finite"
+            )));
         }
         for (r, coord) in [x.x, x.y].into_iter().enumerate() {
             let row: RowVector4<f64> = coord * p.row(2) - p.row(r);
             let norm = row.norm();
             if norm == 0.0 {
-                return None;
+                return Err(Error::Degenerate(format!(
+                    "triangulation: view {i}: its constraint rows vanish (a zero projection matrix?)"
+                )));
             }
             a.set_row(2 * k + r, &(row * (weight(i) / norm)));
         }
     }
     let svd = a.svd(false, true);
-    let v_t = svd.v_t?;
+    let v_t = svd
+        .v_t
+        .ok_or_else(|| Error::Degenerate("triangulation: the SVD did not converge".into()))?;
     let mut order: Vec<usize> = (0..svd.singular_values.len()).collect();
     order.sort_by(|&i, &j| svd.singular_values[j].total_cmp(&svd.singular_values[i]));
-    if order.len() < 4 {
-        return None;
-    }
     let s = &svd.singular_values;
-    if s[order[2]] <= RANK_TOL * s[order[0]] {
-        return None;
+    if order.len() < 4 || s[order[2]] <= RANK_TOL * s[order[0]] {
+        return Err(Error::Degenerate(
+            "triangulation: the rays do not determine a unique point (they coincide: one effective view)".into(),
+        ));
     }
     let row = v_t.row(order[3]);
     let h = Vector4::new(row[0], row[1], row[2], row[3]);
     if h[3].abs() < INFINITY_TOL {
-        return None;
+        return Err(Error::Degenerate(
+            "triangulation: the point is at infinity (parallel rays)".into(),
+        ));
     }
-    Some(h.xyz() / h[3])
+    Ok(h.xyz() / h[3])
 }
 
 #[cfg(test)]
@@ -119,10 +150,10 @@ mod tests {
                     rng.random_range(0.0..2.0),
                 );
                 let px: Vec<_> = ps.iter().map(|p| pixel(p, &x)).collect();
-                let got = triangulate(&ps, &px, None).expect("well posed");
+                let got = triangulate_dlt(&ps, &px, None).expect("well posed");
                 assert!((got - x).norm() < 1e-9, "n = {n}: {got} vs {x}");
                 let w: Vec<f64> = (0..n).map(|i| 0.2 + i as f64).collect();
-                let got = triangulate(&ps, &px, Some(&w)).expect("well posed");
+                let got = triangulate_dlt(&ps, &px, Some(&w)).expect("well posed");
                 assert!((got - x).norm() < 1e-9, "weighted n = {n}");
             }
         }
@@ -141,12 +172,12 @@ mod tests {
                     + Vector2::new(rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0))
             })
             .collect();
-        let base = triangulate(&ps, &px, None).expect("well posed");
+        let base = triangulate_dlt(&ps, &px, None).expect("well posed");
         assert!((base - x).norm() > 1e-6, "noise must move the solution");
         for s in [1e-4, -2.5, 3.7e3] {
             let mut scaled = ps.clone();
             scaled[1] *= s;
-            let got = triangulate(&scaled, &px, None).expect("well posed");
+            let got = triangulate_dlt(&scaled, &px, None).expect("well posed");
             assert!((got - base).norm() < 1e-10, "scale {s}: {got} vs {base}");
         }
     }
@@ -173,7 +204,7 @@ mod tests {
                             + Vector2::new(rng.random_range(-a..a), rng.random_range(-a..a))
                     })
                     .collect();
-                sum += (triangulate(&ps, &px, None).expect("well posed") - x).norm_squared();
+                sum += (triangulate_dlt(&ps, &px, None).expect("well posed") - x).norm_squared();
             }
             (sum / trials as f64).sqrt()
         };
@@ -196,9 +227,9 @@ mod tests {
         let x = Vector3::new(0.1, 0.3, 0.9);
         let mut px: Vec<_> = ps.iter().map(|p| pixel(p, &x)).collect();
         px[2] += Vector2::new(80.0, -40.0);
-        let plain = triangulate(&ps, &px, None).expect("well posed");
+        let plain = triangulate_dlt(&ps, &px, None).expect("well posed");
         assert!((plain - x).norm() > 1e-3);
-        let got = triangulate(&ps, &px, Some(&[1.0, 1.0, 0.0, 1.0])).expect("well posed");
+        let got = triangulate_dlt(&ps, &px, Some(&[1.0, 1.0, 0.0, 1.0])).expect("well posed");
         assert!((got - x).norm() < 1e-9);
     }
 
@@ -209,14 +240,14 @@ mod tests {
         let x = Vector3::new(0.0, 0.0, 1.0);
         let px: Vec<_> = ps.iter().map(|p| pixel(p, &x)).collect();
         // One view.
-        assert!(triangulate(&ps[..1], &px[..1], None).is_none());
+        assert!(triangulate_dlt(&ps[..1], &px[..1], None).is_err());
         // One view left after weighting.
-        assert!(triangulate(&ps, &px, Some(&[1.0, 0.0])).is_none());
+        assert!(triangulate_dlt(&ps, &px, Some(&[1.0, 0.0])).is_err());
         // Length mismatch, non-finite input.
-        assert!(triangulate(&ps, &px[..1], None).is_none());
-        assert!(triangulate(&ps, &[px[0], Vector2::new(f64::NAN, 0.0)], None).is_none());
+        assert!(triangulate_dlt(&ps, &px[..1], None).is_err());
+        assert!(triangulate_dlt(&ps, &[px[0], Vector2::new(f64::NAN, 0.0)], None).is_err());
         // The same camera twice: the two rays coincide, a line of solutions.
-        assert!(triangulate(&[ps[0], ps[0]], &[px[0], px[0]], None).is_none());
+        assert!(triangulate_dlt(&[ps[0], ps[0]], &[px[0], px[0]], None).is_err());
         // Parallel rays: two cameras with the same rotation, the same pixel: a point at infinity.
         let k = Intrinsics::new(1000.0, 500.0, 500.0);
         let a = Camera::new("a", k, Pose::identity(), [1000.0, 1000.0]);
@@ -228,10 +259,10 @@ mod tests {
         );
         let p = [a.projection_matrix(), b.projection_matrix()];
         let same = Vector2::new(600.0, 450.0);
-        assert!(triangulate(&p, &[same, same], None).is_none());
+        assert!(triangulate_dlt(&p, &[same, same], None).is_err());
         // ... while a disparity gives a finite point, 10 m away for 100 px at f = 1000 px, b = 1 m.
         let got =
-            triangulate(&p, &[same, same - Vector2::new(100.0, 0.0)], None).expect("finite point");
+            triangulate_dlt(&p, &[same, same - Vector2::new(100.0, 0.0)], None).expect("finite point");
         assert!((got.z - 10.0).abs() < 1e-9, "{got}");
     }
 }

@@ -3,12 +3,13 @@
 //! view) solved with the `levenberg-marquardt` crate (MINPACK's trust-region LM).
 
 use crate::camera::Camera;
+use crate::{Error, Result};
 use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
 use nalgebra::{Dyn, OMatrix, OVector, Owned, U3, Vector2, Vector3};
 
 /// Options for [`refine_point`].
 #[derive(Clone, Copy, Debug)]
-pub struct RefineOptions {
+pub struct PointRefineOptions {
     /// Relative tolerance on the cost reduction (MINPACK `ftol`). Default `1e-12`.
     pub ftol: f64,
     /// Relative tolerance on the step (MINPACK `xtol`). Default `1e-12`.
@@ -17,7 +18,7 @@ pub struct RefineOptions {
     pub patience: usize,
 }
 
-impl Default for RefineOptions {
+impl Default for PointRefineOptions {
     fn default() -> Self {
         Self {
             ftol: 1e-12,
@@ -99,22 +100,52 @@ impl LeastSquaresProblem<f64, Dyn, U3> for PointProblem<'_> {
 /// DLT solution). `weights` defaults to 1 per view. The result is never worse than the start:
 /// when LM fails numerically, the initial point comes back with `converged = false`.
 ///
-/// # Panics
-/// If `cameras`, `pixels` and `weights` differ in length.
+/// Errors: [`Error::Invalid`] when `cameras`, `pixels` and `weights` differ in length, or a
+/// pixel, weight or the start is not finite, or a weight is negative (naming the view);
+/// [`Error::Degenerate`] with fewer than two views (two residuals cannot fix three
+/// unknowns).
 pub fn refine_point(
     cameras: &[&Camera],
     pixels: &[Vector2<f64>],
     weights: Option<&[f64]>,
     initial: &Vector3<f64>,
-    opts: &RefineOptions,
-) -> RefinedPoint {
-    assert_eq!(cameras.len(), pixels.len(), "one pixel per camera");
+    opts: &PointRefineOptions,
+) -> Result<RefinedPoint> {
+    let n = cameras.len();
+    if pixels.len() != n || weights.is_some_and(|w| w.len() != n) {
+        return Err(Error::Invalid(format!(
+            "point refinement: {n} cameras, {} pixels{}: one of each per view",
+            pixels.len(),
+            weights.map_or_else(String::new, |w| format!(", {} weights", w.len()))
+        )));
+    }
+    if n < 2 {
+        return Err(Error::Degenerate(format!(
+            "point refinement: {n} view(s), need two"
+        )));
+    }
+    if !initial.iter().all(|v| v.is_finite()) {
+        return Err(Error::Invalid(format!(
+            "point refinement: the start {initial:?} is not finite"
+        )));
+    }
+    if let Some(i) = pixels.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
+        return Err(Error::Invalid(format!(
+            "point refinement: view {i}: pixel {:?} is not finite",
+            pixels[i]
+        )));
+    }
     let sqrt_w: Vec<f64> = match weights {
         Some(w) => {
-            assert_eq!(w.len(), cameras.len(), "one weight per camera");
-            w.iter().map(|w| w.max(0.0).sqrt()).collect()
+            if let Some(i) = w.iter().position(|w| !(w.is_finite() && *w >= 0.0)) {
+                return Err(Error::Invalid(format!(
+                    "point refinement: view {i}: weight {} is not a finite number >= 0",
+                    w[i]
+                )));
+            }
+            w.iter().map(|w| w.sqrt()).collect()
         }
-        None => vec![1.0; cameras.len()],
+        None => vec![1.0; n],
     };
     let problem = PointProblem {
         cameras,
@@ -130,21 +161,21 @@ pub fn refine_point(
         .minimize(problem);
     let final_rms = solved.rms();
     if !(final_rms.is_finite() && final_rms <= initial_rms) {
-        return RefinedPoint {
+        return Ok(RefinedPoint {
             point: *initial,
             initial_rms,
             final_rms: initial_rms,
             evaluations: report.number_of_evaluations,
             converged: false,
-        };
+        });
     }
-    RefinedPoint {
+    Ok(RefinedPoint {
         point: solved.x,
         initial_rms,
         final_rms,
         evaluations: report.number_of_evaluations,
         converged: report.termination.was_successful(),
-    }
+    })
 }
 
 #[cfg(test)]
@@ -186,7 +217,8 @@ mod tests {
             );
             let px: Vec<Vector2<f64>> = cams.iter().map(|c| c.project(&x)).collect();
             let start = x + Vector3::new(0.05, -0.04, 0.03);
-            let out = refine_point(&refs, &px, None, &start, &RefineOptions::default());
+            let out = refine_point(&refs, &px, None, &start, &PointRefineOptions::default())
+                .expect("valid input");
             assert!(out.converged);
             assert!((out.point - x).norm() < 1e-9, "{}", (out.point - x).norm());
             assert!(out.final_rms < 1e-7 && out.initial_rms > 1.0);
@@ -200,14 +232,15 @@ mod tests {
         let x = Vector3::new(0.1, 0.2, 1.0);
         let mut px: Vec<Vector2<f64>> = cams.iter().map(|c| c.project(&x)).collect();
         px[2] += Vector2::new(30.0, 0.0);
-        let even = refine_point(&refs, &px, None, &x, &RefineOptions::default());
+        let even = refine_point(&refs, &px, None, &x, &PointRefineOptions::default()).expect("valid");
         let trusting = refine_point(
             &refs,
             &px,
             Some(&[1.0, 1.0, 1e-4]),
             &x,
-            &RefineOptions::default(),
-        );
+            &PointRefineOptions::default(),
+        )
+        .expect("valid");
         assert!((trusting.point - x).norm() < 0.1 * (even.point - x).norm());
     }
 }

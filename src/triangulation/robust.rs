@@ -2,11 +2,12 @@
 //! every pair of views (at most 465 pairs for 31 cameras), then refined on that set.
 
 use super::dlt;
-use super::refine::{RefineOptions, refine_point};
+use super::refine::{PointRefineOptions, refine_point};
 use crate::camera::Camera;
+use crate::{Error, Result};
 use nalgebra::{Matrix3x4, Vector2, Vector3};
 
-/// Options for [`triangulate`].
+/// Options for [`triangulate_robust`].
 #[derive(Clone, Copy, Debug)]
 pub struct RobustOptions {
     /// A view is an inlier when the point reprojects within this many pixels. Default 15 px.
@@ -53,16 +54,55 @@ fn reprojection_errors(cameras: &[&Camera], pixels: &[Vector2<f64>], x: &Vector3
 /// views that disagree with the largest consistent subset. Every pair of views proposes a point
 /// (DLT on undistorted pixels); the proposal in front of its cameras with the most views within
 /// `threshold_px` wins (ties: smaller summed error); the point is then re-triangulated on those
-/// views and, with `refine`, refined by LM. `None` when no pair yields a point in front of both
-/// of its cameras.
-pub fn triangulate(
+/// views and, with `refine`, refined by LM.
+///
+/// Errors: [`Error::Invalid`] when the slices differ in length, the threshold is not positive
+/// or a pixel is not finite (naming the view); [`Error::Degenerate`] with fewer than two views,
+/// or when no pair yields a point in front of both of its cameras.
+///
+/// ```
+/// use gcpose::camera::Camera;
+/// use gcpose::nalgebra::{Vector2, Vector3};
+/// use gcpose::rigs::{Lens, ring};
+/// use gcpose::triangulation::robust::{RobustOptions, triangulate_robust};
+/// let lens = Lens { image_size: [1000.0, 1000.0], focal_px: 1150.0 };
+/// let rig = ring(4, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens).unwrap();
+/// let cams: Vec<&Camera> = rig.cameras.iter().collect();
+/// let x = Vector3::new(0.1, 0.2, 1.0);
+/// let mut px: Vec<Vector2<f64>> = cams.iter().map(|c| c.project(&x)).collect();
+/// px[3] += Vector2::new(120.0, -80.0); // one gross outlier
+/// let r = triangulate_robust(&cams, &px, &RobustOptions::default()).unwrap();
+/// assert_eq!(r.inliers, [true, true, true, false]);
+/// assert!((r.point - x).norm() < 1e-9);
+/// ```
+pub fn triangulate_robust(
     cameras: &[&Camera],
     pixels: &[Vector2<f64>],
     opts: &RobustOptions,
-) -> Option<RobustPoint> {
+) -> Result<RobustPoint> {
     let n = cameras.len();
-    if n < 2 || pixels.len() != n {
-        return None;
+    if pixels.len() != n {
+        return Err(Error::Invalid(format!(
+            "robust triangulation: {n} cameras, {} pixels: one pixel per camera",
+            pixels.len()
+        )));
+    }
+    if !(opts.threshold_px.is_finite() && opts.threshold_px > 0.0) {
+        return Err(Error::Invalid(format!(
+            "robust triangulation: threshold_px must be positive, got {}",
+            opts.threshold_px
+        )));
+    }
+    if let Some(i) = pixels.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
+        return Err(Error::Invalid(format!(
+            "robust triangulation: view {i} ({}): pixel {:?} is not finite",
+            cameras[i].name, pixels[i]
+        )));
+    }
+    if n < 2 {
+        return Err(Error::Degenerate(format!(
+            "robust triangulation: {n} view(s), need two"
+        )));
     }
     let ps: Vec<Matrix3x4<f64>> = cameras.iter().map(|c| c.projection_matrix()).collect();
     let und: Vec<Option<Vector2<f64>>> = cameras
@@ -76,7 +116,7 @@ pub fn triangulate(
             let (Some(ui), Some(uj)) = (und[i], und[j]) else {
                 continue;
             };
-            let Some(x) = dlt::triangulate(&[ps[i], ps[j]], &[ui, uj], None) else {
+            let Ok(x) = dlt::triangulate_dlt(&[ps[i], ps[j]], &[ui, uj], None) else {
                 continue;
             };
             if cameras[i].depth(&x) <= 0.0 || cameras[j].depth(&x) <= 0.0 {
@@ -90,7 +130,11 @@ pub fn triangulate(
             }
         }
     }
-    let (_, _, mut x) = best?;
+    let Some((_, _, mut x)) = best else {
+        return Err(Error::Degenerate(format!(
+            "robust triangulation: no pair of the {n} views gives a point in front of both cameras"
+        )));
+    };
     let mut inliers: Vec<bool> = reprojection_errors(cameras, pixels, &x)
         .iter()
         .map(|&e| e <= opts.threshold_px)
@@ -101,13 +145,15 @@ pub fn triangulate(
         if idx.len() >= 2 {
             let sub_p: Vec<Matrix3x4<f64>> = idx.iter().map(|&k| ps[k]).collect();
             let sub_u: Vec<Vector2<f64>> = idx.iter().filter_map(|&k| und[k]).collect();
-            if let Some(y) = dlt::triangulate(&sub_p, &sub_u, None) {
+            if let Ok(y) = dlt::triangulate_dlt(&sub_p, &sub_u, None) {
                 x = y;
             }
             if opts.refine {
                 let cams: Vec<&Camera> = idx.iter().map(|&k| cameras[k]).collect();
                 let pix: Vec<Vector2<f64>> = idx.iter().map(|&k| pixels[k]).collect();
-                x = refine_point(&cams, &pix, None, &x, &RefineOptions::default()).point;
+                if let Ok(r) = refine_point(&cams, &pix, None, &x, &PointRefineOptions::default()) {
+                    x = r.point;
+                }
             }
         }
         inliers = reprojection_errors(cameras, pixels, &x)
@@ -116,7 +162,7 @@ pub fn triangulate(
             .collect();
     }
     let errors_px = reprojection_errors(cameras, pixels, &x);
-    Some(RobustPoint {
+    Ok(RobustPoint {
         point: x,
         inliers,
         errors_px,
@@ -158,12 +204,12 @@ mod tests {
                 rng.random_range(-200.0..-80.0),
             );
             px[4] += Vector2::new(-150.0, 90.0);
-            let r = triangulate(&refs, &px, &RobustOptions::default()).expect("four good views");
+            let r = triangulate_robust(&refs, &px, &RobustOptions::default()).expect("four good views");
             assert_eq!(r.inliers, vec![true, false, true, true, false, true]);
             assert!((r.point - x).norm() < 1e-9, "{}", (r.point - x).norm());
             // Plain DLT on all views is pulled away by the outliers.
             let ps: Vec<Matrix3x4<f64>> = cams.iter().map(|c| c.projection_matrix()).collect();
-            let plain = dlt::triangulate(&ps, &px, None).expect("six views");
+            let plain = dlt::triangulate_dlt(&ps, &px, None).expect("six views");
             assert!((plain - x).norm() > 1e-3);
         }
     }
@@ -174,8 +220,8 @@ mod tests {
         let refs: Vec<&Camera> = cams.iter().collect();
         let x = Vector3::new(0.1, 0.2, 1.0);
         let px: Vec<Vector2<f64>> = cams.iter().map(|c| c.project(&x)).collect();
-        let r = triangulate(&refs[..2], &px[..2], &RobustOptions::default()).expect("two views");
+        let r = triangulate_robust(&refs[..2], &px[..2], &RobustOptions::default()).expect("two views");
         assert!((r.point - x).norm() < 1e-9 && r.inliers == vec![true, true]);
-        assert!(triangulate(&refs[..1], &px[..1], &RobustOptions::default()).is_none());
+        assert!(triangulate_robust(&refs[..1], &px[..1], &RobustOptions::default()).is_err());
     }
 }

@@ -1,0 +1,285 @@
+//! The GB residuals at the level a pipeline works at: [`Camera`]s (with their distortion and
+//! image size) and raw pixels as the detector gives them.
+//!
+//! [`Gb2`], [`Gb3`] and [`Gb4`] take normalized camera matrices `P̃ = N P` and normalized
+//! points `m̃ = N m` ([`super::view`]): a pixel matrix `P` has the same type, would be accepted
+//! and gives another number. The types here cannot be fed the wrong space: they are built from
+//! [`Camera`]s ([`NormalizedCamera::from_camera`] inside), take distorted pixels, undistort
+//! them with each camera's model, normalize them, and return the residuals divided by the
+//! mean normalization scale `s̄` of the views (`s = 2 / max(w, h)`), i.e. about in pixels: a
+//! displacement of `δ` px of one detection changes a GB-2 residual by `δ` times
+//! `|(F̃ m̃1)_{1,2}| / ||F̃||` (at most about 1 for points inside the image), and it vanishes
+//! where the detections are exact projections.
+//!
+//! ```
+//! use gcpose::gc::calibrated::PixelGb2;
+//! use gcpose::nalgebra::Vector3;
+//! use gcpose::rigs::{Lens, ring};
+//!
+//! let lens = Lens { image_size: [1000.0, 1000.0], focal_px: 1150.0 };
+//! let rig = ring(3, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens).unwrap();
+//! let [a, b] = [&rig.cameras[0], &rig.cameras[1]];
+//! let gb2 = PixelGb2::new([a, b]).unwrap();
+//! let x = Vector3::new(0.1, -0.2, 1.1);
+//! let (pa, pb) = (a.project(&x), b.project(&x));
+//! assert!(gb2.residual_px([&pa, &pb]).unwrap().abs() < 1e-9);
+//! // The same camera twice has no epipolar geometry: an error, not a residual.
+//! assert!(PixelGb2::new([a, a]).is_err());
+//! ```
+
+use super::bilinear::Gb2;
+use super::quadrilinear::Gb4;
+use super::trilinear::Gb3;
+use super::view::NormalizedCamera;
+use crate::camera::Camera;
+use crate::{Error, Result};
+use nalgebra::{SVector, Vector2, Vector3};
+
+/// The views of one camera subset: each camera with its normalized matrix.
+#[derive(Clone, Debug)]
+struct Views<const K: usize> {
+    cameras: [Camera; K],
+    normalized: [NormalizedCamera; K],
+    /// `1 / s̄`, px per normalized unit.
+    px_per_unit: f64,
+}
+
+impl<const K: usize> Views<K> {
+    fn new(cameras: [&Camera; K]) -> Result<Self> {
+        let mut normalized = Vec::with_capacity(K);
+        for c in cameras {
+            let p = c.projection_matrix();
+            if !(p.iter().all(|v| v.is_finite())
+                && c.distortion.to_array().iter().all(|v| v.is_finite()))
+            {
+                return Err(Error::Invalid(format!(
+                    "camera {}: its parameters are not finite",
+                    c.name
+                )));
+            }
+            normalized.push(NormalizedCamera::from_camera(c)?);
+        }
+        let normalized: [NormalizedCamera; K] = normalized
+            .try_into()
+            .map_err(|_| Error::Invalid("GB residuals: camera count".into()))?;
+        let mean_scale =
+            normalized.iter().map(|n| n.normalization.scale).sum::<f64>() / K as f64;
+        Ok(Self {
+            cameras: cameras.map(Camera::clone),
+            normalized,
+            px_per_unit: 1.0 / mean_scale,
+        })
+    }
+
+    fn names(&self) -> String {
+        self.cameras
+            .iter()
+            .map(|c| c.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
+    /// The normalized homogeneous points `m̃ = N undistort(px)` of one joint.
+    fn points(&self, pixels: [&Vector2<f64>; K]) -> Result<[Vector3<f64>; K]> {
+        let mut out = [Vector3::zeros(); K];
+        for (k, px) in pixels.iter().enumerate() {
+            let cam = &self.cameras[k];
+            if !(px.x.is_finite() && px.y.is_finite()) {
+                return Err(Error::Invalid(format!(
+                    "camera {}: pixel {px:?} is not finite",
+                    cam.name
+                )));
+            }
+            let u = cam.undistort_pixel(px).ok_or_else(|| {
+                Error::Invalid(format!(
+                    "camera {}: pixel ({}, {}) cannot be undistorted (outside the distortion model's domain)",
+                    cam.name, px.x, px.y
+                ))
+            })?;
+            out[k] = self.normalized[k].normalization.point(&u);
+        }
+        Ok(out)
+    }
+
+    fn degenerate(&self, family: &str, e: Error) -> Error {
+        Error::Degenerate(format!("cameras {}: {family}: {e}", self.names()))
+    }
+}
+
+/// GB-2 (paper eq. 16) of one camera pair, on raw pixels, about in pixels.
+#[derive(Clone, Debug)]
+pub struct PixelGb2 {
+    views: Views<2>,
+    gb: Gb2,
+}
+
+impl PixelGb2 {
+    /// Errors when a camera is not finite or has no valid image size ([`Error::Invalid`]), or
+    /// the pair has no epipolar geometry (a shared centre, the same camera twice:
+    /// [`Error::Degenerate`], see [`Gb2::new`]).
+    pub fn new(cameras: [&Camera; 2]) -> Result<Self> {
+        let views = Views::new(cameras)?;
+        let gb = Gb2::new(&views.normalized[0].p, &views.normalized[1].p)
+            .map_err(|e| views.degenerate("GB-2", e))?;
+        Ok(Self { views, gb })
+    }
+
+    /// The residual `m̃2ᵀ F̃ m̃1 / (||F̃|| s̄)` of one joint seen at `pixels` (distorted, as
+    /// detected). Errors when a pixel is not finite or cannot be undistorted.
+    pub fn residual_px(&self, pixels: [&Vector2<f64>; 2]) -> Result<f64> {
+        let m = self.views.points(pixels)?;
+        Ok(self.gb.residual(&m[0], &m[1]) * self.views.px_per_unit)
+    }
+}
+
+/// GB-3 (paper eq. 20) of one camera triple, on raw pixels, about in pixels.
+#[derive(Clone, Debug)]
+pub struct PixelGb3 {
+    views: Views<3>,
+    gb: Gb3,
+}
+
+impl PixelGb3 {
+    /// Errors as [`PixelGb2::new`] (see [`Gb3::new`] for the degeneracy).
+    pub fn new(cameras: [&Camera; 3]) -> Result<Self> {
+        let views = Views::new(cameras)?;
+        let n = &views.normalized;
+        let gb = Gb3::new([&n[0].p, &n[1].p, &n[2].p]).map_err(|e| views.degenerate("GB-3", e))?;
+        Ok(Self { views, gb })
+    }
+
+    /// The nine residuals `R3 / s̄` of one joint seen at `pixels` (distorted). Errors as
+    /// [`PixelGb2::residual_px`].
+    pub fn residuals_px(&self, pixels: [&Vector2<f64>; 3]) -> Result<SVector<f64, 9>> {
+        let m = self.views.points(pixels)?;
+        Ok(self.gb.residuals([&m[0], &m[1], &m[2]]) * self.views.px_per_unit)
+    }
+}
+
+/// GB-4 (paper eq. 24) of one camera quadruple, on raw pixels, about in pixels.
+#[derive(Clone, Debug)]
+pub struct PixelGb4 {
+    views: Views<4>,
+    gb: Gb4,
+}
+
+impl PixelGb4 {
+    /// Errors as [`PixelGb2::new`] (see [`Gb4::new`] for the degeneracy).
+    pub fn new(cameras: [&Camera; 4]) -> Result<Self> {
+        let views = Views::new(cameras)?;
+        let n = &views.normalized;
+        let gb = Gb4::new([&n[0].p, &n[1].p, &n[2].p, &n[3].p])
+            .map_err(|e| views.degenerate("GB-4", e))?;
+        Ok(Self { views, gb })
+    }
+
+    /// The 81 residuals `R4 / s̄` of one joint seen at `pixels` (distorted). Errors as
+    /// [`PixelGb2::residual_px`].
+    pub fn residuals_px(&self, pixels: [&Vector2<f64>; 4]) -> Result<SVector<f64, 81>> {
+        let m = self.views.points(pixels)?;
+        Ok(self.gb.residuals([&m[0], &m[1], &m[2], &m[3]]) * self.views.px_per_unit)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::Distortion;
+
+    /// The test ring (5 m, f = 1150 px, 1000 x 1000) with strong radial distortion.
+    fn rig(n: usize) -> Vec<Camera> {
+        let lens = crate::rigs::Lens {
+            image_size: [1000.0, 1000.0],
+            focal_px: 1150.0,
+        };
+        let mut cams = crate::rigs::ring(n, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens)
+            .expect("valid ring")
+            .cameras;
+        for c in &mut cams {
+            c.distortion = Distortion {
+                k1: -0.25,
+                k2: 0.1,
+                ..Distortion::none()
+            };
+        }
+        cams
+    }
+
+    fn joints() -> Vec<Vector3<f64>> {
+        (0..12)
+            .map(|j| {
+                let a = j as f64;
+                Vector3::new(0.3 * (0.7 * a).sin(), 0.3 * (1.3 * a).cos(), 0.2 + 0.13 * a)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn residuals_vanish_on_distorted_projections_and_not_on_raw_matrices() {
+        let cams = rig(4);
+        let r2 = PixelGb2::new([&cams[0], &cams[1]]).expect("generic pair");
+        let r3 = PixelGb3::new([&cams[0], &cams[1], &cams[2]]).expect("generic triple");
+        let r4 = PixelGb4::new([&cams[0], &cams[1], &cams[2], &cams[3]]).expect("generic");
+        let mut distorted_gap: f64 = 0.0;
+        for x in joints() {
+            let px: Vec<Vector2<f64>> = cams.iter().map(|c| c.project(&x)).collect();
+            assert!(r2.residual_px([&px[0], &px[1]]).expect("valid").abs() < 1e-8);
+            assert!(r3.residuals_px([&px[0], &px[1], &px[2]]).expect("valid").amax() < 1e-8);
+            assert!(
+                r4.residuals_px([&px[0], &px[1], &px[2], &px[3]])
+                    .expect("valid")
+                    .amax()
+                    < 1e-8
+            );
+            // The same distorted pixels through the pinhole-only GB-2 do not vanish: the
+            // undistortion is what makes the residual zero.
+            let n0 = NormalizedCamera::from_camera(&cams[0]).expect("valid");
+            let n1 = NormalizedCamera::from_camera(&cams[1]).expect("valid");
+            let raw = Gb2::new(&n0.p, &n1.p).expect("generic").residual(
+                &n0.normalization.point(&px[0]),
+                &n1.normalization.point(&px[1]),
+            );
+            distorted_gap = distorted_gap.max(raw.abs() / n0.normalization.scale);
+        }
+        assert!(distorted_gap > 0.5, "{distorted_gap}");
+    }
+
+    #[test]
+    fn a_pixel_displacement_moves_gb2_by_about_as_many_pixels() {
+        let cams = rig(2);
+        let r2 = PixelGb2::new([&cams[0], &cams[1]]).expect("generic pair");
+        for x in joints() {
+            let p0 = cams[0].project(&x);
+            let p1 = cams[1].project(&x);
+            let e1 = r2.residual_px([&p0, &(p1 + Vector2::new(2.0, 0.0))]).expect("valid");
+            let e2 = r2.residual_px([&p0, &(p1 + Vector2::new(4.0, 0.0))]).expect("valid");
+            let (d1, d2) = (
+                r2.residual_px([&p0, &(p1 + Vector2::new(0.0, 2.0))]).expect("valid"),
+                r2.residual_px([&p0, &(p1 + Vector2::new(0.0, 4.0))]).expect("valid"),
+            );
+            // Linear in the displacement (distortion is smooth over 4 px) ...
+            assert!((e2 - 2.0 * e1).abs() < 0.05 * e1.abs().max(1e-3), "{e1} {e2}");
+            assert!((d2 - 2.0 * d1).abs() < 0.05 * d1.abs().max(1e-3), "{d1} {d2}");
+            // ... and of the size of a pixel distance: the gradient per pixel has a norm of
+            // order one (between 0.1 and 2 for a 2 px step in x and y).
+            let grad = (e1 * e1 + d1 * d1).sqrt() / 2.0;
+            assert!(grad > 0.1 && grad < 2.0, "{grad}");
+        }
+    }
+
+    #[test]
+    fn the_same_camera_twice_and_bad_pixels_are_errors() {
+        let cams = rig(4);
+        let e = PixelGb2::new([&cams[0], &cams[0]]).expect_err("no epipolar geometry");
+        assert!(matches!(e, Error::Degenerate(_)), "{e}");
+        assert!(e.to_string().contains(&cams[0].name), "{e}");
+        assert!(PixelGb3::new([&cams[0], &cams[0], &cams[0]]).is_err());
+        assert!(PixelGb4::new([&cams[0], &cams[0], &cams[0], &cams[0]]).is_err());
+        let r2 = PixelGb2::new([&cams[0], &cams[1]]).expect("generic pair");
+        let nan = Vector2::new(f64::NAN, 1.0);
+        assert!(r2.residual_px([&nan, &Vector2::new(1.0, 1.0)]).is_err());
+        let mut bad = cams[1].clone();
+        bad.intrinsics.fx = f64::NAN;
+        assert!(PixelGb2::new([&cams[0], &bad]).is_err());
+    }
+}
