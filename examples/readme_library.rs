@@ -1,6 +1,6 @@
 use gcpose::prelude::*;
 
-fn main() -> Result<(), Box<dyn std::error::Error>> {
+pub fn main() -> Result<(), Box<dyn std::error::Error>> {
     // The bundled demo's OpenPose keypoints; a pipeline may build `Detections` in code.
     let det = read_folder("data/pose2sim-demo/pose".as_ref(), Some(Layout::Body25b))?;
     // The command line's defaults, with the layout's body model (metric scale, floor, z up).

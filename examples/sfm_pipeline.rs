@@ -6,7 +6,7 @@
 //! 3. triangulate those keypoints with the reference rig, robustly;
 //! 4. bundle-adjust the pipeline's own `(camera, point, pixel)` observations;
 //! 5. calibrate the rig from the keypoints alone;
-//! 6. evaluate a GB residual (GB-2 and GB-3, about in pixels) on the calibrated rig.
+//! 6. evaluate a GB residual (GB-2 and GB-3, on the scale of pixels) on the calibrated rig.
 //!
 //! `tests/sfm_pipeline_example.rs` runs it and checks each step's figure.
 
@@ -26,7 +26,9 @@ pub struct Summary {
     pub matches: usize,
     /// Step 2: inliers of `F`.
     pub f_inliers: usize,
-    /// Step 3: keypoints triangulated (of those seen by two or more cameras).
+    /// Step 3: keypoints of the sampled frames seen by two or more cameras.
+    pub candidates: usize,
+    /// Step 3: of those, the ones triangulated with two or more inlier views.
     pub triangulated: usize,
     /// Step 3: their median reprojection error on the reference rig, px.
     pub triangulation_median_px: f64,
@@ -91,6 +93,7 @@ pub fn run() -> std::result::Result<Summary, Box<dyn std::error::Error>> {
     let mut points = Vec::new();
     let mut observations = Vec::new();
     let mut errors = Vec::new();
+    let mut candidates = 0;
     for f in (0..det.frames.len()).step_by(10) {
         for j in 0..det.num_keypoints {
             let views: Vec<(usize, Vector2<f64>)> = (0..reference.len())
@@ -99,6 +102,7 @@ pub fn run() -> std::result::Result<Summary, Box<dyn std::error::Error>> {
             if views.len() < 2 {
                 continue;
             }
+            candidates += 1;
             let cams: Vec<&Camera> = views.iter().map(|&(c, _)| &reference.cameras[c]).collect();
             let px: Vec<Vector2<f64>> = views.iter().map(|&(_, p)| p).collect();
             let Ok(r) = triangulate_robust(&cams, &px, &RobustOptions::default()) else {
@@ -167,6 +171,7 @@ pub fn run() -> std::result::Result<Summary, Box<dyn std::error::Error>> {
     Ok(Summary {
         matches: x1.len(),
         f_inliers: f_report.num_inliers,
+        candidates,
         triangulated: points.len(),
         triangulation_median_px,
         ba_rms_px,

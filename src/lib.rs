@@ -140,6 +140,7 @@ pub mod prelude {
     pub use crate::triangulation::algebraic::triangulate_weighted;
     pub use crate::triangulation::dlt::triangulate_dlt;
     pub use crate::triangulation::robust::{RobustOptions, triangulate_robust};
-    pub use crate::{Error, Result};
+    // `Error` but not `Result`: a glob import must not shadow `std::result::Result`.
+    pub use crate::Error;
     pub use nalgebra::{Matrix3, Matrix3x4, Vector2, Vector3};
 }

@@ -259,10 +259,10 @@ proptest! {
             })
             .collect();
         let out = no_panic("refine", || refine(&rig, &det, &RefineOptions::default()));
+        // Frames of different joint counts are allowed (a missing joint is `None`); cameras of
+        // different frame counts are not.
         let frames = det.first().map_or(0, Vec::len);
-        let joints = det.first().and_then(|c| c.first()).map_or(0, Vec::len);
-        let shape_bad = det.len() != rig.len()
-            || det.iter().any(|c| c.len() != frames || c.iter().any(|f| f.len() != joints));
+        let shape_bad = det.len() != rig.len() || det.iter().any(|c| c.len() != frames);
         let value_bad = det.iter().flatten().flatten().flatten().any(|(p, w)| {
             !(p.x.is_finite() && p.y.is_finite() && w.is_finite())
         });

@@ -12,7 +12,7 @@ fn the_six_steps_run_and_each_does_its_job() {
     assert!(s.matches > 1000, "{s:?}");
     assert!(s.f_inliers as f64 > 0.7 * s.matches as f64, "{s:?}");
     // 3. Triangulation on the motion-capture reference: within a detector's error.
-    assert!(s.triangulated > 500, "{s:?}");
+    assert!(s.triangulated as f64 > 0.8 * s.candidates as f64, "{s:?}");
     assert!(s.triangulation_median_px < 10.0, "{s:?}");
     // 4. The bundle adjustment lowers the reprojection error of its own observations.
     assert!(s.ba_rms_px[1] < s.ba_rms_px[0], "{s:?}");

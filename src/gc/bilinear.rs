@@ -189,20 +189,23 @@ mod tests {
 
     #[test]
     fn the_same_camera_twice_is_degenerate_at_any_scale() {
-        // A realistic normalized camera: F of (P, P) is rounding (about 1e-15), not zero.
-        let cam = &crate::gc::testing::realistic_rig(3, 7)[0];
-        let n = crate::gc::view::NormalizedCamera::from_camera(cam).expect("valid");
-        let f = fundamental::from_projections(&n.p, &n.p);
-        assert!(f.norm() > 0.0 && f.norm() < 1e-12, "{}", f.norm());
+        let rig = crate::gc::testing::realistic_rig(3, 7);
+        let n = crate::gc::view::NormalizedCamera::from_camera(&rig[0]).expect("valid");
+        // The same camera, its centre moved by rounding (1e-13 of the matrix's norm): `F` is
+        // not exactly zero, so a test for `F = 0` would take the pair as a pair.
+        let mut q = n.p;
+        q[(0, 3)] += 1e-13 * n.p.norm();
+        let f = fundamental::from_projections(&n.p, &q);
+        assert!(f.norm() > 0.0 && f.norm() < 1e-10, "{}", f.norm());
         for scale in [1e-3, 1.0, 1e3] {
-            let p = n.p * scale;
+            let (p, q) = (n.p * scale, q * scale);
+            assert!(matches!(Gb2::new(&p, &q), Err(Error::Degenerate(_))));
             assert!(matches!(Gb2::new(&p, &p), Err(Error::Degenerate(_))));
-            assert!(crate::gc::trilinear::Gb3::new([&p, &p, &p]).is_err());
-            assert!(crate::gc::quadrilinear::Gb4::new([&p, &p, &p, &p]).is_err());
+            assert!(crate::gc::trilinear::Gb3::new([&p, &q, &p]).is_err());
+            assert!(crate::gc::quadrilinear::Gb4::new([&p, &q, &p, &q]).is_err());
         }
         // A second camera of the rig at any scale is not degenerate.
-        let m = crate::gc::view::NormalizedCamera::from_camera(&crate::gc::testing::realistic_rig(3, 7)[1])
-            .expect("valid");
+        let m = crate::gc::view::NormalizedCamera::from_camera(&rig[1]).expect("valid");
         for scale in [1e-3, 1.0, 1e3] {
             assert!(Gb2::new(&(n.p * scale), &(m.p * scale)).is_ok());
         }

@@ -6,10 +6,11 @@
 //! and gives another number. The types here cannot be fed the wrong space: they are built from
 //! [`Camera`]s ([`NormalizedCamera::from_camera`] inside), take distorted pixels, undistort
 //! them with each camera's model, normalize them, and return the residuals divided by the
-//! mean normalization scale `s̄` of the views (`s = 2 / max(w, h)`), i.e. about in pixels: a
-//! displacement of `δ` px of one detection changes a GB-2 residual by `δ` times
-//! `|(F̃ m̃1)_{1,2}| / ||F̃||` (at most about 1 for points inside the image), and it vanishes
-//! where the detections are exact projections.
+//! mean normalization scale `s̄` of the views (`s = 2 / max(w, h)`), so that they are on the
+//! scale of pixels rather than of the unit square: a displacement of `δ` px of one detection
+//! changes a GB-2 residual by `δ` times `(F̃ m̃1)_{1,2} / ||F̃||`, a factor of at most about one
+//! that depends on the pair's geometry (about 0.1 for cameras 5 m away with f = 1150 px), and
+//! every residual vanishes where the detections are exact projections.
 //!
 //! ```
 //! use gcpose::gc::calibrated::PixelGb2;
@@ -106,7 +107,7 @@ impl<const K: usize> Views<K> {
     }
 }
 
-/// GB-2 (paper eq. 16) of one camera pair, on raw pixels, about in pixels.
+/// GB-2 (paper eq. 16) of one camera pair, on raw pixels, on the scale of pixels.
 #[derive(Clone, Debug)]
 pub struct PixelGb2 {
     views: Views<2>,
@@ -132,7 +133,7 @@ impl PixelGb2 {
     }
 }
 
-/// GB-3 (paper eq. 20) of one camera triple, on raw pixels, about in pixels.
+/// GB-3 (paper eq. 20) of one camera triple, on raw pixels, on the scale of pixels.
 #[derive(Clone, Debug)]
 pub struct PixelGb3 {
     views: Views<3>,
@@ -156,7 +157,7 @@ impl PixelGb3 {
     }
 }
 
-/// GB-4 (paper eq. 24) of one camera quadruple, on raw pixels, about in pixels.
+/// GB-4 (paper eq. 24) of one camera quadruple, on raw pixels, on the scale of pixels.
 #[derive(Clone, Debug)]
 pub struct PixelGb4 {
     views: Views<4>,
@@ -241,29 +242,34 @@ mod tests {
             );
             distorted_gap = distorted_gap.max(raw.abs() / n0.normalization.scale);
         }
-        assert!(distorted_gap > 0.5, "{distorted_gap}");
+        // Five orders above the 1e-8 px bound the undistorted residuals meet (the joints lie
+        // near the image centres, where k1 = -0.25 moves a pixel by a fraction of one).
+        assert!(distorted_gap > 1e-3, "{distorted_gap}");
     }
 
     #[test]
-    fn a_pixel_displacement_moves_gb2_by_about_as_many_pixels() {
-        let cams = rig(2);
+    fn a_pixel_displacement_moves_gb2_by_its_normalized_gradient_over_the_scale() {
+        // Without distortion the residual is bilinear in the pixels: a step of δ px in image 2
+        // changes it by δ s (dr/dm̃2) / s̄ exactly, with the gradient of the normalized GB-2.
+        let mut cams = rig(2);
+        for c in &mut cams {
+            c.distortion = Distortion::none();
+        }
         let r2 = PixelGb2::new([&cams[0], &cams[1]]).expect("generic pair");
+        let n0 = NormalizedCamera::from_camera(&cams[0]).expect("valid");
+        let n1 = NormalizedCamera::from_camera(&cams[1]).expect("valid");
+        let gb = Gb2::new(&n0.p, &n1.p).expect("generic");
+        let s = n1.normalization.scale;
+        let s_bar = 0.5 * (n0.normalization.scale + n1.normalization.scale);
         for x in joints() {
-            let p0 = cams[0].project(&x);
-            let p1 = cams[1].project(&x);
-            let e1 = r2.residual_px([&p0, &(p1 + Vector2::new(2.0, 0.0))]).expect("valid");
-            let e2 = r2.residual_px([&p0, &(p1 + Vector2::new(4.0, 0.0))]).expect("valid");
-            let (d1, d2) = (
-                r2.residual_px([&p0, &(p1 + Vector2::new(0.0, 2.0))]).expect("valid"),
-                r2.residual_px([&p0, &(p1 + Vector2::new(0.0, 4.0))]).expect("valid"),
-            );
-            // Linear in the displacement (distortion is smooth over 4 px) ...
-            assert!((e2 - 2.0 * e1).abs() < 0.05 * e1.abs().max(1e-3), "{e1} {e2}");
-            assert!((d2 - 2.0 * d1).abs() < 0.05 * d1.abs().max(1e-3), "{d1} {d2}");
-            // ... and of the size of a pixel distance: the gradient per pixel has a norm of
-            // order one (between 0.1 and 2 for a 2 px step in x and y).
-            let grad = (e1 * e1 + d1 * d1).sqrt() / 2.0;
-            assert!(grad > 0.1 && grad < 2.0, "{grad}");
+            let (p0, p1) = (cams[0].project(&x), cams[1].project(&x));
+            let g = gb.point_jacobian(&n0.normalization.point(&p0), &n1.normalization.point(&p1))[1];
+            for (d, k) in [(Vector2::new(3.0, 0.0), 0), (Vector2::new(0.0, 3.0), 1)] {
+                let got = r2.residual_px([&p0, &(p1 + d)]).expect("valid")
+                    - r2.residual_px([&p0, &p1]).expect("valid");
+                let want = 3.0 * g[k] * s / s_bar;
+                assert!((got - want).abs() < 1e-9 * want.abs().max(1.0), "{got} {want}");
+            }
         }
     }
 

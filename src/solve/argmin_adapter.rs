@@ -42,6 +42,8 @@ pub struct ArgminProblem<'a> {
     base: State,
     num_reduced: usize,
     least_squares: bool,
+    /// argmin's parameter `y` is `x = scale ∘ y` (ones unless [`ArgminProblem::with_jacobi_scaling`]).
+    scale: DVector<f64>,
 }
 
 impl<'a> ArgminProblem<'a> {
@@ -71,7 +73,42 @@ impl<'a> ArgminProblem<'a> {
             base: base.clone(),
             num_reduced: problem.num_reduced_parameters(),
             least_squares,
+            scale: DVector::from_element(problem.num_parameters(), 1.0),
         })
+    }
+
+    /// The same problem in scaled coordinates `y`, `x = D y` with `D_k = 1 / ||J_k||` (the
+    /// Jacobi preconditioner: each column of the residual Jacobian at the base scaled to unit
+    /// norm). A first-order method such as L-BFGS otherwise sees focal lengths in pixels beside
+    /// rotations in radians, a condition number of about 1e8. The optimum is the same; only
+    /// argmin's coordinates change ([`ArgminProblem::state`] maps them back).
+    pub fn with_jacobi_scaling(mut self) -> Self {
+        let zero = DVector::zeros(self.num_parameters());
+        let mut norms = DVector::zeros(self.num_parameters());
+        let s = &self.base;
+        for i in 0..self.problem.num_points() {
+            for o in self.problem.observations(i) {
+                let l = reprojection::linearize(&s.rig.cameras[o.camera], &s.points[i], &o.pixel);
+                let w = self.problem.obs_weight(o);
+                for a in 0..3 {
+                    norms[self.num_reduced + 3 * i + a] +=
+                        w * (l.d_point[2 * a].powi(2) + l.d_point[2 * a + 1].powi(2));
+                }
+            }
+        }
+        let mut xk = zero.clone();
+        for k in 0..self.num_reduced {
+            xk[k] = STEP;
+            let plus = self.state_x(&xk).map(|s| self.residuals(&s));
+            xk[k] = -STEP;
+            let minus = self.state_x(&xk).map(|s| self.residuals(&s));
+            xk[k] = 0.0;
+            if let (Ok(p), Ok(m)) = (plus, minus) {
+                norms[k] = ((p - m) / (2.0 * STEP)).norm_squared();
+            }
+        }
+        self.scale = norms.map(|n: f64| if n > 0.0 && n.is_finite() { 1.0 / n.sqrt() } else { 1.0 });
+        self
     }
 
     /// Length of `x`: [`Problem::num_parameters`].
@@ -79,8 +116,21 @@ impl<'a> ArgminProblem<'a> {
         self.problem.num_parameters()
     }
 
-    /// The state at `x`. Errors when `x` has the wrong length or is not finite.
-    pub fn state(&self, x: &DVector<f64>) -> Result<State> {
+    /// The state at argmin's parameter `y` (`x = scale ∘ y`). Errors when `y` has the wrong
+    /// length or is not finite.
+    pub fn state(&self, y: &DVector<f64>) -> Result<State> {
+        if y.len() != self.num_parameters() {
+            return Err(Error::Invalid(format!(
+                "argmin adapter: {} parameters, the problem has {}",
+                y.len(),
+                self.num_parameters()
+            )));
+        }
+        self.state_x(&y.component_mul(&self.scale))
+    }
+
+    /// The state at the chart coordinates `x`.
+    fn state_x(&self, x: &DVector<f64>) -> Result<State> {
         if x.len() != self.num_parameters() {
             return Err(Error::Invalid(format!(
                 "argmin adapter: {} parameters, the problem has {}",
@@ -132,7 +182,19 @@ impl<'a> ArgminProblem<'a> {
     }
 
     fn state_or_err(&self, x: &DVector<f64>) -> std::result::Result<State, ArgminError> {
-        self.state(x).map_err(ArgminError::from)
+        self.state_x(x).map_err(ArgminError::from)
+    }
+
+    /// argmin's `y` as chart coordinates `x`, checking the length.
+    fn to_x(&self, y: &DVector<f64>) -> std::result::Result<DVector<f64>, ArgminError> {
+        if y.len() != self.num_parameters() {
+            return Err(ArgminError::msg(format!(
+                "argmin adapter: {} parameters, the problem has {}",
+                y.len(),
+                self.num_parameters()
+            )));
+        }
+        Ok(y.component_mul(&self.scale))
     }
 
     /// Central differences of `f` over the reduced coordinates of `x`.
@@ -160,8 +222,8 @@ impl CostFunction for ArgminProblem<'_> {
     type Output = f64;
 
     /// The problem's cost `½ Σ w ρ(||r||²)` ([`Problem::cost`]) at `x`.
-    fn cost(&self, x: &Self::Param) -> std::result::Result<f64, ArgminError> {
-        Ok(self.problem.cost(&self.state_or_err(x)?))
+    fn cost(&self, y: &Self::Param) -> std::result::Result<f64, ArgminError> {
+        Ok(self.problem.cost(&self.state_or_err(&self.to_x(y)?)?))
     }
 }
 
@@ -171,7 +233,8 @@ impl Gradient for ArgminProblem<'_> {
 
     /// The gradient of the cost: analytic for the points (`Σ w ρ'(s) (∂r/∂X)ᵀ r`), central
     /// differences of the cost for the reduced coordinates.
-    fn gradient(&self, x: &Self::Param) -> std::result::Result<DVector<f64>, ArgminError> {
+    fn gradient(&self, y: &Self::Param) -> std::result::Result<DVector<f64>, ArgminError> {
+        let x = &self.to_x(y)?;
         let s = self.state_or_err(x)?;
         let mut g = DVector::zeros(self.num_parameters());
         let loss = self.problem.reprojection.loss;
@@ -192,7 +255,7 @@ impl Gradient for ArgminProblem<'_> {
             |s| self.problem.cost(s),
             |k, p, m| g[k] = (p - m) / (2.0 * STEP),
         )?;
-        Ok(g)
+        Ok(g.component_mul(&self.scale))
     }
 }
 
@@ -201,9 +264,9 @@ impl Operator for ArgminProblem<'_> {
     type Output = DVector<f64>;
 
     /// The residual vector `[√w r]` at `x` (trivial losses only).
-    fn apply(&self, x: &Self::Param) -> std::result::Result<DVector<f64>, ArgminError> {
+    fn apply(&self, y: &Self::Param) -> std::result::Result<DVector<f64>, ArgminError> {
         self.require_least_squares()?;
-        Ok(self.residuals(&self.state_or_err(x)?))
+        Ok(self.residuals(&self.state_or_err(&self.to_x(y)?)?))
     }
 }
 
@@ -213,8 +276,9 @@ impl Jacobian for ArgminProblem<'_> {
 
     /// The dense Jacobian of [`Operator::apply`]: analytic point columns, central differences
     /// for the reduced columns.
-    fn jacobian(&self, x: &Self::Param) -> std::result::Result<DMatrix<f64>, ArgminError> {
+    fn jacobian(&self, y: &Self::Param) -> std::result::Result<DMatrix<f64>, ArgminError> {
         self.require_least_squares()?;
+        let x = &self.to_x(y)?;
         let s = self.state_or_err(x)?;
         let rows = self.residuals(&s).len();
         let mut j = DMatrix::zeros(rows, self.num_parameters());
@@ -236,6 +300,9 @@ impl Jacobian for ArgminProblem<'_> {
             |s| self.residuals(s),
             |k, p, m| j.set_column(k, &((p - m) / (2.0 * STEP))),
         )?;
+        for (k, mut col) in j.column_iter_mut().enumerate() {
+            col *= self.scale[k];
+        }
         Ok(j)
     }
 }
@@ -275,9 +342,12 @@ mod tests {
     #[test]
     fn gradient_and_jacobian_match_central_differences_away_from_the_base() {
         let (p, s) = small(1, 0xa1);
+        for scaled in [false, true] {
         let a = ArgminProblem::new(&p, &s).expect("supported");
+        let a = if scaled { a.with_jacobi_scaling() } else { a };
         let n = a.num_parameters();
-        let x = DVector::from_fn(n, |k, _| 0.02 * ((k as f64) * 1.7).sin());
+        // 0.02 in the chart's coordinates (metres, radians, pixels), whatever argmin's scaling.
+        let x = DVector::from_fn(n, |k, _| 0.02 * ((k as f64) * 1.7).sin()).component_div(&a.scale);
         let g = a.gradient(&x).expect("gradient");
         let num_g = central_jacobian(
             |x| DVector::from_element(1, a.cost(x).expect("cost")),
@@ -293,6 +363,7 @@ mod tests {
         // The cost is half the squared residual norm.
         let r = a.apply(&x).expect("residuals");
         assert!((0.5 * r.norm_squared() - a.cost(&x).expect("cost")).abs() < 1e-9 * r.norm_squared());
+        }
     }
 
     /// Gauss-Newton with a backtracking line search and L-BFGS (More-Thuente) reach the cost and
@@ -324,7 +395,7 @@ mod tests {
         let gn_state = a.state(&x_gn).expect("state");
         let gn_cost = p.cost(&gn_state);
 
-        let a = ArgminProblem::new(&p, &s).expect("supported");
+        let a = ArgminProblem::new(&p, &s).expect("supported").with_jacobi_scaling();
         let lbfgs = LBFGS::new(MoreThuenteLineSearch::new(), 10)
             .with_tolerance_cost(1e-14)
             .expect("tol");
@@ -333,7 +404,7 @@ mod tests {
             .run()
             .expect("L-BFGS runs");
         let x_lb = lb.state.get_best_param().expect("a result").clone();
-        let a = ArgminProblem::new(&p, &s).expect("supported");
+        let a = ArgminProblem::new(&p, &s).expect("supported").with_jacobi_scaling();
         let lb_state = a.state(&x_lb).expect("state");
         let lb_cost = p.cost(&lb_state);
 
