@@ -41,7 +41,10 @@ fn gauss_newton(p: &Problem, s: &State) -> (f64, u64) {
         .run()
         .expect("Gauss-Newton runs");
     let x = r.state.get_best_param().expect("a result").clone();
-    let st = ArgminProblem::new(p, s).expect("supported").state(&x).expect("state");
+    let st = ArgminProblem::new(p, s)
+        .expect("supported")
+        .state(&x)
+        .expect("state");
     (p.cost(&st), r.state.get_iter())
 }
 
@@ -56,7 +59,10 @@ fn lbfgs(p: &Problem, s: &State) -> (f64, u64) {
         .run()
         .expect("L-BFGS runs");
     let x = r.state.get_best_param().expect("a result").clone();
-    let st = ArgminProblem::new(p, s).expect("supported").state(&x).expect("state");
+    let st = ArgminProblem::new(p, s)
+        .expect("supported")
+        .state(&x)
+        .expect("state");
     (p.cost(&st), r.state.get_iter())
 }
 
@@ -97,7 +103,9 @@ fn bench(c: &mut Criterion) {
     group.bench_function(name("gauss_newton_ls"), |b| {
         b.iter(|| black_box(gauss_newton(&prob, &start)))
     });
-    group.bench_function(name("lbfgs"), |b| b.iter(|| black_box(lbfgs(&prob, &start))));
+    group.bench_function(name("lbfgs"), |b| {
+        b.iter(|| black_box(lbfgs(&prob, &start)))
+    });
     group.finish();
 }
 

@@ -8,11 +8,16 @@ pub fn main() -> Result<(), Box<dyn std::error::Error>> {
     let cal = calibrate(&det, &CalibrateOptions::for_layout(Layout::Body25b, sizes))?;
     for cam in &cal.rig.cameras {
         let c = cam.pose.center();
-        println!("{}: f = {:.0} px, centre ({:.2}, {:.2}, {:.2}) m", cam.name, cam.intrinsics.fx, c.x, c.y, c.z);
+        println!(
+            "{}: f = {:.0} px, centre ({:.2}, {:.2}, {:.2}) m",
+            cam.name, cam.intrinsics.fx, c.x, c.y, c.z
+        );
     }
     // How well the rig explains the detections (what `gcpose check` prints).
     let report = check(&cal.rig, &det, &CheckOptions::default())?;
-    let median = report.median_reprojection_px.ok_or("no joint seen by two cameras")?;
+    let median = report
+        .median_reprojection_px
+        .ok_or("no joint seen by two cameras")?;
     println!("median reprojection error {median:.2} px");
     assert!(median < 10.0);
     Ok(())

@@ -10,10 +10,10 @@
 //!
 //! `tests/sfm_pipeline_example.rs` runs it and checks each step's figure.
 
-use gcpose::prelude::*;
 use gcpose::gc::calibrated::{PixelGb2, PixelGb3};
 use gcpose::io::calibration;
 use gcpose::io::openpose::most_confident;
+use gcpose::prelude::*;
 use gcpose::solve::observations::{BundleAdjustment, PixelObservation};
 use gcpose::solve::{ProblemOptions, SolverOptions};
 use std::path::Path;
@@ -66,6 +66,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// Runs the six steps and returns their figures.
+#[allow(clippy::needless_range_loop)] // f and j index every camera's keypoints.
 pub fn run() -> std::result::Result<Summary, Box<dyn std::error::Error>> {
     // 1. Read.
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/pose2sim-demo");
@@ -146,12 +147,12 @@ pub fn run() -> std::result::Result<Summary, Box<dyn std::error::Error>> {
     let ba_rms_px = [before, rms(&ba)];
 
     // 5. Calibrate from the keypoints alone, with the command line's defaults.
-    let opts = CalibrateOptions::for_layout(Layout::Body25b, vec![[1088.0, 1920.0]; det.num_cameras()]);
+    let opts =
+        CalibrateOptions::for_layout(Layout::Body25b, vec![[1088.0, 1920.0]; det.num_cameras()]);
     let cal = calibrate(&det, &opts)?;
     let errors = gcpose::eval::compare_rigs(&cal.rig, &reference)?;
-    let calibration_relative_rotation_deg = errors
-        .relative_rotation_deg
-        .map_or(f64::NAN, |s| s.median);
+    let calibration_relative_rotation_deg =
+        errors.relative_rotation_deg.map_or(f64::NAN, |s| s.median);
 
     // 6. GB residuals on the calibrated rig, from the raw detections.
     let c = &cal.rig.cameras;

@@ -99,7 +99,8 @@ fn detections() -> impl Strategy<Value = Detections> {
 
 /// Whether `det` breaks a shape rule that every entry point relies on.
 fn ragged(det: &Detections) -> bool {
-    det.layout.is_some_and(|l| l.num_keypoints() != det.num_keypoints)
+    det.layout
+        .is_some_and(|l| l.num_keypoints() != det.num_keypoints)
         || det.cameras.iter().any(|c| {
             c.frames.len() != det.frames.len()
                 || c.frames.iter().flatten().any(|p| {
@@ -250,7 +251,7 @@ proptest! {
         n in 1usize..4,
     ) {
         let rig = ring(n);
-        let det: Vec<Vec<Vec<Option<(Vector2<f64>, f64)>>>> = grid
+        let det: gcpose::solve::Detections = grid
             .iter()
             .map(|c| {
                 c.iter()
@@ -322,7 +323,8 @@ proptest! {
         let opts = RansacOptions { threshold, max_iterations: 200, ..RansacOptions::default() };
         let out = no_panic("estimate_fundamental", || estimate_fundamental(&x1, &x2, &opts));
         let finite = x1.iter().chain(&x2).all(|p| p.x.is_finite() && p.y.is_finite());
-        if x1.len() != x2.len() || !finite || !(threshold > 0.0) || x1.len() < 7 {
+        let positive = threshold > 0.0; // false for NaN
+        if x1.len() != x2.len() || !finite || !positive || x1.len() < 7 {
             prop_assert!(out.is_err());
         }
     }

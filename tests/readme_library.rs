@@ -13,6 +13,9 @@ fn the_readme_library_block_is_the_example_and_runs() {
     let block = &library[start..start + library[start..].find("```\n").expect("closed")];
     let example =
         std::fs::read_to_string(root.join("examples/readme_library.rs")).expect("example");
-    assert_eq!(block, example, "README block and examples/readme_library.rs differ");
+    assert_eq!(
+        block, example,
+        "README block and examples/readme_library.rs differ"
+    );
     readme_library::main().expect("the README example runs");
 }

@@ -19,5 +19,8 @@ fn the_six_steps_run_and_each_does_its_job() {
     // 5. The calibration from keypoints alone agrees with the reference (README: 1.66°).
     assert!(s.calibration_relative_rotation_deg < 3.0, "{s:?}");
     // 6. GB residuals of the calibrated rig on the detections: a few pixels, not hundreds.
-    assert!(s.gb_median_px.iter().all(|v| v.is_finite() && *v < 10.0), "{s:?}");
+    assert!(
+        s.gb_median_px.iter().all(|v| v.is_finite() && *v < 10.0),
+        "{s:?}"
+    );
 }

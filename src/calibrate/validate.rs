@@ -49,7 +49,10 @@ fn validate_body(body: &BodyModel, num_keypoints: usize) -> Result<()> {
         ("feet", body.feet.clone()),
         ("shoulders", vec![body.shoulders.0, body.shoulders.1]),
         ("nose", body.nose.into_iter().collect()),
-        ("left_right", body.left_right.iter().flatten().copied().collect()),
+        (
+            "left_right",
+            body.left_right.iter().flatten().copied().collect(),
+        ),
         ("top", body.top.clone()),
         ("base", body.base.clone()),
     ];
@@ -62,8 +65,7 @@ fn validate_body(body: &BodyModel, num_keypoints: usize) -> Result<()> {
     }
     if body.lower.is_empty() || body.upper.is_empty() {
         return Err(Error::Invalid(
-            "body model: `lower` and `upper` need at least one keypoint each (the vertical)"
-                .into(),
+            "body model: `lower` and `upper` need at least one keypoint each (the vertical)".into(),
         ));
     }
     Ok(())

@@ -51,7 +51,10 @@ impl Rig {
             .iter()
             .map(|&i| {
                 self.cameras.get(i).ok_or_else(|| {
-                    Error::Invalid(format!("camera index {i}, but the rig has {} cameras", self.len()))
+                    Error::Invalid(format!(
+                        "camera index {i}, but the rig has {} cameras",
+                        self.len()
+                    ))
                 })
             })
             .collect()

@@ -63,8 +63,11 @@ impl<const K: usize> Views<K> {
         let normalized: [NormalizedCamera; K] = normalized
             .try_into()
             .map_err(|_| Error::Invalid("GB residuals: camera count".into()))?;
-        let mean_scale =
-            normalized.iter().map(|n| n.normalization.scale).sum::<f64>() / K as f64;
+        let mean_scale = normalized
+            .iter()
+            .map(|n| n.normalization.scale)
+            .sum::<f64>()
+            / K as f64;
         Ok(Self {
             cameras: cameras.map(Camera::clone),
             normalized,
@@ -225,7 +228,12 @@ mod tests {
         for x in joints() {
             let px: Vec<Vector2<f64>> = cams.iter().map(|c| c.project(&x)).collect();
             assert!(r2.residual_px([&px[0], &px[1]]).expect("valid").abs() < 1e-8);
-            assert!(r3.residuals_px([&px[0], &px[1], &px[2]]).expect("valid").amax() < 1e-8);
+            assert!(
+                r3.residuals_px([&px[0], &px[1], &px[2]])
+                    .expect("valid")
+                    .amax()
+                    < 1e-8
+            );
             assert!(
                 r4.residuals_px([&px[0], &px[1], &px[2], &px[3]])
                     .expect("valid")
@@ -263,12 +271,16 @@ mod tests {
         let s_bar = 0.5 * (n0.normalization.scale + n1.normalization.scale);
         for x in joints() {
             let (p0, p1) = (cams[0].project(&x), cams[1].project(&x));
-            let g = gb.point_jacobian(&n0.normalization.point(&p0), &n1.normalization.point(&p1))[1];
+            let g =
+                gb.point_jacobian(&n0.normalization.point(&p0), &n1.normalization.point(&p1))[1];
             for (d, k) in [(Vector2::new(3.0, 0.0), 0), (Vector2::new(0.0, 3.0), 1)] {
                 let got = r2.residual_px([&p0, &(p1 + d)]).expect("valid")
                     - r2.residual_px([&p0, &p1]).expect("valid");
                 let want = 3.0 * g[k] * s / s_bar;
-                assert!((got - want).abs() < 1e-9 * want.abs().max(1.0), "{got} {want}");
+                assert!(
+                    (got - want).abs() < 1e-9 * want.abs().max(1.0),
+                    "{got} {want}"
+                );
             }
         }
     }

@@ -107,7 +107,13 @@ impl<'a> ArgminProblem<'a> {
                 norms[k] = ((p - m) / (2.0 * STEP)).norm_squared();
             }
         }
-        self.scale = norms.map(|n: f64| if n > 0.0 && n.is_finite() { 1.0 / n.sqrt() } else { 1.0 });
+        self.scale = norms.map(|n: f64| {
+            if n > 0.0 && n.is_finite() {
+                1.0 / n.sqrt()
+            } else {
+                1.0
+            }
+        });
         self
     }
 
@@ -248,7 +254,8 @@ impl Gradient for ArgminProblem<'_> {
                     gi[a] += w * (l.d_point[2 * a] * l.r[0] + l.d_point[2 * a + 1] * l.r[1]);
                 }
             }
-            g.fixed_rows_mut::<3>(self.num_reduced + 3 * i).copy_from(&gi);
+            g.fixed_rows_mut::<3>(self.num_reduced + 3 * i)
+                .copy_from(&gi);
         }
         self.reduced_differences(
             x,
@@ -343,26 +350,31 @@ mod tests {
     fn gradient_and_jacobian_match_central_differences_away_from_the_base() {
         let (p, s) = small(1, 0xa1);
         for scaled in [false, true] {
-        let a = ArgminProblem::new(&p, &s).expect("supported");
-        let a = if scaled { a.with_jacobi_scaling() } else { a };
-        let n = a.num_parameters();
-        // 0.02 in the chart's coordinates (metres, radians, pixels), whatever argmin's scaling.
-        let x = DVector::from_fn(n, |k, _| 0.02 * ((k as f64) * 1.7).sin()).component_div(&a.scale);
-        let g = a.gradient(&x).expect("gradient");
-        let num_g = central_jacobian(
-            |x| DVector::from_element(1, a.cost(x).expect("cost")),
-            &x,
-            1e-6,
-        );
-        let d = relative_discrepancy(&DMatrix::from_row_slice(1, n, g.as_slice()), &num_g, 1e-9);
-        assert!(d < 1e-5, "gradient discrepancy {d}");
-        let j = a.jacobian(&x).expect("jacobian");
-        let num_j = central_jacobian(|x| a.apply(x).expect("residuals"), &x, 1e-6);
-        let d = relative_discrepancy(&j, &num_j, 1e-9);
-        assert!(d < 1e-5, "Jacobian discrepancy {d}");
-        // The cost is half the squared residual norm.
-        let r = a.apply(&x).expect("residuals");
-        assert!((0.5 * r.norm_squared() - a.cost(&x).expect("cost")).abs() < 1e-9 * r.norm_squared());
+            let a = ArgminProblem::new(&p, &s).expect("supported");
+            let a = if scaled { a.with_jacobi_scaling() } else { a };
+            let n = a.num_parameters();
+            // 0.02 in the chart's coordinates (metres, radians, pixels), whatever argmin's scaling.
+            let x =
+                DVector::from_fn(n, |k, _| 0.02 * ((k as f64) * 1.7).sin()).component_div(&a.scale);
+            let g = a.gradient(&x).expect("gradient");
+            let num_g = central_jacobian(
+                |x| DVector::from_element(1, a.cost(x).expect("cost")),
+                &x,
+                1e-6,
+            );
+            let d =
+                relative_discrepancy(&DMatrix::from_row_slice(1, n, g.as_slice()), &num_g, 1e-9);
+            assert!(d < 1e-5, "gradient discrepancy {d}");
+            let j = a.jacobian(&x).expect("jacobian");
+            let num_j = central_jacobian(|x| a.apply(x).expect("residuals"), &x, 1e-6);
+            let d = relative_discrepancy(&j, &num_j, 1e-9);
+            assert!(d < 1e-5, "Jacobian discrepancy {d}");
+            // The cost is half the squared residual norm.
+            let r = a.apply(&x).expect("residuals");
+            assert!(
+                (0.5 * r.norm_squared() - a.cost(&x).expect("cost")).abs()
+                    < 1e-9 * r.norm_squared()
+            );
         }
     }
 
@@ -381,7 +393,8 @@ mod tests {
             },
         );
         assert!(lm.final_cost < 0.1 * lm.initial_cost, "{lm:?}");
-        let focal = |st: &State| -> Vec<f64> { st.rig.cameras.iter().map(|c| c.intrinsics.fx).collect() };
+        let focal =
+            |st: &State| -> Vec<f64> { st.rig.cameras.iter().map(|c| c.intrinsics.fx).collect() };
         let x0 = DVector::zeros(p.num_parameters());
 
         let a = ArgminProblem::new(&p, &s).expect("supported");
@@ -395,7 +408,9 @@ mod tests {
         let gn_state = a.state(&x_gn).expect("state");
         let gn_cost = p.cost(&gn_state);
 
-        let a = ArgminProblem::new(&p, &s).expect("supported").with_jacobi_scaling();
+        let a = ArgminProblem::new(&p, &s)
+            .expect("supported")
+            .with_jacobi_scaling();
         let lbfgs = LBFGS::new(MoreThuenteLineSearch::new(), 10)
             .with_tolerance_cost(1e-14)
             .expect("tol");
@@ -404,7 +419,9 @@ mod tests {
             .run()
             .expect("L-BFGS runs");
         let x_lb = lb.state.get_best_param().expect("a result").clone();
-        let a = ArgminProblem::new(&p, &s).expect("supported").with_jacobi_scaling();
+        let a = ArgminProblem::new(&p, &s)
+            .expect("supported")
+            .with_jacobi_scaling();
         let lb_state = a.state(&x_lb).expect("state");
         let lb_cost = p.cost(&lb_state);
 
@@ -415,7 +432,10 @@ mod tests {
             gn.state.get_iter(),
             lb.state.get_iter()
         );
-        for (name, cost, st) in [("Gauss-Newton", gn_cost, &gn_state), ("L-BFGS", lb_cost, &lb_state)] {
+        for (name, cost, st) in [
+            ("Gauss-Newton", gn_cost, &gn_state),
+            ("L-BFGS", lb_cost, &lb_state),
+        ] {
             assert!(
                 (cost - lm.final_cost).abs() <= 1e-6 * lm.final_cost,
                 "{name}: cost {cost} against LM {}",

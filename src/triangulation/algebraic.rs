@@ -106,7 +106,8 @@ mod tests {
         let refs: Vec<&Camera> = cams.iter().collect();
         let x = Vector3::new(0.2, -0.1, 1.3);
         let px: Vec<Vector2<f64>> = cams.iter().map(|c| c.project(&x)).collect();
-        let est = triangulate_weighted(&refs, &px, &[0.9, 0.8, 0.7, 0.95], 0.3).expect("four views");
+        let est =
+            triangulate_weighted(&refs, &px, &[0.9, 0.8, 0.7, 0.95], 0.3).expect("four views");
         assert!((est - x).norm() < 1e-9);
     }
 
@@ -118,11 +119,14 @@ mod tests {
         let mut px: Vec<Vector2<f64>> = cams.iter().map(|c| c.project(&x)).collect();
         px[3] += Vector2::new(60.0, -40.0);
         // View 3 is wrong: below the threshold it is dropped and the point is exact again.
-        let dropped = triangulate_weighted(&refs, &px, &[0.9, 0.9, 0.9, 0.2], 0.3).expect("three views");
+        let dropped =
+            triangulate_weighted(&refs, &px, &[0.9, 0.9, 0.9, 0.2], 0.3).expect("three views");
         assert!((dropped - x).norm() < 1e-9);
         // Kept with a low weight it pulls less than with a high one.
-        let low = triangulate_weighted(&refs, &px, &[0.9, 0.9, 0.9, 0.35], 0.3).expect("four views");
-        let high = triangulate_weighted(&refs, &px, &[0.9, 0.9, 0.9, 0.9], 0.3).expect("four views");
+        let low =
+            triangulate_weighted(&refs, &px, &[0.9, 0.9, 0.9, 0.35], 0.3).expect("four views");
+        let high =
+            triangulate_weighted(&refs, &px, &[0.9, 0.9, 0.9, 0.9], 0.3).expect("four views");
         assert!((low - x).norm() < (high - x).norm());
         assert!(triangulate_weighted(&refs, &px, &[0.9, 0.1, 0.1, 0.1], 0.3).is_err());
     }

@@ -261,8 +261,8 @@ mod tests {
         let same = Vector2::new(600.0, 450.0);
         assert!(triangulate_dlt(&p, &[same, same], None).is_err());
         // ... while a disparity gives a finite point, 10 m away for 100 px at f = 1000 px, b = 1 m.
-        let got =
-            triangulate_dlt(&p, &[same, same - Vector2::new(100.0, 0.0)], None).expect("finite point");
+        let got = triangulate_dlt(&p, &[same, same - Vector2::new(100.0, 0.0)], None)
+            .expect("finite point");
         assert!((got.z - 10.0).abs() < 1e-9, "{got}");
     }
 }

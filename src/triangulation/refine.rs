@@ -232,7 +232,8 @@ mod tests {
         let x = Vector3::new(0.1, 0.2, 1.0);
         let mut px: Vec<Vector2<f64>> = cams.iter().map(|c| c.project(&x)).collect();
         px[2] += Vector2::new(30.0, 0.0);
-        let even = refine_point(&refs, &px, None, &x, &PointRefineOptions::default()).expect("valid");
+        let even =
+            refine_point(&refs, &px, None, &x, &PointRefineOptions::default()).expect("valid");
         let trusting = refine_point(
             &refs,
             &px,

@@ -204,7 +204,8 @@ mod tests {
                 rng.random_range(-200.0..-80.0),
             );
             px[4] += Vector2::new(-150.0, 90.0);
-            let r = triangulate_robust(&refs, &px, &RobustOptions::default()).expect("four good views");
+            let r =
+                triangulate_robust(&refs, &px, &RobustOptions::default()).expect("four good views");
             assert_eq!(r.inliers, vec![true, false, true, true, false, true]);
             assert!((r.point - x).norm() < 1e-9, "{}", (r.point - x).norm());
             // Plain DLT on all views is pulled away by the outliers.
@@ -220,7 +221,8 @@ mod tests {
         let refs: Vec<&Camera> = cams.iter().collect();
         let x = Vector3::new(0.1, 0.2, 1.0);
         let px: Vec<Vector2<f64>> = cams.iter().map(|c| c.project(&x)).collect();
-        let r = triangulate_robust(&refs[..2], &px[..2], &RobustOptions::default()).expect("two views");
+        let r =
+            triangulate_robust(&refs[..2], &px[..2], &RobustOptions::default()).expect("two views");
         assert!((r.point - x).norm() < 1e-9 && r.inliers == vec![true, true]);
         assert!(triangulate_robust(&refs[..1], &px[..1], &RobustOptions::default()).is_err());
     }
