@@ -7,13 +7,13 @@
 //! `max Σ w_ij tr(R_ij Y_ij)` over `Y = [R_1; …; R_n][R_1; …; R_n]^T` (so `Y_ij = R_i R_j^T`).
 //! Dropping `rank Y = 3` leaves the SDP `Y ⪰ 0, Y_ii = I_3`. The stages:
 //!
-//! 1. solve the SDP ([`super::chordal_bcd`]; Clarabel's interior point under the
-//!    `sdp-clarabel` feature, [`average_rotations_clarabel`]);
+//! 1. solve the SDP (`chordal_bcd`; Clarabel's interior point under the
+//!    `sdp-clarabel` feature, `average_rotations_clarabel`);
 //! 2. round `Y` to SO(3)^n from its three leading eigenvectors;
 //! 3. polish the rotations by block coordinate ascent on SO(3)^n (each block the Procrustes
 //!    maximizer given the others), which only raises the objective and makes the rounded point
 //!    stationary to machine precision;
-//! 4. certify them with the dual ([`super::chordal_certificate`]): with `Λ_i` from the KKT
+//! 4. certify them with the dual (`chordal_certificate`): with `Λ_i` from the KKT
 //!    condition `(Λ - C) Y = 0`, `λ_min(Λ - C) >= -ε` proves the rotations are the global
 //!    optimum of the chordal problem (the relaxation is tight), and in every case
 //!    `3n max(0, -λ_min) / 2` bounds how far their cost can be above the optimum.

@@ -279,7 +279,7 @@ impl Detections {
     /// image size is wrong (width and height exchanged, another resolution) or the keypoints
     /// are not pixels of that image. The error names the camera, the declared size, the share
     /// outside and the keypoints' extent, and says to check `--image-size`
-    /// ([`crate::calibrate::CalibrateOptions::image_sizes`]). Returns the extents otherwise.
+    /// ([`crate::calibrate::pipeline::CalibrateOptions::image_sizes`]). Returns the extents otherwise.
     ///
     /// Also refused: a camera whose confident keypoints span less than
     /// [`MIN_EXTENT_FRACTION`] of its declared image's larger side (a size far too large makes
