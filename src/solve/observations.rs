@@ -33,8 +33,9 @@ pub struct PixelObservation {
 ///
 /// let lens = Lens { image_size: [1000.0, 1000.0], focal_px: 1150.0 };
 /// let truth = ring(3, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens).unwrap();
+/// // A non-planar cloud: with free focal lengths, a planar one has more than one exact fit.
 /// let points: Vec<Vector3<f64>> = (0..40)
-///     .map(|i| Vector3::new(0.02 * i as f64 - 0.4, 0.3 * (i as f64).sin(), 0.2 + 0.04 * i as f64))
+///     .map(|i| Vector3::new(0.3 * (1.3 * i as f64).sin(), 0.3 * (0.7 * i as f64).cos(), 0.2 + 0.04 * i as f64))
 ///     .collect();
 /// let mut observations = Vec::new();
 /// for (c, cam) in truth.cameras.iter().enumerate() {
