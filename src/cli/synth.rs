@@ -4,14 +4,12 @@
 
 use super::staging::{Staging, output_error};
 use super::{Failure, emit_after, say};
-use gcpose::camera::{Distortion, DistortionModel, Rig};
 use gcpose::io::{calibration, openpose, points3d};
 use gcpose::layout::Layout;
-use gcpose::motion::resample::resample_linear;
-use gcpose::motion::{Bvh, CMU_UNIT_METRES, Motion, mapping};
-use gcpose::rigs::spec::{RigSpec, axes_convergence, mean_camera_up};
-use gcpose::synth::noise::{BodyParts, NoiseOptions, PersonDetection, detect_sequence};
-use nalgebra::Vector3;
+use gcpose::motion::CMU_UNIT_METRES;
+use gcpose::rigs::spec::RigSpec;
+use gcpose::synth::capture::{Capture, CaptureOptions, capture, openpose_person};
+use gcpose::synth::noise::NoiseOptions;
 use serde_json::json;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -147,31 +145,6 @@ fn noise_json(o: &NoiseOptions) -> serde_json::Value {
 /// not z up: warn.
 const MAX_TILT_DEG: f64 = 30.0;
 
-/// Camera folder and calibration names `cam_01`, `cam_02`, ... (zero-padded to the rig size)
-/// so that sorting the folders by name gives the rig order.
-fn rig_order_names(n: usize) -> Vec<String> {
-    let width = n.to_string().len().max(2);
-    (1..=n).map(|i| format!("cam_{i:0width$}")).collect()
-}
-
-/// The joints of the torso proxy: the hips and shoulders the layout has.
-fn torso(layout: Layout) -> Vec<usize> {
-    ["LHip", "RHip", "LShoulder", "RShoulder"]
-        .iter()
-        .filter_map(|k| layout.index_of(k))
-        .collect()
-}
-
-fn person(d: &PersonDetection) -> openpose::Person {
-    openpose::Person {
-        keypoints: d
-            .openpose_triplets()
-            .iter()
-            .map(|&[x, y, confidence]| openpose::Keypoint { x, y, confidence })
-            .collect(),
-    }
-}
-
 /// Runs `gcpose synth`.
 pub fn run(args: &SynthArgs) -> Result<(), Failure> {
     let layout =
@@ -193,59 +166,32 @@ pub fn run(args: &SynthArgs) -> Result<(), Failure> {
             args.unit
         )));
     }
-    let source_rig = spec.rig()?;
-
-    // The rig as written: cameras renamed in rig order; a distortion model that the
-    // Pose2Sim/Anipose schema cannot hold (Human3.6M's) is dropped, and the detections are
-    // projected without it, so that file and detections agree exactly.
-    let names = rig_order_names(source_rig.len());
-    let mut dropped_distortion = Vec::new();
-    let rig = Rig::new(
-        source_rig
-            .cameras
-            .iter()
-            .zip(&names)
-            .map(|(c, name)| {
-                let mut c = c.clone();
-                if c.distortion.model != DistortionModel::OpenCv {
-                    dropped_distortion.push(c.name.clone());
-                    c.distortion = Distortion::none();
-                }
-                c.name = name.clone();
-                c
-            })
-            .collect(),
-    );
-
-    let bvh = Bvh::read(&args.motion)?;
-    let motion = Motion::from_bvh(&bvh, args.unit);
-    let source_fps = bvh_rate(bvh.frame_time);
-    let fps = args.fps.unwrap_or(source_fps);
-    let keypoints = mapping::keypoints(&motion, layout)
-        .map_err(|e| Failure::Input(format!("{}: {e}", args.motion.display())))?;
-    if let Some(e) = gcpose::motion::mapping::implausible_keypoint(&keypoints, layout) {
-        return Err(Failure::Input(format!("{}: {e}", args.motion.display())));
-    }
-    let mut frames = resample_linear(&keypoints, source_fps, fps, args.frames)
-        .map_err(|e| Failure::Input(format!("{}: {e}", args.motion.display())))?;
-
-    // Placement: the mean hip midpoint over the frames goes horizontally to where the
-    // cameras' optical axes converge (the origin for procedural rigs); heights are kept (the
-    // BVH floor is the world floor z = 0).
-    let hips: Vec<usize> = ["LHip", "RHip"]
-        .iter()
-        .filter_map(|k| layout.index_of(k))
-        .collect();
-    let centre = frames
-        .iter()
-        .flat_map(|f| hips.iter().map(move |&j| f[j]))
-        .sum::<Vector3<f64>>()
-        / (frames.len() * hips.len()).max(1) as f64;
-    let target = axes_convergence(&rig.cameras).unwrap_or_else(Vector3::zeros);
+    let cap = capture(&CaptureOptions {
+        rig: spec.clone(),
+        motion: args.motion.clone(),
+        unit: args.unit,
+        layout,
+        frames: args.frames,
+        fps: args.fps,
+        noise,
+        seed: args.seed,
+    })?;
+    let Capture {
+        rig,
+        source_rig,
+        dropped_distortion,
+        source_fps,
+        fps,
+        axes_convergence_m: target,
+        camera_up_tilt_deg: tilt_deg,
+        offset_m: offset,
+        truth: frames,
+        views,
+        bvh_frames,
+        bvh_frame_time_s,
+    } = cap;
     // The subject stands along +z; say so when the cameras disagree (a y-down world such as
     // Panoptic's): the result is then a tilted subject, not an error.
-    let up = mean_camera_up(&rig.cameras).unwrap_or_else(Vector3::z);
-    let tilt_deg = up.z.clamp(-1.0, 1.0).acos().to_degrees();
     if tilt_deg > MAX_TILT_DEG {
         say(&format!(
             "warning: --rig {}: the cameras' mean up direction is {tilt_deg:.0} deg from +z; the \
@@ -253,24 +199,6 @@ pub fn run(args: &SynthArgs) -> Result<(), Failure> {
             args.rig
         ));
     }
-    let offset = Vector3::new(target.x - centre.x, target.y - centre.y, 0.0);
-    for f in frames.iter_mut() {
-        for x in f.iter_mut() {
-            *x += offset;
-        }
-    }
-
-    let pairs: Vec<(usize, usize)> = layout
-        .left_right_pairs()
-        .iter()
-        .map(|&[l, r]| (l, r))
-        .collect();
-    let torso = torso(layout);
-    let parts = BodyParts {
-        left_right: &pairs,
-        torso: &torso,
-    };
-    let views = detect_sequence(&rig, &frames, &parts, &noise, args.seed)?;
 
     // Per-camera statistics for the manifest.
     let mut fates: BTreeMap<String, usize> = BTreeMap::new();
@@ -315,8 +243,8 @@ pub fn run(args: &SynthArgs) -> Result<(), Failure> {
         "motion": {
             "file": args.motion.display().to_string(),
             "unit_m": args.unit,
-            "bvh_frames": bvh.frames.len(),
-            "bvh_frame_time_s": bvh.frame_time,
+            "bvh_frames": bvh_frames,
+            "bvh_frame_time_s": bvh_frame_time_s,
             "bvh_fps": source_fps,
             "resampling": "linear interpolation of keypoint positions from the first BVH frame",
             "placement": "mean hip midpoint moved horizontally to the point nearest every \
@@ -353,9 +281,9 @@ pub fn run(args: &SynthArgs) -> Result<(), Failure> {
             .enumerate()
             .map(|(f, frame)| {
                 let v = &frame[c];
-                let mut people = vec![person(&v.subject)];
+                let mut people = vec![openpose_person(&v.subject)];
                 if let Some(s) = &v.second_person {
-                    people.push(person(s));
+                    people.push(openpose_person(s));
                 }
                 (f as u64, people)
             })
@@ -377,18 +305,6 @@ pub fn run(args: &SynthArgs) -> Result<(), Failure> {
         ),
         &args.out,
     )
-}
-
-/// The BVH frame rate `1 / frame_time`, rounded to the nearest integer when within 0.01 Hz
-/// of it: BVH files print the frame time with 6 decimals (`0.008333` for 120 Hz), and taking
-/// 120.00048 Hz literally would make every resampled frame a blend of two source frames.
-fn bvh_rate(frame_time: f64) -> f64 {
-    let rate = 1.0 / frame_time;
-    if (rate - rate.round()).abs() < 0.01 {
-        rate.round()
-    } else {
-        rate
-    }
 }
 
 fn write(dir: &Path, name: &str, text: &str) -> Result<(), Failure> {

@@ -1,0 +1,202 @@
+//! A synthetic multi-view capture from motion capture: a rig, a BVH motion mapped to a keypoint
+//! layout and placed in the rig, and detector-like noise on its projections. `gcpose synth`
+//! writes it to files; the Python bindings return it as arrays.
+
+use super::noise::{BodyParts, NoiseOptions, PersonDetection, ViewDetections, detect_sequence};
+use crate::camera::{Distortion, DistortionModel, Rig};
+use crate::io::openpose;
+use crate::layout::Layout;
+use crate::motion::resample::resample_linear;
+use crate::motion::{Bvh, Motion, mapping};
+use crate::rigs::spec::{RigSpec, axes_convergence, mean_camera_up};
+use crate::{Error, Result};
+use nalgebra::Vector3;
+use std::path::PathBuf;
+
+/// What to synthesize.
+#[derive(Clone, Debug)]
+pub struct CaptureOptions {
+    /// The rig (`h36m`, `ring:N`, `toml:PATH`, ...).
+    pub rig: RigSpec,
+    /// BVH motion-capture file (CMU skeleton).
+    pub motion: PathBuf,
+    /// Length of one BVH unit, metres ([`crate::motion::CMU_UNIT_METRES`] for CMU files).
+    pub unit: f64,
+    /// Keypoint layout.
+    pub layout: Layout,
+    /// Frames to make (at least 1).
+    pub frames: usize,
+    /// Output frame rate, Hz; `None`: the BVH's. The motion is resampled linearly.
+    pub fps: Option<f64>,
+    /// The detector noise.
+    pub noise: NoiseOptions,
+    /// Seed of every random draw.
+    pub seed: u64,
+}
+
+/// A synthetic capture.
+#[derive(Clone, Debug)]
+pub struct Capture {
+    /// The rig as written: cameras renamed `cam_01`, ... in rig order, and a distortion model
+    /// the Pose2Sim/Anipose schema cannot hold (Human3.6M's) dropped (the detections are then
+    /// the exact pinhole projections), so that file and detections agree.
+    pub rig: Rig,
+    /// The rig as the spec gives it (original names and distortion).
+    pub source_rig: Rig,
+    /// The source cameras whose distortion was dropped.
+    pub dropped_distortion: Vec<String>,
+    /// BVH frames read.
+    pub bvh_frames: usize,
+    /// BVH frame time, s.
+    pub bvh_frame_time_s: f64,
+    /// The BVH's frame rate ([`bvh_rate`]).
+    pub source_fps: f64,
+    /// The capture's frame rate.
+    pub fps: f64,
+    /// The point nearest every camera's optical axis (the origin when there is none).
+    pub axes_convergence_m: Vector3<f64>,
+    /// Angle between the cameras' mean up direction and +z, degrees.
+    pub camera_up_tilt_deg: f64,
+    /// The horizontal offset that moved the mean hip midpoint to the axes' convergence.
+    pub offset_m: Vector3<f64>,
+    /// The subject's true keypoints `[frame][keypoint]`, metres, z up, floor at z = 0.
+    pub truth: Vec<Vec<Vector3<f64>>>,
+    /// The detections `[frame][camera]`.
+    pub views: Vec<Vec<ViewDetections>>,
+}
+
+/// Camera names `cam_01`, `cam_02`, ... (zero-padded to the rig size) so that sorting the
+/// keypoint folders by name gives the rig order.
+pub fn rig_order_names(n: usize) -> Vec<String> {
+    let width = n.to_string().len().max(2);
+    (1..=n).map(|i| format!("cam_{i:0width$}")).collect()
+}
+
+/// The joints of the torso proxy that hides keypoints: the hips and shoulders the layout has.
+pub fn torso(layout: Layout) -> Vec<usize> {
+    ["LHip", "RHip", "LShoulder", "RShoulder"]
+        .iter()
+        .filter_map(|k| layout.index_of(k))
+        .collect()
+}
+
+/// The BVH frame rate `1 / frame_time`, rounded to the nearest integer when within 0.01 Hz
+/// of it: BVH files print the frame time with 6 decimals (`0.008333` for 120 Hz), and taking
+/// 120.00048 Hz literally would make every resampled frame a blend of two source frames.
+pub fn bvh_rate(frame_time: f64) -> f64 {
+    let rate = 1.0 / frame_time;
+    if (rate - rate.round()).abs() < 0.01 {
+        rate.round()
+    } else {
+        rate
+    }
+}
+
+/// A synthetic detection as an OpenPose person (`0 0 0` where the keypoint is missing).
+pub fn openpose_person(d: &PersonDetection) -> openpose::Person {
+    openpose::Person {
+        keypoints: d
+            .openpose_triplets()
+            .iter()
+            .map(|&[x, y, confidence]| openpose::Keypoint { x, y, confidence })
+            .collect(),
+    }
+}
+
+/// Synthesizes a capture: the spec's rig, the BVH motion mapped to the layout, resampled, and
+/// placed with its mean hip midpoint moved horizontally to where the cameras' optical axes
+/// converge (heights kept: the BVH floor is the world floor z = 0), then detected with noise.
+/// Errors name the field or the motion file.
+pub fn capture(opts: &CaptureOptions) -> Result<Capture> {
+    opts.noise.validate()?;
+    if opts.frames == 0 {
+        return Err(Error::Invalid("frames must be at least 1".into()));
+    }
+    if let Some(f) = opts.fps.filter(|f| !(f.is_finite() && *f > 0.0)) {
+        return Err(Error::Invalid(format!("fps {f} must be positive")));
+    }
+    if !(opts.unit.is_finite() && opts.unit > 0.0) {
+        return Err(Error::Invalid(format!(
+            "unit {} must be positive",
+            opts.unit
+        )));
+    }
+    let source_rig = opts.rig.rig()?;
+    let names = rig_order_names(source_rig.len());
+    let mut dropped_distortion = Vec::new();
+    let rig = Rig::new(
+        source_rig
+            .cameras
+            .iter()
+            .zip(&names)
+            .map(|(c, name)| {
+                let mut c = c.clone();
+                if c.distortion.model != DistortionModel::OpenCv {
+                    dropped_distortion.push(c.name.clone());
+                    c.distortion = Distortion::none();
+                }
+                c.name = name.clone();
+                c
+            })
+            .collect(),
+    );
+
+    let motion_file =
+        |e: &dyn std::fmt::Display| Error::Invalid(format!("{}: {e}", opts.motion.display()));
+    let bvh = Bvh::read(&opts.motion)?;
+    let motion = Motion::from_bvh(&bvh, opts.unit);
+    let source_fps = bvh_rate(bvh.frame_time);
+    let fps = opts.fps.unwrap_or(source_fps);
+    let keypoints = mapping::keypoints(&motion, opts.layout).map_err(|e| motion_file(&e))?;
+    if let Some(e) = mapping::implausible_keypoint(&keypoints, opts.layout) {
+        return Err(motion_file(&e));
+    }
+    let mut frames =
+        resample_linear(&keypoints, source_fps, fps, opts.frames).map_err(|e| motion_file(&e))?;
+
+    let hips: Vec<usize> = ["LHip", "RHip"]
+        .iter()
+        .filter_map(|k| opts.layout.index_of(k))
+        .collect();
+    let centre = frames
+        .iter()
+        .flat_map(|f| hips.iter().map(move |&j| f[j]))
+        .sum::<Vector3<f64>>()
+        / (frames.len() * hips.len()).max(1) as f64;
+    let target = axes_convergence(&rig.cameras).unwrap_or_else(Vector3::zeros);
+    let up = mean_camera_up(&rig.cameras).unwrap_or_else(Vector3::z);
+    let tilt_deg = up.z.clamp(-1.0, 1.0).acos().to_degrees();
+    let offset = Vector3::new(target.x - centre.x, target.y - centre.y, 0.0);
+    for f in frames.iter_mut() {
+        for x in f.iter_mut() {
+            *x += offset;
+        }
+    }
+
+    let pairs: Vec<(usize, usize)> = opts
+        .layout
+        .left_right_pairs()
+        .iter()
+        .map(|&[l, r]| (l, r))
+        .collect();
+    let torso = torso(opts.layout);
+    let parts = BodyParts {
+        left_right: &pairs,
+        torso: &torso,
+    };
+    let views = detect_sequence(&rig, &frames, &parts, &opts.noise, opts.seed)?;
+    Ok(Capture {
+        rig,
+        source_rig,
+        dropped_distortion,
+        bvh_frames: bvh.frames.len(),
+        bvh_frame_time_s: bvh.frame_time,
+        source_fps,
+        fps,
+        axes_convergence_m: target,
+        camera_up_tilt_deg: tilt_deg,
+        offset_m: offset,
+        truth: frames,
+        views,
+    })
+}
