@@ -32,6 +32,13 @@ create_exception!(
 
 /// The Python exception for a crate error: `OSError` for a file that cannot be read or
 /// written, a `CalibrationError` (report `None`) for a diagnosis, `ValueError` otherwise.
+/// A float64 numpy array.
+type F64Array<'py> = Bound<'py, PyArrayDyn<f64>>;
+/// What `read_openpose` returns: keypoints, camera names, frame numbers, notes.
+type ReadResult<'py> = (F64Array<'py>, Vec<String>, Vec<u64>, Vec<String>);
+/// A bool numpy array.
+type BoolArray<'py> = Bound<'py, PyArrayDyn<bool>>;
+
 fn py_err(e: gcpose::Error) -> PyErr {
     match e {
         gcpose::Error::Io { .. } => PyOSError::new_err(e.to_string()),
@@ -196,12 +203,7 @@ fn read_openpose<'py>(
     dir: PathBuf,
     layout: Option<&str>,
     people: &str,
-) -> PyResult<(
-    Bound<'py, PyArrayDyn<f64>>,
-    Vec<String>,
-    Vec<u64>,
-    Vec<String>,
-)> {
+) -> PyResult<ReadResult<'py>> {
     let layout = layout_of(layout)?;
     let all = match people {
         "best" => false,
@@ -823,11 +825,7 @@ fn triangulate<'py>(
     pixels: PyReadonlyArrayDyn<'py, f64>,
     threshold_px: f64,
     refine: bool,
-) -> PyResult<(
-    Bound<'py, PyArrayDyn<f64>>,
-    Bound<'py, PyArrayDyn<bool>>,
-    Bound<'py, PyArrayDyn<f64>>,
-)> {
+) -> PyResult<(F64Array<'py>, BoolArray<'py>, F64Array<'py>)> {
     let rig = rig_of(calibration)?;
     let a = pixels.as_array();
     let c = rig.len();
@@ -895,11 +893,7 @@ fn estimate_fundamental<'py>(
     threshold: f64,
     seed: u64,
     max_iterations: usize,
-) -> PyResult<(
-    Bound<'py, PyArrayDyn<f64>>,
-    Bound<'py, PyArrayDyn<bool>>,
-    Bound<'py, PyDict>,
-)> {
+) -> PyResult<(F64Array<'py>, BoolArray<'py>, Bound<'py, PyDict>)> {
     let points = |name: &str, a: &ArrayViewD<'_, f64>| -> PyResult<Vec<Vector2<f64>>> {
         match a.shape() {
             [_, 2] => Ok(a
