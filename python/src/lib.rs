@@ -866,7 +866,7 @@ fn triangulate<'py>(
                 .iter()
                 .map(|&k| Vector2::new(px[2 * (k * n + i)], px[2 * (k * n + i) + 1]))
                 .collect();
-            if let Some(p) = gcpose::triangulation::robust::triangulate(&cams, &obs, &opts) {
+            if let Ok(p) = gcpose::triangulation::robust::triangulate_robust(&cams, &obs, &opts) {
                 points[3 * i..3 * i + 3].copy_from_slice(p.point.as_slice());
                 for (s, &k) in seen.iter().enumerate() {
                     inliers[i * c + k] = p.inliers[s];
