@@ -330,3 +330,92 @@ fn bad_input_is_refused_naming_the_culprit() {
     assert_bad_input(&o, &["not an empty folder"]);
     assert!(out.join("keep.txt").exists());
 }
+
+/// Issue 15's webcam scene: the `webcam` rig's distortion is written to the calibration, a
+/// point past a barrel lens's fold is not detected, and with `--time-offsets` camera `c`'s
+/// frame `k` shows the truth at frame `k + offset_c` (at the BVH's own rate an integer offset
+/// is a source frame exactly, a half frame the mean of two).
+#[test]
+fn the_webcam_scene_distorts_and_offsets_each_camera() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let out = tmp.path().join("webcam");
+    let o = synth(
+        &out,
+        &[
+            "--rig",
+            "webcam",
+            "--layout",
+            "coco17",
+            "--frames",
+            "60",
+            "--seed",
+            "2",
+            "--ideal",
+            "--k1=-0.35,-0.2,0.15,0.05",
+            "--time-offsets=0,1,-2,0.5",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rig = calibration::read(&out.join("calibration.toml")).expect("rig");
+    let k1: Vec<f64> = rig.cameras.iter().map(|c| c.distortion.k1).collect();
+    assert_eq!(k1, [-0.35, -0.2, 0.15, 0.05]);
+    assert!(rig.cameras.iter().all(|c| c.image_size == [1280.0, 720.0]));
+    let truth = points3d::read(&out.join("points3d.json")).expect("truth");
+    let det = openpose::read_folder(&out.join("pose"), None).expect("detections");
+    let at = |f: usize| -> Vec<nalgebra::Vector3<f64>> {
+        truth
+            .frame(f as u64)
+            .expect("frame")
+            .iter()
+            .map(|x| x.expect("every joint"))
+            .collect()
+    };
+    let mut compared = 0;
+    for (c, cam) in rig.cameras.iter().enumerate() {
+        let offset = [0.0, 1.0, -2.0, 0.5][c];
+        for k in 2..58 {
+            let seen: Vec<nalgebra::Vector3<f64>> = if offset == 0.5 {
+                at(k)
+                    .iter()
+                    .zip(at(k + 1))
+                    .map(|(a, b)| 0.5 * (a + b))
+                    .collect()
+            } else {
+                at((k as f64 + offset) as usize)
+            };
+            for (kp, x) in det.cameras[c].frames[k][0].keypoints.iter().zip(&seen) {
+                if kp.confidence > 0.0 {
+                    let p = cam.project(x);
+                    assert!(
+                        (p.x - kp.x).abs() < 1e-6 && (p.y - kp.y).abs() < 1e-6,
+                        "camera {c} frame {k}: {p} against {kp:?}"
+                    );
+                    let xc = cam.pose.transform(x);
+                    let r2 = (xc.x * xc.x + xc.y * xc.y) / (xc.z * xc.z);
+                    assert!(cam.distortion.radially_monotonic(r2));
+                    compared += 1;
+                }
+            }
+        }
+    }
+    assert!(compared > 3000, "{compared}");
+    let manifest: Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("manifest.json")).expect("manifest"),
+    )
+    .expect("JSON");
+    assert_eq!(manifest["time_offsets_frames"][2], -2.0);
+    // One value per camera, or the flag names itself.
+    let o = synth(
+        &tmp.path().join("bad"),
+        &[
+            "--rig",
+            "webcam",
+            "--layout",
+            "coco17",
+            "--frames",
+            "5",
+            "--k1=0.1,0.2",
+        ],
+    );
+    assert_bad_input(&o, &["--k1", "2 values", "4 cameras"]);
+}

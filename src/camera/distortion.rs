@@ -73,6 +73,22 @@ impl Distortion {
         self.to_array().iter().all(|&c| c == 0.0)
     }
 
+    /// Whether the radial part `r (1 + k1 r² + k2 r⁴ + k3 r⁶)` still grows at every radius up to
+    /// `sqrt(r2)`, i.e. `1 + 3 k1 s + 5 k2 s² + 7 k3 s³ > 0` for `s` in `[0, r2]`. Beyond the
+    /// first radius where it stops growing the lens model folds back (a barrel `k1 < 0` alone
+    /// folds at `s = -1 / (3 k1)`): a real lens does not image such rays where the model puts
+    /// them, and undistortion cannot recover them.
+    pub fn radially_monotonic(&self, r2: f64) -> bool {
+        // The cubic's sign on [0, r2], sampled finely enough that a root pair between two
+        // samples would need a dip narrower than r2 / 256 (no webcam-like coefficients have
+        // one).
+        const SAMPLES: usize = 256;
+        (0..=SAMPLES).all(|i| {
+            let s = r2 * i as f64 / SAMPLES as f64;
+            1.0 + s * (3.0 * self.k1 + s * (5.0 * self.k2 + s * 7.0 * self.k3)) > 0.0
+        })
+    }
+
     /// Distorts a normalized point.
     #[inline]
     pub fn distort(&self, xn: &Vector2<f64>) -> Vector2<f64> {
@@ -281,5 +297,25 @@ mod tests {
             .with_model(DistortionModel::OpenCv)
             .distort(&Vector2::new(0.1, -0.2));
         assert!((o.x - (0.099 + 2.0 * 0.01 * 0.1 * -0.2 + 0.02 * (0.05 + 0.02))).abs() < 1e-15);
+    }
+
+    #[test]
+    fn a_barrel_lens_folds_at_the_radius_where_the_radial_map_stops_growing() {
+        let d = Distortion {
+            k1: -0.35,
+            ..Distortion::none()
+        };
+        let fold = 1.0 / (3.0 * 0.35);
+        assert!(d.radially_monotonic(0.999 * fold));
+        assert!(!d.radially_monotonic(1.001 * fold));
+        // The radius it reaches there is the largest the model can image.
+        let r = |s: f64| s.sqrt() * (1.0 + d.k1 * s);
+        assert!(r(fold) > r(0.9 * fold) && r(fold) > r(1.1 * fold));
+        assert!(Distortion::none().radially_monotonic(100.0));
+        let pincushion = Distortion {
+            k1: 0.15,
+            ..Distortion::none()
+        };
+        assert!(pincushion.radially_monotonic(100.0));
     }
 }

@@ -19,8 +19,9 @@ use std::path::{Path, PathBuf};
 #[derive(clap::Args, Debug)]
 pub struct CalibrateArgs {
     /// Folder of per-camera subfolders of OpenPose JSON files (one subfolder per camera,
-    /// sorted by name).
-    #[arg(long, value_name = "DIR")]
+    /// sorted by name), or a file of MediaPipe pose landmarks: FreeMoCap's `.npy` or a
+    /// caliscope-style `.csv` (pixels or normalized coordinates; mapped onto --layout).
+    #[arg(long, value_name = "DIR|FILE")]
     keypoints: PathBuf,
     /// Keypoint layout: coco17, h36m17, body25, body25b, coco19, halpe26. It gives the bones
     /// that set the metric scale and the keypoints that set the vertical and the floor.
@@ -348,7 +349,20 @@ const FAILED_REPORT: &str = "report.failed.json";
 /// calibration, [`FAILED_REPORT`] beside an earlier run's results, which it leaves as they
 /// were.
 pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
-    let (det, notes) = openpose::read_folder_with_notes(&args.keypoints, Some(args.layout))?;
+    let (det, notes) = if args.keypoints.is_file() {
+        // MediaPipe landmarks: normalized coordinates need the image sizes before the
+        // camera count is known, so they are parsed as many as given.
+        let given = parse_sizes(&args.image_size, args.image_size.split(',').count())?;
+        let det = gcpose::io::mediapipe::read(
+            &args.keypoints,
+            args.layout,
+            gcpose::io::mediapipe::Coordinates::Auto,
+            Some(&given),
+        )?;
+        (det, openpose::ReadNotes::default())
+    } else {
+        openpose::read_folder_with_notes(&args.keypoints, Some(args.layout))?
+    };
     if !args.quiet {
         for m in notes.messages() {
             say(&format!("gcpose calibrate: note: {m}"));

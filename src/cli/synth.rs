@@ -7,10 +7,12 @@ use super::{Failure, emit_after, say};
 use gcpose::camera::{Distortion, DistortionModel, Rig};
 use gcpose::io::{calibration, openpose, points3d};
 use gcpose::layout::Layout;
-use gcpose::motion::resample::resample_linear;
+use gcpose::motion::resample::resample_linear_from;
 use gcpose::motion::{Bvh, CMU_UNIT_METRES, Motion, mapping};
 use gcpose::rigs::spec::{RigSpec, axes_convergence, mean_camera_up};
-use gcpose::synth::noise::{BodyParts, NoiseOptions, PersonDetection, detect_sequence};
+use gcpose::synth::noise::{
+    BodyParts, NoiseOptions, PersonDetection, detect_sequence, detect_sequence_per_camera,
+};
 use nalgebra::Vector3;
 use serde_json::json;
 use std::collections::BTreeMap;
@@ -19,7 +21,8 @@ use std::path::{Path, PathBuf};
 /// Arguments of `gcpose synth`.
 #[derive(clap::Args, Debug)]
 pub struct SynthArgs {
-    /// The rig: h36m (subject S1), h36m:S9, toml:PATH, panoptic:PATH, ring:N, dome:N.
+    /// The rig: h36m (subject S1), h36m:S9, toml:PATH, panoptic:PATH, ring:N, dome:N, webcam
+    /// (four distorted 1280x720 webcams, issue 15).
     #[arg(long, value_name = "SPEC")]
     rig: String,
     /// BVH motion-capture file (CMU skeleton).
@@ -72,6 +75,33 @@ pub struct SynthArgs {
     /// Add a second person (a displaced, time-shifted copy of the subject).
     #[arg(long)]
     second_person: bool,
+    /// Radial distortion k1 of each camera, in rig order (OpenCV's model), replacing the
+    /// rig's: `-0.35,-0.2,0.15,0`.
+    #[arg(
+        long,
+        value_name = "K1,...",
+        value_delimiter = ',',
+        allow_hyphen_values = true
+    )]
+    k1: Option<Vec<f64>>,
+    /// Radial distortion k2 of each camera, in rig order, replacing the rig's.
+    #[arg(
+        long,
+        value_name = "K2,...",
+        value_delimiter = ',',
+        allow_hyphen_values = true
+    )]
+    k2: Option<Vec<f64>>,
+    /// Time offset of each camera, in frames at --fps, in rig order: camera c's frame k is
+    /// exposed at (k + offset_c) / fps on the clock of points3d.json (fractions allowed, e.g.
+    /// `0,0.4,-2.3,4.7`). The motion starts late enough for the most negative offset.
+    #[arg(
+        long,
+        value_name = "FRAMES,...",
+        value_delimiter = ',',
+        allow_hyphen_values = true
+    )]
+    time_offsets: Option<Vec<f64>>,
     /// Output folder (must not exist, or be empty).
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
@@ -194,6 +224,25 @@ pub fn run(args: &SynthArgs) -> Result<(), Failure> {
         )));
     }
     let source_rig = spec.rig()?;
+    let n_cams = source_rig.len();
+    for (flag, list) in [
+        ("--k1", &args.k1),
+        ("--k2", &args.k2),
+        ("--time-offsets", &args.time_offsets),
+    ] {
+        if let Some(l) = list {
+            if l.len() != n_cams {
+                return Err(Failure::Input(format!(
+                    "{flag}: {} values for the {n_cams} cameras of --rig {}",
+                    l.len(),
+                    args.rig
+                )));
+            }
+            if let Some(v) = l.iter().find(|v| !v.is_finite()) {
+                return Err(Failure::Input(format!("{flag}: {v} is not a number")));
+            }
+        }
+    }
 
     // The rig as written: cameras renamed in rig order; a distortion model that the
     // Pose2Sim/Anipose schema cannot hold (Human3.6M's) is dropped, and the detections are
@@ -214,6 +263,16 @@ pub fn run(args: &SynthArgs) -> Result<(), Failure> {
                 c.name = name.clone();
                 c
             })
+            .enumerate()
+            .map(|(i, mut c)| {
+                if let Some(k) = &args.k1 {
+                    c.distortion.k1 = k[i];
+                }
+                if let Some(k) = &args.k2 {
+                    c.distortion.k2 = k[i];
+                }
+                c
+            })
             .collect(),
     );
 
@@ -226,8 +285,31 @@ pub fn run(args: &SynthArgs) -> Result<(), Failure> {
     if let Some(e) = gcpose::motion::mapping::implausible_keypoint(&keypoints, layout) {
         return Err(Failure::Input(format!("{}: {e}", args.motion.display())));
     }
-    let mut frames = resample_linear(&keypoints, source_fps, fps, args.frames)
-        .map_err(|e| Failure::Input(format!("{}: {e}", args.motion.display())))?;
+    // The truth's clock starts late enough that the earliest camera still has motion.
+    let offsets = args
+        .time_offsets
+        .clone()
+        .unwrap_or_else(|| vec![0.0; n_cams]);
+    let lead = offsets.iter().cloned().fold(0.0f64, f64::min).min(0.0);
+    let sample = |offset_frames: f64| {
+        resample_linear_from(
+            &keypoints,
+            source_fps,
+            fps,
+            args.frames,
+            (offset_frames - lead) / fps,
+        )
+        .map_err(|e| Failure::Input(format!("{}: {e}", args.motion.display())))
+    };
+    let mut frames = sample(0.0)?;
+    let mut camera_frames: Vec<Vec<Vec<Vector3<f64>>>> = if args.time_offsets.is_some() {
+        offsets
+            .iter()
+            .map(|&o| sample(o))
+            .collect::<Result<_, _>>()?
+    } else {
+        Vec::new()
+    };
 
     // Placement: the mean hip midpoint over the frames goes horizontally to where the
     // cameras' optical axes converge (the origin for procedural rigs); heights are kept (the
@@ -254,7 +336,7 @@ pub fn run(args: &SynthArgs) -> Result<(), Failure> {
         ));
     }
     let offset = Vector3::new(target.x - centre.x, target.y - centre.y, 0.0);
-    for f in frames.iter_mut() {
+    for f in frames.iter_mut().chain(camera_frames.iter_mut().flatten()) {
         for x in f.iter_mut() {
             *x += offset;
         }
@@ -270,7 +352,11 @@ pub fn run(args: &SynthArgs) -> Result<(), Failure> {
         left_right: &pairs,
         torso: &torso,
     };
-    let views = detect_sequence(&rig, &frames, &parts, &noise, args.seed)?;
+    let views = if camera_frames.is_empty() {
+        detect_sequence(&rig, &frames, &parts, &noise, args.seed)?
+    } else {
+        detect_sequence_per_camera(&rig, &camera_frames, &parts, &noise, args.seed)?
+    };
 
     // Per-camera statistics for the manifest.
     let mut fates: BTreeMap<String, usize> = BTreeMap::new();
@@ -319,6 +405,7 @@ pub fn run(args: &SynthArgs) -> Result<(), Failure> {
             "bvh_frame_time_s": bvh.frame_time,
             "bvh_fps": source_fps,
             "resampling": "linear interpolation of keypoint positions from the first BVH frame",
+            "truth_start_s": -lead / fps,
             "placement": "mean hip midpoint moved horizontally to the point nearest every \
                           camera's optical axis; heights unchanged (floor z = 0, z up)",
             "axes_convergence_m": [target.x, target.y, target.z],
@@ -328,6 +415,12 @@ pub fn run(args: &SynthArgs) -> Result<(), Failure> {
         "layout": layout.name(),
         "frames": args.frames,
         "fps": fps,
+        "time_offsets_frames": offsets,
+        "time_offsets": "camera c's frame k is exposed at (k + offset_c) / fps on the clock of \
+                         points3d.json; camera 0 of a calibration is the reference, so the \
+                         offsets a calibration reports are offset_c - offset_0",
+        "distortion_k1": rig.cameras.iter().map(|c| c.distortion.k1).collect::<Vec<_>>(),
+        "distortion_k2": rig.cameras.iter().map(|c| c.distortion.k2).collect::<Vec<_>>(),
         "noise": noise_json(&noise),
         "fates": fates,
         "files": {

@@ -1,7 +1,8 @@
-//! File formats: Pose2Sim/Anipose calibration TOML, OpenPose JSON keypoints, the 3D keypoint
-//! sequences of [`points3d`] and OpenSim/Pose2Sim TRC marker files.
+//! File formats: Pose2Sim/Anipose calibration TOML, OpenPose JSON keypoints, MediaPipe pose
+//! landmarks, the 3D keypoint sequences of [`points3d`] and OpenSim/Pose2Sim TRC marker files.
 
 pub mod calibration;
+pub mod mediapipe;
 pub mod openpose;
 pub mod points3d;
 pub mod trc;

@@ -25,6 +25,19 @@ pub fn resample_linear(
     fps: f64,
     frames: usize,
 ) -> Result<Vec<Vec<Vector3<f64>>>> {
+    resample_linear_from(source, source_fps, fps, frames, 0.0)
+}
+
+/// [`resample_linear`] with output frame `k` at time `start_s + k / fps` (a camera whose
+/// exposures are offset from another's). Errors as [`resample_linear`] does, and when
+/// `start_s` is negative or not finite.
+pub fn resample_linear_from(
+    source: &[Vec<Vector3<f64>>],
+    source_fps: f64,
+    fps: f64,
+    frames: usize,
+    start_s: f64,
+) -> Result<Vec<Vec<Vector3<f64>>>> {
     for (what, v) in [("source rate", source_fps), ("output rate", fps)] {
         if !(v.is_finite() && v > 0.0) {
             return Err(Error::Invalid(format!(
@@ -32,23 +45,29 @@ pub fn resample_linear(
             )));
         }
     }
+    if !(start_s.is_finite() && start_s >= 0.0) {
+        return Err(Error::Invalid(format!(
+            "the start time must be finite and not negative, got {start_s} s"
+        )));
+    }
     if frames == 0 {
         return Ok(Vec::new());
     }
-    let last = (frames - 1) as f64 * source_fps / fps;
+    let first = start_s * source_fps;
+    let last = first + (frames - 1) as f64 * source_fps / fps;
     if source.is_empty() || last > (source.len() - 1) as f64 + SNAP {
         let needed = last.ceil() as usize + 1;
         return Err(Error::Invalid(format!(
             "the motion has {} frames at {source_fps} Hz ({:.3} s), but {frames} frames at {fps} Hz \
-             need {needed} source frames ({:.3} s)",
+             from {start_s:.3} s need {needed} source frames ({:.3} s)",
             source.len(),
             source.len().saturating_sub(1) as f64 / source_fps,
-            (frames - 1) as f64 / fps
+            start_s + (frames - 1) as f64 / fps
         )));
     }
     Ok((0..frames)
         .map(|k| {
-            let s = k as f64 * source_fps / fps;
+            let s = first + k as f64 * source_fps / fps;
             let i = s.floor() as usize;
             let w = s - i as f64;
             if w < SNAP || i + 1 >= source.len() {
@@ -103,5 +122,17 @@ mod tests {
             "{e}"
         );
         assert!(resample_linear(&line(10), 120.0, 60.0, 5).is_ok());
+    }
+
+    #[test]
+    fn a_start_time_shifts_every_sample_by_that_many_source_frames() {
+        let src = line(10);
+        // 0.25 source frames late at the source rate: a quarter of the way to the next sample.
+        let late = resample_linear_from(&src, 120.0, 120.0, 5, 0.25 / 120.0).unwrap();
+        for (k, f) in late.iter().enumerate() {
+            assert!((f[0].x - (k as f64 + 0.25)).abs() < 1e-12, "{}", f[0].x);
+        }
+        assert!(resample_linear_from(&src, 120.0, 120.0, 10, 0.5 / 120.0).is_err());
+        assert!(resample_linear_from(&src, 120.0, 120.0, 2, -1.0).is_err());
     }
 }

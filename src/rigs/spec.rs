@@ -8,6 +8,7 @@
 //! | `panoptic:PATH` | the HD cameras of a CMU Panoptic calibration file ([`super::read_panoptic_rig`]) |
 //! | `ring:N` | [`super::ring`]: `N` cameras on a circle of radius [`RING_RADIUS_M`] at height [`RING_HEIGHT_M`], looking at the default target, default [`super::Lens`] |
 //! | `dome:N` | [`super::dome`] with `N` cameras and otherwise default [`super::DomeOptions`] and [`super::Lens`] |
+//! | `webcam` | [`super::webcam_rig`]: four 1280 × 720 webcams, f 600 to 900 px, 2.5 to 4 m away, k1 −0.35, −0.2, +0.15, 0 (issue 15) |
 
 use super::{DomeOptions, Lens, dome, h36m_rig, read_panoptic_rig, ring};
 use crate::camera::{Camera, Rig};
@@ -35,10 +36,12 @@ pub enum RigSpec {
     Ring(usize),
     /// A dome of `n` cameras.
     Dome(usize),
+    /// The four distorted webcams of [`super::webcam`].
+    Webcam,
 }
 
 /// The accepted forms, for error messages.
-pub const FORMS: &str = "h36m, h36m:SUBJECT, toml:PATH, panoptic:PATH, ring:N, dome:N";
+pub const FORMS: &str = "h36m, h36m:SUBJECT, toml:PATH, panoptic:PATH, ring:N, dome:N, webcam";
 
 impl FromStr for RigSpec {
     type Err = Error;
@@ -71,6 +74,7 @@ impl FromStr for RigSpec {
             "panoptic" => Ok(RigSpec::Panoptic(path(arg)?)),
             "ring" => Ok(RigSpec::Ring(count(arg)?)),
             "dome" => Ok(RigSpec::Dome(count(arg)?)),
+            "webcam" if arg.is_none() => Ok(RigSpec::Webcam),
             _ => Err(bad("unknown rig kind")),
         }
     }
@@ -97,6 +101,7 @@ impl RigSpec {
                 },
                 &Lens::default(),
             ),
+            RigSpec::Webcam => super::webcam_rig(),
         }
     }
 
@@ -110,6 +115,9 @@ impl RigSpec {
                 "procedural ring of {n} cameras, radius {RING_RADIUS_M} m, height {RING_HEIGHT_M} m"
             ),
             RigSpec::Dome(n) => format!("procedural dome of {n} cameras (default DomeOptions)"),
+            RigSpec::Webcam => {
+                "four distorted 1280x720 webcams (gcpose::rigs::webcam, issue 15)".to_string()
+            }
         }
     }
 }
@@ -161,11 +169,14 @@ mod tests {
         );
         assert_eq!("ring:6".parse::<RigSpec>().unwrap(), RigSpec::Ring(6));
         assert_eq!("dome:31".parse::<RigSpec>().unwrap(), RigSpec::Dome(31));
+        assert_eq!("webcam".parse::<RigSpec>().unwrap(), RigSpec::Webcam);
         assert_eq!(
             "toml:a/b.toml".parse::<RigSpec>().unwrap(),
             RigSpec::Toml("a/b.toml".into())
         );
-        for bad in ["sphere:4", "ring", "ring:x", "ring:1", "toml:", "panoptic"] {
+        for bad in [
+            "sphere:4", "ring", "ring:x", "ring:1", "toml:", "panoptic", "webcam:2",
+        ] {
             let e = bad.parse::<RigSpec>().unwrap_err().to_string();
             assert!(e.contains(bad) && e.contains("ring:N"), "{e}");
         }

@@ -422,6 +422,14 @@ pub fn hidden_by_sphere(
     t < 1.0 && (eye + t * d - centre).norm() < rho
 }
 
+/// Whether `x` lies beyond the radius where `camera`'s radial distortion folds back
+/// ([`crate::camera::Distortion::radially_monotonic`]): outside what the lens images.
+fn beyond_fold(camera: &Camera, x: &Vector3<f64>) -> bool {
+    let xc = camera.pose.transform(x);
+    let r2 = (xc.x * xc.x + xc.y * xc.y) / (xc.z * xc.z);
+    !camera.distortion.radially_monotonic(r2)
+}
+
 fn detect_person(
     camera: &Camera,
     joints: &[Vector3<f64>],
@@ -456,7 +464,7 @@ fn detect_person(
         ideal.push(px);
         let (kp, f) = match px {
             None => (None, Fate::BehindCamera),
-            Some(p) if !camera.in_image(&p) => (None, Fate::OutsideImage),
+            Some(p) if !camera.in_image(&p) || beyond_fold(camera, x) => (None, Fate::OutsideImage),
             Some(p) => {
                 let occluded = opts.occlusion
                     && torso_centre
@@ -587,36 +595,79 @@ pub fn detect_sequence(
     opts: &NoiseOptions,
     seed: u64,
 ) -> Result<Vec<Vec<ViewDetections>>> {
-    use rayon::prelude::*;
-    opts.validate()?;
-    if let Some((f, fr)) = frames
-        .iter()
-        .enumerate()
-        .find(|(_, fr)| fr.len() != frames[0].len())
-    {
+    detect_sequences(rig, &|_| frames, frames.len(), parts, opts, seed)
+}
+
+/// [`detect_sequence`] where each camera sees its own sequence, `frames[c][f][j]`: the
+/// cameras of an unsynchronized rig expose frame `f` at different times (issue 15's time
+/// offsets), so each samples the motion at its own instants. Every sequence must have the
+/// same number of frames; the noise of view `(c, f)` is the same as [`detect_sequence`]'s.
+pub fn detect_sequence_per_camera(
+    rig: &Rig,
+    frames: &[Vec<Vec<Vector3<f64>>>],
+    parts: &BodyParts,
+    opts: &NoiseOptions,
+    seed: u64,
+) -> Result<Vec<Vec<ViewDetections>>> {
+    if frames.len() != rig.len() {
         return Err(Error::Invalid(format!(
-            "frame {f} has {} joints, frame 0 has {}",
-            fr.len(),
-            frames[0].len()
+            "{} per-camera sequences for {} cameras",
+            frames.len(),
+            rig.len()
         )));
     }
-    frames
-        .par_iter()
-        .enumerate()
-        .map(|(f, joints)| {
-            let second = opts
-                .second_person
-                .then(|| second_person_joints(frames, f, opts, seed));
+    let n = frames.first().map_or(0, Vec::len);
+    if let Some(c) = frames.iter().position(|f| f.len() != n) {
+        return Err(Error::Invalid(format!(
+            "camera {c}'s sequence has {} frames, camera 0's {n}",
+            frames[c].len()
+        )));
+    }
+    detect_sequences(rig, &|c| &frames[c], n, parts, opts, seed)
+}
+
+fn detect_sequences<'a>(
+    rig: &Rig,
+    frames_of: &(dyn Fn(usize) -> &'a [Vec<Vector3<f64>>] + Sync),
+    num_frames: usize,
+    parts: &BodyParts,
+    opts: &NoiseOptions,
+    seed: u64,
+) -> Result<Vec<Vec<ViewDetections>>> {
+    use rayon::prelude::*;
+    opts.validate()?;
+    let joints0 = (0..rig.len())
+        .find_map(|c| frames_of(c).first())
+        .map_or(0, Vec::len);
+    for c in 0..rig.len() {
+        if let Some((f, fr)) = frames_of(c)
+            .iter()
+            .enumerate()
+            .find(|(_, fr)| fr.len() != joints0)
+        {
+            return Err(Error::Invalid(format!(
+                "camera {c}, frame {f} has {} joints, frame 0 has {joints0}",
+                fr.len()
+            )));
+        }
+    }
+    (0..num_frames)
+        .into_par_iter()
+        .map(|f| {
             rig.cameras
                 .iter()
                 .enumerate()
                 .map(|(c, cam)| {
+                    let frames = frames_of(c);
+                    let second = opts
+                        .second_person
+                        .then(|| second_person_joints(frames, f, opts, seed));
                     let key = ViewKey {
                         seed,
                         camera: c,
                         frame: f,
                     };
-                    detect_view(cam, joints, second.as_deref(), parts, opts, key)
+                    detect_view(cam, &frames[f], second.as_deref(), parts, opts, key)
                 })
                 .collect::<Result<Vec<_>>>()
         })
