@@ -1048,3 +1048,51 @@ fn a_stereo_pair_calibrates_with_its_focal_length_and_is_diagnosed_without() {
         );
     }
 }
+
+/// Issue 15: `--distortion auto` on the webcam scene (`--rig webcam`, σ = 2 px, 10% outliers,
+/// 5 s at 30 Hz). Every camera's k1 is either kept within 0.03 of the truth with its σ, or held
+/// at 0 with the reason in the report; the rig is no worse than the issue's targets (worst
+/// rotation 1°, worst focal 3%).
+#[test]
+fn webcam_distortion_is_estimated_where_the_data_determine_it() {
+    let work = tempfile::tempdir().expect("temp dir");
+    let scene = synth_scene(
+        work.path(),
+        "webcam",
+        "data/mocap/cmu/131_01.bvh",
+        "coco17",
+        150,
+        &[
+            "--rig",
+            "webcam",
+            "--fps",
+            "30",
+            "--sigma",
+            "2",
+            "--outliers",
+            "0.1",
+        ],
+    );
+    let out = work.path().join("auto");
+    let (est, truth) = calibrate_scene(&scene, "coco17", &["--distortion", "auto"], &out);
+    let rep = report(&out);
+    let cams = rep["distortion"]["cameras"].as_array().expect("cameras");
+    assert_eq!(cams.len(), 4);
+    for ((c, e), t) in cams.iter().zip(&est.cameras).zip(&truth.cameras) {
+        let k1 = c["k1"].as_f64().expect("k1");
+        assert_eq!(k1, e.distortion.k1, "{c}");
+        if c["held"].is_null() {
+            assert!(c["k1_sigma"].as_f64().expect("σ") <= 0.05, "{c}");
+            assert!(
+                (k1 - t.distortion.k1).abs() <= 0.03,
+                "{c} against {}",
+                t.distortion.k1
+            );
+        } else {
+            assert_eq!(k1, 0.0, "{c}");
+        }
+    }
+    let e = compare_rigs(&est, &truth).expect("same size");
+    assert!(e.rotation_deg.expect("cameras").max <= 1.0, "{e:?}");
+    assert!(e.focal_pct.expect("cameras").max <= 3.0, "{e:?}");
+}

@@ -14,6 +14,7 @@
 //!    and, when the frame rate is known, smoothness ([`pipeline::MotionPass`]), then, when
 //!    asked, a temporal filter: Pose2Sim's Butterworth or the learned TER ([`temporal`]).
 
+pub mod distortion;
 pub mod intrinsics;
 pub mod pairwise;
 pub mod pipeline;

@@ -88,6 +88,9 @@ pub struct CalibrateOptions {
     pub motion: Option<MotionPass>,
     /// Free the radial distortion `k1` in the refinement. Default false.
     pub free_k1: bool,
+    /// Which radial terms the refinement estimates per camera (issue 15; `free_k1` is
+    /// [`super::distortion::DistortionMode::K1`]). Default `None`.
+    pub distortion: super::distortion::DistortionMode,
     /// The body's keypoints for the world frame (scale, up, floor) and the bone-length family;
     /// `None` leaves the reconstruction's own scale and orientation, with a warning.
     pub body: Option<BodyModel>,
@@ -125,6 +128,7 @@ impl CalibrateOptions {
             principal_point: Freedom::Fixed,
             focal: Freedom::PerCamera,
             free_k1: false,
+            distortion: super::distortion::DistortionMode::None,
             body: None,
             seed: 0,
             initial_candidate: None,
@@ -508,6 +512,8 @@ pub struct CalibrationReport {
     pub gc_pass: Option<GcPassReport>,
     /// With one focal length for the rig: the test of that assumption against the data.
     pub shared_focal_test: Option<SharedFocalTest>,
+    /// Each camera's radial distortion with its σ, or why it was held (`--distortion`).
+    pub distortion: Option<super::distortion::DistortionReport>,
     /// Stage 8: the motion pass on the settled rig, when it ran.
     pub motion_pass: Option<MotionPassReport>,
     /// Stage 8: the temporal filter after the motion pass (`--temporal`), when asked for.
@@ -1262,6 +1268,10 @@ pub fn calibrate_with_progress(
     if opts.free_k1 && opts.intrinsics.is_none() {
         ropts.problem.intrinsics.k1 = Freedom::PerCamera;
     }
+    // Issue 15 hook (distortion stage, src/calibrate/distortion.rs): the radial terms' freedoms.
+    if opts.distortion != super::distortion::DistortionMode::None && opts.intrinsics.is_none() {
+        (ropts.problem.intrinsics.k1, ropts.problem.intrinsics.k2) = opts.distortion.freedoms();
+    }
     ropts.problem.reprojection = Some(ReprojectionOptions {
         loss: opts.loss,
         ..ReprojectionOptions::default()
@@ -1351,6 +1361,22 @@ pub fn calibrate_with_progress(
                 )),
             }
         }
+    }
+    // Issue 15 hook (distortion stage): keep only the radial terms the data determine.
+    if opts.distortion != super::distortion::DistortionMode::None && opts.intrinsics.is_none() {
+        let (rep, held, warnings) = super::distortion::settle(
+            opts.distortion,
+            &refined,
+            &profile_detections,
+            &profile_opts,
+        );
+        if let Some(r) = held {
+            profile_detections = r.inliers.clone();
+            profile_opts.problem.intrinsics.k1 = Freedom::Fixed;
+            refined = r;
+        }
+        report.warnings.extend(warnings);
+        report.distortion = Some(rep);
     }
     // The Gröbner-basis pass: the last pass once more with the GC families next to the
     // reprojection error, from the reprojection-only rig; kept only when it stays with the

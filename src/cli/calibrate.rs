@@ -83,9 +83,19 @@ pub struct CalibrateArgs {
     /// σ̂ the noise the second pass measured).
     #[arg(long)]
     no_final_pass: bool,
-    /// Free the radial distortion k1 in the bundle adjustment.
+    /// Free the radial distortion k1 in the bundle adjustment (the same as `--distortion k1`).
     #[arg(long)]
     free_k1: bool,
+    /// Radial distortion per camera in the bundle adjustment (OpenCV's model): none (held at
+    /// 0, or at --intrinsics' values), k1, k1k2, or auto (k1 kept only where the data
+    /// determine it: (k1/σ)² > 10.83 and σ <= 0.05, else held at 0 with a warning).
+    #[arg(
+        long,
+        value_name = "none|k1|k1k2|auto",
+        default_value = "none",
+        conflicts_with = "free_k1"
+    )]
+    distortion: gcpose::calibrate::distortion::DistortionMode,
     /// Frame rate of the cameras, Hz: the `DataRate` of points3d.trc, and the time step of
     /// `--smooth`.
     #[arg(long, value_name = "HZ", default_value_t = 60.0)]
@@ -414,6 +424,7 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
     opts.principal_point = args.principal_point;
     opts.focal = args.focal;
     opts.free_k1 = args.free_k1;
+    opts.distortion = args.distortion;
     if args.no_final_pass {
         opts.final_pass = None;
     }

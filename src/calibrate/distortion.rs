@@ -1,0 +1,224 @@
+//! Radial lens distortion from the keypoints (issue 15): which of OpenCV's radial terms
+//! (`k1`, `k2`) the bundle adjustment estimates per camera, and, in [`DistortionMode::Auto`],
+//! which of them the data determine.
+//!
+//! `auto` frees `k1` for every camera, then tests each camera's estimate against zero with
+//! the Wald form of the likelihood-ratio test: `(k1 / σ)² > χ²₁(0.999) = 10.83`, `σ` the
+//! marginal standard deviation of the bundle adjustment's covariance
+//! ([`crate::solve::covariance`], every other parameter re-optimized). To second order in
+//! `k1` this statistic is the cost drop `2 (C_held - C_free) / σ̂²` that freeing the term buys,
+//! so a term is kept only when its cost drop beats what noise gives at p = 0.001. A term whose
+//! `σ` exceeds [`MAX_K1_SIGMA`] is undetermined whatever its value (a person who stays in the
+//! image centre, where `r²` is small, determines nothing). An undetermined camera's `k1` is held
+//! at 0, the others at their estimates, and the rig is refined once more so that the held
+//! values are the ones the geometry is fitted to.
+
+use crate::camera::Rig;
+use crate::solve::{Detections, Freedom, RefineOptions, Refinement, refine};
+use serde::Serialize;
+
+/// Which radial terms the bundle adjustment estimates.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub enum DistortionMode {
+    /// Every term held at the input's value (0 without intrinsics). The default.
+    #[default]
+    None,
+    /// `k1` free per camera.
+    K1,
+    /// `k1` and `k2` free per camera.
+    K1K2,
+    /// `k1` free per camera, kept only where the data determine it (module documentation).
+    Auto,
+}
+
+impl std::str::FromStr for DistortionMode {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "none" => Ok(Self::None),
+            "k1" => Ok(Self::K1),
+            "k1k2" => Ok(Self::K1K2),
+            "auto" => Ok(Self::Auto),
+            _ => Err(format!(
+                "unknown distortion model `{s}` (expected none, k1, k1k2 or auto)"
+            )),
+        }
+    }
+}
+
+impl DistortionMode {
+    /// The freedoms of `k1` and `k2` in the bundle adjustment's passes.
+    pub fn freedoms(&self) -> (Freedom, Freedom) {
+        match self {
+            Self::None => (Freedom::Fixed, Freedom::Fixed),
+            Self::K1 | Self::Auto => (Freedom::PerCamera, Freedom::Fixed),
+            Self::K1K2 => (Freedom::PerCamera, Freedom::PerCamera),
+        }
+    }
+}
+
+/// χ²₁ at p = 0.999: the Wald statistic `(k1 / σ)²` a kept term must exceed.
+pub const WALD_CRITICAL: f64 = 10.828;
+
+/// A `k1` whose one-σ uncertainty exceeds this is undetermined, however large: webcam lenses
+/// have `|k1| <= 0.4`, so a σ of 0.05 cannot tell a strong lens from a weak one.
+pub const MAX_K1_SIGMA: f64 = 0.05;
+
+/// One camera's radial terms as the run ends.
+#[derive(Clone, Debug, Serialize)]
+pub struct CameraDistortion {
+    /// Camera name.
+    pub camera: String,
+    /// `k1` of the written rig.
+    pub k1: f64,
+    /// One-σ uncertainty of the free estimate (`None` where the covariance was singular or
+    /// the term was held throughout).
+    pub k1_sigma: Option<f64>,
+    /// The free estimate before a hold (equal to `k1` where kept).
+    pub k1_estimate: f64,
+    /// `k2` of the written rig.
+    pub k2: f64,
+    /// One-σ uncertainty of `k2` (`None` where held).
+    pub k2_sigma: Option<f64>,
+    /// Why a term was held, `None` where every free term was kept.
+    pub held: Option<String>,
+}
+
+/// What the distortion stage did.
+#[derive(Clone, Debug, Serialize)]
+pub struct DistortionReport {
+    /// The mode asked for.
+    pub mode: DistortionMode,
+    /// The test of [`DistortionMode::Auto`], in words.
+    pub test: String,
+    /// Per camera, in rig order.
+    pub cameras: Vec<CameraDistortion>,
+}
+
+/// The report of a refinement `refined` whose passes ran with `mode`'s freedoms, and, in
+/// [`DistortionMode::Auto`], the refinement with the undetermined terms held (refined once
+/// more on `detections` with `ropts` and `k1` fixed; `None` when no term was held or that
+/// solve failed: the caller keeps `refined`, and the report says the hold failed).
+pub fn settle(
+    mode: DistortionMode,
+    refined: &Refinement,
+    detections: &Detections,
+    ropts: &RefineOptions,
+) -> (DistortionReport, Option<Refinement>, Vec<String>) {
+    let sigma = |c: usize, k2: bool| {
+        refined
+            .report
+            .uncertainty
+            .as_ref()
+            .and_then(|u| u.cameras.get(c))
+            .and_then(|u| if k2 { u.k2 } else { u.k1 })
+    };
+    let mut cameras: Vec<CameraDistortion> = refined
+        .rig
+        .cameras
+        .iter()
+        .enumerate()
+        .map(|(c, cam)| CameraDistortion {
+            camera: cam.name.clone(),
+            k1: cam.distortion.k1,
+            k1_sigma: sigma(c, false),
+            k1_estimate: cam.distortion.k1,
+            k2: cam.distortion.k2,
+            k2_sigma: sigma(c, true),
+            held: (mode == DistortionMode::None).then(|| "--distortion none".to_string()),
+        })
+        .collect();
+    let mut warnings = Vec::new();
+    let mut again = None;
+    if mode == DistortionMode::Auto {
+        let mut rig: Rig = refined.rig.clone();
+        let mut any = false;
+        for (c, d) in cameras.iter_mut().enumerate() {
+            let why = match d.k1_sigma {
+                None => Some("the covariance does not determine it".to_string()),
+                Some(s) if s > MAX_K1_SIGMA => Some(format!(
+                    "undetermined: σ = {s:.3} > {MAX_K1_SIGMA} (the keypoints stay where the lens bends little)"
+                )),
+                Some(s) if (d.k1_estimate / s).powi(2) <= WALD_CRITICAL => Some(format!(
+                    "not significant: (k1 / σ)² = {:.1} <= {WALD_CRITICAL} (k1 = {:.3} ± {s:.3})",
+                    (d.k1_estimate / s).powi(2),
+                    d.k1_estimate
+                )),
+                Some(_) => None,
+            };
+            if let Some(why) = why {
+                if d.k1_sigma.is_none_or(|s| s > MAX_K1_SIGMA) {
+                    warnings.push(format!(
+                        "camera {}: radial distortion k1 {why}; held at 0",
+                        d.camera
+                    ));
+                }
+                d.held = Some(format!("{why}; held at 0"));
+                d.k1 = 0.0;
+                rig.cameras[c].distortion.k1 = 0.0;
+                any = true;
+            }
+        }
+        if any {
+            let mut held = ropts.clone();
+            held.problem.intrinsics.k1 = Freedom::Fixed;
+            match refine(&rig, detections, &held) {
+                Ok(r) => again = Some(r),
+                Err(e) => {
+                    warnings.push(format!(
+                        "the refinement with the undetermined k1 held failed ({e}); the rig keeps every free estimate"
+                    ));
+                    for d in cameras.iter_mut() {
+                        d.k1 = d.k1_estimate;
+                        d.held = None;
+                    }
+                }
+            }
+        }
+    }
+    let report = DistortionReport {
+        mode,
+        test: format!(
+            "k1 free per camera, kept where (k1 / σ)² > {WALD_CRITICAL} (Wald form of the likelihood-ratio test, p = 0.001) and σ <= {MAX_K1_SIGMA}"
+        ),
+        cameras,
+    };
+    (report, again, warnings)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn modes_parse_and_free_what_they_name() {
+        for (s, m, f) in [
+            (
+                "none",
+                DistortionMode::None,
+                (Freedom::Fixed, Freedom::Fixed),
+            ),
+            (
+                "k1",
+                DistortionMode::K1,
+                (Freedom::PerCamera, Freedom::Fixed),
+            ),
+            (
+                "k1k2",
+                DistortionMode::K1K2,
+                (Freedom::PerCamera, Freedom::PerCamera),
+            ),
+            (
+                "auto",
+                DistortionMode::Auto,
+                (Freedom::PerCamera, Freedom::Fixed),
+            ),
+        ] {
+            let parsed: DistortionMode = s.parse().unwrap();
+            assert_eq!(parsed, m);
+            assert_eq!(parsed.freedoms(), f);
+        }
+        assert!("k3".parse::<DistortionMode>().unwrap_err().contains("k1k2"));
+    }
+}
