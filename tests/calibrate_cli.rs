@@ -1054,7 +1054,7 @@ fn a_stereo_pair_calibrates_with_its_focal_length_and_is_diagnosed_without() {
 /// at 0 with the reason in the report; the rig is no worse than the issue's targets (worst
 /// rotation 1°, worst focal 3%).
 #[test]
-#[ignore = "target of issue 15 not met: on this scene (seed 1) --distortion auto exits 3 (cam_02's median reprojection 12.0 px against 1.1 px: k1 free from the first pass drives the rig off, the k1 estimates reach +1.86, the covariance gives no σ, so every k1 is held but the held refinement starts from the bad rig); --free-k1 exits 3 too (cam_02's focal driven to 218 px); with the default (distortion not modelled) the run passes with the worst rotation 0.54°, focal 2.4%"]
+#[ignore = "target of issue 15 not met: on this scene (seed 1) --distortion auto runs (exit 0; worst rotation 0.33° against 0.54° without it, worst focal 1.5% against 2.4%) and holds cam_04 (truth 0) as not significant, but the kept k1 are biased towards 0: -0.167 ± 0.016 (truth -0.35), -0.094 ± 0.018 (-0.2), +0.085 ± 0.022 (+0.15), not within 0.03; the subject stays in the central part of each image"]
 fn webcam_distortion_is_estimated_where_the_data_determine_it() {
     let work = tempfile::tempdir().expect("temp dir");
     let scene = synth_scene(

@@ -48,6 +48,13 @@ impl std::str::FromStr for DistortionMode {
 }
 
 impl DistortionMode {
+    /// Whether the terms are free in every bundle-adjustment pass (`k1`, `k1k2`); `auto`
+    /// frees `k1` only from the settled rig of the last pass, since a rough initial rig lets
+    /// the terms run wild (on the webcam scene, `k1` free from the first pass reached +1.86).
+    pub fn frees_from_the_first_pass(&self) -> bool {
+        matches!(self, Self::K1 | Self::K1K2)
+    }
+
     /// The freedoms of `k1` and `k2` in the bundle adjustment's passes.
     pub fn freedoms(&self) -> (Freedom, Freedom) {
         match self {
@@ -102,10 +109,27 @@ pub struct DistortionReport {
 /// solve failed: the caller keeps `refined`, and the report says the hold failed).
 pub fn settle(
     mode: DistortionMode,
-    refined: &Refinement,
+    settled: &Refinement,
     detections: &Detections,
     ropts: &RefineOptions,
 ) -> (DistortionReport, Option<Refinement>, Vec<String>) {
+    // `auto`: k1 freed once, from the settled rig; a failed solve keeps the settled rig.
+    let freed = (mode == DistortionMode::Auto).then(|| {
+        let mut free = ropts.clone();
+        free.problem.intrinsics.k1 = Freedom::PerCamera;
+        refine(&settled.rig, detections, &free)
+    });
+    let mut warnings = Vec::new();
+    let refined = match &freed {
+        Some(Ok(r)) => r,
+        Some(Err(e)) => {
+            warnings.push(format!(
+                "the refinement with k1 free failed ({e}); every k1 is held"
+            ));
+            settled
+        }
+        None => settled,
+    };
     let sigma = |c: usize, k2: bool| {
         refined
             .report
@@ -129,9 +153,12 @@ pub fn settle(
             held: (mode == DistortionMode::None).then(|| "--distortion none".to_string()),
         })
         .collect();
-    let mut warnings = Vec::new();
     let mut again = None;
-    if mode == DistortionMode::Auto {
+    if let Some(Err(_)) = &freed {
+        for d in cameras.iter_mut() {
+            d.held = Some("the refinement with k1 free failed; held".into());
+        }
+    } else if mode == DistortionMode::Auto {
         let mut rig: Rig = refined.rig.clone();
         let mut any = false;
         for (c, d) in cameras.iter_mut().enumerate() {
@@ -160,18 +187,25 @@ pub fn settle(
                 any = true;
             }
         }
-        if any {
+        if !any {
+            again = freed.and_then(|r| r.ok());
+        } else if cameras.iter().all(|d| d.held.is_some()) {
+            // Every k1 held at 0: the settled rig (fitted with k1 held) stands.
+            for (d, cam) in cameras.iter_mut().zip(&settled.rig.cameras) {
+                d.k1 = cam.distortion.k1;
+            }
+        } else {
             let mut held = ropts.clone();
             held.problem.intrinsics.k1 = Freedom::Fixed;
             match refine(&rig, detections, &held) {
                 Ok(r) => again = Some(r),
                 Err(e) => {
                     warnings.push(format!(
-                        "the refinement with the undetermined k1 held failed ({e}); the rig keeps every free estimate"
+                        "the refinement with the undetermined k1 held failed ({e}); every k1 is held"
                     ));
-                    for d in cameras.iter_mut() {
-                        d.k1 = d.k1_estimate;
-                        d.held = None;
+                    for (d, cam) in cameras.iter_mut().zip(&settled.rig.cameras) {
+                        d.k1 = cam.distortion.k1;
+                        d.held.get_or_insert_with(|| "held with the others".into());
                     }
                 }
             }

@@ -1269,7 +1269,8 @@ pub fn calibrate_with_progress(
         ropts.problem.intrinsics.k1 = Freedom::PerCamera;
     }
     // Issue 15 hook (distortion stage, src/calibrate/distortion.rs): the radial terms' freedoms.
-    if opts.distortion != super::distortion::DistortionMode::None && opts.intrinsics.is_none() {
+    // `auto` frees k1 only on the settled rig, in its own stage below.
+    if opts.distortion.frees_from_the_first_pass() && opts.intrinsics.is_none() {
         (ropts.problem.intrinsics.k1, ropts.problem.intrinsics.k2) = opts.distortion.freedoms();
     }
     ropts.problem.reprojection = Some(ReprojectionOptions {
