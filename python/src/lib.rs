@@ -976,6 +976,9 @@ fn synth<'py>(
         fps,
         noise,
         seed,
+        k1: None,
+        k2: None,
+        time_offsets: None,
     };
     let cap = py.detach(|| capture(&opts)).map_err(py_err)?;
     let (c, f, j) = (cap.rig.len(), cap.views.len(), layout.num_keypoints());

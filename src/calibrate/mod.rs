@@ -15,6 +15,7 @@
 //!    asked, a temporal filter: Pose2Sim's Butterworth or the learned TER ([`temporal`]).
 
 pub mod api;
+pub mod distortion;
 pub mod intrinsics;
 pub mod pairwise;
 pub mod pipeline;

@@ -19,8 +19,9 @@ use std::path::{Path, PathBuf};
 #[derive(clap::Args, Debug)]
 pub struct CalibrateArgs {
     /// Folder of per-camera subfolders of OpenPose JSON files (one subfolder per camera,
-    /// sorted by name).
-    #[arg(long, value_name = "DIR")]
+    /// sorted by name), or a file of MediaPipe pose landmarks: FreeMoCap's `.npy` or a
+    /// caliscope-style `.csv` (pixels or normalized coordinates; mapped onto --layout).
+    #[arg(long, value_name = "DIR|FILE")]
     keypoints: PathBuf,
     /// Keypoint layout: coco17, h36m17, body25, body25b, coco19, halpe26. It gives the bones
     /// that set the metric scale and the keypoints that set the vertical and the floor.
@@ -82,9 +83,19 @@ pub struct CalibrateArgs {
     /// σ̂ the noise the second pass measured).
     #[arg(long)]
     no_final_pass: bool,
-    /// Free the radial distortion k1 in the bundle adjustment.
+    /// Free the radial distortion k1 in the bundle adjustment (the same as `--distortion k1`).
     #[arg(long)]
     free_k1: bool,
+    /// Radial distortion per camera in the bundle adjustment (OpenCV's model): none (held at
+    /// 0, or at --intrinsics' values), k1, k1k2, or auto (k1 kept only where the data
+    /// determine it: (k1/σ)² > 10.83 and σ <= 0.05, else held at 0 with a warning).
+    #[arg(
+        long,
+        value_name = "none|k1|k1k2|auto",
+        default_value = "none",
+        conflicts_with = "free_k1"
+    )]
+    distortion: gcpose::calibrate::distortion::DistortionMode,
     /// Frame rate of the cameras, Hz: the `DataRate` of points3d.trc, and the time step of
     /// `--smooth`.
     #[arg(long, value_name = "HZ", default_value_t = 60.0)]
@@ -348,7 +359,20 @@ const FAILED_REPORT: &str = "report.failed.json";
 /// calibration, [`FAILED_REPORT`] beside an earlier run's results, which it leaves as they
 /// were.
 pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
-    let (det, notes) = openpose::read_folder_with_notes(&args.keypoints, Some(args.layout))?;
+    let (det, notes) = if args.keypoints.is_file() {
+        // MediaPipe landmarks: normalized coordinates need the image sizes before the
+        // camera count is known, so they are parsed as many as given.
+        let given = parse_sizes(&args.image_size, args.image_size.split(',').count())?;
+        let det = gcpose::io::mediapipe::read(
+            &args.keypoints,
+            args.layout,
+            gcpose::io::mediapipe::Coordinates::Auto,
+            Some(&given),
+        )?;
+        (det, openpose::ReadNotes::default())
+    } else {
+        openpose::read_folder_with_notes(&args.keypoints, Some(args.layout))?
+    };
     if !args.quiet {
         for m in notes.messages() {
             say(&format!("gcpose calibrate: note: {m}"));
@@ -400,6 +424,7 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
     opts.principal_point = args.principal_point;
     opts.focal = args.focal;
     opts.free_k1 = args.free_k1;
+    opts.distortion = args.distortion;
     if args.no_final_pass {
         opts.final_pass = None;
     }

@@ -17,7 +17,8 @@ use std::path::{Path, PathBuf};
 /// Arguments of `gcpose synth`.
 #[derive(clap::Args, Debug)]
 pub struct SynthArgs {
-    /// The rig: h36m (subject S1), h36m:S9, toml:PATH, panoptic:PATH, ring:N, dome:N.
+    /// The rig: h36m (subject S1), h36m:S9, toml:PATH, panoptic:PATH, ring:N, dome:N, webcam
+    /// (four distorted 1280x720 webcams, issue 15).
     #[arg(long, value_name = "SPEC")]
     rig: String,
     /// BVH motion-capture file (CMU skeleton).
@@ -70,6 +71,33 @@ pub struct SynthArgs {
     /// Add a second person (a displaced, time-shifted copy of the subject).
     #[arg(long)]
     second_person: bool,
+    /// Radial distortion k1 of each camera, in rig order (OpenCV's model), replacing the
+    /// rig's: `-0.35,-0.2,0.15,0`.
+    #[arg(
+        long,
+        value_name = "K1,...",
+        value_delimiter = ',',
+        allow_hyphen_values = true
+    )]
+    k1: Option<Vec<f64>>,
+    /// Radial distortion k2 of each camera, in rig order, replacing the rig's.
+    #[arg(
+        long,
+        value_name = "K2,...",
+        value_delimiter = ',',
+        allow_hyphen_values = true
+    )]
+    k2: Option<Vec<f64>>,
+    /// Time offset of each camera, in frames at --fps, in rig order: camera c's frame k is
+    /// exposed at (k + offset_c) / fps on the clock of points3d.json (fractions allowed, e.g.
+    /// `0,0.4,-2.3,4.7`). The motion starts late enough for the most negative offset.
+    #[arg(
+        long,
+        value_name = "FRAMES,...",
+        value_delimiter = ',',
+        allow_hyphen_values = true
+    )]
+    time_offsets: Option<Vec<f64>>,
     /// Output folder (must not exist, or be empty).
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
@@ -166,6 +194,20 @@ pub fn run(args: &SynthArgs) -> Result<(), Failure> {
             args.unit
         )));
     }
+    let n_cams = spec.rig()?.len();
+    for (flag, list) in [
+        ("--k1", &args.k1),
+        ("--k2", &args.k2),
+        ("--time-offsets", &args.time_offsets),
+    ] {
+        if let Some(l) = list.as_ref().filter(|l| l.len() != n_cams) {
+            return Err(Failure::Input(format!(
+                "{flag}: {} values for the {n_cams} cameras of --rig {}",
+                l.len(),
+                args.rig
+            )));
+        }
+    }
     let cap = capture(&CaptureOptions {
         rig: spec.clone(),
         motion: args.motion.clone(),
@@ -175,6 +217,9 @@ pub fn run(args: &SynthArgs) -> Result<(), Failure> {
         fps: args.fps,
         noise,
         seed: args.seed,
+        k1: args.k1.clone(),
+        k2: args.k2.clone(),
+        time_offsets: args.time_offsets.clone(),
     })?;
     let Capture {
         rig,
@@ -185,6 +230,8 @@ pub fn run(args: &SynthArgs) -> Result<(), Failure> {
         axes_convergence_m: target,
         camera_up_tilt_deg: tilt_deg,
         offset_m: offset,
+        time_offsets_frames: offsets,
+        truth_start_s,
         truth: frames,
         views,
         bvh_frames,
@@ -247,6 +294,7 @@ pub fn run(args: &SynthArgs) -> Result<(), Failure> {
             "bvh_frame_time_s": bvh_frame_time_s,
             "bvh_fps": source_fps,
             "resampling": "linear interpolation of keypoint positions from the first BVH frame",
+            "truth_start_s": truth_start_s,
             "placement": "mean hip midpoint moved horizontally to the point nearest every \
                           camera's optical axis; heights unchanged (floor z = 0, z up)",
             "axes_convergence_m": [target.x, target.y, target.z],
@@ -256,6 +304,12 @@ pub fn run(args: &SynthArgs) -> Result<(), Failure> {
         "layout": layout.name(),
         "frames": args.frames,
         "fps": fps,
+        "time_offsets_frames": offsets,
+        "time_offsets": "camera c's frame k is exposed at (k + offset_c) / fps on the clock of \
+                         points3d.json; camera 0 of a calibration is the reference, so the \
+                         offsets a calibration reports are offset_c - offset_0",
+        "distortion_k1": rig.cameras.iter().map(|c| c.distortion.k1).collect::<Vec<_>>(),
+        "distortion_k2": rig.cameras.iter().map(|c| c.distortion.k2).collect::<Vec<_>>(),
         "noise": noise_json(&noise),
         "fates": fates,
         "files": {

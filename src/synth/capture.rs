@@ -2,11 +2,14 @@
 //! layout and placed in the rig, and detector-like noise on its projections. `gcpose synth`
 //! writes it to files; the Python bindings return it as arrays.
 
-use super::noise::{BodyParts, NoiseOptions, PersonDetection, ViewDetections, detect_sequence};
+use super::noise::{
+    BodyParts, NoiseOptions, PersonDetection, ViewDetections, detect_sequence,
+    detect_sequence_per_camera,
+};
 use crate::camera::{Distortion, DistortionModel, Rig};
 use crate::io::openpose;
 use crate::layout::Layout;
-use crate::motion::resample::resample_linear;
+use crate::motion::resample::resample_linear_from;
 use crate::motion::{Bvh, Motion, mapping};
 use crate::rigs::spec::{RigSpec, axes_convergence, mean_camera_up};
 use crate::{Error, Result};
@@ -32,6 +35,14 @@ pub struct CaptureOptions {
     pub noise: NoiseOptions,
     /// Seed of every random draw.
     pub seed: u64,
+    /// Radial distortion k1 of each camera in rig order (OpenCV's model), replacing the rig's.
+    pub k1: Option<Vec<f64>>,
+    /// Radial distortion k2 of each camera in rig order, replacing the rig's.
+    pub k2: Option<Vec<f64>>,
+    /// Time offset of each camera in frames at `fps`, rig order: camera `c`'s frame `k` is
+    /// exposed at `(k + offset_c) / fps` on the truth's clock (fractions allowed). `None`:
+    /// synchronized. The motion starts late enough for the most negative offset.
+    pub time_offsets: Option<Vec<f64>>,
 }
 
 /// A synthetic capture.
@@ -59,6 +70,11 @@ pub struct Capture {
     pub camera_up_tilt_deg: f64,
     /// The horizontal offset that moved the mean hip midpoint to the axes' convergence.
     pub offset_m: Vector3<f64>,
+    /// Time offset of each camera, frames (zeros when synchronized).
+    pub time_offsets_frames: Vec<f64>,
+    /// Where the truth's clock starts in the motion, s (late enough for the most negative
+    /// time offset).
+    pub truth_start_s: f64,
     /// The subject's true keypoints `[frame][keypoint]`, metres, z up, floor at z = 0.
     pub truth: Vec<Vec<Vector3<f64>>>,
     /// The detections `[frame][camera]`.
@@ -122,6 +138,24 @@ pub fn capture(opts: &CaptureOptions) -> Result<Capture> {
         )));
     }
     let source_rig = opts.rig.rig()?;
+    let n_cams = source_rig.len();
+    for (field, list) in [
+        ("k1", &opts.k1),
+        ("k2", &opts.k2),
+        ("time_offsets", &opts.time_offsets),
+    ] {
+        if let Some(l) = list {
+            if l.len() != n_cams {
+                return Err(Error::Invalid(format!(
+                    "{field}: {} values for the {n_cams} cameras of the rig",
+                    l.len()
+                )));
+            }
+            if let Some(v) = l.iter().find(|v| !v.is_finite()) {
+                return Err(Error::Invalid(format!("{field}: {v} is not a number")));
+            }
+        }
+    }
     let names = rig_order_names(source_rig.len());
     let mut dropped_distortion = Vec::new();
     let rig = Rig::new(
@@ -138,6 +172,16 @@ pub fn capture(opts: &CaptureOptions) -> Result<Capture> {
                 c.name = name.clone();
                 c
             })
+            .enumerate()
+            .map(|(i, mut c)| {
+                if let Some(k) = &opts.k1 {
+                    c.distortion.k1 = k[i];
+                }
+                if let Some(k) = &opts.k2 {
+                    c.distortion.k2 = k[i];
+                }
+                c
+            })
             .collect(),
     );
 
@@ -151,8 +195,28 @@ pub fn capture(opts: &CaptureOptions) -> Result<Capture> {
     if let Some(e) = mapping::implausible_keypoint(&keypoints, opts.layout) {
         return Err(motion_file(&e));
     }
-    let mut frames =
-        resample_linear(&keypoints, source_fps, fps, opts.frames).map_err(|e| motion_file(&e))?;
+    // The truth's clock starts late enough that the earliest camera still has motion.
+    let offsets = opts
+        .time_offsets
+        .clone()
+        .unwrap_or_else(|| vec![0.0; n_cams]);
+    let lead = offsets.iter().cloned().fold(0.0f64, f64::min).min(0.0);
+    let sample = |offset_frames: f64| {
+        resample_linear_from(
+            &keypoints,
+            source_fps,
+            fps,
+            opts.frames,
+            (offset_frames - lead) / fps,
+        )
+        .map_err(|e| motion_file(&e))
+    };
+    let mut frames = sample(0.0)?;
+    let mut camera_frames: Vec<Vec<Vec<Vector3<f64>>>> = if opts.time_offsets.is_some() {
+        offsets.iter().map(|&o| sample(o)).collect::<Result<_>>()?
+    } else {
+        Vec::new()
+    };
 
     let hips: Vec<usize> = ["LHip", "RHip"]
         .iter()
@@ -167,7 +231,7 @@ pub fn capture(opts: &CaptureOptions) -> Result<Capture> {
     let up = mean_camera_up(&rig.cameras).unwrap_or_else(Vector3::z);
     let tilt_deg = up.z.clamp(-1.0, 1.0).acos().to_degrees();
     let offset = Vector3::new(target.x - centre.x, target.y - centre.y, 0.0);
-    for f in frames.iter_mut() {
+    for f in frames.iter_mut().chain(camera_frames.iter_mut().flatten()) {
         for x in f.iter_mut() {
             *x += offset;
         }
@@ -184,7 +248,11 @@ pub fn capture(opts: &CaptureOptions) -> Result<Capture> {
         left_right: &pairs,
         torso: &torso,
     };
-    let views = detect_sequence(&rig, &frames, &parts, &opts.noise, opts.seed)?;
+    let views = if camera_frames.is_empty() {
+        detect_sequence(&rig, &frames, &parts, &opts.noise, opts.seed)?
+    } else {
+        detect_sequence_per_camera(&rig, &camera_frames, &parts, &opts.noise, opts.seed)?
+    };
     Ok(Capture {
         rig,
         source_rig,
@@ -196,6 +264,8 @@ pub fn capture(opts: &CaptureOptions) -> Result<Capture> {
         axes_convergence_m: target,
         camera_up_tilt_deg: tilt_deg,
         offset_m: offset,
+        time_offsets_frames: offsets,
+        truth_start_s: -lead / fps,
         truth: frames,
         views,
     })
