@@ -58,6 +58,10 @@ pub struct TtrArgs {
     /// Held-out scenes of the final metric.
     #[arg(long, value_name = "N", default_value_t = 32)]
     eval_scenes: usize,
+    /// Steps at the start that train on the camera supervision alone (L_POSE and L_GC
+    /// weighted 0).
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    camera_warmup: usize,
     /// Folder of the CMU BVH clips (default: `$GCPOSE_MOCAP_DIR`, else the first
     /// `shared/data/mocap/cmu` beside the crate or above it).
     #[arg(long, value_name = "DIR")]
@@ -146,6 +150,7 @@ fn ttr(a: &TtrArgs) -> Result<(), Failure> {
         learning_rate: a.lr,
         scenes_per_step: a.scenes_per_step,
         eval_scenes: a.eval_scenes,
+        camera_warmup_steps: a.camera_warmup,
         ..TrainOptions::default()
     };
     options.validate()?;

@@ -39,6 +39,15 @@ pub struct TrainOptions {
     pub checkpoint_every: usize,
     /// Held-out scenes of the final evaluation. Default 32.
     pub eval_scenes: usize,
+    /// The first steps train on the camera supervision alone (`L_POSE` and `L_GC` weighted
+    /// 0): both go through the joints triangulated on the predicted cameras, and on the
+    /// cameras of an untrained model those are far off and their gradients point anywhere
+    /// (measured on four training scenes at the initial weights: gradient norms 270-2800
+    /// for `L_POSE`, 40-310 for `L_GC`, 7-14 for the camera term; after clipping the camera
+    /// term is lost, and in 20 such steps the camera loss stayed at 1.3 while `L_POSE` fell
+    /// from 6.2 to 0.7). Default 0 (older manifests lack it).
+    #[serde(default)]
+    pub camera_warmup_steps: usize,
 }
 
 impl Default for TrainOptions {
@@ -52,6 +61,7 @@ impl Default for TrainOptions {
             scenes_per_step: 4,
             checkpoint_every: 100,
             eval_scenes: 32,
+            camera_warmup_steps: 0,
         }
     }
 }
@@ -433,7 +443,23 @@ pub fn train(
     }
     let k = options.scenes_per_step;
     let mut skipped = 0;
+    let warmup = LossWeights {
+        pose: 0.0,
+        gc: super::gc_loss::GcTerms {
+            gb2: 0.0,
+            gb3: 0.0,
+            gb4: 0.0,
+            sampson: 0.0,
+            ..options.loss.gc
+        },
+        ..options.loss
+    };
     for step in start..options.steps {
+        let weights = if step < options.camera_warmup_steps {
+            warmup
+        } else {
+            options.loss
+        };
         adam.zero_grad();
         let mut r = StepReport {
             step: step + 1,
@@ -442,7 +468,7 @@ pub fn train(
         };
         for i in 0..k {
             let index = (step * k + i) as u64;
-            let (l, ..) = scene_loss(&model, train, index, &options.loss)?;
+            let (l, ..) = scene_loss(&model, train, index, &weights)?;
             let total = &l.total / k as f64;
             r.loss += f64::try_from(&total).unwrap_or(f64::NAN);
             r.pose += l.pose / k as f64;
@@ -656,6 +682,34 @@ mod tests {
         assert_eq!(got.success_rate, m.metrics.success_rate);
         // The held-out data are what the manifest says, and not the training split.
         assert_eq!(m.held_out_data["split"], "held_out");
+        // The weights know more than the constant guess (every camera at R = I, K at the
+        // focal prior, principal point centred) on the same scenes.
+        let (mut rot, mut foc) = (Vec::new(), Vec::new());
+        for i in 0..m.metrics.scenes as u64 {
+            let sc = ho.scene(i).unwrap();
+            let v = Views::from_scene(&sc).unwrap();
+            let tg = Targets::from_scene(&sc).unwrap();
+            let c = v.cameras();
+            let f = m.options.config.focal_prior;
+            let k = Tensor::from_slice(&[f as f32, 0.0, 0.0, 0.0, f as f32, 0.0, 0.0, 0.0, 1.0])
+                .view([1, 3, 3])
+                .repeat([c, 1, 1]);
+            let out = ttr::Output {
+                k: Some(k),
+                r: Some(Tensor::eye(3, (tch::Kind::Float, Device::Cpu)).repeat([c, 1, 1])),
+                t: Some(tg.t.shallow_clone()),
+                f: None,
+                joints: None,
+            };
+            let e = ttr::camera_errors(&out, &v, &tg).unwrap();
+            rot.push(e.worst_rotation_deg);
+            foc.push(e.worst_focal);
+        }
+        rot.sort_by(f64::total_cmp);
+        foc.sort_by(f64::total_cmp);
+        let (r0, f0) = (rot[rot.len() / 2], foc[foc.len() / 2]);
+        assert!(got.median_worst_rotation_deg < r0, "{got:?}: constant guess {r0} deg");
+        assert!(got.median_worst_focal < f0, "{got:?}: constant guess {f0}");
         assert!(std::fs::metadata(&path).unwrap().len() <= 5 << 20);
     }
 
@@ -686,5 +740,164 @@ mod tests {
         let first: f64 = losses[..10].iter().sum::<f64>() / 10.0;
         let last: f64 = losses[30..].iter().sum::<f64>() / 10.0;
         assert!(last < first, "loss {first} -> {last}");
+    }
+
+    const OVERFIT_STEPS: usize = 300;
+    const OVERFIT_ROTATION_DEG: f64 = 5.0;
+
+    /// A source that repeats its first `k` scenes.
+    struct Fixed<'a>(&'a dyn SceneSource, u64);
+    impl SceneSource for Fixed<'_> {
+        fn scene(&self, index: u64) -> Result<crate::learned::scenes::Scene> {
+            self.0.scene(index % self.1)
+        }
+        fn describe(&self) -> serde_json::Value {
+            serde_json::json!({"fixed": self.1, "of": self.0.describe()})
+        }
+    }
+
+    /// The model can learn at all: on four fixed training scenes, a small TTR (camera
+    /// supervision for the first half, then the full loss) brings the worst camera rotation
+    /// of those scenes from that of `R = I` to a few degrees, and no step is skipped.
+    #[test]
+    fn a_small_model_overfits_four_fixed_scenes() {
+        let Some(dir) = motion_dir_for_tests() else {
+            return;
+        };
+        let tr = SyntheticScenes::new(Split::Train, &dir, SceneOptions::default(), 3).unwrap();
+        let fixed = Fixed(&tr, 4);
+        let opts = TrainOptions {
+            config: Config {
+                dim: 32,
+                heads: 4,
+                blocks: 1,
+                hidden: 64,
+                ..Config::default()
+            },
+            steps: OVERFIT_STEPS,
+            learning_rate: 3e-3,
+            scenes_per_step: 4,
+            checkpoint_every: OVERFIT_STEPS,
+            eval_scenes: 4,
+            camera_warmup_steps: OVERFIT_STEPS / 2,
+            seed: 1,
+            ..TrainOptions::default()
+        };
+        let tmp = tempfile::tempdir().unwrap();
+        let mut reports = Vec::new();
+        let m = train(&opts, &fixed, &fixed, &tmp.path().join("w.safetensors"), vec![], |r| {
+            reports.push(*r)
+        })
+        .unwrap();
+        let last = reports.last().unwrap();
+        assert_eq!(last.skipped, 0, "{last:?}");
+        assert!(last.camera < 0.2 * reports[0].camera, "{:?} -> {last:?}", reports[0]);
+        assert!(m.metrics.median_worst_rotation_deg < OVERFIT_ROTATION_DEG, "{:?}", m.metrics);
+        assert!(m.metrics.median_worst_focal < 0.05, "{:?}", m.metrics);
+    }
+
+    /// Trains the shipped weights (`weights/ttr.safetensors`) with the options of `gcpose
+    /// train ttr --out weights/ttr.safetensors --seed 0 --steps N --camera-warmup W --lr LR`
+    /// (the same function on the same sources, so the same weights). Not a test: run with
+    /// `-- --ignored --exact learned::train::tests::train_the_shipped_weights`, and the
+    /// figures go to the manifest.
+    #[test]
+    #[ignore]
+    fn train_the_shipped_weights() {
+        let dir = motion_dir_for_tests().expect("the CMU clips");
+        let env = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok());
+        let steps = env("TTR_STEPS").expect("TTR_STEPS") as usize;
+        let warmup = env("TTR_WARMUP").expect("TTR_WARMUP") as usize;
+        let lr = env("TTR_LR").expect("TTR_LR");
+        let options = TrainOptions {
+            steps,
+            camera_warmup_steps: warmup,
+            learning_rate: lr,
+            ..TrainOptions::default()
+        };
+        let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("weights/ttr.safetensors");
+        let tr = SyntheticScenes::new(Split::Train, &dir, SceneOptions::default(), 0).unwrap();
+        let ho = SyntheticScenes::new(Split::HeldOut, &dir, SceneOptions::default(), 0).unwrap();
+        let command = format!(
+            "gcpose train ttr --out weights/ttr.safetensors --seed 0 --steps {steps} \
+             --camera-warmup {warmup} --lr {lr}"
+        );
+        let t0 = std::time::Instant::now();
+        let m = train(
+            &options,
+            &tr,
+            &ho,
+            &out,
+            command.split_whitespace().map(String::from).collect(),
+            |r| {
+                if r.step % 25 == 0 {
+                    eprintln!(
+                        "step {} loss {:.4} pose {:.3} gc {:.3e} cam {:.4} skipped {} ({:.0} s)",
+                        r.step, r.loss, r.pose, r.gc, r.camera, r.skipped,
+                        t0.elapsed().as_secs_f64()
+                    );
+                }
+            },
+        )
+        .unwrap();
+        eprintln!("{:?} in {:.0} s", m.metrics, t0.elapsed().as_secs_f64());
+    }
+
+    #[test]
+    #[ignore]
+    fn probe_loss_scales() {
+        let dir = motion_dir_for_tests().unwrap();
+        let tr = SyntheticScenes::new(Split::Train, &dir, SceneOptions::default(), 0).unwrap();
+        let env = |k: &str, d: f64| std::env::var(k).ok().and_then(|v| v.parse().ok()).unwrap_or(d);
+        let opts = TrainOptions {
+            steps: env("P_STEPS", 200.0) as usize,
+            learning_rate: env("P_LR", 1e-3),
+            scenes_per_step: env("P_K", 4.0) as usize,
+            checkpoint_every: 100000,
+            eval_scenes: env("P_K", 4.0) as usize,
+            loss: LossWeights {
+                pose: env("P_POSE", 1.0),
+                camera: env("P_CAM", 1.0),
+                gc: crate::learned::gc_loss::GcTerms {
+                    gb2: env("P_GC", 1.0),
+                    gb3: env("P_GC", 1.0),
+                    gb4: env("P_GC", 1.0),
+                    ..Default::default()
+                },
+                ..Default::default()
+            },
+            ..TrainOptions::default()
+        };
+        let fixed = Fixed(&tr, env("P_K", 4.0) as u64);
+        // The gradient norm of each part of the loss at the initial weights.
+        {
+            let vs = nn::VarStore::new(Device::Cpu);
+            let model = Ttr::new(&vs.root(), opts.config).unwrap();
+            init_weights(&vs, 0);
+            let mut a = Adam::new(&vs, 1e-3);
+            let base = opts.loss;
+            let none = LossWeights { pose: 0.0, camera: 0.0, gc: crate::learned::gc_loss::GcTerms { gb2: 0.0, gb3: 0.0, gb4: 0.0, ..base.gc }, ..base };
+            for (name, w) in [
+                ("camera", LossWeights { camera: 1.0, ..none }),
+                ("pose", LossWeights { pose: 1.0, ..none }),
+                ("gc", LossWeights { gc: crate::learned::gc_loss::GcTerms::default(), ..none }),
+            ] {
+                for i in 0..4 {
+                    a.zero_grad();
+                    let (l, ..) = scene_loss(&model, &fixed, i, &w).unwrap();
+                    l.total.backward();
+                    eprintln!("scene {i} {name}: value {:.4} grad norm {:.4e}", f64::try_from(&l.total).unwrap(), a.grad_norm());
+                }
+            }
+        }
+        let tmp = tempfile::tempdir().unwrap();
+        let t0 = std::time::Instant::now();
+        let m = train(&opts, &fixed, &fixed, &tmp.path().join("w.safetensors"), vec![], |r| {
+            if r.step % 10 == 0 || r.step < 5 {
+                eprintln!("{} loss {:.4} pose {:.4} gc {:.4} cam {:.4} skipped {} ({:.1}s)", r.step, r.loss, r.pose, r.gc, r.camera, r.skipped, t0.elapsed().as_secs_f64());
+            }
+        })
+        .unwrap();
+        eprintln!("{:?}", m.metrics);
     }
 }

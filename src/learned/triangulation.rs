@@ -4,10 +4,23 @@
 //!
 //! Per joint and view the two DLT rows `u p3 - p1`, `v p3 - p2` are scaled to unit norm (as
 //! [`crate::triangulation::dlt`] does, for invariance to the scale of each `P`) and multiplied
-//! by the view's weight; `X` is the eigenvector of the smallest eigenvalue of `AᵀA` (the right
-//! singular vector of `A` of its smallest singular value), from `linalg_eigh`, whose gradient
-//! is defined while the two smallest eigenvalues differ (a point seen by two or more views in
-//! general position). A weight of 0 removes a view.
+//! by the view's weight; `X` is the eigenvector `h₀` of the smallest eigenvalue `λ₀` of `M =
+//! AᵀA` (the right singular vector of `A` of its smallest singular value). A weight of 0
+//! removes a view.
+//!
+//! # The gradient, guarded
+//! The eigenvector's derivative is `dh₀ = Σ_{k≥1} v_k (v_kᵀ dM h₀) / (λ₀ - λ_k)`, which
+//! libtorch's `linalg_eigh` backward evaluates as written: where the two smallest eigenvalues
+//! meet (a joint seen by one weighted view, two views whose rays are parallel, the cameras of
+//! an untrained model) it is infinite or NaN, and one such joint makes the whole step's
+//! gradient non-finite. Here the eigen-decomposition is taken of `M` detached and the
+//! derivative is supplied by the surrogate `h = h₀ + Σ_{k≥1} v_k (v_kᵀ (M - M̄) h₀) / (λ₀ -
+//! λ_k)`, `M̄ = M` detached: its value is `h₀` exactly (so the forward pass is the algebraic
+//! triangulation, bit for bit) and its derivative is the formula above with each gap `λ_k -
+//! λ₀` floored at [`GAP_FLOOR`] times `tr M`. Below that floor the direction of `h₀` is set by
+//! f32 round-off anyway (`ε_f32 tr M / gap`), so the floor only removes a derivative that
+//! means nothing. Where every gap is above the floor the gradient is the exact one (tested
+//! against central differences, as is its finiteness at a degenerate joint).
 
 use tch::Tensor;
 
@@ -39,8 +52,7 @@ pub fn triangulate(p: &Tensor, pixels: &Tensor, weights: &Tensor) -> Tensor {
     // than failing the eigensolver.
     let a = a.nan_to_num(0.0, 0.0, 0.0);
     let ata = a.transpose(-1, -2).matmul(&a); // [B, N, 4, 4]
-    let (_, vecs) = ata.linalg_eigh("L"); // ascending eigenvalues, vectors in columns
-    let h = vecs.select(-1, 0); // [B, N, 4]
+    let h = smallest_eigenvector(&ata); // [B, N, 4]
     // A point at infinity (w ~ 0) is kept finite, far away on its side: the loss then sees
     // a large but finite error instead of a NaN.
     let w = h.narrow(-1, 3, 1);
@@ -48,6 +60,36 @@ pub fn triangulate(p: &Tensor, pixels: &Tensor, weights: &Tensor) -> Tensor {
     let w = w.abs().clamp_min(W_FLOOR) * side;
     h.narrow(-1, 0, 3) / w
 }
+
+/// The eigenvector of the smallest eigenvalue of the symmetric `m` `[..., 4, 4]`, with the
+/// gap-guarded derivative of the module documentation.
+fn smallest_eigenvector(m: &Tensor) -> Tensor {
+    let m0 = m.detach();
+    let (vals, vecs) = m0.linalg_eigh("L"); // ascending eigenvalues, vectors in columns
+    let h0 = vecs.select(-1, 0); // [..., 4]
+    if !m.requires_grad() {
+        return h0;
+    }
+    let trace = m0
+        .diagonal(0, -2, -1)
+        .sum_dim_intlist([-1i64].as_slice(), true, None); // [..., 1]
+    // (A joint no view weights has M = 0: its floor stays positive in f32.)
+    let floor = (trace * GAP_FLOOR).clamp_min(1e-20);
+    let gap = (&vals - vals.narrow(-1, 0, 1)).maximum(&floor); // [..., 4]
+    // 1 / (λ₀ - λ_k) for k >= 1, 0 for k = 0 (the normalization |h| = 1 has no h₀ part).
+    let keep = Tensor::from_slice(&[0.0f32, 1.0, 1.0, 1.0]).to_kind(m.kind());
+    let inv = -(keep / gap); // [..., 4]
+    let dm = m - &m0; // zero, with M's gradient
+    let c = vecs
+        .transpose(-1, -2)
+        .matmul(&dm.matmul(&h0.unsqueeze(-1)))
+        .squeeze_dim(-1); // v_kᵀ (M - M̄) h₀, [..., 4]
+    &h0 + vecs.matmul(&(c * inv).unsqueeze(-1)).squeeze_dim(-1)
+}
+
+/// Floor of an eigenvalue gap `λ_k - λ₀` in the derivative, relative to `tr M` (see the
+/// module documentation).
+pub const GAP_FLOOR: f64 = 1e-5;
 
 /// Smallest `|w|` of the homogeneous solution divided by (a point at `1 / W_FLOOR` of the
 /// unit of `X` or nearer).
@@ -209,5 +251,47 @@ mod tests {
             }
             assert!(worst < 1e-5, "input {which}: worst relative error {worst}");
         }
+    }
+
+    #[test]
+    fn gradient_is_finite_where_the_eigenvalues_meet() {
+        // Joint 0 seen by one weighted view only: M has rank 2, its two smallest eigenvalues
+        // are both 0, and libtorch's eigh backward divides by their difference.
+        let cams = rig();
+        let (_, px, mut w) = observations(&cams, 3, 0x7a3);
+        for wc in w.iter_mut().skip(1) {
+            wc[0] = 0.0;
+        }
+        let (p, x, wt) = tensors(&cams, &px, &w);
+        let p = p.set_requires_grad(true);
+        let x = x.set_requires_grad(true);
+        let out = triangulate(&p, &x, &wt);
+        out.sum(Kind::Double).backward();
+        for g in [p.grad(), x.grad()] {
+            let v = Vec::<f64>::try_from(g.flatten(0, -1)).unwrap();
+            assert!(v.iter().all(|g| g.is_finite()), "{v:?}");
+            assert!(v.iter().any(|g| *g != 0.0));
+        }
+        // The unguarded derivative (eigh's own backward) is not finite there: the guard is
+        // what makes the difference.
+        let (p2, x2, wt2) = tensors(&cams, &px, &w);
+        let p2 = p2.set_requires_grad(true);
+        let raw = {
+            let s = p2.size();
+            let (b, c) = (s[0], s[1]);
+            let n = x2.size()[2];
+            let pp = p2.unsqueeze(2);
+            let p3 = pp.select(-2, 2);
+            let rows: Vec<Tensor> = (0..2)
+                .map(|r| x2.select(-1, r).unsqueeze(-1) * &p3 - pp.select(-2, r))
+                .collect();
+            let a = Tensor::stack(&rows, 3) * wt2.unsqueeze(-1).unsqueeze(-1);
+            let a = a.permute([0, 2, 1, 3, 4]).reshape([b, n, 2 * c, 4]);
+            let (_, v) = a.transpose(-1, -2).matmul(&a).linalg_eigh("L");
+            v.select(-1, 0).select(1, 0).sum(Kind::Double)
+        };
+        raw.backward();
+        let g = Vec::<f64>::try_from(p2.grad().flatten(0, -1)).unwrap();
+        assert!(g.iter().any(|g| !g.is_finite()), "eigh's backward stayed finite: {g:?}");
     }
 }

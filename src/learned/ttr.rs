@@ -16,7 +16,8 @@
 //!
 //! # Tokens and attention
 //! For each pair `(0, c)`, `c = 1 .. C-1`, the pair token of joint `n` is eq. 9 without `φ`:
-//! `[m̃0x, m̃0y, m̃cx, m̃cy, m̃0x m̃cx, m̃0x m̃cy, m̃0y m̃cx, m̃0y m̃cy, log diag(Σ0 + Σc)]`, embedded by
+//! `[m̃0x, m̃0y, m̃cx, m̃cy, m̃0x m̃cx, m̃0x m̃cy, m̃0y m̃cx, m̃0y m̃cy, log diag(Σ0 + Σc) -`
+//! [`LOG_VARIANCE_REF`]`]`, embedded by
 //! an MLP. The learnable `[POSE]` and `[K]` queries attend over the pair tokens in `L` blocks
 //! (eq. 10-12): `softmax(Q Kᵀ / √d_k + B_g)` with the uncertainty bias `(B_g)_n = log(1 /
 //! tr(Σ0 + Σc))` of eq. 11 added to the logit of every key (so both queries and every head see
@@ -24,7 +25,8 @@
 //! attention and after the feed-forward network (eq. 12). Only the global tokens are updated.
 //!
 //! # Heads
-//! `MLP_ext([POSE])` gives a 6D rotation (two columns, Gram-Schmidt, Zhou et al. 2019) and a
+//! `MLP_ext([POSE])` gives a 6D rotation (two columns, Gram-Schmidt, Zhou et al. 2019; the
+//! output is an offset from the identity's columns, so an untrained head predicts `R = I`) and a
 //! translation: camera `c`'s pose relative to camera 0. `MLP_int([K])` gives `ΔK = [Δfx, Δfy,
 //! Δcx, Δcy]` for both cameras of the pair; the S+Δ intrinsics (eq. 13) of a camera are
 //! `f̃ = f̃_shared exp(Δf)` (the update added in log focal, which keeps `f̃ > 0`) and `c̃ =
@@ -53,6 +55,9 @@ pub const SIGMA_FLOOR_PX: f64 = 2.0;
 pub const CONFIDENCE_SCALE_PX: f64 = 10.0;
 /// Bound of the predicted `log f̃` (`f̃` from 0.007 to 148 times half the longer side).
 pub const LOG_FOCAL_LIMIT: f64 = 5.0;
+/// `ln` of the pair variance `Σ0 + Σc` per axis of two confident keypoints in 1000 px images
+/// (`2 σ₀² (2 / 1000)²`), subtracted from the token's log-variance features.
+pub const LOG_VARIANCE_REF: f64 = -10.35;
 /// Features of a pair token (eq. 9 without the patch descriptors).
 pub const TOKEN_FEATURES: i64 = 10;
 
@@ -482,7 +487,9 @@ impl Ttr {
         let (x0, y0) = (m0.select(-1, 0), m0.select(-1, 1)); // [1, N]
         let (xc, yc) = (mc.select(-1, 0), mc.select(-1, 1)); // [P, N]
         let var = v.variance.narrow(0, 0, 1) + v.variance.narrow(0, 1, c - 1); // [P, N]
-        let logd = var.log();
+        // Centred: a confident keypoint of a 1000 px image gives about 0, instead of the
+        // -10 of the raw log that the embedding's first layer would have to cancel.
+        let logd = var.log() - LOG_VARIANCE_REF;
         let p = c - 1;
         let n = v.m.size()[1];
         let e = |t: &Tensor| t.expand([p, n], false);
@@ -569,7 +576,11 @@ impl Ttr {
             };
         }
         let eye = Tensor::eye(3, (Kind::Float, Device::Cpu)).unsqueeze(0);
-        let r = Tensor::cat(&[eye, rotation_from_6d(&ext.narrow(-1, 0, 6))], 0); // [C, 3, 3]
+        // The 6D head's output is an offset from the identity's two columns: an untrained
+        // head (outputs near 0) predicts R = I, not a random rotation whose Gram-Schmidt
+        // derivative is as random as it is.
+        let r6 = ext.narrow(-1, 0, 6) + Tensor::from_slice(&[1.0f32, 0.0, 0.0, 0.0, 1.0, 0.0]);
+        let r = Tensor::cat(&[eye, rotation_from_6d(&r6)], 0); // [C, 3, 3]
         let t_pairs = ext.narrow(-1, 6, 3); // [P, 3]
         let baseline = t_pairs
             .select(0, 0)
