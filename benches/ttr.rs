@@ -28,7 +28,11 @@ fn bench(c: &mut Criterion) {
     };
     let source = SyntheticScenes::new(Split::HeldOut, &dir, opts, 0).expect("held-out scenes");
     let scene = source.scene(0).expect("a held-out scene");
-    assert_eq!(scene.rig.len(), 4, "the held-out rigs are Human3.6M's four cameras");
+    assert_eq!(
+        scene.rig.len(),
+        4,
+        "the held-out rigs are Human3.6M's four cameras"
+    );
     let views = ttr::Views::from_scene(&scene).expect("views");
     let targets = ttr::Targets::from_scene(&scene).expect("targets");
     let weights = Path::new(env!("CARGO_MANIFEST_DIR")).join("weights/ttr.safetensors");

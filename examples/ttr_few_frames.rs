@@ -89,7 +89,9 @@ fn main() {
     );
     let dir = gcpose::learned::scenes::default_motion_dir().expect("the CMU clips");
     let work = tempfile::tempdir().expect("temp dir");
-    println!("| frames | rate | init | exit 0 | success | median worst rot (deg) | median worst focal (%) | exit 0 with rot > 5 deg | ttr rig chosen |");
+    println!(
+        "| frames | rate | init | exit 0 | success | median worst rot (deg) | median worst focal (%) | exit 0 with rot > 5 deg | ttr rig chosen |"
+    );
     println!("|---|---|---|---|---|---|---|---|---|");
     for frames in [5usize, 20, 50] {
         for fps in [10.0, 120.0] {
@@ -131,10 +133,11 @@ fn main() {
                     t.focal.push(foc);
                     t.success += (rot <= 2.0 && foc <= 5.0) as usize;
                     t.bad_ok += (rot > 5.0) as usize;
-                    let report: serde_json::Value = std::fs::read_to_string(out.join("report.json"))
-                        .ok()
-                        .and_then(|s| serde_json::from_str(&s).ok())
-                        .unwrap_or_default();
+                    let report: serde_json::Value =
+                        std::fs::read_to_string(out.join("report.json"))
+                            .ok()
+                            .and_then(|s| serde_json::from_str(&s).ok())
+                            .unwrap_or_default();
                     t.ttr_won += (report["initialization"]["chosen"] == "ttr") as usize;
                 }
             }

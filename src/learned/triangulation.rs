@@ -292,6 +292,9 @@ mod tests {
         };
         raw.backward();
         let g = Vec::<f64>::try_from(p2.grad().flatten(0, -1)).unwrap();
-        assert!(g.iter().any(|g| !g.is_finite()), "eigh's backward stayed finite: {g:?}");
+        assert!(
+            g.iter().any(|g| !g.is_finite()),
+            "eigh's backward stayed finite: {g:?}"
+        );
     }
 }
