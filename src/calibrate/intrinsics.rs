@@ -195,3 +195,46 @@ pub fn estimate_focals(
         })
         .collect()
 }
+
+/// What stage 3 gives the initial rig: the focal lengths given per camera (`--focal-px`,
+/// `--intrinsics`), the principal points, and the first intrinsics of every camera.
+#[derive(Clone, Debug)]
+pub struct FirstIntrinsics {
+    /// The focal length given for each camera, px, if any.
+    pub given: Vec<Option<f64>>,
+    /// Principal points: the intrinsics', the user's, or the image centres.
+    pub centres: Vec<Vector2<f64>>,
+    /// The intrinsics: given, or the estimates of [`estimate_focals`] at `centres`.
+    pub intrinsics: Vec<Intrinsics>,
+}
+
+/// Stage 3: the focal lengths from the pairs' `F` (`report.pairs`; estimates into
+/// `report.focal`), unless given.
+pub fn stage(
+    cx: &super::pipeline::Context,
+    report: &mut super::pipeline::CalibrationReport,
+) -> FirstIntrinsics {
+    let (n, opts, sizes) = (cx.num_cameras(), cx.opts, cx.sizes());
+    let given: Vec<Option<f64>> = (0..n)
+        .map(|c| opts.intrinsics.as_ref().map(|k| k[c].fx).or(opts.focal_px))
+        .collect();
+    let centres: Vec<Vector2<f64>> = (0..n)
+        .map(|c| match (&opts.intrinsics, &opts.principal_points) {
+            (Some(k), _) => Vector2::new(k[c].cx, k[c].cy),
+            (None, Some(p)) => Vector2::new(p[c][0], p[c][1]),
+            (None, None) => Vector2::new(sizes[c][0] / 2.0, sizes[c][1] / 2.0),
+        })
+        .collect();
+    report.focal = estimate_focals(&report.pairs, sizes, &centres, &given);
+    let intrinsics = (0..n)
+        .map(|c| match &opts.intrinsics {
+            Some(k) => k[c],
+            None => Intrinsics::new(report.focal[c].focal_px, centres[c].x, centres[c].y),
+        })
+        .collect();
+    FirstIntrinsics {
+        given,
+        centres,
+        intrinsics,
+    }
+}

@@ -1,26 +1,47 @@
-//! `gcpose calibrate`: a rig and the 3D motion from 2D keypoints alone. Each stage is a library
-//! function with its own report, so that a structure-from-motion pipeline can call any stage:
+//! `gcpose calibrate`: a rig and the 3D motion from 2D keypoints alone, in eight stages, each a
+//! function in its own file with its typed input and output, its part of the report and its
+//! time ([`timing`]); [`pipeline::calibrate_observed`] reads as their list. The subject's
+//! detections are gathered once into a compact layout ([`observations`]) that every stage
+//! reads by reference.
 //!
-//! 1. [`subject`]: the subject per camera and frame (tracking; later cross-view consistency);
-//! 2. [`pairwise`]: correspondences pooled over frames and a RANSAC `F` per camera pair;
-//! 3. [`intrinsics`]: focal lengths from the `F`s (principal point at the image centre, or
-//!    where the user puts it);
-//! 4. [`initial_rig`]: relative poses, rotation averaging (SDP) and translation averaging (LUD);
-//! 5. [`structure`]: robust triangulation of every joint;
-//! 6. refinement by bundle adjustment in three passes: [`swaps`] repairs left/right label swaps
-//!    after the first, and the third is scaled to the noise the second measured;
-//! 7. [`world_frame`]: metric scale, z up, origin on the floor;
-//! 8. the motion pass: the joints once more on the settled rig under bone-length constancy
-//!    and, when the frame rate is known, smoothness ([`pipeline::MotionPass`]), then, when
-//!    asked, a temporal filter: Pose2Sim's Butterworth or the learned TER ([`temporal`]).
+//! 1. [`subject::stage`]: the subject per camera and frame (tracking; later cross-view
+//!    consistency);
+//! 2. [`pairwise::stage`]: correspondences pooled over frames and a RANSAC `F` per camera pair;
+//! 3. [`intrinsics::stage`]: focal lengths from the `F`s (principal point at the image centre,
+//!    or where the user puts it);
+//! 4. [`initialization::stage`]: relative poses, rotation averaging (SDP) and translation
+//!    averaging (LUD) ([`initial_rig`]), with a common field of view searched;
+//! 5. [`structure::stage`]: robust triangulation of every joint;
+//! 6. [`refinement::stage`]: bundle adjustment in three passes ([`swaps`] repairs left/right
+//!    label swaps after the first, and the third is scaled to the noise the second measured),
+//!    the Gröbner-basis pass ([`gc_pass`]), the focal profile ([`focal_profile`]), the
+//!    shared-focal test ([`shared_focal`]) and the checks of the rig ([`diagnosis`]);
+//! 7. [`world_frame::stage`]: metric scale, z up, origin on the floor;
+//! 8. [`motion::stage`]: the joints once more on the settled rig under bone-length constancy
+//!    and, when the frame rate is known, smoothness ([`motion::MotionPass`]), then, when asked,
+//!    a temporal filter: Pose2Sim's Butterworth or the learned TER ([`temporal`]); and the
+//!    final reprojection check.
+//!
+//! A new stage is a file with a `stage` function taking the [`pipeline::Context`], what it
+//! needs of the earlier stages' outputs, the report and a [`timing::Steps`] clock, and one
+//! `run.stage(...)` line in [`pipeline::calibrate_observed`].
 
+pub mod diagnosis;
+pub mod focal_profile;
+pub mod gc_pass;
+pub mod initialization;
 pub mod intrinsics;
+pub mod motion;
+pub mod observations;
 pub mod pairwise;
 pub mod pipeline;
+pub mod refinement;
+pub mod shared_focal;
 pub mod structure;
 pub mod subject;
 pub mod swaps;
 pub mod temporal;
+pub mod timing;
 pub mod world_frame;
 
 use crate::camera::{Camera, Intrinsics, Pose, Rig};

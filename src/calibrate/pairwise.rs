@@ -1,6 +1,7 @@
 //! Pairwise geometry: correspondences pooled over all frames, and a robust fundamental matrix
 //! per camera pair.
 
+use super::observations::SubjectObservations;
 use crate::io::openpose::Detections;
 use crate::robust::fundamental::estimate_fundamental;
 use crate::robust::ransac::RansacOptions;
@@ -127,4 +128,62 @@ pub fn estimate_pair(
         Err(e) => g.failure = Some(e.to_string()),
     }
     g
+}
+
+/// The correspondences of pair `(a, b)` from the compact layout: as [`correspondences`].
+pub fn correspondences_in(view: &SubjectObservations, a: usize, b: usize) -> Correspondences {
+    let mut out = Correspondences::default();
+    for f in 0..view.num_frames() {
+        for j in 0..view.num_keypoints() {
+            if let (Some(pa), Some(pb)) = (view.pixel(a, f, j), view.pixel(b, f, j)) {
+                out.x1.push(pa);
+                out.x2.push(pb);
+                out.source.push((f, j));
+            }
+        }
+    }
+    out
+}
+
+/// Stage 2: the correspondences and a RANSAC `F` of every camera pair `i < j`
+/// (`report.pairs`, in that order; a pair that fails is a warning). The pairs are independent
+/// (each RANSAC is seeded alone) and run in parallel. Returns the correspondences, in the
+/// order of the pairs.
+pub fn stage(
+    cx: &super::pipeline::Context,
+    view: &SubjectObservations,
+    report: &mut super::pipeline::CalibrationReport,
+) -> Vec<Correspondences> {
+    use rayon::prelude::*;
+    let n = cx.num_cameras();
+    let pairs: Vec<(usize, usize)> = (0..n)
+        .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+        .collect();
+    let out: Vec<(PairGeometry, Correspondences)> = pairs
+        .par_iter()
+        .map(|&(i, j)| {
+            let c = correspondences_in(view, i, j);
+            let g = estimate_pair(
+                i,
+                j,
+                &c,
+                cx.sampson_threshold_px(i, j),
+                cx.opts.min_correspondences,
+                cx.opts.seed,
+            );
+            (g, c)
+        })
+        .collect();
+    let mut corr = Vec::with_capacity(out.len());
+    for (g, c) in out {
+        if let Some(why) = &g.failure {
+            report.warnings.push(format!(
+                "pair {} - {}: {why}",
+                report.cameras[g.i], report.cameras[g.j]
+            ));
+        }
+        report.pairs.push(g);
+        corr.push(c);
+    }
+    corr
 }

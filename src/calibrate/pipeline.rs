@@ -1,22 +1,40 @@
-//! The whole calibration: every stage in order, each with its report, and the diagnoses that
-//! stop a run rather than return a wrong rig.
+//! The whole calibration: the eight stages in order ([`calibrate_observed`] reads as their
+//! list), each a function in its own file with its typed input, its output, its part of the
+//! [`CalibrationReport`] and its time ([`Timing`]), and the diagnoses that stop a run rather
+//! than return a wrong rig.
 
-use super::intrinsics::{FocalEstimate, estimate_focals};
-use super::pairwise::{Correspondences, PairGeometry, correspondences, estimate_pair};
-use super::structure::{Points, StructureReport, observation, triangulate_all, triangulate_frame};
-use super::subject::{consistent_tracks, motion_extent, second_tracks, track_subjects};
+use super::initialization;
+use super::intrinsics::{self, FocalEstimate};
+use super::motion;
+use super::observations::Subject;
+use super::pairwise::{self, PairGeometry};
+use super::refinement;
+use super::structure::{self, StructureReport};
+use super::subject;
+use super::timing::{Lines, Progress, StageTime, Steps, Timing, peak_memory_mb, run_stage};
 use super::world_frame::{self, BodyModel, WorldFrameReport};
-use super::{InitialRigReport, initial_rig};
-use crate::camera::{Camera, Intrinsics, Rig};
+use super::InitialRigReport;
+use crate::camera::{Intrinsics, Rig};
 use crate::io::openpose::Detections;
 use crate::robust::loss::Loss;
-use crate::solve::{
-    BoneLengthOptions, Freedom, RefineOptions, RefineReport, ReprojectionOptions, refine,
-};
+use crate::solve::{Freedom, RefineReport};
 use crate::{Error, Result};
-use nalgebra::{Vector2, Vector3};
-use rayon::prelude::*;
+use nalgebra::Vector3;
 use serde::Serialize;
+
+pub use super::diagnosis::{
+    FinalReprojection, MAX_CAMERA_REPROJECTION_FRACTION, MAX_CAMERA_REPROJECTION_RATIO,
+    MAX_FOCAL_SIGMA_PCT, MAX_PRINCIPAL_POINT_OFFSET, MIN_CAMERA_KEPT_FRACTION,
+    SIMILAR_FOCAL_RATIO,
+};
+pub use super::focal_profile::FocalUncertainty;
+pub use super::gc_pass::{GC_MAX_REPROJECTION_RISE, GC_MIN_OBSERVATIONS_KEPT, GcPassReport};
+pub use super::initialization::{FLAT_SEARCH_RATIO, InitializationReport, SCORE_FRAMES};
+pub use super::motion::{MotionPass, MotionPassReport, Smoothness};
+pub use super::refinement::FinalPassReport;
+pub use super::shared_focal::{
+    SHARED_FOCAL_REFUSE_SPREAD, SHARED_FOCAL_WARN_SPREAD, SharedFocalTest,
+};
 
 /// Settings of [`calibrate`].
 #[derive(Clone, Debug)]
@@ -244,225 +262,6 @@ impl Default for FinalPass {
     }
 }
 
-/// The motion pass: once the rig is settled and in metres (after the world frame), the
-/// subject's joints are refined with every camera held ([`crate::solve::Gauge::Rig`], the
-/// intrinsics fixed), on the final pass's inliers with its robust loss, under bone-length
-/// constancy and, when asked, temporal smoothness. The rig does not move, so these priors
-/// cannot bias it (in the rig's refinement, bone-length constancy biases the synthetic
-/// Human3.6M rig, see [`CalibrateOptions::bone_length`]); they only pull the joints towards
-/// a rigid, smoothly moving body. On the synthetic Human3.6M scene (principal points given)
-/// the bones take the mean joint error (after a similarity alignment) from 37 mm to 26 mm,
-/// and the bones with smoothness at 20 m/s² (120 Hz) to 7 mm.
-#[derive(Clone, Debug, PartialEq)]
-pub struct MotionPass {
-    /// Bone-length constancy (needs a body model): `σ` as a fraction of each bone's length,
-    /// with a Huber loss at 3 σ. Default `Some(0.02)`.
-    pub bone_sigma_rel: Option<f64>,
-    /// Temporal smoothness of every joint's trajectory. Default `None` (it needs the frame
-    /// rate).
-    pub smoothness: Option<Smoothness>,
-    /// A temporal filter of the joints after the pass (`--temporal`): Pose2Sim's Butterworth
-    /// or the learned TER ([`super::temporal`]). Default `None`.
-    pub temporal: Option<super::temporal::Temporal>,
-}
-
-impl Default for MotionPass {
-    fn default() -> Self {
-        Self {
-            bone_sigma_rel: Some(0.02),
-            smoothness: None,
-            temporal: None,
-        }
-    }
-}
-
-/// Temporal smoothness in the motion pass: the second difference of each joint's trajectory
-/// costs one pixel of reprojection error at `acceleration_m_s2 / frame_rate_hz²` metres, with
-/// a Huber loss at 3 σ, so that an impact (a foot striking the floor) pulls linearly, not
-/// quadratically. (A Cauchy loss at 3 σ took 20 iterations instead of 6 on the synthetic
-/// Human3.6M scene, and ended at 13 mm of joint error instead of 7.)
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Smoothness {
-    /// Frame rate of the synchronized cameras, Hz.
-    pub frame_rate_hz: f64,
-    /// Acceleration that costs as much as one pixel of reprojection error, m/s².
-    pub acceleration_m_s2: f64,
-}
-
-impl Smoothness {
-    /// Errors, naming the field, when the frame rate or the acceleration is not a positive
-    /// number.
-    pub fn validate(&self) -> Result<()> {
-        for (name, v) in [
-            ("frame rate (--fps)", self.frame_rate_hz),
-            ("acceleration σ (--smooth)", self.acceleration_m_s2),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(Error::Invalid(format!(
-                    "the {name} must be positive, got {v}"
-                )));
-            }
-        }
-        Ok(())
-    }
-
-    /// The solver's smoothness family: σ of the second difference
-    /// `acceleration_m_s2 / frame_rate_hz²` metres, Huber loss at 3 σ.
-    pub fn family(&self) -> crate::solve::SmoothnessOptions {
-        crate::solve::SmoothnessOptions {
-            sigma_m: self.acceleration_m_s2 / (self.frame_rate_hz * self.frame_rate_hz),
-            weight: 1.0,
-            loss: Loss::Huber(3.0),
-        }
-    }
-}
-
-/// What the motion pass did.
-#[derive(Clone, Debug, Serialize)]
-pub struct MotionPassReport {
-    /// Bone-length σ, fraction of the length (`None`: off).
-    pub bone_sigma_rel: Option<f64>,
-    /// The subject's bone lengths the pass estimated, metres, with the keypoint names.
-    pub bone_lengths_m: Vec<(String, String, f64)>,
-    /// Smoothness σ of the second difference per frame, metres (`None`: off).
-    pub smoothness_sigma_m: Option<f64>,
-    /// RMS reprojection error of the inliers before (the rig's refinement) and after, px.
-    pub rms_px: [f64; 2],
-    /// Wall time, seconds.
-    pub time_s: f64,
-}
-
-/// A Gröbner-basis pass whose median reprojection error (every confident observation of the
-/// reconstructed joints) rises above this factor of the reprojection-only pass's is rejected.
-/// On the Pose2Sim demo GB-2 + GB-3 + GB-4 raised it by under 2%; on the synthetic Human3.6M
-/// scene GB-2 drove the rig 29° and 87% (focal) off with a rise of 53%.
-pub const GC_MAX_REPROJECTION_RISE: f64 = 1.1;
-
-/// A Gröbner-basis pass that reconstructs fewer than this fraction of the reprojection-only
-/// pass's joint observations is rejected (the degenerate synthetic rig kept 88%).
-pub const GC_MIN_OBSERVATIONS_KEPT: f64 = 0.95;
-
-/// The test of one focal length for the rig (`--focal shared`) against one per camera, on
-/// the final pass's inliers: both fits are solved from the shared rig with the same loss, and
-/// `2 (C_shared - C_free) / σ̂²` (σ̂² = 2 C_free / (m - n), the free fit's residual variance)
-/// is a likelihood ratio, χ² with `cameras - 1` degrees of freedom when the cameras do share
-/// a focal length and the errors are Gaussian. Keypoint errors are neither independent nor
-/// Gaussian, so the statistic alone flags even identical cameras; the decision also needs the
-/// free fit's focal lengths to spread apart ([`SHARED_FOCAL_WARN_SPREAD`],
-/// [`SHARED_FOCAL_REFUSE_SPREAD`]).
-#[derive(Clone, Debug, Serialize)]
-pub struct SharedFocalTest {
-    /// The likelihood-ratio statistic.
-    pub statistic: f64,
-    /// Its degrees of freedom, `cameras - 1`.
-    pub dof: usize,
-    /// The χ² quantile at 0.999 for `dof` (Wilson-Hilferty).
-    pub critical: f64,
-    /// The per-camera fit's focal lengths, px.
-    pub free_focal_px: Vec<f64>,
-    /// Their spread, `max / min - 1`, percent.
-    pub spread_pct: f64,
-    /// `ok`, `warned` or `refused`.
-    pub verdict: String,
-}
-
-/// With `--focal shared`, a per-camera fit whose focal lengths spread by more than this
-/// (`max / min - 1`), with a significant likelihood ratio, draws a warning: the cameras may
-/// not share one focal length.
-pub const SHARED_FOCAL_WARN_SPREAD: f64 = 0.10;
-
-/// ... and by more than this, a diagnosis: forcing one focal length on cameras this different
-/// bends the rig (four webcams 40% apart gave a rig 10.7° off).
-pub const SHARED_FOCAL_REFUSE_SPREAD: f64 = 0.25;
-
-/// The χ² quantile at probability 0.999 with `dof` degrees of freedom: tabulated to 10 (the
-/// Wilson-Hilferty approximation is 3% high at 1), Wilson-Hilferty above (0.54% high at 11,
-/// less beyond).
-fn chi2_999(dof: usize) -> f64 {
-    const TABLE: [f64; 10] = [
-        10.828, 13.816, 16.266, 18.467, 20.515, 22.458, 24.322, 26.124, 27.877, 29.588,
-    ];
-    if (1..=10).contains(&dof) {
-        return TABLE[dof - 1];
-    }
-    let k = dof.max(1) as f64;
-    let z = 3.090_232_306;
-    let a = 2.0 / (9.0 * k);
-    k * (1.0 - a + z * a.sqrt()).powi(3)
-}
-
-/// [`SharedFocalTest`] of the rig `rig`, refined with one focal length by `ropts` on
-/// `detections`; `None` when a solve fails or there are too few residuals.
-fn shared_focal_test(
-    rig: &Rig,
-    detections: &crate::solve::Detections,
-    ropts: &RefineOptions,
-) -> Option<SharedFocalTest> {
-    let mut shared = ropts.clone();
-    shared.outlier_thresholds_px.clear();
-    shared.problem.intrinsics.focal = Freedom::Shared;
-    let mut free = shared.clone();
-    free.problem.intrinsics.focal = Freedom::PerCamera;
-    let s = refine(rig, detections, &shared).ok()?;
-    let f = refine(&s.rig, detections, &free).ok()?;
-    let last = f.report.rounds.last()?;
-    let m = 2 * last.observations;
-    let n = 3 * last.points + 7 * rig.len();
-    if m <= n || rig.len() < 2 {
-        return None;
-    }
-    let var = 2.0 * f.report.final_cost / (m - n) as f64;
-    let statistic = (2.0 * (s.report.final_cost - f.report.final_cost) / var).max(0.0);
-    let free_focal_px: Vec<f64> = f.rig.cameras.iter().map(|c| c.intrinsics.fx).collect();
-    let (lo, hi) = free_focal_px
-        .iter()
-        .fold((f64::INFINITY, 0.0f64), |(a, b), &v| (a.min(v), b.max(v)));
-    let spread = hi / lo - 1.0;
-    let dof = rig.len() - 1;
-    let critical = chi2_999(dof);
-    let significant = statistic > critical;
-    let verdict = if significant && spread > SHARED_FOCAL_REFUSE_SPREAD {
-        "refused"
-    } else if significant && spread > SHARED_FOCAL_WARN_SPREAD {
-        "warned"
-    } else {
-        "ok"
-    };
-    Some(SharedFocalTest {
-        statistic,
-        dof,
-        critical,
-        free_focal_px,
-        spread_pct: 100.0 * spread,
-        verdict: verdict.into(),
-    })
-}
-
-/// What the Gröbner-basis pass did.
-#[derive(Clone, Debug, Serialize)]
-pub struct GcPassReport {
-    /// Whether its rig was kept.
-    pub accepted: bool,
-    /// Median reprojection error over every confident observation of the reconstructed
-    /// joints, `[without, with]` the GC families, px.
-    pub median_px: [Option<f64>; 2],
-    /// Those observations, `[without, with]`.
-    pub observations: [usize; 2],
-    /// Wall time of the pass, seconds.
-    pub time_s: f64,
-}
-
-/// What the final refinement pass used.
-#[derive(Clone, Debug, Serialize)]
-pub struct FinalPassReport {
-    /// The noise the second pass measured, px per axis.
-    pub sigma_px: f64,
-    /// Scale of its Huber loss, px.
-    pub huber_px: f64,
-    /// Its outlier thresholds, px.
-    pub thresholds_px: Vec<f64>,
-}
-
 /// Every stage's figures.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct CalibrationReport {
@@ -525,207 +324,8 @@ pub struct CalibrationReport {
     pub hints: Vec<String>,
     /// Wall time of the whole run, seconds.
     pub time_s: f64,
-}
-
-/// Which initial rig started the bundle adjustment, when another candidate was given.
-#[derive(Clone, Debug, Serialize)]
-pub struct InitializationReport {
-    /// `classical` or the candidate's name (`ttr`).
-    pub chosen: String,
-    /// The classical rig's multi-view score (median reprojection px), `None` when stage 4
-    /// found no classical rig.
-    pub classical_score_px: Option<f64>,
-    /// The candidate's score, `None` when its joints do not triangulate in three views.
-    pub candidate_score_px: Option<f64>,
-    /// Why, in words.
-    pub reason: String,
-}
-
-/// The profile uncertainty of one focal length.
-#[derive(Clone, Debug, Serialize)]
-pub struct FocalUncertainty {
-    /// Camera name.
-    pub camera: String,
-    /// The refined focal length, px.
-    pub focal_px: f64,
-    /// `σ_f` from the profile curvature, px.
-    pub sigma_px: f64,
-    /// `σ_f / f`, percent.
-    pub sigma_pct: f64,
-}
-
-/// Step of the focal profile, as a fraction of the focal length.
-const PROFILE_STEP: f64 = 0.03;
-
-/// The profile of the bundle-adjustment cost in each camera's focal length: the focal is set
-/// to `f (1 ± 3%)` with every focal held, everything else re-optimized, and the curvature `k`
-/// of the profile cost gives `σ_f² = σ̂² / k`, with `σ̂² = 2 C / (m - n)` the residual variance
-/// (`C` the cost at the optimum, `m` residuals, `n` parameters). Unlike the curvature with
-/// everything else held, the profile counts the trade of focal length against depth. With a
-/// focal length shared by the rig (`ropts`' focal [`Freedom::Shared`]) the one parameter is
-/// profiled, every camera's focal scaled together (two solves instead of two per camera), and
-/// each camera reports its share of it (the same relative σ).
-fn focal_profile(
-    rig: &Rig,
-    detections: &crate::solve::Detections,
-    ropts: &RefineOptions,
-) -> Vec<FocalUncertainty> {
-    let shared = ropts.problem.intrinsics.focal == Freedom::Shared;
-    let mut fixed = ropts.clone();
-    fixed.problem.intrinsics.focal = Freedom::Fixed;
-    fixed.outlier_thresholds_px.clear();
-    let cost = |r: &Rig| refine(r, detections, &fixed).ok().map(|x| x.report);
-    let Some(base) = cost(rig) else {
-        return Vec::new();
-    };
-    let Some(last) = base.rounds.last() else {
-        return Vec::new();
-    };
-    let m = 2 * last.observations;
-    let n = 3 * last.points + 6 * rig.len();
-    if m <= n {
-        return Vec::new();
-    }
-    let var = 2.0 * base.final_cost / (m - n) as f64;
-    // The relative σ of the focal lengths of `cameras`, scaled together.
-    let profile = |cameras: &[usize]| -> Option<f64> {
-        let at = |s: f64| {
-            let mut r = rig.clone();
-            for &c in cameras {
-                r.cameras[c].intrinsics.fx *= 1.0 + s;
-                r.cameras[c].intrinsics.fy *= 1.0 + s;
-            }
-            cost(&r).map(|x| x.final_cost)
-        };
-        let (plus, minus) = (at(PROFILE_STEP)?, at(-PROFILE_STEP)?);
-        // The cost's curvature in the relative focal change.
-        let k = (plus - 2.0 * base.final_cost + minus) / (PROFILE_STEP * PROFILE_STEP);
-        Some(if k > 0.0 {
-            (var / k).sqrt()
-        } else {
-            f64::INFINITY
-        })
-    };
-    let every: Vec<usize> = (0..rig.len()).collect();
-    let common = if shared { profile(&every) } else { None };
-    every
-        .iter()
-        .filter_map(|&c| {
-            let f = rig.cameras[c].intrinsics.fx;
-            let rel = if shared { common? } else { profile(&[c])? };
-            Some(FocalUncertainty {
-                camera: rig.cameras[c].name.clone(),
-                focal_px: f,
-                sigma_px: rel * f,
-                sigma_pct: 100.0 * rel,
-            })
-        })
-        .collect()
-}
-
-/// The final reprojection figures.
-#[derive(Clone, Debug, Default, Serialize)]
-pub struct FinalReprojection {
-    /// Per camera: median reprojection error, px.
-    pub median_px: Vec<Option<f64>>,
-    /// Per camera: observations compared.
-    pub observations: Vec<usize>,
-    /// Over every observation of every camera: median, px.
-    pub overall_median_px: Option<f64>,
-}
-
-/// Reprojection of the reconstructed joints against every confident observation.
-fn final_reprojection(
-    rig: &Rig,
-    det: &Detections,
-    subjects: &[Vec<Option<usize>>],
-    points: &[Vec<Option<Vector3<f64>>>],
-    tau: f64,
-) -> FinalReprojection {
-    let mut per: Vec<Vec<f64>> = vec![Vec::new(); rig.len()];
-    for (f, frame) in points.iter().enumerate() {
-        for (j, p) in frame.iter().enumerate() {
-            let Some(p) = p else { continue };
-            for (c, errs) in per.iter_mut().enumerate() {
-                if let Some((px, _)) = observation(det, subjects, c, f, j, tau) {
-                    errs.push((rig.cameras[c].project(p) - px).norm());
-                }
-            }
-        }
-    }
-    FinalReprojection {
-        observations: per.iter().map(Vec::len).collect(),
-        overall_median_px: crate::check::median(&mut per.concat()),
-        median_px: per
-            .into_iter()
-            .map(|mut v| crate::check::median(&mut v))
-            .collect(),
-    }
-}
-
-/// A field-of-view search whose candidates' scores (the median multi-view reprojection error)
-/// all lie within this ratio of each other has not determined the field of view. On a
-/// two-camera ring (`gcpose synth --rig ring:2`) they span 1.2723 to 1.2738 px (0.12%), and the
-/// rig built on its pick was 15° off; on the Pose2Sim demo they span 16 to 28 px.
-pub const FLAT_SEARCH_RATIO: f64 = 0.02;
-
-/// A camera whose final median reprojection error exceeds this fraction of its image
-/// diagonal is not calibrated: the rig is wrong for it, whatever the other cameras show. On
-/// the Pose2Sim demo every camera ends below 0.4% (4 to 8 px of 2200).
-pub const MAX_CAMERA_REPROJECTION_FRACTION: f64 = 0.03;
-
-/// A camera whose final median reprojection error exceeds this many times the median of the
-/// other cameras' (and 1% of its image diagonal) disagrees with the rest of the rig.
-pub const MAX_CAMERA_REPROJECTION_RATIO: f64 = 4.0;
-
-/// A camera whose last bundle-adjustment round kept fewer than this fraction of its
-/// confident observations of the reconstructed joints fits only the few that agree with a
-/// wrong pose. On the Pose2Sim demo every camera keeps over 80%; on the demo with every third
-/// frame of cam1 and every fourth of cam4 deleted, cam3 kept 35 of 990 while its median
-/// against all of them was 693 px.
-pub const MIN_CAMERA_KEPT_FRACTION: f64 = 0.25;
-
-/// The diagnosis of a final rig that its own figures show to be wrong for a camera: a median
-/// reprojection error far above the image's scale or the other cameras', or a bundle
-/// adjustment that kept only a small share of the camera's observations (`kept[c]`, against
-/// `fr.observations[c]`). `None` when every camera is consistent with its detections.
-fn bad_camera(
-    fr: &FinalReprojection,
-    kept: &[usize],
-    diag: &[f64],
-    names: &[String],
-) -> Option<Error> {
-    let medians: Vec<Option<f64>> = fr.median_px.clone();
-    for (c, m) in medians.iter().enumerate() {
-        let Some(m) = *m else { continue };
-        let mut others: Vec<f64> = medians
-            .iter()
-            .enumerate()
-            .filter(|&(k, _)| k != c)
-            .filter_map(|(_, v)| *v)
-            .collect();
-        let others = crate::check::median(&mut others);
-        let kept_fraction = kept
-            .get(c)
-            .map(|&k| k as f64 / fr.observations[c].max(1) as f64);
-        let far = m > MAX_CAMERA_REPROJECTION_FRACTION * diag[c]
-            || others.is_some_and(|o| m > MAX_CAMERA_REPROJECTION_RATIO * o && m > 0.01 * diag[c]);
-        let starved = kept_fraction.is_some_and(|f| f < MIN_CAMERA_KEPT_FRACTION);
-        if far || starved {
-            return Some(Error::Degenerate(format!(
-                "camera {}: the final rig is wrong for it: its median reprojection error over {} confident detections of the subject is {m:.1} px ({}), and the bundle adjustment kept {} of them ({:.0}%); the other cameras agree with their detections. Check that this camera's frames are synchronized with the others' and show the same person; --seed changes the random samples of the pairwise geometry",
-                names.get(c).map_or_else(|| c.to_string(), String::clone),
-                fr.observations[c],
-                others.map_or_else(
-                    || "no other camera to compare".to_string(),
-                    |o| format!("the other cameras' median is {o:.1} px")
-                ),
-                kept.get(c).copied().unwrap_or(0),
-                100.0 * kept_fraction.unwrap_or(0.0),
-            )));
-        }
-    }
-    None
+    /// Wall time of every stage and its sub-steps, and the peak memory.
+    pub timing: Timing,
 }
 
 /// A finished calibration.
@@ -748,197 +348,105 @@ pub struct CalibrationFailure {
     pub report: CalibrationReport,
 }
 
-fn fail(
-    mut report: CalibrationReport,
-    error: Error,
-    start: std::time::Instant,
-) -> Box<CalibrationFailure> {
-    report.status = "failed".into();
-    report.error = Some(error.to_string());
-    report.time_s = start.elapsed().as_secs_f64();
-    Box::new(CalibrationFailure { error, report })
-}
-
 /// A static subject moves less than this fraction of the image diagonal (per keypoint, RMS)
 /// in every camera: its keypoints give only as many distinct correspondences as the layout has
 /// keypoints, which cannot determine a rig with unknown intrinsics.
 pub const STATIC_FRACTION: f64 = 0.005;
 
-/// A focal length whose profile uncertainty (one σ, percent) exceeds this is not determined by
-/// the detections: a diagnosis. The Pose2Sim demo's are 0.9-1.3%; the 20-frame cut of the
-/// synthetic Human3.6M scene has 7-117%, with a rig 42° off.
-pub const MAX_FOCAL_SIGMA_PCT: f64 = 20.0;
-
-/// Per-camera focal lengths within this ratio of each other, with one image size, make
-/// `calibrate` suggest one focal length for the rig. The Pose2Sim demo's four identical cameras
-/// come out 9% apart (the reference's agree within 0.5%).
-pub const SIMILAR_FOCAL_RATIO: f64 = 1.15;
-
-/// A free principal point that ends farther than this fraction of the larger image side from
-/// the image centre is a diagnosis (lenses put it within a few percent). On the Pose2Sim
-/// demo, `--principal-point shared` drove it 820 px off, with a rig 45° wrong.
-pub const MAX_PRINCIPAL_POINT_OFFSET: f64 = 0.1;
-
-/// The refinement's input `[camera][frame][keypoint]`: the subject's confident observations,
-/// only the inliers (`inliers[c][f][j]`) when given.
-fn gather(
-    det: &Detections,
-    subjects: &[Vec<Option<usize>>],
-    inliers: Option<&[Vec<Vec<bool>>]>,
-    tau: f64,
-) -> crate::solve::Detections {
-    (0..det.num_cameras())
-        .map(|c| {
-            (0..det.frames.len())
-                .map(|f| {
-                    (0..det.num_keypoints)
-                        .map(|j| {
-                            if inliers.is_none_or(|i| i[c][f][j]) {
-                                observation(det, subjects, c, f, j, tau)
-                            } else {
-                                None
-                            }
-                        })
-                        .collect()
-                })
-                .collect()
-        })
-        .collect()
+/// What every stage reads: the detections, the options, the camera names and image diagonals.
+pub struct Context<'a> {
+    /// Every camera's detections (every person).
+    pub det: &'a Detections,
+    /// The options.
+    pub opts: &'a CalibrateOptions,
+    /// Per camera: the image diagonal, px.
+    pub diag: Vec<f64>,
 }
 
-/// The motion pass ([`MotionPass`]) on `rig`, which is held (`points` are the rig's
-/// refinement's joints, for the RMS before); `None` when it has nothing to add (no body
-/// model: neither bones nor a metric scale for the smoothness).
-fn motion_pass(
-    rig: &Rig,
-    points: &Points,
-    detections: &crate::solve::Detections,
-    ropts: &RefineOptions,
-    pass: &MotionPass,
-    body: Option<&BodyModel>,
-    layout: Option<crate::layout::Layout>,
-) -> Result<Option<(Points, MotionPassReport)>> {
-    let Some(body) = body else {
-        return Ok(None);
-    };
-    if pass.bone_sigma_rel.is_none() && pass.smoothness.is_none() {
-        return Ok(None);
-    }
-    let start = std::time::Instant::now();
-    let mut o = ropts.clone();
-    o.problem.gauge = crate::solve::Gauge::Rig;
-    o.problem.intrinsics = crate::solve::IntrinsicsOptions {
-        focal: Freedom::Fixed,
-        principal_point: Freedom::Fixed,
-        k1: Freedom::Fixed,
-        k2: Freedom::Fixed,
-        ..crate::solve::IntrinsicsOptions::default()
-    };
-    // Camera-only families are constant on a held rig.
-    o.problem.gc = None;
-    o.problem.sampson = None;
-    o.outlier_thresholds_px.clear();
-    o.problem.bone_length = pass.bone_sigma_rel.map(|s| BoneLengthOptions {
-        sigma_rel: s,
-        ..body.bone_length_family()
-    });
-    o.problem.smoothness = pass.smoothness.map(|s| s.family());
-    let smoothness_sigma_m = o.problem.smoothness.map(|s| s.sigma_m);
-    let r = refine(rig, detections, &o)?;
-    let name = |k: usize| {
-        layout
-            .and_then(|l| l.keypoint_names().get(k).copied())
-            .map_or_else(|| k.to_string(), str::to_string)
-    };
-    let bone_lengths_m = if o.problem.bone_length.is_some() {
-        body.bones
+impl<'a> Context<'a> {
+    /// The context of a run on `det` with `opts`.
+    pub fn new(det: &'a Detections, opts: &'a CalibrateOptions) -> Self {
+        let diag = opts
+            .image_sizes
             .iter()
-            .zip(&r.bone_lengths)
-            .map(|(&(a, c, _), &l)| (name(a), name(c), l))
-            .collect()
-    } else {
-        Vec::new()
-    };
-    let report = MotionPassReport {
-        bone_sigma_rel: pass.bone_sigma_rel,
-        bone_lengths_m,
-        smoothness_sigma_m,
-        rms_px: [
-            rms_px(rig, points, detections),
-            rms_px(rig, &r.points, detections),
-        ],
-        time_s: start.elapsed().as_secs_f64(),
-    };
-    Ok(Some((r.points, report)))
-}
-
-/// RMS reprojection error (px) of `points` over the detections whose joint is estimated.
-fn rms_px(
-    rig: &Rig,
-    points: &[Vec<Option<Vector3<f64>>>],
-    detections: &crate::solve::Detections,
-) -> f64 {
-    let (mut sum, mut n) = (0.0, 0usize);
-    for (frames, cam) in detections.iter().zip(&rig.cameras) {
-        for (joints, pts) in frames.iter().zip(points) {
-            for (d, p) in joints.iter().zip(pts) {
-                if let (Some((px, _)), Some(p)) = (d, p) {
-                    sum += (cam.project(p) - px).norm_squared();
-                    n += 1;
-                }
-            }
-        }
+            .map(|s| (s[0] * s[0] + s[1] * s[1]).sqrt())
+            .collect();
+        Self { det, opts, diag }
     }
-    (sum / n.max(1) as f64).sqrt()
+
+    /// Number of cameras.
+    pub fn num_cameras(&self) -> usize {
+        self.det.num_cameras()
+    }
+
+    /// Image sizes `[w, h]`, px.
+    pub fn sizes(&self) -> &[[f64; 2]] {
+        &self.opts.image_sizes
+    }
+
+    /// The RANSAC threshold of camera pair `(i, j)` on the Sampson distance, px.
+    pub fn sampson_threshold_px(&self, i: usize, j: usize) -> f64 {
+        self.opts
+            .sampson_threshold_px
+            .unwrap_or(0.006 * 0.5 * (self.diag[i] + self.diag[j]))
+    }
+
+    /// The inlier threshold of the robust triangulation (stages 4 to 6), px: the first
+    /// outlier threshold of the refinement, at least 1% of the first image's diagonal.
+    pub fn first_threshold_px(&self) -> f64 {
+        self.opts
+            .outlier_thresholds_px
+            .first()
+            .copied()
+            .unwrap_or(20.0)
+            .max(0.01 * self.diag[0])
+    }
 }
 
-/// At most this many frames, evenly spaced, score a candidate rig of the field-of-view search
-/// ([`multiview_score`]): a median over 300 frames of 17 to 25 joints seen by three or more
-/// cameras is one over thousands of observations, and a long take (2700 frames) then costs
-/// no more to score than a short one.
-pub const SCORE_FRAMES: usize = 300;
+/// The number of stages.
+pub const STAGES: usize = 8;
 
-/// How well a rig explains all views at once: the median reprojection error (px) of the
-/// joints that three or more cameras see (both cameras of a stereo pair), triangulated
-/// robustly, over at most
-/// [`SCORE_FRAMES`] evenly spaced frames (`None` without such joints).
-fn multiview_score(
-    rig: &Rig,
-    det: &Detections,
-    subjects: &[Vec<Option<usize>>],
-    tau: f64,
-    thr: f64,
-) -> Option<f64> {
-    let nf = det.frames.len();
-    // Three views over-determine a joint more than two; a stereo pair has only two.
-    let min_views = 3.min(rig.len());
-    let frames: Vec<usize> = (0..nf).step_by(nf.div_ceil(SCORE_FRAMES).max(1)).collect();
-    let mut errs: Vec<f64> = frames
-        .into_par_iter()
-        .flat_map_iter(|f| {
-            triangulate_frame(rig, det, subjects, f, tau, thr)
-                .into_iter()
-                .filter_map(move |(j, t)| {
-                    let p = t.point?;
-                    (t.views.len() >= min_views).then(|| {
-                        t.views
-                            .into_iter()
-                            .filter_map(move |(c, inlier)| {
-                                let (px, _) = observation(det, subjects, c, f, j, tau)?;
-                                let e = (rig.cameras[c].project(&p) - px).norm();
-                                Some(if inlier { e } else { e.max(thr) })
-                            })
-                            .collect::<Vec<_>>()
-                    })
-                })
-                .flatten()
+/// A run in progress: the report so far, its clock, and who watches.
+struct Run<'p> {
+    report: CalibrationReport,
+    start: std::time::Instant,
+    progress: &'p mut dyn Progress,
+}
+
+impl Run<'_> {
+    /// Runs stage `stage` (`name`, announced as `what`): `body` writes its part of the report.
+    fn stage<T>(
+        &mut self,
+        stage: usize,
+        name: &str,
+        what: &str,
+        body: impl FnOnce(&mut CalibrationReport, &mut Steps) -> Result<T>,
+    ) -> std::result::Result<T, Box<CalibrationFailure>> {
+        let report = &mut self.report;
+        let (out, time): (Result<T>, StageTime) =
+            run_stage(self.progress, (stage, STAGES), name, what, |s| body(report, s));
+        self.report.timing.stages.push(time);
+        out.map_err(|e| self.fail(e))
+    }
+
+    fn close(&mut self) {
+        let t = self.start.elapsed().as_secs_f64();
+        self.report.time_s = t;
+        self.report.timing.total_s = t;
+        let (mb, what) = peak_memory_mb();
+        self.report.timing.peak_memory_mb = mb;
+        self.report.timing.memory_measure = what.into();
+    }
+
+    fn fail(&mut self, error: Error) -> Box<CalibrationFailure> {
+        self.report.status = "failed".into();
+        self.report.error = Some(error.to_string());
+        self.close();
+        Box::new(CalibrationFailure {
+            error,
+            report: std::mem::take(&mut self.report),
         })
-        .collect();
-    if errs.is_empty() {
-        return None;
     }
-    errs.sort_by(f64::total_cmp);
-    Some(errs[errs.len() / 2])
 }
 
 /// Calibrates a rig from detections alone. See the module documentation of
@@ -947,7 +455,7 @@ pub fn calibrate(
     det: &Detections,
     opts: &CalibrateOptions,
 ) -> std::result::Result<Calibration, Box<CalibrationFailure>> {
-    calibrate_with_progress(det, opts, &mut |_| {})
+    calibrate_observed(det, opts, &mut Lines(&mut |_| {}))
 }
 
 /// [`calibrate`], calling `progress` with a one-line description as each stage starts.
@@ -956,688 +464,99 @@ pub fn calibrate_with_progress(
     opts: &CalibrateOptions,
     progress: &mut dyn FnMut(&str),
 ) -> std::result::Result<Calibration, Box<CalibrationFailure>> {
-    let start = std::time::Instant::now();
-    let n = det.num_cameras();
-    let mut report = CalibrationReport {
-        status: "running".into(),
-        // Camera names from the keypoint folders, less OpenPose's `_json` suffix.
-        cameras: det
-            .cameras
-            .iter()
-            .map(|c| c.name.strip_suffix("_json").unwrap_or(&c.name).to_string())
-            .collect(),
-        frames: det.frames.len(),
-        ..CalibrationReport::default()
+    calibrate_observed(det, opts, &mut Lines(progress))
+}
+
+/// [`calibrate`], reporting each stage and its progress to `progress`: the eight stages, in
+/// order.
+pub fn calibrate_observed(
+    det: &Detections,
+    opts: &CalibrateOptions,
+    progress: &mut dyn Progress,
+) -> std::result::Result<Calibration, Box<CalibrationFailure>> {
+    let (n, frames) = (det.num_cameras(), det.frames.len());
+    let mut run = Run {
+        report: CalibrationReport {
+            status: "running".into(),
+            // Camera names from the keypoint folders, less OpenPose's `_json` suffix.
+            cameras: det
+                .cameras
+                .iter()
+                .map(|c| c.name.strip_suffix("_json").unwrap_or(&c.name).to_string())
+                .collect(),
+            frames,
+            ..CalibrationReport::default()
+        },
+        start: std::time::Instant::now(),
+        progress,
     };
     if n < 2 {
-        return Err(fail(
-            report,
-            Error::Degenerate(format!(
-                "{n} camera folder(s) in {}: calibration needs at least two cameras",
-                det.folder.display()
-            )),
-            start,
-        ));
+        return Err(run.fail(Error::Degenerate(format!(
+            "{n} camera folder(s) in {}: calibration needs at least two cameras",
+            det.folder.display()
+        ))));
     }
-    if let Err(e) = opts.validate(n) {
-        return Err(fail(report, e, start));
-    }
+    opts.validate(n).map_err(|e| run.fail(e))?;
     // Keypoints that do not lie in the declared images: a wrong image size (or keypoints
     // that are not pixels) would be fitted with a wrong principal point and field of view.
-    if let Err(e) = det.check_image_extent(&opts.image_sizes, opts.confidence) {
-        return Err(fail(report, e, start));
-    }
-    let sizes = &opts.image_sizes;
-    let diag: Vec<f64> = sizes
-        .iter()
-        .map(|s| (s[0] * s[0] + s[1] * s[1]).sqrt())
-        .collect();
+    det.check_image_extent(&opts.image_sizes, opts.confidence)
+        .map_err(|e| run.fail(e))?;
+    let cx = Context::new(det, opts);
     let tau = opts.confidence;
 
-    // 1. Subjects.
-    progress(&format!(
-        "[1/8] subjects: {n} cameras, {} frames",
-        det.frames.len()
-    ));
-    // The RANSAC threshold of camera pair (i, j) on the Sampson distance, px.
-    let sampson_threshold = |i: usize, j: usize| {
-        opts.sampson_threshold_px
-            .unwrap_or(0.006 * 0.5 * (diag[i] + diag[j]))
+    let what = format!("subjects: {n} cameras, {frames} frames");
+    let mut subject = run.stage(1, "subjects", &what, |r, s| {
+        let subjects = subject::stage(&cx, r, s)?;
+        Ok(s.time("compact layout", |_| Subject::new(det, subjects, tau)))
+    })?;
+    run.report.timing.layout_bytes = subject.view.bytes();
+    let what = format!("RANSAC F for {} camera pairs", n * (n - 1) / 2);
+    let corr = run.stage(2, "pairwise", &what, |r, _| {
+        Ok(pairwise::stage(&cx, &subject.view, r))
+    })?;
+    let what = "focal lengths from the fundamental matrices";
+    let first = run.stage(3, "intrinsics", what, |r, _| Ok(intrinsics::stage(&cx, r)))?;
+    let what = "initial rig: rotation averaging (SDP), translation averaging (LUD), field-of-view search";
+    let rig0 = run.stage(4, "initial rig", what, |r, s| {
+        initialization::stage(&cx, &subject.view, &first, &corr, r, s)
+    })?;
+    drop(corr);
+    let inliers = run.stage(5, "structure", "robust triangulation", |r, s| {
+        Ok(structure::stage(&cx, &rig0, &mut subject, r, s))
+    })?;
+    let what = "bundle adjustment (three passes)";
+    let refined = run.stage(6, "refinement", what, |r, s| {
+        refinement::stage(&cx, rig0, &mut subject, &inliers, r, s)
+    })?;
+    drop(inliers);
+    let (mut rig, mut points) = (refined.rig, refined.points);
+    let what = "world frame: metric scale, z up, origin on the floor";
+    run.stage(7, "world frame", what, |r, _| {
+        world_frame::stage(opts.body.as_ref(), &mut rig, &mut points, r)
+    })?;
+    let what = match &opts.motion {
+        Some(m) if m.smoothness.is_some() => {
+            "motion pass: the joints on the settled rig, bones rigid, motion smooth"
+        }
+        Some(_) => "motion pass: the joints on the settled rig, bones rigid",
+        None => "final reprojection",
     };
-    let mut subjects = track_subjects(det, &diag, tau);
-    // Several people: the subject must be the same person in every view.
-    let second = second_tracks(det, &subjects, tau);
-    if second.iter().any(Option::is_some) {
-        let (s, chosen) = consistent_tracks(
-            det,
-            &subjects,
-            &second,
-            &sampson_threshold,
-            tau,
-            opts.min_correspondences,
-            opts.seed,
-        );
-        subjects = s;
-        report.subject_tracks = chosen;
-    }
-    report.subject_motion_px = motion_extent(det, &subjects, tau);
-    if report
-        .subject_motion_px
-        .iter()
-        .zip(&diag)
-        .all(|(m, d)| *m < STATIC_FRACTION * d)
-    {
-        let e = Error::Degenerate(format!(
-            "the subject is static: its keypoints move at most {:.1} px (RMS) over {} frames; a still pose gives only as many distinct points as the layout has keypoints, too few to calibrate cameras with unknown intrinsics. Record the person walking through the scene",
-            report.subject_motion_px.iter().cloned().fold(0.0, f64::max),
-            det.frames.len()
-        ));
-        return Err(fail(report, e, start));
-    }
-
-    // 2. Pairwise geometry.
-    progress(&format!(
-        "[2/8] RANSAC F for {} camera pairs",
-        n * (n - 1) / 2
-    ));
-    let mut corr: Vec<Correspondences> = Vec::new();
-    for i in 0..n {
-        for j in i + 1..n {
-            let c = correspondences(det, &subjects, i, j, tau);
-            let g = estimate_pair(
-                i,
-                j,
-                &c,
-                sampson_threshold(i, j),
-                opts.min_correspondences,
-                opts.seed,
-            );
-            if let Some(why) = &g.failure {
-                report.warnings.push(format!(
-                    "pair {} - {}: {why}",
-                    report.cameras[i], report.cameras[j]
-                ));
-            }
-            report.pairs.push(g);
-            corr.push(c);
-        }
-    }
-
-    // 3. Intrinsics.
-    progress("[3/8] focal lengths from the fundamental matrices");
-    let given: Vec<Option<f64>> = (0..n)
-        .map(|c| opts.intrinsics.as_ref().map(|k| k[c].fx).or(opts.focal_px))
-        .collect();
-    let centres: Vec<Vector2<f64>> = (0..n)
-        .map(|c| match (&opts.intrinsics, &opts.principal_points) {
-            (Some(k), _) => Vector2::new(k[c].cx, k[c].cy),
-            (None, Some(p)) => Vector2::new(p[c][0], p[c][1]),
-            (None, None) => Vector2::new(sizes[c][0] / 2.0, sizes[c][1] / 2.0),
-        })
-        .collect();
-    report.focal = estimate_focals(&report.pairs, sizes, &centres, &given);
-    let intrinsics: Vec<Intrinsics> = (0..n)
-        .map(|c| match &opts.intrinsics {
-            Some(k) => k[c],
-            None => Intrinsics::new(report.focal[c].focal_px, centres[c].x, centres[c].y),
-        })
-        .collect();
-
-    progress(
-        "[4/8] initial rig: rotation averaging (SDP), translation averaging (LUD), field-of-view search",
-    );
-    // 4. Initial rig. The focal lengths from two-view geometry are fragile on human keypoints
-    // (Bougnoux's formula scatters by tens of percent), so a common field of view is also
-    // searched, each candidate scored by how well the rig it yields explains all views at once:
-    // the median reprojection error of joints triangulated from three or more cameras.
-    let thr0 = opts
-        .outlier_thresholds_px
-        .first()
-        .copied()
-        .unwrap_or(20.0)
-        .max(0.01 * diag[0]);
-    let rig_for = |scale: Option<f64>| -> Option<(Rig, InitialRigReport, f64)> {
-        let k: Vec<Intrinsics> = match scale {
-            None => intrinsics.clone(),
-            Some(s) => (0..n)
-                .map(|c| {
-                    Intrinsics::new(s * sizes[c][0].max(sizes[c][1]), centres[c].x, centres[c].y)
-                })
-                .collect(),
-        };
-        let (rig, rep) = initial_rig(&report.cameras, sizes, &k, &report.pairs, &corr).ok()?;
-        let score = multiview_score(&rig, det, &subjects, tau, thr0)?;
-        Some((rig, rep, score))
-    };
-    let mut best = rig_for(None);
-    let mut searched = Vec::new();
-    if given.iter().all(Option::is_none) {
-        let (lo, hi) = (0.4f64, 2.5f64);
-        let steps = 14;
-        for k in 0..steps {
-            let s = lo * (hi / lo).powf(k as f64 / (steps - 1) as f64);
-            if let Some(cand) = rig_for(Some(s)) {
-                searched.push([s, cand.2]);
-                if best.as_ref().is_none_or(|b| cand.2 < b.2) {
-                    best = Some(cand);
-                }
-            }
-        }
-    }
-    // A search whose every candidate explains the views equally has found nothing: the
-    // detections do not determine the field of view (two cameras whose optical axes meet, as a
-    // stereo pair aimed at one subject does, cannot; nor can a degenerate motion), and any rig
-    // built on a focal length picked from it is a guess that the focal profile does not flag.
-    let flat = searched.len() >= 3 && {
-        let (lo, hi) = searched.iter().fold((f64::INFINITY, 0.0f64), |(a, b), s| {
-            (a.min(s[1]), b.max(s[1]))
-        });
-        hi <= (1.0 + FLAT_SEARCH_RATIO) * lo
-    };
-    report.focal_search = searched;
-    if flat {
-        let (lo, hi) = report
-            .focal_search
-            .iter()
-            .fold((f64::INFINITY, 0.0f64), |(a, b), s| {
-                (a.min(s[1]), b.max(s[1]))
-            });
-        let e = Error::Degenerate(format!(
-            "the detections do not determine the field of view: every focal length from 0.4 to 2.5 times the image side explains the views equally (median reprojection {lo:.3} to {hi:.3} px){}; give --focal-px or --intrinsics",
-            if n == 2 {
-                ": two cameras whose optical axes meet, as a stereo pair aimed at one subject, cannot determine a focal length from their epipolar geometry"
-            } else {
-                ""
-            }
-        ));
-        return Err(fail(report, e, start));
-    }
-    let mut candidate_rig: Option<Rig> = None;
-    if let Some((name, cand)) = &opts.initial_candidate {
-        let score = multiview_score(cand, det, &subjects, tau, thr0);
-        let classical = best.as_ref().map(|b| b.2);
-        let wins = match (score, classical) {
-            (Some(s), Some(c)) => s < c,
-            (Some(_), None) => true,
-            (None, _) => false,
-        };
-        let reason = match (score, classical) {
-            (Some(s), Some(c)) => format!(
-                "median multi-view reprojection {s:.2} px ({name}) against {c:.2} px (classical)"
-            ),
-            (Some(s), None) => format!("no classical rig; {name} scores {s:.2} px"),
-            (None, _) => format!("the {name} rig triangulates no joint in three views"),
-        };
-        report.initialization = Some(InitializationReport {
-            chosen: if wins {
-                name.clone()
-            } else {
-                "classical".into()
-            },
-            classical_score_px: classical,
-            candidate_score_px: score,
-            reason,
-        });
-        if wins {
-            // The candidate, named as the detections' cameras; the classical stage-4 report
-            // stays as a record of what it found.
-            let rig = Rig::new(
-                cand.cameras
-                    .iter()
-                    .zip(&report.cameras)
-                    .map(|(c, n)| Camera {
-                        name: n.clone(),
-                        ..c.clone()
-                    })
-                    .collect(),
-            );
-            report.initial_rig = best.take().map(|b| b.1);
-            candidate_rig = Some(rig);
-        }
-    }
-    let mut rig0 = if let Some(rig) = candidate_rig {
-        rig
-    } else {
-        let Some((rig0, rig_report, _)) = best else {
-            let e = initial_rig(&report.cameras, sizes, &intrinsics, &report.pairs, &corr)
-                .err()
-                .unwrap_or_else(|| {
-                    Error::Degenerate(
-                        "no focal length gave a rig whose joints triangulate in three or more views (both views of a stereo pair)"
-                            .into(),
-                    )
-                });
-            return Err(fail(report, e, start));
-        };
-        if !rig_report.rotation_averaging.tight {
-            report.warnings.push(format!(
-                "the rotation-averaging relaxation is not tight (dual certificate λ_min = {:.2e}, gap up to {:.2e}): the relative rotations disagree",
-                rig_report.rotation_averaging.certificate_min_eigenvalue,
-                rig_report.rotation_averaging.duality_gap
-            ));
-        }
-        report.initial_rig = Some(rig_report);
-        rig0
-    };
-
-    // Cross-view subject selection now that a geometry exists.
-    if let Ok(s) = crate::check::select_subjects_from(&rig0, det, tau, &subjects) {
-        subjects = s;
-    }
-
-    // 5. Structure.
-    progress("[5/8] robust triangulation");
-    let (_, inliers, structure) = triangulate_all(&rig0, det, &subjects, tau, thr0);
-    report.structure = Some(structure);
-
-    progress("[6/8] bundle adjustment (three passes)");
-    // 6. Refinement: reprojection (+ bone lengths) with the focal lengths free.
-    let detections = gather(det, &subjects, Some(&inliers), tau);
-    let mut ropts = RefineOptions::default();
-    ropts.problem.intrinsics.focal = if opts.intrinsics.is_some() || opts.focal_px.is_some() {
-        Freedom::Fixed
-    } else {
-        opts.focal
-    };
-    if ropts.problem.intrinsics.focal == Freedom::Shared {
-        // One focal length for every camera (one field of view where the image sizes differ):
-        // start them all at the initial rig's median.
-        let mut fov: Vec<f64> = rig0
-            .cameras
-            .iter()
-            .zip(sizes)
-            .map(|(c, s)| c.intrinsics.fx / s[0].max(s[1]))
-            .collect();
-        if let Some(m) = crate::check::median(&mut fov) {
-            for (c, s) in rig0.cameras.iter_mut().zip(sizes) {
-                let f = m * s[0].max(s[1]);
-                c.intrinsics.fx = f;
-                c.intrinsics.fy = f;
-            }
-        }
-    }
-    if opts.intrinsics.is_none() {
-        ropts.problem.intrinsics.principal_point = opts.principal_point;
-    }
-    if opts.free_k1 && opts.intrinsics.is_none() {
-        ropts.problem.intrinsics.k1 = Freedom::PerCamera;
-    }
-    ropts.problem.reprojection = Some(ReprojectionOptions {
-        loss: opts.loss,
-        ..ReprojectionOptions::default()
-    });
-    if let Some(b) = opts.body.as_ref().filter(|_| opts.bone_length) {
-        // σ is 2% of each bone's length: the residual is relative, so the reconstruction's
-        // arbitrary units before the world-frame step do not matter.
-        ropts.problem.bone_length = Some(b.bone_length_family());
-    }
-    ropts.outlier_thresholds_px = opts.outlier_thresholds_px.clone();
-    ropts.min_confidence = tau;
-    let mut refined = match refine(&rig0, &detections, &ropts) {
-        Ok(r) => r,
-        Err(e) => return Err(fail(report, e, start)),
-    };
-    // Second pass: the first rig's inlier sets were chosen on a rough geometry; choose them
-    // again on the refined rig (subjects too), repair left/right label swaps against the
-    // refined joints, and refine once more from it.
-    if let Ok(s) = crate::check::select_subjects_from(&refined.rig, det, tau, &subjects) {
-        subjects = s;
-    }
-    let mut repaired = det.clone();
-    if let Some(b) = &opts.body {
-        let median = refined
-            .report
-            .cameras
-            .iter()
-            .filter_map(|c| c.median_px)
-            .fold(0.0, f64::max);
-        report.swaps = Some(super::swaps::repair_swaps(
-            &refined.rig,
-            &mut repaired,
-            &subjects,
-            &refined.points,
-            &b.left_right,
-            tau,
-            2.0 * median,
-        ));
-    }
-    let det = &repaired;
-    let (_, inliers, structure) = triangulate_all(&refined.rig, det, &subjects, tau, thr0);
-    report.structure = Some(structure);
-    let detections = gather(det, &subjects, Some(&inliers), tau);
-    match refine(&refined.rig, &detections, &ropts) {
-        Ok(r) => refined = r,
-        Err(e) => report.warnings.push(format!(
-            "second refinement pass failed, keeping the first: {e}"
-        )),
-    }
-    // Final pass: the robust loss and the shrinking outlier thresholds scaled to the noise
-    // the second pass measured, on every detection of the subject (the rounds choose the
-    // inliers again, so the gate of the rough robust triangulation no longer binds).
-    let mut profile_detections = refined.inliers.clone();
-    let mut profile_opts = ropts.clone();
-    // Every confident detection of the subject, for the final and the Gröbner-basis passes.
-    let every = gather(det, &subjects, None, tau);
-    if let Some(fp) = &opts.final_pass {
-        let mut medians: Vec<f64> = refined
-            .report
-            .cameras
-            .iter()
-            .filter_map(|c| c.median_px)
-            .collect();
-        medians.sort_by(f64::total_cmp);
-        if let Some(&m) = medians.get(medians.len() / 2) {
-            // The median of the norm of a 2D isotropic Gaussian error is 1.1774 σ.
-            let sigma = (m / 1.1774).max(0.1);
-            let mut fopts = ropts.clone();
-            fopts.problem.reprojection = Some(ReprojectionOptions {
-                loss: Loss::Huber(fp.huber_sigmas * sigma),
-                ..ReprojectionOptions::default()
-            });
-            fopts.outlier_thresholds_px = fp.threshold_sigmas.iter().map(|k| k * sigma).collect();
-            match refine(&refined.rig, &every, &fopts) {
-                Ok(r) => {
-                    report.final_pass = Some(FinalPassReport {
-                        sigma_px: sigma,
-                        huber_px: fp.huber_sigmas * sigma,
-                        thresholds_px: fopts.outlier_thresholds_px.clone(),
-                    });
-                    profile_detections = r.inliers.clone();
-                    profile_opts = fopts;
-                    refined = r;
-                }
-                Err(e) => report.warnings.push(format!(
-                    "final refinement pass failed, keeping the second: {e}"
-                )),
-            }
-        }
-    }
-    // The Gröbner-basis pass: the last pass once more with the GC families next to the
-    // reprojection error, from the reprojection-only rig; kept only when it stays with the
-    // detections (an algebraic family can drive a rig to a degenerate solution that fits
-    // them worse).
-    if let Some(gc) = &opts.gc {
-        progress("Gröbner-basis pass: the last pass with the GC families");
-        let pass_start = std::time::Instant::now();
-        let mut gopts = profile_opts.clone();
-        gopts.problem.gc = Some(gc.clone());
-        let without = final_reprojection(&refined.rig, det, &subjects, &refined.points, tau);
-        match refine(&refined.rig, &every, &gopts) {
-            Ok(r) => {
-                let with = final_reprojection(&r.rig, det, &subjects, &r.points, tau);
-                let count = |f: &FinalReprojection| f.observations.iter().sum::<usize>();
-                let (n0, n1) = (count(&without), count(&with));
-                let accepted = match (without.overall_median_px, with.overall_median_px) {
-                    (Some(a), Some(b)) => {
-                        b <= GC_MAX_REPROJECTION_RISE * a
-                            && n1 as f64 >= GC_MIN_OBSERVATIONS_KEPT * n0 as f64
-                    }
-                    _ => false,
-                };
-                let gp = GcPassReport {
-                    accepted,
-                    median_px: [without.overall_median_px, with.overall_median_px],
-                    observations: [n0, n1],
-                    time_s: pass_start.elapsed().as_secs_f64(),
-                };
-                if accepted {
-                    profile_detections = r.inliers.clone();
-                    profile_opts = gopts;
-                    refined = r;
-                } else {
-                    report.warnings.push(format!(
-                        "the Gröbner-basis families drove the rig away from the detections (median reprojection {:.2} -> {:.2} px, joints' observations {n0} -> {n1}): their pass was rejected, the rig is the reprojection-only one",
-                        gp.median_px[0].unwrap_or(f64::NAN),
-                        gp.median_px[1].unwrap_or(f64::NAN),
-                    ));
-                }
-                report.gc_pass = Some(gp);
-            }
-            Err(e) => report.warnings.push(format!(
-                "the Gröbner-basis pass failed, keeping the reprojection-only rig: {e}"
-            )),
-        }
-    }
-    if opts.focal_uncertainty && opts.intrinsics.is_none() && opts.focal_px.is_none() {
-        progress("focal uncertainty: profile of the bundle-adjustment cost");
-        report.focal_uncertainty = focal_profile(&refined.rig, &profile_detections, &profile_opts);
-    }
-    if ropts.problem.intrinsics.focal == Freedom::Shared {
-        progress("one focal length: tested against one per camera");
-        report.shared_focal_test =
-            shared_focal_test(&refined.rig, &profile_detections, &profile_opts);
-        if let Some(t) = &report.shared_focal_test {
-            let what = format!(
-                "--focal shared: fitted one per camera, the focal lengths spread {:.0}% apart ({}) and the fit improves far beyond chance (likelihood ratio {:.0} against {:.0} at p = 0.001)",
-                t.spread_pct,
-                t.free_focal_px
-                    .iter()
-                    .map(|f| format!("{f:.0}"))
-                    .collect::<Vec<_>>()
-                    .join(", "),
-                t.statistic,
-                t.critical
-            );
-            match t.verdict.as_str() {
-                "refused" => {
-                    let e = Error::Degenerate(format!(
-                        "{what}: the cameras do not share one focal length, and forcing one bends the rig; run with --focal per-camera"
-                    ));
-                    return Err(fail(report, e, start));
-                }
-                "warned" => report.warnings.push(format!(
-                    "{what}: the cameras may not share one focal length; compare with --focal per-camera"
-                )),
-                _ => {}
-            }
-        }
-    }
-    let mut rig = refined.rig;
-    let mut points = refined.points;
-    report.refinement = Some(refined.report);
-    // Focal lengths that ran out of the plausible range mean the data do not determine the
-    // intrinsics (too few frames, too little motion): a diagnosis, not a rig.
-    for (c, cam) in rig.cameras.iter().enumerate() {
-        let side = sizes[c][0].max(sizes[c][1]);
-        let f = cam.intrinsics.fx;
-        if !(f >= super::intrinsics::FOCAL_RANGE.0 * side
-            && f <= super::intrinsics::FOCAL_RANGE.1 * side)
-        {
-            let e = Error::Degenerate(format!(
-                "camera {}: the bundle adjustment drove its focal length to {f:.0} px, outside {:.0}-{:.0} px: the detections ({} frames) do not determine the intrinsics; record more motion or give --focal-px",
-                report.cameras[c],
-                super::intrinsics::FOCAL_RANGE.0 * side,
-                super::intrinsics::FOCAL_RANGE.1 * side,
-                det.frames.len()
-            ));
-            return Err(fail(report, e, start));
-        }
-    }
-    // A free principal point that wandered far from the image centre was not determined by the
-    // detections (the cost moves little as it trades against the rotation): a diagnosis.
-    if opts.principal_point != Freedom::Fixed && opts.intrinsics.is_none() {
-        for (c, cam) in rig.cameras.iter().enumerate() {
-            let side = sizes[c][0].max(sizes[c][1]);
-            let off = ((cam.intrinsics.cx - sizes[c][0] / 2.0).powi(2)
-                + (cam.intrinsics.cy - sizes[c][1] / 2.0).powi(2))
-            .sqrt();
-            if off > MAX_PRINCIPAL_POINT_OFFSET * side {
-                let e = Error::Degenerate(format!(
-                    "camera {}: the bundle adjustment moved its principal point to ({:.0}, {:.0}) px, {off:.0} px from the image centre (more than {:.0}% of the image side): the detections do not determine it; keep it fixed (the default) or give --principal-point-px",
-                    report.cameras[c],
-                    cam.intrinsics.cx,
-                    cam.intrinsics.cy,
-                    100.0 * MAX_PRINCIPAL_POINT_OFFSET
-                ));
-                return Err(fail(report, e, start));
-            }
-        }
-    }
-    // A focal length that the cost hardly constrains is a guess, and so is the rig built on it.
-    if let Some(u) = report
-        .focal_uncertainty
-        .iter()
-        .filter(|u| u.sigma_pct > MAX_FOCAL_SIGMA_PCT)
-        .max_by(|a, b| a.sigma_pct.total_cmp(&b.sigma_pct))
-    {
-        let e = Error::Degenerate(format!(
-            "camera {}: the detections ({} frames) do not determine its focal length: {:.0} px ± {:.0}% (the profile of the bundle-adjustment cost; above {MAX_FOCAL_SIGMA_PCT}% the rig is a guess); record more motion or give --focal-px",
-            u.camera,
-            det.frames.len(),
-            u.focal_px,
-            u.sigma_pct
-        ));
-        return Err(fail(report, e, start));
-    }
-
-    // Cameras of one image size whose focal lengths came out close are likely one model.
-    if opts.focal == Freedom::PerCamera && opts.intrinsics.is_none() && opts.focal_px.is_none() {
-        let f: Vec<f64> = rig.cameras.iter().map(|c| c.intrinsics.fx).collect();
-        let (lo, hi) = f
-            .iter()
-            .fold((f64::INFINITY, 0.0f64), |(a, b), &v| (a.min(v), b.max(v)));
-        if sizes.iter().all(|s| *s == sizes[0]) && hi <= SIMILAR_FOCAL_RATIO * lo {
-            report.hints.push(format!(
-                "the cameras share one image size and their focal lengths agree within {:.0}%: if they are one model at one zoom, --focal shared (CalibrateOptions::focal) estimates one focal length for the rig, which the detections determine better (on the Pose2Sim demo it took the median relative rotation error from 1.66° to 1.30°)",
-                100.0 * (hi / lo - 1.0)
-            ));
-        }
-    }
-
-    // 7. World frame.
-    progress("[7/8] world frame: metric scale, z up, origin on the floor");
-    match &opts.body {
-        Some(body) => match world_frame::estimate(&rig, &points, body) {
-            Ok((sim, wf)) => {
-                world_frame::apply(&sim, &mut rig, &mut points);
-                report.warnings.extend(wf.warnings.iter().cloned());
-                if let (None, Some(h)) = (body.stature_m, wf.standing_height_m) {
-                    report.hints.push(format!(
-                        "the metric scale comes from a default adult's bone lengths, and the subject comes out {h:.2} m tall standing: if you know their height, --height M takes the scale from it (on the synthetic Human3.6M scene it took the scale error from 22% to 1.6%)"
-                    ));
-                }
-                let inside_out = wf.in_front_fraction < world_frame::MIN_IN_FRONT_FRACTION;
-                let mirrored = wf.facing_consistent_fraction.is_some_and(|f| f < 0.5);
-                report.world_frame = Some(wf);
-                if inside_out || mirrored {
-                    let e = Error::Degenerate(if inside_out {
-                        "the solution is inside out: most joints lie behind the cameras that see them".to_string()
-                    } else {
-                        "the solution is mirrored: the body's left and right are exchanged with respect to its facing direction".to_string()
-                    });
-                    return Err(fail(report, e, start));
-                }
-            }
-            Err(e) => return Err(fail(report, e, start)),
-        },
-        None => report.warnings.push(
-            "no body model (layout) was given: the rig keeps the reconstruction's arbitrary scale and orientation".into(),
-        ),
-    }
-    if let Some(m) = &opts.motion {
-        progress(if m.smoothness.is_some() {
-            "[8/8] motion pass: the joints on the settled rig, bones rigid, motion smooth"
-        } else {
-            "[8/8] motion pass: the joints on the settled rig, bones rigid"
-        });
-        match motion_pass(
-            &rig,
-            &points,
-            &profile_detections,
-            &profile_opts,
-            m,
-            opts.body.as_ref(),
-            det.layout,
-        ) {
-            Ok(Some((p, r))) => {
-                points = p;
-                report.motion_pass = Some(r);
-            }
-            Ok(None) => {}
-            Err(e) => report
-                .warnings
-                .push(format!("motion pass failed, keeping the rig's joints: {e}")),
-        }
-        if let Some(t) = &m.temporal {
-            match t.apply(&points) {
-                Ok((p, r)) => {
-                    points = p;
-                    report.temporal = Some(r);
-                }
-                Err(e) => report.warnings.push(format!(
-                    "the temporal filter failed, keeping the motion pass's joints: {e}"
-                )),
-            }
-        }
-    }
-    let fr = final_reprojection(&rig, det, &subjects, &points, tau);
-    let kept: Vec<usize> = report
-        .refinement
-        .as_ref()
-        .map(|r| r.cameras.iter().map(|c| c.count).collect())
-        .unwrap_or_default();
-    let bad = bad_camera(&fr, &kept, &diag, &report.cameras);
-    report.final_reprojection = Some(fr);
-    if let Some(e) = bad {
-        return Err(fail(report, e, start));
-    }
-    report.status = "ok".into();
-    report.time_s = start.elapsed().as_secs_f64();
+    let pass = (&refined.inliers, &refined.options);
+    let points = run.stage(8, "motion", what, |r, s| {
+        motion::stage(&cx, &rig, points, &subject.view, pass, r, s)
+    })?;
+    run.report.status = "ok".into();
+    run.close();
     Ok(Calibration {
         rig,
         points,
-        report,
+        report: run.report,
     })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// The figures of the run that wrote a rig 25° off as `ok` (issue 14: the demo with frames
-    /// missing in cam1 and cam4, before the cost refused non-positive focal lengths), and of
-    /// the demo's own run.
-    #[test]
-    fn a_final_rig_that_its_own_figures_show_wrong_is_diagnosed() {
-        let names: Vec<String> = (1..=4).map(|c| format!("cam{c}")).collect();
-        let diag = vec![(1088.0f64.powi(2) + 1920.0f64.powi(2)).sqrt(); 4];
-        let wrong = FinalReprojection {
-            median_px: vec![Some(3.29), Some(4.60), Some(692.6), Some(4.94)],
-            observations: vec![1162, 1164, 990, 1032],
-            overall_median_px: Some(6.1),
-        };
-        let e = bad_camera(&wrong, &[1038, 1144, 35, 860], &diag, &names)
-            .expect("cam3 is wrong")
-            .to_string();
-        assert!(e.contains("camera cam3") && e.contains("692.6 px"), "{e}");
-        // The same medians, but cam3 kept its observations: still far from the others.
-        assert!(bad_camera(&wrong, &[1038, 1144, 900, 860], &diag, &names).is_some());
-        // A camera that kept 3.5% of its observations, even where its median looks fine.
-        let starved = FinalReprojection {
-            median_px: vec![Some(3.3), Some(4.6), Some(5.0), Some(4.9)],
-            ..wrong.clone()
-        };
-        let e = bad_camera(&starved, &[1038, 1144, 35, 860], &diag, &names)
-            .expect("starved")
-            .to_string();
-        assert!(e.contains("camera cam3") && e.contains("(4%)"), "{e}");
-        let demo = FinalReprojection {
-            median_px: vec![Some(4.47), Some(5.51), Some(6.68), Some(5.22)],
-            observations: vec![2361, 2427, 2086, 2111],
-            overall_median_px: Some(5.3),
-        };
-        assert!(bad_camera(&demo, &[2223, 2147, 1618, 1856], &diag, &names).is_none());
-    }
-
-    #[test]
-    fn the_chi_square_quantile_matches_tables() {
-        // χ²(0.999) tables beyond the tabulated range: 31.264 (11), 45.315 (20), 59.703 (30).
-        for (dof, want) in [(11, 31.264), (20, 45.315), (30, 59.703)] {
-            let got = chi2_999(dof);
-            assert!((got - want).abs() < 0.006 * want, "dof {dof}: {got}");
-        }
-        assert!(chi2_999(10) < chi2_999(11));
-    }
 
     /// Every field that `validate` checks is refused with a message naming it.
     #[test]

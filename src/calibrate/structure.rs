@@ -1,5 +1,6 @@
 //! Stage 5: robust triangulation of every joint of every frame.
 
+use super::observations::{Subject, SubjectObservations};
 use crate::camera::{Camera, Rig};
 use crate::io::openpose::Detections;
 use crate::triangulation::robust::{RobustOptions, triangulate};
@@ -60,16 +61,38 @@ pub fn triangulate_frame(
     confidence: f64,
     threshold_px: f64,
 ) -> Vec<(usize, TriangulatedJoint)> {
+    triangulate_frame_with(rig, det.num_keypoints, threshold_px, |c, j| {
+        observation(det, subjects, c, f, j, confidence).map(|(p, _)| p)
+    })
+}
+
+/// [`triangulate_frame`] on the compact layout.
+pub fn triangulate_frame_in(
+    rig: &Rig,
+    view: &SubjectObservations,
+    f: usize,
+    threshold_px: f64,
+) -> Vec<(usize, TriangulatedJoint)> {
+    triangulate_frame_with(rig, view.num_keypoints(), threshold_px, |c, j| {
+        view.pixel(c, f, j)
+    })
+}
+
+/// [`triangulate_frame`] with `pixel(camera, keypoint)` the observations of the frame.
+fn triangulate_frame_with(
+    rig: &Rig,
+    keypoints: usize,
+    threshold_px: f64,
+    pixel: impl Fn(usize, usize) -> Option<Vector2<f64>>,
+) -> Vec<(usize, TriangulatedJoint)> {
     let opts = RobustOptions {
         threshold_px,
         refine: true,
     };
-    (0..det.num_keypoints)
+    (0..keypoints)
         .filter_map(|j| {
             let views: Vec<(usize, Vector2<f64>)> = (0..rig.len())
-                .filter_map(|c| {
-                    observation(det, subjects, c, f, j, confidence).map(|(p, _)| (c, p))
-                })
+                .filter_map(|c| pixel(c, j).map(|p| (c, p)))
                 .collect();
             if views.len() < 2 {
                 return None;
@@ -110,10 +133,23 @@ pub fn triangulate_all(
     confidence: f64,
     threshold_px: f64,
 ) -> (Points, InlierMask, StructureReport) {
-    let (nf, nk) = (det.frames.len(), det.num_keypoints);
+    triangulate_all_in(
+        rig,
+        &SubjectObservations::gather(det, subjects, confidence),
+        threshold_px,
+    )
+}
+
+/// [`triangulate_all`] on the compact layout.
+pub fn triangulate_all_in(
+    rig: &Rig,
+    view: &SubjectObservations,
+    threshold_px: f64,
+) -> (Points, InlierMask, StructureReport) {
+    let (nf, nk) = (view.num_frames(), view.num_keypoints());
     let per_frame: Vec<Vec<(usize, TriangulatedJoint)>> = (0..nf)
         .into_par_iter()
-        .map(|f| triangulate_frame(rig, det, subjects, f, confidence, threshold_px))
+        .map(|f| triangulate_frame_in(rig, view, f, threshold_px))
         .collect();
     let mut inliers = vec![vec![vec![false; nk]; nf]; rig.len()];
     let mut report = StructureReport {
@@ -139,4 +175,24 @@ pub fn triangulate_all(
         }
     }
     (points, inliers, report)
+}
+
+/// Stage 5: the subject chosen again across views on the initial rig `rig0`, and every joint
+/// triangulated robustly (`report.structure`). Returns the inlier observations.
+pub fn stage(
+    cx: &super::pipeline::Context,
+    rig0: &Rig,
+    subject: &mut Subject,
+    report: &mut super::pipeline::CalibrationReport,
+    steps: &mut super::timing::Steps,
+) -> InlierMask {
+    // Cross-view subject selection now that a geometry exists.
+    steps.time("cross-view subject choice", |_| {
+        subject.reselect(rig0, cx.det, cx.opts.confidence)
+    });
+    let (_, inliers, structure) = steps.time("triangulation", |_| {
+        triangulate_all_in(rig0, &subject.view, cx.first_threshold_px())
+    });
+    report.structure = Some(structure);
+    inliers
 }

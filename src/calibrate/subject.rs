@@ -247,6 +247,52 @@ pub fn consistent_tracks(
     (subjects, choice)
 }
 
+
+/// Stage 1: the subject per camera and frame, tracked from the most confident person
+/// ([`track_subjects`]); where a camera holds a second person, the track of each camera that
+/// makes the views agree ([`consistent_tracks`], `report.subject_tracks`). Errors when the
+/// subject is static in every camera ([`super::pipeline::STATIC_FRACTION`],
+/// `report.subject_motion_px`).
+pub fn stage(
+    cx: &super::pipeline::Context,
+    report: &mut super::pipeline::CalibrationReport,
+    steps: &mut super::timing::Steps,
+) -> crate::Result<Vec<Vec<Option<usize>>>> {
+    let (det, tau) = (cx.det, cx.opts.confidence);
+    let mut subjects = steps.time("tracking", |_| track_subjects(det, &cx.diag, tau));
+    // Several people: the subject must be the same person in every view.
+    let second = second_tracks(det, &subjects, tau);
+    if second.iter().any(Option::is_some) {
+        let (s, chosen) = steps.time("cross-view track choice", |_| {
+            consistent_tracks(
+                det,
+                &subjects,
+                &second,
+                &|i, j| cx.sampson_threshold_px(i, j),
+                tau,
+                cx.opts.min_correspondences,
+                cx.opts.seed,
+            )
+        });
+        subjects = s;
+        report.subject_tracks = chosen;
+    }
+    report.subject_motion_px = motion_extent(det, &subjects, tau);
+    if report
+        .subject_motion_px
+        .iter()
+        .zip(&cx.diag)
+        .all(|(m, d)| *m < super::pipeline::STATIC_FRACTION * d)
+    {
+        return Err(crate::Error::Degenerate(format!(
+            "the subject is static: its keypoints move at most {:.1} px (RMS) over {} frames; a still pose gives only as many distinct points as the layout has keypoints, too few to calibrate cameras with unknown intrinsics. Record the person walking through the scene",
+            report.subject_motion_px.iter().cloned().fold(0.0, f64::max),
+            det.frames.len()
+        )));
+    }
+    Ok(subjects)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -3,7 +3,7 @@
 //! right once exchanged back. Such views are fixed, not thrown away.
 
 use crate::camera::Rig;
-use crate::io::openpose::Detections;
+use super::observations::SubjectObservations;
 use nalgebra::Vector3;
 use serde::Serialize;
 
@@ -23,39 +23,36 @@ pub struct SwapReport {
 /// Exchanges the labels of a left/right pair of the subject in one camera and frame when the
 /// reconstructed joints `points[frame][keypoint]` explain the exchanged labels much better:
 /// the summed reprojection error of the pair drops below [`SWAP_GAIN`] times its value and
-/// was above `min_error_px`. Edits `det` in place.
+/// was above `min_error_px`. Edits the subject's layout `view` in place.
 pub fn repair_swaps(
     rig: &Rig,
-    det: &mut Detections,
-    subjects: &[Vec<Option<usize>>],
+    view: &mut SubjectObservations,
     points: &[Vec<Option<Vector3<f64>>>],
     pairs: &[[usize; 2]],
-    confidence: f64,
     min_error_px: f64,
 ) -> SwapReport {
     let mut rep = SwapReport::default();
-    for (c, cam) in det.cameras.iter_mut().enumerate() {
-        let camera = &rig.cameras[c];
-        for (f, people) in cam.frames.iter_mut().enumerate() {
-            let Some(s) = subjects[c][f] else { continue };
-            let kps = &mut people[s].keypoints;
+    for (c, camera) in rig.cameras.iter().enumerate().take(view.num_cameras()) {
+        for (f, frame) in points.iter().enumerate().take(view.num_frames()) {
             for &[l, r] in pairs {
-                let (Some(pl), Some(pr)) = (points[f][l], points[f][r]) else {
+                let (Some(pl), Some(pr)) = (
+                    frame.get(l).copied().flatten(),
+                    frame.get(r).copied().flatten(),
+                ) else {
                     continue;
                 };
-                if !(kps[l].is_confident(confidence) && kps[r].is_confident(confidence)) {
+                let (Some(ol), Some(or)) = (view.pixel(c, f, l), view.pixel(c, f, r)) else {
                     continue;
-                }
+                };
                 if camera.depth(&pl) <= 0.0 || camera.depth(&pr) <= 0.0 {
                     continue;
                 }
                 rep.examined += 1;
                 let (ul, ur) = (camera.project(&pl), camera.project(&pr));
-                let (ol, or) = (kps[l].pixel(), kps[r].pixel());
                 let keep = (ul - ol).norm() + (ur - or).norm();
                 let swap = (ul - or).norm() + (ur - ol).norm();
                 if keep > min_error_px && swap < SWAP_GAIN * keep {
-                    kps.swap(l, r);
+                    view.swap(c, f, l, r);
                     rep.repaired += 1;
                 }
             }

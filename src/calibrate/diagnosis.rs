@@ -1,0 +1,243 @@
+//! The diagnoses that stop a run rather than return a wrong rig: a refined rig whose
+//! intrinsics the detections do not determine (end of stage 6), and a final rig that its own
+//! reprojection figures show to be wrong for a camera (end of stage 8).
+
+use super::observations::SubjectObservations;
+use super::pipeline::{CalibrateOptions, CalibrationReport};
+use crate::camera::Rig;
+use crate::solve::Freedom;
+use crate::{Error, Result};
+use nalgebra::Vector3;
+use serde::Serialize;
+
+/// The final reprojection figures.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct FinalReprojection {
+    /// Per camera: median reprojection error, px.
+    pub median_px: Vec<Option<f64>>,
+    /// Per camera: observations compared.
+    pub observations: Vec<usize>,
+    /// Over every observation of every camera: median, px.
+    pub overall_median_px: Option<f64>,
+}
+
+/// Reprojection of the reconstructed joints against every confident observation of the
+/// subject.
+pub fn final_reprojection(
+    rig: &Rig,
+    view: &SubjectObservations,
+    points: &[Vec<Option<Vector3<f64>>>],
+) -> FinalReprojection {
+    let mut per: Vec<Vec<f64>> = vec![Vec::new(); rig.len()];
+    for (f, frame) in points.iter().enumerate() {
+        for (j, p) in frame.iter().enumerate() {
+            let Some(p) = p else { continue };
+            for (c, errs) in per.iter_mut().enumerate() {
+                if let Some(px) = view.pixel(c, f, j) {
+                    errs.push((rig.cameras[c].project(p) - px).norm());
+                }
+            }
+        }
+    }
+    FinalReprojection {
+        observations: per.iter().map(Vec::len).collect(),
+        overall_median_px: crate::check::median(&mut per.concat()),
+        median_px: per
+            .into_iter()
+            .map(|mut v| crate::check::median(&mut v))
+            .collect(),
+    }
+}
+
+
+/// A camera whose final median reprojection error exceeds this fraction of its image
+/// diagonal is not calibrated: the rig is wrong for it, whatever the other cameras show. On
+/// the Pose2Sim demo every camera ends below 0.4% (4 to 8 px of 2200).
+pub const MAX_CAMERA_REPROJECTION_FRACTION: f64 = 0.03;
+
+/// A camera whose final median reprojection error exceeds this many times the median of the
+/// other cameras' (and 1% of its image diagonal) disagrees with the rest of the rig.
+pub const MAX_CAMERA_REPROJECTION_RATIO: f64 = 4.0;
+
+/// A camera whose last bundle-adjustment round kept fewer than this fraction of its
+/// confident observations of the reconstructed joints fits only the few that agree with a
+/// wrong pose. On the Pose2Sim demo every camera keeps over 80%; on the demo with every third
+/// frame of cam1 and every fourth of cam4 deleted, cam3 kept 35 of 990 while its median
+/// against all of them was 693 px.
+pub const MIN_CAMERA_KEPT_FRACTION: f64 = 0.25;
+
+/// The diagnosis of a final rig that its own figures show to be wrong for a camera: a median
+/// reprojection error far above the image's scale or the other cameras', or a bundle
+/// adjustment that kept only a small share of the camera's observations (`kept[c]`, against
+/// `fr.observations[c]`). `None` when every camera is consistent with its detections.
+pub fn bad_camera(
+    fr: &FinalReprojection,
+    kept: &[usize],
+    diag: &[f64],
+    names: &[String],
+) -> Option<Error> {
+    let medians: Vec<Option<f64>> = fr.median_px.clone();
+    for (c, m) in medians.iter().enumerate() {
+        let Some(m) = *m else { continue };
+        let mut others: Vec<f64> = medians
+            .iter()
+            .enumerate()
+            .filter(|&(k, _)| k != c)
+            .filter_map(|(_, v)| *v)
+            .collect();
+        let others = crate::check::median(&mut others);
+        let kept_fraction = kept
+            .get(c)
+            .map(|&k| k as f64 / fr.observations[c].max(1) as f64);
+        let far = m > MAX_CAMERA_REPROJECTION_FRACTION * diag[c]
+            || others.is_some_and(|o| m > MAX_CAMERA_REPROJECTION_RATIO * o && m > 0.01 * diag[c]);
+        let starved = kept_fraction.is_some_and(|f| f < MIN_CAMERA_KEPT_FRACTION);
+        if far || starved {
+            return Some(Error::Degenerate(format!(
+                "camera {}: the final rig is wrong for it: its median reprojection error over {} confident detections of the subject is {m:.1} px ({}), and the bundle adjustment kept {} of them ({:.0}%); the other cameras agree with their detections. Check that this camera's frames are synchronized with the others' and show the same person; --seed changes the random samples of the pairwise geometry",
+                names.get(c).map_or_else(|| c.to_string(), String::clone),
+                fr.observations[c],
+                others.map_or_else(
+                    || "no other camera to compare".to_string(),
+                    |o| format!("the other cameras' median is {o:.1} px")
+                ),
+                kept.get(c).copied().unwrap_or(0),
+                100.0 * kept_fraction.unwrap_or(0.0),
+            )));
+        }
+    }
+    None
+}
+
+
+
+/// A focal length whose profile uncertainty (one σ, percent) exceeds this is not determined by
+/// the detections: a diagnosis. The Pose2Sim demo's are 0.9-1.3%; the 20-frame cut of the
+/// synthetic Human3.6M scene has 7-117%, with a rig 42° off.
+pub const MAX_FOCAL_SIGMA_PCT: f64 = 20.0;
+
+/// Per-camera focal lengths within this ratio of each other, with one image size, make
+/// `calibrate` suggest one focal length for the rig. The Pose2Sim demo's four identical cameras
+/// come out 9% apart (the reference's agree within 0.5%).
+pub const SIMILAR_FOCAL_RATIO: f64 = 1.15;
+
+/// A free principal point that ends farther than this fraction of the larger image side from
+/// the image centre is a diagnosis (lenses put it within a few percent). On the Pose2Sim
+/// demo, `--principal-point shared` drove it 820 px off, with a rig 45° wrong.
+pub const MAX_PRINCIPAL_POINT_OFFSET: f64 = 0.1;
+
+
+/// The checks of the refined rig (end of stage 6): focal lengths out of the plausible range,
+/// a free principal point far from the image centre, or a focal length that the profile of the
+/// cost hardly constrains (`report.focal_uncertainty`) are diagnoses; cameras of one image size
+/// whose focal lengths came out close draw a hint (`report.hints`). `frames` is the number of
+/// frames, for the messages.
+pub fn check_refined(
+    rig: &Rig,
+    opts: &CalibrateOptions,
+    frames: usize,
+    report: &mut CalibrationReport,
+) -> Result<()> {
+    let sizes = &opts.image_sizes;
+    // Focal lengths that ran out of the plausible range mean the data do not determine the
+    // intrinsics (too few frames, too little motion): a diagnosis, not a rig.
+    for (c, cam) in rig.cameras.iter().enumerate() {
+        let side = sizes[c][0].max(sizes[c][1]);
+        let f = cam.intrinsics.fx;
+        if !(f >= super::intrinsics::FOCAL_RANGE.0 * side
+            && f <= super::intrinsics::FOCAL_RANGE.1 * side)
+        {
+            return Err(Error::Degenerate(format!(
+                "camera {}: the bundle adjustment drove its focal length to {f:.0} px, outside {:.0}-{:.0} px: the detections ({frames} frames) do not determine the intrinsics; record more motion or give --focal-px",
+                report.cameras[c],
+                super::intrinsics::FOCAL_RANGE.0 * side,
+                super::intrinsics::FOCAL_RANGE.1 * side,
+            )));
+        }
+    }
+    // A free principal point that wandered far from the image centre was not determined by the
+    // detections (the cost moves little as it trades against the rotation): a diagnosis.
+    if opts.principal_point != Freedom::Fixed && opts.intrinsics.is_none() {
+        for (c, cam) in rig.cameras.iter().enumerate() {
+            let side = sizes[c][0].max(sizes[c][1]);
+            let off = ((cam.intrinsics.cx - sizes[c][0] / 2.0).powi(2)
+                + (cam.intrinsics.cy - sizes[c][1] / 2.0).powi(2))
+            .sqrt();
+            if off > MAX_PRINCIPAL_POINT_OFFSET * side {
+                return Err(Error::Degenerate(format!(
+                    "camera {}: the bundle adjustment moved its principal point to ({:.0}, {:.0}) px, {off:.0} px from the image centre (more than {:.0}% of the image side): the detections do not determine it; keep it fixed (the default) or give --principal-point-px",
+                    report.cameras[c],
+                    cam.intrinsics.cx,
+                    cam.intrinsics.cy,
+                    100.0 * MAX_PRINCIPAL_POINT_OFFSET
+                )));
+            }
+        }
+    }
+    // A focal length that the cost hardly constrains is a guess, and so is the rig built on it.
+    if let Some(u) = report
+        .focal_uncertainty
+        .iter()
+        .filter(|u| u.sigma_pct > MAX_FOCAL_SIGMA_PCT)
+        .max_by(|a, b| a.sigma_pct.total_cmp(&b.sigma_pct))
+    {
+        return Err(Error::Degenerate(format!(
+            "camera {}: the detections ({frames} frames) do not determine its focal length: {:.0} px ± {:.0}% (the profile of the bundle-adjustment cost; above {MAX_FOCAL_SIGMA_PCT}% the rig is a guess); record more motion or give --focal-px",
+            u.camera, u.focal_px, u.sigma_pct
+        )));
+    }
+    // Cameras of one image size whose focal lengths came out close are likely one model.
+    if opts.focal == Freedom::PerCamera && opts.intrinsics.is_none() && opts.focal_px.is_none() {
+        let f: Vec<f64> = rig.cameras.iter().map(|c| c.intrinsics.fx).collect();
+        let (lo, hi) = f
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(a, b), &v| (a.min(v), b.max(v)));
+        if sizes.iter().all(|s| *s == sizes[0]) && hi <= SIMILAR_FOCAL_RATIO * lo {
+            report.hints.push(format!(
+                "the cameras share one image size and their focal lengths agree within {:.0}%: if they are one model at one zoom, --focal shared (CalibrateOptions::focal) estimates one focal length for the rig, which the detections determine better (on the Pose2Sim demo it took the median relative rotation error from 1.66° to 1.30°)",
+                100.0 * (hi / lo - 1.0)
+            ));
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The figures of the run that wrote a rig 25° off as `ok` (issue 14: the demo with frames
+    /// missing in cam1 and cam4, before the cost refused non-positive focal lengths), and of
+    /// the demo's own run.
+    #[test]
+    fn a_final_rig_that_its_own_figures_show_wrong_is_diagnosed() {
+        let names: Vec<String> = (1..=4).map(|c| format!("cam{c}")).collect();
+        let diag = vec![(1088.0f64.powi(2) + 1920.0f64.powi(2)).sqrt(); 4];
+        let wrong = FinalReprojection {
+            median_px: vec![Some(3.29), Some(4.60), Some(692.6), Some(4.94)],
+            observations: vec![1162, 1164, 990, 1032],
+            overall_median_px: Some(6.1),
+        };
+        let e = bad_camera(&wrong, &[1038, 1144, 35, 860], &diag, &names)
+            .expect("cam3 is wrong")
+            .to_string();
+        assert!(e.contains("camera cam3") && e.contains("692.6 px"), "{e}");
+        // The same medians, but cam3 kept its observations: still far from the others.
+        assert!(bad_camera(&wrong, &[1038, 1144, 900, 860], &diag, &names).is_some());
+        // A camera that kept 3.5% of its observations, even where its median looks fine.
+        let starved = FinalReprojection {
+            median_px: vec![Some(3.3), Some(4.6), Some(5.0), Some(4.9)],
+            ..wrong.clone()
+        };
+        let e = bad_camera(&starved, &[1038, 1144, 35, 860], &diag, &names)
+            .expect("starved")
+            .to_string();
+        assert!(e.contains("camera cam3") && e.contains("(4%)"), "{e}");
+        let demo = FinalReprojection {
+            median_px: vec![Some(4.47), Some(5.51), Some(6.68), Some(5.22)],
+            observations: vec![2361, 2427, 2086, 2111],
+            overall_median_px: Some(5.3),
+        };
+        assert!(bad_camera(&demo, &[2223, 2147, 1618, 1856], &diag, &names).is_none());
+    }
+}

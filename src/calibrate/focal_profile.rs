@@ -1,0 +1,96 @@
+//! A sub-step of stage 6: how well the bundle adjustment determines each focal length, from the
+//! profile of its cost ([`focal_profile`]).
+
+use crate::camera::Rig;
+use crate::solve::{Freedom, RefineOptions, refine};
+use serde::Serialize;
+
+/// The profile uncertainty of one focal length.
+#[derive(Clone, Debug, Serialize)]
+pub struct FocalUncertainty {
+    /// Camera name.
+    pub camera: String,
+    /// The refined focal length, px.
+    pub focal_px: f64,
+    /// `σ_f` from the profile curvature, px.
+    pub sigma_px: f64,
+    /// `σ_f / f`, percent.
+    pub sigma_pct: f64,
+}
+
+/// Step of the focal profile, as a fraction of the focal length.
+const PROFILE_STEP: f64 = 0.03;
+
+/// The profile of the bundle-adjustment cost in each camera's focal length: the focal is set
+/// to `f (1 ± 3%)` with every focal held, everything else re-optimized, and the curvature `k`
+/// of the profile cost gives `σ_f² = σ̂² / k`, with `σ̂² = 2 C / (m - n)` the residual variance
+/// (`C` the cost at the optimum, `m` residuals, `n` parameters). Unlike the curvature with
+/// everything else held, the profile counts the trade of focal length against depth. With a
+/// focal length shared by the rig (`ropts`' focal [`Freedom::Shared`]) the one parameter is
+/// profiled, every camera's focal scaled together (two solves instead of two per camera), and
+/// each camera reports its share of it (the same relative σ). `on_solve` is called after each
+/// solve (`1 + 2 × cameras` of them, `3` with a shared focal length).
+pub fn focal_profile(
+    rig: &Rig,
+    detections: &crate::solve::Detections,
+    ropts: &RefineOptions,
+    on_solve: &mut dyn FnMut(),
+) -> Vec<FocalUncertainty> {
+    let shared = ropts.problem.intrinsics.focal == Freedom::Shared;
+    let mut fixed = ropts.clone();
+    fixed.problem.intrinsics.focal = Freedom::Fixed;
+    fixed.outlier_thresholds_px.clear();
+    let on_solve = std::cell::RefCell::new(on_solve);
+    let cost = |r: &Rig| {
+        let out = refine(r, detections, &fixed).ok().map(|x| x.report);
+        (on_solve.borrow_mut())();
+        out
+    };
+    let Some(base) = cost(rig) else {
+        return Vec::new();
+    };
+    let Some(last) = base.rounds.last() else {
+        return Vec::new();
+    };
+    let m = 2 * last.observations;
+    let n = 3 * last.points + 6 * rig.len();
+    if m <= n {
+        return Vec::new();
+    }
+    let var = 2.0 * base.final_cost / (m - n) as f64;
+    // The relative σ of the focal lengths of `cameras`, scaled together.
+    let profile = |cameras: &[usize]| -> Option<f64> {
+        let at = |s: f64| {
+            let mut r = rig.clone();
+            for &c in cameras {
+                r.cameras[c].intrinsics.fx *= 1.0 + s;
+                r.cameras[c].intrinsics.fy *= 1.0 + s;
+            }
+            cost(&r).map(|x| x.final_cost)
+        };
+        let (plus, minus) = (at(PROFILE_STEP)?, at(-PROFILE_STEP)?);
+        // The cost's curvature in the relative focal change.
+        let k = (plus - 2.0 * base.final_cost + minus) / (PROFILE_STEP * PROFILE_STEP);
+        Some(if k > 0.0 {
+            (var / k).sqrt()
+        } else {
+            f64::INFINITY
+        })
+    };
+    let every: Vec<usize> = (0..rig.len()).collect();
+    let common = if shared { profile(&every) } else { None };
+    every
+        .iter()
+        .filter_map(|&c| {
+            let f = rig.cameras[c].intrinsics.fx;
+            let rel = if shared { common? } else { profile(&[c])? };
+            Some(FocalUncertainty {
+                camera: rig.cameras[c].name.clone(),
+                focal_px: f,
+                sigma_px: rel * f,
+                sigma_pct: 100.0 * rel,
+            })
+        })
+        .collect()
+}
+

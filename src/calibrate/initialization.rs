@@ -1,0 +1,226 @@
+//! Stage 4: the initial rig, from the pairs' `F` and the focal lengths ([`super::initial_rig`]),
+//! with a common field of view searched and every candidate scored by how well its rig
+//! explains all views at once ([`multiview_score`]); and, when given, a candidate rig from
+//! elsewhere scored the same way ([`InitializationReport`]).
+
+use super::intrinsics::FirstIntrinsics;
+use super::observations::SubjectObservations;
+use super::pairwise::Correspondences;
+use super::pipeline::{CalibrationReport, Context};
+use super::structure::triangulate_frame_in;
+use super::timing::Steps;
+use super::{InitialRigReport, initial_rig};
+use crate::camera::{Camera, Intrinsics, Rig};
+use crate::{Error, Result};
+use rayon::prelude::*;
+use serde::Serialize;
+
+/// Which initial rig started the bundle adjustment, when another candidate was given.
+#[derive(Clone, Debug, Serialize)]
+pub struct InitializationReport {
+    /// `classical` or the candidate's name (`ttr`).
+    pub chosen: String,
+    /// The classical rig's multi-view score (median reprojection px), `None` when stage 4
+    /// found no classical rig.
+    pub classical_score_px: Option<f64>,
+    /// The candidate's score, `None` when its joints do not triangulate in three views.
+    pub candidate_score_px: Option<f64>,
+    /// Why, in words.
+    pub reason: String,
+}
+
+
+/// A field-of-view search whose candidates' scores (the median multi-view reprojection error)
+/// all lie within this ratio of each other has not determined the field of view. On a
+/// two-camera ring (`gcpose synth --rig ring:2`) they span 1.2723 to 1.2738 px (0.12%), and the
+/// rig built on its pick was 15° off; on the Pose2Sim demo they span 16 to 28 px.
+pub const FLAT_SEARCH_RATIO: f64 = 0.02;
+
+/// The field-of-view search's candidates: this many focal lengths, `FOV_RANGE.0` to
+/// `FOV_RANGE.1` times each camera's larger image side, evenly spaced in the logarithm.
+pub const FOV_STEPS: usize = 14;
+
+/// The range of the field-of-view search, in focal lengths per larger image side.
+pub const FOV_RANGE: (f64, f64) = (0.4, 2.5);
+
+/// At most this many frames, evenly spaced, score a candidate rig of the field-of-view search
+/// ([`multiview_score`]): a median over 300 frames of 17 to 25 joints seen by three or more
+/// cameras is one over thousands of observations, and a long take (2700 frames) then costs
+/// no more to score than a short one.
+pub const SCORE_FRAMES: usize = 300;
+
+/// How well a rig explains all views at once: the median reprojection error (px) of the
+/// joints that three or more cameras see (both cameras of a stereo pair), triangulated
+/// robustly, over at most [`SCORE_FRAMES`] evenly spaced frames (`None` without such joints).
+pub fn multiview_score(rig: &Rig, view: &SubjectObservations, thr: f64) -> Option<f64> {
+    let nf = view.num_frames();
+    // Three views over-determine a joint more than two; a stereo pair has only two.
+    let min_views = 3.min(rig.len());
+    let frames: Vec<usize> = (0..nf).step_by(nf.div_ceil(SCORE_FRAMES).max(1)).collect();
+    let mut errs: Vec<f64> = frames
+        .into_par_iter()
+        .flat_map_iter(|f| {
+            triangulate_frame_in(rig, view, f, thr)
+                .into_iter()
+                .filter_map(move |(j, t)| {
+                    let p = t.point?;
+                    (t.views.len() >= min_views).then(|| {
+                        t.views
+                            .into_iter()
+                            .filter_map(move |(c, inlier)| {
+                                let px = view.pixel(c, f, j)?;
+                                let e = (rig.cameras[c].project(&p) - px).norm();
+                                Some(if inlier { e } else { e.max(thr) })
+                            })
+                            .collect::<Vec<_>>()
+                    })
+                })
+                .flatten()
+        })
+        .collect();
+    if errs.is_empty() {
+        return None;
+    }
+    errs.sort_by(f64::total_cmp);
+    Some(errs[errs.len() / 2])
+}
+
+/// Stage 4. The focal lengths from two-view geometry are fragile on human keypoints
+/// (Bougnoux's formula scatters by tens of percent), so unless focal lengths were given a
+/// common field of view is also searched ([`FOV_STEPS`] candidates over [`FOV_RANGE`]); the
+/// candidate whose rig has the lowest [`multiview_score`] wins. Errors when the search is flat
+/// (the detections do not determine the field of view) or no candidate yields a rig.
+pub fn stage(
+    cx: &Context,
+    view: &SubjectObservations,
+    first: &FirstIntrinsics,
+    corr: &[Correspondences],
+    report: &mut CalibrationReport,
+    steps: &mut Steps,
+) -> Result<Rig> {
+    let (n, sizes, thr0) = (cx.num_cameras(), cx.sizes(), cx.first_threshold_px());
+    let centres = &first.centres;
+    let search = first.given.iter().all(Option::is_none);
+    steps.expect(1 + if search { FOV_STEPS } else { 0 });
+    let rig_for = |scale: Option<f64>| -> Option<(Rig, InitialRigReport, f64)> {
+        let k: Vec<Intrinsics> = match scale {
+            None => first.intrinsics.clone(),
+            Some(s) => (0..n)
+                .map(|c| {
+                    Intrinsics::new(s * sizes[c][0].max(sizes[c][1]), centres[c].x, centres[c].y)
+                })
+                .collect(),
+        };
+        let (rig, rep) = initial_rig(&report.cameras, sizes, &k, &report.pairs, corr).ok()?;
+        let score = multiview_score(&rig, view, thr0)?;
+        Some((rig, rep, score))
+    };
+    let mut best = steps.time("rig from the two-view focal lengths", |s| {
+        let b = rig_for(None);
+        s.advance();
+        b
+    });
+    let mut searched = Vec::new();
+    if search {
+        steps.time("field-of-view search", |s| {
+            let (lo, hi) = FOV_RANGE;
+            for k in 0..FOV_STEPS {
+                let f = lo * (hi / lo).powf(k as f64 / (FOV_STEPS - 1) as f64);
+                if let Some(cand) = rig_for(Some(f)) {
+                    searched.push([f, cand.2]);
+                    if best.as_ref().is_none_or(|b| cand.2 < b.2) {
+                        best = Some(cand);
+                    }
+                }
+                s.advance();
+            }
+        });
+    }
+    // A search whose every candidate explains the views equally has found nothing: the
+    // detections do not determine the field of view (two cameras whose optical axes meet, as a
+    // stereo pair aimed at one subject does, cannot; nor can a degenerate motion), and any rig
+    // built on a focal length picked from it is a guess that the focal profile does not flag.
+    let span = |s: &[[f64; 2]]| {
+        s.iter().fold((f64::INFINITY, 0.0f64), |(a, b), s| {
+            (a.min(s[1]), b.max(s[1]))
+        })
+    };
+    let flat = searched.len() >= 3 && {
+        let (lo, hi) = span(&searched);
+        hi <= (1.0 + FLAT_SEARCH_RATIO) * lo
+    };
+    report.focal_search = searched;
+    if flat {
+        let (lo, hi) = span(&report.focal_search);
+        return Err(Error::Degenerate(format!(
+            "the detections do not determine the field of view: every focal length from 0.4 to 2.5 times the image side explains the views equally (median reprojection {lo:.3} to {hi:.3} px){}; give --focal-px or --intrinsics",
+            if n == 2 {
+                ": two cameras whose optical axes meet, as a stereo pair aimed at one subject, cannot determine a focal length from their epipolar geometry"
+            } else {
+                ""
+            }
+        )));
+    }
+    if let Some((name, cand)) = &cx.opts.initial_candidate {
+        let score = steps.time("candidate rig", |_| multiview_score(cand, view, thr0));
+        let classical = best.as_ref().map(|b| b.2);
+        let wins = match (score, classical) {
+            (Some(s), Some(c)) => s < c,
+            (Some(_), None) => true,
+            (None, _) => false,
+        };
+        let reason = match (score, classical) {
+            (Some(s), Some(c)) => format!(
+                "median multi-view reprojection {s:.2} px ({name}) against {c:.2} px (classical)"
+            ),
+            (Some(s), None) => format!("no classical rig; {name} scores {s:.2} px"),
+            (None, _) => format!("the {name} rig triangulates no joint in three views"),
+        };
+        report.initialization = Some(InitializationReport {
+            chosen: if wins {
+                name.clone()
+            } else {
+                "classical".into()
+            },
+            classical_score_px: classical,
+            candidate_score_px: score,
+            reason,
+        });
+        if wins {
+            // The candidate, named as the detections' cameras; the classical stage-4 report
+            // stays as a record of what it found.
+            report.initial_rig = best.take().map(|b| b.1);
+            return Ok(Rig::new(
+                cand.cameras
+                    .iter()
+                    .zip(&report.cameras)
+                    .map(|(c, n)| Camera {
+                        name: n.clone(),
+                        ..c.clone()
+                    })
+                    .collect(),
+            ));
+        }
+    }
+    let Some((rig0, rig_report, _)) = best else {
+        return Err(
+            initial_rig(&report.cameras, sizes, &first.intrinsics, &report.pairs, corr)
+                .err()
+                .unwrap_or_else(|| {
+                    Error::Degenerate(
+                        "no focal length gave a rig whose joints triangulate in three or more views (both views of a stereo pair)"
+                            .into(),
+                    )
+                }),
+        );
+    };
+    if !rig_report.rotation_averaging.tight {
+        report.warnings.push(format!(
+            "the rotation-averaging relaxation is not tight (dual certificate λ_min = {:.2e}, gap up to {:.2e}): the relative rotations disagree",
+            rig_report.rotation_averaging.certificate_min_eigenvalue,
+            rig_report.rotation_averaging.duality_gap
+        ));
+    }
+    report.initial_rig = Some(rig_report);
+    Ok(rig0)
+}
