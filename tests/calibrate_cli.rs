@@ -58,6 +58,57 @@ fn demo() -> &'static (tempfile::TempDir, gcpose::eval::RigErrors) {
     })
 }
 
+/// `report.json`'s `timing`: the eight stages in order, whose times add up to the run's total
+/// within 5% (what lies outside them is the option checks), each stage's sub-steps within its
+/// time, and the peak memory with what it measures.
+#[test]
+fn demo_report_times_every_stage_and_the_stages_add_up_to_the_total() {
+    let (dir, _) = demo();
+    let r = report(dir.path());
+    let t = &r["timing"];
+    let stages = t["stages"].as_array().expect("stages");
+    let names: Vec<&str> = stages.iter().filter_map(|s| s["name"].as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "subjects",
+            "pairwise",
+            "intrinsics",
+            "initial rig",
+            "structure",
+            "refinement",
+            "world frame",
+            "motion"
+        ]
+    );
+    let total = t["total_s"].as_f64().expect("total");
+    assert!(total > 0.0 && (total - r["time_s"].as_f64().expect("time")).abs() < 1e-9);
+    let staged: f64 = stages.iter().filter_map(|s| s["seconds"].as_f64()).sum();
+    assert!(
+        staged <= total && staged >= 0.95 * total,
+        "stages {staged} s of {total} s"
+    );
+    for s in stages {
+        let inner: f64 = s["steps"]
+            .as_array()
+            .expect("steps")
+            .iter()
+            .filter_map(|x| x["seconds"].as_f64())
+            .sum();
+        assert!(inner <= s["seconds"].as_f64().expect("seconds") + 1e-9, "{s}");
+    }
+    let steps: Vec<&str> = stages
+        .iter()
+        .flat_map(|s| s["steps"].as_array().expect("steps"))
+        .filter_map(|x| x["name"].as_str())
+        .collect();
+    for want in ["field-of-view search", "pass 1", "pass 2", "final pass", "focal profile", "swap repair"] {
+        assert!(steps.contains(&want), "{want} not in {steps:?}");
+    }
+    assert!(t["peak_memory_mb"].as_f64().is_some_and(|m| m > 1.0), "{t}");
+    assert!(t["memory_measure"].as_str().is_some_and(|m| m.contains("VmHWM")));
+}
+
 #[test]
 fn demo_camera_centres_within_five_percent_of_the_rig_diameter() {
     let (_, e) = demo();

@@ -3,6 +3,7 @@
 
 use crate::camera::Rig;
 use crate::solve::{Freedom, RefineOptions, refine};
+use rayon::prelude::*;
 use serde::Serialize;
 
 /// The profile uncertainty of one focal length.
@@ -28,25 +29,24 @@ const PROFILE_STEP: f64 = 0.03;
 /// everything else held, the profile counts the trade of focal length against depth. With a
 /// focal length shared by the rig (`ropts`' focal [`Freedom::Shared`]) the one parameter is
 /// profiled, every camera's focal scaled together (two solves instead of two per camera), and
-/// each camera reports its share of it (the same relative σ). `on_solve` is called after each
-/// solve (`1 + 2 × cameras` of them, `3` with a shared focal length).
+/// each camera reports its share of it (the same relative σ). The cameras' solves are
+/// independent and run in parallel, as many cameras at a time as rayon has threads;
+/// `on_solves(k)` is called as each batch of `k` solves ends (`1 + 2 × cameras` solves in all,
+/// `3` with a shared focal length).
 pub fn focal_profile(
     rig: &Rig,
     detections: &crate::solve::Detections,
     ropts: &RefineOptions,
-    on_solve: &mut dyn FnMut(),
+    on_solves: &mut dyn FnMut(usize),
 ) -> Vec<FocalUncertainty> {
     let shared = ropts.problem.intrinsics.focal == Freedom::Shared;
     let mut fixed = ropts.clone();
     fixed.problem.intrinsics.focal = Freedom::Fixed;
     fixed.outlier_thresholds_px.clear();
-    let on_solve = std::cell::RefCell::new(on_solve);
-    let cost = |r: &Rig| {
-        let out = refine(r, detections, &fixed).ok().map(|x| x.report);
-        (on_solve.borrow_mut())();
-        out
-    };
-    let Some(base) = cost(rig) else {
+    let cost = |r: &Rig| refine(r, detections, &fixed).ok().map(|x| x.report);
+    let base = cost(rig);
+    on_solves(1);
+    let Some(base) = base else {
         return Vec::new();
     };
     let Some(last) = base.rounds.last() else {
@@ -68,7 +68,8 @@ pub fn focal_profile(
             }
             cost(&r).map(|x| x.final_cost)
         };
-        let (plus, minus) = (at(PROFILE_STEP)?, at(-PROFILE_STEP)?);
+        let (plus, minus) = rayon::join(|| at(PROFILE_STEP), || at(-PROFILE_STEP));
+        let (plus, minus) = (plus?, minus?);
         // The cost's curvature in the relative focal change.
         let k = (plus - 2.0 * base.final_cost + minus) / (PROFILE_STEP * PROFILE_STEP);
         Some(if k > 0.0 {
@@ -78,12 +79,24 @@ pub fn focal_profile(
         })
     };
     let every: Vec<usize> = (0..rig.len()).collect();
-    let common = if shared { profile(&every) } else { None };
+    let rel: Vec<Option<f64>> = if shared {
+        let common = profile(&every);
+        on_solves(2);
+        vec![common; every.len()]
+    } else {
+        let mut rel = Vec::with_capacity(every.len());
+        for batch in every.chunks(rayon::current_num_threads().max(1)) {
+            rel.par_extend(batch.par_iter().map(|&c| profile(&[c])));
+            on_solves(2 * batch.len());
+        }
+        rel
+    };
     every
         .iter()
-        .filter_map(|&c| {
+        .zip(rel)
+        .filter_map(|(&c, rel)| {
             let f = rig.cameras[c].intrinsics.fx;
-            let rel = if shared { common? } else { profile(&[c])? };
+            let rel = rel?;
             Some(FocalUncertainty {
                 camera: rig.cameras[c].name.clone(),
                 focal_px: f,

@@ -124,15 +124,22 @@ pub fn stage(
     if search {
         steps.time("field-of-view search", |s| {
             let (lo, hi) = FOV_RANGE;
-            for k in 0..FOV_STEPS {
-                let f = lo * (hi / lo).powf(k as f64 / (FOV_STEPS - 1) as f64);
-                if let Some(cand) = rig_for(Some(f)) {
-                    searched.push([f, cand.2]);
-                    if best.as_ref().is_none_or(|b| cand.2 < b.2) {
-                        best = Some(cand);
+            let scales: Vec<f64> = (0..FOV_STEPS)
+                .map(|k| lo * (hi / lo).powf(k as f64 / (FOV_STEPS - 1) as f64))
+                .collect();
+            // The candidates are independent: as many at a time as rayon has threads, then
+            // taken in order (the first of equal scores wins, as in a sequential search).
+            for batch in scales.chunks(rayon::current_num_threads().max(1)) {
+                let rigs: Vec<_> = batch.par_iter().map(|&f| (f, rig_for(Some(f)))).collect();
+                for (f, cand) in rigs {
+                    if let Some(cand) = cand {
+                        searched.push([f, cand.2]);
+                        if best.as_ref().is_none_or(|b| cand.2 < b.2) {
+                            best = Some(cand);
+                        }
                     }
+                    s.advance();
                 }
-                s.advance();
             }
         });
     }

@@ -255,8 +255,10 @@ pub fn stage(
         };
         steps.expect(solves);
         report.focal_uncertainty = steps.time("focal profile", |s| {
-            focal_profile(&refined.rig, &profile_detections, &profile_opts, &mut || {
-                s.advance()
+            focal_profile(&refined.rig, &profile_detections, &profile_opts, &mut |k| {
+                for _ in 0..k {
+                    s.advance();
+                }
             })
         });
     }

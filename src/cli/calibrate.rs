@@ -3,8 +3,9 @@
 use super::staging::{Replacing, output_error};
 use super::{Failure, say};
 use gcpose::calibrate::pipeline::{
-    CalibrateOptions, CalibrationReport, MotionPass, Smoothness, calibrate_with_progress,
+    CalibrateOptions, CalibrationReport, MotionPass, Smoothness, calibrate_observed,
 };
+use gcpose::calibrate::timing::{Progress, StageTime};
 use gcpose::calibrate::temporal::Temporal;
 use gcpose::calibrate::world_frame::BodyModel;
 use gcpose::figure::{FigureOptions, Skeleton, rig_svg};
@@ -250,6 +251,89 @@ fn principal_points_inside(
     Ok(())
 }
 
+/// A stage that runs longer than this shows a progress bar (on a terminal).
+const BAR_AFTER_S: f64 = 1.0;
+
+/// The stages on stderr: a line as each starts; on a terminal, a progress bar with an ETA for
+/// a stage that counts its work and runs longer than [`BAR_AFTER_S`]; nothing with `--quiet`.
+struct StageProgress {
+    quiet: bool,
+    terminal: bool,
+    started: std::time::Instant,
+    bar: Option<indicatif::ProgressBar>,
+}
+
+impl StageProgress {
+    fn new(quiet: bool) -> Self {
+        use std::io::IsTerminal;
+        Self {
+            quiet,
+            terminal: std::io::stderr().is_terminal(),
+            started: std::time::Instant::now(),
+            bar: None,
+        }
+    }
+
+    fn line(&self, msg: &str) {
+        let line = format!("gcpose calibrate: {msg}");
+        match &self.bar {
+            Some(b) => b.suspend(|| say(&line)),
+            None => say(&line),
+        }
+    }
+
+    fn clear(&mut self) {
+        if let Some(b) = self.bar.take() {
+            b.finish_and_clear();
+        }
+    }
+}
+
+impl Progress for StageProgress {
+    fn stage(&mut self, stage: usize, of: usize, what: &str) {
+        self.clear();
+        self.started = std::time::Instant::now();
+        if !self.quiet {
+            self.line(&format!("[{stage}/{of}] {what}"));
+        }
+    }
+
+    fn note(&mut self, what: &str) {
+        if !self.quiet {
+            self.line(what);
+        }
+    }
+
+    fn advance(&mut self, done: usize, total: usize) {
+        if self.quiet || !self.terminal || total == 0 {
+            return;
+        }
+        if self.bar.is_none() && self.started.elapsed().as_secs_f64() > BAR_AFTER_S {
+            let bar = indicatif::ProgressBar::new(total as u64);
+            if let Ok(style) = indicatif::ProgressStyle::with_template(
+                "gcpose calibrate: {bar:30} {pos}/{len} {elapsed} elapsed, ETA {eta}",
+            ) {
+                bar.set_style(style);
+            }
+            self.bar = Some(bar);
+        }
+        if let Some(b) = &self.bar {
+            b.set_length(total as u64);
+            b.set_position(done as u64);
+        }
+    }
+
+    fn finished(&mut self, _time: &StageTime) {
+        self.clear();
+    }
+}
+
+impl Drop for StageProgress {
+    fn drop(&mut self) {
+        self.clear();
+    }
+}
+
 #[derive(Serialize)]
 struct ReportFile<'a> {
     keypoints: String,
@@ -460,11 +544,9 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
     // The new files are staged and replace the old ones only when this run succeeds.
     let staging = Replacing::new(&args.out)?;
     let quiet = args.quiet;
-    let result = calibrate_with_progress(&det, &opts, &mut |msg| {
-        if !quiet {
-            say(&format!("gcpose calibrate: {msg}"));
-        }
-    });
+    let mut progress = StageProgress::new(quiet);
+    let result = calibrate_observed(&det, &opts, &mut progress);
+    drop(progress);
     let file = |name: &str| args.out.join(name);
     match result {
         Ok(cal) => {
@@ -527,6 +609,10 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
                 for h in &cal.report.hints {
                     say(&format!("gcpose calibrate: hint: {h}"));
                 }
+                say(&format!(
+                    "gcpose calibrate: time {}",
+                    cal.report.timing.summary()
+                ));
             }
             Ok(())
         }
