@@ -1,8 +1,8 @@
 //! `calibrate_scale/SCENE`: the whole `calibrate` pipeline on `gcpose synth` scenes of growing
 //! size, each with its accuracy against the true rig and the report's time per stage printed
-//! first. The cheap scenes run by default (`dome4_270`: `dome:4`, CMU 131_01, COCO-17, 270
+//! first. The cheap scenes run by default (`dome4_240`: `dome:4`, CMU 131_01, COCO-17, 240
 //! frames at 30 Hz; `h36m_300`: the Human3.6M S11 rig, BODY_25B, 300 frames at 120 Hz);
-//! `GCPOSE_SCALE_BENCH=all` adds `h36m_1200` and `dome16_270` (minutes per sample on this
+//! `GCPOSE_SCALE_BENCH=all` adds `h36m_960` (the clip holds 8.3 s) and `dome16_240` (minutes per sample on this
 //! machine, so not under `cargo test --all-targets`). README "Scale" lists the commands.
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -21,12 +21,12 @@ fn bench(c: &mut Criterion) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let clip = root.join("data/mocap/cmu/131_01.bvh");
     let mut scenes: Vec<Scene> = vec![
-        ("dome4_270", "dome:4", Layout::Coco17, 270, 30),
+        ("dome4_240", "dome:4", Layout::Coco17, 240, 30),
         ("h36m_300", "h36m:S11", Layout::Body25b, 300, 120),
     ];
     if std::env::var("GCPOSE_SCALE_BENCH").is_ok_and(|v| v == "all") {
-        scenes.push(("h36m_1200", "h36m:S11", Layout::Body25b, 1200, 120));
-        scenes.push(("dome16_270", "dome:16", Layout::Coco17, 270, 30));
+        scenes.push(("h36m_960", "h36m:S11", Layout::Body25b, 960, 120));
+        scenes.push(("dome16_240", "dome:16", Layout::Coco17, 240, 30));
     }
     let work = tempfile::tempdir().expect("temp dir");
     let mut g = c.benchmark_group("calibrate_scale");

@@ -95,18 +95,72 @@ fn demo_report_times_every_stage_and_the_stages_add_up_to_the_total() {
             .iter()
             .filter_map(|x| x["seconds"].as_f64())
             .sum();
-        assert!(inner <= s["seconds"].as_f64().expect("seconds") + 1e-9, "{s}");
+        assert!(
+            inner <= s["seconds"].as_f64().expect("seconds") + 1e-9,
+            "{s}"
+        );
     }
     let steps: Vec<&str> = stages
         .iter()
         .flat_map(|s| s["steps"].as_array().expect("steps"))
         .filter_map(|x| x["name"].as_str())
         .collect();
-    for want in ["field-of-view search", "pass 1", "pass 2", "final pass", "focal profile", "swap repair"] {
+    for want in [
+        "field-of-view search",
+        "pass 1",
+        "pass 2",
+        "final pass",
+        "focal profile",
+        "swap repair",
+    ] {
         assert!(steps.contains(&want), "{want} not in {steps:?}");
     }
     assert!(t["peak_memory_mb"].as_f64().is_some_and(|m| m > 1.0), "{t}");
-    assert!(t["memory_measure"].as_str().is_some_and(|m| m.contains("VmHWM")));
+    assert!(
+        t["memory_measure"]
+            .as_str()
+            .is_some_and(|m| m.contains("VmHWM"))
+    );
+}
+
+/// `--focal-uncertainty covariance` (no solve) against the default profile of the cost (`1 + 2
+/// × cameras` solves) on the demo: the same rig, byte for byte, and every camera's focal σ
+/// within 5% of the profile's (README: 0.71, 0.95, 0.93, 0.86% against 0.68, 0.93, 0.96,
+/// 0.90%).
+#[test]
+fn demo_focal_sigma_from_the_covariance_agrees_with_the_profile() {
+    let (dir, _) = demo();
+    let fast = tempfile::tempdir().expect("temp dir");
+    let o = calibrate_with(
+        &root().join("pose"),
+        fast.path(),
+        &["--focal-uncertainty", "covariance"],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let read = |d: &Path| std::fs::read_to_string(d.join("calibration.toml")).expect("toml");
+    assert_eq!(read(dir.path()), read(fast.path()));
+    let sigmas = |d: &Path| -> Vec<f64> {
+        report(d)["focal_uncertainty"]
+            .as_array()
+            .expect("focal_uncertainty")
+            .iter()
+            .map(|u| u["sigma_pct"].as_f64().expect("sigma_pct"))
+            .collect()
+    };
+    let (profile, covariance) = (sigmas(dir.path()), sigmas(fast.path()));
+    assert_eq!(profile.len(), 4);
+    assert_eq!(covariance.len(), 4);
+    for (p, c) in profile.iter().zip(&covariance) {
+        assert!(
+            (c / p - 1.0).abs() < 0.05,
+            "{profile:?} against {covariance:?}"
+        );
+    }
+    let steps = report(fast.path())["timing"]["stages"][5]["steps"].to_string();
+    assert!(
+        steps.contains("focal covariance") && !steps.contains("focal profile"),
+        "{steps}"
+    );
 }
 
 #[test]

@@ -49,7 +49,6 @@ pub fn final_reprojection(
     }
 }
 
-
 /// A camera whose final median reprojection error exceeds this fraction of its image
 /// diagonal is not calibrated: the rig is wrong for it, whatever the other cameras show. On
 /// the Pose2Sim demo every camera ends below 0.4% (4 to 8 px of 2200).
@@ -109,8 +108,6 @@ pub fn bad_camera(
     None
 }
 
-
-
 /// A focal length whose profile uncertainty (one σ, percent) exceeds this is not determined by
 /// the detections: a diagnosis. The Pose2Sim demo's are 0.9-1.3%; the 20-frame cut of the
 /// synthetic Human3.6M scene has 7-117%, with a rig 42° off.
@@ -125,7 +122,6 @@ pub const SIMILAR_FOCAL_RATIO: f64 = 1.15;
 /// the image centre is a diagnosis (lenses put it within a few percent). On the Pose2Sim
 /// demo, `--principal-point shared` drove it 820 px off, with a rig 45° wrong.
 pub const MAX_PRINCIPAL_POINT_OFFSET: f64 = 0.1;
-
 
 /// The checks of the refined rig (end of stage 6): focal lengths out of the plausible range,
 /// a free principal point far from the image centre, or a focal length that the profile of the

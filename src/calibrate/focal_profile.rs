@@ -107,3 +107,43 @@ pub fn focal_profile(
         .collect()
 }
 
+/// How the focal lengths' uncertainty is estimated
+/// ([`CalibrateOptions::focal_uncertainty_from`](super::pipeline::CalibrateOptions)).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum FocalUncertaintyFrom {
+    /// The profile of the bundle-adjustment cost ([`focal_profile`]): `1 + 2 × cameras` more
+    /// solves. The default.
+    #[default]
+    Profile,
+    /// The marginal covariance the last refinement pass already computed
+    /// ([`focal_from_covariance`]): no solve. It holds the other parameters at their optimum
+    /// only to first order, where the profile re-optimizes them.
+    Covariance,
+}
+
+/// The focal σ of every camera of `rig` from the last refinement pass's marginal covariance
+/// (`uncertainty`, [`crate::solve::RefineReport::uncertainty`]): `σ_f` of each camera's `fx`.
+/// Empty when the covariance is missing (a singular reduced system); a camera whose `fx` has
+/// no σ there is left out.
+pub fn focal_from_covariance(
+    rig: &Rig,
+    uncertainty: Option<&crate::solve::covariance::Uncertainty>,
+) -> Vec<FocalUncertainty> {
+    let Some(u) = uncertainty else {
+        return Vec::new();
+    };
+    rig.cameras
+        .iter()
+        .zip(&u.cameras)
+        .filter_map(|(cam, cu)| {
+            let f = cam.intrinsics.fx;
+            let sigma = cu.fx_px?;
+            Some(FocalUncertainty {
+                camera: cam.name.clone(),
+                focal_px: f,
+                sigma_px: sigma,
+                sigma_pct: 100.0 * sigma / f,
+            })
+        })
+        .collect()
+}

@@ -29,7 +29,6 @@ pub struct InitializationReport {
     pub reason: String,
 }
 
-
 /// A field-of-view search whose candidates' scores (the median multi-view reprojection error)
 /// all lie within this ratio of each other has not determined the field of view. On a
 /// two-camera ring (`gcpose synth --rig ring:2`) they span 1.2723 to 1.2738 px (0.12%), and the

@@ -103,7 +103,6 @@ pub struct MotionPassReport {
     pub time_s: f64,
 }
 
-
 /// The motion pass ([`MotionPass`]) on `rig`, which is held (`points` are the rig's
 /// refinement's joints, for the RMS before); `None` when it has nothing to add (no body
 /// model: neither bones nor a metric scale for the smoothness).
@@ -189,7 +188,6 @@ fn rms_px(
     }
     (sum / n.max(1) as f64).sqrt()
 }
-
 
 /// Stage 8 on the settled rig: the motion pass and the temporal filter (when
 /// [`super::pipeline::CalibrateOptions::motion`] asks for them) on `points`, from the

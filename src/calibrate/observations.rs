@@ -38,7 +38,9 @@ impl SubjectObservations {
                 let Some(s) = subjects.get(c).and_then(|s| s.get(f)).copied().flatten() else {
                     continue;
                 };
-                let Some(person) = people.get(s) else { continue };
+                let Some(person) = people.get(s) else {
+                    continue;
+                };
                 for (j, k) in person.keypoints.iter().enumerate().take(keypoints) {
                     // A confidence above the threshold (>= 0) is above 0 too, so that 0 can
                     // stand for "absent".
@@ -134,7 +136,6 @@ impl SubjectObservations {
     }
 }
 
-
 /// The subject (`subjects[camera][frame]`, an index into that frame's people) and its compact
 /// layout, kept in step: the layout is gathered again only when the choice of subject changes.
 #[derive(Clone, Debug)]
@@ -203,7 +204,10 @@ mod tests {
         };
         let subjects = vec![vec![Some(0), None], vec![Some(1), Some(0)]];
         let v = SubjectObservations::gather(&det, &subjects, 0.3);
-        assert_eq!(v.get(0, 0, 0), Some((Vector2::new(1.0, 2.0), 0.9f32 as f64)));
+        assert_eq!(
+            v.get(0, 0, 0),
+            Some((Vector2::new(1.0, 2.0), 0.9f32 as f64))
+        );
         assert_eq!(v.get(0, 0, 1), None);
         assert_eq!(v.get(0, 1, 0), None);
         assert_eq!(v.pixel(1, 0, 1), Some(Vector2::new(7.25, 8.5)));

@@ -3,6 +3,7 @@
 //! [`CalibrationReport`] and its time ([`Timing`]), and the diagnoses that stop a run rather
 //! than return a wrong rig.
 
+use super::InitialRigReport;
 use super::initialization;
 use super::intrinsics::{self, FocalEstimate};
 use super::motion;
@@ -13,7 +14,6 @@ use super::structure::{self, StructureReport};
 use super::subject;
 use super::timing::{Lines, Progress, StageTime, Steps, Timing, peak_memory_mb, run_stage};
 use super::world_frame::{self, BodyModel, WorldFrameReport};
-use super::InitialRigReport;
 use crate::camera::{Intrinsics, Rig};
 use crate::io::openpose::Detections;
 use crate::robust::loss::Loss;
@@ -24,10 +24,9 @@ use serde::Serialize;
 
 pub use super::diagnosis::{
     FinalReprojection, MAX_CAMERA_REPROJECTION_FRACTION, MAX_CAMERA_REPROJECTION_RATIO,
-    MAX_FOCAL_SIGMA_PCT, MAX_PRINCIPAL_POINT_OFFSET, MIN_CAMERA_KEPT_FRACTION,
-    SIMILAR_FOCAL_RATIO,
+    MAX_FOCAL_SIGMA_PCT, MAX_PRINCIPAL_POINT_OFFSET, MIN_CAMERA_KEPT_FRACTION, SIMILAR_FOCAL_RATIO,
 };
-pub use super::focal_profile::FocalUncertainty;
+pub use super::focal_profile::{FocalUncertainty, FocalUncertaintyFrom};
 pub use super::gc_pass::{GC_MAX_REPROJECTION_RISE, GC_MIN_OBSERVATIONS_KEPT, GcPassReport};
 pub use super::initialization::{FLAT_SEARCH_RATIO, InitializationReport, SCORE_FRAMES};
 pub use super::motion::{MotionPass, MotionPassReport, Smoothness};
@@ -113,6 +112,10 @@ pub struct CalibrateOptions {
     /// (two more solves per camera, with every focal held, so they converge in a few
     /// iterations). Default true.
     pub focal_uncertainty: bool,
+    /// How [`Self::focal_uncertainty`] is estimated: the profile of the cost (the default,
+    /// exhaustive) or the covariance the last pass already computed (no solve; on the
+    /// Pose2Sim demo within 5% of the profile's σ, see [`FocalUncertaintyFrom`]).
+    pub focal_uncertainty_from: FocalUncertaintyFrom,
     /// Seed of every random choice (RANSAC). Default 0.
     pub seed: u64,
     /// A candidate initial rig from elsewhere (`calibrate --init ttr`: the TTR's), named:
@@ -136,6 +139,7 @@ impl CalibrateOptions {
             outlier_thresholds_px: vec![30.0],
             gc: None,
             focal_uncertainty: true,
+            focal_uncertainty_from: FocalUncertaintyFrom::Profile,
             bone_length: false,
             principal_points: None,
             final_pass: Some(FinalPass::default()),
@@ -424,7 +428,9 @@ impl Run<'_> {
     ) -> std::result::Result<T, Box<CalibrationFailure>> {
         let report = &mut self.report;
         let (out, time): (Result<T>, StageTime) =
-            run_stage(self.progress, (stage, STAGES), name, what, |s| body(report, s));
+            run_stage(self.progress, (stage, STAGES), name, what, |s| {
+                body(report, s)
+            });
         self.report.timing.stages.push(time);
         out.map_err(|e| self.fail(e))
     }
@@ -516,7 +522,8 @@ pub fn calibrate_observed(
     })?;
     let what = "focal lengths from the fundamental matrices";
     let first = run.stage(3, "intrinsics", what, |r, _| Ok(intrinsics::stage(&cx, r)))?;
-    let what = "initial rig: rotation averaging (SDP), translation averaging (LUD), field-of-view search";
+    let what =
+        "initial rig: rotation averaging (SDP), translation averaging (LUD), field-of-view search";
     let rig0 = run.stage(4, "initial rig", what, |r, s| {
         initialization::stage(&cx, &subject.view, &first, &corr, r, s)
     })?;

@@ -8,7 +8,7 @@
 //! checks of the refined rig ([`super::diagnosis::check_refined`]).
 
 use super::diagnosis::check_refined;
-use super::focal_profile::focal_profile;
+use super::focal_profile::{FocalUncertaintyFrom, focal_from_covariance, focal_profile};
 use super::gc_pass::gc_pass;
 use super::observations::Subject;
 use super::pipeline::{CalibrateOptions, CalibrationReport, Context, FinalPass};
@@ -246,7 +246,11 @@ pub fn stage(
         }
     }
     drop(every);
-    if profiled {
+    if profiled && opts.focal_uncertainty_from == FocalUncertaintyFrom::Covariance {
+        report.focal_uncertainty = steps.time("focal covariance", |_| {
+            focal_from_covariance(&refined.rig, refined.report.uncertainty.as_ref())
+        });
+    } else if profiled {
         steps.note("focal uncertainty: profile of the bundle-adjustment cost");
         let solves = if ropts.problem.intrinsics.focal == Freedom::Shared {
             3
@@ -299,7 +303,9 @@ pub fn stage(
         ..
     } = refined;
     report.refinement = Some(refine_report);
-    steps.time("checks", |_| check_refined(&rig, opts, det.frames.len(), report))?;
+    steps.time("checks", |_| {
+        check_refined(&rig, opts, det.frames.len(), report)
+    })?;
     Ok(Refined {
         rig,
         points,

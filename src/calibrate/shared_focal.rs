@@ -101,7 +101,6 @@ pub fn shared_focal_test(
     })
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;

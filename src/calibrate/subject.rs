@@ -247,7 +247,6 @@ pub fn consistent_tracks(
     (subjects, choice)
 }
 
-
 /// Stage 1: the subject per camera and frame, tracked from the most confident person
 /// ([`track_subjects`]); where a camera holds a second person, the track of each camera that
 /// makes the views agree ([`consistent_tracks`], `report.subject_tracks`). Errors when the

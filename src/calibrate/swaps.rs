@@ -2,8 +2,8 @@
 //! view (a limb, or the whole body seen from behind) gives two wrong observations that look
 //! right once exchanged back. Such views are fixed, not thrown away.
 
-use crate::camera::Rig;
 use super::observations::SubjectObservations;
+use crate::camera::Rig;
 use nalgebra::Vector3;
 use serde::Serialize;
 

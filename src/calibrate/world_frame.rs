@@ -443,7 +443,6 @@ pub fn apply(sim: &Similarity, rig: &mut Rig, points: &mut [Vec<Option<Vector3<f
     }
 }
 
-
 /// Stage 7: with a body model, the similarity to metres, z up and the origin on the floor
 /// ([`estimate`]), applied to `rig` and `points` (`report.world_frame`); without one, a warning.
 /// Errors when the solution is inside out or mirrored.
@@ -472,7 +471,8 @@ pub fn stage(
     report.world_frame = Some(wf);
     if inside_out || mirrored {
         return Err(crate::Error::Degenerate(if inside_out {
-            "the solution is inside out: most joints lie behind the cameras that see them".to_string()
+            "the solution is inside out: most joints lie behind the cameras that see them"
+                .to_string()
         } else {
             "the solution is mirrored: the body's left and right are exchanged with respect to its facing direction".to_string()
         }));

@@ -5,8 +5,8 @@ use super::{Failure, say};
 use gcpose::calibrate::pipeline::{
     CalibrateOptions, CalibrationReport, MotionPass, Smoothness, calibrate_observed,
 };
-use gcpose::calibrate::timing::{Progress, StageTime};
 use gcpose::calibrate::temporal::Temporal;
+use gcpose::calibrate::timing::{Progress, StageTime};
 use gcpose::calibrate::world_frame::BodyModel;
 use gcpose::figure::{FigureOptions, Skeleton, rig_svg};
 use gcpose::io::trc::{Axes, TrcHeader, format_trc};
@@ -83,6 +83,11 @@ pub struct CalibrateArgs {
     /// σ̂ the noise the second pass measured).
     #[arg(long)]
     no_final_pass: bool,
+    /// How the focal lengths' uncertainty (`report.json` `focal_uncertainty`) is estimated:
+    /// `profile` (the cost's profile, `1 + 2 × cameras` more solves; the default) or
+    /// `covariance` (the last pass's covariance, no solve).
+    #[arg(long, default_value = "profile", value_parser = parse_focal_uncertainty)]
+    focal_uncertainty: gcpose::calibrate::pipeline::FocalUncertaintyFrom,
     /// Free the radial distortion k1 in the bundle adjustment.
     #[arg(long)]
     free_k1: bool,
@@ -123,6 +128,17 @@ pub struct CalibrateArgs {
     /// No progress on stderr.
     #[arg(long)]
     quiet: bool,
+}
+
+fn parse_focal_uncertainty(
+    s: &str,
+) -> Result<gcpose::calibrate::pipeline::FocalUncertaintyFrom, String> {
+    use gcpose::calibrate::pipeline::FocalUncertaintyFrom;
+    match s {
+        "profile" => Ok(FocalUncertaintyFrom::Profile),
+        "covariance" => Ok(FocalUncertaintyFrom::Covariance),
+        _ => Err(format!("`{s}`: expected profile or covariance")),
+    }
 }
 
 fn parse_freedom(s: &str) -> Result<gcpose::solve::Freedom, String> {
@@ -483,6 +499,7 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
     }
     opts.principal_point = args.principal_point;
     opts.focal = args.focal;
+    opts.focal_uncertainty_from = args.focal_uncertainty;
     opts.free_k1 = args.free_k1;
     if args.no_final_pass {
         opts.final_pass = None;
