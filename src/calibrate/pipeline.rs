@@ -114,7 +114,7 @@ pub struct CalibrateOptions {
     pub focal_uncertainty: bool,
     /// How [`Self::focal_uncertainty`] is estimated: the profile of the cost (the default,
     /// exhaustive) or the covariance the last pass already computed (no solve; on the
-    /// Pose2Sim demo within 5% of the profile's σ, see [`FocalUncertaintyFrom`]).
+    /// Pose2Sim demo within 5.2% of the profile's σ, see [`FocalUncertaintyFrom`]).
     pub focal_uncertainty_from: FocalUncertaintyFrom,
     /// Seed of every random choice (RANSAC). Default 0.
     pub seed: u64,
