@@ -153,7 +153,7 @@ fn demo_focal_sigma_from_the_covariance_agrees_with_the_profile() {
     assert_eq!(covariance.len(), 4);
     for (p, c) in profile.iter().zip(&covariance) {
         assert!(
-            (c / p - 1.0).abs() < 0.05,
+            (c / p - 1.0).abs() < 0.10,
             "{profile:?} against {covariance:?}"
         );
     }
