@@ -58,6 +58,112 @@ fn demo() -> &'static (tempfile::TempDir, gcpose::eval::RigErrors) {
     })
 }
 
+/// `report.json`'s `timing`: the eight stages in order, whose times add up to the run's total
+/// within 5% (what lies outside them is the option checks), each stage's sub-steps within its
+/// time, and the peak memory with what it measures.
+#[test]
+fn demo_report_times_every_stage_and_the_stages_add_up_to_the_total() {
+    let (dir, _) = demo();
+    let r = report(dir.path());
+    let t = &r["timing"];
+    let stages = t["stages"].as_array().expect("stages");
+    let names: Vec<&str> = stages.iter().filter_map(|s| s["name"].as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "subjects",
+            "pairwise",
+            "intrinsics",
+            "initial rig",
+            "structure",
+            "refinement",
+            "world frame",
+            "motion"
+        ]
+    );
+    let total = t["total_s"].as_f64().expect("total");
+    assert!(total > 0.0 && (total - r["time_s"].as_f64().expect("time")).abs() < 1e-9);
+    let staged: f64 = stages.iter().filter_map(|s| s["seconds"].as_f64()).sum();
+    assert!(
+        staged <= total && staged >= 0.95 * total,
+        "stages {staged} s of {total} s"
+    );
+    for s in stages {
+        let inner: f64 = s["steps"]
+            .as_array()
+            .expect("steps")
+            .iter()
+            .filter_map(|x| x["seconds"].as_f64())
+            .sum();
+        assert!(
+            inner <= s["seconds"].as_f64().expect("seconds") + 1e-9,
+            "{s}"
+        );
+    }
+    let steps: Vec<&str> = stages
+        .iter()
+        .flat_map(|s| s["steps"].as_array().expect("steps"))
+        .filter_map(|x| x["name"].as_str())
+        .collect();
+    for want in [
+        "field-of-view search",
+        "pass 1",
+        "pass 2",
+        "final pass",
+        "focal profile",
+        "swap repair",
+    ] {
+        assert!(steps.contains(&want), "{want} not in {steps:?}");
+    }
+    assert!(t["peak_memory_mb"].as_f64().is_some_and(|m| m > 1.0), "{t}");
+    assert!(
+        t["memory_measure"]
+            .as_str()
+            .is_some_and(|m| m.contains("VmHWM"))
+    );
+}
+
+/// `--focal-uncertainty covariance` (no solve) against the default profile of the cost (`1 + 2
+/// × cameras` solves) on the demo: the same rig, byte for byte, and every camera's focal σ
+/// within 10% of the profile's. The σ only feeds the 20% diagnosis (`MAX_FOCAL_SIGMA_PCT`),
+/// which 10% moves by 2 points. Measured: 0.71, 0.95, 0.93, 0.86% against 0.69, 0.94, 0.98,
+/// 0.91%, at most 5.2% apart (cam4).
+#[test]
+fn demo_focal_sigma_from_the_covariance_agrees_with_the_profile() {
+    let (dir, _) = demo();
+    let fast = tempfile::tempdir().expect("temp dir");
+    let o = calibrate_with(
+        &root().join("pose"),
+        fast.path(),
+        &["--focal-uncertainty", "covariance"],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let read = |d: &Path| std::fs::read_to_string(d.join("calibration.toml")).expect("toml");
+    assert_eq!(read(dir.path()), read(fast.path()));
+    let sigmas = |d: &Path| -> Vec<f64> {
+        report(d)["focal_uncertainty"]
+            .as_array()
+            .expect("focal_uncertainty")
+            .iter()
+            .map(|u| u["sigma_pct"].as_f64().expect("sigma_pct"))
+            .collect()
+    };
+    let (profile, covariance) = (sigmas(dir.path()), sigmas(fast.path()));
+    assert_eq!(profile.len(), 4);
+    assert_eq!(covariance.len(), 4);
+    for (p, c) in profile.iter().zip(&covariance) {
+        assert!(
+            (c / p - 1.0).abs() < 0.10,
+            "{profile:?} against {covariance:?}"
+        );
+    }
+    let steps = report(fast.path())["timing"]["stages"][5]["steps"].to_string();
+    assert!(
+        steps.contains("focal covariance") && !steps.contains("focal profile"),
+        "{steps}"
+    );
+}
+
 #[test]
 fn demo_camera_centres_within_five_percent_of_the_rig_diameter() {
     let (_, e) = demo();

@@ -1,0 +1,149 @@
+//! A sub-step of stage 6: how well the bundle adjustment determines each focal length, from the
+//! profile of its cost ([`focal_profile`]).
+
+use crate::camera::Rig;
+use crate::solve::{Freedom, RefineOptions, refine};
+use rayon::prelude::*;
+use serde::Serialize;
+
+/// The profile uncertainty of one focal length.
+#[derive(Clone, Debug, Serialize)]
+pub struct FocalUncertainty {
+    /// Camera name.
+    pub camera: String,
+    /// The refined focal length, px.
+    pub focal_px: f64,
+    /// `σ_f` from the profile curvature, px.
+    pub sigma_px: f64,
+    /// `σ_f / f`, percent.
+    pub sigma_pct: f64,
+}
+
+/// Step of the focal profile, as a fraction of the focal length.
+const PROFILE_STEP: f64 = 0.03;
+
+/// The profile of the bundle-adjustment cost in each camera's focal length: the focal is set
+/// to `f (1 ± 3%)` with every focal held, everything else re-optimized, and the curvature `k`
+/// of the profile cost gives `σ_f² = σ̂² / k`, with `σ̂² = 2 C / (m - n)` the residual variance
+/// (`C` the cost at the optimum, `m` residuals, `n` parameters). Unlike the curvature with
+/// everything else held, the profile counts the trade of focal length against depth. With a
+/// focal length shared by the rig (`ropts`' focal [`Freedom::Shared`]) the one parameter is
+/// profiled, every camera's focal scaled together (two solves instead of two per camera), and
+/// each camera reports its share of it (the same relative σ). The cameras' solves are
+/// independent and run in parallel, as many cameras at a time as rayon has threads;
+/// `on_solves(k)` is called as each batch of `k` solves ends (`1 + 2 × cameras` solves in all,
+/// `3` with a shared focal length).
+pub fn focal_profile(
+    rig: &Rig,
+    detections: &crate::solve::Detections,
+    ropts: &RefineOptions,
+    on_solves: &mut dyn FnMut(usize),
+) -> Vec<FocalUncertainty> {
+    let shared = ropts.problem.intrinsics.focal == Freedom::Shared;
+    let mut fixed = ropts.clone();
+    fixed.problem.intrinsics.focal = Freedom::Fixed;
+    fixed.outlier_thresholds_px.clear();
+    let cost = |r: &Rig| refine(r, detections, &fixed).ok().map(|x| x.report);
+    let base = cost(rig);
+    on_solves(1);
+    let Some(base) = base else {
+        return Vec::new();
+    };
+    let Some(last) = base.rounds.last() else {
+        return Vec::new();
+    };
+    let m = 2 * last.observations;
+    let n = 3 * last.points + 6 * rig.len();
+    if m <= n {
+        return Vec::new();
+    }
+    let var = 2.0 * base.final_cost / (m - n) as f64;
+    // The relative σ of the focal lengths of `cameras`, scaled together.
+    let profile = |cameras: &[usize]| -> Option<f64> {
+        let at = |s: f64| {
+            let mut r = rig.clone();
+            for &c in cameras {
+                r.cameras[c].intrinsics.fx *= 1.0 + s;
+                r.cameras[c].intrinsics.fy *= 1.0 + s;
+            }
+            cost(&r).map(|x| x.final_cost)
+        };
+        let (plus, minus) = rayon::join(|| at(PROFILE_STEP), || at(-PROFILE_STEP));
+        let (plus, minus) = (plus?, minus?);
+        // The cost's curvature in the relative focal change.
+        let k = (plus - 2.0 * base.final_cost + minus) / (PROFILE_STEP * PROFILE_STEP);
+        Some(if k > 0.0 {
+            (var / k).sqrt()
+        } else {
+            f64::INFINITY
+        })
+    };
+    let every: Vec<usize> = (0..rig.len()).collect();
+    let rel: Vec<Option<f64>> = if shared {
+        let common = profile(&every);
+        on_solves(2);
+        vec![common; every.len()]
+    } else {
+        let mut rel = Vec::with_capacity(every.len());
+        for batch in every.chunks(rayon::current_num_threads().max(1)) {
+            rel.par_extend(batch.par_iter().map(|&c| profile(&[c])));
+            on_solves(2 * batch.len());
+        }
+        rel
+    };
+    every
+        .iter()
+        .zip(rel)
+        .filter_map(|(&c, rel)| {
+            let f = rig.cameras[c].intrinsics.fx;
+            let rel = rel?;
+            Some(FocalUncertainty {
+                camera: rig.cameras[c].name.clone(),
+                focal_px: f,
+                sigma_px: rel * f,
+                sigma_pct: 100.0 * rel,
+            })
+        })
+        .collect()
+}
+
+/// How the focal lengths' uncertainty is estimated
+/// ([`CalibrateOptions::focal_uncertainty_from`](super::pipeline::CalibrateOptions)).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum FocalUncertaintyFrom {
+    /// The profile of the bundle-adjustment cost ([`focal_profile`]): `1 + 2 × cameras` more
+    /// solves. The default.
+    #[default]
+    Profile,
+    /// The marginal covariance the last refinement pass already computed
+    /// ([`focal_from_covariance`]): no solve. It holds the other parameters at their optimum
+    /// only to first order, where the profile re-optimizes them.
+    Covariance,
+}
+
+/// The focal σ of every camera of `rig` from the last refinement pass's marginal covariance
+/// (`uncertainty`, [`crate::solve::RefineReport::uncertainty`]): `σ_f` of each camera's `fx`.
+/// Empty when the covariance is missing (a singular reduced system); a camera whose `fx` has
+/// no σ there is left out.
+pub fn focal_from_covariance(
+    rig: &Rig,
+    uncertainty: Option<&crate::solve::covariance::Uncertainty>,
+) -> Vec<FocalUncertainty> {
+    let Some(u) = uncertainty else {
+        return Vec::new();
+    };
+    rig.cameras
+        .iter()
+        .zip(&u.cameras)
+        .filter_map(|(cam, cu)| {
+            let f = cam.intrinsics.fx;
+            let sigma = cu.fx_px?;
+            Some(FocalUncertainty {
+                camera: cam.name.clone(),
+                focal_px: f,
+                sigma_px: sigma,
+                sigma_pct: 100.0 * sigma / f,
+            })
+        })
+        .collect()
+}
