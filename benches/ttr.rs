@@ -71,7 +71,7 @@ fn bench(c: &mut Criterion) {
                 let px: Vec<Vector2<f64>> =
                     obs.iter().map(|o| Vector2::new(o[j][0], o[j][1])).collect();
                 let w: Vec<f64> = obs.iter().map(|o| o[j][2]).collect();
-                found += algebraic::triangulate(&cams, &px, &w, 0.0).is_some() as usize;
+                found += algebraic::triangulate_weighted(&cams, &px, &w, 0.0).is_ok() as usize;
             }
             black_box(found)
         })

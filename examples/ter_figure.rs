@@ -35,7 +35,7 @@ type Points = Vec<Vec<Option<Vector3<f64>>>>;
 
 fn motion_pass(
     rig: &Rig,
-    detections: &gcpose::solve::Detections,
+    detections: &gcpose::solve::DetectionGrid,
     fps: f64,
 ) -> gcpose::Result<Points> {
     let body = BodyModel::for_layout(Layout::H36m17, None)
@@ -88,7 +88,7 @@ fn main() -> gcpose::Result<()> {
         let scene = src.scene(i)?;
         let seq = triangulate_scene(&scene, &TriangulationOptions::default());
         // [camera][frame][joint]
-        let det: gcpose::solve::Detections = (0..scene.rig.len())
+        let det: gcpose::solve::DetectionGrid = (0..scene.rig.len())
             .map(|c| {
                 scene
                     .detections

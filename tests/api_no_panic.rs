@@ -251,7 +251,7 @@ proptest! {
         n in 1usize..4,
     ) {
         let rig = ring(n);
-        let det: gcpose::solve::Detections = grid
+        let det: gcpose::solve::DetectionGrid = grid
             .iter()
             .map(|c| {
                 c.iter()

@@ -412,7 +412,7 @@ fn bone_lengths_from_the_true_rig_keep_the_focal_lengths() {
 }
 
 /// The detections as the solver takes them, `[camera][frame][joint]`, above confidence 0.3.
-fn solver_detections(s: &Scene) -> gcpose::solve::Detections {
+fn solver_detections(s: &Scene) -> gcpose::solve::DetectionGrid {
     (0..s.truth.len())
         .map(|c| {
             s.views

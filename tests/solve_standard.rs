@@ -6,7 +6,7 @@ use gcpose::camera::Rig;
 use gcpose::eval::Similarity;
 use gcpose::eval::{compare_rigs, mpjpe};
 use gcpose::robust::loss::Loss;
-use gcpose::solve::synthetic::{Detections, Scene, SceneSpec, perturb_rig};
+use gcpose::solve::synthetic::{DetectionGrid, Scene, SceneSpec, perturb_rig};
 use gcpose::solve::{
     BoneLengthOptions, CameraResidualFamily, FamilyOptions, Freedom, Gauge, LinearSolver, Problem,
     ProblemOptions, RefineOptions, ReprojectionOptions, SampsonFamily, SampsonPair,
@@ -134,7 +134,11 @@ fn gauge_holds_and_rig_error_vanishes_without_noise() {
     );
 }
 
-fn with_outliers(det: &Detections, rng: &mut ChaCha8Rng, fraction: f64) -> (Detections, usize) {
+fn with_outliers(
+    det: &DetectionGrid,
+    rng: &mut ChaCha8Rng,
+    fraction: f64,
+) -> (DetectionGrid, usize) {
     let mut out = det.clone();
     let mut n = 0;
     for cam in out.iter_mut() {
@@ -449,7 +453,7 @@ fn bad_input_is_an_error_naming_the_culprit() {
     let (scene, start) = perturbed(&spec, 17);
     let o = RefineOptions::default();
     // No observations at all.
-    let empty: Detections = vec![vec![vec![None; 17]; 10]; 4];
+    let empty: DetectionGrid = vec![vec![vec![None; 17]; 10]; 4];
     let e = refine(&start, &empty, &o).unwrap_err().to_string();
     assert!(e.contains("no joint is seen"), "{e}");
     // A camera with no observation.
@@ -465,7 +469,7 @@ fn bad_input_is_an_error_naming_the_culprit() {
         e.contains("cam_02") && e.contains("frame 4") && e.contains("joint 7"),
         "{e}"
     );
-    // Detections for the wrong number of cameras, and frames that do not line up.
+    // DetectionGrid for the wrong number of cameras, and frames that do not line up.
     let e = refine(&start, &scene.detections[..3], &o)
         .unwrap_err()
         .to_string();

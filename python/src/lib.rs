@@ -781,7 +781,7 @@ fn refine<'py>(
     let refined = py
         .detach(|| {
             let subjects = gcpose::check::select_subjects(&rig, &det, confidence)?;
-            let input: gcpose::solve::Detections = det
+            let input: gcpose::solve::DetectionGrid = det
                 .cameras
                 .iter()
                 .zip(&subjects)

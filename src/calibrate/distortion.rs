@@ -14,7 +14,7 @@
 //! values are the ones the geometry is fitted to.
 
 use crate::camera::Rig;
-use crate::solve::{Detections, Freedom, RefineOptions, Refinement, refine};
+use crate::solve::{DetectionGrid, Freedom, RefineOptions, Refinement, refine};
 use serde::Serialize;
 
 /// Which radial terms the bundle adjustment estimates.
@@ -110,7 +110,7 @@ pub struct DistortionReport {
 pub fn settle(
     mode: DistortionMode,
     settled: &Refinement,
-    detections: &Detections,
+    detections: &DetectionGrid,
     ropts: &RefineOptions,
 ) -> (DistortionReport, Option<Refinement>, Vec<String>) {
     // `auto`: k1 freed once, from the settled rig; a failed solve keeps the settled rig.

@@ -35,7 +35,7 @@ const PROFILE_STEP: f64 = 0.03;
 /// `3` with a shared focal length).
 pub fn focal_profile(
     rig: &Rig,
-    detections: &crate::solve::Detections,
+    detections: &crate::solve::DetectionGrid,
     ropts: &RefineOptions,
     on_solves: &mut dyn FnMut(usize),
 ) -> Vec<FocalUncertainty> {

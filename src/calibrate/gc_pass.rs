@@ -38,7 +38,7 @@ pub struct GcPassReport {
 /// of them stay reconstructed. Errs (in words) when its solve fails.
 pub fn gc_pass(
     refined: &Refinement,
-    every: &crate::solve::Detections,
+    every: &crate::solve::DetectionGrid,
     view: &SubjectObservations,
     last: &RefineOptions,
     gc: &GcOptions,

@@ -109,7 +109,7 @@ pub struct MotionPassReport {
 pub fn motion_pass(
     rig: &Rig,
     points: &Points,
-    detections: &crate::solve::Detections,
+    detections: &crate::solve::DetectionGrid,
     ropts: &RefineOptions,
     pass: &MotionPass,
     body: Option<&BodyModel>,
@@ -173,7 +173,7 @@ pub fn motion_pass(
 fn rms_px(
     rig: &Rig,
     points: &[Vec<Option<Vector3<f64>>>],
-    detections: &crate::solve::Detections,
+    detections: &crate::solve::DetectionGrid,
 ) -> f64 {
     let (mut sum, mut n) = (0.0, 0usize);
     for (frames, cam) in detections.iter().zip(&rig.cameras) {
@@ -199,7 +199,7 @@ pub fn stage(
     rig: &Rig,
     mut points: Points,
     view: &SubjectObservations,
-    (detections, ropts): (&crate::solve::Detections, &RefineOptions),
+    (detections, ropts): (&crate::solve::DetectionGrid, &RefineOptions),
     report: &mut CalibrationReport,
     steps: &mut Steps,
 ) -> Result<Points> {

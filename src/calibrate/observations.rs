@@ -107,7 +107,7 @@ impl SubjectObservations {
 
     /// The bundle adjustment's input `[camera][frame][keypoint]`: every observation, or only
     /// the inliers (`inliers[c][f][j]`) when given.
-    pub fn to_refine_input(&self, inliers: Option<&InlierMask>) -> crate::solve::Detections {
+    pub fn to_refine_input(&self, inliers: Option<&InlierMask>) -> crate::solve::DetectionGrid {
         (0..self.cameras)
             .map(|c| {
                 (0..self.frames)

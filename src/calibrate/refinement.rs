@@ -40,7 +40,7 @@ pub struct Refined {
     /// Its joints `[frame][keypoint]`.
     pub points: Points,
     /// The observations the last pass kept (the focal profile's and the motion pass's input).
-    pub inliers: crate::solve::Detections,
+    pub inliers: crate::solve::DetectionGrid,
     /// The options of that pass.
     pub options: RefineOptions,
 }
@@ -101,7 +101,7 @@ fn share_focal(rig: &mut Rig, sizes: &[[f64; 2]]) {
 /// over 1.1774. `None` when no camera has a median.
 fn final_pass(
     refined: &Refinement,
-    every: &crate::solve::Detections,
+    every: &crate::solve::DetectionGrid,
     ropts: &RefineOptions,
     fp: &FinalPass,
 ) -> Option<Result<(Refinement, RefineOptions, FinalPassReport)>> {

@@ -58,7 +58,7 @@ fn chi2_999(dof: usize) -> f64 {
 /// `detections`; `None` when a solve fails or there are too few residuals.
 pub fn shared_focal_test(
     rig: &Rig,
-    detections: &crate::solve::Detections,
+    detections: &crate::solve::DetectionGrid,
     ropts: &RefineOptions,
 ) -> Option<SharedFocalTest> {
     let mut shared = ropts.clone();

@@ -9,7 +9,7 @@ use gcpose::io::trc::{Axes, TrcHeader, format_trc};
 use gcpose::io::{calibration, openpose, points3d};
 use gcpose::layout::Layout;
 use gcpose::robust::loss::Loss;
-use gcpose::solve::{Detections, Freedom, IntrinsicsOptions, RefineOptions, refine};
+use gcpose::solve::{DetectionGrid, Freedom, IntrinsicsOptions, RefineOptions, refine};
 use nalgebra::Vector2;
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -264,7 +264,7 @@ pub fn run(args: &RefineArgs) -> Result<(), Failure> {
     )?;
     let subjects = select_subjects(&rig, &detections, args.confidence)?;
     let joints = layout.num_keypoints();
-    let input: Detections = detections
+    let input: DetectionGrid = detections
         .cameras
         .iter()
         .zip(&subjects)

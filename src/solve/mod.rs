@@ -67,5 +67,5 @@ pub use options::{
     ProblemOptions, RefineOptions, ReprojectionOptions, SmoothnessOptions, SolverOptions,
 };
 pub use problem::{Observation, PointBlock, Problem, State};
-pub use refine::{CameraStats, Detection, Detections, RefineReport, Refinement, Round, refine};
+pub use refine::{CameraStats, Detection, DetectionGrid, RefineReport, Refinement, Round, refine};
 pub use sampson::{SampsonFamily, SampsonPair};

@@ -297,7 +297,7 @@ pub struct RefineOptions {
     /// again, for each threshold in turn (px, decreasing, e.g. `[15, 10, 6, 4]`). Default
     /// empty (one solve, nothing dropped).
     pub outlier_thresholds_px: Vec<f64>,
-    /// Detections with a confidence at or below this are ignored. Default 0.
+    /// DetectionGrid with a confidence at or below this are ignored. Default 0.
     pub min_confidence: f64,
     /// A 3D joint is estimated only where at least this many cameras see it. Default 2.
     pub min_views: usize,

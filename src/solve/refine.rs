@@ -18,7 +18,7 @@ fn triangulate(views: &[(&crate::camera::Camera, Vector2<f64>, f64)]) -> Option<
     let cams: Vec<&crate::camera::Camera> = views.iter().map(|v| v.0).collect();
     let px: Vec<Vector2<f64>> = views.iter().map(|v| v.1).collect();
     let w: Vec<f64> = views.iter().map(|v| v.2).collect();
-    let x = crate::triangulation::algebraic::triangulate(&cams, &px, &w, 0.0)?;
+    let x = crate::triangulation::algebraic::triangulate_weighted(&cams, &px, &w, 0.0).ok()?;
     cams.iter().all(|c| c.depth(&x) > 0.0).then_some(x)
 }
 
@@ -83,8 +83,8 @@ pub struct RefineReport {
 /// A detection: the pixel (distorted, as in the image) and its confidence.
 pub type Detection = (Vector2<f64>, f64);
 
-/// Detections indexed `[camera][frame][joint]`.
-pub type Detections = Vec<Vec<Vec<Option<Detection>>>>;
+/// Detections indexed `[camera][frame][joint]` (the solver's input grid; [`crate::io::openpose::Detections`] is the reader's).
+pub type DetectionGrid = Vec<Vec<Vec<Option<Detection>>>>;
 
 /// The result of [`refine`].
 #[derive(Clone, Debug)]
@@ -98,7 +98,7 @@ pub struct Refinement {
     /// The detections the last round used, indexed as the input (`[camera][frame][joint]`):
     /// the input's, less those at or below `min_confidence`, those of joints seen by fewer
     /// than `min_views` cameras, and the outliers the rounds dropped.
-    pub inliers: Detections,
+    pub inliers: DetectionGrid,
     /// The report.
     pub report: RefineReport,
 }
@@ -319,7 +319,7 @@ pub fn refine(
     }
     let (problem, state, index) =
         last.ok_or_else(|| Error::Degenerate("no solve was run".into()))?;
-    let mut inliers: Detections = vec![vec![vec![None; joints]; frames]; rig.len()];
+    let mut inliers: DetectionGrid = vec![vec![vec![None; joints]; frames]; rig.len()];
     for (i, &k) in index.iter().enumerate() {
         let (f, j) = ids[k];
         for o in problem.observations(i) {

@@ -54,7 +54,7 @@ const BONES: [[usize; 2]; 18] = [
     [10, 18],
 ];
 
-pub use super::refine::Detections;
+pub use super::refine::DetectionGrid;
 
 /// What to generate.
 #[derive(Clone, Copy, Debug)]
@@ -113,7 +113,7 @@ pub struct Scene {
     /// True joints, `[frame][joint]`.
     pub points: Vec<Vec<Vector3<f64>>>,
     /// Noisy detections (confidence 1; joints outside the image or behind a camera missing).
-    pub detections: Detections,
+    pub detections: DetectionGrid,
     /// Bones among the generated joints.
     pub bones: Vec<[usize; 2]>,
 }

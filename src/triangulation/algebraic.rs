@@ -60,18 +60,6 @@ pub fn triangulate_weighted(
     dlt::triangulate_dlt(&ps, &xs, Some(&ws))
 }
 
-/// [`triangulate_weighted`] as an `Option` (the reason dropped). Transitional: kept while
-/// `solve::refine`'s initial joints call it by this name.
-#[doc(hidden)]
-pub fn triangulate(
-    cameras: &[&Camera],
-    pixels: &[Vector2<f64>],
-    confidences: &[f64],
-    min_confidence: f64,
-) -> Option<Vector3<f64>> {
-    triangulate_weighted(cameras, pixels, confidences, min_confidence).ok()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -51,7 +51,7 @@ pub struct Init {
     /// Per pair, the correspondences.
     pub corr: Vec<Correspondences>,
     /// The inlier observations of the robust triangulation on the rig, `[camera][frame][joint]`.
-    pub detections: gcpose::solve::Detections,
+    pub detections: gcpose::solve::DetectionGrid,
     /// The robust triangulation's joints.
     pub points: Points,
     /// Wall time, seconds.
@@ -75,7 +75,7 @@ fn threshold(scene: &Scene) -> f64 {
 
 /// The subject's confident observations `[camera][frame][joint]`, only the inliers when a mask
 /// is given.
-pub fn gather(scene: &Scene, inliers: Option<&[Vec<Vec<bool>>]>) -> gcpose::solve::Detections {
+pub fn gather(scene: &Scene, inliers: Option<&[Vec<Vec<bool>>]>) -> gcpose::solve::DetectionGrid {
     let subj = subjects(scene);
     let det = &scene.det;
     (0..det.num_cameras())
