@@ -318,6 +318,38 @@ pub fn select_subjects(
     select_in(rig, detections, threshold, None)
 }
 
+/// The chosen subjects' keypoints as the solver's input grid `[camera][frame][joint]`: the
+/// keypoints of `subjects[camera][frame]` with a positive confidence, `None` elsewhere (no
+/// subject, no such keypoint, or confidence 0). `subjects` as [`select_subjects`] returns it.
+pub fn subject_grid(
+    detections: &Detections,
+    subjects: &[Vec<Option<usize>>],
+) -> crate::solve::DetectionGrid {
+    let joints = detections.num_keypoints;
+    detections
+        .cameras
+        .iter()
+        .zip(subjects)
+        .map(|(cam, chosen)| {
+            cam.frames
+                .iter()
+                .zip(chosen)
+                .map(|(people, p)| {
+                    let mut out = vec![None; joints];
+                    if let Some(person) = p.and_then(|p| people.get(p)) {
+                        for (o, k) in out.iter_mut().zip(&person.keypoints) {
+                            if k.confidence > 0.0 {
+                                *o = Some((Vector2::new(k.x, k.y), k.confidence));
+                            }
+                        }
+                    }
+                    out
+                })
+                .collect()
+        })
+        .collect()
+}
+
 /// [`select_subjects`], with each frame's candidates scored against the subjects `current`
 /// holds in the other cameras instead of their most confident people (which, with two people
 /// in view, can be the other person). A camera with no current subject in a frame falls back

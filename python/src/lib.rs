@@ -781,28 +781,7 @@ fn refine<'py>(
     let refined = py
         .detach(|| {
             let subjects = gcpose::check::select_subjects(&rig, &det, confidence)?;
-            let input: gcpose::solve::DetectionGrid = det
-                .cameras
-                .iter()
-                .zip(&subjects)
-                .map(|(cam, chosen)| {
-                    cam.frames
-                        .iter()
-                        .zip(chosen)
-                        .map(|(people, p)| {
-                            let mut out = vec![None; joints];
-                            if let Some(person) = p.and_then(|p| people.get(p)) {
-                                for (o, k) in out.iter_mut().zip(&person.keypoints) {
-                                    if k.confidence > 0.0 {
-                                        *o = Some((Vector2::new(k.x, k.y), k.confidence));
-                                    }
-                                }
-                            }
-                            out
-                        })
-                        .collect()
-                })
-                .collect();
+            let input = gcpose::check::subject_grid(&det, &subjects);
             gcpose::solve::refine(&rig, &input, &options)
         })
         .map_err(py_err)?;

@@ -4,13 +4,12 @@
 
 use super::staging::{Staging, output_error};
 use super::{Failure, emit_after, say};
-use gcpose::check::{CheckOptions, CheckReport, check, select_subjects};
+use gcpose::check::{CheckOptions, CheckReport, check, select_subjects, subject_grid};
 use gcpose::io::trc::{Axes, TrcHeader, format_trc};
 use gcpose::io::{calibration, openpose, points3d};
 use gcpose::layout::Layout;
 use gcpose::robust::loss::Loss;
-use gcpose::solve::{DetectionGrid, Freedom, IntrinsicsOptions, RefineOptions, refine};
-use nalgebra::Vector2;
+use gcpose::solve::{Freedom, IntrinsicsOptions, RefineOptions, refine};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -263,29 +262,7 @@ pub fn run(args: &RefineArgs) -> Result<(), Failure> {
         ),
     )?;
     let subjects = select_subjects(&rig, &detections, args.confidence)?;
-    let joints = layout.num_keypoints();
-    let input: DetectionGrid = detections
-        .cameras
-        .iter()
-        .zip(&subjects)
-        .map(|(cam, chosen)| {
-            cam.frames
-                .iter()
-                .zip(chosen)
-                .map(|(people, p)| {
-                    let mut out = vec![None; joints];
-                    if let Some(person) = p.and_then(|p| people.get(p)) {
-                        for (o, k) in out.iter_mut().zip(&person.keypoints) {
-                            if k.confidence > 0.0 {
-                                *o = Some((Vector2::new(k.x, k.y), k.confidence));
-                            }
-                        }
-                    }
-                    out
-                })
-                .collect()
-        })
-        .collect();
+    let input = subject_grid(&detections, &subjects);
     let before = check(&rig, &detections, &check_options)?;
     let refined = refine(&rig, &input, &options)?;
     let after = check(&refined.rig, &detections, &check_options)?;
