@@ -36,13 +36,14 @@ def test_demo_calibration_matches_the_cli(demo_cli, demo_py):
 
 
 def _numbers(a, b, path=""):
-    """Every number of two JSON values, pairwise (times left out: they differ between runs)."""
+    """Every number of two JSON values, pairwise (times left out: they differ between runs; so
+    does the whole `timing` object, whose stage seconds and peak memory are of the process)."""
     if isinstance(a, dict):
         assert set(a) >= set(b) - {"keypoints", "layout", "image_sizes"}, path
         for k in b:
             if k in ("keypoints", "layout", "image_sizes") and path == "":
                 continue
-            if k.endswith("time_s"):
+            if k.endswith("time_s") or (k == "timing" and path == ""):
                 continue
             yield from _numbers(a[k], b[k], f"{path}.{k}")
     elif isinstance(a, list):
