@@ -5,7 +5,6 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use gcpose::calibrate::pipeline::{CalibrateOptions, calibrate};
-use gcpose::calibrate::world_frame::BodyModel;
 use gcpose::eval::compare_rigs;
 use gcpose::io::{calibration, openpose};
 use gcpose::layout::Layout;
@@ -17,8 +16,8 @@ fn bench(c: &mut Criterion) {
     let reference =
         calibration::read(&root.join("calibration/Calib_qualisys.toml")).expect("reference");
     let det = openpose::read_folder(&root.join("pose"), Some(Layout::Body25b)).expect("demo");
-    let mut opts = CalibrateOptions::new(vec![[1088.0, 1920.0]; det.num_cameras()]);
-    opts.body = BodyModel::for_layout(Layout::Body25b, None);
+    let opts =
+        CalibrateOptions::for_layout(Layout::Body25b, vec![[1088.0, 1920.0]; det.num_cameras()]);
     // The default, and one focal length for the rig with bone-length constancy (the demo's
     // cameras are one model).
     let mut shared = opts.clone();

@@ -7,7 +7,6 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use gcpose::calibrate::pipeline::{CalibrateOptions, calibrate};
-use gcpose::calibrate::world_frame::BodyModel;
 use gcpose::eval::compare_rigs;
 use gcpose::io::{calibration, openpose};
 use gcpose::layout::Layout;
@@ -48,8 +47,10 @@ fn bench(c: &mut Criterion) {
         );
         let truth = calibration::read(&dir.join("calibration.toml")).expect("true rig");
         let det = openpose::read_folder(&dir.join("pose"), Some(layout)).expect("detections");
-        let mut opts = CalibrateOptions::new(truth.cameras.iter().map(|c| c.image_size).collect());
-        opts.body = BodyModel::for_layout(layout, None);
+        let opts = CalibrateOptions::for_layout(
+            layout,
+            truth.cameras.iter().map(|c| c.image_size).collect(),
+        );
         let cal = calibrate(&det, &opts).expect("calibrates");
         let e = compare_rigs(&cal.rig, &truth).expect("same size");
         println!(

@@ -384,6 +384,21 @@ fn select_in(
 /// module documentation for every figure). Errors on invalid options, camera counts that
 /// disagree (calibration cameras and keypoint folders are matched by position, so fewer and
 /// more are both errors) or inconsistent detections; missing data is reported as `None` figures and notes, not as an error.
+///
+/// # Examples
+///
+/// `examples/readme_library.rs` (run by `tests/readme_library.rs`) calibrates the Pose2Sim
+/// demo and checks the rig on its detections:
+///
+/// ```no_run
+/// use gcpose::prelude::*;
+/// # fn main() -> Result<(), Box<dyn std::error::Error>> {
+/// let det = read_folder("data/pose2sim-demo/pose".as_ref(), Some(Layout::Body25b))?;
+/// let rig = gcpose::io::calibration::read("calibration.toml".as_ref())?;
+/// let report = check(&rig, &det, &CheckOptions::default())?;
+/// println!("median reprojection {:?} px", report.median_reprojection_px);
+/// # Ok(()) }
+/// ```
 pub fn check(rig: &Rig, detections: &Detections, options: &CheckOptions) -> Result<CheckReport> {
     options.validate()?;
     check_shapes(rig, detections)?;

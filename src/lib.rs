@@ -96,6 +96,27 @@
 //!
 //! [`prelude`] gathers the names a caller uses most, and [`nalgebra`] is re-exported, so a
 //! caller need not pin the same nalgebra version: `use gcpose::nalgebra::Vector2;`.
+//!
+//! ## Where the examples are
+//!
+//! The entry points carry runnable `# Examples` (`cargo test --doc`; with the feature `argmin`
+//! for its adapter). Every module's use, in a tested program:
+//! - reading, `F`, triangulation, bundle adjustment, calibration and GB residuals in one
+//!   pipeline: `examples/sfm_pipeline.rs` (run by `tests/sfm_pipeline_example.rs`);
+//! - [`calibrate`] and [`check`] on the Pose2Sim demo: `examples/readme_library.rs` (run by
+//!   `tests/readme_library.rs`); on synthetic rigs against their truth:
+//!   `tests/calibrate_synthetic.rs`;
+//! - [`solve`]: `tests/solve_standard.rs` (the 4-camera problem), `tests/solve_gc.rs` (the GB
+//!   families), `tests/solve_ceres_fixture.rs` (against Ceres), `examples/solve_scale.rs`;
+//!   `solve::argmin_adapter`: its unit tests and `benches/argmin.rs`;
+//! - [`global`], [`geometry`], [`triangulation`] and [`robust`] as the calibration's stages
+//!   use them (`src/calibrate/`), with their unit tests beside them; [`numdiff`] in every
+//!   Jacobian test (`tests/solve_gc.rs`);
+//! - [`io`], [`layout`], [`motion`], [`datasets`], [`rigs`] and [`synth`]: `tests/reader_fuzz.rs`,
+//!   `tests/datasets.rs`, `tests/synth_noise.rs` and the command-line tests (`tests/*_cli.rs`,
+//!   one per command of README);
+//! - [`eval`]: `tests/eval_cli.rs`, `examples/calibrate_demo.rs`; [`figure`] and [`learned`]:
+//!   `examples/paper_repro/`, `examples/ter_figure.rs`, `tests/ter_weights.rs`.
 #![warn(missing_docs)]
 
 pub mod calibrate;

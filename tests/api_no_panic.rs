@@ -2,13 +2,21 @@
 //! drive `calibrate`, `check`, `refine`, the triangulators, the point refinement and the
 //! fundamental-matrix RANSAC with ragged, empty, non-finite and mismatched inputs; each
 //! asserts that the call returns (no panic, caught by `catch_unwind`) and that it returns an
-//! `Err` where the input is invalid. Three deterministic tests reproduce the three panics the
+//! `Err` where the input is invalid. The GB residuals (camera-level, normalized and the
+//! rig-level means) get the same: the same camera twice, NaN cameras and pixels, ragged and
+//! mismatched lists. Three deterministic tests reproduce the three panics the
 //! issue reports and assert the error names the camera, person or field.
 
 use gcpose::calibrate::pipeline::{CalibrateOptions, calibrate};
 use gcpose::calibrate::world_frame::BodyModel;
 use gcpose::camera::{Camera, Rig};
 use gcpose::check::{CheckOptions, check};
+use gcpose::gc::bilinear::Gb2;
+use gcpose::gc::calibrated::{PixelGb2, PixelGb3, PixelGb4};
+use gcpose::gc::corrector::mean_gb_losses;
+use gcpose::gc::quadrilinear::Gb4;
+use gcpose::gc::trilinear::Gb3;
+use gcpose::gc::view::NormalizedCamera;
 use gcpose::io::openpose::{CameraDetections, Detections, Keypoint, Person};
 use gcpose::layout::Layout;
 use gcpose::nalgebra::{Matrix3x4, Vector2, Vector3};
@@ -189,9 +197,9 @@ fn calibrate_refuses_a_body_model_of_another_layout() {
 }
 
 #[test]
-fn for_layout_sets_the_body_model_that_new_leaves_out() {
+fn for_layout_sets_the_body_model_that_without_body_leaves_out() {
     let sizes = vec![[1088.0, 1920.0]; 4];
-    assert!(CalibrateOptions::new(sizes.clone()).body.is_none());
+    assert!(CalibrateOptions::without_body(sizes.clone()).body.is_none());
     let opts = CalibrateOptions::for_layout(Layout::Body25b, sizes);
     let body = opts.body.expect("a body model");
     assert_eq!(
@@ -211,7 +219,7 @@ proptest! {
         sizes in prop::collection::vec(prop_oneof![4 => Just([1000.0, 1000.0]), 1 => Just([f64::NAN, 1.0])], 0..4),
         body in layout(),
     ) {
-        let mut opts = CalibrateOptions::new(sizes.clone());
+        let mut opts = CalibrateOptions::without_body(sizes.clone());
         opts.body = body.and_then(|l| BodyModel::for_layout(l, None));
         opts.focal_uncertainty = false;
         let out = no_panic("calibrate", || calibrate(&det, &opts));
@@ -326,6 +334,170 @@ proptest! {
         let positive = threshold > 0.0; // false for NaN
         if x1.len() != x2.len() || !finite || !positive || x1.len() < 7 {
             prop_assert!(out.is_err());
+        }
+    }
+}
+
+/// Cameras of the test ring picked by index (a repeated index is the same camera twice), the
+/// `nan`-th with a NaN focal length and, when `distorted`, every one with strong radial
+/// distortion.
+fn picked_cameras(picks: &[usize], nan: Option<usize>, distorted: bool) -> Vec<Camera> {
+    let rig = ring(4);
+    picks
+        .iter()
+        .enumerate()
+        .map(|(k, &i)| {
+            let mut c = rig.cameras[i].clone();
+            if distorted {
+                c.distortion.k1 = -0.25;
+                c.distortion.k2 = 0.1;
+            }
+            if nan == Some(k) {
+                c.intrinsics.fx = f64::NAN;
+            }
+            c
+        })
+        .collect()
+}
+
+/// The outcome a GB constructor must give the first `k` of `picks`: `Err(Degenerate)` for a
+/// camera twice, `Err` for a NaN camera, `Ok` otherwise (distinct ring cameras are generic).
+fn check_gb<T>(
+    out: &gcpose::Result<T>,
+    picks: &[usize],
+    nan: Option<usize>,
+    k: usize,
+) -> Result<(), TestCaseError> {
+    let distinct = (0..k).all(|a| (0..a).all(|b| picks[a] != picks[b]));
+    let has_nan = nan.is_some_and(|n| n < k);
+    match out {
+        Ok(_) => prop_assert!(
+            distinct && !has_nan,
+            "accepted: picks {picks:?}, NaN {nan:?}"
+        ),
+        Err(e) if !has_nan => {
+            prop_assert!(!distinct, "refused distinct cameras: {e}");
+            prop_assert!(matches!(e, gcpose::Error::Degenerate(_)), "{e}");
+        }
+        Err(_) => {}
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 128, ..ProptestConfig::default() })]
+
+    /// The camera-level GB residuals (issue 13): the same camera twice and non-finite cameras
+    /// are refused at construction, non-finite pixels at evaluation; nothing panics, and what
+    /// is accepted gives finite residuals.
+    #[test]
+    fn pixel_gb_residuals_never_panic(
+        picks in prop::collection::vec(0usize..4, 4),
+        nan in prop::option::of(0usize..4),
+        distorted in any::<bool>(),
+        pixels in prop::collection::vec((coord(), coord()), 4),
+    ) {
+        let cams = picked_cameras(&picks, nan, distorted);
+        let px: Vec<Vector2<f64>> = pixels.iter().map(|&(x, y)| Vector2::new(x, y)).collect();
+        let finite = |k: usize| px[..k].iter().all(|p| p.x.is_finite() && p.y.is_finite());
+
+        let g2 = no_panic("PixelGb2::new", || PixelGb2::new([&cams[0], &cams[1]]));
+        check_gb(&g2, &picks, nan, 2)?;
+        if let Ok(g) = g2 {
+            let r = no_panic("residual_px", || g.residual_px([&px[0], &px[1]]));
+            if !finite(2) {
+                prop_assert!(r.is_err());
+            }
+            if let Ok(r) = r {
+                prop_assert!(r.is_finite());
+            }
+        }
+        let g3 = no_panic("PixelGb3::new", || PixelGb3::new([&cams[0], &cams[1], &cams[2]]));
+        check_gb(&g3, &picks, nan, 3)?;
+        if let Ok(g) = g3 {
+            let r = no_panic("residuals_px", || g.residuals_px([&px[0], &px[1], &px[2]]));
+            if !finite(3) {
+                prop_assert!(r.is_err());
+            }
+            if let Ok(r) = r {
+                prop_assert!(r.iter().all(|v| v.is_finite()));
+            }
+        }
+        let g4 = no_panic("PixelGb4::new", || {
+            PixelGb4::new([&cams[0], &cams[1], &cams[2], &cams[3]])
+        });
+        check_gb(&g4, &picks, nan, 4)?;
+        if let Ok(g) = g4 {
+            let r = no_panic("residuals_px", || g.residuals_px([&px[0], &px[1], &px[2], &px[3]]));
+            if !finite(4) {
+                prop_assert!(r.is_err());
+            }
+            if let Ok(r) = r {
+                prop_assert!(r.iter().all(|v| v.is_finite()));
+            }
+        }
+    }
+
+    /// The normalized GB residuals ([`Gb2`], [`Gb3`], [`Gb4`] on `P̃ = N P`): the same camera
+    /// twice (rounding leaves `||F|| ~ 1e-15`, not 0) and NaN matrices are refused, at any
+    /// scale of the matrices; nothing panics.
+    #[test]
+    fn normalized_gb_residuals_refuse_degenerate_and_nan_cameras(
+        picks in prop::collection::vec(0usize..4, 4),
+        nan in prop::option::of(0usize..4),
+        scales in prop::collection::vec(1e-3..1e3f64, 4),
+    ) {
+        let cams = picked_cameras(&picks, nan, false);
+        let p: Vec<Matrix3x4<f64>> = cams
+            .iter()
+            .zip(&scales)
+            .map(|(c, s)| NormalizedCamera::from_camera(c).expect("a valid image size").p * *s)
+            .collect();
+        let g2 = no_panic("Gb2::new", || Gb2::new(&p[0], &p[1]));
+        check_gb(&g2, &picks, nan, 2)?;
+        let g3 = no_panic("Gb3::new", || Gb3::new([&p[0], &p[1], &p[2]]));
+        check_gb(&g3, &picks, nan, 3)?;
+        let g4 = no_panic("Gb4::new", || Gb4::new([&p[0], &p[1], &p[2], &p[3]]));
+        check_gb(&g4, &picks, nan, 4)?;
+    }
+
+    /// The rig-level GB means (`gcpose check`'s): ragged pixel lists, counts that differ, bad
+    /// image sizes, NaN matrices and NaN pixels are `Err`; the same camera twice is not an
+    /// error but a degenerate subset, counted and left out.
+    #[test]
+    fn gb_means_refuse_ragged_input(
+        picks in prop::collection::vec(0usize..4, 0..5),
+        nan in prop::option::of(0usize..5),
+        sizes in prop::collection::vec(
+            prop_oneof![6 => Just([1000.0, 1000.0]), 1 => Just([f64::NAN, 1.0]), 1 => Just([0.0, 10.0])],
+            0..5,
+        ),
+        pixels in prop::collection::vec(
+            prop::collection::vec(prop::option::of((coord(), coord())), 0..4),
+            0..5,
+        ),
+    ) {
+        let cams = picked_cameras(&picks, nan, false);
+        let p: Vec<Matrix3x4<f64>> = cams.iter().map(|c| c.projection_matrix()).collect();
+        let px: Vec<Vec<Option<Vector2<f64>>>> = pixels
+            .iter()
+            .map(|c| c.iter().map(|o| o.map(|(x, y)| Vector2::new(x, y))).collect())
+            .collect();
+        let out = no_panic("mean_gb_losses", || mean_gb_losses(&p, &sizes, &px));
+        let counts = sizes.len() != p.len() || px.len() != p.len();
+        let ragged = px.iter().any(|c| c.len() != px.first().map_or(0, Vec::len));
+        let bad_size = sizes.iter().any(|s| !(s[0] > 0.0 && s[1] > 0.0 && s[0].is_finite()));
+        let has_nan = nan.is_some_and(|n| n < p.len());
+        let bad_pixel = px.iter().flatten().flatten().any(|x| !(x.x.is_finite() && x.y.is_finite()));
+        if counts || ragged || bad_size || has_nan || bad_pixel {
+            prop_assert!(out.is_err(), "accepted");
+        } else {
+            let m = out.expect("valid input");
+            let twice = (0..picks.len()).any(|a| (0..a).any(|b| picks[a] == picks[b]));
+            prop_assert_eq!(twice, m.families[0].degenerate > 0);
+            for v in [m.gb2, m.gb3, m.gb4].into_iter().flatten() {
+                prop_assert!(v.is_finite() && v >= 0.0);
+            }
         }
     }
 }

@@ -180,8 +180,8 @@ fn run_with(frames: usize, tweak: impl Fn(&mut CalibrateOptions)) -> Outcome {
             .collect();
         errors.iter().sum::<f64>() / errors.len().max(1) as f64
     };
-    let mut opts = CalibrateOptions::new(truth.cameras.iter().map(|c| c.image_size).collect());
-    opts.body = BodyModel::for_layout(layout, None);
+    let mut opts =
+        CalibrateOptions::for_layout(layout, truth.cameras.iter().map(|c| c.image_size).collect());
     tweak(&mut opts);
     let cal =
         calibrate(&det, &opts).unwrap_or_else(|f| panic!("{}: {:?}", f.error, f.report.warnings));
@@ -496,8 +496,10 @@ fn from_nothing_ends_where_a_bundle_adjustment_started_at_the_true_rig_ends() {
     use gcpose::robust::loss::Loss;
     use gcpose::solve::{RefineOptions, ReprojectionOptions, refine};
     let s = scene(500);
-    let mut opts = CalibrateOptions::new(s.truth.cameras.iter().map(|c| c.image_size).collect());
-    opts.body = BodyModel::for_layout(s.layout, None);
+    let opts = CalibrateOptions::for_layout(
+        s.layout,
+        s.truth.cameras.iter().map(|c| c.image_size).collect(),
+    );
     let cal = calibrate(&detections(&s), &opts)
         .unwrap_or_else(|f| panic!("{}: {:?}", f.error, f.report.warnings));
     let pass = cal.report.final_pass.as_ref().expect("a final pass");
@@ -569,8 +571,10 @@ fn gc_families_that_drive_the_rig_away_are_rejected() {
     use gcpose::solve::{FamilyOptions, GcOptions};
     let s = scene(500);
     let det = detections(&s);
-    let mut opts = CalibrateOptions::new(s.truth.cameras.iter().map(|c| c.image_size).collect());
-    opts.body = BodyModel::for_layout(s.layout, None);
+    let mut opts = CalibrateOptions::for_layout(
+        s.layout,
+        s.truth.cameras.iter().map(|c| c.image_size).collect(),
+    );
     let without = calibrate(&det, &opts).unwrap_or_else(|f| panic!("{}", f.error));
     opts.gc = Some(GcOptions {
         orders: vec![2],

@@ -562,7 +562,7 @@ fn calibrate_options(
     sizes: Vec<[f64; 2]>,
     n: usize,
 ) -> PyResult<CalibrateOptions> {
-    let mut opts = CalibrateOptions::new(sizes);
+    let mut opts = CalibrateOptions::without_body(sizes);
     opts.confidence = o.confidence;
     opts.focal_px = o.focal_px;
     opts.loss = o

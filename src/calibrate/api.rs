@@ -8,11 +8,13 @@ use crate::layout::Layout;
 
 impl CalibrateOptions {
     /// The defaults of `gcpose calibrate` for detections in `layout` from cameras of the given
-    /// image sizes: [`CalibrateOptions::new`] with the layout's body model
+    /// image sizes: [`CalibrateOptions::without_body`] with the layout's body model
     /// ([`BodyModel::for_layout`], a default adult's stature), so that the run sets the world
     /// frame (metric scale, z up, floor) and the motion pass refines the joints under
-    /// bone-length constancy, as the command line does. `new` alone leaves
-    /// [`CalibrateOptions::body`] empty and those steps out.
+    /// bone-length constancy, as the command line does. `without_body` leaves
+    /// [`CalibrateOptions::body`] empty and those steps out. A layout that
+    /// [`BodyModel::for_layout`] has no model for (one without shoulders) gives
+    /// `without_body`'s options.
     ///
     /// ```
     /// use gcpose::calibrate::pipeline::CalibrateOptions;
@@ -24,7 +26,7 @@ impl CalibrateOptions {
     pub fn for_layout(layout: Layout, image_sizes: Vec<[f64; 2]>) -> Self {
         Self {
             body: BodyModel::for_layout(layout, None),
-            ..Self::new(image_sizes)
+            ..Self::without_body(image_sizes)
         }
     }
 }

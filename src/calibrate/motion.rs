@@ -20,8 +20,9 @@ use serde::Serialize;
 /// intrinsics fixed), on the final pass's inliers with its robust loss, under bone-length
 /// constancy and, when asked, temporal smoothness. The rig does not move, so these priors
 /// cannot bias it (in the rig's refinement, bone-length constancy biases the synthetic
-/// Human3.6M rig, see [`CalibrateOptions::bone_length`]); they only pull the joints towards
-/// a rigid, smoothly moving body. On the synthetic Human3.6M scene (principal points given)
+/// Human3.6M rig, see
+/// [`CalibrateOptions::bone_length`](super::pipeline::CalibrateOptions::bone_length)); they
+/// only pull the joints towards a rigid, smoothly moving body. On the synthetic Human3.6M scene (principal points given)
 /// the bones take the mean joint error (after a similarity alignment) from 37 mm to 26 mm,
 /// and the bones with smoothness at 20 m/s² (120 Hz) to 7 mm.
 #[derive(Clone, Debug, PartialEq)]

@@ -129,8 +129,20 @@ pub struct CalibrateOptions {
 }
 
 impl CalibrateOptions {
-    /// Defaults for cameras of the given image sizes.
-    pub fn new(image_sizes: Vec<[f64; 2]>) -> Self {
+    /// The defaults of `gcpose calibrate` WITHOUT a body model, for cameras of the given image
+    /// sizes: [`CalibrateOptions::body`] is `None`, so the run leaves the world frame (metric
+    /// scale, z up, floor) out, with a warning, and the motion pass has no bone-length family.
+    /// For the command line's defaults use [`CalibrateOptions::for_layout`]; this is for
+    /// keypoints of a layout without a body model, or a caller who sets
+    /// [`CalibrateOptions::body`] itself.
+    ///
+    /// ```
+    /// use gcpose::calibrate::pipeline::CalibrateOptions;
+    /// let opts = CalibrateOptions::without_body(vec![[1000.0, 1000.0]; 3]);
+    /// assert!(opts.body.is_none());
+    /// assert!(opts.validate(3).is_ok());
+    /// ```
+    pub fn without_body(image_sizes: Vec<[f64; 2]>) -> Self {
         Self {
             image_sizes,
             confidence: 0.3,
@@ -463,6 +475,33 @@ impl Run<'_> {
 
 /// Calibrates a rig from detections alone. See the module documentation of
 /// [`crate::calibrate`] for the stages.
+///
+/// # Examples
+///
+/// The crate root's first example; `examples/readme_library.rs` (run by
+/// `tests/readme_library.rs`) runs it on the bundled Pose2Sim demo, and
+/// `tests/calibrate_synthetic.rs` on synthetic rigs with their true calibration. Invalid input
+/// is an error naming the camera, person or field (`tests/api_no_panic.rs`):
+///
+/// ```
+/// use gcpose::calibrate::pipeline::{CalibrateOptions, calibrate};
+/// use gcpose::io::openpose::{CameraDetections, Detections};
+/// use gcpose::layout::Layout;
+/// let det = Detections {
+///     folder: "in-memory".into(),
+///     layout: Some(Layout::H36m17),
+///     num_keypoints: 17,
+///     frames: vec![0],
+///     dropped_frames: Vec::new(),
+///     cameras: (0..2)
+///         .map(|c| CameraDetections { name: format!("cam{c}"), folder: format!("cam{c}").into(), frames: vec![Vec::new()] })
+///         .collect(),
+/// };
+/// // Three image sizes for two cameras.
+/// let opts = CalibrateOptions::for_layout(Layout::H36m17, vec![[1000.0, 1000.0]; 3]);
+/// let failure = calibrate(&det, &opts).expect_err("the sizes do not match the cameras");
+/// assert!(failure.to_string().contains("3 image sizes for 2 cameras"));
+/// ```
 pub fn calibrate(
     det: &Detections,
     opts: &CalibrateOptions,
@@ -574,7 +613,7 @@ mod tests {
     /// Every field that `validate` checks is refused with a message naming it.
     #[test]
     fn validate_names_the_bad_field() {
-        let ok = CalibrateOptions::new(vec![[1000.0, 800.0]; 3]);
+        let ok = CalibrateOptions::without_body(vec![[1000.0, 800.0]; 3]);
         assert!(ok.validate(3).is_ok());
         let refused = |edit: &dyn Fn(&mut CalibrateOptions), needle: &str| {
             let mut o = ok.clone();

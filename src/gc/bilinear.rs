@@ -83,6 +83,29 @@ impl Gb2 {
     /// is a 4x4 determinant of two rows of each camera, so the ratio does not depend on their
     /// scales). The two cameras then share their centre or are rank-deficient; the same camera
     /// twice gives `||F|| ~ 1e-15` in rounding, which an exact `F = 0` test would let through.
+    ///
+    /// # Examples
+    ///
+    /// ```
+    /// use gcpose::gc::bilinear::Gb2;
+    /// use gcpose::gc::view::NormalizedCamera;
+    /// use gcpose::nalgebra::Vector3;
+    /// use gcpose::rigs::{Lens, ring};
+    /// let lens = Lens { image_size: [1000.0, 1000.0], focal_px: 1150.0 };
+    /// let rig = ring(2, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens)?;
+    /// let n: Vec<NormalizedCamera> =
+    ///     rig.cameras.iter().map(NormalizedCamera::from_camera).collect::<Result<_, _>>()?;
+    /// let gb2 = Gb2::new(&n[0].p, &n[1].p)?;
+    /// let x = Vector3::new(0.1, -0.2, 1.1);
+    /// let m: Vec<Vector3<f64>> =
+    ///     (0..2).map(|k| n[k].normalization.point(&rig.cameras[k].project(&x))).collect();
+    /// assert!(gb2.residual(&m[0], &m[1]).abs() < 1e-12);
+    /// // The same camera twice: an error, though rounding leaves F about 1e-15, not 0.
+    /// assert!(Gb2::new(&n[0].p, &n[0].p).is_err());
+    /// # Ok::<(), gcpose::Error>(())
+    /// ```
+    ///
+    /// On cameras and raw (distorted) pixels, use [`crate::gc::calibrated::PixelGb2`].
     pub fn new(p1: &Matrix3x4<f64>, p2: &Matrix3x4<f64>) -> Result<Self> {
         let f = fundamental::from_projections(p1, p2);
         let norm = f.norm();

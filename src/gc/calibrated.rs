@@ -190,23 +190,9 @@ mod tests {
     use super::*;
     use crate::camera::Distortion;
 
-    /// The test ring (5 m, f = 1150 px, 1000 x 1000) with strong radial distortion.
+    /// The test ring with strong radial distortion.
     fn rig(n: usize) -> Vec<Camera> {
-        let lens = crate::rigs::Lens {
-            image_size: [1000.0, 1000.0],
-            focal_px: 1150.0,
-        };
-        let mut cams = crate::rigs::ring(n, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens)
-            .expect("valid ring")
-            .cameras;
-        for c in &mut cams {
-            c.distortion = Distortion {
-                k1: -0.25,
-                k2: 0.1,
-                ..Distortion::none()
-            };
-        }
-        cams
+        crate::rigs::testing::distorted_ring(n, -0.25, 0.1)
     }
 
     fn joints() -> Vec<Vector3<f64>> {

@@ -179,8 +179,10 @@ pub struct NormalizedViews {
 
 impl NormalizedViews {
     /// From pixel camera matrices, image sizes `[w, h]` and per camera per joint optional
-    /// (undistorted) pixels. `Err` when the counts do not match, an image size is invalid or a
-    /// pixel is not finite; the message names the camera and joint.
+    /// (undistorted) pixels. `Err` when the counts do not match, a camera matrix is not finite,
+    /// an image size is invalid or a pixel is not finite; the message names the camera and
+    /// joint. Cameras that share a centre (the same camera twice) are not an error here: their
+    /// subsets are counted as [`FamilyLoss::degenerate`] and left out of the losses.
     pub fn new<P: AsRef<[Option<Vector2<f64>>]>>(
         cameras: &[Matrix3x4<f64>],
         image_sizes: &[[f64; 2]],
@@ -200,6 +202,12 @@ impl NormalizedViews {
             points: Vec::with_capacity(cameras.len()),
         };
         for (c, ((p, size), px)) in cameras.iter().zip(image_sizes).zip(pixels).enumerate() {
+            // A NaN matrix would make every subset it is in "degenerate" and be skipped silently.
+            if !p.iter().all(|v| v.is_finite()) {
+                return Err(Error::Invalid(format!(
+                    "camera {c}: its camera matrix is not finite"
+                )));
+            }
             let cam = NormalizedCamera::new(p, *size)
                 .map_err(|e| Error::Invalid(format!("camera {c}: {e}")))?;
             let px = px.as_ref();
@@ -362,6 +370,42 @@ pub fn quadruples_loss(views: &NormalizedViews, subsets: &[[usize; 4]]) -> Famil
 }
 
 /// `L_GC` (paper eq. 25) over the subsets chosen by `options`.
+///
+/// # Examples
+///
+/// ```
+/// use gcpose::gc::corrector::{CorrectorOptions, NormalizedViews, gc_loss};
+/// use gcpose::nalgebra::{Matrix3x4, Vector2, Vector3};
+/// use gcpose::rigs::{Lens, ring};
+/// let lens = Lens { image_size: [1000.0, 1000.0], focal_px: 1150.0 };
+/// let rig = ring(4, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens)?;
+/// let joints: Vec<Vector3<f64>> =
+///     (0..17).map(|j| Vector3::new(0.02 * j as f64, 0.1, 0.1 * j as f64)).collect();
+/// let p: Vec<Matrix3x4<f64>> = rig.cameras.iter().map(|c| c.projection_matrix()).collect();
+/// let sizes = vec![[1000.0, 1000.0]; 4];
+/// // `shift` px down in camera 0 only.
+/// let pixels = |shift: f64| -> Vec<Vec<Option<Vector2<f64>>>> {
+///     let d = |k: usize| Vector2::new(0.0, if k == 0 { shift } else { 0.0 });
+///     rig.cameras
+///         .iter()
+///         .enumerate()
+///         .map(|(k, c)| joints.iter().map(|x| Some(c.project(x) + d(k))).collect())
+///         .collect()
+/// };
+/// let opts = CorrectorOptions::default();
+/// let exact = gc_loss(&NormalizedViews::new(&p, &sizes, &pixels(0.0))?, &opts)?;
+/// // Camera 0's detections 5 px lower: off the epipolar lines (the ring's are near
+/// // horizontal).
+/// let moved = gc_loss(&NormalizedViews::new(&p, &sizes, &pixels(5.0))?, &opts)?;
+/// assert_eq!(exact.pairs.joint_terms, 6 * 17);
+/// assert!(exact.pairs.joint_sum < 1e-18 && moved.pairs.joint_sum > 1e-8);
+/// assert!(exact.total < moved.total);
+/// # Ok::<(), gcpose::Error>(())
+/// ```
+///
+/// `gcpose check` reports the per family means ([`mean_gb_losses`]); the bundle adjustment
+/// minimizes the same residuals as families ([`crate::solve::GcOptions`],
+/// `tests/solve_gc.rs`).
 pub fn gc_loss(views: &NormalizedViews, options: &CorrectorOptions) -> Result<GcReport> {
     options.validate()?;
     let n = views.cameras.len();

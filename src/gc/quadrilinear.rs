@@ -94,6 +94,11 @@ impl Gb4 {
     /// `Err(Degenerate)` when `Q` vanishes relative to its cameras:
     /// `||Q|| <= DEGENERACY_TOL Π_k ||P̃k||` (each entry is a 4x4 determinant of one row of
     /// each camera), so that rounding is refused like an exact zero.
+    ///
+    /// # Examples
+    ///
+    /// As [`crate::gc::bilinear::Gb2::new`]'s, with four cameras; on cameras and raw pixels,
+    /// [`crate::gc::calibrated::PixelGb4`] (example in [`crate::gc::calibrated`]).
     pub fn new(p: [&Matrix3x4<f64>; 4]) -> Result<Self> {
         let q = quadrifocal::from_projections(p);
         let qn2 = q.norm_squared();

@@ -66,6 +66,11 @@ impl Gb3 {
     /// `||T|| <= DEGENERACY_TOL ||P̃1||² ||P̃2|| ||P̃3||` (each entry is a 4x4 determinant of
     /// two rows of the first camera and one of each other), so that rounding (`||T|| ~ 1e-15`
     /// for cameras that share one centre) is refused like an exact zero.
+    ///
+    /// # Examples
+    ///
+    /// As [`crate::gc::bilinear::Gb2::new`]'s, with three cameras; on cameras and raw pixels,
+    /// [`crate::gc::calibrated::PixelGb3`] (example in [`crate::gc::calibrated`]).
     pub fn new(p: [&Matrix3x4<f64>; 3]) -> Result<Self> {
         let t = trifocal::from_projections(p[0], p[1], p[2]);
         let tn2 = trifocal::norm_squared(&t);

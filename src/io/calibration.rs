@@ -18,6 +18,32 @@
 //!
 //! The cameras keep the order of the file's tables (the order of the keypoint folders).
 //! `[metadata]` is skipped when reading and written as Pose2Sim writes it.
+//!
+//! # Examples
+//!
+//! A round trip through a file, and a broken field named in the error:
+//!
+//! ```
+//! use gcpose::io::calibration;
+//! use gcpose::nalgebra::Vector3;
+//! use gcpose::rigs::{Lens, ring};
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let lens = Lens { image_size: [1088.0, 1920.0], focal_px: 1400.0 };
+//! let rig = ring(3, 4.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens)?;
+//! let dir = tempfile::tempdir()?;
+//! let path = dir.path().join("calibration.toml");
+//! calibration::write(&path, &rig)?; // atomic: a temporary file, then a rename
+//! let back = calibration::read(&path)?;
+//! assert_eq!(back.len(), 3);
+//! for (a, b) in rig.cameras.iter().zip(&back.cameras) {
+//!     let (pa, pb) = (a.projection_matrix(), b.projection_matrix());
+//!     assert!(a.name == b.name && (pa - pb).norm() < 1e-9 * pa.norm());
+//! }
+//! let text = std::fs::read_to_string(&path)?.replacen("matrix", "matrx", 1);
+//! let e = calibration::parse(&text, "broken.toml".as_ref()).expect_err("no matrix");
+//! assert!(e.to_string().contains("broken.toml") && e.to_string().contains("matrix"), "{e}");
+//! # Ok(()) }
+//! ```
 
 use crate::camera::{Camera, Distortion, Intrinsics, Pose, Rig};
 use crate::{Error, Result};

@@ -534,6 +534,30 @@ fn read_frame_counted(path: &Path) -> Result<(Vec<Person>, usize)> {
 /// count that is not a multiple of 3 or disagrees with the layout or with the other files; no
 /// frame that every camera has. People with an empty `pose_keypoints_2d` are skipped:
 /// [`read_folder_with_notes`] counts them.
+///
+/// # Examples
+///
+/// Keypoints written with [`write_camera`] (as OpenPose names them) and read back; the
+/// bundled demo is read the same way in `examples/readme_library.rs`:
+///
+/// ```
+/// use gcpose::io::openpose::{Keypoint, Person, read_folder, write_camera};
+/// use gcpose::layout::Layout;
+/// # fn main() -> Result<(), Box<dyn std::error::Error>> {
+/// let dir = tempfile::tempdir()?;
+/// let person = |f: u64| Person {
+///     keypoints: (0..17).map(|j| Keypoint { x: 10.0 * j as f64, y: f as f64, confidence: 0.9 }).collect(),
+/// };
+/// for cam in ["cam_01", "cam_02"] {
+///     write_camera(dir.path(), cam, &[(0, vec![person(0)]), (1, vec![person(1)])])?;
+/// }
+/// let det = read_folder(dir.path(), Some(Layout::H36m17))?;
+/// assert_eq!((det.num_cameras(), det.frames.len(), det.num_keypoints), (2, 2, 17));
+/// assert_eq!(det.cameras[1].frames[1][0].keypoints[3].x, 30.0);
+/// // A layout of another keypoint count: an error naming the file.
+/// assert!(read_folder(dir.path(), Some(Layout::Body25b)).is_err());
+/// # Ok(()) }
+/// ```
 pub fn read_folder(dir: &Path, layout: Option<Layout>) -> Result<Detections> {
     read_folder_with_notes(dir, layout).map(|(d, _)| d)
 }

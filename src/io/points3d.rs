@@ -18,6 +18,24 @@
 //! - `units` is always `"m"`; world frame of the scene (z up for the synthetic scenes).
 //! - `frames[i][k]` is keypoint `k` at frame `frame_numbers[i]` (the numbers of the keypoint
 //!   files, strictly increasing): `[x, y, z]`, or `null` where the keypoint is missing.
+//!
+//! # Examples
+//!
+//! ```
+//! use gcpose::io::points3d::{self, Points3d};
+//! use gcpose::layout::Layout;
+//! use gcpose::nalgebra::Vector3;
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let frames: Vec<Vec<Vector3<f64>>> =
+//!     (0..3).map(|f| (0..17).map(|j| Vector3::new(0.1 * j as f64, f as f64, 1.0)).collect()).collect();
+//! let mut points = Points3d::from_positions(Layout::H36m17, 50.0, &frames);
+//! points.frames[2][5] = None; // a missing keypoint is written `null`
+//! let dir = tempfile::tempdir()?;
+//! let path = dir.path().join("points3d.json");
+//! points3d::write(&path, &points)?;
+//! assert_eq!(points3d::read(&path)?, points);
+//! # Ok(()) }
+//! ```
 
 use crate::layout::Layout;
 use crate::{Error, Result};

@@ -7,6 +7,29 @@
 //! `X1 Y1 Z1 X2 ...` line, then one line per frame: the 1-based frame number `k`, the time
 //! `k / rate` in seconds and `x y z` per marker. A marker missing in a frame has empty fields (what pandas
 //! writes for NaN in Pose2Sim).
+//!
+//! # Examples
+//!
+//! ```
+//! use gcpose::io::trc::{Axes, TrcHeader, format_trc};
+//! use gcpose::nalgebra::Vector3;
+//! let header = TrcHeader {
+//!     markers: vec!["Hip".into(), "Nose".into()],
+//!     rate_hz: 50.0,
+//!     start_frame: 0,
+//!     axes: Axes::AsIs,
+//! };
+//! let frames = vec![vec![Some(Vector3::new(0.0, 0.0, 1.0)), None]; 2];
+//! let text = format_trc("walk.trc", &header, &frames)?;
+//! let lines: Vec<&str> = text.lines().collect();
+//! assert!(lines[0].starts_with("PathFileType\t4\t(X/Y/Z)\twalk.trc"));
+//! assert_eq!(lines.len(), 5 + 2); // five header lines, one line per frame
+//! assert!(lines[5].starts_with("1\t0.02")); // frame 1 at 1/50 s
+//! # Ok::<(), gcpose::Error>(())
+//! ```
+//!
+//! [`write_trc`] writes the same text atomically; `gcpose calibrate` writes its joints so, as
+//! `points3d.trc` (`tests/calibrate_cli.rs`).
 
 use crate::{Error, Result};
 use nalgebra::Vector3;

@@ -5,6 +5,8 @@ pub(crate) mod fields;
 pub mod h36m;
 pub mod panoptic;
 pub mod procedural;
+#[cfg(test)]
+pub(crate) mod testing;
 pub mod webcam;
 
 pub use h36m::{DEFAULT_SUBJECT as H36M_DEFAULT_SUBJECT, H36mCameras, h36m_rig};

@@ -68,6 +68,27 @@ impl FundamentalOptions {
 
 /// `F` from pixel correspondences (`x2^T F x1 = 0`) by [`estimate_fundamental_with`] with
 /// default [`FundamentalOptions`].
+///
+/// # Examples
+///
+/// Matches of two views with 2 px noise and 10% outliers per view; `examples/sfm_pipeline.rs`
+/// (step 2, run by `tests/sfm_pipeline_example.rs`) does the same on the Pose2Sim demo's
+/// keypoints.
+///
+/// ```
+/// use gcpose::robust::fundamental::estimate_fundamental;
+/// use gcpose::robust::ransac::RansacOptions;
+/// use gcpose::synth::scene::ReferenceScene;
+/// let m = ReferenceScene::standard(1).pair(0, 1);
+/// let (f, report) = estimate_fundamental(&m.x1, &m.x2, &RansacOptions::default())?;
+/// assert!((f.norm() - 1.0).abs() < 1e-12);
+/// // Most good matches are inliers, and few outliers are.
+/// let kept = |bad: bool| (0..m.bad.len()).filter(|&i| report.inlier_mask[i] && m.bad[i] == bad).count();
+/// let good = m.bad.iter().filter(|b| !**b).count();
+/// assert!(kept(false) >= good * 9 / 10);
+/// assert!(kept(true) * 4 < m.bad.len() - good);
+/// # Ok::<(), gcpose::Error>(())
+/// ```
 pub fn estimate_fundamental(
     x1: &[Vector2<f64>],
     x2: &[Vector2<f64>],

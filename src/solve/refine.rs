@@ -119,6 +119,39 @@ fn centre_spread(rig: &Rig) -> f64 {
 /// joint); a degenerate rig (camera centres that coincide, or joints seen by `min_views`
 /// cameras of which none triangulates); no joint seen by `min_views` cameras; a camera that
 /// sees no estimated joint.
+///
+/// # Examples
+///
+/// A ring of four cameras with the second one's focal length 4% off, refined on exact
+/// projections of 60 joints: the reprojection error falls from pixels to nothing. On real
+/// detections: `tests/refine_cli.rs` (`gcpose refine`) and `tests/solve_standard.rs`.
+///
+/// ```
+/// use gcpose::nalgebra::Vector3;
+/// use gcpose::rigs::{Lens, ring};
+/// use gcpose::solve::{DetectionGrid, RefineOptions, refine};
+/// let lens = Lens { image_size: [1000.0, 1000.0], focal_px: 1150.0 };
+/// let truth = ring(4, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens)?;
+/// // 4 frames of 15 joints, inside a 1 x 1 x 1.6 m box.
+/// let joint = |f: usize, j: usize| {
+///     let a = (15 * f + j) as f64;
+///     Vector3::new(0.4 * (0.7 * a).sin(), 0.4 * (1.3 * a).cos(), 0.2 + 1.6 * ((0.37 * a).sin() + 1.0) / 2.0)
+/// };
+/// let det: DetectionGrid = truth
+///     .cameras
+///     .iter()
+///     .map(|c| (0..4).map(|f| (0..15).map(|j| Some((c.project(&joint(f, j)), 1.0))).collect()).collect())
+///     .collect();
+/// let mut start = truth.clone();
+/// start.cameras[1].intrinsics.fx *= 1.04;
+/// start.cameras[1].intrinsics.fy *= 1.04;
+/// let out = refine(&start, &det, &RefineOptions::default())?;
+/// assert!(out.report.final_cost < 1e-6 * out.report.initial_cost);
+/// assert!(out.report.rms_px < 1e-3);
+/// // Detections of three cameras for a rig of four: an error, not a panic.
+/// assert!(refine(&start, &det[..3], &RefineOptions::default()).is_err());
+/// # Ok::<(), gcpose::Error>(())
+/// ```
 pub fn refine(
     rig: &Rig,
     detections: &[Vec<Vec<Option<Detection>>>],

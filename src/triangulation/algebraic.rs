@@ -19,6 +19,26 @@ use nalgebra::{Matrix3x4, Vector2, Vector3};
 /// [`Error::Degenerate`] when fewer than two views remain (naming how many were below the
 /// confidence and how many could not be undistorted) or the rays do not determine a point
 /// ([`dlt::triangulate_dlt`]).
+///
+/// # Examples
+///
+/// ```
+/// use gcpose::camera::Camera;
+/// use gcpose::nalgebra::{Vector2, Vector3};
+/// use gcpose::rigs::{Lens, ring};
+/// use gcpose::triangulation::algebraic::triangulate_weighted;
+/// let lens = Lens { image_size: [1000.0, 1000.0], focal_px: 1150.0 };
+/// let rig = ring(3, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens)?;
+/// let cams: Vec<&Camera> = rig.cameras.iter().collect();
+/// let x = Vector3::new(0.1, -0.2, 1.1);
+/// let mut px: Vec<Vector2<f64>> = cams.iter().map(|c| c.project(&x)).collect();
+/// px[2] += Vector2::new(200.0, 0.0); // a wrong detection, with a low confidence
+/// let y = triangulate_weighted(&cams, &px, &[0.9, 0.8, 0.1], 0.3)?;
+/// assert!((y - x).norm() < 1e-9); // the view below the threshold is left out
+/// // Two views below the threshold leave one: not enough, and the error says why.
+/// assert!(triangulate_weighted(&cams, &px, &[0.9, 0.1, 0.1], 0.3).is_err());
+/// # Ok::<(), gcpose::Error>(())
+/// ```
 pub fn triangulate_weighted(
     cameras: &[&Camera],
     pixels: &[Vector2<f64>],

@@ -104,6 +104,27 @@ impl LeastSquaresProblem<f64, Dyn, U3> for PointProblem<'_> {
 /// pixel, weight or the start is not finite, or a weight is negative (naming the view);
 /// [`Error::Degenerate`] with fewer than two views (two residuals cannot fix three
 /// unknowns).
+///
+/// # Examples
+///
+/// ```
+/// use gcpose::camera::Camera;
+/// use gcpose::nalgebra::{Vector2, Vector3};
+/// use gcpose::rigs::{Lens, ring};
+/// use gcpose::triangulation::refine::{PointRefineOptions, refine_point};
+/// let lens = Lens { image_size: [1000.0, 1000.0], focal_px: 1150.0 };
+/// let rig = ring(3, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens)?;
+/// let cams: Vec<&Camera> = rig.cameras.iter().collect();
+/// let x = Vector3::new(0.1, -0.2, 1.1);
+/// let px: Vec<Vector2<f64>> = cams.iter().map(|c| c.project(&x)).collect();
+/// let start = x + Vector3::new(0.05, -0.04, 0.03); // e.g. a DLT solution on noisy pixels
+/// let r = refine_point(&cams, &px, None, &start, &PointRefineOptions::default())?;
+/// assert!(r.converged && (r.point - x).norm() < 1e-9);
+/// assert!(r.final_rms < 1e-6 && r.initial_rms > 1.0);
+/// // Three cameras and two pixels: an error naming the counts, not a panic.
+/// assert!(refine_point(&cams, &px[..2], None, &start, &PointRefineOptions::default()).is_err());
+/// # Ok::<(), gcpose::Error>(())
+/// ```
 pub fn refine_point(
     cameras: &[&Camera],
     pixels: &[Vector2<f64>],
@@ -181,27 +202,12 @@ pub fn refine_point(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::camera::Distortion;
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
-    /// The ring of the tests (5 m, 1.5 m high, f = 1150 px) with strong radial distortion.
+    /// The test ring with strong radial distortion.
     fn ring(n: usize) -> Vec<Camera> {
-        let lens = crate::rigs::Lens {
-            image_size: [1000.0, 1000.0],
-            focal_px: 1150.0,
-        };
-        let mut cams = crate::rigs::ring(n, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens)
-            .expect("valid ring")
-            .cameras;
-        for c in &mut cams {
-            c.distortion = Distortion {
-                k1: -0.2,
-                k2: 0.2,
-                ..Distortion::none()
-            };
-        }
-        cams
+        crate::rigs::testing::distorted_ring(n, -0.2, 0.2)
     }
 
     #[test]

@@ -357,8 +357,7 @@ pub fn calibrate_scene(
     seed: u64,
 ) -> Result<Estimate, String> {
     let start = Instant::now();
-    let mut opts = CalibrateOptions::new(sizes(scene));
-    opts.body = BodyModel::for_layout(scene.layout, None);
+    let mut opts = CalibrateOptions::for_layout(scene.layout, sizes(scene));
     opts.seed = seed;
     if known_intrinsics {
         opts.intrinsics = Some(scene.truth.cameras.iter().map(|c| c.intrinsics).collect());
