@@ -360,8 +360,11 @@ fn picked_cameras(picks: &[usize], nan: Option<usize>, distorted: bool) -> Vec<C
         .collect()
 }
 
-/// The outcome a GB constructor must give the first `k` of `picks`: `Err(Degenerate)` for a
-/// camera twice, `Err` for a NaN camera, `Ok` otherwise (distinct ring cameras are generic).
+/// The outcome a GB constructor must give the first `k` of `picks`: `Err` for a NaN camera;
+/// else `Err(Degenerate)` when all `k` are one camera (the tensor vanishes; rounding leaves
+/// about 1e-15, not 0) and `Ok` when they are distinct (distinct ring cameras are generic).
+/// A camera repeated among others (GB-3 of `[a, a, b]`, GB-4 of `[a, a, a, b]`) is not
+/// asserted either way: its tensor does not vanish, and the constructors accept it.
 fn check_gb<T>(
     out: &gcpose::Result<T>,
     picks: &[usize],
@@ -369,17 +372,17 @@ fn check_gb<T>(
     k: usize,
 ) -> Result<(), TestCaseError> {
     let distinct = (0..k).all(|a| (0..a).all(|b| picks[a] != picks[b]));
-    let has_nan = nan.is_some_and(|n| n < k);
+    let one_camera = picks[..k].iter().all(|&p| p == picks[0]);
+    if nan.is_some_and(|n| n < k) {
+        prop_assert!(out.is_err(), "accepted a NaN camera: picks {picks:?}, NaN {nan:?}");
+        return Ok(());
+    }
     match out {
-        Ok(_) => prop_assert!(
-            distinct && !has_nan,
-            "accepted: picks {picks:?}, NaN {nan:?}"
-        ),
-        Err(e) if !has_nan => {
-            prop_assert!(!distinct, "refused distinct cameras: {e}");
+        Ok(_) => prop_assert!(!one_camera, "GB-{k} accepted one camera {k} times"),
+        Err(e) => {
+            prop_assert!(!distinct, "GB-{k} refused distinct cameras {picks:?}: {e}");
             prop_assert!(matches!(e, gcpose::Error::Degenerate(_)), "{e}");
         }
-        Err(_) => {}
     }
     Ok(())
 }
