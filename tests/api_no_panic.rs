@@ -374,7 +374,10 @@ fn check_gb<T>(
     let distinct = (0..k).all(|a| (0..a).all(|b| picks[a] != picks[b]));
     let one_camera = picks[..k].iter().all(|&p| p == picks[0]);
     if nan.is_some_and(|n| n < k) {
-        prop_assert!(out.is_err(), "accepted a NaN camera: picks {picks:?}, NaN {nan:?}");
+        prop_assert!(
+            out.is_err(),
+            "accepted a NaN camera: picks {picks:?}, NaN {nan:?}"
+        );
         return Ok(());
     }
     match out {
