@@ -113,6 +113,16 @@ pub fn bad_camera(
 /// synthetic Human3.6M scene has 7-117%, with a rig 42° off.
 pub const MAX_FOCAL_SIGMA_PCT: f64 = 20.0;
 
+/// A camera whose rotation the final bundle adjustment determines only to more than this (one
+/// σ, degrees: the RMS rotation error angle of the last pass's marginal covariance, relative to
+/// camera 0) is not calibrated: a diagnosis. The covariance is a local, Gaussian figure and
+/// understates the error of a rig from few frames (on held-out 5- to 50-frame cuts of the
+/// S9/S11 rigs, `examples/few_frames.rs`, the worst rotation error was 1.6 to 7 times the worst
+/// σ), so the bar sits well below the 5° that a written rig must meet: there, every rig that
+/// ended more than 5° off had a σ of 3.6°, every rig written had at most 1.74° and a worst
+/// rotation error of at most 4.6°. The Pose2Sim demo's σ are under 0.1°.
+pub const MAX_ROTATION_SIGMA_DEG: f64 = 2.0;
+
 /// Per-camera focal lengths within this ratio of each other, with one image size, make
 /// `calibrate` suggest one focal length for the rig. The Pose2Sim demo's four identical cameras
 /// come out 9% apart (the reference's agree within 0.5%).
@@ -180,6 +190,25 @@ pub fn check_refined(
         return Err(Error::Degenerate(format!(
             "camera {}: the detections ({frames} frames) do not determine its focal length: {:.0} px ± {:.0}% (the profile of the bundle-adjustment cost; above {MAX_FOCAL_SIGMA_PCT}% the rig is a guess); record more motion or give --focal-px",
             u.camera, u.focal_px, u.sigma_pct
+        )));
+    }
+    // A rotation that the final covariance hardly constrains: the rig is a guess for that
+    // camera, whatever its reprojection error (few frames, a small or still subject).
+    if let Some((name, sigma)) = report
+        .refinement
+        .as_ref()
+        .and_then(|r| r.uncertainty.as_ref())
+        .and_then(|u| {
+            u.cameras
+                .iter()
+                .filter_map(|c| c.rotation_deg.map(|s| (c.name.as_str(), s)))
+                .filter(|&(_, s)| s > MAX_ROTATION_SIGMA_DEG)
+                .max_by(|a, b| a.1.total_cmp(&b.1))
+        })
+    {
+        let moving = report.subject_motion_px.iter().copied().fold(0.0, f64::max);
+        return Err(Error::Degenerate(format!(
+            "camera {name}: the detections ({frames} frames, the subject moving {moving:.0} px RMS at most) do not determine its rotation: ± {sigma:.1}° (one σ of the final bundle adjustment's covariance; above {MAX_ROTATION_SIGMA_DEG}° the rig can be more than 5° off); record more frames with the person moving through the whole view, or give --focal-px"
         )));
     }
     // Cameras of one image size whose focal lengths came out close are likely one model.

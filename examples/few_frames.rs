@@ -1,0 +1,168 @@
+//! Issue 11, target 1 (few frames), the classical column, without libtorch: `calibrate` (the
+//! library call behind `gcpose calibrate`, with the command line's defaults for `h36m17`) on
+//! short cuts of held-out scenes (the S9/S11 Human3.6M rigs, held-out clips, σ 3 px, 10 %
+//! outliers, 5 % swaps; `learned::scenes`, seed 2026: the scenes of
+//! `examples/ttr_few_frames.rs`). `Ok` is what `gcpose calibrate` writes with exit 0, `Err` its
+//! exit 3.
+//!
+//! Success: `Ok` and, after the similarity alignment of `eval::rig::compare_rigs`, worst camera
+//! rotation <= 2° and worst focal error <= 5 %. `bad ok` counts the `Ok` runs whose worst
+//! rotation is over 5° (the issue asks for none). With `--runs` every run is printed with the
+//! figures the diagnoses read (focal σ of the profile, the covariance's rotation σ) and the
+//! diagnosis of a failed one.
+//!
+//! ```sh
+//! cargo run --profile test --example few_frames [-- --cuts 20 --runs]
+//! ```
+
+use gcpose::calibrate::pipeline::{CalibrateOptions, calibrate};
+use gcpose::eval::rig::compare_rigs;
+use gcpose::io::openpose::{CameraDetections, Detections, Keypoint, Person};
+use gcpose::layout::Layout;
+use gcpose::learned::scenes::{Scene, SceneOptions, SceneSource, Split, SyntheticScenes};
+use std::path::PathBuf;
+
+#[derive(Default)]
+struct Tally {
+    runs: usize,
+    ok: usize,
+    success: usize,
+    bad_ok: usize,
+    rot: Vec<f64>,
+    focal: Vec<f64>,
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// The scene's detections as the OpenPose reader gives them (one person per view).
+fn detections(scene: &Scene) -> Detections {
+    let cameras = scene
+        .rig
+        .cameras
+        .iter()
+        .enumerate()
+        .map(|(c, cam)| CameraDetections {
+            name: format!("{}_json", cam.name),
+            folder: PathBuf::from("synthetic"),
+            frames: scene
+                .detections
+                .iter()
+                .map(|views| {
+                    let keypoints = views[c]
+                        .openpose_triplets()
+                        .iter()
+                        .map(|&[x, y, confidence]| Keypoint { x, y, confidence })
+                        .collect();
+                    vec![Person { keypoints }]
+                })
+                .collect(),
+        })
+        .collect();
+    Detections {
+        folder: PathBuf::from("synthetic"),
+        layout: Some(scene.layout),
+        num_keypoints: scene.layout.num_keypoints(),
+        frames: (0..scene.detections.len() as u64).collect(),
+        dropped_frames: Vec::new(),
+        cameras,
+    }
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let arg = |name: &str| {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1).cloned())
+    };
+    let cuts: u64 = arg("--cuts").and_then(|v| v.parse().ok()).unwrap_or(20);
+    let runs = args.iter().any(|a| a == "--runs");
+    let dir = gcpose::learned::scenes::default_motion_dir().expect("the CMU clips");
+    let mut table = Vec::new();
+    for frames in [5usize, 20, 50] {
+        for fps in [10.0, 120.0] {
+            let opts = SceneOptions {
+                frames,
+                fps: vec![fps],
+                ..SceneOptions::default()
+            };
+            let source = SyntheticScenes::new(Split::HeldOut, &dir, opts, 2026).expect("scenes");
+            let mut t = Tally::default();
+            for cut in 0..cuts {
+                let scene = source.scene(cut).expect("scene");
+                let sizes = scene.rig.cameras.iter().map(|c| c.image_size).collect();
+                let opts = CalibrateOptions::for_layout(Layout::H36m17, sizes);
+                t.runs += 1;
+                let label = format!(
+                    "{frames:>2} fr {fps:>3} Hz cut {cut:>2} {:<8} {}",
+                    scene.provenance.rig, scene.provenance.motion
+                );
+                match calibrate(&detections(&scene), &opts) {
+                    Err(f) => {
+                        if runs {
+                            println!("{label} exit 3: {}", f.error);
+                        }
+                    }
+                    Ok(cal) => {
+                        t.ok += 1;
+                        let e = compare_rigs(&cal.rig, &scene.rig).expect("same cameras");
+                        let rot = e.rotation_deg.map_or(f64::INFINITY, |s| s.max);
+                        let foc = e.focal_pct.map_or(f64::INFINITY, |s| s.max);
+                        t.rot.push(rot);
+                        t.focal.push(foc);
+                        t.success += (rot <= 2.0 && foc <= 5.0) as usize;
+                        t.bad_ok += (rot > 5.0) as usize;
+                        if runs {
+                            let r = &cal.report;
+                            let fsig = r
+                                .focal_uncertainty
+                                .iter()
+                                .map(|u| u.sigma_pct)
+                                .fold(0.0, f64::max);
+                            let unc = r.refinement.as_ref().and_then(|x| x.uncertainty.as_ref());
+                            let rsig = unc.map_or(f64::NAN, |u| {
+                                u.cameras
+                                    .iter()
+                                    .filter_map(|c| c.rotation_deg)
+                                    .fold(0.0, f64::max)
+                            });
+                            let csig = unc.map_or(f64::NAN, |u| {
+                                u.cameras
+                                    .iter()
+                                    .filter_map(|c| c.fx_pct)
+                                    .fold(0.0, f64::max)
+                            });
+                            println!(
+                                "{label} exit 0: rot {rot:6.2}° focal {foc:6.1}% | profile σf {fsig:5.1}% cov σf {csig:5.1}% cov σR {rsig:5.2}° | {}",
+                                r.warnings.join(" / ")
+                            );
+                        }
+                    }
+                }
+            }
+            table.push(format!(
+                "| {frames} | {fps} Hz | classical | {}/{} | {}/{} | {:.2} | {:.1} | {} |",
+                t.ok,
+                t.runs,
+                t.success,
+                t.runs,
+                median(&mut t.rot),
+                median(&mut t.focal),
+                t.bad_ok,
+            ));
+        }
+    }
+    println!(
+        "| frames | rate | init | exit 0 | success | median worst rot (deg) | median worst focal (%) | exit 0 with rot > 5 deg |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for row in table {
+        println!("{row}");
+    }
+}
