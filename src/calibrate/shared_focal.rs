@@ -31,8 +31,14 @@ pub struct SharedFocalTest {
 
 /// With `--focal shared`, a per-camera fit whose focal lengths spread by more than this
 /// (`max / min - 1`), with a significant likelihood ratio, draws a warning: the cameras may
-/// not share one focal length.
-pub const SHARED_FOCAL_WARN_SPREAD: f64 = 0.10;
+/// not share one focal length. The per-camera fit starts at the shared rig and comes out less
+/// spread than the truth: on the Human3.6M S9 rig (300 frames of `131_01`, Body25B, seed 3,
+/// `examples/shared_focal_spread.rs`) with its focal lengths scaled by 1, 1.1, 1.05, 1 or by
+/// 1, 0.9, 0.95, 1 (10% apart) it spreads 7.7% and 9.7% (likelihood ratios 66 and 56), with
+/// one focal length 0.3% (ratio 0); on the Pose2Sim demo, four cameras of one model, 6.3%
+/// (ratio 35). At 10% (the value before issue 15) the 10% misuse went unwarned; 7% warns on it
+/// and not on the demo, a margin of under 1% of spread on the demo's side.
+pub const SHARED_FOCAL_WARN_SPREAD: f64 = 0.07;
 
 /// ... and by more than this, a diagnosis: forcing one focal length on cameras this different
 /// bends the rig (four webcams 40% apart gave a rig 10.7° off).
