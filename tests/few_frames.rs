@@ -4,7 +4,9 @@
 //! `calibrate` returns (what `gcpose calibrate` writes with exit 0) is within 5° of the truth
 //! for every camera. Before the rotation-σ diagnosis
 //! ([`gcpose::calibrate::diagnosis::MAX_ROTATION_SIGMA_DEG`]), cuts 3 and 8 of 5 frames at
-//! 10 Hz were returned 13.1° and 5.6° off.
+//! 10 Hz were returned 13.1° and 5.6° off. Not every cut meets the property yet: cut 18 of 20
+//! frames at 10 Hz (7.8° off) and cut 10 of 50 frames at 10 Hz (5.8°) are still returned, with
+//! a rotation σ of 1.2° and 0.55° (a wrong minimum; README "Few frames"), and are left out here.
 
 use gcpose::calibrate::pipeline::{CalibrateOptions, MAX_ROTATION_SIGMA_DEG, calibrate};
 use gcpose::eval::rig::compare_rigs;

@@ -117,10 +117,11 @@ pub const MAX_FOCAL_SIGMA_PCT: f64 = 20.0;
 /// σ, degrees: the RMS rotation error angle of the last pass's marginal covariance, relative to
 /// camera 0) is not calibrated: a diagnosis. The covariance is a local, Gaussian figure and
 /// understates the error of a rig from few frames (on held-out 5- to 50-frame cuts of the
-/// S9/S11 rigs, `examples/few_frames.rs`, the worst rotation error was 1.6 to 7 times the worst
-/// σ), so the bar sits well below the 5° that a written rig must meet: there, every rig that
-/// ended more than 5° off had a σ of 3.6°, every rig written had at most 1.74° and a worst
-/// rotation error of at most 4.6°. The Pose2Sim demo's σ are under 0.1°.
+/// S9/S11 rigs, `examples/few_frames.rs`, the worst rotation error was up to 10 times the
+/// worst σ), so the bar sits well below the 5° that a written rig must meet: on 10 cuts each,
+/// the two rigs that ended more than 5° off had a σ of 3.6°, every other rig at most 1.74°.
+/// Over 20 cuts each, two rigs 7.8° and 5.8° off have σ 1.2° and 0.55°: a wrong minimum with a
+/// small σ, which this check does not catch. The Pose2Sim demo's σ are 0.20°.
 pub const MAX_ROTATION_SIGMA_DEG: f64 = 2.0;
 
 /// Per-camera focal lengths within this ratio of each other, with one image size, make
