@@ -95,10 +95,15 @@ fn the_quick_run_writes_every_table_with_its_numbers_and_its_relations_hold() {
                     Status::Paper => {
                         assert!(sec.heading == "paper, real images", "{id}: {}", row.label)
                     }
-                    // Only the peers may be missing (their Python packages); every row of ours
-                    // must be computed on the quick cut.
+                    // Only the peers may be missing (their Python packages), and, with the
+                    // learned path, the learned rows of the dome (the shipped models read the
+                    // Human3.6M-17 layout, the dome's scenes are COCO-19); every other row of
+                    // ours must be computed on the quick cut.
                     Status::Unavailable(why) => assert!(
-                        id == "table2_peers" && !row.label.starts_with("ours"),
+                        (id == "table2_peers" && !row.label.starts_with("ours"))
+                            || (cfg!(feature = "learned")
+                                && why.contains("Human3.6M-17")
+                                && (id == "table7_mpjpe_panoptic" || sec.heading.contains("dome"))),
                         "{id}: {} was not computed: {why}",
                         row.label
                     ),
@@ -106,9 +111,17 @@ fn the_quick_run_writes_every_table_with_its_numbers_and_its_relations_hold() {
             }
         }
     }
-    // Every learned row is marked in the Markdown, never given a number.
-    let md = std::fs::read_to_string(out.join("table4_ttr_ablation.md")).expect("md");
-    assert!(md.contains(repro::table::NOT_IN_BUILD));
+    // Without the learned path every learned row is marked in the Markdown, never given a
+    // number; with it, no row is marked.
+    for id in ids {
+        let md = std::fs::read_to_string(out.join(format!("{id}.md"))).expect("md");
+        let marked = md.contains(repro::table::NOT_IN_BUILD);
+        if cfg!(feature = "learned") {
+            assert!(!marked, "{id} has a learned row marked in a build with it");
+        } else if id.starts_with("table4") || id.starts_with("table5") {
+            assert!(marked, "{id} has no learned row marked");
+        }
+    }
     // The frustum figures.
     let figures: Vec<&String> = w.files.iter().filter(|f| f.ends_with(".svg")).collect();
     assert!(figures.len() >= 2, "{figures:?}");
@@ -153,6 +166,9 @@ fn the_quick_run_writes_every_table_with_its_numbers_and_its_relations_hold() {
         );
     }
 
+    #[cfg(feature = "learned")]
+    learned_relations(&w.tables);
+
     // A second run may replace a previous run's folder; a folder of other files is refused.
     assert!(repro::check_out(&out).is_ok());
     let other = dir.path().join("other");
@@ -164,4 +180,78 @@ fn the_quick_run_writes_every_table_with_its_numbers_and_its_relations_hold() {
         std::fs::read_to_string(other.join("notes.txt")).expect("kept"),
         "mine"
     );
+}
+
+/// With the learned path: the learned rows have their numbers, and relations between them and
+/// the classical rows hold on the Human3.6M rigs.
+#[cfg(feature = "learned")]
+fn learned_relations(tables: &[Table]) {
+    let t1 = table(tables, "table1_extrinsics");
+    let (median_rot, worst_rot, mpjpe, fit) = (0, 1, 5, 6);
+    let h36m = t1
+        .sections
+        .iter()
+        .position(|s| s.heading.contains("Human3.6M"))
+        .expect("a Human3.6M section");
+    // `calibrate --init ttr` refines the better of the TTR's and the classical rig: at least
+    // as good as the TTR's rig alone, in rotation and in the fit.
+    for col in [median_rot, worst_rot, fit] {
+        let (alone, ba) = (
+            value(t1, h36m, "TTR alone", col),
+            value(t1, h36m, "TTR + BA", col),
+        );
+        assert!(
+            ba <= alone,
+            "TTR + BA ({ba}) is worse than TTR alone ({alone}) in column {}",
+            t1.columns[col]
+        );
+    }
+    // The known-intrinsics upper bound is at least as good as TTR + BA.
+    for col in [median_rot, mpjpe] {
+        let (known, ba) = (
+            value(t1, h36m, "known intrinsics", col),
+            value(t1, h36m, "TTR + BA", col),
+        );
+        assert!(known <= ba, "known K {known}, TTR + BA {ba}, column {col}");
+    }
+    // Table 6: the TTR rows and the TER rows have a mean.
+    let t6 = table(tables, "table6_mpjpe_h36m");
+    let last = t6.columns.len() - 1;
+    for label in [
+        "uncalibrated, TTR per frame",
+        "uncalibrated, TTR + TER",
+        "uncalibrated, TER on the classical",
+    ] {
+        assert!(value(t6, 0, label, last) > 0.0, "{label}");
+    }
+    // Tables 4 and 5: every variant trained; those with cameras give a rig on the benchmark.
+    let t4 = table(tables, "table4_ttr_ablation");
+    for label in ["(c)", "(d)", "(e)", "(f)", "(g)", "(h)"] {
+        assert!(value(t4, 0, label, 0) > 0.0, "Table 4 {label}");
+        assert!(
+            value(t4, 0, label, 3) > 0.0,
+            "Table 4 {label} held-out MPJPE"
+        );
+    }
+    for label in ["(a)", "(b)"] {
+        assert!(
+            value(t4, 0, label, 6) > 0.0,
+            "Table 4 {label} training time"
+        );
+    }
+    let t5 = table(tables, "table5_ter_ablation");
+    for label in ["(a)", "(b)", "(c)", "(d)", "(e)", "(f)", "(g)", "(h)"] {
+        assert!(value(t5, 0, label, 0) > 0.0, "Table 5 {label}");
+        assert!(value(t5, 0, label, 2) > 0.0, "Table 5 {label} held-out");
+    }
+    // Table 3's second half: every loss setting trained.
+    let t3 = table(tables, "table3_gc_ablation");
+    let sec = t3
+        .sections
+        .iter()
+        .position(|s| s.heading.contains("training loss"))
+        .expect("the training-loss section");
+    for k in ["a", "b", "c", "d", "e", "f", "g", "h", "i"] {
+        assert!(value(t3, sec, &format!("({k})"), 0) > 0.0, "Table 3 ({k})");
+    }
 }

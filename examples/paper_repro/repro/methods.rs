@@ -5,7 +5,7 @@ use super::bench::Scene;
 use gcpose::calibrate::InitialRigReport;
 use gcpose::calibrate::intrinsics::estimate_focals;
 use gcpose::calibrate::pairwise::{Correspondences, PairGeometry, correspondences};
-use gcpose::calibrate::pipeline::{CalibrateOptions, calibrate};
+use gcpose::calibrate::pipeline::{CalibrateOptions, InitializationReport, calibrate};
 use gcpose::calibrate::structure::{observation, triangulate_all};
 use gcpose::calibrate::world_frame::BodyModel;
 use gcpose::camera::{Intrinsics, Rig};
@@ -356,6 +356,18 @@ pub fn calibrate_scene(
     known_intrinsics: bool,
     seed: u64,
 ) -> Result<Estimate, String> {
+    calibrate_scene_with(scene, known_intrinsics, seed, None).map(|(e, _)| e)
+}
+
+/// [`calibrate_scene`] with a candidate initial rig (`gcpose calibrate --init ttr`: scored
+/// beside the classical one, the better starts the bundle adjustment); also returns
+/// `report.json`'s `initialization` (which won and why).
+pub fn calibrate_scene_with(
+    scene: &Scene,
+    known_intrinsics: bool,
+    seed: u64,
+    candidate: Option<(String, Rig)>,
+) -> Result<(Estimate, Option<InitializationReport>), String> {
     let start = Instant::now();
     let mut opts = CalibrateOptions::new(sizes(scene));
     opts.body = BodyModel::for_layout(scene.layout, None);
@@ -363,12 +375,16 @@ pub fn calibrate_scene(
     if known_intrinsics {
         opts.intrinsics = Some(scene.truth.cameras.iter().map(|c| c.intrinsics).collect());
     }
+    opts.initial_candidate = candidate;
     let cal = calibrate(&scene.det, &opts).map_err(|f| format!("diagnosed: {}", f.error))?;
-    Ok(Estimate {
-        rig: cal.rig,
-        points: Some(cal.points),
-        time_s: start.elapsed().as_secs_f64(),
-    })
+    Ok((
+        Estimate {
+            rig: cal.rig,
+            points: Some(cal.points),
+            time_s: start.elapsed().as_secs_f64(),
+        },
+        cal.report.initialization,
+    ))
 }
 
 /// The classical motion pass on the true rig (every camera and intrinsic held): the joints

@@ -9,6 +9,8 @@
 //! atomic move of the output folder into place.
 
 pub mod bench;
+#[cfg(feature = "learned")]
+pub mod learned;
 pub mod methods;
 pub mod peers;
 pub mod table;
@@ -102,6 +104,26 @@ pub struct SceneResult {
     pub export: Option<Value>,
     /// The true rig and the Huber BA (Table 2's comparison with pycolmap).
     pub truth: gcpose::camera::Rig,
+    /// The learned rows' MPJPE (mm) by key (`ttr_ter`, `calibrate_ter`), or why there is
+    /// none; empty without the feature `learned`.
+    pub learned_mpjpe: BTreeMap<String, Result<f64, String>>,
+    /// `calibrate --init ttr`: which initial rig won and why (feature `learned`).
+    pub init_choice: Option<String>,
+}
+
+/// Rows of ours and the notes that go with them.
+pub type Rows = (Vec<Row>, Vec<String>);
+
+/// The learned ablations' rows (Tables 3, 4, 5), each with the notes of its budget; `None`
+/// without the feature `learned` (the rows keep their mark).
+#[derive(Default)]
+pub struct Ablations {
+    /// Table 4, ours.
+    pub ttr: Option<Rows>,
+    /// Table 5, ours.
+    pub ter: Option<Rows>,
+    /// Table 3, the TTR trained with each GC loss.
+    pub gc: Option<Rows>,
 }
 
 fn metrics(scene: &Scene, est: &Estimate) -> Result<Metrics, String> {
@@ -321,6 +343,315 @@ fn run_scene(scene: &Scene, seed: u64, tick: &dyn Fn(&str)) -> SceneResult {
         our_pairs: our,
         export,
         truth: scene.truth.clone(),
+        learned_mpjpe: BTreeMap::new(),
+        init_choice: None,
+    }
+}
+
+/// The learned rows of one scene: "TTR alone", "TTR + BA" (`calibrate --init ttr`), and the
+/// shipped TER on the per-frame joints of the TTR's and of `gcpose calibrate`'s rigs.
+#[cfg(feature = "learned")]
+fn run_learned_scene(
+    scene: &Scene,
+    r: &mut SceneResult,
+    models: &Result<learned::Models, String>,
+    seed: u64,
+) {
+    let put = |key: &str, est: Result<Estimate, String>, r: &mut SceneResult| {
+        let m = est.and_then(|e| {
+            if let Some(s) = methods::alignment(&e.rig, &scene.truth) {
+                r.rigs
+                    .insert(key.to_string(), methods::aligned_rig(&e.rig, &s));
+            }
+            metrics(scene, &e)
+        });
+        r.methods.insert(key.to_string(), m);
+    };
+    let models = match models {
+        Ok(m) => m,
+        Err(e) => {
+            for k in ["ttr", "ttr_ba"] {
+                r.methods.insert(k.into(), Err(e.clone()));
+            }
+            for k in ["ttr_ter", "calibrate_ter"] {
+                r.learned_mpjpe.insert(k.into(), Err(e.clone()));
+            }
+            return;
+        }
+    };
+    let ter = &models.ter.1;
+    let ttr = learned::ttr_alone(&models.ttr.model, scene);
+    let ba = ttr.clone().and_then(|t| {
+        learned::ttr_then_calibrate(scene, &t, seed).map(|(e, why)| {
+            r.init_choice = Some(why);
+            e
+        })
+    });
+    put("ttr", ttr, r);
+    put("ttr_ba", ba, r);
+    for (key, rig) in [("ttr_ter", "ttr"), ("calibrate_ter", "calibrate")] {
+        // The rigs of `r.rigs` are aligned onto the truth already.
+        let v = match r.rigs.get(rig) {
+            Some(aligned) => learned::ter_mpjpe(ter, scene, aligned, true),
+            None => Err(match r.methods.get(rig) {
+                Some(Err(e)) => e.clone(),
+                _ => format!("no {rig} rig"),
+            }),
+        };
+        r.learned_mpjpe.insert(key.into(), v);
+    }
+}
+
+/// Labels of Table 4's rows, in `ttr::Variant::ALL`'s order, with the paper's numbers.
+const PAPER_TTR: [(&str, f64, f64); 8] = [
+    ("(a) Direct-F regression", 29.5, 17.2),
+    ("(b) Direct-3D", 38.2, 21.5),
+    ("(c) No global tokens (Free)", 26.1, 15.4),
+    ("(d) Only [POSE] token (Fix)", 25.4, 14.9),
+    ("(e) No uncertainty bias (S+Δ)", 23.9, 13.5),
+    ("(f) Global-K only (S)", 23.2, 13.1),
+    ("(g) Per-pair K (Free)", 24.8, 14.3),
+    ("(h) Full (S+Δ)", 22.5, 12.8),
+];
+
+/// Labels of Table 5's rows: (a) then `ter::Variant::ALL`'s order, with the paper's numbers.
+const PAPER_TER: [(&str, f64, f64); 8] = [
+    ("(a) Baseline (w/o TER)", 22.5, 12.8),
+    ("(b) Plain GRU", 21.5, 12.0),
+    ("(c) w/o dynamic input", 20.8, 11.4),
+    ("(d) w/o innovation gate", 20.5, 11.2),
+    ("(e) w/o rigid-non-rigid decomposition", 21.0, 11.6),
+    ("(f) w/o L_equiv", 20.3, 11.0),
+    ("(g) w/o L_vel+jerk", 20.0, 10.9),
+    ("(h) Full TER", 19.6, 10.6),
+];
+
+/// The mean MPJPE (mm) and the worst rotation (°) over the benchmark scenes of the rigs in
+/// `ests`, or why there are none.
+#[cfg(feature = "learned")]
+fn bench_figures(
+    scenes: &[&Scene],
+    ests: &[Result<Estimate, String>],
+) -> Result<(f64, f64, f64), String> {
+    let mut m = Vec::new();
+    for (s, e) in scenes.iter().zip(ests) {
+        let e = e.as_ref().map_err(|e| format!("{}: {e}", s.name))?;
+        m.push(metrics(s, e).map_err(|e| format!("{}: {e}", s.name))?);
+    }
+    if m.is_empty() {
+        return Err("no Human3.6M scene".into());
+    }
+    Ok((
+        mean(&m.iter().map(|x| x.mpjpe_mm).collect::<Vec<_>>()),
+        m.iter().map(|x| x.rotation_deg[1]).fold(0.0, f64::max),
+        mean(&m.iter().map(|x| x.time_s).collect::<Vec<_>>()),
+    ))
+}
+
+/// Tables 3 (second half), 4 and 5: every variant trained here with one budget and seed.
+#[cfg(feature = "learned")]
+fn run_ablations(scenes: &[Scene], quick: bool, dir: &Path, tick: &dyn Fn(&str)) -> Ablations {
+    use gcpose::learned::{ter, ttr};
+    use learned::{Budget, num, row};
+    let budget = Budget::new(quick);
+    let h36m: Vec<&Scene> = scenes.iter().filter(|s| s.group == Group::H36m).collect();
+    let work = dir.join("training");
+    if let Err(e) = std::fs::create_dir_all(&work) {
+        let why = format!("{}: {e}", work.display());
+        let rows = |l: &[(&str, f64, f64)]| -> Vec<Row> {
+            l.iter()
+                .map(|(x, ..)| Row::unavailable(*x, why.clone()))
+                .collect()
+        };
+        return Ablations {
+            ttr: Some((rows(&PAPER_TTR), Vec::new())),
+            ter: Some((rows(&PAPER_TER), Vec::new())),
+            gc: Some((
+                PAPER_GC
+                    .iter()
+                    .map(|(k, l, ..)| Row::unavailable(format!("({k}) {l}"), why.clone()))
+                    .collect(),
+                Vec::new(),
+            )),
+        };
+    }
+    let _ = std::fs::create_dir_all(dir.join("learned"));
+    let not_ranked = "Short budgets do not rank variants reliably: these rows show that every variant trains and runs end to end on the benchmark, not which is best; no ranking is claimed from them.".to_string();
+    let seconds = std::cell::Cell::new(0.0f64);
+    // Table 4: every TTR variant with the default loss (GB-2/3/4 + L_POSE + camera).
+    let mut full_run = None;
+    let mut ttr_rows = Vec::new();
+    for (v, (label, ..)) in ttr::Variant::ALL.iter().zip(PAPER_TTR) {
+        tick(&format!("training TTR {}", v.name()));
+        let run = learned::train_ttr(
+            *v,
+            ttr::LossWeights::default().gc,
+            &budget,
+            &work,
+            v.name(),
+            &h36m,
+        );
+        let cells = run.as_ref().map_err(Clone::clone).map(|r| {
+            seconds.set(seconds.get() + r.train_s);
+            let bench = bench_figures(&h36m, &r.estimates).ok();
+            let cams = v.predicts_cameras();
+            let h = &r.held_out;
+            vec![
+                bench.map_or(Cell::Blank, |b| num(b.0)),
+                Cell::Blank,
+                bench.map_or(Cell::Blank, |b| num(b.1)),
+                // train::evaluate's MPJPE is 0 for a variant without cameras (its camera
+                // errors are None and default to zeros): no number rather than that.
+                if cams {
+                    num(h.mean_mpjpe_mm)
+                } else {
+                    Cell::Blank
+                },
+                if cams {
+                    num(h.median_worst_rotation_deg)
+                } else {
+                    Cell::Blank
+                },
+                if cams {
+                    num(100.0 * h.median_worst_focal)
+                } else {
+                    Cell::Blank
+                },
+                Cell::Number(r.train_s),
+            ]
+        });
+        if let Ok(r) = &run {
+            let _ = gcpose::io::write_atomic(
+                &dir.join(format!("learned/ttr_{}.manifest.json", v.name())),
+                r.manifest.as_bytes(),
+            );
+        }
+        ttr_rows.push(row(label, cells));
+        if *v == ttr::Variant::Full {
+            full_run = Some(run);
+        }
+    }
+    let ttr_notes = vec![
+        format!("Ours: each variant trained here from scratch, {} per variant; the weights are not kept (their manifests are, under learned/).", budget.describe_ttr()),
+        "MPJPE Human3.6M and worst rotation Human3.6M: the benchmark's Human3.6M scenes (held-out S9/S11 rigs and CMU motions), per-frame robust triangulation of the detections on the variant's rig after its similarity alignment, as in Table 1; blank for the variants without cameras (Direct-F, Direct-3D). MPJPE CMU: blank, the TTR reads the Human3.6M-17 layout and the dome's scenes are COCO-19.".into(),
+        "Held-out: `gcpose::learned::train::evaluate` on synthetic held-out scenes (S9/S11 and procedural rigs, held-out motions, 20 frames at 10 or 120 Hz): mean MPJPE of the TTR's own triangulated joints, medians over scenes of the worst rotation and worst focal error. Blank for Direct-F and Direct-3D (the evaluation gives them no camera errors and its MPJPE reads 0 for them).".into(),
+        not_ranked.clone(),
+    ];
+    // Table 3, second half: the full TTR with each GC loss; (i) is Table 4's (h).
+    let mut gc_rows = Vec::new();
+    for (k, l, ..) in PAPER_GC {
+        let label = format!("({k}) {l}");
+        let run = if k == "i" {
+            full_run
+                .take()
+                .unwrap_or_else(|| Err("the full TTR was not trained".into()))
+        } else {
+            tick(&format!("training TTR with loss ({k}) {l}"));
+            let (_, gc) = learned::gc_loss_setting(k);
+            let r = learned::train_ttr(
+                ttr::Variant::Full,
+                gc,
+                &budget,
+                &work,
+                &format!("gc_{k}"),
+                &h36m,
+            );
+            if let Ok(r) = &r {
+                seconds.set(seconds.get() + r.train_s);
+                let _ = gcpose::io::write_atomic(
+                    &dir.join(format!("learned/ttr_gc_{k}.manifest.json")),
+                    r.manifest.as_bytes(),
+                );
+            }
+            r
+        };
+        let cells = run.and_then(|r| {
+            let (m, rot, t) = bench_figures(&h36m, &r.estimates)?;
+            Ok(vec![num(m), Cell::Blank, num(rot), Cell::Blank, num(t)])
+        });
+        gc_rows.push(row(&label, cells));
+    }
+    let gc_notes = vec![
+        format!(
+            "Ours, as the TTR's training loss: the full TTR trained here with each loss setting (plus L_POSE and the camera supervision in every row; (a) has no geometric term), {} per setting; row (i) is Table 4's (h). MPJPE and worst rotation on the benchmark's Human3.6M scenes as in Table 4; time: the TTR's forward pass and the rig read-out per scene. Dome columns blank: the TTR reads the Human3.6M-17 layout.",
+            budget.describe_ttr()
+        ),
+        not_ranked.clone(),
+    ];
+    // Table 5: the TER variants, one data set for all.
+    tick("TER training data");
+    let data = learned::ter_data(&budget);
+    let mut ter_rows = Vec::new();
+    let mut baseline = None;
+    for (v, (label, ..)) in ter::Variant::ALL.iter().zip(&PAPER_TER[1..]) {
+        tick(&format!("training TER {}", v.name()));
+        let run = data
+            .as_ref()
+            .map_err(Clone::clone)
+            .and_then(|d| learned::train_ter(*v, &budget, d, &h36m));
+        let cells = run.map(|r| {
+            seconds.set(seconds.get() + r.train_s);
+            let bench: Option<Vec<f64>> = r.benchmark_mm.iter().map(|x| x.clone().ok()).collect();
+            if baseline.is_none() {
+                baseline = Some(r.held_out.per_frame_mm);
+            }
+            vec![
+                bench.as_ref().map_or(Cell::Blank, |b| num(mean(b))),
+                Cell::Blank,
+                num(r.held_out.ter_mm),
+                num(r.held_out.per_frame_mm),
+                num(r.held_out.butterworth_mm),
+                Cell::Number(r.train_s),
+            ]
+        });
+        ter_rows.push(row(label, cells));
+    }
+    // (a): no TER, the per-frame triangulation (the same on every variant's held-out set).
+    let per_frame: Option<Vec<f64>> = h36m
+        .iter()
+        .map(|s| {
+            let (p, _) = methods::triangulate(s, &s.truth);
+            methods::mpjpe_mm(&p, &s.joints, None)
+        })
+        .collect();
+    ter_rows.insert(
+        0,
+        match (per_frame, baseline) {
+            (Some(p), Some(b)) if !p.is_empty() => Row::computed(
+                PAPER_TER[0].0,
+                vec![
+                    num(mean(&p)),
+                    Cell::Blank,
+                    num(b),
+                    num(b),
+                    Cell::Blank,
+                    Cell::Blank,
+                ],
+            ),
+            _ => Row::unavailable(
+                PAPER_TER[0].0,
+                "no TER variant trained, or no joints triangulated",
+            ),
+        },
+    );
+    let ter_notes = vec![
+        format!("Ours: each TER variant trained here from scratch, {}; the weights are not kept.", budget.describe_ter()),
+        "MPJPE Human3.6M: the benchmark's Human3.6M scenes, the TER on the per-frame robust triangulation with the true rig (calibrated), mean over scenes; (a) is that triangulation alone. MPJPE CMU: blank, the TER reads the Human3.6M-17 layout and the dome's scenes are COCO-19. Held-out: `gcpose::learned::ter_train::evaluate` (the TER, the per-frame triangulation it starts from, and a 6 Hz Butterworth on the same joints).".into(),
+        not_ranked,
+    ];
+    let _ = std::fs::remove_dir_all(&work);
+    let total = format!(
+        "Training wall time of all the ablations' variants: {:.0} s.",
+        seconds.get()
+    );
+    let with = |mut n: Vec<String>| {
+        n.push(total.clone());
+        n
+    };
+    Ablations {
+        ttr: Some((ttr_rows, with(ttr_notes))),
+        ter: Some((ter_rows, with(ter_notes))),
+        gc: Some((gc_rows, with(gc_notes))),
     }
 }
 
@@ -444,7 +775,14 @@ pub fn run(cfg: &Config) -> Result<Written, String> {
         h36m: cfg.h36m.clone(),
         panoptic: cfg.panoptic.clone(),
     })?;
-    let total = scenes.len() as u64 * STEPS_PER_SCENE + 2;
+    // The learned rows: per scene one step, then one per trained variant (8 TTR, 8 GC
+    // losses, the TER's data and 7 TER variants).
+    let learned_steps = if cfg!(feature = "learned") {
+        scenes.len() as u64 + 24
+    } else {
+        0
+    };
+    let total = scenes.len() as u64 * STEPS_PER_SCENE + 2 + learned_steps;
     let bar = if cfg.progress {
         ProgressBar::new(total)
     } else {
@@ -459,11 +797,23 @@ pub fn run(cfg: &Config) -> Result<Written, String> {
         bar.set_message(msg.to_string());
         bar.inc(1);
     };
-    let results: Vec<SceneResult> = scenes
+    #[allow(unused_mut)]
+    let mut results: Vec<SceneResult> = scenes
         .iter()
         .enumerate()
         .map(|(k, s)| run_scene(s, k as u64, &tick))
         .collect();
+    #[cfg(feature = "learned")]
+    let ablations = {
+        let models = learned::load(&root);
+        for (k, (s, r)) in scenes.iter().zip(results.iter_mut()).enumerate() {
+            tick(&format!("{}: TTR, TTR + BA, TER", s.name));
+            run_learned_scene(s, r, &models, k as u64);
+        }
+        run_ablations(&scenes, cfg.quick, &tmp, &tick)
+    };
+    #[cfg(not(feature = "learned"))]
+    let ablations = Ablations::default();
 
     tick("peers (paper-repro/peers.py)");
     std::fs::create_dir_all(tmp.join("peers")).map_err(|e| e.to_string())?;
@@ -484,15 +834,23 @@ pub fn run(cfg: &Config) -> Result<Written, String> {
     let tables = vec![
         table_extrinsics(&results),
         table_peers(&results, &peer),
-        table_gc_ablation(&results),
-        table_ttr_ablation(),
-        table_ter_ablation(),
+        table_gc_ablation(&results, ablations.gc),
+        table_ttr_ablation(ablations.ttr),
+        table_ter_ablation(ablations.ter),
         table_mpjpe(&results, Group::H36m),
         table_mpjpe(&results, Group::Panoptic),
     ];
     let mut files = vec!["peers/observations.json".to_string()];
     if tmp.join("peers/results.json").is_file() {
         files.push("peers/results.json".into());
+    }
+    if let Ok(dir) = std::fs::read_dir(tmp.join("learned")) {
+        let mut names: Vec<String> = dir
+            .filter_map(|e| e.ok())
+            .map(|e| format!("learned/{}", e.file_name().to_string_lossy()))
+            .collect();
+        names.sort();
+        files.extend(names);
     }
     for t in &tables {
         for (ext, text) in [("md", t.markdown()), ("json", t.json()), ("csv", t.csv())] {
@@ -658,14 +1016,38 @@ fn groups(results: &[SceneResult]) -> Vec<Group> {
 }
 
 fn table_extrinsics(results: &[SceneResult]) -> Table {
+    let mut t = table_extrinsics_rows(results);
+    for r in results {
+        if let Some(c) = &r.init_choice {
+            t.notes
+                .push(format!("{}: `calibrate --init ttr`: {c}.", r.name));
+        }
+    }
+    t
+}
+
+fn table_extrinsics_rows(results: &[SceneResult]) -> Table {
     let mut sections = Vec::new();
     for g in groups(results) {
         let mut rows: Vec<Row> = TABLE1_ROWS
             .iter()
             .map(|(k, l)| rig_row(results, g, k, l))
             .collect();
-        rows.insert(6, Row::learned("TTR alone", "TTR weights"));
-        rows.insert(7, Row::learned("TTR + BA", "TTR weights"));
+        if cfg!(feature = "learned") {
+            rows.insert(6, rig_row(results, g, "ttr", "TTR alone (shipped weights)"));
+            rows.insert(
+                7,
+                rig_row(
+                    results,
+                    g,
+                    "ttr_ba",
+                    "TTR + BA (`gcpose calibrate --init ttr`)",
+                ),
+            );
+        } else {
+            rows.insert(6, Row::learned("TTR alone", "TTR weights"));
+            rows.insert(7, Row::learned("TTR + BA", "TTR weights"));
+        }
         rows.push(rig_row(
             results,
             g,
@@ -700,6 +1082,7 @@ fn table_extrinsics(results: &[SceneResult]) -> Table {
             "MPJPE: per-frame robust triangulation of the same detections with the method's rig (the same triangulator for every row), mapped into the true world by the rig's similarity alignment; 17 (Human3.6M) or 19 (COCO-19) joints.".into(),
             "Fit: the median reprojection error (px) of that triangulation over the observations (outliers counted at the 30 px threshold), at most 100 frames per scene: how well the rig explains the detections, the quantity a bundle adjustment lowers.".into(),
             "Time: wall time from the detections (the rows after the 8-point one include its time). The paper shows this comparison only as a figure of frustums (figures/frustums_*.svg).".into(),
+            "TTR alone: the shipped TTR (weights/ttr.safetensors) on at most 100 evenly spaced frames of the detections, its rig (camera 0's frame, unit baseline) evaluated like the other rows (the similarity alignment fixes the gauge). TTR + BA: `gcpose calibrate --init ttr`, the TTR's rig scored beside the classical initial rig by the multi-view score and the better one refined (its time includes the TTR's). The shipped TTR reads the Human3.6M-17 layout: on the dome's COCO-19 scenes both rows are not computed, with that reason. Without the cargo feature `learned` both rows are marked, not computed.".into(),
             "Every objective uses soft-L1 at 5 px and frees one focal length per camera (principal points at the image centres); the BA rows have one outlier round at 30 px. The GC rows start from the 8-point init, like the BA row. The 8-point rig's focal lengths come from Bougnoux's formula on the 8-point F (no field-of-view search): a bundle adjustment from it lowers the fit but can end farther from the truth than its start (the Human3.6M rows of the committed run).".into(),
         ],
     }
@@ -1017,7 +1400,7 @@ fn own_mpjpe(results: &[SceneResult], g: Group, key: &str) -> Option<f64> {
     v.map(|v| mean(&v))
 }
 
-fn table_gc_ablation(results: &[SceneResult]) -> Table {
+fn table_gc_ablation(results: &[SceneResult], trained: Option<Rows>) -> Table {
     let gs = groups(results);
     let mut ours = Vec::new();
     let settings = std::iter::once((
@@ -1074,10 +1457,17 @@ fn table_gc_ablation(results: &[SceneResult]) -> Table {
             ours.push(Row::unavailable(label, failed.join("; ")));
         }
     }
-    let learned: Vec<Row> = PAPER_GC
-        .iter()
-        .map(|(k, s, _, _)| Row::learned(format!("({k}) {s}"), "TTR trained with this loss"))
-        .collect();
+    let (learned, learned_notes) = trained.unwrap_or_else(|| {
+        (
+            PAPER_GC
+                .iter()
+                .map(|(k, s, _, _)| {
+                    Row::learned(format!("({k}) {s}"), "TTR trained with this loss")
+                })
+                .collect(),
+            Vec::new(),
+        )
+    });
     let paper: Vec<Row> = PAPER_GC
         .iter()
         .map(|(k, s, h, c)| {
@@ -1097,6 +1487,7 @@ fn table_gc_ablation(results: &[SceneResult]) -> Table {
         "Ours: the objective of the nonlinear least squares from the same start (the first row: the stages 2-5 of `gcpose calibrate` rebuilt from the library; the 8-point start of Table 1 is turned inside out on the Human3.6M rigs, see there), soft-L1 at 5 px on every family, one focal length per camera free, one outlier round at 30 px on the reprojection error). The camera-only families (Sampson, GB-2/3/4) sit beside the reprojection error, which every row keeps: without it there are no joints to measure. MPJPE: the bundle adjustment's own joints after the rig's similarity alignment, mean over the group's scenes; worst rotation: over them.".into(),
         "Paper: the same losses as the TTR's training loss, on real images; its CMU column is CMU Panoptic (ours: the Panoptic-style dome).".into(),
     ];
+    notes.extend(learned_notes);
     for g in gs {
         let m = |k: &str| own_mpjpe(results, g, k);
         let verdict = |claim: &str, holds: Option<bool>, detail: String| {
@@ -1171,58 +1562,79 @@ fn table_gc_ablation(results: &[SceneResult]) -> Table {
     }
 }
 
-fn learned_table(id: &str, title: &str, rows: &[(&str, f64, f64)], needs: &str) -> Table {
+/// Tables 4 and 5: our rows (trained here, feature `learned`) or their marks, and the
+/// paper's. `columns` after the paper's two; the paper's rows leave them blank.
+fn learned_table(
+    id: &str,
+    title: &str,
+    paper: &[(&str, f64, f64)],
+    columns: &[&str],
+    ours: Option<Rows>,
+    needs: &str,
+) -> Table {
+    let (rows, notes) = ours.unwrap_or_else(|| {
+        (
+            paper.iter().map(|(l, _, _)| Row::learned(*l, needs)).collect(),
+            vec!["Every row of ours needs the learned path (`--features learned`) and the shipped weights; this build has no feature `learned`, so nothing is computed.".into()],
+        )
+    });
+    let mut cols = vec!["MPJPE Human3.6M (mm)", "MPJPE CMU (mm)"];
+    cols.extend(columns);
     Table {
         id: id.into(),
         title: title.into(),
-        columns: ["MPJPE Human3.6M (mm)", "MPJPE CMU (mm)"].map(String::from).to_vec(),
-        digits: vec![1, 1],
+        digits: vec![1; cols.len()],
+        columns: cols.into_iter().map(String::from).collect(),
         sections: vec![
             Section {
                 heading: "ours".into(),
-                rows: rows.iter().map(|(l, _, _)| Row::learned(*l, needs)).collect(),
+                rows,
             },
             Section {
                 heading: "paper, real images".into(),
-                rows: rows.iter().map(|(l, h, c)| Row::paper(*l, vec![Cell::Number(*h), Cell::Number(*c)])).collect(),
+                rows: paper
+                    .iter()
+                    .map(|(l, h, c)| {
+                        let mut cells = vec![Cell::Number(*h), Cell::Number(*c)];
+                        cells.extend(std::iter::repeat_n(Cell::Blank, columns.len()));
+                        Row::paper(*l, cells)
+                    })
+                    .collect(),
             },
         ],
-        notes: vec!["Every row of ours needs the learned path (`--features learned`) and shipped weights; this build has neither, so nothing is computed.".into()],
+        notes,
     }
 }
 
-fn table_ttr_ablation() -> Table {
+fn table_ttr_ablation(ours: Option<Rows>) -> Table {
     learned_table(
         "table4_ttr_ablation",
         "Table 4: ablation of the TTR",
+        &PAPER_TTR,
         &[
-            ("(a) Direct-F regression", 29.5, 17.2),
-            ("(b) Direct-3D", 38.2, 21.5),
-            ("(c) No global tokens (Free)", 26.1, 15.4),
-            ("(d) Only [POSE] token (Fix)", 25.4, 14.9),
-            ("(e) No uncertainty bias (S+Δ)", 23.9, 13.5),
-            ("(f) Global-K only (S)", 23.2, 13.1),
-            ("(g) Per-pair K (Free)", 24.8, 14.3),
-            ("(h) Full (S+Δ)", 22.5, 12.8),
+            "worst rotation Human3.6M (°)",
+            "held-out MPJPE, TTR joints (mm)",
+            "held-out median worst rotation (°)",
+            "held-out median worst focal (%)",
+            "training (s)",
         ],
+        ours,
         "TTR variants",
     )
 }
 
-fn table_ter_ablation() -> Table {
+fn table_ter_ablation(ours: Option<Rows>) -> Table {
     learned_table(
         "table5_ter_ablation",
         "Table 5: ablation of the TER",
+        &PAPER_TER,
         &[
-            ("(a) Baseline (w/o TER)", 22.5, 12.8),
-            ("(b) Plain GRU", 21.5, 12.0),
-            ("(c) w/o dynamic input", 20.8, 11.4),
-            ("(d) w/o innovation gate", 20.5, 11.2),
-            ("(e) w/o rigid-non-rigid decomposition", 21.0, 11.6),
-            ("(f) w/o L_equiv", 20.3, 11.0),
-            ("(g) w/o L_vel+jerk", 20.0, 10.9),
-            ("(h) Full TER", 19.6, 10.6),
+            "held-out MPJPE, TER (mm)",
+            "held-out MPJPE, per frame (mm)",
+            "held-out MPJPE, Butterworth 6 Hz (mm)",
+            "training (s)",
         ],
+        ours,
         "TER variants",
     )
 }
@@ -1265,6 +1677,14 @@ fn table_mpjpe(results: &[SceneResult], g: Group) -> Table {
             }
         }
     };
+    let learned_mpjpe = |key: &'static str| {
+        move |r: &SceneResult| -> Result<f64, String> {
+            r.learned_mpjpe
+                .get(key)
+                .cloned()
+                .unwrap_or_else(|| Err("not run".into()))
+        }
+    };
     let ours = vec![
         row(
             "calibrated (true rig), per frame: robust triangulation",
@@ -1286,12 +1706,33 @@ fn table_mpjpe(results: &[SceneResult], g: Group) -> Table {
             "uncalibrated, BA + GB-2/3/4 from the 8-point init, its joints",
             &method("i", true),
         ),
-        Row::learned("uncalibrated, TTR per frame", "TTR weights"),
-        Row::learned("uncalibrated, TTR + TER (temporal)", "TTR and TER weights"),
-        Row::learned(
-            "uncalibrated, TER on the classical per-frame joints",
-            "TER weights",
-        ),
+        if cfg!(feature = "learned") {
+            row(
+                "uncalibrated, TTR per frame: robust triangulation on the shipped TTR's rig",
+                &method("ttr", false),
+            )
+        } else {
+            Row::learned("uncalibrated, TTR per frame", "TTR weights")
+        },
+        if cfg!(feature = "learned") {
+            row(
+                "uncalibrated, TTR + TER (temporal): the shipped TER on that triangulation",
+                &learned_mpjpe("ttr_ter"),
+            )
+        } else {
+            Row::learned("uncalibrated, TTR + TER (temporal)", "TTR and TER weights")
+        },
+        if cfg!(feature = "learned") {
+            row(
+                "uncalibrated, TER on the classical per-frame joints (`gcpose calibrate`'s rig)",
+                &learned_mpjpe("calibrate_ter"),
+            )
+        } else {
+            Row::learned(
+                "uncalibrated, TER on the classical per-frame joints",
+                "TER weights",
+            )
+        },
     ];
     let paper: Vec<Row> = match g {
         Group::H36m => vec![
@@ -1324,6 +1765,9 @@ fn table_mpjpe(results: &[SceneResult], g: Group) -> Table {
         "Ours: MPJPE in mm over every joint estimated (17 Human3.6M joints / 19 COCO-19 joints), after the rig's similarity alignment onto the true rig for the uncalibrated rows (the true world directly for the calibrated rows). Columns: our scenes (held-out rigs and CMU motions), not the paper's Human3.6M actions; the paper's rows give only its mean.".into(),
         "Paper: real images, its own 2D detector and protocol; never mixed with ours.".into(),
     ];
+    if cfg!(feature = "learned") {
+        notes.push("The learned rows use the shipped weights (weights/ttr.safetensors, weights/ter.safetensors). The TER runs on the per-frame joints after the rig's similarity alignment onto the truth (the alignment the MPJPE uses; the TER was trained on metric joints in a z-up world). Both read the Human3.6M-17 layout: on the dome's COCO-19 scenes the learned rows are not computed, with that reason.".into());
+    }
     // The paper's claim that temporal information helps (○★ below ○), checked on our rows.
     let get = |k: usize| match &ours[k].status {
         table::Status::Computed => match ours[k].cells.last() {
@@ -1337,6 +1781,25 @@ fn table_mpjpe(results: &[SceneResult], g: Group) -> Table {
             "Paper's claim \"temporal information lowers the error\" (○★ below ○), with our classical motion pass in the place of TER: {} ({mp:.1} mm against {pf:.1} mm per frame).",
             if mp < pf { "holds on our benchmark" } else { "does not hold on our benchmark" }
         ));
+    }
+    for (a, b, what) in [
+        (
+            5,
+            6,
+            "the shipped TER on the shipped TTR's per-frame joints",
+        ),
+        (
+            2,
+            7,
+            "the shipped TER on `gcpose calibrate`'s per-frame joints",
+        ),
+    ] {
+        if let (Some(pf), Some(te)) = (get(a), get(b)) {
+            notes.push(format!(
+                "Paper's claim \"temporal information lowers the error\" (○★ below ○), with {what}: {} ({te:.1} mm against {pf:.1} mm per frame).",
+                if te < pf { "holds on our benchmark" } else { "does not hold on our benchmark" }
+            ));
+        }
     }
     if let (Some(cal), Some(unc)) = (get(0), get(2)) {
         notes.push(format!(
@@ -1405,7 +1868,10 @@ fn figures(scenes: &[Scene], results: &[SceneResult]) -> Vec<(String, String)> {
             Group::H36m => "h36m",
             Group::Panoptic => "dome",
         };
-        for (key, _) in TABLE1_ROWS.iter().chain(&[("known_k", "")]) {
+        for (key, _) in TABLE1_ROWS
+            .iter()
+            .chain(&[("known_k", ""), ("ttr", ""), ("ttr_ba", "")])
+        {
             if let Some(rig) = r.rigs.get(*key) {
                 out.push((
                     format!("frustums_{tag}_{key}.svg"),
