@@ -301,11 +301,18 @@ pub fn train_ttr(
     )
     .map_err(err)?;
     let train_s = start.elapsed().as_secs_f64();
-    let trained = train::load(&out).map_err(err)?;
-    let estimates = scenes
-        .iter()
-        .map(|s| ttr_alone(&trained.model, s))
-        .collect();
+    // A variant without cameras gives no rig (and its manifest's camera medians are NaN,
+    // written as null, which `train::load` cannot read back): nothing to load.
+    let estimates = if variant.predicts_cameras() {
+        let trained = train::load(&out).map_err(err)?;
+        scenes
+            .iter()
+            .map(|s| ttr_alone(&trained.model, s))
+            .collect()
+    } else {
+        let why = format!("the TTR variant {} predicts no cameras", variant.name());
+        scenes.iter().map(|_| Err(why.clone())).collect()
+    };
     Ok(TtrRun {
         held_out: manifest.metrics,
         train_s,

@@ -539,6 +539,7 @@ fn run_ablations(scenes: &[Scene], quick: bool, dir: &Path, tick: &dyn Fn(&str))
     ];
     // Table 3, second half: the full TTR with each GC loss; (i) is Table 4's (h).
     let mut gc_rows = Vec::new();
+    let mut bench_failures = Vec::new();
     for (k, l, ..) in PAPER_GC {
         let label = format!("({k}) {l}");
         let run = if k == "i" {
@@ -565,9 +566,28 @@ fn run_ablations(scenes: &[Scene], quick: bool, dir: &Path, tick: &dyn Fn(&str))
             }
             r
         };
-        let cells = run.and_then(|r| {
-            let (m, rot, t) = bench_figures(&h36m, &r.estimates)?;
-            Ok(vec![num(m), Cell::Blank, num(rot), Cell::Blank, num(t)])
+        // A rig of a short budget may triangulate nothing on the benchmark: the row keeps
+        // its training time and the reason goes into the notes.
+        let cells = run.map(|r| match bench_figures(&h36m, &r.estimates) {
+            Ok((m, rot, t)) => vec![
+                num(m),
+                Cell::Blank,
+                num(rot),
+                Cell::Blank,
+                num(t),
+                Cell::Number(r.train_s),
+            ],
+            Err(e) => {
+                bench_failures.push(format!("{label}: {e}"));
+                vec![
+                    Cell::Blank,
+                    Cell::Blank,
+                    Cell::Blank,
+                    Cell::Blank,
+                    Cell::Blank,
+                    Cell::Number(r.train_s),
+                ]
+            }
         });
         gc_rows.push(row(&label, cells));
     }
@@ -578,6 +598,13 @@ fn run_ablations(scenes: &[Scene], quick: bool, dir: &Path, tick: &dyn Fn(&str))
         ),
         not_ranked.clone(),
     ];
+    let mut gc_notes = gc_notes;
+    if !bench_failures.is_empty() {
+        gc_notes.push(format!(
+            "No benchmark figures (the rig triangulates no joint, or no alignment): {}.",
+            bench_failures.join("; ")
+        ));
+    }
     // Table 5: the TER variants, one data set for all.
     tick("TER training data");
     let data = learned::ter_data(&budget);
@@ -1451,6 +1478,8 @@ fn table_gc_ablation(results: &[SceneResult], trained: Option<Rows>) -> Table {
         } else {
             Cell::Number(mean(&ok.iter().map(|m| m.time_s).collect::<Vec<_>>()))
         });
+        // The training time column is the learned rows'.
+        cells.push(Cell::Blank);
         if failed.is_empty() {
             ours.push(Row::computed(label, cells));
         } else {
@@ -1476,6 +1505,7 @@ fn table_gc_ablation(results: &[SceneResult], trained: Option<Rows>) -> Table {
                 vec![
                     Cell::Number(*h),
                     Cell::Number(*c),
+                    Cell::Blank,
                     Cell::Blank,
                     Cell::Blank,
                     Cell::Blank,
@@ -1538,10 +1568,11 @@ fn table_gc_ablation(results: &[SceneResult], trained: Option<Rows>) -> Table {
             "worst rotation Human3.6M (°)",
             "worst rotation dome (°)",
             "time Human3.6M (s)",
+            "training (s)",
         ]
         .map(String::from)
         .to_vec(),
-        digits: vec![1, 1, 2, 2, 1],
+        digits: vec![1, 1, 2, 2, 1, 1],
         sections: vec![
             Section {
                 heading:
