@@ -608,6 +608,8 @@ fn calibrate_options(
         opts.final_pass = None;
     }
     let fps = positive("fps", o.fps)?;
+    // The ms of report.json `sync` (issue 15).
+    opts.sync.frame_rate_hz = fps;
     if o.motion_pass {
         let mut pass = MotionPass::default();
         if let Some(a) = o.smooth {

@@ -42,6 +42,7 @@ pub mod shared_focal;
 pub mod structure;
 pub mod subject;
 pub mod swaps;
+pub mod sync;
 pub mod temporal;
 pub mod timing;
 pub mod validate;

@@ -126,6 +126,9 @@ pub struct CalibrateOptions {
     /// better one starts the bundle adjustment ([`InitializationReport`]). Its scale and
     /// world frame do not matter. Default none.
     pub initial_candidate: Option<(String, Rig)>,
+    /// The cameras' time offsets (`--sync`, issue 15; [`super::sync`]): estimated against
+    /// camera 0 and applied before the first stage. Default: whole frames, up to ±15.
+    pub sync: super::sync::SyncOptions,
 }
 
 impl CalibrateOptions {
@@ -154,6 +157,7 @@ impl CalibrateOptions {
             body: None,
             seed: 0,
             initial_candidate: None,
+            sync: super::sync::SyncOptions::default(),
         }
     }
 
@@ -245,6 +249,7 @@ impl CalibrateOptions {
             }
         }
         self.loss.validate().map_err(Error::Invalid)?;
+        self.sync.validate().map_err(Error::Invalid)?;
         Ok(())
     }
 }
@@ -288,6 +293,8 @@ pub struct CalibrationReport {
     /// views agree (the most RANSAC inliers of the pairwise fundamental matrices). Empty when
     /// every camera sees one person.
     pub subject_tracks: Vec<usize>,
+    /// Before stage 1: each camera's time offset against camera 0 (`--sync`).
+    pub sync: Option<super::sync::SyncReport>,
     /// Stage 2: per pair, correspondences, RANSAC inliers and residual.
     pub pairs: Vec<PairGeometry>,
     /// Stage 3: focal estimates, with how well each is determined.
@@ -513,6 +520,10 @@ pub fn calibrate_observed(
     // that are not pixels) would be fitted with a wrong principal point and field of view.
     det.check_image_extent(&opts.image_sizes, opts.confidence)
         .map_err(|e| run.fail(e))?;
+    // Hook of issue 15's time offsets (src/calibrate/sync.rs): every stage below reads the
+    // detections re-indexed onto camera 0's clock.
+    let synced = super::sync::stage(det, opts, &mut run.report).map_err(|e| run.fail(e))?;
+    let det = synced.as_ref().unwrap_or(det);
     let cx = Context::new(det, opts);
     let tau = opts.confidence;
 

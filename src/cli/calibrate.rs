@@ -102,8 +102,18 @@ pub struct CalibrateArgs {
         conflicts_with = "free_k1"
     )]
     distortion: gcpose::calibrate::distortion::DistortionMode,
-    /// Frame rate of the cameras, Hz: the `DataRate` of points3d.trc, and the time step of
-    /// `--smooth`.
+    /// Time offsets between the cameras' streams, camera 0 the reference (report.json
+    /// `sync`): `frames` (an integer offset per camera from the epipolar cost of shifted
+    /// frames, applied by re-indexing), `subframe` (a fractional offset, applied by
+    /// interpolating the detections in time), or `none` (taken as synchronized; a stream that
+    /// looks offset by whole frames fails the run with exit 3).
+    #[arg(long, value_name = "none|frames|subframe", default_value = "frames")]
+    sync: gcpose::calibrate::sync::SyncMode,
+    /// Largest time offset searched by --sync, frames (at most a third of the frames).
+    #[arg(long, value_name = "N", default_value_t = gcpose::calibrate::sync::DEFAULT_MAX_OFFSET)]
+    max_offset: usize,
+    /// Frame rate of the cameras, Hz: the `DataRate` of points3d.trc, the time step of
+    /// `--smooth`, and the ms of the --sync offsets.
     #[arg(long, value_name = "HZ", default_value_t = 60.0)]
     fps: f64,
     /// Add temporal smoothness to the motion pass: an acceleration of A m/s² costs as much as
@@ -535,6 +545,11 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
             args.fps
         )));
     }
+    opts.sync = gcpose::calibrate::sync::SyncOptions {
+        mode: args.sync,
+        max_offset_frames: args.max_offset,
+        frame_rate_hz: args.fps,
+    };
     if args.no_motion_pass {
         opts.motion = None;
     } else {

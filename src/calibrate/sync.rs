@@ -1,0 +1,608 @@
+//! Time offsets between the cameras' streams (issue 15, `--sync`): webcams without a shared
+//! clock pair frames by timestamps, so each camera samples the motion at its own instants and
+//! the person moves in between. Every later stage assumes that frame `k` of every camera shows
+//! one instant; on the synthetic webcam scene, offsets of 0.4 to 4.7 frames took the worst
+//! rotation error from 0.5° to 3.4° with no warning.
+//!
+//! Camera 0 is the reference. Camera `c`'s offset `o_c` (frames) says that its frame `k` shows
+//! the instant of camera 0's frame `k + o_c`. For each candidate `o`, camera 0's frame `k` is
+//! paired with camera `c`'s frame `k - o` (for a fractional `o`, interpolated by the
+//! Catmull-Rom cubic Hermite spline through its four neighbouring frames), a LO-RANSAC
+//! fundamental matrix is fitted to the pooled keypoint correspondences of the most confident
+//! person, and the cost is the mean truncated squared Sampson distance
+//! `C(o) = mean_i min(d_i², τ²)` (`τ` the pairwise RANSAC threshold; the Sampson distance
+//! weighted for the smaller noise of interpolated keypoints, [`sampson_weighted`]): a time
+//! offset moves the keypoints off the epipolar geometry by about the joints' image speed
+//! times the mismatch, which no `F` absorbs while the person moves. The offset is the `o` of
+//! least cost over the integers `|o| <= N` (`--max-offset`), and, in `subframe` mode, the
+//! vertex of a parabola fitted to `C` on a 0.1-frame grid around it.
+//!
+//! Its σ comes from the cost's curvature: with `n` correspondences and the cost at the
+//! minimum `C*` as the variance of one correspondence, the χ² `n C(o) / C*` rises by one at
+//! `σ = sqrt(C* / (n a))`, `a` the parabola's quadratic coefficient. The keypoints of one frame
+//! share the frame's timing, so σ is a lower bound.
+//!
+//! The offsets are applied by re-indexing (and, for fractions, interpolating with the same
+//! spline) each camera's frames onto camera 0's before every other stage (the bundle
+//! adjustment does not estimate them); frames that a camera's shifted stream
+//! does not cover are left without people for that camera.
+
+use crate::io::openpose::{Detections, Keypoint, Person, most_confident};
+use crate::robust::fundamental::estimate_fundamental;
+use crate::robust::ransac::RansacOptions;
+use crate::{Error, Result};
+use nalgebra::Vector2;
+use serde::Serialize;
+
+/// How the cameras' time offsets are handled.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SyncMode {
+    /// The streams are taken as synchronized; the integer search still runs as a check, and a
+    /// stream that looks offset by whole frames fails the run (exit 3).
+    None,
+    /// An integer offset per camera, applied by re-indexing the frames. The default.
+    #[default]
+    Frames,
+    /// A fractional offset per camera, applied by interpolating the detections in time.
+    Subframe,
+}
+
+impl std::str::FromStr for SyncMode {
+    type Err = String;
+
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "none" => Ok(Self::None),
+            "frames" => Ok(Self::Frames),
+            "subframe" => Ok(Self::Subframe),
+            _ => Err(format!(
+                "unknown sync mode `{s}` (expected none, frames or subframe)"
+            )),
+        }
+    }
+}
+
+/// The default `--max-offset`, frames: half a second at 30 Hz.
+pub const DEFAULT_MAX_OFFSET: usize = 15;
+
+/// A whole-frame offset is taken as real when the cost at 0 exceeds the cost at the offset by
+/// this factor (and the offset is nonzero): at one frame of mismatch on the synthetic webcam
+/// scene the cost rose by a factor of two and more, while on the synchronized Pose2Sim demo
+/// the least cost was at 0.
+pub const OFFSET_COST_RATIO: f64 = 1.25;
+
+/// A fraction of a frame this large (the integer costs' parabola at 0) is warned about.
+pub const WARN_FRACTION: f64 = 0.3;
+
+/// Settings of the time-offset stage.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SyncOptions {
+    /// How offsets are handled. Default [`SyncMode::Frames`].
+    pub mode: SyncMode,
+    /// Largest offset searched, frames. Default [`DEFAULT_MAX_OFFSET`]; at most a third of the
+    /// frames are searched whatever it says.
+    pub max_offset_frames: usize,
+    /// Frame rate, Hz, to state the offsets in ms. Default 60 (the CLI's `--fps`).
+    pub frame_rate_hz: f64,
+}
+
+impl Default for SyncOptions {
+    fn default() -> Self {
+        Self {
+            mode: SyncMode::Frames,
+            max_offset_frames: DEFAULT_MAX_OFFSET,
+            frame_rate_hz: 60.0,
+        }
+    }
+}
+
+impl SyncOptions {
+    /// Checks every field.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        if self.max_offset_frames == 0 {
+            return Err("sync: the largest offset (--max-offset) must be at least 1 frame".into());
+        }
+        if !(self.frame_rate_hz.is_finite() && self.frame_rate_hz > 0.0) {
+            return Err(format!(
+                "sync: frame rate {} Hz is not positive",
+                self.frame_rate_hz
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One camera's time offset against camera 0.
+#[derive(Clone, Debug, Serialize)]
+pub struct CameraOffset {
+    /// Camera name.
+    pub camera: String,
+    /// The offset applied, frames: this camera's frame `k` was taken as camera 0's frame
+    /// `k + offset_frames` (0 with `--sync none`).
+    pub offset_frames: f64,
+    /// `offset_frames` in ms at the frame rate.
+    pub offset_ms: f64,
+    /// The estimate, frames: the integer of least cost, or in `subframe` mode the parabola's
+    /// vertex.
+    pub estimate_frames: f64,
+    /// σ of the continuous offset from the cost's curvature, frames (a lower bound; module
+    /// documentation); `None` where the cost is not curved upwards there.
+    pub sigma_frames: Option<f64>,
+    /// `sigma_frames` in ms.
+    pub sigma_ms: Option<f64>,
+    /// The vertex of the parabola through the integer costs at -1, 0, +1, frames: how far
+    /// from synchronized the streams look at offset 0.
+    pub fraction_at_zero_frames: Option<f64>,
+    /// Mean truncated squared Sampson distance at offset 0, px².
+    pub cost_at_zero_px2: f64,
+    /// The same at the integer of least cost, px².
+    pub cost_at_best_px2: f64,
+    /// Correspondences at the estimate.
+    pub correspondences: usize,
+}
+
+/// What the time-offset stage found (`report.json` `sync`).
+#[derive(Clone, Debug, Serialize)]
+pub struct SyncReport {
+    /// `none`, `frames` or `subframe`.
+    pub mode: SyncMode,
+    /// Largest offset searched, frames.
+    pub max_offset_frames: usize,
+    /// The frame rate of the ms figures, Hz.
+    pub frame_rate_hz: f64,
+    /// The reference camera (offset 0).
+    pub reference: String,
+    /// Every other camera, in order; a camera whose pair with the reference has too few
+    /// correspondences is left out with a warning.
+    pub cameras: Vec<CameraOffset>,
+    /// Whether some stream looks offset from the reference (by whole frames, or by at least
+    /// [`WARN_FRACTION`] of a frame).
+    pub looks_offset: bool,
+    /// Wall time, s.
+    pub time_s: f64,
+}
+
+/// Per camera and frame, the most confident person's keypoints that are above the threshold.
+type Track = Vec<Option<Vec<Option<Vector2<f64>>>>>;
+
+fn tracks(det: &Detections, tau: f64) -> Vec<Track> {
+    det.cameras
+        .iter()
+        .map(|c| {
+            c.frames
+                .iter()
+                .map(|people| {
+                    most_confident(people, tau).map(|p| {
+                        people[p]
+                            .keypoints
+                            .iter()
+                            .map(|k| k.is_confident(tau).then(|| k.pixel()))
+                            .collect()
+                    })
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Catmull-Rom weights of the frames `i0 - 1, i0, i0 + 1, i0 + 2` at `i0 + a` (the cubic
+/// Hermite spline whose tangents are the central differences).
+fn catmull_rom(a: f64) -> [f64; 4] {
+    let (a2, a3) = (a * a, a * a * a);
+    [
+        0.5 * (-a + 2.0 * a2 - a3),
+        0.5 * (2.0 - 5.0 * a2 + 3.0 * a3),
+        0.5 * (a + 4.0 * a2 - 3.0 * a3),
+        0.5 * (-a2 + a3),
+    ]
+}
+
+/// The weights of the frames around the fractional index `t` of a stream of `nf` frames, as
+/// `(first frame, weights)`: the frame itself at an integer `t`, Catmull-Rom where the four
+/// neighbours exist, linear at the ends; `None` outside the stream.
+fn weights(t: f64, nf: usize) -> Option<(usize, Vec<f64>)> {
+    if nf == 0 || !(0.0..=(nf - 1) as f64).contains(&t) {
+        return None;
+    }
+    let i0 = t.floor() as usize;
+    let a = t - i0 as f64;
+    if a < 1e-9 {
+        return Some((i0, vec![1.0]));
+    }
+    if i0 >= 1 && i0 + 2 < nf {
+        return Some((i0 - 1, catmull_rom(a).to_vec()));
+    }
+    Some((i0, vec![1.0 - a, a]))
+}
+
+/// The keypoint `j` of `track` at the fractional frame index `t` ([`weights`]), with the
+/// factor `g = Σ w²` by which the interpolation scales the detector's noise variance; `None`
+/// outside the stream or where a frame it needs lacks the keypoint.
+fn at(track: &Track, t: f64, j: usize) -> Option<(Vector2<f64>, f64)> {
+    let (first, w) = weights(t, track.len())?;
+    let mut p = Vector2::zeros();
+    for (i, wi) in w.iter().enumerate() {
+        p += track[first + i].as_ref()?.get(j).copied().flatten()? * *wi;
+    }
+    Some((p, w.iter().map(|w| w * w).sum()))
+}
+
+/// The squared Sampson distance of `(x1, x2)` under `F` when the noise variance of `x2` is
+/// `g` times that of `x1`: `e² / (|∂e/∂x1|² + g |∂e/∂x2|²)`, `e = x2ᵀ F x1`, whose expectation
+/// under noise does not depend on `g` (for `g = 1` the usual Sampson distance, so
+/// interpolated keypoints, whose noise is smaller, do not make a fractional offset look
+/// better than a whole one).
+fn sampson_weighted(
+    f: &nalgebra::Matrix3<f64>,
+    x1: &Vector2<f64>,
+    x2: &Vector2<f64>,
+    g: f64,
+) -> f64 {
+    let (h1, h2) = (x1.push(1.0), x2.push(1.0));
+    let (fx1, ftx2) = (f * h1, f.transpose() * h2);
+    let e = h2.dot(&fx1);
+    let den = ftx2[0] * ftx2[0] + ftx2[1] * ftx2[1] + g * (fx1[0] * fx1[0] + fx1[1] * fx1[1]);
+    if den > 0.0 {
+        e * e / den
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// The cost `C(o)` of pairing camera 0's frame `k` with camera `c`'s frame `k - o`, and the
+/// number of correspondences; `None` with fewer than `min_corr` or no `F`.
+fn cost(
+    reference: &Track,
+    other: &Track,
+    o: f64,
+    tau_px: f64,
+    min_corr: usize,
+    seed: u64,
+) -> Option<(f64, usize)> {
+    let (mut x1, mut x2, mut g) = (Vec::new(), Vec::new(), Vec::new());
+    for (k, f) in reference.iter().enumerate() {
+        let Some(f) = f else { continue };
+        for (j, p) in f.iter().enumerate() {
+            if let (Some(p), Some((q, gq))) = (p, at(other, k as f64 - o, j)) {
+                x1.push(*p);
+                x2.push(q);
+                g.push(gq);
+            }
+        }
+    }
+    if x1.len() < min_corr.max(8) {
+        return None;
+    }
+    let opts = RansacOptions {
+        threshold: tau_px,
+        seed,
+        ..RansacOptions::default()
+    };
+    let (f, _) = estimate_fundamental(&x1, &x2, &opts).ok()?;
+    let tau2 = tau_px * tau_px;
+    let sum: f64 = (0..x1.len())
+        .map(|i| sampson_weighted(&f, &x1[i], &x2[i], g[i]).min(tau2))
+        .sum();
+    Some((sum / x1.len() as f64, x1.len()))
+}
+
+/// The least-squares parabola `c0 + c1 x + c2 x²` through `(x, y)`, as `(vertex, c2)`;
+/// `None` unless curved upwards.
+fn parabola(points: &[(f64, f64)]) -> Option<(f64, f64)> {
+    if points.len() < 3 {
+        return None;
+    }
+    let mut m = nalgebra::Matrix3::<f64>::zeros();
+    let mut v = nalgebra::Vector3::<f64>::zeros();
+    for &(x, y) in points {
+        let row = nalgebra::Vector3::new(1.0, x, x * x);
+        m += row * row.transpose();
+        v += row * y;
+    }
+    let c = m.lu().solve(&v)?;
+    (c[2] > 0.0 && c[2].is_finite()).then_some((-c[1] / (2.0 * c[2]), c[2]))
+}
+
+/// One camera's estimate against the reference.
+fn estimate(
+    reference: &Track,
+    other: &Track,
+    opts: &SyncOptions,
+    max: usize,
+    tau_px: f64,
+    min_corr: usize,
+    seed: u64,
+) -> Option<(CameraOffset, f64)> {
+    use rayon::prelude::*;
+    let m = max as i64;
+    let costs: Vec<(i64, Option<(f64, usize)>)> = (-m..=m)
+        .into_par_iter()
+        .map(|o| (o, cost(reference, other, o as f64, tau_px, min_corr, seed)))
+        .collect();
+    let of = |o: i64| costs.iter().find(|c| c.0 == o).and_then(|c| c.1);
+    let (zero, _) = of(0)?;
+    let (best, (best_cost, best_n)) = costs
+        .iter()
+        .filter_map(|&(o, c)| c.map(|c| (o, c)))
+        .min_by(|a, b| a.1.0.total_cmp(&b.1.0).then(a.0.abs().cmp(&b.0.abs())))?;
+    let near = |centre: i64| -> Vec<(f64, f64)> {
+        (centre - 1..=centre + 1)
+            .filter_map(|o| of(o).map(|c| ((o - centre) as f64, c.0)))
+            .collect()
+    };
+    let fraction_at_zero = parabola(&near(0))
+        .map(|(x, _)| x)
+        .filter(|x| x.abs() <= 1.5);
+    // The integer offset is kept only when it beats offset 0 clearly.
+    let integer = if best != 0 && zero > OFFSET_COST_RATIO * best_cost {
+        best
+    } else {
+        0
+    };
+    let (estimate_frames, curvature, n, at_min) = if opts.mode == SyncMode::Subframe {
+        let grid: Vec<(f64, f64, usize)> = (-10..=10)
+            .into_par_iter()
+            .filter_map(|d| {
+                let o = integer as f64 + d as f64 * 0.1;
+                cost(reference, other, o, tau_px, min_corr, seed).map(|(c, n)| (o, c, n))
+            })
+            .collect();
+        let lowest = grid.iter().min_by(|a, b| a.1.total_cmp(&b.1))?;
+        let window: Vec<(f64, f64)> = grid
+            .iter()
+            .filter(|g| (g.0 - lowest.0).abs() <= 0.35)
+            .map(|g| (g.0 - lowest.0, g.1))
+            .collect();
+        match parabola(&window) {
+            Some((x, a)) if x.abs() <= 0.35 => (lowest.0 + x, Some(a), lowest.2, lowest.1),
+            _ => (lowest.0, None, lowest.2, lowest.1),
+        }
+    } else {
+        let (at_int, n_int) = of(integer).unwrap_or((best_cost, best_n));
+        let a = parabola(&near(integer)).map(|(_, a)| a);
+        (integer as f64, a, n_int, at_int)
+    };
+    let sigma = curvature.map(|a| (at_min / (n as f64 * a)).sqrt());
+    let ms = 1000.0 / opts.frame_rate_hz;
+    let applied = match opts.mode {
+        SyncMode::None => 0.0,
+        _ => estimate_frames,
+    };
+    Some((
+        CameraOffset {
+            camera: String::new(),
+            offset_frames: applied,
+            offset_ms: applied * ms,
+            estimate_frames,
+            sigma_frames: sigma,
+            sigma_ms: sigma.map(|s| s * ms),
+            fraction_at_zero_frames: fraction_at_zero,
+            cost_at_zero_px2: zero,
+            cost_at_best_px2: best_cost,
+            correspondences: n,
+        },
+        integer as f64,
+    ))
+}
+
+/// The detections with camera `c`'s frames moved by `offsets[c]` onto camera 0's clock:
+/// camera `c`'s new frame `k` is its frame `k - o_c`, interpolated for a fractional offset
+/// ([`weights`]: Catmull-Rom, linear at the ends; each person of a frame followed into the
+/// neighbouring frames as the nearest person there, a keypoint kept where every frame it
+/// needs has it); frames outside its stream have nobody.
+pub fn shifted(det: &Detections, offsets: &[f64], tau: f64) -> Detections {
+    let mut out = det.clone();
+    for (cam, &o) in out.cameras.iter_mut().zip(offsets) {
+        if o == 0.0 {
+            continue;
+        }
+        let old = &cam.frames;
+        let nf = old.len();
+        let frames = (0..nf)
+            .map(|k| {
+                let Some((first, w)) = weights(k as f64 - o, nf) else {
+                    return Vec::new();
+                };
+                if w.len() == 1 {
+                    return old[first].clone();
+                }
+                // The frame just before the instant is the anchor (index 1 of four, 0 of two).
+                let anchor = if w.len() == 4 { first + 1 } else { first };
+                old[anchor]
+                    .iter()
+                    .map(|p| interpolate(old, first, &w, anchor, p, tau))
+                    .collect()
+            })
+            .collect();
+        cam.frames = frames;
+    }
+    out
+}
+
+/// The person of `people` nearest `p` (mean distance over keypoints confident in both).
+fn nearest<'a>(p: &Person, people: &'a [Person], tau: f64) -> Option<&'a Person> {
+    people
+        .iter()
+        .filter_map(|q| {
+            let (mut s, mut n) = (0.0, 0usize);
+            for (a, b) in p.keypoints.iter().zip(&q.keypoints) {
+                if a.is_confident(tau) && b.is_confident(tau) {
+                    s += (a.pixel() - b.pixel()).norm();
+                    n += 1;
+                }
+            }
+            (n > 0).then_some((q, s / n as f64))
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(q, _)| q)
+}
+
+/// Person `p` of frame `anchor` interpolated with weights `w` over the frames from `first`,
+/// followed into each neighbouring frame as its nearest person there.
+fn interpolate(
+    frames: &[Vec<Person>],
+    first: usize,
+    w: &[f64],
+    anchor: usize,
+    p: &Person,
+    tau: f64,
+) -> Person {
+    // Follow the person outwards from the anchor, frame by frame.
+    let mut chain: Vec<Option<&Person>> = vec![None; w.len()];
+    let a = anchor - first;
+    chain[a] = Some(p);
+    for i in a + 1..w.len() {
+        chain[i] = chain[i - 1].and_then(|q| nearest(q, &frames[first + i], tau));
+    }
+    for i in (0..a).rev() {
+        chain[i] = chain[i + 1].and_then(|q| nearest(q, &frames[first + i], tau));
+    }
+    let keypoints = p
+        .keypoints
+        .iter()
+        .enumerate()
+        .map(|(j, k0)| {
+            let mut out = Keypoint {
+                x: 0.0,
+                y: 0.0,
+                confidence: f64::INFINITY,
+            };
+            for (q, wi) in chain.iter().zip(w) {
+                match q
+                    .and_then(|q| q.keypoints.get(j))
+                    .filter(|k| k.is_confident(tau))
+                {
+                    Some(k) => {
+                        out.x += wi * k.x;
+                        out.y += wi * k.y;
+                        out.confidence = out.confidence.min(k.confidence);
+                    }
+                    None => {
+                        return Keypoint {
+                            confidence: 0.0,
+                            ..*k0
+                        };
+                    }
+                }
+            }
+            out
+        })
+        .collect();
+    Person { keypoints }
+}
+
+/// The stage before the eight: estimates each camera's offset against camera 0 (every mode;
+/// with [`SyncMode::None`] as a check), writes `report.sync` and its warnings, and returns the
+/// re-indexed detections when an offset is applied (`None` when every offset is 0).
+///
+/// Errors (a diagnosis, exit 3) with [`SyncMode::None`] when a stream looks offset by whole
+/// frames: every later stage would fit a rig to mismatched instants.
+pub fn stage(
+    det: &Detections,
+    opts: &super::pipeline::CalibrateOptions,
+    report: &mut super::pipeline::CalibrationReport,
+) -> Result<Option<Detections>> {
+    let start = std::time::Instant::now();
+    let so = &opts.sync;
+    let n = det.num_cameras();
+    let nf = det.frames.len();
+    let max = so.max_offset_frames.min(nf / 3);
+    let names = report.cameras.clone();
+    let name = |c: usize| names.get(c).cloned().unwrap_or_default();
+    let mut rep = SyncReport {
+        mode: so.mode,
+        max_offset_frames: max,
+        frame_rate_hz: so.frame_rate_hz,
+        reference: name(0),
+        cameras: Vec::new(),
+        looks_offset: false,
+        time_s: 0.0,
+    };
+    if max == 0 {
+        report.warnings.push(format!(
+            "sync: {nf} frames are too few to search time offsets; the streams are taken as \
+             synchronized"
+        ));
+        rep.time_s = start.elapsed().as_secs_f64();
+        report.sync = Some(rep);
+        return Ok(None);
+    }
+    let diag: Vec<f64> = opts
+        .image_sizes
+        .iter()
+        .map(|s| (s[0] * s[0] + s[1] * s[1]).sqrt())
+        .collect();
+    let tr = tracks(det, opts.confidence);
+    let mut offsets = vec![0.0; n];
+    let mut whole = Vec::new();
+    for c in 1..n {
+        let tau_px = opts
+            .sampson_threshold_px
+            .unwrap_or(0.006 * 0.5 * (diag[0] + diag[c]));
+        let Some((mut e, integer)) = estimate(
+            &tr[0],
+            &tr[c],
+            so,
+            max,
+            tau_px,
+            opts.min_correspondences,
+            opts.seed,
+        ) else {
+            report.warnings.push(format!(
+                "sync: {} - {}: too few correspondences to estimate a time offset; {} is \
+                 taken as synchronized with {}",
+                name(0),
+                name(c),
+                name(c),
+                name(0)
+            ));
+            continue;
+        };
+        e.camera = name(c);
+        let fraction = e
+            .fraction_at_zero_frames
+            .filter(|x| x.abs() >= WARN_FRACTION);
+        if integer != 0.0 {
+            rep.looks_offset = true;
+            whole.push(format!(
+                "{} looks {integer:+} frames off {} (mean truncated squared Sampson distance \
+                 {:.1} px² at offset 0, {:.1} px² at {integer:+})",
+                e.camera,
+                name(0),
+                e.cost_at_zero_px2,
+                e.cost_at_best_px2
+            ));
+        } else if let Some(x) = fraction {
+            rep.looks_offset = true;
+            if so.mode != SyncMode::Subframe {
+                report.warnings.push(format!(
+                    "sync: {}'s stream looks {x:+.1} frames off {} (the epipolar cost around \
+                     offset 0 is lowest there): run with --sync subframe",
+                    e.camera,
+                    name(0)
+                ));
+            }
+        }
+        offsets[c] = e.offset_frames;
+        rep.cameras.push(e);
+    }
+    rep.time_s = start.elapsed().as_secs_f64();
+    report.sync = Some(rep);
+    if !whole.is_empty() {
+        if so.mode == SyncMode::None {
+            return Err(Error::Degenerate(format!(
+                "the streams look offset in time: {}; a rig fitted to mismatched instants is \
+                 wrong: run with --sync frames (or subframe), or --max-offset to widen the search",
+                whole.join("; ")
+            )));
+        }
+        report
+            .warnings
+            .push(format!("sync: offsets applied: {}", whole.join("; ")));
+    }
+    if offsets.iter().all(|o| *o == 0.0) {
+        return Ok(None);
+    }
+    Ok(Some(shifted(det, &offsets, opts.confidence)))
+}

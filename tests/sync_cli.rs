@@ -1,0 +1,256 @@
+//! `gcpose calibrate --sync` (issue 15) on the synthetic webcam scene: four 1280 x 720 webcams,
+//! σ = 2 px, 10% outliers, 150 frames at 30 Hz of CMU 131_01, once synchronized and once with
+//! camera time offsets of 0, +0.4, -2.3 and +4.7 frames.
+
+mod common;
+
+use common::{gcpose, stderr};
+use gcpose::eval::compare_rigs;
+use gcpose::io::calibration;
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::Output;
+use std::sync::OnceLock;
+
+/// The true offsets of the offset scene, frames.
+const OFFSETS: [f64; 4] = [0.0, 0.4, -2.3, 4.7];
+
+/// The two scenes (synchronized, offset), made once.
+fn scenes() -> &'static (tempfile::TempDir, PathBuf, PathBuf) {
+    static S: OnceLock<(tempfile::TempDir, PathBuf, PathBuf)> = OnceLock::new();
+    S.get_or_init(|| {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let motion = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/mocap/cmu/131_01.bvh");
+        let make = |name: &str, extra: &[&str]| {
+            let out = dir.path().join(name);
+            let mut args = vec![
+                "synth",
+                "--rig",
+                "webcam",
+                "--motion",
+                motion.to_str().expect("utf-8"),
+                "--layout",
+                "coco17",
+                "--frames",
+                "150",
+                "--fps",
+                "30",
+                "--seed",
+                "1",
+                "--sigma",
+                "2",
+                "--outliers",
+                "0.1",
+                "--out",
+                out.to_str().expect("utf-8"),
+            ];
+            args.extend(extra);
+            let o = gcpose(&args);
+            assert!(o.status.success(), "{}", stderr(&o));
+            out
+        };
+        let sync = make("webcam", &[]);
+        let offset = make("webcam-offset", &["--time-offsets", "0,0.4,-2.3,4.7"]);
+        (dir, sync, offset)
+    })
+}
+
+fn calibrate(scene: &Path, out: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "calibrate".to_string(),
+        "--keypoints".into(),
+        scene.join("pose").to_str().expect("utf-8").to_string(),
+        "--layout".into(),
+        "coco17".into(),
+        "--image-size".into(),
+        "1280x720".into(),
+        "--fps".into(),
+        "30".into(),
+        "--out".into(),
+        out.to_str().expect("utf-8").to_string(),
+        "--quiet".into(),
+    ];
+    args.extend(extra.iter().map(|s| s.to_string()));
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    gcpose(&args)
+}
+
+fn report(out: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report.json"))
+        .expect("JSON")
+}
+
+/// The offsets of `report.json` `sync`, camera 0 first.
+fn offsets(rep: &Value, field: &str) -> Vec<f64> {
+    let cams = rep["sync"]["cameras"].as_array().expect("sync cameras");
+    std::iter::once(0.0)
+        .chain(cams.iter().map(|c| c[field].as_f64().expect("offset")))
+        .collect()
+}
+
+/// The synchronized scene's rig with the default `--sync frames`, shared.
+fn synchronized_rig() -> &'static (tempfile::TempDir, gcpose::camera::Rig) {
+    static R: OnceLock<(tempfile::TempDir, gcpose::camera::Rig)> = OnceLock::new();
+    R.get_or_init(|| {
+        let out = tempfile::tempdir().expect("temp dir");
+        let o = calibrate(&scenes().1, out.path(), &[]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let rig = calibration::read(&out.path().join("calibration.toml")).expect("rig");
+        (out, rig)
+    })
+}
+
+/// On synchronized streams the default search finds every offset 0 and warns of nothing.
+#[test]
+fn synchronized_streams_are_left_as_they_are() {
+    let (out, _) = synchronized_rig();
+    let rep = report(out.path());
+    assert_eq!(rep["sync"]["mode"], "frames");
+    assert_eq!(
+        offsets(&rep, "offset_frames"),
+        vec![0.0; 4],
+        "{}",
+        rep["sync"]
+    );
+    assert_eq!(rep["sync"]["looks_offset"], false, "{}", rep["sync"]);
+}
+
+/// With `--sync none` the offset streams are diagnosed (exit 3), naming the cameras, and the
+/// report says they look offset.
+#[test]
+fn offset_streams_without_sync_fail_with_a_diagnosis() {
+    let out = tempfile::tempdir().expect("temp dir");
+    let o = calibrate(&scenes().2, out.path(), &["--sync", "none"]);
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.contains("look offset in time") && err.contains("cam_04"),
+        "{err}"
+    );
+    assert!(!out.path().join("calibration.toml").exists());
+    let rep = report(out.path());
+    assert_eq!(rep["status"], "failed");
+    assert_eq!(rep["sync"]["looks_offset"], true);
+    assert_eq!(offsets(&rep, "offset_frames"), vec![0.0; 4]);
+}
+
+/// `--sync frames` recovers the offsets rounded to whole frames (0, 0, -2, +5), with σ and ms,
+/// and the rig comes close to the synchronized scene's.
+#[test]
+fn whole_frame_offsets_are_recovered() {
+    let out = tempfile::tempdir().expect("temp dir");
+    let o = calibrate(&scenes().2, out.path(), &["--sync", "frames"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rep = report(out.path());
+    let got = offsets(&rep, "offset_frames");
+    let want: Vec<f64> = OFFSETS.iter().map(|o| o.round()).collect();
+    assert_eq!(got, want, "{}", rep["sync"]);
+    for c in rep["sync"]["cameras"].as_array().expect("cameras") {
+        let (f, ms) = (c["offset_frames"].as_f64(), c["offset_ms"].as_f64());
+        assert_eq!(ms, f.map(|f| f * 1000.0 / 30.0), "{c}");
+        assert!(c["sigma_frames"].as_f64().is_some_and(|s| s > 0.0), "{c}");
+    }
+    let est = calibration::read(&out.path().join("calibration.toml")).expect("rig");
+    let e = compare_rigs(&est, &synchronized_rig().1).expect("same size");
+    eprintln!("frames: against the synchronized scene's rig {e:?}");
+    // Against the offset scene's uncorrected rig (worst rotation error 3.43° from the truth),
+    // the whole-frame correction leaves fractions of 0.4, 0.3 and 0.3 frames.
+    assert!(e.rotation_deg.expect("cameras").max <= 1.0, "{e:?}");
+}
+
+/// `--sync subframe` recovers each fractional offset within 0.1 frame, and the rig comes
+/// within 0.2° of the synchronized scene's.
+#[test]
+fn fractional_offsets_are_recovered() {
+    let out = tempfile::tempdir().expect("temp dir");
+    let o = calibrate(&scenes().2, out.path(), &["--sync", "subframe"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rep = report(out.path());
+    let got = offsets(&rep, "offset_frames");
+    eprintln!("subframe: {}", rep["sync"]);
+    for (g, t) in got.iter().zip(OFFSETS) {
+        assert!((g - t).abs() <= 0.1, "{got:?} against {OFFSETS:?}");
+    }
+    let est = calibration::read(&out.path().join("calibration.toml")).expect("rig");
+    let e = compare_rigs(&est, &synchronized_rig().1).expect("same size");
+    eprintln!("subframe: against the synchronized scene's rig {e:?}");
+    assert!(e.rotation_deg.expect("cameras").max <= 0.2, "{e:?}");
+}
+
+/// Detections of one camera whose single person's keypoint 0 follows `x = t²`, `y = 3 t + 1`
+/// over `nf` frames (keypoint 1 missing in frame 5), beside a still reference camera.
+fn moving(nf: usize) -> gcpose::io::openpose::Detections {
+    use gcpose::io::openpose::{CameraDetections, Detections, Keypoint, Person};
+    let person = |t: f64, k: usize| Person {
+        keypoints: vec![
+            Keypoint {
+                x: t * t,
+                y: 3.0 * t + 1.0,
+                confidence: 0.9,
+            },
+            Keypoint {
+                x: t,
+                y: t,
+                confidence: if k == 5 { 0.0 } else { 0.8 },
+            },
+        ],
+    };
+    let camera = |name: &str| CameraDetections {
+        name: name.into(),
+        folder: name.into(),
+        frames: (0..nf).map(|k| vec![person(k as f64, k)]).collect(),
+    };
+    Detections {
+        folder: "moving".into(),
+        layout: None,
+        num_keypoints: 2,
+        frames: (0..nf as u64).collect(),
+        dropped_frames: Vec::new(),
+        cameras: vec![camera("a"), camera("b")],
+    }
+}
+
+/// Applying an offset re-indexes a whole frame exactly and interpolates a fraction by the
+/// cubic Hermite (Catmull-Rom) spline, which is exact on a quadratic motion inside the stream
+/// and linear at its ends; frames past the stream have nobody, and a keypoint missing in a
+/// frame the spline needs is missing.
+#[test]
+fn offsets_are_applied_by_reindexing_and_spline_interpolation() {
+    use gcpose::calibrate::sync::shifted;
+    let det = moving(12);
+    let whole = shifted(&det, &[0.0, 2.0], 0.3);
+    assert_eq!(whole.cameras[0], det.cameras[0]);
+    let b = &whole.cameras[1].frames;
+    assert!(b[0].is_empty() && b[1].is_empty());
+    for k in 2..12 {
+        assert_eq!(b[k], det.cameras[1].frames[k - 2], "frame {k}");
+    }
+    let frac = shifted(&det, &[0.0, -0.4], 0.3);
+    let b = &frac.cameras[1].frames;
+    assert!(b[11].is_empty(), "frame 11 + 0.4 lies past the stream");
+    for (k, people) in b.iter().enumerate().take(11) {
+        let t = k as f64 + 0.4;
+        let p = &people[0].keypoints[0];
+        if k >= 1 && k + 2 < 12 {
+            assert!(
+                (p.x - t * t).abs() < 1e-9,
+                "frame {k}: {} against {}",
+                p.x,
+                t * t
+            );
+        } else {
+            // Linear between the two frames at the ends.
+            let lin = 0.6 * (k * k) as f64 + 0.4 * ((k + 1) * (k + 1)) as f64;
+            assert!((p.x - lin).abs() < 1e-9, "frame {k}: {} against {lin}", p.x);
+        }
+        assert!((p.y - (3.0 * t + 1.0)).abs() < 1e-9, "frame {k}");
+        // Keypoint 1 is missing in frame 5, which the spline of frames 3 to 6 needs (frames
+        // k - 1 ..= k + 2).
+        let missing = (3..=6).contains(&k);
+        assert_eq!(
+            people[0].keypoints[1].confidence == 0.0,
+            missing,
+            "frame {k}"
+        );
+    }
+}
