@@ -72,8 +72,22 @@ pub const DEFAULT_MAX_OFFSET: usize = 15;
 /// the least cost was at 0.
 pub const OFFSET_COST_RATIO: f64 = 1.25;
 
-/// A fraction of a frame this large (the integer costs' parabola at 0) is warned about.
+/// A fraction of a frame this large in the integer costs' parabola at 0 is checked on the fine
+/// grid of `subframe`.
 pub const WARN_FRACTION: f64 = 0.3;
+
+/// A fraction this large on the fine grid is warned about (outside `subframe` mode, which
+/// applies it): twice the 0.1 frame within which the grid recovered the webcam scene's
+/// offsets.
+pub const CONFIRM_FRACTION: f64 = 0.2;
+
+/// Correspondences per evaluation of the cost, about (every few frames of the reference
+/// beyond): the search evaluates it `2 N + 1` times per camera.
+pub const COST_CORRESPONDENCES: usize = 1000;
+
+/// RANSAC samples per evaluation of the cost, at most (the temporal outliers are already out,
+/// so the adaptive count ends far sooner on moving subjects).
+pub const COST_RANSAC_ITERATIONS: usize = 500;
 
 /// Settings of the time-offset stage.
 #[derive(Clone, Debug, PartialEq)]
@@ -123,8 +137,8 @@ pub struct CameraOffset {
     pub offset_frames: f64,
     /// `offset_frames` in ms at the frame rate.
     pub offset_ms: f64,
-    /// The estimate, frames: the integer of least cost, or in `subframe` mode the parabola's
-    /// vertex.
+    /// The estimate, frames: the integer of least cost, or the vertex of the parabola on the
+    /// fine grid (in `subframe` mode, and where the integer costs suggest a fraction).
     pub estimate_frames: f64,
     /// σ of the continuous offset from the cost's curvature, frames (a lower bound; module
     /// documentation); `None` where the cost is not curved upwards there.
@@ -157,7 +171,7 @@ pub struct SyncReport {
     /// correspondences is left out with a warning.
     pub cameras: Vec<CameraOffset>,
     /// Whether some stream looks offset from the reference (by whole frames, or by at least
-    /// [`WARN_FRACTION`] of a frame).
+    /// [`CONFIRM_FRACTION`] of a frame on the fine grid).
     pub looks_offset: bool,
     /// Wall time, s.
     pub time_s: f64,
@@ -166,12 +180,11 @@ pub struct SyncReport {
 /// Per camera and frame, the most confident person's keypoints that are above the threshold.
 type Track = Vec<Option<Vec<Option<Vector2<f64>>>>>;
 
-fn tracks(det: &Detections, tau: f64) -> Vec<Track> {
-    det.cameras
+fn tracks(cameras: &[Vec<Vec<Person>>], tau: f64) -> Vec<Track> {
+    cameras
         .iter()
         .map(|c| {
-            c.frames
-                .iter()
+            c.iter()
                 .map(|people| {
                     most_confident(people, tau).map(|p| {
                         people[p]
@@ -261,7 +274,14 @@ fn cost(
     seed: u64,
 ) -> Option<(f64, usize)> {
     let (mut x1, mut x2, mut g) = (Vec::new(), Vec::new(), Vec::new());
-    for (k, f) in reference.iter().enumerate() {
+    // Every `stride`-th frame of the reference, for about `COST_CORRESPONDENCES` in all.
+    let all: usize = reference
+        .iter()
+        .flatten()
+        .map(|f| f.iter().flatten().count())
+        .sum();
+    let stride = all.div_ceil(COST_CORRESPONDENCES).max(1);
+    for (k, f) in reference.iter().enumerate().step_by(stride) {
         let Some(f) = f else { continue };
         for (j, p) in f.iter().enumerate() {
             if let (Some(p), Some((q, gq))) = (p, at(other, k as f64 - o, j)) {
@@ -277,6 +297,7 @@ fn cost(
     let opts = RansacOptions {
         threshold: tau_px,
         seed,
+        max_iterations: COST_RANSAC_ITERATIONS,
         ..RansacOptions::default()
     };
     let (f, _) = estimate_fundamental(&x1, &x2, &opts).ok()?;
@@ -340,7 +361,11 @@ fn estimate(
     } else {
         0
     };
-    let (estimate_frames, curvature, n, at_min) = if opts.mode == SyncMode::Subframe {
+    // The fine grid: in `subframe` mode, and to confirm a fraction that the integer costs
+    // suggest (their parabola alone warned on the synchronized Pose2Sim demo, 0.30 frames,
+    // where the grid finds 0.014).
+    let suspicious = integer == 0 && fraction_at_zero.is_some_and(|x| x.abs() >= WARN_FRACTION);
+    let (estimate_frames, curvature, n, at_min) = if opts.mode == SyncMode::Subframe || suspicious {
         let grid: Vec<(f64, f64, usize)> = (-10..=10)
             .into_par_iter()
             .filter_map(|d| {
@@ -367,7 +392,8 @@ fn estimate(
     let ms = 1000.0 / opts.frame_rate_hz;
     let applied = match opts.mode {
         SyncMode::None => 0.0,
-        _ => estimate_frames,
+        SyncMode::Frames => integer as f64,
+        SyncMode::Subframe => estimate_frames,
     };
     Some((
         CameraOffset {
@@ -391,13 +417,24 @@ fn estimate(
 /// ([`weights`]: Catmull-Rom, linear at the ends; each person of a frame followed into the
 /// neighbouring frames as the nearest person there, a keypoint kept where every frame it
 /// needs has it); frames outside its stream have nobody.
-pub fn shifted(det: &Detections, offsets: &[f64], tau: f64) -> Detections {
+///
+/// `sources`, when given, are the frames the fractions are interpolated from, per camera
+/// (the [`cleaned`] frames); whole offsets always re-index the detections themselves.
+pub fn shifted(
+    det: &Detections,
+    offsets: &[f64],
+    sources: Option<&[Vec<Vec<Person>>]>,
+    tau: f64,
+) -> Detections {
     let mut out = det.clone();
-    for (cam, &o) in out.cameras.iter_mut().zip(offsets) {
+    for (c, (cam, &o)) in out.cameras.iter_mut().zip(offsets).enumerate() {
         if o == 0.0 {
             continue;
         }
-        let old = &cam.frames;
+        let old = &det.cameras[c].frames;
+        let src = sources
+            .and_then(|s| s.get(c))
+            .map_or(old.as_slice(), |s| s.as_slice());
         let nf = old.len();
         let frames = (0..nf)
             .map(|k| {
@@ -409,9 +446,9 @@ pub fn shifted(det: &Detections, offsets: &[f64], tau: f64) -> Detections {
                 }
                 // The frame just before the instant is the anchor (index 1 of four, 0 of two).
                 let anchor = if w.len() == 4 { first + 1 } else { first };
-                old[anchor]
+                src[anchor]
                     .iter()
-                    .map(|p| interpolate(old, first, &w, anchor, p, tau))
+                    .map(|p| interpolate(src, first, &w, anchor, p, tau))
                     .collect()
             })
             .collect();
@@ -438,8 +475,81 @@ fn nearest<'a>(p: &Person, people: &'a [Person], tau: f64) -> Option<&'a Person>
         .map(|(q, _)| q)
 }
 
+/// Person `p` of frame `anchor` followed into frames `first .. first + len` as the nearest
+/// person of each frame to its neighbour's, outwards from the anchor.
+fn follow<'a>(
+    frames: &'a [Vec<Person>],
+    first: usize,
+    len: usize,
+    anchor: usize,
+    p: &'a Person,
+    tau: f64,
+) -> Vec<Option<&'a Person>> {
+    let mut chain: Vec<Option<&Person>> = vec![None; len];
+    let a = anchor - first;
+    chain[a] = Some(p);
+    for i in a + 1..len {
+        chain[i] = chain[i - 1].and_then(|q| nearest(q, &frames[first + i], tau));
+    }
+    for i in (0..a).rev() {
+        chain[i] = chain[i + 1].and_then(|q| nearest(q, &frames[first + i], tau));
+    }
+    chain
+}
+
+/// A keypoint further than this fraction of the image diagonal from the per-axis median of
+/// its five frames `k - 2 ..= k + 2` is taken as an outlier by [`cleaned`] (29 px at
+/// 1280 x 720; a walking person's foot moves about that far per frame at 30 Hz, and the median
+/// of a monotone motion is its middle frame).
+pub const TEMPORAL_OUTLIER_FRACTION: f64 = 0.02;
+
+/// The frames of one camera with every keypoint that is far from the median of its five
+/// frames ([`TEMPORAL_OUTLIER_FRACTION`] of `diag`) given confidence 0. Interpolation spreads
+/// one outlier over the four frames of its spline; without this, a fractional offset would
+/// look worse than a whole one by the outliers alone.
+pub fn cleaned(frames: &[Vec<Person>], diag: f64, tau: f64) -> Vec<Vec<Person>> {
+    let nf = frames.len();
+    let thr = TEMPORAL_OUTLIER_FRACTION * diag;
+    (0..nf)
+        .map(|k| {
+            let (lo, hi) = (k.saturating_sub(2), (k + 2).min(nf.saturating_sub(1)));
+            frames[k]
+                .iter()
+                .map(|p| {
+                    let chain = follow(frames, lo, hi - lo + 1, k, p, tau);
+                    let mut out = p.clone();
+                    for (j, kp) in out.keypoints.iter_mut().enumerate() {
+                        if !kp.is_confident(tau) {
+                            continue;
+                        }
+                        let (mut xs, mut ys) = (Vec::new(), Vec::new());
+                        for q in chain.iter().flatten() {
+                            if let Some(v) = q.keypoints.get(j).filter(|v| v.is_confident(tau)) {
+                                xs.push(v.x);
+                                ys.push(v.y);
+                            }
+                        }
+                        if xs.len() < 3 {
+                            continue;
+                        }
+                        let med = |v: &mut Vec<f64>| {
+                            v.sort_by(f64::total_cmp);
+                            v[v.len() / 2]
+                        };
+                        let (mx, my) = (med(&mut xs), med(&mut ys));
+                        if (kp.x - mx).hypot(kp.y - my) > thr {
+                            kp.confidence = 0.0;
+                        }
+                    }
+                    out
+                })
+                .collect()
+        })
+        .collect()
+}
+
 /// Person `p` of frame `anchor` interpolated with weights `w` over the frames from `first`,
-/// followed into each neighbouring frame as its nearest person there.
+/// followed into each neighbouring frame as its nearest person there ([`follow`]).
 fn interpolate(
     frames: &[Vec<Person>],
     first: usize,
@@ -448,16 +558,7 @@ fn interpolate(
     p: &Person,
     tau: f64,
 ) -> Person {
-    // Follow the person outwards from the anchor, frame by frame.
-    let mut chain: Vec<Option<&Person>> = vec![None; w.len()];
-    let a = anchor - first;
-    chain[a] = Some(p);
-    for i in a + 1..w.len() {
-        chain[i] = chain[i - 1].and_then(|q| nearest(q, &frames[first + i], tau));
-    }
-    for i in (0..a).rev() {
-        chain[i] = chain[i + 1].and_then(|q| nearest(q, &frames[first + i], tau));
-    }
+    let chain = follow(frames, first, w.len(), anchor, p, tau);
     let keypoints = p
         .keypoints
         .iter()
@@ -533,7 +634,14 @@ pub fn stage(
         .iter()
         .map(|s| (s[0] * s[0] + s[1] * s[1]).sqrt())
         .collect();
-    let tr = tracks(det, opts.confidence);
+    // Temporal outliers out first, in every camera alike, so that no offset gains from them.
+    let clean: Vec<Vec<Vec<Person>>> = det
+        .cameras
+        .iter()
+        .zip(&diag)
+        .map(|(c, d)| cleaned(&c.frames, *d, opts.confidence))
+        .collect();
+    let tr = tracks(&clean, opts.confidence);
     let mut offsets = vec![0.0; n];
     let mut whole = Vec::new();
     for c in 1..n {
@@ -560,9 +668,8 @@ pub fn stage(
             continue;
         };
         e.camera = name(c);
-        let fraction = e
-            .fraction_at_zero_frames
-            .filter(|x| x.abs() >= WARN_FRACTION);
+        let fraction = (integer == 0.0 && e.estimate_frames.abs() >= CONFIRM_FRACTION)
+            .then_some(e.estimate_frames);
         if integer != 0.0 {
             rep.looks_offset = true;
             whole.push(format!(
@@ -577,8 +684,8 @@ pub fn stage(
             rep.looks_offset = true;
             if so.mode != SyncMode::Subframe {
                 report.warnings.push(format!(
-                    "sync: {}'s stream looks {x:+.1} frames off {} (the epipolar cost around \
-                     offset 0 is lowest there): run with --sync subframe",
+                    "sync: {}'s stream looks {x:+.2} frames off {} (the epipolar cost is \
+                     lowest there): run with --sync subframe",
                     e.camera,
                     name(0)
                 ));
@@ -604,5 +711,10 @@ pub fn stage(
     if offsets.iter().all(|o| *o == 0.0) {
         return Ok(None);
     }
-    Ok(Some(shifted(det, &offsets, opts.confidence)))
+    Ok(Some(shifted(
+        det,
+        &offsets,
+        Some(clean.as_slice()),
+        opts.confidence,
+    )))
 }
