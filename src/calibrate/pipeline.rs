@@ -533,6 +533,17 @@ pub fn calibrate_observed(
         Ok(s.time("compact layout", |_| Subject::new(det, subjects, tau)))
     })?;
     run.report.timing.layout_bytes = subject.view.bytes();
+    // Issue 15's time-offset search ran before stage 1: its time counts in stage 1's.
+    if let (Some(t), Some(sync)) = (run.report.timing.stages.first_mut(), &run.report.sync) {
+        t.seconds += sync.time_s;
+        t.steps.insert(
+            0,
+            super::timing::StepTime {
+                name: "time offsets".into(),
+                seconds: sync.time_s,
+            },
+        );
+    }
     let what = format!("RANSAC F for {} camera pairs", n * (n - 1) / 2);
     let corr = run.stage(2, "pairwise", &what, |r, _| {
         Ok(pairwise::stage(&cx, &subject.view, r))
