@@ -127,6 +127,9 @@ pub struct CalibrateOptions {
     /// better one starts the bundle adjustment ([`InitializationReport`]). Its scale and
     /// world frame do not matter. Default none.
     pub initial_candidate: Option<(String, Rig)>,
+    /// The cameras' time offsets (`--sync`, issue 15; [`super::sync`]): estimated against
+    /// camera 0 and applied before the first stage. Default: whole frames, up to ±15.
+    pub sync: super::sync::SyncOptions,
 }
 
 impl CalibrateOptions {
@@ -167,6 +170,7 @@ impl CalibrateOptions {
             body: None,
             seed: 0,
             initial_candidate: None,
+            sync: super::sync::SyncOptions::default(),
         }
     }
 
@@ -258,6 +262,7 @@ impl CalibrateOptions {
             }
         }
         self.loss.validate().map_err(Error::Invalid)?;
+        self.sync.validate().map_err(Error::Invalid)?;
         Ok(())
     }
 }
@@ -301,6 +306,8 @@ pub struct CalibrationReport {
     /// views agree (the most RANSAC inliers of the pairwise fundamental matrices). Empty when
     /// every camera sees one person.
     pub subject_tracks: Vec<usize>,
+    /// Before stage 1: each camera's time offset against camera 0 (`--sync`).
+    pub sync: Option<super::sync::SyncReport>,
     /// Stage 2: per pair, correspondences, RANSAC inliers and residual.
     pub pairs: Vec<PairGeometry>,
     /// Stage 3: focal estimates, with how well each is determined.
@@ -553,6 +560,10 @@ pub fn calibrate_observed(
     // that are not pixels) would be fitted with a wrong principal point and field of view.
     det.check_image_extent(&opts.image_sizes, opts.confidence)
         .map_err(|e| run.fail(e))?;
+    // Hook of issue 15's time offsets (src/calibrate/sync.rs): every stage below reads the
+    // detections re-indexed onto camera 0's clock.
+    let synced = super::sync::stage(det, opts, &mut run.report).map_err(|e| run.fail(e))?;
+    let det = synced.as_ref().unwrap_or(det);
     let cx = Context::new(det, opts);
     let tau = opts.confidence;
 
@@ -562,6 +573,17 @@ pub fn calibrate_observed(
         Ok(s.time("compact layout", |_| Subject::new(det, subjects, tau)))
     })?;
     run.report.timing.layout_bytes = subject.view.bytes();
+    // Issue 15's time-offset search ran before stage 1: its time counts in stage 1's.
+    if let (Some(t), Some(sync)) = (run.report.timing.stages.first_mut(), &run.report.sync) {
+        t.seconds += sync.time_s;
+        t.steps.insert(
+            0,
+            super::timing::StepTime {
+                name: "time offsets".into(),
+                seconds: sync.time_s,
+            },
+        );
+    }
     let what = format!("RANSAC F for {} camera pairs", n * (n - 1) / 2);
     let corr = run.stage(2, "pairwise", &what, |r, _| {
         Ok(pairwise::stage(&cx, &subject.view, r))
