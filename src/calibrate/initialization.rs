@@ -5,7 +5,7 @@
 
 use super::intrinsics::FirstIntrinsics;
 use super::observations::SubjectObservations;
-use super::pairwise::Correspondences;
+use super::pairwise::{Correspondences, PairGeometry};
 use super::pipeline::{CalibrationReport, Context};
 use super::structure::triangulate_frame_in;
 use super::timing::Steps;
@@ -41,6 +41,73 @@ pub const FOV_STEPS: usize = 14;
 
 /// The range of the field-of-view search, in focal lengths per larger image side.
 pub const FOV_RANGE: (f64, f64) = (0.4, 2.5);
+
+/// Which camera pairs build the field-of-view search's candidate rigs
+/// ([`CalibrateOptions::search_pairs`](super::pipeline::CalibrateOptions::search_pairs)).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SearchPairs {
+    /// Every pair with an `F` (the exhaustive search: each candidate rig is built from all
+    /// `C (C - 1) / 2` pairs).
+    All,
+    /// The pairs of [`select_pairs`]: a spanning tree of the view graph of the most inliers,
+    /// plus each camera's `extras` pairs of the most inliers. The search picks the field of
+    /// view on them, and the chosen candidate's rig is then built once more from every pair
+    /// (the one of the lower [`multiview_score`] is kept). On a rig of up to `extras + 1`
+    /// cameras every pair is selected, and the search is the exhaustive one.
+    Spanning {
+        /// Pairs kept per camera beyond the spanning tree. Default 3.
+        extras: usize,
+    },
+}
+
+impl Default for SearchPairs {
+    fn default() -> Self {
+        Self::Spanning { extras: 3 }
+    }
+}
+
+/// The pairs (indices into `pairs`, ascending) of a well-connected sparse view graph over `n`
+/// cameras: a maximum spanning forest of the usable pairs (with an `F`) weighted by their
+/// RANSAC inliers (Kruskal; ties by index), plus usable pairs in order of inliers until every
+/// camera has `extras` (or all of its own). The selection connects whatever the usable pairs
+/// connect; the rotation averaging still sees loops around every camera, and a pair with few
+/// common keypoints (a narrow overlap, a poorly conditioned `F`) is left out unless it is
+/// needed to connect a camera.
+pub fn select_pairs(n: usize, pairs: &[PairGeometry], extras: usize) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..pairs.len())
+        .filter(|&k| pairs[k].f.is_some() && pairs[k].i < n && pairs[k].j < n)
+        .collect();
+    order.sort_by(|&a, &b| pairs[b].inliers.cmp(&pairs[a].inliers).then(a.cmp(&b)));
+    let mut keep = vec![false; pairs.len()];
+    // Kruskal with a union-find of path halving.
+    let mut parent: Vec<usize> = (0..n).collect();
+    let find = |parent: &mut Vec<usize>, mut x: usize| {
+        while parent[x] != x {
+            parent[x] = parent[parent[x]];
+            x = parent[x];
+        }
+        x
+    };
+    for &k in &order {
+        let (a, b) = (find(&mut parent, pairs[k].i), find(&mut parent, pairs[k].j));
+        if a != b {
+            parent[a] = b;
+            keep[k] = true;
+        }
+    }
+    let mut taken = vec![0usize; n];
+    for &k in &order {
+        let (i, j) = (pairs[k].i, pairs[k].j);
+        if taken[i] < extras || taken[j] < extras {
+            keep[k] = true;
+        }
+        if keep[k] {
+            taken[i] += 1;
+            taken[j] += 1;
+        }
+    }
+    (0..pairs.len()).filter(|&k| keep[k]).collect()
+}
 
 /// At most this many frames, evenly spaced, score a candidate rig of the field-of-view search
 /// ([`multiview_score`]): a median over 300 frames of 17 to 25 joints seen by three or more
@@ -100,8 +167,10 @@ pub fn stage(
     let (n, sizes, thr0) = (cx.num_cameras(), cx.sizes(), cx.first_threshold_px());
     let centres = &first.centres;
     let search = first.given.iter().all(Option::is_none);
-    steps.expect(1 + if search { FOV_STEPS } else { 0 });
-    let rig_for = |scale: Option<f64>| -> Option<(Rig, InitialRigReport, f64)> {
+    let rig_for = |scale: Option<f64>,
+                   pairs: &[PairGeometry],
+                   corr: &[Correspondences]|
+     -> Option<(Rig, InitialRigReport, f64)> {
         let k: Vec<Intrinsics> = match scale {
             None => first.intrinsics.clone(),
             Some(s) => (0..n)
@@ -110,12 +179,33 @@ pub fn stage(
                 })
                 .collect(),
         };
-        let (rig, rep) = initial_rig(&report.cameras, sizes, &k, &report.pairs, corr).ok()?;
+        let (rig, rep) = initial_rig(&report.cameras, sizes, &k, pairs, corr).ok()?;
         let score = multiview_score(&rig, view, thr0)?;
         Some((rig, rep, score))
     };
+    // The candidates are built on the selected pairs (all of them unless the rig is large).
+    let selected = match cx.opts.search_pairs {
+        SearchPairs::All => None,
+        SearchPairs::Spanning { extras } => {
+            let keep = select_pairs(n, &report.pairs, extras);
+            let usable = report.pairs.iter().filter(|g| g.f.is_some()).count();
+            (search && keep.len() < usable).then(|| {
+                let p: Vec<PairGeometry> = keep.iter().map(|&k| report.pairs[k].clone()).collect();
+                let c: Vec<Correspondences> = keep.iter().map(|&k| corr[k].clone()).collect();
+                (p, c)
+            })
+        }
+    };
+    report.focal_search_pairs = selected.as_ref().map(|(p, _)| p.len());
+    steps.expect(1 + if search { FOV_STEPS } else { 0 } + usize::from(selected.is_some()));
+    let rig_on = |scale: Option<f64>, all: bool| -> Option<(Rig, InitialRigReport, f64)> {
+        match (&selected, all) {
+            (Some((p, c)), false) => rig_for(scale, p, c),
+            _ => rig_for(scale, &report.pairs, corr),
+        }
+    };
     let mut best = steps.time("rig from the two-view focal lengths", |s| {
-        let b = rig_for(None);
+        let b = rig_on(None, false).map(|b| (None, b));
         s.advance();
         b
     });
@@ -129,12 +219,15 @@ pub fn stage(
             // The candidates are independent: as many at a time as rayon has threads, then
             // taken in order (the first of equal scores wins, as in a sequential search).
             for batch in scales.chunks(rayon::current_num_threads().max(1)) {
-                let rigs: Vec<_> = batch.par_iter().map(|&f| (f, rig_for(Some(f)))).collect();
+                let rigs: Vec<_> = batch
+                    .par_iter()
+                    .map(|&f| (f, rig_on(Some(f), false)))
+                    .collect();
                 for (f, cand) in rigs {
                     if let Some(cand) = cand {
                         searched.push([f, cand.2]);
-                        if best.as_ref().is_none_or(|b| cand.2 < b.2) {
-                            best = Some(cand);
+                        if best.as_ref().is_none_or(|b| cand.2 < b.1.2) {
+                            best = Some((Some(f), cand));
                         }
                     }
                     s.advance();
@@ -142,6 +235,21 @@ pub fn stage(
             }
         });
     }
+    // The search's pick, built once more from every pair; the better of the two is kept.
+    if selected.is_some() {
+        if let Some((scale, b)) = &best {
+            let scale = *scale;
+            let full = steps.time("rig from every pair", |s| {
+                let r = rig_on(scale, true);
+                s.advance();
+                r
+            });
+            if let Some(full) = full.filter(|f| f.2 <= b.2) {
+                best = Some((scale, full));
+            }
+        }
+    }
+    let mut best = best.map(|b| b.1);
     // A search whose every candidate explains the views equally has found nothing: the
     // detections do not determine the field of view (two cameras whose optical axes meet, as a
     // stereo pair aimed at one subject does, cannot; nor can a degenerate motion), and any rig

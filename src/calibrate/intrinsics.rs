@@ -50,10 +50,59 @@ fn pair_cost(g: &PairGeometry, f: &[f64], centres: &[Vector2<f64>]) -> f64 {
 }
 
 fn total_cost(pairs: &[PairGeometry], f: &[f64], centres: &[Vector2<f64>]) -> f64 {
-    pairs
-        .iter()
-        .map(|g| (g.inliers as f64).sqrt() * pair_cost(g, f, centres))
-        .sum()
+    pairs.iter().map(|g| weighted_cost(g, f, centres)).sum()
+}
+
+fn weighted_cost(g: &PairGeometry, f: &[f64], centres: &[Vector2<f64>]) -> f64 {
+    (g.inliers as f64).sqrt() * pair_cost(g, f, centres)
+}
+
+/// [`total_cost`] as camera `c`'s focal length varies, the others held: only the pairs of `c`
+/// change, so the other pairs' terms are computed once. The sum runs over every pair in
+/// order, so each value is bit for bit [`total_cost`]'s (the search and its results are those
+/// of the exhaustive sum), at `2 / n` of its cost on an `n`-camera rig.
+struct CameraCost<'a> {
+    pairs: &'a [PairGeometry],
+    centres: &'a [Vector2<f64>],
+    camera: usize,
+    terms: Vec<f64>,
+}
+
+impl<'a> CameraCost<'a> {
+    fn new(pairs: &'a [PairGeometry], f: &[f64], centres: &'a [Vector2<f64>], c: usize) -> Self {
+        let terms = pairs
+            .iter()
+            .map(|g| {
+                if g.i == c || g.j == c {
+                    0.0
+                } else {
+                    weighted_cost(g, f, centres)
+                }
+            })
+            .collect();
+        Self {
+            pairs,
+            centres,
+            camera: c,
+            terms,
+        }
+    }
+
+    /// `total_cost` at `f` (which differs from the `f` of [`Self::new`] only at the camera).
+    fn at(&self, f: &[f64]) -> f64 {
+        let c = self.camera;
+        self.pairs
+            .iter()
+            .zip(&self.terms)
+            .map(|(g, &t)| {
+                if g.i == c || g.j == c {
+                    weighted_cost(g, f, self.centres)
+                } else {
+                    t
+                }
+            })
+            .sum()
+    }
 }
 
 /// Estimates every camera's focal length. `centres[c]` is camera `c`'s principal point (px)
@@ -139,11 +188,12 @@ pub fn estimate_focals(
     for _sweep in 0..4 {
         for c in (0..n).filter(|&c| given[c].is_none()) {
             let mut trial = f.clone();
+            let cost = CameraCost::new(pairs, &f, centres, c);
             let best = grid(c)
                 .into_iter()
                 .map(|v| {
                     trial[c] = v;
-                    (v, total_cost(pairs, &trial, centres))
+                    (v, cost.at(&trial))
                 })
                 .min_by(|a, b| a.1.total_cmp(&b.1))
                 .expect("grid is not empty");
@@ -153,9 +203,9 @@ pub fn estimate_focals(
             for _ in 0..40 {
                 let (x1, x2) = (b - g * (b - a), a + g * (b - a));
                 trial[c] = x1.exp();
-                let c1 = total_cost(pairs, &trial, centres);
+                let c1 = cost.at(&trial);
                 trial[c] = x2.exp();
-                let c2 = total_cost(pairs, &trial, centres);
+                let c2 = cost.at(&trial);
                 if c1 < c2 { b = x2 } else { a = x1 }
             }
             f[c] = (0.5 * (a + b)).exp();
@@ -172,11 +222,12 @@ pub fn estimate_focals(
             };
             let cmin = total_cost(pairs, &f, centres);
             let mut trial = f.clone();
+            let cost = CameraCost::new(pairs, &f, centres, c);
             let within: Vec<f64> = grid(c)
                 .into_iter()
                 .filter(|&v| {
                     trial[c] = v;
-                    total_cost(pairs, &trial, centres) <= 2.0 * cmin + 1e-12
+                    cost.at(&trial) <= 2.0 * cmin + 1e-12
                 })
                 .collect();
             let range = if given[c].is_some() || within.is_empty() {
@@ -236,5 +287,50 @@ pub fn stage(
         given,
         centres,
         intrinsics,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Matrix3;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// The per-camera cost of the coordinate descent is the exhaustive sum bit for bit, at
+    /// every trial focal length of every camera, on a 6-camera rig of 15 pairs (one without
+    /// an `F`).
+    #[test]
+    fn the_camera_cost_is_the_total_cost_bit_for_bit() {
+        let mut rng = ChaCha8Rng::seed_from_u64(16);
+        let n = 6;
+        let mut pairs = Vec::new();
+        for i in 0..n {
+            for j in i + 1..n {
+                let f = Matrix3::from_fn(|_, _| rng.random_range(-1.0..1.0));
+                pairs.push(PairGeometry {
+                    i,
+                    j,
+                    correspondences: 100,
+                    inliers: rng.random_range(30..100),
+                    inlier_rms_sampson_px: 1.0,
+                    f: if (i, j) == (1, 4) { None } else { Some(f) },
+                    inlier_mask: Vec::new(),
+                    failure: None,
+                });
+            }
+        }
+        let centres = vec![Vector2::new(500.0, 400.0); n];
+        let f0: Vec<f64> = (0..n).map(|_| rng.random_range(500.0..2000.0)).collect();
+        for c in 0..n {
+            let cost = CameraCost::new(&pairs, &f0, &centres, c);
+            let mut trial = f0.clone();
+            for _ in 0..20 {
+                trial[c] = rng.random_range(300.0..3000.0);
+                let exhaustive = total_cost(&pairs, &trial, &centres);
+                assert!(exhaustive > 0.0);
+                assert_eq!(cost.at(&trial).to_bits(), exhaustive.to_bits(), "camera {c}");
+            }
+        }
     }
 }

@@ -30,6 +30,7 @@ pub mod api;
 pub mod diagnosis;
 pub mod distortion;
 pub mod focal_profile;
+pub mod frame_subset;
 pub mod gc_pass;
 pub mod initialization;
 pub mod intrinsics;

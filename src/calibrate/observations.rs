@@ -130,6 +130,31 @@ impl SubjectObservations {
             .collect()
     }
 
+    /// The observations of frames `frames` (indices of this layout, in the given order) as a
+    /// layout of `frames.len()` frames; an index past the end gives an empty frame.
+    pub fn select_frames(&self, frames: &[usize]) -> Self {
+        let (k, m) = (self.keypoints, frames.len());
+        let mut px = vec![[0.0f32; 2]; self.cameras * m * k];
+        let mut conf = vec![0.0f32; self.cameras * m * k];
+        for c in 0..self.cameras {
+            for (g, &f) in frames.iter().enumerate() {
+                if f >= self.frames {
+                    continue;
+                }
+                let (from, to) = ((c * self.frames + f) * k, (c * m + g) * k);
+                px[to..to + k].copy_from_slice(&self.px[from..from + k]);
+                conf[to..to + k].copy_from_slice(&self.conf[from..from + k]);
+            }
+        }
+        Self {
+            cameras: self.cameras,
+            frames: m,
+            keypoints: k,
+            px,
+            conf,
+        }
+    }
+
     /// Bytes held by the layout.
     pub fn bytes(&self) -> usize {
         self.px.len() * std::mem::size_of::<[f32; 2]>() + self.conf.len() * 4
@@ -220,5 +245,12 @@ mod tests {
         let d = v.to_refine_input(Some(&mask));
         assert!(d[1][0][0].is_some() && d[1][0][1].is_none() && d[1][1][0].is_none());
         assert!(v.to_refine_input(None)[1][1][0].is_some());
+        // A frame subset holds the chosen frames' observations, in the given order.
+        let sub = v.select_frames(&[1, 0, 7]);
+        assert_eq!(sub.num_frames(), 3);
+        assert_eq!(sub.get(1, 0, 0), v.get(1, 1, 0));
+        assert_eq!(sub.get(1, 1, 1), v.get(1, 0, 1));
+        assert_eq!(sub.get(0, 1, 0), v.get(0, 0, 0));
+        assert!((0..2).all(|c| (0..2).all(|j| sub.get(c, 2, j).is_none())));
     }
 }

@@ -28,7 +28,9 @@ pub use super::diagnosis::{
 };
 pub use super::focal_profile::{FocalUncertainty, FocalUncertaintyFrom};
 pub use super::gc_pass::{GC_MAX_REPROJECTION_RISE, GC_MIN_OBSERVATIONS_KEPT, GcPassReport};
-pub use super::initialization::{FLAT_SEARCH_RATIO, InitializationReport, SCORE_FRAMES};
+pub use super::initialization::{
+    FLAT_SEARCH_RATIO, InitializationReport, SCORE_FRAMES, SearchPairs,
+};
 pub use super::motion::{MotionPass, MotionPassReport, Smoothness};
 pub use super::refinement::FinalPassReport;
 pub use super::shared_focal::{
@@ -121,6 +123,16 @@ pub struct CalibrateOptions {
     pub focal_uncertainty_from: FocalUncertaintyFrom,
     /// Seed of every random choice (RANSAC). Default 0.
     pub seed: u64,
+    /// Which camera pairs build the field-of-view search's candidate rigs (issue 16, scale):
+    /// a spanning tree plus each camera's best pairs (the default, `extras = 3`), the pick
+    /// then rebuilt from every pair; or [`SearchPairs::All`], the exhaustive search.
+    pub search_pairs: SearchPairs,
+    /// Stages 2 to 4 (the pairwise geometry, the focal lengths, the initial rig) on at most
+    /// this many frames of a longer take, well spread by the subject's place in every image
+    /// and its pose ([`super::frame_subset`]); stages 5 to 8 triangulate and refine every
+    /// frame on that rig (issue 16, scale). Default [`super::frame_subset::RIG_FRAMES`];
+    /// `None`: every frame.
+    pub rig_frames: Option<usize>,
     /// A candidate initial rig from elsewhere (`calibrate --init ttr`: the TTR's), named:
     /// scored with the classical candidates of stage 4 by the same multi-view score, the
     /// better one starts the bundle adjustment ([`InitializationReport`]). Its scale and
@@ -154,6 +166,8 @@ impl CalibrateOptions {
             body: None,
             seed: 0,
             initial_candidate: None,
+            search_pairs: SearchPairs::default(),
+            rig_frames: Some(super::frame_subset::RIG_FRAMES),
         }
     }
 
@@ -220,6 +234,12 @@ impl CalibrateOptions {
                     "final pass: the Huber scale and the thresholds must be positive multiples of σ, got {fp:?}"
                 )));
             }
+        }
+        if self.rig_frames.is_some_and(|m| m < 2) {
+            return Err(Error::Invalid(format!(
+                "rig frames: the rig is estimated on at least 2 frames, got {:?}",
+                self.rig_frames
+            )));
         }
         if self.focal == Freedom::Fixed {
             return Err(Error::Invalid(
@@ -288,6 +308,9 @@ pub struct CalibrationReport {
     /// views agree (the most RANSAC inliers of the pairwise fundamental matrices). Empty when
     /// every camera sees one person.
     pub subject_tracks: Vec<usize>,
+    /// Stages 2 to 4 ran on this many frames of the take, chosen by
+    /// [`super::frame_subset::spread_frames`] (`None`: on every frame).
+    pub rig_frames: Option<usize>,
     /// Stage 2: per pair, correspondences, RANSAC inliers and residual.
     pub pairs: Vec<PairGeometry>,
     /// Stage 3: focal estimates, with how well each is determined.
@@ -295,6 +318,9 @@ pub struct CalibrationReport {
     /// Stage 4: the common field-of-view search, `[focal / larger image side, median
     /// reprojection px]` per candidate (empty when focal lengths were given).
     pub focal_search: Vec<[f64; 2]>,
+    /// Stage 4: how many pairs the field-of-view search's candidates were built on, when
+    /// [`CalibrateOptions::search_pairs`] chose fewer than every usable pair (`None`: all).
+    pub focal_search_pairs: Option<usize>,
     /// How well the bundle adjustment determines each focal length (with
     /// [`CalibrateOptions::focal_uncertainty`]).
     pub focal_uncertainty: Vec<FocalUncertainty>,
@@ -523,17 +549,28 @@ pub fn calibrate_observed(
     })?;
     run.report.timing.layout_bytes = subject.view.bytes();
     let what = format!("RANSAC F for {} camera pairs", n * (n - 1) / 2);
-    let corr = run.stage(2, "pairwise", &what, |r, _| {
-        Ok(pairwise::stage(&cx, &subject.view, r))
+    // Issue 16 (scale): stages 2 to 4 on a spread subset of a long take's frames.
+    let (corr, rig_view) = run.stage(2, "pairwise", &what, |r, s| {
+        let rig_view = match opts.rig_frames {
+            Some(m) if frames > m => s.time("frame subset", |_| {
+                let pick = super::frame_subset::spread_frames(&subject.view, &cx.diag, m);
+                r.rig_frames = (pick.len() < frames).then_some(pick.len());
+                (pick.len() < frames).then(|| subject.view.select_frames(&pick))
+            }),
+            _ => None,
+        };
+        let view = rig_view.as_ref().unwrap_or(&subject.view);
+        Ok((pairwise::stage(&cx, view, r), rig_view))
     })?;
+    let view = rig_view.as_ref().unwrap_or(&subject.view);
     let what = "focal lengths from the fundamental matrices";
     let first = run.stage(3, "intrinsics", what, |r, _| Ok(intrinsics::stage(&cx, r)))?;
     let what =
         "initial rig: rotation averaging (SDP), translation averaging (LUD), field-of-view search";
     let rig0 = run.stage(4, "initial rig", what, |r, s| {
-        initialization::stage(&cx, &subject.view, &first, &corr, r, s)
+        initialization::stage(&cx, view, &first, &corr, r, s)
     })?;
-    drop(corr);
+    drop((corr, rig_view));
     let inliers = run.stage(5, "structure", "robust triangulation", |r, s| {
         Ok(structure::stage(&cx, &rig0, &mut subject, r, s))
     })?;

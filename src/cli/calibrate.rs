@@ -89,6 +89,17 @@ pub struct CalibrateArgs {
     /// `covariance` (the last pass's covariance, no solve).
     #[arg(long, default_value = "profile", value_parser = parse_focal_uncertainty)]
     focal_uncertainty: gcpose::calibrate::pipeline::FocalUncertaintyFrom,
+    /// Camera pairs of the field-of-view search's candidate rigs (issue 16, scale):
+    /// `spanning` (a spanning tree of the view graph plus each camera's 3 pairs of the most
+    /// inliers; the pick is rebuilt from every pair; the default) or `all` (every pair, the
+    /// exhaustive search). The same on rigs of up to 4 cameras.
+    #[arg(long, value_name = "spanning|all", default_value = "spanning", value_parser = parse_search_pairs)]
+    search_pairs: gcpose::calibrate::pipeline::SearchPairs,
+    /// Estimate the rig (pairwise geometry, focal lengths, initial rig) on at most N frames of
+    /// a longer take, spread by the subject's place in every image and its pose; every frame
+    /// is then triangulated and refined on that rig. `all`: every frame.
+    #[arg(long, value_name = "N|all", default_value = "300", value_parser = parse_rig_frames)]
+    rig_frames: std::option::Option<usize>, // a value of its own (`all`: None), not clap's optional
     /// Free the radial distortion k1 in the bundle adjustment (the same as `--distortion k1`).
     #[arg(long)]
     free_k1: bool,
@@ -149,6 +160,25 @@ fn parse_focal_uncertainty(
         "profile" => Ok(FocalUncertaintyFrom::Profile),
         "covariance" => Ok(FocalUncertaintyFrom::Covariance),
         _ => Err(format!("`{s}`: expected profile or covariance")),
+    }
+}
+
+fn parse_rig_frames(s: &str) -> Result<Option<usize>, String> {
+    match s {
+        "all" => Ok(None),
+        _ => match s.parse::<usize>() {
+            Ok(m) if m >= 2 => Ok(Some(m)),
+            _ => Err(format!("`{s}`: expected a number of frames (at least 2) or all")),
+        },
+    }
+}
+
+fn parse_search_pairs(s: &str) -> Result<gcpose::calibrate::pipeline::SearchPairs, String> {
+    use gcpose::calibrate::pipeline::SearchPairs;
+    match s {
+        "spanning" => Ok(SearchPairs::default()),
+        "all" => Ok(SearchPairs::All),
+        _ => Err(format!("`{s}`: expected spanning or all")),
     }
 }
 
@@ -524,6 +554,8 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
     opts.principal_point = args.principal_point;
     opts.focal = args.focal;
     opts.focal_uncertainty_from = args.focal_uncertainty;
+    opts.search_pairs = args.search_pairs;
+    opts.rig_frames = args.rig_frames;
     opts.free_k1 = args.free_k1;
     opts.distortion = args.distortion;
     if args.no_final_pass {

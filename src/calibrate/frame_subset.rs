@@ -1,0 +1,255 @@
+//! The frames that estimate the rig on a long take (issue 16, scale): a subset well spread by
+//! where the subject stands in every image and by its pose, chosen by farthest-point sampling,
+//! on which the pairwise geometry, the focal lengths and the initial rig (stages 2 to 4) are
+//! estimated; every frame is then triangulated and refined on that rig (stages 5 to 8).
+//!
+//! A take of 1200 frames at 120 Hz holds 10 s of motion, most of its frames near copies of
+//! their neighbours: a few hundred frames spread over the poses and the image areas carry
+//! nearly all of its information about the rig, at a fraction of the cost of the stages whose
+//! cost grows with the frames (RANSAC, the relative poses' cheirality, the field-of-view
+//! search's rigs).
+
+use super::observations::SubjectObservations;
+use rayon::prelude::*;
+
+/// Default of [`CalibrateOptions::rig_frames`](super::pipeline::CalibrateOptions::rig_frames):
+/// takes longer than this many frames estimate the rig on this many.
+pub const RIG_FRAMES: usize = 300;
+
+/// A frame is a candidate when this many cameras see at least [`MIN_KEYPOINTS`] of the
+/// subject's keypoints (fewer give no correspondence).
+const MIN_CAMERAS: usize = 2;
+
+/// Keypoints a camera must see in a frame to count for [`MIN_CAMERAS`].
+const MIN_KEYPOINTS: usize = 3;
+
+/// Offsets of a keypoint from the subject's centre are clipped at this many times the
+/// subject's scale, so that one wrong detection moves a frame's descriptor by a bounded amount.
+const CLIP: f32 = 3.0;
+
+/// The weight of the pose against the image coverage: a pose whose every keypoint moves by
+/// one scale of the subject counts as much as the subject moving by `POSE_WEIGHT` of the
+/// image diagonal.
+const POSE_WEIGHT: f32 = 0.1;
+
+/// The descriptor of each frame, `None` for a frame that is not a candidate. Per camera: the
+/// subject's centre (median of its keypoints) and scale (median distance from the centre),
+/// over the image diagonal; then each keypoint's offset from the centre over the scale,
+/// clipped at [`CLIP`] and weighted by `POSE_WEIGHT / sqrt(keypoints)`. A camera that does
+/// not see the subject in the frame takes its mean over the candidate frames (it neither
+/// draws nor repels the sampling), a keypoint it does not see sits at the centre.
+fn descriptors(view: &SubjectObservations, diag: &[f64]) -> Vec<Option<Vec<f32>>> {
+    let (nc, nf, nk) = (view.num_cameras(), view.num_frames(), view.num_keypoints());
+    let dim = 3 + 2 * nk;
+    let w = POSE_WEIGHT / (nk.max(1) as f32).sqrt();
+    let median = |v: &mut Vec<f32>| {
+        v.sort_by(f32::total_cmp);
+        v[v.len() / 2]
+    };
+    // Per frame, per camera: the block of the descriptor, `None` when the camera sees too few.
+    let blocks: Vec<Vec<Option<Vec<f32>>>> = (0..nf)
+        .into_par_iter()
+        .map(|f| {
+            (0..nc)
+                .map(|c| {
+                    let pts: Vec<Option<[f32; 2]>> = (0..nk)
+                        .map(|j| {
+                            view.pixel(c, f, j).map(|p| {
+                                [(p.x / diag[c]) as f32, (p.y / diag[c]) as f32]
+                            })
+                        })
+                        .collect();
+                    let seen: Vec<[f32; 2]> = pts.iter().flatten().copied().collect();
+                    if seen.len() < MIN_KEYPOINTS {
+                        return None;
+                    }
+                    let mx = median(&mut seen.iter().map(|p| p[0]).collect());
+                    let my = median(&mut seen.iter().map(|p| p[1]).collect());
+                    let scale = median(
+                        &mut seen
+                            .iter()
+                            .map(|p| ((p[0] - mx).powi(2) + (p[1] - my).powi(2)).sqrt())
+                            .collect(),
+                    )
+                    .max(1e-6);
+                    let mut b = Vec::with_capacity(dim);
+                    b.extend([mx, my, scale]);
+                    for p in &pts {
+                        let o = p.map_or([0.0, 0.0], |p| {
+                            [
+                                ((p[0] - mx) / scale).clamp(-CLIP, CLIP),
+                                ((p[1] - my) / scale).clamp(-CLIP, CLIP),
+                            ]
+                        });
+                        b.extend([w * o[0], w * o[1]]);
+                    }
+                    Some(b)
+                })
+                .collect()
+        })
+        .collect();
+    let candidate: Vec<bool> = blocks
+        .iter()
+        .map(|b| b.iter().filter(|b| b.is_some()).count() >= MIN_CAMERAS.min(nc))
+        .collect();
+    // Each camera's mean block over the candidate frames that see the subject.
+    let means: Vec<Vec<f32>> = (0..nc)
+        .map(|c| {
+            let mut sum = vec![0.0f64; dim];
+            let mut count = 0usize;
+            for (f, b) in blocks.iter().enumerate() {
+                if let (true, Some(b)) = (candidate[f], &b[c]) {
+                    sum.iter_mut().zip(b).for_each(|(s, v)| *s += *v as f64);
+                    count += 1;
+                }
+            }
+            sum.iter()
+                .map(|s| (s / count.max(1) as f64) as f32)
+                .collect()
+        })
+        .collect();
+    blocks
+        .into_iter()
+        .zip(&candidate)
+        .map(|(b, &ok)| {
+            ok.then(|| {
+                b.into_iter()
+                    .zip(&means)
+                    .flat_map(|(b, m)| b.unwrap_or_else(|| m.clone()))
+                    .collect()
+            })
+        })
+        .collect()
+}
+
+/// At most `m` frames of `view` (ascending), well spread over the subject's positions in
+/// every image and its poses: farthest-point sampling of the frames' descriptors (Euclidean),
+/// from the frame that the most cameras see with the most keypoints; ties go to the earlier
+/// frame, so the choice is deterministic. Frames that fewer than two cameras see are never
+/// chosen; when at most `m` others remain, they are all returned. `diag[c]` is camera `c`'s
+/// image diagonal, px.
+pub fn spread_frames(view: &SubjectObservations, diag: &[f64], m: usize) -> Vec<usize> {
+    let desc = descriptors(view, diag);
+    let candidates: Vec<usize> = (0..desc.len()).filter(|&f| desc[f].is_some()).collect();
+    if candidates.len() <= m {
+        return candidates;
+    }
+    let (nc, nk) = (view.num_cameras(), view.num_keypoints());
+    let seen = |f: usize| {
+        (0..nc)
+            .flat_map(|c| (0..nk).map(move |j| (c, j)))
+            .filter(|&(c, j)| view.pixel(c, f, j).is_some())
+            .count()
+    };
+    // The first frame: the most observations (the earliest of equals).
+    let first = candidates
+        .iter()
+        .copied()
+        .max_by(|&a, &b| seen(a).cmp(&seen(b)).then(b.cmp(&a)))
+        .unwrap_or(candidates[0]);
+    let vecs: Vec<&[f32]> = candidates
+        .iter()
+        .map(|&f| desc[f].as_deref().unwrap_or(&[]))
+        .collect();
+    let dist2 = |a: &[f32], b: &[f32]| -> f32 { a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum() };
+    let mut nearest = vec![f32::INFINITY; candidates.len()];
+    let mut chosen = Vec::with_capacity(m);
+    let mut next = candidates
+        .iter()
+        .position(|&f| f == first)
+        .unwrap_or(0);
+    for _ in 0..m {
+        chosen.push(candidates[next]);
+        let c = vecs[next];
+        nearest
+            .par_iter_mut()
+            .zip(&vecs)
+            .for_each(|(d, v)| *d = d.min(dist2(c, v)));
+        // The farthest from every frame chosen so far; chosen frames are at distance 0.
+        let (k, d) = nearest
+            .iter()
+            .enumerate()
+            .fold((0, f32::NEG_INFINITY), |(bk, bd), (k, &d)| {
+                if d > bd { (k, d) } else { (bk, bd) }
+            });
+        if d <= 0.0 {
+            break;
+        }
+        next = k;
+    }
+    chosen.sort_unstable();
+    chosen
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::io::openpose::{CameraDetections, Detections, Keypoint, Person};
+
+    /// Two cameras, `nf` frames of a 4-keypoint subject at `(x(f), 100)` in both images, and
+    /// a frame of one camera only.
+    fn scene(nf: usize, x: impl Fn(usize) -> f64) -> SubjectObservations {
+        let person = |cx: f64| Person {
+            keypoints: [(0.0, 0.0), (10.0, 0.0), (0.0, 20.0), (10.0, 20.0)]
+                .iter()
+                .map(|&(dx, dy)| Keypoint {
+                    x: cx + dx,
+                    y: 100.0 + dy,
+                    confidence: 0.9,
+                })
+                .collect(),
+        };
+        let cam = |name: &str, skip: Option<usize>| CameraDetections {
+            name: name.into(),
+            folder: name.into(),
+            frames: (0..nf)
+                .map(|f| {
+                    if Some(f) == skip {
+                        vec![]
+                    } else {
+                        vec![person(x(f))]
+                    }
+                })
+                .collect(),
+        };
+        let det = Detections {
+            folder: "x".into(),
+            layout: None,
+            num_keypoints: 4,
+            frames: (0..nf).collect(),
+            dropped_frames: vec![],
+            cameras: vec![cam("a", None), cam("b", Some(3))],
+        };
+        let subjects: Vec<Vec<Option<usize>>> = det
+            .cameras
+            .iter()
+            .map(|c| c.frames.iter().map(|p| (!p.is_empty()).then_some(0)).collect())
+            .collect();
+        SubjectObservations::gather(&det, &subjects, 0.3)
+    }
+
+    /// A subject that stands still for most of the take and walks across the image for the
+    /// rest: the subset covers the walk (the still frames are one place, so one frame of
+    /// them is enough), never takes the frame one camera alone sees, and is the same on a
+    /// second run.
+    #[test]
+    fn the_subset_spreads_over_the_image_and_skips_one_view_frames() {
+        // Frames 0..80 at x = 100 (still), 80..100 walking from 100 to 900.
+        let x = |f: usize| if f < 80 { 100.0 } else { 100.0 + 40.0 * (f - 79) as f64 };
+        let view = scene(100, x);
+        let diag = [1000.0, 1000.0];
+        let sub = spread_frames(&view, &diag, 10);
+        assert_eq!(sub.len(), 10);
+        assert!(!sub.contains(&3), "{sub:?}");
+        assert!(sub.windows(2).all(|w| w[0] < w[1]));
+        let still = sub.iter().filter(|&&f| f < 80).count();
+        assert_eq!(still, 1, "{sub:?}");
+        // The walk's two ends are its farthest frames.
+        assert!(sub.contains(&99), "{sub:?}");
+        assert_eq!(spread_frames(&view, &diag, 10), sub);
+        // Without enough distinct frames the sampling stops: 80 copies and 20 others.
+        assert_eq!(spread_frames(&view, &diag, 50).len(), 21);
+        // Every candidate when they are few.
+        assert_eq!(spread_frames(&view, &diag, 200).len(), 99);
+    }
+}
