@@ -79,7 +79,10 @@ fn the_search_on_selected_pairs_agrees_with_every_pair() {
     let work = tempfile::tempdir().expect("temp dir");
     let (truth, det, opts) = scene(work.path(), "dome:8", Layout::Coco17, 90, 30);
     let selected = calibrate(&det, &opts).expect("calibrates on selected pairs");
-    let used = selected.report.focal_search_pairs.expect("fewer pairs than all");
+    let used = selected
+        .report
+        .focal_search_pairs
+        .expect("fewer pairs than all");
     assert!((7..28).contains(&used), "{used} pairs");
     let all = calibrate(
         &det,

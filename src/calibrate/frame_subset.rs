@@ -54,9 +54,8 @@ fn descriptors(view: &SubjectObservations, diag: &[f64]) -> Vec<Option<Vec<f32>>
                 .map(|c| {
                     let pts: Vec<Option<[f32; 2]>> = (0..nk)
                         .map(|j| {
-                            view.pixel(c, f, j).map(|p| {
-                                [(p.x / diag[c]) as f32, (p.y / diag[c]) as f32]
-                            })
+                            view.pixel(c, f, j)
+                                .map(|p| [(p.x / diag[c]) as f32, (p.y / diag[c]) as f32])
                         })
                         .collect();
                     let seen: Vec<[f32; 2]> = pts.iter().flatten().copied().collect();
@@ -151,13 +150,11 @@ pub fn spread_frames(view: &SubjectObservations, diag: &[f64], m: usize) -> Vec<
         .iter()
         .map(|&f| desc[f].as_deref().unwrap_or(&[]))
         .collect();
-    let dist2 = |a: &[f32], b: &[f32]| -> f32 { a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum() };
+    let dist2 =
+        |a: &[f32], b: &[f32]| -> f32 { a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum() };
     let mut nearest = vec![f32::INFINITY; candidates.len()];
     let mut chosen = Vec::with_capacity(m);
-    let mut next = candidates
-        .iter()
-        .position(|&f| f == first)
-        .unwrap_or(0);
+    let mut next = candidates.iter().position(|&f| f == first).unwrap_or(0);
     for _ in 0..m {
         chosen.push(candidates[next]);
         let c = vecs[next];
@@ -166,12 +163,13 @@ pub fn spread_frames(view: &SubjectObservations, diag: &[f64], m: usize) -> Vec<
             .zip(&vecs)
             .for_each(|(d, v)| *d = d.min(dist2(c, v)));
         // The farthest from every frame chosen so far; chosen frames are at distance 0.
-        let (k, d) = nearest
-            .iter()
-            .enumerate()
-            .fold((0, f32::NEG_INFINITY), |(bk, bd), (k, &d)| {
-                if d > bd { (k, d) } else { (bk, bd) }
-            });
+        let (k, d) =
+            nearest
+                .iter()
+                .enumerate()
+                .fold((0, f32::NEG_INFINITY), |(bk, bd), (k, &d)| {
+                    if d > bd { (k, d) } else { (bk, bd) }
+                });
         if d <= 0.0 {
             break;
         }
@@ -223,7 +221,12 @@ mod tests {
         let subjects: Vec<Vec<Option<usize>>> = det
             .cameras
             .iter()
-            .map(|c| c.frames.iter().map(|p| (!p.is_empty()).then_some(0)).collect())
+            .map(|c| {
+                c.frames
+                    .iter()
+                    .map(|p| (!p.is_empty()).then_some(0))
+                    .collect()
+            })
             .collect();
         SubjectObservations::gather(&det, &subjects, 0.3)
     }
@@ -235,7 +238,13 @@ mod tests {
     #[test]
     fn the_subset_spreads_over_the_image_and_skips_one_view_frames() {
         // Frames 0..80 at x = 100 (still), 80..100 walking from 100 to 900.
-        let x = |f: usize| if f < 80 { 100.0 } else { 100.0 + 40.0 * (f - 79) as f64 };
+        let x = |f: usize| {
+            if f < 80 {
+                100.0
+            } else {
+                100.0 + 40.0 * (f - 79) as f64
+            }
+        };
         let view = scene(100, x);
         let diag = [1000.0, 1000.0];
         let sub = spread_frames(&view, &diag, 10);

@@ -52,8 +52,10 @@ pub enum SearchPairs {
     /// The pairs of [`select_pairs`]: a spanning tree of the view graph of the most inliers,
     /// plus each camera's `extras` pairs of the most inliers. The search picks the field of
     /// view on them, and the chosen candidate's rig is then built once more from every pair
-    /// (the one of the lower [`multiview_score`] is kept). On a rig of up to `extras + 1`
-    /// cameras every pair is selected, and the search is the exhaustive one.
+    /// (the one of the lower [`multiview_score`] is kept). The candidates are scored on
+    /// [`search_score_frames`] frames. On a rig of up to `extras + 1` cameras (and at most
+    /// four) every pair is selected on every scored frame, and the search is the exhaustive
+    /// one.
     Spanning {
         /// Pairs kept per camera beyond the spanning tree. Default 3.
         extras: usize,
@@ -119,10 +121,32 @@ pub const SCORE_FRAMES: usize = 300;
 /// joints that three or more cameras see (both cameras of a stereo pair), triangulated
 /// robustly, over at most [`SCORE_FRAMES`] evenly spaced frames (`None` without such joints).
 pub fn multiview_score(rig: &Rig, view: &SubjectObservations, thr: f64) -> Option<f64> {
+    multiview_score_on(rig, view, thr, SCORE_FRAMES)
+}
+
+/// The frames that score a candidate of the field-of-view search under
+/// [`SearchPairs::Spanning`] on a rig of `cameras` cameras: [`SCORE_FRAMES`] up to four
+/// cameras, `SCORE_FRAMES · 4 / cameras` beyond. The robust triangulation of a joint seen by
+/// `C` cameras tries every pair of its views against every view, so a frame costs about `C³`;
+/// fewer frames keep the observations behind the median near those of a four-camera rig
+/// (75 frames of 16 views of 17 joints are some 15 000).
+pub fn search_score_frames(cameras: usize) -> usize {
+    (SCORE_FRAMES * 4 / cameras.max(4)).max(1)
+}
+
+/// [`multiview_score`] over at most `max_frames` evenly spaced frames.
+pub fn multiview_score_on(
+    rig: &Rig,
+    view: &SubjectObservations,
+    thr: f64,
+    max_frames: usize,
+) -> Option<f64> {
     let nf = view.num_frames();
     // Three views over-determine a joint more than two; a stereo pair has only two.
     let min_views = 3.min(rig.len());
-    let frames: Vec<usize> = (0..nf).step_by(nf.div_ceil(SCORE_FRAMES).max(1)).collect();
+    let frames: Vec<usize> = (0..nf)
+        .step_by(nf.div_ceil(max_frames.max(1)).max(1))
+        .collect();
     let mut errs: Vec<f64> = frames
         .into_par_iter()
         .flat_map_iter(|f| {
@@ -167,6 +191,10 @@ pub fn stage(
     let (n, sizes, thr0) = (cx.num_cameras(), cx.sizes(), cx.first_threshold_px());
     let centres = &first.centres;
     let search = first.given.iter().all(Option::is_none);
+    let score_frames = match cx.opts.search_pairs {
+        SearchPairs::Spanning { .. } if search => search_score_frames(n),
+        _ => SCORE_FRAMES,
+    };
     let rig_for = |scale: Option<f64>,
                    pairs: &[PairGeometry],
                    corr: &[Correspondences]|
@@ -180,7 +208,7 @@ pub fn stage(
                 .collect(),
         };
         let (rig, rep) = initial_rig(&report.cameras, sizes, &k, pairs, corr).ok()?;
-        let score = multiview_score(&rig, view, thr0)?;
+        let score = multiview_score_on(&rig, view, thr0, score_frames)?;
         Some((rig, rep, score))
     };
     // The candidates are built on the selected pairs (all of them unless the rig is large).
@@ -277,7 +305,14 @@ pub fn stage(
     }
     if let Some((name, cand)) = &cx.opts.initial_candidate {
         let score = steps.time("candidate rig", |_| multiview_score(cand, view, thr0));
-        let classical = best.as_ref().map(|b| b.2);
+        // Scored as the candidate is, on [`SCORE_FRAMES`] frames.
+        let classical = best.as_ref().map(|b| {
+            if score_frames == SCORE_FRAMES {
+                b.2
+            } else {
+                multiview_score(&b.0, view, thr0).unwrap_or(b.2)
+            }
+        });
         let wins = match (score, classical) {
             (Some(s), Some(c)) => s < c,
             (Some(_), None) => true,

@@ -329,7 +329,11 @@ mod tests {
                 trial[c] = rng.random_range(300.0..3000.0);
                 let exhaustive = total_cost(&pairs, &trial, &centres);
                 assert!(exhaustive > 0.0);
-                assert_eq!(cost.at(&trial).to_bits(), exhaustive.to_bits(), "camera {c}");
+                assert_eq!(
+                    cost.at(&trial).to_bits(),
+                    exhaustive.to_bits(),
+                    "camera {c}"
+                );
             }
         }
     }

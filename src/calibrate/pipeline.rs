@@ -124,8 +124,9 @@ pub struct CalibrateOptions {
     /// Seed of every random choice (RANSAC). Default 0.
     pub seed: u64,
     /// Which camera pairs build the field-of-view search's candidate rigs (issue 16, scale):
-    /// a spanning tree plus each camera's best pairs (the default, `extras = 3`), the pick
-    /// then rebuilt from every pair; or [`SearchPairs::All`], the exhaustive search.
+    /// a spanning tree plus each camera's best pairs, the candidates scored on fewer frames
+    /// on rigs of more than four cameras (the default, `extras = 3`), the pick then rebuilt
+    /// from every pair; or [`SearchPairs::All`], the exhaustive search.
     pub search_pairs: SearchPairs,
     /// Stages 2 to 4 (the pairwise geometry, the focal lengths, the initial rig) on at most
     /// this many frames of a longer take, well spread by the subject's place in every image

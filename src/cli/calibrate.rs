@@ -91,8 +91,9 @@ pub struct CalibrateArgs {
     focal_uncertainty: gcpose::calibrate::pipeline::FocalUncertaintyFrom,
     /// Camera pairs of the field-of-view search's candidate rigs (issue 16, scale):
     /// `spanning` (a spanning tree of the view graph plus each camera's 3 pairs of the most
-    /// inliers; the pick is rebuilt from every pair; the default) or `all` (every pair, the
-    /// exhaustive search). The same on rigs of up to 4 cameras.
+    /// inliers, each candidate scored on 1200 / cameras frames; the pick is rebuilt from every
+    /// pair; the default) or `all` (every pair, 300 frames: the exhaustive search). The same
+    /// on rigs of up to 4 cameras.
     #[arg(long, value_name = "spanning|all", default_value = "spanning", value_parser = parse_search_pairs)]
     search_pairs: gcpose::calibrate::pipeline::SearchPairs,
     /// Estimate the rig (pairwise geometry, focal lengths, initial rig) on at most N frames of
@@ -168,7 +169,9 @@ fn parse_rig_frames(s: &str) -> Result<Option<usize>, String> {
         "all" => Ok(None),
         _ => match s.parse::<usize>() {
             Ok(m) if m >= 2 => Ok(Some(m)),
-            _ => Err(format!("`{s}`: expected a number of frames (at least 2) or all")),
+            _ => Err(format!(
+                "`{s}`: expected a number of frames (at least 2) or all"
+            )),
         },
     }
 }
