@@ -89,7 +89,7 @@ fn descriptors(view: &SubjectObservations, diag: &[f64]) -> Vec<Option<Vec<f32>>
         .collect();
     let candidate: Vec<bool> = blocks
         .iter()
-        .map(|b| b.iter().filter(|b| b.is_some()).count() >= MIN_CAMERAS.min(nc))
+        .map(|b| b.iter().flatten().count() >= MIN_CAMERAS.min(nc))
         .collect();
     // Each camera's mean block over the candidate frames that see the subject.
     let means: Vec<Vec<f32>> = (0..nc)
