@@ -214,7 +214,7 @@ mod tests {
             folder: "x".into(),
             layout: None,
             num_keypoints: 4,
-            frames: (0..nf).collect(),
+            frames: (0..nf as u64).collect(),
             dropped_frames: vec![],
             cameras: vec![cam("a", None), cam("b", Some(3))],
         };
