@@ -5,7 +5,6 @@
 //! 0.05° of rotation and 0.2% of focal length. No timing is asserted.
 
 use gcpose::calibrate::pipeline::{CalibrateOptions, SearchPairs, calibrate};
-use gcpose::calibrate::world_frame::BodyModel;
 use gcpose::camera::Rig;
 use gcpose::eval::compare_rigs;
 use gcpose::io::{calibration, openpose};
@@ -43,8 +42,8 @@ fn scene(
     );
     let truth = calibration::read(&dir.join("calibration.toml")).expect("true rig");
     let det = openpose::read_folder(&dir.join("pose"), Some(layout)).expect("detections");
-    let mut opts = CalibrateOptions::new(truth.cameras.iter().map(|c| c.image_size).collect());
-    opts.body = BodyModel::for_layout(layout, None);
+    let mut opts =
+        CalibrateOptions::for_layout(layout, truth.cameras.iter().map(|c| c.image_size).collect());
     opts.motion = None;
     opts.focal_uncertainty = false;
     (truth, det, opts)
