@@ -17,10 +17,8 @@
 
 use gcpose::calibrate::pipeline::{CalibrateOptions, calibrate};
 use gcpose::eval::rig::compare_rigs;
-use gcpose::io::openpose::{CameraDetections, Detections, Keypoint, Person};
 use gcpose::layout::Layout;
-use gcpose::learned::scenes::{Scene, SceneOptions, SceneSource, Split, SyntheticScenes};
-use std::path::PathBuf;
+use gcpose::learned::scenes::{SceneOptions, SceneSource, Split, SyntheticScenes};
 
 #[derive(Default)]
 struct Tally {
@@ -38,40 +36,6 @@ fn median(v: &mut [f64]) -> f64 {
     }
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
-}
-
-/// The scene's detections as the OpenPose reader gives them (one person per view).
-fn detections(scene: &Scene) -> Detections {
-    let cameras = scene
-        .rig
-        .cameras
-        .iter()
-        .enumerate()
-        .map(|(c, cam)| CameraDetections {
-            name: format!("{}_json", cam.name),
-            folder: PathBuf::from("synthetic"),
-            frames: scene
-                .detections
-                .iter()
-                .map(|views| {
-                    let keypoints = views[c]
-                        .openpose_triplets()
-                        .iter()
-                        .map(|&[x, y, confidence]| Keypoint { x, y, confidence })
-                        .collect();
-                    vec![Person { keypoints }]
-                })
-                .collect(),
-        })
-        .collect();
-    Detections {
-        folder: PathBuf::from("synthetic"),
-        layout: Some(scene.layout),
-        num_keypoints: scene.layout.num_keypoints(),
-        frames: (0..scene.detections.len() as u64).collect(),
-        dropped_frames: Vec::new(),
-        cameras,
-    }
 }
 
 fn main() {
@@ -103,7 +67,7 @@ fn main() {
                     "{frames:>2} fr {fps:>3} Hz cut {cut:>2} {:<8} {}",
                     scene.provenance.rig, scene.provenance.motion
                 );
-                match calibrate(&detections(&scene), &opts) {
+                match calibrate(&scene.openpose_detections(), &opts) {
                     Err(f) => {
                         if runs {
                             println!("{label} exit 3: {}", f.error);

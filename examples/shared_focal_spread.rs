@@ -13,13 +13,13 @@
 use gcpose::calibrate::pipeline::{CalibrateOptions, calibrate};
 use gcpose::eval::rig::compare_rigs;
 use gcpose::io::calibration;
-use gcpose::io::openpose::{CameraDetections, Detections};
+use gcpose::io::openpose::Detections;
 use gcpose::layout::Layout;
 use gcpose::rigs::spec::RigSpec;
 use gcpose::solve::Freedom;
-use gcpose::synth::capture::{CaptureOptions, capture, openpose_person};
+use gcpose::synth::capture::{CaptureOptions, capture};
 use gcpose::synth::noise::NoiseOptions;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 fn run(det: &Detections, truth: &gcpose::camera::Rig, label: &str, focal: Freedom) {
     let sizes = truth.cameras.iter().map(|c| c.image_size).collect();
@@ -112,29 +112,7 @@ fn main() {
             time_offsets: None,
         })
         .expect("capture");
-        let cameras = cap
-            .rig
-            .cameras
-            .iter()
-            .enumerate()
-            .map(|(c, cam)| CameraDetections {
-                name: format!("{}_json", cam.name),
-                folder: PathBuf::from("synthetic"),
-                frames: cap
-                    .views
-                    .iter()
-                    .map(|v| vec![openpose_person(&v[c].subject)])
-                    .collect(),
-            })
-            .collect();
-        let det = Detections {
-            folder: PathBuf::from("synthetic"),
-            layout: Some(Layout::Body25b),
-            num_keypoints: Layout::Body25b.num_keypoints(),
-            frames: (0..cap.views.len() as u64).collect(),
-            dropped_frames: Vec::new(),
-            cameras,
-        };
+        let det = cap.subject_detections(Layout::Body25b);
         run(
             &det,
             &cap.rig,

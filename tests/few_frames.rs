@@ -10,44 +10,8 @@
 
 use gcpose::calibrate::pipeline::{CalibrateOptions, MAX_ROTATION_SIGMA_DEG, calibrate};
 use gcpose::eval::rig::compare_rigs;
-use gcpose::io::openpose::{CameraDetections, Detections, Keypoint, Person};
 use gcpose::layout::Layout;
-use gcpose::learned::scenes::{Scene, SceneOptions, SceneSource, Split, SyntheticScenes};
-use std::path::PathBuf;
-
-/// The scene's detections as the OpenPose reader gives them (one person per view).
-fn detections(scene: &Scene) -> Detections {
-    let cameras = scene
-        .rig
-        .cameras
-        .iter()
-        .enumerate()
-        .map(|(c, cam)| CameraDetections {
-            name: format!("{}_json", cam.name),
-            folder: PathBuf::from("synthetic"),
-            frames: scene
-                .detections
-                .iter()
-                .map(|views| {
-                    let keypoints = views[c]
-                        .openpose_triplets()
-                        .iter()
-                        .map(|&[x, y, confidence]| Keypoint { x, y, confidence })
-                        .collect();
-                    vec![Person { keypoints }]
-                })
-                .collect(),
-        })
-        .collect();
-    Detections {
-        folder: PathBuf::from("synthetic"),
-        layout: Some(scene.layout),
-        num_keypoints: scene.layout.num_keypoints(),
-        frames: (0..scene.detections.len() as u64).collect(),
-        dropped_frames: Vec::new(),
-        cameras,
-    }
-}
+use gcpose::learned::scenes::{SceneOptions, SceneSource, Split, SyntheticScenes};
 
 /// `(cut, Ok(worst rotation error, degrees) or Err(diagnosis))` of the first `cuts` cuts of
 /// `frames` frames at `fps`.
@@ -65,7 +29,7 @@ fn runs(frames: usize, fps: f64, cuts: u64) -> Vec<(u64, Result<f64, String>)> {
             let scene = source.scene(cut).expect("scene");
             let sizes = scene.rig.cameras.iter().map(|c| c.image_size).collect();
             let opts = CalibrateOptions::for_layout(Layout::H36m17, sizes);
-            let out = match calibrate(&detections(&scene), &opts) {
+            let out = match calibrate(&scene.openpose_detections(), &opts) {
                 Ok(cal) => Ok(compare_rigs(&cal.rig, &scene.rig)
                     .expect("same cameras")
                     .rotation_deg

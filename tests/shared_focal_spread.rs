@@ -4,13 +4,12 @@
 
 use gcpose::calibrate::pipeline::{CalibrateOptions, CalibrationReport, calibrate};
 use gcpose::io::calibration;
-use gcpose::io::openpose::{CameraDetections, Detections};
 use gcpose::layout::Layout;
 use gcpose::rigs::spec::RigSpec;
 use gcpose::solve::Freedom;
-use gcpose::synth::capture::{CaptureOptions, capture, openpose_person};
+use gcpose::synth::capture::{CaptureOptions, capture};
 use gcpose::synth::noise::NoiseOptions;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// The report of `calibrate` with one focal length for the rig, on 300 frames of `131_01`
 /// (Body25B, the default detector noise, seed 3) seen by the Human3.6M S9 rig with its focal
@@ -38,29 +37,7 @@ fn shared_run(work: &Path, scales: [f64; 4]) -> CalibrationReport {
         time_offsets: None,
     })
     .expect("capture");
-    let cameras = cap
-        .rig
-        .cameras
-        .iter()
-        .enumerate()
-        .map(|(c, cam)| CameraDetections {
-            name: format!("{}_json", cam.name),
-            folder: PathBuf::from("synthetic"),
-            frames: cap
-                .views
-                .iter()
-                .map(|v| vec![openpose_person(&v[c].subject)])
-                .collect(),
-        })
-        .collect();
-    let det = Detections {
-        folder: PathBuf::from("synthetic"),
-        layout: Some(Layout::Body25b),
-        num_keypoints: Layout::Body25b.num_keypoints(),
-        frames: (0..cap.views.len() as u64).collect(),
-        dropped_frames: Vec::new(),
-        cameras,
-    };
+    let det = cap.subject_detections(Layout::Body25b);
     let mut opts = CalibrateOptions::for_layout(
         Layout::Body25b,
         cap.rig.cameras.iter().map(|c| c.image_size).collect(),

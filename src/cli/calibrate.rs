@@ -461,27 +461,7 @@ fn ttr_rig(
             det.num_keypoints
         )));
     }
-    let nf = det.frames.len();
-    let step = nf.div_ceil(TTR_FRAMES).max(1);
-    let obs: Vec<Vec<[f64; 3]>> = det
-        .cameras
-        .iter()
-        .map(|c| {
-            (0..nf)
-                .step_by(step)
-                .flat_map(|f| {
-                    let best = c.frames[f]
-                        .iter()
-                        .max_by(|a, b| a.confidence_score(0.0).total_cmp(&b.confidence_score(0.0)));
-                    (0..joints).map(move |j| {
-                        best.and_then(|p| p.keypoints.get(j))
-                            .map_or([0.0; 3], |k| [k.x, k.y, k.confidence])
-                    })
-                })
-                .collect()
-        })
-        .collect();
-    let views = ttr::Views::new(&obs, sizes, joints)?;
+    let views = ttr::Views::from_detections(det, sizes, joints, TTR_FRAMES)?;
     let out = tch::no_grad(|| trained.model.forward(&views));
     ttr::predicted_rig(&out, sizes, 1.0).ok_or_else(|| {
         Failure::Input(format!(

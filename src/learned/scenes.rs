@@ -218,6 +218,14 @@ pub struct Scene {
 }
 
 impl Scene {
+    /// The detections as the OpenPose reader returns them (one person per view), the form
+    /// `calibrate` reads ([`crate::synth::capture::subject_detections`]).
+    pub fn openpose_detections(&self) -> crate::io::openpose::Detections {
+        let frames: Vec<Vec<&PersonDetection>> =
+            self.detections.iter().map(|v| v.iter().collect()).collect();
+        crate::synth::capture::subject_detections(&self.rig, self.layout, &frames)
+    }
+
     /// The observations as `[frame][camera][keypoint] = [x, y, confidence]` flattened in that
     /// order, `[0, 0, 0]` for a missing keypoint (OpenPose's convention): the layout the
     /// models read.

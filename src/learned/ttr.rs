@@ -296,6 +296,41 @@ impl Views {
         })
     }
 
+    /// The views of detections as the OpenPose reader returns them: at most `max_frames`
+    /// evenly spaced frames and, per camera and frame, the most confident person (`0 0 0`
+    /// where a keypoint or the person is missing). `calibrate --init ttr` and the repro's TTR
+    /// rows read the detections this way.
+    pub fn from_detections(
+        det: &crate::io::openpose::Detections,
+        image_sizes: &[[f64; 2]],
+        joints: usize,
+        max_frames: usize,
+    ) -> Result<Self> {
+        let nf = det.frames.len();
+        let step = nf.div_ceil(max_frames.max(1)).max(1);
+        let obs: Vec<Vec<[f64; 3]>> = det
+            .cameras
+            .iter()
+            .map(|c| {
+                (0..nf)
+                    .step_by(step)
+                    .flat_map(|f| {
+                        let best = c.frames.get(f).and_then(|people| {
+                            people.iter().max_by(|a, b| {
+                                a.confidence_score(0.0).total_cmp(&b.confidence_score(0.0))
+                            })
+                        });
+                        (0..joints).map(move |j| {
+                            best.and_then(|p| p.keypoints.get(j))
+                                .map_or([0.0; 3], |k| [k.x, k.y, k.confidence])
+                        })
+                    })
+                    .collect()
+            })
+            .collect();
+        Self::new(&obs, image_sizes, joints)
+    }
+
     /// The views of a synthetic scene.
     pub fn from_scene(scene: &Scene) -> Result<Self> {
         let c = scene.rig.len();

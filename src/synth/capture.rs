@@ -81,6 +81,19 @@ pub struct Capture {
     pub views: Vec<Vec<ViewDetections>>,
 }
 
+impl Capture {
+    /// The subject's detections as the OpenPose reader returns them ([`subject_detections`]);
+    /// the second person, if any, is left out.
+    pub fn subject_detections(&self, layout: Layout) -> openpose::Detections {
+        let frames: Vec<Vec<&PersonDetection>> = self
+            .views
+            .iter()
+            .map(|v| v.iter().map(|d| &d.subject).collect())
+            .collect();
+        subject_detections(&self.rig, layout, &frames)
+    }
+}
+
 /// Camera names `cam_01`, `cam_02`, ... (zero-padded to the rig size) so that sorting the
 /// keypoint folders by name gives the rig order.
 pub fn rig_order_names(n: usize) -> Vec<String> {
@@ -116,6 +129,45 @@ pub fn openpose_person(d: &PersonDetection) -> openpose::Person {
             .iter()
             .map(|&[x, y, confidence]| openpose::Keypoint { x, y, confidence })
             .collect(),
+    }
+}
+
+/// The subject's detections, `[frame][camera]`, as the OpenPose reader returns them: one person
+/// per view, cameras named `<camera>_json` after `rig`'s, frames numbered from 0. The form
+/// `calibrate` reads, for scenes built in code ([`Capture::subject_detections`],
+/// `learned::scenes::Scene::openpose_detections`).
+pub fn subject_detections(
+    rig: &Rig,
+    layout: Layout,
+    frames: &[Vec<&PersonDetection>],
+) -> openpose::Detections {
+    let folder = std::path::PathBuf::from("synthetic");
+    let cameras = rig
+        .cameras
+        .iter()
+        .enumerate()
+        .map(|(c, cam)| openpose::CameraDetections {
+            name: format!("{}_json", cam.name),
+            folder: folder.clone(),
+            frames: frames
+                .iter()
+                .map(|views| {
+                    views
+                        .get(c)
+                        .map(|d| openpose_person(d))
+                        .into_iter()
+                        .collect()
+                })
+                .collect(),
+        })
+        .collect();
+    openpose::Detections {
+        folder,
+        layout: Some(layout),
+        num_keypoints: layout.num_keypoints(),
+        frames: (0..frames.len() as u64).collect(),
+        dropped_frames: Vec::new(),
+        cameras,
     }
 }
 

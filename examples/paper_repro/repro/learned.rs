@@ -56,28 +56,8 @@ fn ttr_views(model: &ttr::Ttr, scene: &Scene) -> Result<ttr::Views, String> {
             det.num_keypoints
         ));
     }
-    let nf = det.frames.len();
-    let step = nf.div_ceil(TTR_FRAMES).max(1);
-    let obs: Vec<Vec<[f64; 3]>> = det
-        .cameras
-        .iter()
-        .map(|c| {
-            (0..nf)
-                .step_by(step)
-                .flat_map(|f| {
-                    let best = c.frames[f]
-                        .iter()
-                        .max_by(|a, b| a.confidence_score(0.0).total_cmp(&b.confidence_score(0.0)));
-                    (0..joints).map(move |j| {
-                        best.and_then(|p| p.keypoints.get(j))
-                            .map_or([0.0; 3], |k| [k.x, k.y, k.confidence])
-                    })
-                })
-                .collect()
-        })
-        .collect();
     let sizes: Vec<[f64; 2]> = scene.truth.cameras.iter().map(|c| c.image_size).collect();
-    ttr::Views::new(&obs, &sizes, joints).map_err(|e| e.to_string())
+    ttr::Views::from_detections(det, &sizes, joints, TTR_FRAMES).map_err(|e| e.to_string())
 }
 
 /// "TTR alone": the rig a TTR predicts from the scene's detections (camera 0's frame, unit
