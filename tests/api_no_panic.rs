@@ -361,10 +361,10 @@ fn picked_cameras(picks: &[usize], nan: Option<usize>, distorted: bool) -> Vec<C
 }
 
 /// The outcome a GB constructor must give the first `k` of `picks`: `Err` for a NaN camera;
-/// else `Err(Degenerate)` when all `k` are one camera (the tensor vanishes; rounding leaves
-/// about 1e-15, not 0) and `Ok` when they are distinct (distinct ring cameras are generic).
-/// A camera repeated among others (GB-3 of `[a, a, b]`, GB-4 of `[a, a, a, b]`) is not
-/// asserted either way: its tensor does not vanish, and the constructors accept it.
+/// else `Err(Degenerate)` when any camera appears twice (two views at one centre have no
+/// baseline: the tensor vanishes for one camera repeated `k` times, and a camera repeated among
+/// others is refused by its centre) and `Ok` when they are distinct (distinct ring cameras
+/// are generic).
 fn check_gb<T>(
     out: &gcpose::Result<T>,
     picks: &[usize],
@@ -372,7 +372,7 @@ fn check_gb<T>(
     k: usize,
 ) -> Result<(), TestCaseError> {
     let distinct = (0..k).all(|a| (0..a).all(|b| picks[a] != picks[b]));
-    let one_camera = picks[..k].iter().all(|&p| p == picks[0]);
+
     if nan.is_some_and(|n| n < k) {
         prop_assert!(
             out.is_err(),
@@ -381,7 +381,7 @@ fn check_gb<T>(
         return Ok(());
     }
     match out {
-        Ok(_) => prop_assert!(!one_camera, "GB-{k} accepted one camera {k} times"),
+        Ok(_) => prop_assert!(distinct, "GB-{k} accepted a repeated camera: {picks:?}"),
         Err(e) => {
             prop_assert!(!distinct, "GB-{k} refused distinct cameras {picks:?}: {e}");
             prop_assert!(matches!(e, gcpose::Error::Degenerate(_)), "{e}");

@@ -36,6 +36,10 @@ use crate::camera::Camera;
 use crate::{Error, Result};
 use nalgebra::{SVector, Vector2, Vector3};
 
+/// Two camera centres closer than this fraction of the farther one's distance from the
+/// origin are one centre: the camera subset is refused as degenerate.
+const CENTRE_TOL: f64 = 1e-9;
+
 /// The views of one camera subset: each camera with its normalized matrix.
 #[derive(Clone, Debug)]
 struct Views<const K: usize> {
@@ -59,6 +63,21 @@ impl<const K: usize> Views<K> {
                 )));
             }
             normalized.push(NormalizedCamera::from_camera(c)?);
+        }
+        // Two of the cameras at one centre leave that pair without a baseline: F vanishes, and
+        // the trifocal and quadrifocal tensors of a subset that repeats a camera among others do
+        // not vanish but constrain nothing the remaining cameras do not (issue 13).
+        for a in 0..K {
+            for b in 0..a {
+                let (ca, cb) = (cameras[a].center(), cameras[b].center());
+                let scale = ca.norm().max(cb.norm());
+                if (ca - cb).norm() <= CENTRE_TOL * scale {
+                    return Err(Error::Degenerate(format!(
+                        "cameras {} and {} share a centre (no baseline between them)",
+                        cameras[b].name, cameras[a].name
+                    )));
+                }
+            }
         }
         let normalized: [NormalizedCamera; K] = normalized
             .try_into()
@@ -279,6 +298,19 @@ mod tests {
         assert!(e.to_string().contains(&cams[0].name), "{e}");
         assert!(PixelGb3::new([&cams[0], &cams[0], &cams[0]]).is_err());
         assert!(PixelGb4::new([&cams[0], &cams[0], &cams[0], &cams[0]]).is_err());
+        // One camera repeated among others: the tensors do not vanish, the subset is refused.
+        let e = PixelGb3::new([&cams[0], &cams[1], &cams[0]]).expect_err("cameras 0 and 2 agree");
+        assert!(matches!(e, Error::Degenerate(_)), "{e}");
+        assert!(e.to_string().contains("share a centre"), "{e}");
+        assert!(PixelGb4::new([&cams[0], &cams[1], &cams[2], &cams[1]]).is_err());
+        // A camera turned about its own centre has no baseline to the original either.
+        let mut turned = cams[1].clone();
+        let c = turned.center();
+        let tilt = *nalgebra::Rotation3::from_euler_angles(0.0, 0.2, 0.0).matrix();
+        turned.pose = crate::camera::Pose::from_center(tilt * turned.pose.r, &c);
+        assert!((turned.center() - c).norm() < 1e-12);
+        assert!(PixelGb3::new([&cams[0], &cams[1], &turned]).is_err());
+        assert!(PixelGb3::new([&cams[0], &cams[1], &cams[2]]).is_ok());
         let r2 = PixelGb2::new([&cams[0], &cams[1]]).expect("generic pair");
         let nan = Vector2::new(f64::NAN, 1.0);
         assert!(r2.residual_px([&nan, &Vector2::new(1.0, 1.0)]).is_err());
