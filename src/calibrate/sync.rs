@@ -11,7 +11,7 @@
 //! fundamental matrix is fitted to the pooled keypoint correspondences of the most confident
 //! person, and the cost is the mean truncated squared Sampson distance
 //! `C(o) = mean_i min(d_i², τ²)` (`τ` the pairwise RANSAC threshold; the Sampson distance
-//! weighted for the smaller noise of interpolated keypoints, [`sampson_weighted`]): a time
+//! weighted for the smaller noise of interpolated keypoints, `sampson_weighted`): a time
 //! offset moves the keypoints off the epipolar geometry by about the joints' image speed
 //! times the mismatch, which no `F` absorbs while the person moves. The offset is the `o` of
 //! least cost over the integers `|o| <= N` (`--max-offset`), and, in `subframe` mode, the
@@ -414,7 +414,7 @@ fn estimate(
 
 /// The detections with camera `c`'s frames moved by `offsets[c]` onto camera 0's clock:
 /// camera `c`'s new frame `k` is its frame `k - o_c`, interpolated for a fractional offset
-/// ([`weights`]: Catmull-Rom, linear at the ends; each person of a frame followed into the
+/// (`weights`: Catmull-Rom, linear at the ends; each person of a frame followed into the
 /// neighbouring frames as the nearest person there, a keypoint kept where every frame it
 /// needs has it); frames outside its stream have nobody.
 ///
