@@ -11,7 +11,7 @@
 //! fundamental matrix is fitted to the pooled keypoint correspondences of the most confident
 //! person, and the cost is the mean truncated squared Sampson distance
 //! `C(o) = mean_i min(d_i², τ²)` (`τ` the pairwise RANSAC threshold; the Sampson distance
-//! weighted for the smaller noise of interpolated keypoints, `sampson_weighted`): a time
+//! weighted for the smaller noise of interpolated keypoints, [`sampson_squared_weighted`]): a time
 //! offset moves the keypoints off the epipolar geometry by about the joints' image speed
 //! times the mismatch, which no `F` absorbs while the person moves. The offset is the `o` of
 //! least cost over the integers `|o| <= N` (`--max-offset`), and, in `subframe` mode, the
@@ -27,6 +27,7 @@
 //! adjustment does not estimate them); frames that a camera's shifted stream
 //! does not cover are left without people for that camera.
 
+use crate::geometry::fundamental::sampson_squared_weighted;
 use crate::io::openpose::{Detections, Keypoint, Person, most_confident};
 use crate::robust::fundamental::estimate_fundamental;
 use crate::robust::ransac::RansacOptions;
@@ -241,28 +242,6 @@ fn at(track: &Track, t: f64, j: usize) -> Option<(Vector2<f64>, f64)> {
     Some((p, w.iter().map(|w| w * w).sum()))
 }
 
-/// The squared Sampson distance of `(x1, x2)` under `F` when the noise variance of `x2` is
-/// `g` times that of `x1`: `e² / (|∂e/∂x1|² + g |∂e/∂x2|²)`, `e = x2ᵀ F x1`, whose expectation
-/// under noise does not depend on `g` (for `g = 1` the usual Sampson distance, so
-/// interpolated keypoints, whose noise is smaller, do not make a fractional offset look
-/// better than a whole one).
-fn sampson_weighted(
-    f: &nalgebra::Matrix3<f64>,
-    x1: &Vector2<f64>,
-    x2: &Vector2<f64>,
-    g: f64,
-) -> f64 {
-    let (h1, h2) = (x1.push(1.0), x2.push(1.0));
-    let (fx1, ftx2) = (f * h1, f.transpose() * h2);
-    let e = h2.dot(&fx1);
-    let den = ftx2[0] * ftx2[0] + ftx2[1] * ftx2[1] + g * (fx1[0] * fx1[0] + fx1[1] * fx1[1]);
-    if den > 0.0 {
-        e * e / den
-    } else {
-        f64::INFINITY
-    }
-}
-
 /// The cost `C(o)` of pairing camera 0's frame `k` with camera `c`'s frame `k - o`, and the
 /// number of correspondences; `None` with fewer than `min_corr` or no `F`.
 fn cost(
@@ -303,7 +282,7 @@ fn cost(
     let (f, _) = estimate_fundamental(&x1, &x2, &opts).ok()?;
     let tau2 = tau_px * tau_px;
     let sum: f64 = (0..x1.len())
-        .map(|i| sampson_weighted(&f, &x1[i], &x2[i], g[i]).min(tau2))
+        .map(|i| sampson_squared_weighted(&f, &x1[i], &x2[i], g[i]).min(tau2))
         .sum();
     Some((sum / x1.len() as f64, x1.len()))
 }

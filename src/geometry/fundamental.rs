@@ -68,12 +68,26 @@ pub fn epipolar_residual(f: &Matrix3<f64>, x1: &Vector2<f64>, x2: &Vector2<f64>)
 /// in squared pixels when the points are pixels:
 /// `(x2^T F x1)^2 / ((F x1)_1^2 + (F x1)_2^2 + (F^T x2)_1^2 + (F^T x2)_2^2)`.
 pub fn sampson_squared(f: &Matrix3<f64>, x1: &Vector2<f64>, x2: &Vector2<f64>) -> f64 {
+    sampson_squared_weighted(f, x1, x2, 1.0)
+}
+
+/// The squared Sampson distance when the noise variance of `x2` is `g` times that of `x1`:
+/// `e² / (g |∂e/∂x2|² + |∂e/∂x1|²)` with `e = x2ᵀ F x1`, `∂e/∂x2 = (F x1)_{1,2}` and
+/// `∂e/∂x1 = (Fᵀ x2)_{1,2}`. Its expectation under noise does not depend on `g`; `g = 1` is
+/// [`sampson_squared`], bit for bit. The time-offset search weighs interpolated keypoints,
+/// whose noise is smaller, with it (`calibrate::sync`).
+pub fn sampson_squared_weighted(
+    f: &Matrix3<f64>,
+    x1: &Vector2<f64>,
+    x2: &Vector2<f64>,
+    g: f64,
+) -> f64 {
     let h1 = x1.push(1.0);
     let h2 = x2.push(1.0);
     let fx1 = f * h1;
     let ftx2 = f.transpose() * h2;
     let e = h2.dot(&fx1);
-    let d = fx1.x * fx1.x + fx1.y * fx1.y + ftx2.x * ftx2.x + ftx2.y * ftx2.y;
+    let d = g * (fx1.x * fx1.x) + g * (fx1.y * fx1.y) + ftx2.x * ftx2.x + ftx2.y * ftx2.y;
     if d <= 0.0 { f64::INFINITY } else { e * e / d }
 }
 
@@ -170,6 +184,27 @@ mod tests {
         let img_e2 = c2.projection_matrix() * h1;
         assert!(e1.cross(&img_e1.normalize()).norm() < 1e-9);
         assert!(e2.cross(&img_e2.normalize()).norm() < 1e-9);
+    }
+
+    #[test]
+    fn the_weighted_sampson_distance_is_the_plain_one_at_unit_weight_and_scales_its_x2_term() {
+        let f = Matrix3::new(0.0, -1e-3, 0.2, 1.1e-3, 0.0, -0.5, -0.3, 0.6, 1.0);
+        let (x1, x2) = (Vector2::new(310.0, 220.0), Vector2::new(305.5, 231.0));
+        let plain = sampson_squared(&f, &x1, &x2);
+        assert_eq!(
+            sampson_squared_weighted(&f, &x1, &x2, 1.0).to_bits(),
+            plain.to_bits()
+        );
+        let (fx1, ftx2) = (f * x1.push(1.0), f.transpose() * x2.push(1.0));
+        let e = x2.push(1.0).dot(&fx1);
+        for g in [0.0, 0.25, 0.7, 3.0] {
+            let want = e * e / (g * fx1.xy().norm_squared() + ftx2.xy().norm_squared());
+            let got = sampson_squared_weighted(&f, &x1, &x2, g);
+            assert!(
+                (got - want).abs() <= 1e-12 * want.abs(),
+                "g {g}: {got} {want}"
+            );
+        }
     }
 
     #[test]
