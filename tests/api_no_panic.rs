@@ -364,18 +364,16 @@ fn picked_cameras(picks: &[usize], nan: Option<usize>, distorted: bool) -> Vec<C
 /// else `Ok` when the cameras are distinct (distinct ring cameras are generic) and
 /// `Err(Degenerate)` when all `k` are one camera (the tensor vanishes; rounding leaves about
 /// 1e-15, not 0). A camera repeated among others (GB-3 of `[a, b, a]`, GB-4 of `[a, b, c, b]`):
-/// its tensor does not vanish. The camera-level residuals (`centres`, [`PixelGb3`]) refuse it by
-/// the camera centres; the matrix-level [`Gb3`] and [`Gb4`] accept it, and that case is not
-/// asserted for them.
+/// its tensor does not vanish, but the repeated pair has no baseline, and both the camera-level
+/// residuals ([`PixelGb3`]) and the matrix-level [`Gb3`] and [`Gb4`] refuse it by the camera
+/// centres.
 fn check_gb<T>(
     out: &gcpose::Result<T>,
     picks: &[usize],
     nan: Option<usize>,
     k: usize,
-    centres: bool,
 ) -> Result<(), TestCaseError> {
     let distinct = (0..k).all(|a| (0..a).all(|b| picks[a] != picks[b]));
-    let one_camera = picks[..k].iter().all(|&p| p == picks[0]);
 
     if nan.is_some_and(|n| n < k) {
         prop_assert!(
@@ -385,8 +383,7 @@ fn check_gb<T>(
         return Ok(());
     }
     match out {
-        Ok(_) if centres => prop_assert!(distinct, "GB-{k} accepted a repeated camera: {picks:?}"),
-        Ok(_) => prop_assert!(!one_camera, "GB-{k} accepted one camera {k} times"),
+        Ok(_) => prop_assert!(distinct, "GB-{k} accepted a repeated camera: {picks:?}"),
         Err(e) => {
             prop_assert!(!distinct, "GB-{k} refused distinct cameras {picks:?}: {e}");
             prop_assert!(matches!(e, gcpose::Error::Degenerate(_)), "{e}");
@@ -413,7 +410,7 @@ proptest! {
         let finite = |k: usize| px[..k].iter().all(|p| p.x.is_finite() && p.y.is_finite());
 
         let g2 = no_panic("PixelGb2::new", || PixelGb2::new([&cams[0], &cams[1]]));
-        check_gb(&g2, &picks, nan, 2, true)?;
+        check_gb(&g2, &picks, nan, 2)?;
         if let Ok(g) = g2 {
             let r = no_panic("residual_px", || g.residual_px([&px[0], &px[1]]));
             if !finite(2) {
@@ -424,7 +421,7 @@ proptest! {
             }
         }
         let g3 = no_panic("PixelGb3::new", || PixelGb3::new([&cams[0], &cams[1], &cams[2]]));
-        check_gb(&g3, &picks, nan, 3, true)?;
+        check_gb(&g3, &picks, nan, 3)?;
         if let Ok(g) = g3 {
             let r = no_panic("residuals_px", || g.residuals_px([&px[0], &px[1], &px[2]]));
             if !finite(3) {
@@ -437,7 +434,7 @@ proptest! {
         let g4 = no_panic("PixelGb4::new", || {
             PixelGb4::new([&cams[0], &cams[1], &cams[2], &cams[3]])
         });
-        check_gb(&g4, &picks, nan, 4, true)?;
+        check_gb(&g4, &picks, nan, 4)?;
         if let Ok(g) = g4 {
             let r = no_panic("residuals_px", || g.residuals_px([&px[0], &px[1], &px[2], &px[3]]));
             if !finite(4) {
@@ -465,11 +462,11 @@ proptest! {
             .map(|(c, s)| NormalizedCamera::from_camera(c).expect("a valid image size").p * *s)
             .collect();
         let g2 = no_panic("Gb2::new", || Gb2::new(&p[0], &p[1]));
-        check_gb(&g2, &picks, nan, 2, false)?;
+        check_gb(&g2, &picks, nan, 2)?;
         let g3 = no_panic("Gb3::new", || Gb3::new([&p[0], &p[1], &p[2]]));
-        check_gb(&g3, &picks, nan, 3, false)?;
+        check_gb(&g3, &picks, nan, 3)?;
         let g4 = no_panic("Gb4::new", || Gb4::new([&p[0], &p[1], &p[2], &p[3]]));
-        check_gb(&g4, &picks, nan, 4, false)?;
+        check_gb(&g4, &picks, nan, 4)?;
     }
 
     /// The rig-level GB means (`gcpose check`'s): ragged pixel lists, counts that differ, bad

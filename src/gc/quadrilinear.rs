@@ -95,6 +95,9 @@ impl Gb4 {
     /// `||Q|| <= DEGENERACY_TOL Π_k ||P̃k||` (each entry is a 4x4 determinant of one row of
     /// each camera), so that rounding is refused like an exact zero.
     ///
+    /// `Err(Degenerate)` too when two of the cameras share a centre though `Q` does not vanish
+    /// (a camera repeated among others): [`super::CENTRE_TOL`] on their homogeneous centres.
+    ///
     /// # Examples
     ///
     /// As [`crate::gc::bilinear::Gb2::new`]'s, with four cameras; on cameras and raw pixels,
@@ -110,6 +113,7 @@ impl Gb4 {
                 qn2.sqrt() / scale
             )));
         }
+        super::check_distinct_centres("GB-4", &p)?;
         let g = q.transpose() * quadrifocal::jacobian(p) / qn2;
         let grad_log_eta = std::array::from_fn(|k| {
             Matrix3x4::from_column_slice(&g.as_slice()[12 * k..12 * k + 12])

@@ -67,6 +67,9 @@ impl Gb3 {
     /// two rows of the first camera and one of each other), so that rounding (`||T|| ~ 1e-15`
     /// for cameras that share one centre) is refused like an exact zero.
     ///
+    /// `Err(Degenerate)` too when two of the cameras share a centre though `T` does not vanish
+    /// (a camera repeated among others): [`super::CENTRE_TOL`] on their homogeneous centres.
+    ///
     /// # Examples
     ///
     /// As [`crate::gc::bilinear::Gb2::new`]'s, with three cameras; on cameras and raw pixels,
@@ -87,6 +90,7 @@ impl Gb3 {
             let ([a, c], sign) = other_rows(i);
             wedge(&rows1[a], &rows1[c]) * sign
         });
+        super::check_distinct_centres("GB-3", &p)?;
         let g = trifocal::to_vector(&t).transpose() * trifocal::jacobian(p[0], p[1], p[2]) / tn2;
         let grad_log_eta = std::array::from_fn(|k| {
             Matrix3x4::from_column_slice(&g.as_slice()[12 * k..12 * k + 12])
