@@ -103,21 +103,90 @@ pub struct DistortionReport {
     pub cameras: Vec<CameraDistortion>,
 }
 
-/// The report of a refinement `refined` whose passes ran with `mode`'s freedoms, and, in
-/// [`DistortionMode::Auto`], the refinement with the undetermined terms held (refined once
-/// more on `detections` with `ropts` and `k1` fixed; `None` when no term was held or that
-/// solve failed: the caller keeps `refined`, and the report says the hold failed).
+/// The gate of [`gated`], as a fraction of the smallest image diagonal of the rig (59 px at
+/// 1280 × 720): wide enough for what a webcam lens bends beyond what a focal length absorbs,
+/// narrow enough that a detection drawn uniformly over the image falls in it with a chance
+/// of about 1%.
+pub const GATE_DIAGONAL_FRACTION: f64 = 0.04;
+
+/// The detections of `every` within `gate_px` of their joint's reprojection on the settled
+/// refinement (joints it did not estimate dropped).
+///
+/// The refinement with `k1` free must not start from the settled pass's inliers: those were
+/// chosen with `k1` held at 0, so that the detections far from the image centre, which the
+/// lens bends most, had been dropped as outliers of the undistorted model, and a `k1` fitted to
+/// the rest came out half the truth on the webcam scene (-0.167 for -0.35, -0.094 for -0.2,
+/// +0.085 for +0.15, each about 10 σ off). Nor from every detection: its first round, before
+/// any outlier is dropped, let the 10% gross outliers drive `k1` to +0.49 for +0.15. The wide
+/// gate keeps what the lens bends and drops the gross outliers; the refinement's outlier
+/// rounds then shrink it ([`free_thresholds`]).
+pub fn gated(settled: &Refinement, every: &DetectionGrid, gate_px: f64) -> DetectionGrid {
+    every
+        .iter()
+        .zip(&settled.rig.cameras)
+        .map(|(frames, cam)| {
+            frames
+                .iter()
+                .enumerate()
+                .map(|(f, joints)| {
+                    joints
+                        .iter()
+                        .enumerate()
+                        .map(|(j, d)| {
+                            let x = settled.points.get(f)?.get(j).copied().flatten()?;
+                            let (px, conf) = (*d)?;
+                            (cam.depth(&x) > 0.0 && (cam.project(&x) - px).norm() <= gate_px)
+                                .then_some((px, conf))
+                        })
+                        .collect()
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// The outlier thresholds of the refinement with `k1` free: half and a quarter of the gate,
+/// then those of `ropts` below them.
+pub fn free_thresholds(gate_px: f64, ropts: &RefineOptions) -> Vec<f64> {
+    let wide = [gate_px / 2.0, gate_px / 4.0];
+    let below = wide[1];
+    wide.into_iter()
+        .chain(
+            ropts
+                .outlier_thresholds_px
+                .iter()
+                .copied()
+                .filter(|&t| t < below),
+        )
+        .collect()
+}
+
+/// The report of a refinement `settled` whose passes ran with `mode`'s freedoms, and, in
+/// [`DistortionMode::Auto`], the refinement with `k1` free or with the undetermined terms held
+/// (refined once more with `ropts` on the detections of `every` that [`gated`] keeps; `None`
+/// when `mode` is not `auto` or that solve failed: the caller keeps `settled`, and the report
+/// says so).
 pub fn settle(
     mode: DistortionMode,
     settled: &Refinement,
-    detections: &DetectionGrid,
+    every: &DetectionGrid,
     ropts: &RefineOptions,
 ) -> (DistortionReport, Option<Refinement>, Vec<String>) {
     // `auto`: k1 freed once, from the settled rig; a failed solve keeps the settled rig.
+    let gate_px = GATE_DIAGONAL_FRACTION
+        * settled
+            .rig
+            .cameras
+            .iter()
+            .map(|c| c.image_size[0].hypot(c.image_size[1]))
+            .fold(f64::INFINITY, f64::min);
+    let detections = gated(settled, every, gate_px);
+    let mut wide = ropts.clone();
+    wide.outlier_thresholds_px = free_thresholds(gate_px, ropts);
     let freed = (mode == DistortionMode::Auto).then(|| {
-        let mut free = ropts.clone();
+        let mut free = wide.clone();
         free.problem.intrinsics.k1 = Freedom::PerCamera;
-        refine(&settled.rig, detections, &free)
+        refine(&settled.rig, &detections, &free)
     });
     let mut warnings = Vec::new();
     let refined = match &freed {
@@ -195,9 +264,9 @@ pub fn settle(
                 d.k1 = cam.distortion.k1;
             }
         } else {
-            let mut held = ropts.clone();
+            let mut held = wide.clone();
             held.problem.intrinsics.k1 = Freedom::Fixed;
-            match refine(&rig, detections, &held) {
+            match refine(&rig, &detections, &held) {
                 Ok(r) => again = Some(r),
                 Err(e) => {
                     warnings.push(format!(

@@ -226,12 +226,7 @@ pub fn stage(
     // Keep only the radial terms the data determine.
     if opts.distortion != super::distortion::DistortionMode::None && opts.intrinsics.is_none() {
         let (rep, held, warnings) = steps.time("distortion", |_| {
-            super::distortion::settle(
-                opts.distortion,
-                &refined,
-                &profile_detections,
-                &profile_opts,
-            )
+            super::distortion::settle(opts.distortion, &refined, &every, &profile_opts)
         });
         if let Some(r) = held {
             profile_detections = r.inliers.clone();
