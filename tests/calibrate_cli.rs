@@ -1160,7 +1160,7 @@ fn a_stereo_pair_calibrates_with_its_focal_length_and_is_diagnosed_without() {
 /// at 0 with the reason in the report; the rig is no worse than the issue's targets (worst
 /// rotation 1°, worst focal 3%).
 #[test]
-#[ignore = "target of issue 15 not met: on this scene (seed 1) --distortion auto runs (exit 0; worst rotation 0.33° against 0.54° without it, worst focal 1.5% against 2.4%) and holds cam_04 (truth 0) as not significant, but the kept k1 are biased towards 0: -0.167 ± 0.016 (truth -0.35), -0.094 ± 0.018 (-0.2), +0.085 ± 0.022 (+0.15), not within 0.03; the subject stays in the central part of each image"]
+#[ignore = "target of issue 15 not met on this scene (seed 1): --distortion auto runs (exit 0; worst rotation 0.22° against 0.54° without it, worst focal 1.7% against 2.4%) and the three distorted cameras' k1 are within 0.03 (-0.372 ± 0.007 for -0.35, -0.220 ± 0.016 for -0.2, +0.129 ± 0.020 for +0.15), but cam_04's (truth 0) is kept at -0.099 ± 0.026 ((k1/σ)² = 14.5 > 10.83); seeds 2 and 3 meet the target"]
 fn webcam_distortion_is_estimated_where_the_data_determine_it() {
     let work = tempfile::tempdir().expect("temp dir");
     let scene = synth_scene(
@@ -1202,4 +1202,109 @@ fn webcam_distortion_is_estimated_where_the_data_determine_it() {
     let e = compare_rigs(&est, &truth).expect("same size");
     assert!(e.rotation_deg.expect("cameras").max <= 1.0, "{e:?}");
     assert!(e.focal_pct.expect("cameras").max <= 3.0, "{e:?}");
+}
+
+/// Issue 15 on the webcam scene of the test above, the targets it meets: each distorted
+/// camera's k1 kept within 0.03 of the truth (before the fix, fitted on the inliers of the
+/// k1 = 0 pass, they came out at half the truth, about 10 σ off), the worst rotation within 1°
+/// and the worst focal within 3%, and the rig within 0.3° (worst camera, aligned by the
+/// centres) of the one `--distortion auto` gives on the same scene without distortion
+/// (`--k1 0,0,0,0`: the same motion and noise).
+#[test]
+fn webcam_distortion_is_recovered_and_the_rig_is_that_of_the_undistorted_scene() {
+    let work = tempfile::tempdir().expect("temp dir");
+    let scene = |name: &str, extra: &[&str]| {
+        let mut args = vec![
+            "--rig",
+            "webcam",
+            "--fps",
+            "30",
+            "--sigma",
+            "2",
+            "--outliers",
+            "0.1",
+        ];
+        args.extend(extra);
+        synth_scene(
+            work.path(),
+            name,
+            "data/mocap/cmu/131_01.bvh",
+            "coco17",
+            150,
+            &args,
+        )
+    };
+    let distorted = scene("webcam", &[]);
+    let plain = scene("webcam-k1-0", &["--k1", "0,0,0,0"]);
+    let out = work.path().join("auto");
+    let (est, truth) = calibrate_scene(&distorted, "coco17", &["--distortion", "auto"], &out);
+    let rep = report(&out);
+    let cams = rep["distortion"]["cameras"].as_array().expect("cameras");
+    let mut distorted_cameras = 0;
+    for ((c, e), t) in cams.iter().zip(&est.cameras).zip(&truth.cameras) {
+        if t.distortion.k1 == 0.0 {
+            continue;
+        }
+        distorted_cameras += 1;
+        assert!(c["held"].is_null(), "{c}");
+        assert!(c["k1_sigma"].as_f64().expect("σ") <= 0.05, "{c}");
+        assert!(
+            (e.distortion.k1 - t.distortion.k1).abs() <= 0.03,
+            "{c} against {}",
+            t.distortion.k1
+        );
+    }
+    assert_eq!(distorted_cameras, 3);
+    let e = compare_rigs(&est, &truth).expect("same size");
+    assert!(e.rotation_deg.expect("cameras").max <= 1.0, "{e:?}");
+    assert!(e.focal_pct.expect("cameras").max <= 3.0, "{e:?}");
+    let (undistorted, _) = calibrate_scene(
+        &plain,
+        "coco17",
+        &["--distortion", "auto"],
+        &work.path().join("plain"),
+    );
+    let between = compare_rigs(&est, &undistorted).expect("same size");
+    assert!(
+        between.rotation_deg.expect("cameras").max <= 0.3,
+        "{between:?}"
+    );
+}
+
+/// The synthetic detections and the solver use one lens model (issue 15's check for a
+/// convention mismatch, k1 on coordinates normalized by f against another length): on the
+/// webcam scene without noise, through the Pose2Sim/Anipose TOML that `gcpose synth` writes
+/// and `gcpose calibrate` reads, `--distortion auto` recovers each distorted camera's k1 to
+/// 1e-4 and the rig to 0.01°. A factor between the two conventions (f / 640 at these focal
+/// lengths, 0.94 to 1.41, squared in k1) would leave k1 off by 0.02 or more.
+#[test]
+fn webcam_distortion_without_noise_is_recovered_exactly() {
+    let work = tempfile::tempdir().expect("temp dir");
+    let scene = synth_scene(
+        work.path(),
+        "webcam-ideal",
+        "data/mocap/cmu/131_01.bvh",
+        "coco17",
+        150,
+        &["--rig", "webcam", "--fps", "30", "--ideal"],
+    );
+    let out = work.path().join("auto");
+    let (est, truth) = calibrate_scene(&scene, "coco17", &["--distortion", "auto"], &out);
+    let rep = report(&out);
+    let cams = rep["distortion"]["cameras"].as_array().expect("cameras");
+    for ((c, e), t) in cams.iter().zip(&est.cameras).zip(&truth.cameras) {
+        if t.distortion.k1 != 0.0 {
+            assert!(c["held"].is_null(), "{c}");
+            assert!(
+                (e.distortion.k1 - t.distortion.k1).abs() <= 1e-4,
+                "{c} against {}",
+                t.distortion.k1
+            );
+        } else {
+            assert!(e.distortion.k1.abs() <= 1e-4, "{c}");
+        }
+    }
+    let e = compare_rigs(&est, &truth).expect("same size");
+    assert!(e.rotation_deg.expect("cameras").max <= 0.01, "{e:?}");
+    assert!(e.focal_pct.expect("cameras").max <= 0.01, "{e:?}");
 }
