@@ -15,6 +15,7 @@
 
 use crate::camera::Rig;
 use crate::solve::{DetectionGrid, Freedom, RefineOptions, Refinement, refine};
+use nalgebra::Vector3;
 use serde::Serialize;
 
 /// Which radial terms the bundle adjustment estimates.
@@ -109,8 +110,9 @@ pub struct DistortionReport {
 /// of about 1%.
 pub const GATE_DIAGONAL_FRACTION: f64 = 0.04;
 
-/// The detections of `every` within `gate_px` of their joint's reprojection on the settled
-/// refinement (joints it did not estimate dropped).
+/// The detections of `every` (`[camera][frame][joint]`) within `gate_px` of their joint's
+/// reprojection through `rig` (`points[frame][joint]`, the settled refinement's; joints it
+/// did not estimate, and joints behind a camera, dropped).
 ///
 /// The refinement with `k1` free must not start from the settled pass's inliers: those were
 /// chosen with `k1` held at 0, so that the detections far from the image centre, which the
@@ -120,10 +122,15 @@ pub const GATE_DIAGONAL_FRACTION: f64 = 0.04;
 /// any outlier is dropped, let the 10% gross outliers drive `k1` to +0.49 for +0.15. The wide
 /// gate keeps what the lens bends and drops the gross outliers; the refinement's outlier
 /// rounds then shrink it ([`free_thresholds`]).
-pub fn gated(settled: &Refinement, every: &DetectionGrid, gate_px: f64) -> DetectionGrid {
+pub fn gated(
+    rig: &Rig,
+    points: &[Vec<Option<Vector3<f64>>>],
+    every: &DetectionGrid,
+    gate_px: f64,
+) -> DetectionGrid {
     every
         .iter()
-        .zip(&settled.rig.cameras)
+        .zip(&rig.cameras)
         .map(|(frames, cam)| {
             frames
                 .iter()
@@ -133,7 +140,7 @@ pub fn gated(settled: &Refinement, every: &DetectionGrid, gate_px: f64) -> Detec
                         .iter()
                         .enumerate()
                         .map(|(j, d)| {
-                            let x = settled.points.get(f)?.get(j).copied().flatten()?;
+                            let x = points.get(f)?.get(j).copied().flatten()?;
                             let (px, conf) = (*d)?;
                             (cam.depth(&x) > 0.0 && (cam.project(&x) - px).norm() <= gate_px)
                                 .then_some((px, conf))
@@ -180,7 +187,7 @@ pub fn settle(
             .iter()
             .map(|c| c.image_size[0].hypot(c.image_size[1]))
             .fold(f64::INFINITY, f64::min);
-    let detections = gated(settled, every, gate_px);
+    let detections = gated(&settled.rig, &settled.points, every, gate_px);
     let mut wide = ropts.clone();
     wide.outlier_thresholds_px = free_thresholds(gate_px, ropts);
     let freed = (mode == DistortionMode::Auto).then(|| {
@@ -323,5 +330,39 @@ mod tests {
             assert_eq!(parsed.freedoms(), f);
         }
         assert!("k3".parse::<DistortionMode>().unwrap_err().contains("k1k2"));
+    }
+
+    #[test]
+    fn the_gate_keeps_what_lies_within_it_of_the_settled_reprojection() {
+        use crate::camera::{Camera, Intrinsics, Pose};
+        use nalgebra::Vector2;
+        let cam = Camera::new(
+            "c",
+            Intrinsics::new(600.0, 640.0, 360.0),
+            Pose::identity(),
+            [1280.0, 720.0],
+        );
+        let rig = Rig::new(vec![cam.clone()]);
+        let x = Vector3::new(0.3, -0.1, 3.0);
+        let behind = Vector3::new(0.0, 0.0, -3.0);
+        let px = cam.project(&x);
+        // Frame 0: joint 0 at its point, 1 at 19 px, 2 at 21 px, 3 with no point, 4 behind.
+        let points = vec![vec![Some(x), Some(x), Some(x), None, Some(behind)]];
+        let d = |dx: f64| Some((px + Vector2::new(dx, 0.0), 0.9));
+        let every = vec![vec![vec![d(0.0), d(19.0), d(21.0), d(0.0), d(0.0)]]];
+        let kept = gated(&rig, &points, &every, 20.0);
+        let kept: Vec<bool> = kept[0][0].iter().map(Option::is_some).collect();
+        assert_eq!(kept, [true, true, false, false, false]);
+        assert_eq!(gated(&rig, &points, &every, 20.0)[0][0][1], d(19.0));
+    }
+
+    #[test]
+    fn the_free_thresholds_shrink_from_the_gate_to_the_pass_thresholds() {
+        let mut ropts = RefineOptions::default();
+        ropts.outlier_thresholds_px = vec![4.8, 3.2, 2.4];
+        assert_eq!(free_thresholds(60.0, &ropts), [30.0, 15.0, 4.8, 3.2, 2.4]);
+        // A pass threshold above a quarter of the gate is left to the wide ones.
+        ropts.outlier_thresholds_px = vec![20.0, 4.0];
+        assert_eq!(free_thresholds(60.0, &ropts), [30.0, 15.0, 4.0]);
     }
 }
