@@ -1160,7 +1160,7 @@ fn a_stereo_pair_calibrates_with_its_focal_length_and_is_diagnosed_without() {
 /// at 0 with the reason in the report; the rig is no worse than the issue's targets (worst
 /// rotation 1°, worst focal 3%).
 #[test]
-#[ignore = "target of issue 15 not met on this scene (seed 1): --distortion auto runs (exit 0; worst rotation 0.22° against 0.54° without it, worst focal 1.7% against 2.4%) and the three distorted cameras' k1 are within 0.03 (-0.372 ± 0.007 for -0.35, -0.220 ± 0.016 for -0.2, +0.129 ± 0.020 for +0.15), but cam_04's (truth 0) is kept at -0.099 ± 0.026 ((k1/σ)² = 14.5 > 10.83); seeds 2 and 3 meet the target"]
+#[ignore = "target of issue 15 not met on this scene (seed 1): --distortion auto runs (exit 0; worst rotation 0.22° against 0.54° without it, worst focal 1.7% against 2.3%) and the three distorted cameras' k1 are within 0.03 (-0.372 ± 0.007 for -0.35, -0.220 ± 0.016 for -0.2, +0.129 ± 0.020 for +0.15), but cam_04's (truth 0) is kept at -0.099 ± 0.026 ((k1/σ)² = 14.5 > 10.83); seeds 2 and 3 meet the target"]
 fn webcam_distortion_is_estimated_where_the_data_determine_it() {
     let work = tempfile::tempdir().expect("temp dir");
     let scene = synth_scene(

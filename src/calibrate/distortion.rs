@@ -358,8 +358,10 @@ mod tests {
 
     #[test]
     fn the_free_thresholds_shrink_from_the_gate_to_the_pass_thresholds() {
-        let mut ropts = RefineOptions::default();
-        ropts.outlier_thresholds_px = vec![4.8, 3.2, 2.4];
+        let mut ropts = RefineOptions {
+            outlier_thresholds_px: vec![4.8, 3.2, 2.4],
+            ..RefineOptions::default()
+        };
         assert_eq!(free_thresholds(60.0, &ropts), [30.0, 15.0, 4.8, 3.2, 2.4]);
         // A pass threshold above a quarter of the gate is left to the wide ones.
         ropts.outlier_thresholds_px = vec![20.0, 4.0];
