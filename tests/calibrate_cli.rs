@@ -1271,6 +1271,70 @@ fn webcam_distortion_is_recovered_and_the_rig_is_that_of_the_undistorted_scene()
     );
 }
 
+/// Issue 15, the person in the image centre: the webcam rig with every camera three times as
+/// far and a lens of three times the focal length (the person as large in the image, its
+/// keypoints within a normalized radius three times smaller, where k1 = -0.35 bends the
+/// image by at most a few px). `--distortion auto` reports every k1 as undetermined (σ above
+/// 0.05), holds it at 0 with a warning naming the camera, and writes no wild k1: here the run
+/// is then diagnosed with exit 3 (the narrow lenses do not determine the focal lengths),
+/// with the distortion's reasons in the report.
+#[test]
+fn webcam_distortion_is_held_where_the_person_stays_in_the_image_centre() {
+    let work = tempfile::tempdir().expect("temp dir");
+    let mut rig = gcpose::rigs::webcam_rig().expect("webcam rig");
+    for c in rig.cameras.iter_mut() {
+        c.pose.t *= 3.0;
+        c.intrinsics.fx *= 3.0;
+        c.intrinsics.fy *= 3.0;
+    }
+    let toml = work.path().join("tele.toml");
+    calibration::write(&toml, &rig).expect("rig written");
+    let spec = format!("toml:{}", toml.display());
+    let scene = synth_scene(
+        work.path(),
+        "tele",
+        "data/mocap/cmu/131_01.bvh",
+        "coco17",
+        150,
+        &[
+            "--rig",
+            &spec,
+            "--fps",
+            "30",
+            "--sigma",
+            "2",
+            "--outliers",
+            "0.1",
+        ],
+    );
+    let out = work.path().join("auto");
+    let o = run_calibrate_scene(&scene, "coco17", &["--distortion", "auto"], &out);
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    assert!(!out.join("calibration.toml").exists());
+    let rep = report(&out);
+    let cams = rep["distortion"]["cameras"].as_array().expect("cameras");
+    assert_eq!(cams.len(), 4);
+    let warnings: Vec<&str> = rep["warnings"]
+        .as_array()
+        .expect("warnings")
+        .iter()
+        .filter_map(|w| w.as_str())
+        .collect();
+    for c in cams {
+        assert_eq!(c["k1"].as_f64(), Some(0.0), "{c}");
+        assert!(c["k1_sigma"].as_f64().expect("σ") > 0.05, "{c}");
+        let held = c["held"].as_str().expect("held");
+        assert!(held.starts_with("undetermined"), "{c}");
+        let name = c["camera"].as_str().expect("name");
+        assert!(
+            warnings
+                .iter()
+                .any(|w| w.contains(name) && w.contains("k1 undetermined")),
+            "{name}: {warnings:?}"
+        );
+    }
+}
+
 /// The synthetic detections and the solver use one lens model (issue 15's check for a
 /// convention mismatch, k1 on coordinates normalized by f against another length): on the
 /// webcam scene without noise, through the Pose2Sim/Anipose TOML that `gcpose synth` writes
