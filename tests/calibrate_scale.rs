@@ -96,7 +96,8 @@ fn the_search_on_selected_pairs_agrees_with_every_pair() {
 }
 
 /// On a 480-frame take the rig estimated on 120 spread frames, then refined on every frame,
-/// ends within tolerance of the rig estimated on every frame.
+/// ends within tolerance of the rig estimated on every frame; so does the rig refined on 240
+/// spread frames (`refine_frames`), whose joints then cover every frame.
 #[test]
 fn the_rig_from_a_frame_subset_agrees_with_every_frame() {
     let work = tempfile::tempdir().expect("temp dir");
@@ -111,14 +112,56 @@ fn the_rig_from_a_frame_subset_agrees_with_every_frame() {
     .expect("calibrates on a subset");
     assert_eq!(subset.report.rig_frames, Some(120));
     assert_eq!(subset.report.frames, 480);
+    assert_eq!(
+        subset.report.refine_frames, None,
+        "480 frames: refined on all"
+    );
     let every = calibrate(
         &det,
         &CalibrateOptions {
             rig_frames: None,
-            ..opts
+            ..opts.clone()
         },
     )
     .expect("calibrates on every frame");
     assert_eq!(every.report.rig_frames, None);
+    assert_eq!(every.report.refine_frames, None);
     agree(&subset.rig, &every.rig, &truth, "h36m:S11 frames");
+    // The rig refined on 240 spread frames too (stages 5 and 6 on a subset), then every frame
+    // triangulated on it: within the same tolerance of the exhaustive rig, with a joint for
+    // (nearly) every frame, not only the refined ones.
+    let refined_on_subset = calibrate(
+        &det,
+        &CalibrateOptions {
+            rig_frames: Some(120),
+            refine_frames: Some(240),
+            ..opts
+        },
+    )
+    .expect("calibrates with the refinement on a subset");
+    assert_eq!(refined_on_subset.report.refine_frames, Some(240));
+    assert_eq!(refined_on_subset.points.len(), 480);
+    let with_joints = refined_on_subset
+        .points
+        .iter()
+        .filter(|f| f.iter().flatten().count() >= 10)
+        .count();
+    let every_with_joints = every
+        .points
+        .iter()
+        .filter(|f| f.iter().flatten().count() >= 10)
+        .count();
+    println!(
+        "frames with 10 joints or more: {with_joints} (subset refinement), {every_with_joints} (every frame)"
+    );
+    assert!(
+        with_joints + 5 >= every_with_joints,
+        "{with_joints} frames with joints against {every_with_joints}"
+    );
+    agree(
+        &refined_on_subset.rig,
+        &every.rig,
+        &truth,
+        "h36m:S11 refinement frames",
+    );
 }

@@ -9,12 +9,22 @@
 //! cost grows with the frames (RANSAC, the relative poses' cheirality, the field-of-view
 //! search's rigs).
 
-use super::observations::SubjectObservations;
+use super::observations::{Subject, SubjectObservations};
+use crate::io::openpose::{CameraDetections, Detections};
 use rayon::prelude::*;
 
 /// Default of [`CalibrateOptions::rig_frames`](super::pipeline::CalibrateOptions::rig_frames):
 /// takes longer than this many frames estimate the rig on this many.
 pub const RIG_FRAMES: usize = 300;
+
+/// Default of
+/// [`CalibrateOptions::refine_frames`](super::pipeline::CalibrateOptions::refine_frames): on
+/// takes longer than this many frames, the rig's refinement (stages 5 and 6: the robust
+/// triangulation, the three bundle-adjustment passes and the focal profile) runs on this many
+/// spread frames, and every frame is then triangulated on the settled rig. 1200 frames (10 s
+/// at 120 Hz) is the longest take that issue 16 measured with the refinement on every frame,
+/// so takes up to it run stage 6 as before.
+pub const REFINE_FRAMES: usize = 1200;
 
 /// A frame is a candidate when this many cameras see at least [`MIN_KEYPOINTS`] of the
 /// subject's keypoints (fewer give no correspondence).
@@ -179,6 +189,48 @@ pub fn spread_frames(view: &SubjectObservations, diag: &[f64], m: usize) -> Vec<
     chosen
 }
 
+/// The detections and the subject of frames `frames` (indices into `det.frames`, ascending)
+/// alone: the input of stages 5 and 6 on a frame subset. The subject's layout is
+/// `subject.view`'s frames `frames`, not gathered again; an index past the end is left out.
+pub fn take_frames(det: &Detections, subject: &Subject, frames: &[usize]) -> (Detections, Subject) {
+    let frames: Vec<usize> = frames
+        .iter()
+        .copied()
+        .filter(|&f| f < det.frames.len())
+        .collect();
+    let sub = Detections {
+        folder: det.folder.clone(),
+        layout: det.layout,
+        num_keypoints: det.num_keypoints,
+        frames: frames.iter().map(|&f| det.frames[f]).collect(),
+        dropped_frames: Vec::new(),
+        cameras: det
+            .cameras
+            .iter()
+            .map(|c| CameraDetections {
+                name: c.name.clone(),
+                folder: c.folder.clone(),
+                frames: frames
+                    .iter()
+                    .map(|&f| c.frames.get(f).cloned().unwrap_or_default())
+                    .collect(),
+            })
+            .collect(),
+    };
+    let subjects = subject
+        .subjects
+        .iter()
+        .map(|s| {
+            frames
+                .iter()
+                .map(|&f| s.get(f).copied().flatten())
+                .collect()
+        })
+        .collect();
+    let view = subject.view.select_frames(&frames);
+    (sub, Subject { subjects, view })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -187,6 +239,12 @@ mod tests {
     /// Two cameras, `nf` frames of a 4-keypoint subject at `(x(f), 100)` in both images, and
     /// a frame of one camera only.
     fn scene(nf: usize, x: impl Fn(usize) -> f64) -> SubjectObservations {
+        let (det, subjects) = scene_det(nf, x);
+        SubjectObservations::gather(&det, &subjects, 0.3)
+    }
+
+    /// [`scene`]'s detections and subject.
+    fn scene_det(nf: usize, x: impl Fn(usize) -> f64) -> (Detections, Vec<Vec<Option<usize>>>) {
         let person = |cx: f64| Person {
             keypoints: [(0.0, 0.0), (10.0, 0.0), (0.0, 20.0), (10.0, 20.0)]
                 .iter()
@@ -228,7 +286,27 @@ mod tests {
                     .collect()
             })
             .collect();
-        SubjectObservations::gather(&det, &subjects, 0.3)
+        (det, subjects)
+    }
+
+    /// The subset's detections, subject and layout are those of the chosen frames: the
+    /// layout gathered anew from the subset's detections equals the one selected from the
+    /// whole take's, and the frame numbers follow the indices.
+    #[test]
+    fn the_subset_holds_the_chosen_frames() {
+        let (det, subjects) = scene_det(12, |f| 100.0 + 30.0 * f as f64);
+        let subject = Subject::new(&det, subjects, 0.3);
+        let pick = [1, 3, 7, 11, 40];
+        let (sub_det, sub) = take_frames(&det, &subject, &pick);
+        assert_eq!(sub_det.frames, vec![1, 3, 7, 11]);
+        assert_eq!(sub.view.num_frames(), 4);
+        assert_eq!(sub.subjects[1], vec![Some(0), None, Some(0), Some(0)]);
+        assert_eq!(
+            SubjectObservations::gather(&sub_det, &sub.subjects, 0.3),
+            sub.view
+        );
+        assert_eq!(sub.view.pixel(0, 2, 1), subject.view.pixel(0, 7, 1));
+        assert!(sub.view.pixel(1, 1, 0).is_none());
     }
 
     /// A subject that stands still for most of the take and walks across the image for the

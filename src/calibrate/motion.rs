@@ -241,11 +241,21 @@ pub fn stage(
     let fr = steps.time("final reprojection", |_| {
         final_reprojection(rig, view, &points)
     });
-    let kept: Vec<usize> = report
-        .refinement
-        .as_ref()
-        .map(|r| r.cameras.iter().map(|c| c.count).collect())
-        .unwrap_or_default();
+    // Each camera's observations kept: the bundle adjustment's, or, when it ran on a frame
+    // subset, the inliers of every frame's triangulation on the settled rig (`detections`),
+    // which `fr` counts against.
+    let kept: Vec<usize> = if report.refine_frames.is_some() {
+        detections
+            .iter()
+            .map(|frames| frames.iter().flatten().flatten().count())
+            .collect()
+    } else {
+        report
+            .refinement
+            .as_ref()
+            .map(|r| r.cameras.iter().map(|c| c.count).collect())
+            .unwrap_or_default()
+    };
     let bad = bad_camera(&fr, &kept, &cx.diag, &report.cameras);
     report.final_reprojection = Some(fr);
     match bad {

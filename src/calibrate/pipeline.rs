@@ -135,6 +135,14 @@ pub struct CalibrateOptions {
     /// frame on that rig (issue 16, scale). Default [`super::frame_subset::RIG_FRAMES`];
     /// `None`: every frame.
     pub rig_frames: Option<usize>,
+    /// Stages 5 and 6 (the robust triangulation, the bundle-adjustment passes, the focal
+    /// profile) on at most this many spread frames of a longer take, chosen as for
+    /// [`Self::rig_frames`]; every frame is then triangulated on the settled rig
+    /// ([`super::structure::every_frame`]) and the motion pass (stage 8) runs on every frame
+    /// with the rig held, so the cost grows linearly with the take (issue 16, scale). Default
+    /// [`super::frame_subset::REFINE_FRAMES`]; `None`, or [`Self::rig_frames`] `None` (the
+    /// exhaustive path): stage 6 on every frame.
+    pub refine_frames: Option<usize>,
     /// A candidate initial rig from elsewhere (`calibrate --init ttr`: the TTR's), named:
     /// scored with the classical candidates of stage 4 by the same multi-view score, the
     /// better one starts the bundle adjustment ([`InitializationReport`]). Its scale and
@@ -186,6 +194,7 @@ impl CalibrateOptions {
             sync: super::sync::SyncOptions::default(),
             search_pairs: SearchPairs::default(),
             rig_frames: Some(super::frame_subset::RIG_FRAMES),
+            refine_frames: Some(super::frame_subset::REFINE_FRAMES),
         }
     }
 
@@ -257,6 +266,12 @@ impl CalibrateOptions {
             return Err(Error::Invalid(format!(
                 "rig frames: the rig is estimated on at least 2 frames, got {:?}",
                 self.rig_frames
+            )));
+        }
+        if self.refine_frames.is_some_and(|m| m < 2) {
+            return Err(Error::Invalid(format!(
+                "refine frames: the rig is refined on at least 2 frames, got {:?}",
+                self.refine_frames
             )));
         }
         if self.focal == Freedom::Fixed {
@@ -332,6 +347,9 @@ pub struct CalibrationReport {
     /// Stages 2 to 4 ran on this many frames of the take, chosen by
     /// [`super::frame_subset::spread_frames`] (`None`: on every frame).
     pub rig_frames: Option<usize>,
+    /// Stages 5 and 6 ran on this many frames of the take
+    /// ([`CalibrateOptions::refine_frames`]; `None`: on every frame).
+    pub refine_frames: Option<usize>,
     /// Stage 2: per pair, correspondences, RANSAC inliers and residual.
     pub pairs: Vec<PairGeometry>,
     /// Stage 3: focal estimates, with how well each is determined.
@@ -634,12 +652,36 @@ pub fn calibrate_observed(
         initialization::stage(&cx, view, &first, &corr, r, s)
     })?;
     drop((corr, rig_view));
-    let inliers = run.stage(5, "structure", "robust triangulation", |r, s| {
-        Ok(structure::stage(&cx, &rig0, &mut subject, r, s))
+    // Issue 16 (scale): stages 5 and 6 on a spread subset of a long take's frames, then every
+    // frame on the settled rig.
+    let (inliers, refine_set) = run.stage(5, "structure", "robust triangulation", |r, s| {
+        let nf = subject.view.num_frames();
+        let set = match (opts.rig_frames, opts.refine_frames) {
+            (Some(_), Some(m)) if nf > m => s.time("refinement frames", |_| {
+                let pick = super::frame_subset::spread_frames(&subject.view, &cx.diag, m);
+                r.refine_frames = (pick.len() < nf).then_some(pick.len());
+                (pick.len() < nf).then(|| super::frame_subset::take_frames(det, &subject, &pick))
+            }),
+            _ => None,
+        };
+        Ok(match set {
+            Some((sub_det, mut sub)) => {
+                let inliers =
+                    structure::stage(&Context::new(&sub_det, opts), &rig0, &mut sub, r, s);
+                (inliers, Some((sub_det, sub)))
+            }
+            None => (structure::stage(&cx, &rig0, &mut subject, r, s), None),
+        })
     })?;
     let what = "bundle adjustment (three passes)";
-    let refined = run.stage(6, "refinement", what, |r, s| {
-        refinement::stage(&cx, rig0, &mut subject, &inliers, r, s)
+    let refined = run.stage(6, "refinement", what, |r, s| match refine_set {
+        Some((sub_det, mut sub)) => {
+            let scx = Context::new(&sub_det, opts);
+            let refined = refinement::stage(&scx, rig0, &mut sub, &inliers, r, s)?;
+            drop(sub);
+            Ok(structure::every_frame(&cx, refined, &mut subject, r, s))
+        }
+        None => refinement::stage(&cx, rig0, &mut subject, &inliers, r, s),
     })?;
     drop(inliers);
     let (mut rig, mut points) = (refined.rig, refined.points);

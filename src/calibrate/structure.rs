@@ -196,3 +196,63 @@ pub fn stage(
     report.structure = Some(structure);
     inliers
 }
+
+/// After stage 6 ran on a frame subset ([`super::frame_subset::take_frames`],
+/// [`CalibrateOptions::refine_frames`](super::pipeline::CalibrateOptions::refine_frames)):
+/// every frame on the settled rig of `refined`, which does not move again. The subject is
+/// chosen again across views on it, left/right label swaps are repaired against a first
+/// triangulation, and every joint of every frame is triangulated robustly (a rig-fixed,
+/// per-frame refinement, frames in parallel) with the inlier threshold of the last outlier
+/// round of the rig's last pass, so that the kept observations pass the same gate as there.
+/// Returns the refinement's rig and options with every frame's joints and inliers, and
+/// reports the triangulation (`report.structure`) and the swaps (`report.swaps`) of every
+/// frame. The cost is linear in the frames.
+pub fn every_frame(
+    cx: &super::pipeline::Context,
+    refined: super::refinement::Refined,
+    subject: &mut Subject,
+    report: &mut super::pipeline::CalibrationReport,
+    steps: &mut super::timing::Steps,
+) -> super::refinement::Refined {
+    let rig = &refined.rig;
+    steps.time("cross-view subject choice, every frame", |_| {
+        subject.reselect(rig, cx.det, cx.opts.confidence)
+    });
+    let threshold = refined
+        .options
+        .outlier_thresholds_px
+        .last()
+        .copied()
+        .unwrap_or_else(|| cx.first_threshold_px());
+    if let Some(b) = &cx.opts.body {
+        // The swap gate of stage 6: twice the worst camera's median reprojection error.
+        let median = report
+            .refinement
+            .as_ref()
+            .map(|r| {
+                r.cameras
+                    .iter()
+                    .filter_map(|c| c.median_px)
+                    .fold(0.0, f64::max)
+            })
+            .unwrap_or(0.0);
+        let (points, _, _) = steps.time("triangulation for the swap repair", |_| {
+            triangulate_all_in(rig, &subject.view, threshold)
+        });
+        report.swaps = Some(steps.time("swap repair, every frame", |_| {
+            super::swaps::repair_swaps(rig, &mut subject.view, &points, &b.left_right, 2.0 * median)
+        }));
+    }
+    let (points, mask, structure) = steps.time("triangulation, every frame", |_| {
+        triangulate_all_in(rig, &subject.view, threshold)
+    });
+    report.structure = Some(structure);
+    let inliers = steps.time("inliers, every frame", |_| {
+        subject.view.to_refine_input(Some(&mask))
+    });
+    super::refinement::Refined {
+        points,
+        inliers,
+        ..refined
+    }
+}

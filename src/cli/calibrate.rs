@@ -98,9 +98,16 @@ pub struct CalibrateArgs {
     search_pairs: gcpose::calibrate::pipeline::SearchPairs,
     /// Estimate the rig (pairwise geometry, focal lengths, initial rig) on at most N frames of
     /// a longer take, spread by the subject's place in every image and its pose; every frame
-    /// is then triangulated and refined on that rig. `all`: every frame.
+    /// is then triangulated and refined on that rig. `all`: every frame, in every stage (the
+    /// exhaustive path, whatever `--refine-frames` says).
     #[arg(long, value_name = "N|all", default_value = "300", value_parser = parse_rig_frames)]
     rig_frames: std::option::Option<usize>, // a value of its own (`all`: None), not clap's optional
+    /// Refine the rig (robust triangulation, bundle-adjustment passes, focal profile) on at
+    /// most N spread frames of a longer take; every frame is then triangulated on the
+    /// settled rig and the motion pass runs on every frame. `all`: the refinement on every
+    /// frame.
+    #[arg(long, value_name = "N|all", default_value = "1200", value_parser = parse_rig_frames)]
+    refine_frames: std::option::Option<usize>,
     /// Free the radial distortion k1 in the bundle adjustment (the same as `--distortion k1`).
     #[arg(long)]
     free_k1: bool,
@@ -549,6 +556,7 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
     opts.focal_uncertainty_from = args.focal_uncertainty;
     opts.search_pairs = args.search_pairs;
     opts.rig_frames = args.rig_frames;
+    opts.refine_frames = args.refine_frames;
     opts.free_k1 = args.free_k1;
     opts.distortion = args.distortion;
     if args.no_final_pass {
