@@ -199,14 +199,17 @@ pub fn stage(
 
 /// After stage 6 ran on a frame subset ([`super::frame_subset::take_frames`],
 /// [`CalibrateOptions::refine_frames`](super::pipeline::CalibrateOptions::refine_frames)):
-/// every frame on the settled rig of `refined`, which does not move again. The subject is
-/// chosen again across views on it, left/right label swaps are repaired against a first
-/// triangulation, and every joint of every frame is triangulated robustly (a rig-fixed,
-/// per-frame refinement, frames in parallel) with the inlier threshold of the last outlier
-/// round of the rig's last pass, so that the kept observations pass the same gate as there.
-/// Returns the refinement's rig and options with every frame's joints and inliers, and
-/// reports the triangulation (`report.structure`) and the swaps (`report.swaps`) of every
-/// frame. The cost is linear in the frames.
+/// every frame from the settled rig of `refined`. The subject is chosen again across views on
+/// it, left/right label swaps are repaired against a first triangulation, and every joint of
+/// every frame is triangulated robustly (frames in parallel) with the inlier threshold of the
+/// last outlier round of the rig's last pass, so that the kept observations pass the same
+/// gate as there. Then one final pass: the bundle adjustment once on those inliers of every
+/// frame, with the last pass's loss and no further outlier round, from the settled rig (so it
+/// converges in a few iterations), which brings the rig from the subset's optimum to every
+/// frame's. Returns its rig, joints and inliers with the last pass's options, and reports the
+/// triangulation (`report.structure`), the swaps (`report.swaps`) and the final pass
+/// (`report.refinement`) of every frame; when that pass fails, the settled rig with the
+/// triangulated joints, and a warning. The cost is linear in the frames.
 pub fn every_frame(
     cx: &super::pipeline::Context,
     refined: super::refinement::Refined,
@@ -250,9 +253,30 @@ pub fn every_frame(
     let inliers = steps.time("inliers, every frame", |_| {
         subject.view.to_refine_input(Some(&mask))
     });
-    super::refinement::Refined {
-        points,
-        inliers,
-        ..refined
+    let mut once = refined.options.clone();
+    once.outlier_thresholds_px.clear();
+    match steps.time("final pass, every frame", |_| {
+        crate::solve::refine(rig, &inliers, &once)
+    }) {
+        Ok(r) => {
+            report.refinement = Some(r.report);
+            super::refinement::Refined {
+                rig: r.rig,
+                points: r.points,
+                inliers: r.inliers,
+                options: refined.options,
+            }
+        }
+        Err(e) => {
+            report.warnings.push(format!(
+                "the final pass on every frame failed, keeping the rig refined on {} frames: {e}",
+                report.refine_frames.unwrap_or(0)
+            ));
+            super::refinement::Refined {
+                points,
+                inliers,
+                ..refined
+            }
+        }
     }
 }
