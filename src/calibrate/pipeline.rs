@@ -725,6 +725,8 @@ mod tests {
             assert!(e.contains(needle), "{e}");
         };
         refused(&|o| o.focal = Freedom::Fixed, "focal_px");
+        refused(&|o| o.refine_frames = Some(1), "refine frames");
+        refused(&|o| o.rig_frames = Some(1), "rig frames");
         refused(
             &|o| o.image_sizes.truncate(2),
             "2 image sizes for 3 cameras",
