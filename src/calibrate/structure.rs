@@ -196,3 +196,87 @@ pub fn stage(
     report.structure = Some(structure);
     inliers
 }
+
+/// After stage 6 ran on a frame subset ([`super::frame_subset::take_frames`],
+/// [`CalibrateOptions::refine_frames`](super::pipeline::CalibrateOptions::refine_frames)):
+/// every frame from the settled rig of `refined`. The subject is chosen again across views on
+/// it, left/right label swaps are repaired against a first triangulation, and every joint of
+/// every frame is triangulated robustly (frames in parallel) with the inlier threshold of the
+/// last outlier round of the rig's last pass, so that the kept observations pass the same
+/// gate as there. Then one final pass: the bundle adjustment once on those inliers of every
+/// frame, with the last pass's loss and no further outlier round, from the settled rig (so it
+/// converges in a few iterations), which brings the rig from the subset's optimum to every
+/// frame's. Returns its rig, joints and inliers with the last pass's options, and reports the
+/// triangulation (`report.structure`), the swaps (`report.swaps`) and the final pass
+/// (`report.refinement`) of every frame; when that pass fails, the settled rig with the
+/// triangulated joints, and a warning. The cost is linear in the frames.
+pub fn every_frame(
+    cx: &super::pipeline::Context,
+    refined: super::refinement::Refined,
+    subject: &mut Subject,
+    report: &mut super::pipeline::CalibrationReport,
+    steps: &mut super::timing::Steps,
+) -> super::refinement::Refined {
+    let rig = &refined.rig;
+    steps.time("cross-view subject choice, every frame", |_| {
+        subject.reselect(rig, cx.det, cx.opts.confidence)
+    });
+    let threshold = refined
+        .options
+        .outlier_thresholds_px
+        .last()
+        .copied()
+        .unwrap_or_else(|| cx.first_threshold_px());
+    if let Some(b) = &cx.opts.body {
+        // The swap gate of stage 6: twice the worst camera's median reprojection error.
+        let median = report
+            .refinement
+            .as_ref()
+            .map(|r| {
+                r.cameras
+                    .iter()
+                    .filter_map(|c| c.median_px)
+                    .fold(0.0, f64::max)
+            })
+            .unwrap_or(0.0);
+        let (points, _, _) = steps.time("triangulation for the swap repair", |_| {
+            triangulate_all_in(rig, &subject.view, threshold)
+        });
+        report.swaps = Some(steps.time("swap repair, every frame", |_| {
+            super::swaps::repair_swaps(rig, &mut subject.view, &points, &b.left_right, 2.0 * median)
+        }));
+    }
+    let (points, mask, structure) = steps.time("triangulation, every frame", |_| {
+        triangulate_all_in(rig, &subject.view, threshold)
+    });
+    report.structure = Some(structure);
+    let inliers = steps.time("inliers, every frame", |_| {
+        subject.view.to_refine_input(Some(&mask))
+    });
+    let mut once = refined.options.clone();
+    once.outlier_thresholds_px.clear();
+    match steps.time("final pass, every frame", |_| {
+        crate::solve::refine(rig, &inliers, &once)
+    }) {
+        Ok(r) => {
+            report.refinement = Some(r.report);
+            super::refinement::Refined {
+                rig: r.rig,
+                points: r.points,
+                inliers: r.inliers,
+                options: refined.options,
+            }
+        }
+        Err(e) => {
+            report.warnings.push(format!(
+                "the final pass on every frame failed, keeping the rig refined on {} frames: {e}",
+                report.refine_frames.unwrap_or(0)
+            ));
+            super::refinement::Refined {
+                points,
+                inliers,
+                ..refined
+            }
+        }
+    }
+}
