@@ -8,8 +8,9 @@
 //! Success: `Ok` and, after the similarity alignment of `eval::rig::compare_rigs`, worst camera
 //! rotation <= 2° and worst focal error <= 5 %. `bad ok` counts the `Ok` runs whose worst
 //! rotation is over 5° (the issue asks for none). With `--runs` every run is printed with the
-//! figures the diagnoses read (focal σ of the profile, the covariance's rotation σ) and the
-//! diagnosis of a failed one.
+//! figures the diagnoses read (focal σ of the profile, the covariance's rotation σ, the share
+//! of the detections the bundle adjustment kept) and other data-only figures that were tried
+//! as signals of a wrong rig (see [`signals`]), and the diagnosis of a failed one.
 //!
 //! ```sh
 //! cargo run --profile test --example few_frames [-- --cuts 20 --runs]
@@ -36,6 +37,46 @@ fn median(v: &mut [f64]) -> f64 {
     }
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
+}
+
+/// The data-only figures that could tell a wrong minimum: the share of the subject's
+/// confident detections that the last bundle-adjustment round kept (what
+/// `diagnosis::MIN_KEPT_FRACTION` reads), the world frame's bone figures (scale spread over
+/// bones, length variation over frames, left/right asymmetry), the final median reprojection,
+/// and the field-of-view search's runner-up (the best candidate at least 20 % away in field of
+/// view: its reprojection over the best's). Of these, only the kept share separated the rigs
+/// more than 5° off from the others.
+fn signals(r: &gcpose::calibrate::pipeline::CalibrationReport) -> String {
+    let kept: usize = r
+        .refinement
+        .as_ref()
+        .map_or(0, |x| x.cameras.iter().map(|c| c.count).sum());
+    let seen: usize = r
+        .final_reprojection
+        .as_ref()
+        .map_or(0, |x| x.observations.iter().sum());
+    let wf = r.world_frame.as_ref();
+    let fs = &r.focal_search;
+    let best = fs.iter().min_by(|a, b| a[1].total_cmp(&b[1]));
+    let runner = best.and_then(|b| {
+        fs.iter()
+            .filter(|c| (c[0] / b[0]).ln().abs() > 0.2f64.ln_1p())
+            .map(|c| c[1] / b[1])
+            .min_by(f64::total_cmp)
+    });
+    format!(
+        "kept {:4.1}% | ss {:5.3} bv {:5.3} lr {:5.3} reproj {:5.2} fov2 {:5.2}",
+        100.0 * kept as f64 / seen.max(1) as f64,
+        wf.map_or(f64::NAN, |w| w.scale_spread),
+        wf.and_then(|w| w.bone_length_variation).unwrap_or(f64::NAN),
+        wf.and_then(|w| w.left_right_bone_asymmetry)
+            .unwrap_or(f64::NAN),
+        r.final_reprojection
+            .as_ref()
+            .and_then(|f| f.overall_median_px)
+            .unwrap_or(f64::NAN),
+        runner.unwrap_or(f64::NAN),
+    )
 }
 
 fn main() {
@@ -70,7 +111,7 @@ fn main() {
                 match calibrate(&scene.openpose_detections(), &opts) {
                     Err(f) => {
                         if runs {
-                            println!("{label} exit 3: {}", f.error);
+                            println!("{label} exit 3: {} | {}", signals(&f.report), f.error);
                         }
                     }
                     Ok(cal) => {
@@ -103,7 +144,8 @@ fn main() {
                                     .fold(0.0, f64::max)
                             });
                             println!(
-                                "{label} exit 0: rot {rot:6.2}° focal {foc:6.1}% | profile σf {fsig:5.1}% cov σf {csig:5.1}% cov σR {rsig:5.2}° | {}",
+                                "{label} exit 0: rot {rot:6.2}° focal {foc:6.1}% | profile σf {fsig:5.1}% cov σf {csig:5.1}% cov σR {rsig:5.2}° | {} | {}",
+                                signals(r),
                                 r.warnings.join(" / ")
                             );
                         }

@@ -4,10 +4,12 @@
 //! `calibrate` returns (what `gcpose calibrate` writes with exit 0) is within 5° of the truth
 //! for every camera. Before the rotation-σ diagnosis
 //! ([`gcpose::calibrate::diagnosis::MAX_ROTATION_SIGMA_DEG`]), cuts 3 and 8 of 5 frames at
-//! 10 Hz were returned 13.1° and 5.6° off. Not every cut meets the property yet: cut 18 of 20
-//! frames at 10 Hz (7.8° off) and cut 10 of 50 frames at 10 Hz (5.8°) are still returned, with
-//! a rotation σ of 1.2° and 0.55° (a wrong minimum; README "Few frames"), and are left out here.
+//! 10 Hz were returned 13.1° and 5.6° off. Before the kept-share diagnosis
+//! ([`gcpose::calibrate::diagnosis::MIN_KEPT_FRACTION`]), cut 18 of 20 frames at 10 Hz (7.8°
+//! off, rotation σ 1.2°) and cut 10 of 50 frames at 10 Hz (5.8°, σ 0.55°) were returned: wrong
+//! minima with a small σ, whose bundle adjustment kept 65% and 64% of the detections.
 
+use gcpose::calibrate::diagnosis::MIN_KEPT_FRACTION;
 use gcpose::calibrate::pipeline::{CalibrateOptions, MAX_ROTATION_SIGMA_DEG, calibrate};
 use gcpose::eval::rig::compare_rigs;
 use gcpose::layout::Layout;
@@ -16,6 +18,15 @@ use gcpose::learned::scenes::{SceneOptions, SceneSource, Split, SyntheticScenes}
 /// `(cut, Ok(worst rotation error, degrees) or Err(diagnosis))` of the first `cuts` cuts of
 /// `frames` frames at `fps`.
 fn runs(frames: usize, fps: f64, cuts: u64) -> Vec<(u64, Result<f64, String>)> {
+    runs_of(frames, fps, 0..cuts)
+}
+
+/// [`runs`] of the given cuts.
+fn runs_of(
+    frames: usize,
+    fps: f64,
+    cuts: impl Iterator<Item = u64>,
+) -> Vec<(u64, Result<f64, String>)> {
     let dir = gcpose::learned::scenes::default_motion_dir()
         .expect("the CMU clips (shared/data/mocap/cmu, or GCPOSE_MOCAP_DIR)");
     let opts = SceneOptions {
@@ -24,22 +35,21 @@ fn runs(frames: usize, fps: f64, cuts: u64) -> Vec<(u64, Result<f64, String>)> {
         ..SceneOptions::default()
     };
     let source = SyntheticScenes::new(Split::HeldOut, &dir, opts, 2026).expect("scenes");
-    (0..cuts)
-        .map(|cut| {
-            let scene = source.scene(cut).expect("scene");
-            let sizes = scene.rig.cameras.iter().map(|c| c.image_size).collect();
-            let opts = CalibrateOptions::for_layout(Layout::H36m17, sizes);
-            let out = match calibrate(&scene.openpose_detections(), &opts) {
-                Ok(cal) => Ok(compare_rigs(&cal.rig, &scene.rig)
-                    .expect("same cameras")
-                    .rotation_deg
-                    .expect("cameras")
-                    .max),
-                Err(f) => Err(f.error.to_string()),
-            };
-            (cut, out)
-        })
-        .collect()
+    cuts.map(|cut| {
+        let scene = source.scene(cut).expect("scene");
+        let sizes = scene.rig.cameras.iter().map(|c| c.image_size).collect();
+        let opts = CalibrateOptions::for_layout(Layout::H36m17, sizes);
+        let out = match calibrate(&scene.openpose_detections(), &opts) {
+            Ok(cal) => Ok(compare_rigs(&cal.rig, &scene.rig)
+                .expect("same cameras")
+                .rotation_deg
+                .expect("cameras")
+                .max),
+            Err(f) => Err(f.error.to_string()),
+        };
+        (cut, out)
+    })
+    .collect()
 }
 
 #[test]
@@ -70,4 +80,41 @@ fn no_rig_written_from_few_frames_is_more_than_five_degrees_off() {
     // ... and not the 2 s cuts, which the data determine (1.2° to 1.5° before the change).
     let ok = twenty.iter().filter(|(_, r)| r.is_ok()).count();
     assert!(ok >= 3, "{twenty:?}");
+}
+
+/// The two wrong minima of 20 and 50 frames at 10 Hz, returned 7.8° and 5.8° off with a
+/// rotation σ of 1.2° and 0.55° before, are stopped by the kept-share diagnosis, which names a
+/// camera and says what would help; cuts of the same length that the data determine are still
+/// returned (the diagnosis does not stop everything).
+#[test]
+fn a_wrong_minimum_with_a_small_sigma_is_diagnosed_by_what_it_kept() {
+    let twenty = runs_of(20, 10.0, [1, 2, 18].into_iter());
+    let fifty = runs_of(50, 10.0, [2, 10].into_iter());
+    for (frames, (cut, r)) in twenty
+        .iter()
+        .map(|r| (20, r))
+        .chain(fifty.iter().map(|r| (50, r)))
+    {
+        if let Ok(rot) = r {
+            assert!(
+                *rot <= 5.0,
+                "{frames} frames, cut {cut}: a rig {rot:.2}° off"
+            );
+        }
+    }
+    let needle = format!("below {:.0}%", 100.0 * MIN_KEPT_FRACTION);
+    for e in [&twenty[2].1, &fifty[1].1] {
+        let e = e.as_ref().expect_err("diagnosed");
+        assert!(
+            e.contains("camera ")
+                && e.contains("fits only part of the detections")
+                && e.contains(&needle)
+                && e.contains("record more frames"),
+            "{e}"
+        );
+    }
+    // Cuts 1 and 2 of 20 frames (1.5° and 1.2° off) and cut 2 of 50 (1.3°) stay returned.
+    for (cut, r) in twenty[..2].iter().chain(&fifty[..1]) {
+        assert!(r.is_ok(), "cut {cut}: {r:?}");
+    }
 }

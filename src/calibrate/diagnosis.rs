@@ -65,10 +65,22 @@ pub const MAX_CAMERA_REPROJECTION_RATIO: f64 = 4.0;
 /// against all of them was 693 px.
 pub const MIN_CAMERA_KEPT_FRACTION: f64 = 0.25;
 
+/// A final rig whose last bundle-adjustment round kept fewer than this fraction of the
+/// subject's confident detections of the reconstructed joints, over all cameras, fits only a
+/// part of them: a diagnosis. On 20 held-out cuts each of 5, 20 and 50 frames at 10 and 120 Hz
+/// (`examples/few_frames.rs`: σ 3 px, 10 % outliers, 5 % swaps), the four rigs returned more
+/// than 5° off (5.8° to 8.7°, with a covariance rotation σ of 0.55° to 1.23°, which
+/// [`MAX_ROTATION_SIGMA_DEG`] lets pass) kept 64 % to 68 %; 46 of the 51 rigs within 5° kept
+/// 70 % to 89 %, and five (1.4° to 2.6° off) kept 60 % to 69 %, which the check stops too. The
+/// Pose2Sim demo keeps 87 % (every camera over 75 %).
+pub const MIN_KEPT_FRACTION: f64 = 0.7;
+
 /// The diagnosis of a final rig that its own figures show to be wrong for a camera: a median
 /// reprojection error far above the image's scale or the other cameras', or a bundle
 /// adjustment that kept only a small share of the camera's observations (`kept[c]`, against
-/// `fr.observations[c]`). `None` when every camera is consistent with its detections.
+/// `fr.observations[c]`), or of every camera's together ([`MIN_KEPT_FRACTION`]: the camera
+/// named is the one that kept the least). `None` when every camera is consistent with its
+/// detections.
 pub fn bad_camera(
     fr: &FinalReprojection,
     kept: &[usize],
@@ -104,6 +116,28 @@ pub fn bad_camera(
                 100.0 * kept_fraction.unwrap_or(0.0),
             )));
         }
+    }
+    // Over every camera: a rig that fits only part of the detections, however well.
+    let (kept_all, seen_all) = kept
+        .iter()
+        .zip(&fr.observations)
+        .fold((0usize, 0usize), |(k, s), (a, b)| (k + a, s + b));
+    let fraction = kept_all as f64 / seen_all.max(1) as f64;
+    if kept.len() == fr.observations.len() && seen_all > 0 && fraction < MIN_KEPT_FRACTION {
+        let (c, least) = kept
+            .iter()
+            .zip(&fr.observations)
+            .enumerate()
+            .filter(|(_, (_, s))| **s > 0)
+            .map(|(c, (k, s))| (c, *k as f64 / *s as f64))
+            .min_by(|a, b| a.1.total_cmp(&b.1))?;
+        return Some(Error::Degenerate(format!(
+            "camera {}: the final rig fits only part of the detections: the bundle adjustment kept {kept_all} of the subject's {seen_all} confident detections of the reconstructed joints ({:.0}%; this camera {:.0}%, the least), below {:.0}%, and dropped the rest as outliers, where a rig that the detections determine keeps more (the Pose2Sim demo 87%); on short takes such a rig was up to 9° off with a small covariance σ. Record more frames with the person moving through the whole view, or give --focal-px",
+            names.get(c).map_or_else(|| c.to_string(), String::clone),
+            100.0 * fraction,
+            100.0 * least,
+            100.0 * MIN_KEPT_FRACTION,
+        )));
     }
     None
 }

@@ -174,6 +174,16 @@ pub struct WorldFrameReport {
     pub bones_used: usize,
     /// Spread of the per-bone scale estimates: median absolute deviation over the median.
     pub scale_spread: f64,
+    /// How much each bone's length varies over frames: per bone, 1.4826 times the median
+    /// absolute deviation of its length over its median; the median over bones (`None` with no
+    /// bone seen in three frames). A rig that is wrong reconstructs a rigid bone longer in some
+    /// poses than in others.
+    pub bone_length_variation: Option<f64>,
+    /// The largest disagreement between a left bone and its right twin: over the pairs whose
+    /// both bones were reconstructed, the largest `|ln(left / right)|` of their median lengths
+    /// over frames (`None` without such a pair). People are nearly symmetric; a wrong rig
+    /// stretches one side's limbs against the other's.
+    pub left_right_bone_asymmetry: Option<f64>,
     /// Frames whose vertical entered the up estimate.
     pub frames_used: usize,
     /// Mean angle between the per-frame verticals and the final up direction, degrees.
@@ -249,6 +259,10 @@ pub fn estimate(
     }
     // 2. Scale: from the bones, and from the stature when it is known.
     let mut per_bone = Vec::new();
+    // Per bone of the model: its median length over frames (reconstruction units) and the
+    // robust spread of its length over frames (1.4826 MAD over the median).
+    let mut bone_medians: Vec<Option<f64>> = Vec::with_capacity(body.bones.len());
+    let mut bone_cv = Vec::new();
     for &(a, b, len) in &body.bones {
         let mut lengths: Vec<f64> = points
             .iter()
@@ -257,10 +271,18 @@ pub fn estimate(
             })
             .filter(|l| *l > 0.0)
             .collect();
-        if let Some(m) = median(&mut lengths) {
+        let m = median(&mut lengths);
+        if let Some(m) = m {
             per_bone.push(len / m);
+            if lengths.len() >= 3 {
+                let mut dev: Vec<f64> = lengths.iter().map(|l| (l - m).abs()).collect();
+                bone_cv.push(1.4826 * median(&mut dev).unwrap_or(0.0) / m);
+            }
         }
+        bone_medians.push(m);
     }
+    let bone_length_variation = median(&mut bone_cv);
+    let left_right_bone_asymmetry = left_right_asymmetry(body, &bone_medians);
     let bones_used = per_bone.len();
     let bones_scale = median(&mut per_bone.clone());
     let scale_spread = bones_scale.map_or(0.0, |m| {
@@ -420,6 +442,8 @@ pub fn estimate(
             standing_height_m,
             bones_used,
             scale_spread,
+            bone_length_variation,
+            left_right_bone_asymmetry,
             frames_used: verticals.len(),
             vertical_spread_deg,
             in_front_fraction,
@@ -427,6 +451,40 @@ pub fn estimate(
             warnings,
         },
     ))
+}
+
+/// Over the body's bones `(a, b)` whose mirror image `(m(a), m(b))` (left and right keypoints
+/// exchanged) is another bone of the body, with both `medians` known: the largest
+/// `|ln(median(a, b) / median(m(a), m(b)))|`.
+fn left_right_asymmetry(body: &BodyModel, medians: &[Option<f64>]) -> Option<f64> {
+    let mirror = |k: usize| {
+        body.left_right
+            .iter()
+            .find_map(|&[l, r]| (k == l).then_some(r).or((k == r).then_some(l)))
+            .unwrap_or(k)
+    };
+    let mut worst: Option<f64> = None;
+    for (i, &(a, b, _)) in body.bones.iter().enumerate() {
+        let (ma, mb) = (mirror(a), mirror(b));
+        if (ma, mb) == (a, b) {
+            continue;
+        }
+        let Some(j) = body
+            .bones
+            .iter()
+            .position(|&(x, y, _)| (x, y) == (ma, mb) || (x, y) == (mb, ma))
+        else {
+            continue;
+        };
+        if j <= i {
+            continue;
+        }
+        if let (Some(p), Some(q)) = (medians[i], medians[j]) {
+            let d = (p / q).ln().abs();
+            worst = Some(worst.map_or(d, |w: f64| w.max(d)));
+        }
+    }
+    worst
 }
 
 /// Applies a world similarity `X' = s R X + t` to a rig and its points, in place.
