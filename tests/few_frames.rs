@@ -9,7 +9,7 @@
 //! off, rotation σ 1.2°) and cut 10 of 50 frames at 10 Hz (5.8°, σ 0.55°) were returned: wrong
 //! minima with a small σ, whose bundle adjustment kept 65% and 64% of the detections.
 
-use gcpose::calibrate::diagnosis::MIN_KEPT_FRACTION;
+use gcpose::calibrate::diagnosis::{FinalReprojection, MIN_KEPT_FRACTION, bad_camera};
 use gcpose::calibrate::pipeline::{CalibrateOptions, MAX_ROTATION_SIGMA_DEG, calibrate};
 use gcpose::eval::rig::compare_rigs;
 use gcpose::layout::Layout;
@@ -117,4 +117,33 @@ fn a_wrong_minimum_with_a_small_sigma_is_diagnosed_by_what_it_kept() {
     for (cut, r) in twenty[..2].iter().chain(&fifty[..1]) {
         assert!(r.is_ok(), "cut {cut}: {r:?}");
     }
+}
+
+/// The kept-share check on its figures alone: the Pose2Sim demo's (87% kept, every camera over
+/// 75%) pass, cut 18's of 20 frames at 10 Hz (65%, the rig 7.8° off) are diagnosed naming the
+/// camera that kept the least, and one camera more kept would not change that.
+#[test]
+fn the_kept_share_reads_every_camera_together() {
+    let names: Vec<String> = (1..=4).map(|c| format!("cam{c}")).collect();
+    let diag = vec![1414.0; 4];
+    let demo = FinalReprojection {
+        median_px: vec![Some(4.47), Some(5.51), Some(6.68), Some(5.22)],
+        observations: vec![2361, 2427, 2086, 2111],
+        overall_median_px: Some(5.3),
+    };
+    assert!(bad_camera(&demo, &[2223, 2147, 1618, 1856], &diag, &names).is_none());
+    let cut18 = FinalReprojection {
+        median_px: vec![Some(1.4); 4],
+        observations: vec![287, 283, 272, 280],
+        overall_median_px: Some(1.39),
+    };
+    let e = bad_camera(&cut18, &[175, 183, 182, 184], &diag, &names)
+        .expect("65% kept")
+        .to_string();
+    assert!(
+        e.contains("camera cam1") && e.contains("(65%; this camera 61%"),
+        "{e}"
+    );
+    // At 70% and above it passes: the bar is the share over every camera.
+    assert!(bad_camera(&cut18, &[200, 200, 200, 200], &diag, &names).is_none());
 }

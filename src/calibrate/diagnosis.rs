@@ -132,7 +132,7 @@ pub fn bad_camera(
             .map(|(c, (k, s))| (c, *k as f64 / *s as f64))
             .min_by(|a, b| a.1.total_cmp(&b.1))?;
         return Some(Error::Degenerate(format!(
-            "camera {}: the final rig fits only part of the detections: the bundle adjustment kept {kept_all} of the subject's {seen_all} confident detections of the reconstructed joints ({:.0}%; this camera {:.0}%, the least), below {:.0}%, and dropped the rest as outliers, where a rig that the detections determine keeps more (the Pose2Sim demo 87%); on short takes such a rig was up to 9° off with a small covariance σ. Record more frames with the person moving through the whole view, or give --focal-px",
+            "camera {}: the final rig fits only part of the detections: the bundle adjustment kept {kept_all} of the subject's {seen_all} confident detections of the reconstructed joints ({:.0}%; this camera {:.0}%, the least), below {:.0}%, and dropped the rest as outliers, where a rig that the detections determine keeps more (the Pose2Sim demo 87%); on short takes such a rig was up to 9° off with a small covariance σ; record more frames with the person moving through the whole view, or give --focal-px",
             names.get(c).map_or_else(|| c.to_string(), String::clone),
             100.0 * fraction,
             100.0 * least,
