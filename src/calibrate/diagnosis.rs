@@ -1,6 +1,7 @@
 //! The diagnoses that stop a run rather than return a wrong rig: a refined rig whose
 //! intrinsics the detections do not determine (end of stage 6), and a final rig that its own
-//! reprojection figures show to be wrong for a camera (end of stage 8).
+//! reprojection figures show to be wrong for a camera, or that fits only part of the
+//! detections (end of stage 8).
 
 use super::observations::SubjectObservations;
 use super::pipeline::{CalibrateOptions, CalibrationReport};
@@ -155,7 +156,8 @@ pub const MAX_FOCAL_SIGMA_PCT: f64 = 20.0;
 /// worst σ), so the bar sits well below the 5° that a written rig must meet: on 10 cuts each,
 /// the two rigs that ended more than 5° off had a σ of 3.6°, every other rig at most 1.74°.
 /// Over 20 cuts each, two rigs 7.8° and 5.8° off have σ 1.2° and 0.55°: a wrong minimum with a
-/// small σ, which this check does not catch. The Pose2Sim demo's σ are 0.20°.
+/// small σ, which this check does not catch ([`MIN_KEPT_FRACTION`] does). The Pose2Sim
+/// demo's σ are 0.20°.
 pub const MAX_ROTATION_SIGMA_DEG: f64 = 2.0;
 
 /// Per-camera focal lengths within this ratio of each other, with one image size, make
