@@ -301,5 +301,20 @@ mod tests {
             overall_median_px: Some(5.3),
         };
         assert!(bad_camera(&demo, &[2223, 2147, 1618, 1856], &diag, &names).is_none());
+        // Every camera's median fine and each camera over a quarter kept, but 65% kept over
+        // all (cut 18 of 20 frames at 10 Hz, a rig 7.8° off): the camera that kept least.
+        let part = FinalReprojection {
+            median_px: vec![Some(1.4); 4],
+            observations: vec![287, 283, 272, 280],
+            overall_median_px: Some(1.39),
+        };
+        let e = bad_camera(&part, &[175, 183, 182, 184], &diag, &names)
+            .expect("65% kept")
+            .to_string();
+        assert!(
+            e.contains("camera cam1") && e.contains("fits only part") && e.contains("(65%;"),
+            "{e}"
+        );
+        assert!(bad_camera(&part, &[200, 200, 200, 200], &diag, &names).is_none());
     }
 }

@@ -597,6 +597,46 @@ mod tests {
         )
     }
 
+    /// The bone figures: a rigid symmetric figure has neither variation nor asymmetry; one
+    /// scaled by 0.95, 1 and 1.05 in turn over frames varies by 1.4826 × 5% in every bone; one
+    /// whose left ankle-to-shoulder bone is 10% longer than the right has an asymmetry of
+    /// ln 1.1, whatever the reconstruction's scale.
+    #[test]
+    fn bone_figures_measure_variation_and_asymmetry() {
+        let at = |k: usize| figure(Vector3::new(0.05 * k as f64, 0.0, 0.0));
+        let rigid: Vec<_> = (0..9).map(at).collect();
+        let (_, rep) = estimate(&ring(), &rigid, &body()).expect("measurable");
+        assert!(rep.bone_length_variation.expect("bones") < 1e-12, "{rep:?}");
+        assert!(
+            rep.left_right_bone_asymmetry.expect("a pair") < 1e-12,
+            "{rep:?}"
+        );
+        let breathing: Vec<_> = (0..9)
+            .map(|k| {
+                let s = [0.95, 1.0, 1.05][k % 3];
+                at(k).into_iter().map(|p| p.map(|p| p * s)).collect()
+            })
+            .collect();
+        let (_, rep) = estimate(&ring(), &breathing, &body()).expect("measurable");
+        let v = rep.bone_length_variation.expect("bones");
+        assert!((v - 1.4826 * 0.05).abs() < 1e-9, "{v}");
+        assert!(
+            rep.left_right_bone_asymmetry.expect("a pair") < 1e-12,
+            "{rep:?}"
+        );
+        let stretched: Vec<_> = (0..9)
+            .map(|k| {
+                let mut f = at(k);
+                let (ankle, shoulder) = (f[0].expect("joint"), f[2].expect("joint"));
+                f[0] = Some(shoulder + 1.1 * (ankle - shoulder));
+                f.into_iter().map(|p| p.map(|p| 0.3 * p)).collect()
+            })
+            .collect();
+        let (_, rep) = estimate(&ring(), &stretched, &body()).expect("measurable");
+        let a = rep.left_right_bone_asymmetry.expect("a pair");
+        assert!((a - 1.1f64.ln()).abs() < 1e-9, "{a}");
+    }
+
     #[test]
     fn undoes_an_arbitrary_similarity() {
         let truth: Vec<Vec<Option<Vector3<f64>>>> = (0..10)
