@@ -174,6 +174,16 @@ pub struct WorldFrameReport {
     pub bones_used: usize,
     /// Spread of the per-bone scale estimates: median absolute deviation over the median.
     pub scale_spread: f64,
+    /// How much each bone's length varies over frames: per bone, 1.4826 times the median
+    /// absolute deviation of its length over its median; the median over bones (`None` with no
+    /// bone seen in three frames). A rig that is wrong reconstructs a rigid bone longer in some
+    /// poses than in others.
+    pub bone_length_variation: Option<f64>,
+    /// The largest disagreement between a left bone and its right twin: over the pairs whose
+    /// both bones were reconstructed, the largest `|ln(left / right)|` of their median lengths
+    /// over frames (`None` without such a pair). People are nearly symmetric; a wrong rig
+    /// stretches one side's limbs against the other's.
+    pub left_right_bone_asymmetry: Option<f64>,
     /// Frames whose vertical entered the up estimate.
     pub frames_used: usize,
     /// Mean angle between the per-frame verticals and the final up direction, degrees.
@@ -249,6 +259,10 @@ pub fn estimate(
     }
     // 2. Scale: from the bones, and from the stature when it is known.
     let mut per_bone = Vec::new();
+    // Per bone of the model: its median length over frames (reconstruction units) and the
+    // robust spread of its length over frames (1.4826 MAD over the median).
+    let mut bone_medians: Vec<Option<f64>> = Vec::with_capacity(body.bones.len());
+    let mut bone_cv = Vec::new();
     for &(a, b, len) in &body.bones {
         let mut lengths: Vec<f64> = points
             .iter()
@@ -257,10 +271,18 @@ pub fn estimate(
             })
             .filter(|l| *l > 0.0)
             .collect();
-        if let Some(m) = median(&mut lengths) {
+        let m = median(&mut lengths);
+        if let Some(m) = m {
             per_bone.push(len / m);
+            if lengths.len() >= 3 {
+                let mut dev: Vec<f64> = lengths.iter().map(|l| (l - m).abs()).collect();
+                bone_cv.push(1.4826 * median(&mut dev).unwrap_or(0.0) / m);
+            }
         }
+        bone_medians.push(m);
     }
+    let bone_length_variation = median(&mut bone_cv);
+    let left_right_bone_asymmetry = left_right_asymmetry(body, &bone_medians);
     let bones_used = per_bone.len();
     let bones_scale = median(&mut per_bone.clone());
     let scale_spread = bones_scale.map_or(0.0, |m| {
@@ -420,6 +442,8 @@ pub fn estimate(
             standing_height_m,
             bones_used,
             scale_spread,
+            bone_length_variation,
+            left_right_bone_asymmetry,
             frames_used: verticals.len(),
             vertical_spread_deg,
             in_front_fraction,
@@ -427,6 +451,40 @@ pub fn estimate(
             warnings,
         },
     ))
+}
+
+/// Over the body's bones `(a, b)` whose mirror image `(m(a), m(b))` (left and right keypoints
+/// exchanged) is another bone of the body, with both `medians` known: the largest
+/// `|ln(median(a, b) / median(m(a), m(b)))|`.
+fn left_right_asymmetry(body: &BodyModel, medians: &[Option<f64>]) -> Option<f64> {
+    let mirror = |k: usize| {
+        body.left_right
+            .iter()
+            .find_map(|&[l, r]| (k == l).then_some(r).or((k == r).then_some(l)))
+            .unwrap_or(k)
+    };
+    let mut worst: Option<f64> = None;
+    for (i, &(a, b, _)) in body.bones.iter().enumerate() {
+        let (ma, mb) = (mirror(a), mirror(b));
+        if (ma, mb) == (a, b) {
+            continue;
+        }
+        let Some(j) = body
+            .bones
+            .iter()
+            .position(|&(x, y, _)| (x, y) == (ma, mb) || (x, y) == (mb, ma))
+        else {
+            continue;
+        };
+        if j <= i {
+            continue;
+        }
+        if let (Some(p), Some(q)) = (medians[i], medians[j]) {
+            let d = (p / q).ln().abs();
+            worst = Some(worst.map_or(d, |w: f64| w.max(d)));
+        }
+    }
+    worst
 }
 
 /// Applies a world similarity `X' = s R X + t` to a rig and its points, in place.
@@ -537,6 +595,46 @@ mod tests {
                 })
                 .collect(),
         )
+    }
+
+    /// The bone figures: a rigid symmetric figure has neither variation nor asymmetry; one
+    /// scaled by 0.95, 1 and 1.05 in turn over frames varies by 1.4826 × 5% in every bone; one
+    /// whose left ankle-to-shoulder bone is 10% longer than the right has an asymmetry of
+    /// ln 1.1, whatever the reconstruction's scale.
+    #[test]
+    fn bone_figures_measure_variation_and_asymmetry() {
+        let at = |k: usize| figure(Vector3::new(0.05 * k as f64, 0.0, 0.0));
+        let rigid: Vec<_> = (0..9).map(at).collect();
+        let (_, rep) = estimate(&ring(), &rigid, &body()).expect("measurable");
+        assert!(rep.bone_length_variation.expect("bones") < 1e-12, "{rep:?}");
+        assert!(
+            rep.left_right_bone_asymmetry.expect("a pair") < 1e-12,
+            "{rep:?}"
+        );
+        let breathing: Vec<_> = (0..9)
+            .map(|k| {
+                let s = [0.95, 1.0, 1.05][k % 3];
+                at(k).into_iter().map(|p| p.map(|p| p * s)).collect()
+            })
+            .collect();
+        let (_, rep) = estimate(&ring(), &breathing, &body()).expect("measurable");
+        let v = rep.bone_length_variation.expect("bones");
+        assert!((v - 1.4826 * 0.05).abs() < 1e-9, "{v}");
+        assert!(
+            rep.left_right_bone_asymmetry.expect("a pair") < 1e-12,
+            "{rep:?}"
+        );
+        let stretched: Vec<_> = (0..9)
+            .map(|k| {
+                let mut f = at(k);
+                let (ankle, shoulder) = (f[0].expect("joint"), f[2].expect("joint"));
+                f[0] = Some(shoulder + 1.1 * (ankle - shoulder));
+                f.into_iter().map(|p| p.map(|p| 0.3 * p)).collect()
+            })
+            .collect();
+        let (_, rep) = estimate(&ring(), &stretched, &body()).expect("measurable");
+        let a = rep.left_right_bone_asymmetry.expect("a pair");
+        assert!((a - 1.1f64.ln()).abs() < 1e-9, "{a}");
     }
 
     #[test]
