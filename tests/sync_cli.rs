@@ -202,9 +202,10 @@ fn subframe_run() -> &'static (tempfile::TempDir, Value) {
     })
 }
 
-/// `--sync subframe` recovers each fractional offset within 0.1 frame (on this scene 0.406,
-/// -2.206, +4.731 against 0.4, -2.3, +4.7), and the rig comes closer to the truth than the
-/// whole-frame correction's (median relative rotation 0.24° against 0.37°).
+/// `--sync subframe` recovers each fractional offset within 0.1 frame, both the epipolar
+/// grid's estimate (on this scene 0.406, -2.206, +4.731 against 0.4, -2.3, +4.7) and the
+/// bundle adjustment's from it, which reports σ from its covariance in frames and ms; and the
+/// rig comes closer to the truth than the whole-frame correction's.
 #[test]
 fn fractional_offsets_are_recovered() {
     let (out, rep) = subframe_run();
@@ -212,7 +213,26 @@ fn fractional_offsets_are_recovered() {
     for (g, t) in got.iter().zip(OFFSETS) {
         assert!((g - t).abs() <= 0.1, "{got:?} against {OFFSETS:?}");
     }
-    assert_eq!(offsets(rep, "estimate_frames"), got);
+    let grid = offsets(rep, "estimate_frames");
+    for (g, t) in grid.iter().zip(OFFSETS) {
+        assert!((g - t).abs() <= 0.1, "{grid:?} against {OFFSETS:?}");
+    }
+    eprintln!("epipolar {grid:?}, bundle adjustment {got:?}");
+    for c in rep["sync"]["cameras"].as_array().expect("cameras") {
+        let ba = &c["bundle_adjustment"];
+        let (whole, tau) = (
+            c["integer_frames"].as_f64().expect("integer"),
+            ba["fraction_frames"].as_f64().expect("fraction"),
+        );
+        assert!(tau.abs() <= 1.0, "{c}");
+        let f = c["offset_frames"].as_f64().expect("frames");
+        assert!((f - (whole + tau)).abs() < 1e-12, "{c}");
+        assert!((c["offset_ms"].as_f64().expect("ms") - f * 1000.0 / 30.0).abs() < 1e-9);
+        let sigma = c["sigma_frames"].as_f64().expect("σ");
+        assert!(sigma > 0.0 && sigma < 0.1, "{c}");
+        assert_eq!(ba["sigma_frames"].as_f64(), Some(sigma));
+        assert!((c["sigma_ms"].as_f64().expect("σ ms") - sigma * 1000.0 / 30.0).abs() < 1e-9);
+    }
     let (sub, whole) = (
         relative_rotation(out.path()),
         relative_rotation(frames_run().0.path()),

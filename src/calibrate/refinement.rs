@@ -145,7 +145,10 @@ pub fn stage(
     steps: &mut Steps,
 ) -> Result<Refined> {
     let (opts, det, tau, thr0) = (cx.opts, cx.det, cx.opts.confidence, cx.first_threshold_px());
-    let ropts = pass_options(opts);
+    let mut ropts = pass_options(opts);
+    // Issue 15 (`--sync subframe`): the cameras' continuous time offsets are estimated in
+    // every pass, each starting from the last one's (src/calibrate/sync.rs).
+    ropts.problem.time_offsets = super::sync::bundle_offsets(report);
     if ropts.problem.intrinsics.focal == Freedom::Shared {
         share_focal(&mut rig0, cx.sizes());
     }
@@ -161,6 +164,7 @@ pub fn stage(
     // Second pass: the first rig's inlier sets were chosen on a rough geometry; choose them
     // again on the refined rig (subjects too), repair left/right label swaps against the
     // refined joints, and refine once more from it.
+    super::sync::carry(&mut ropts, &refined);
     steps.time("cross-view subject choice", |_| {
         subject.reselect(&refined.rig, det, tau)
     });
@@ -197,6 +201,7 @@ pub fn stage(
         )),
     }
     drop(detections);
+    super::sync::carry(&mut ropts, &refined);
     // Final pass: the robust loss and the shrinking outlier thresholds scaled to the noise
     // the second pass measured, on every detection of the subject (the rounds choose the
     // inliers again, so the gate of the rough robust triangulation no longer binds).
@@ -215,6 +220,7 @@ pub fn stage(
                 report.final_pass = Some(rep);
                 profile_detections = r.inliers.clone();
                 profile_opts = fopts;
+                super::sync::carry(&mut profile_opts, &r);
                 refined = r;
             }
             Some(Err(e)) => report.warnings.push(format!(
@@ -236,6 +242,7 @@ pub fn stage(
         if let Some(r) = held {
             profile_detections = r.inliers.clone();
             profile_opts.problem.intrinsics.k1 = Freedom::Fixed;
+            super::sync::carry(&mut profile_opts, &r);
             refined = r;
         }
         report.warnings.extend(warnings);
@@ -251,6 +258,7 @@ pub fn stage(
                 if let Some((r, gopts)) = kept {
                     profile_detections = r.inliers.clone();
                     profile_opts = gopts;
+                    super::sync::carry(&mut profile_opts, &r);
                     refined = r;
                 } else {
                     report.warnings.push(format!(
@@ -319,6 +327,7 @@ pub fn stage(
             }
         }
     }
+    super::sync::settle(report, &refined);
     let Refinement {
         rig,
         points,

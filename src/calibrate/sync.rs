@@ -22,10 +22,14 @@
 //! `σ = sqrt(C* / (n a))`, `a` the parabola's quadratic coefficient. The keypoints of one frame
 //! share the frame's timing, so σ is a lower bound.
 //!
-//! The offsets are applied by re-indexing (and, for fractions, interpolating with the same
-//! spline) each camera's frames onto camera 0's before every other stage (the bundle
-//! adjustment does not estimate them); frames that a camera's shifted stream
-//! does not cover are left without people for that camera.
+//! Whole offsets are applied by re-indexing each camera's frames onto camera 0's before every
+//! other stage; frames that a camera's shifted stream does not cover are left without people
+//! for that camera. In `subframe` mode the fraction left, `φ_c = o_c - round(o_c)`, is not
+//! interpolated into the detections: it starts a continuous offset per camera that the
+//! bundle adjustment estimates with the rig ([`crate::solve::time_offset`]: camera `c`
+//! observes the joints at frame `f + τ_c`), and [`settle`] reports the offset
+//! `round(o_c) + τ_c` with its σ from the solver's covariance. ([`shifted`] still
+//! interpolates fractions for callers that want the detections themselves moved.)
 
 use crate::geometry::fundamental::sampson_squared_weighted;
 use crate::io::openpose::{Detections, Keypoint, Person, most_confident};
@@ -45,7 +49,8 @@ pub enum SyncMode {
     /// An integer offset per camera, applied by re-indexing the frames. The default.
     #[default]
     Frames,
-    /// A fractional offset per camera, applied by interpolating the detections in time.
+    /// A continuous offset per camera: the whole frames applied by re-indexing, the fraction
+    /// estimated in the bundle adjustment (module documentation).
     Subframe,
 }
 
@@ -155,6 +160,25 @@ pub struct CameraOffset {
     pub cost_at_best_px2: f64,
     /// Correspondences at the estimate.
     pub correspondences: usize,
+    /// The whole frames applied by re-indexing the detections.
+    pub integer_frames: f64,
+    /// In `subframe` mode, the bundle adjustment's estimate ([`settle`]); `offset_frames`,
+    /// `sigma_frames` and their ms are then its figures, `estimate_frames` the epipolar one.
+    pub bundle_adjustment: Option<BundleOffset>,
+}
+
+/// A camera's time offset as the bundle adjustment estimated it.
+#[derive(Clone, Debug, Serialize)]
+pub struct BundleOffset {
+    /// Where it started (the fraction of the epipolar estimate), frames.
+    pub start_frames: f64,
+    /// The continuous offset `τ` on top of `integer_frames`, frames.
+    pub fraction_frames: f64,
+    /// The epipolar estimate's σ, frames (a lower bound, module documentation).
+    pub epipolar_sigma_frames: Option<f64>,
+    /// σ of `τ` from the marginal covariance of the bundle adjustment, frames; `None` where
+    /// the reduced system is singular.
+    pub sigma_frames: Option<f64>,
 }
 
 /// What the time-offset stage found (`report.json` `sync`).
@@ -176,6 +200,9 @@ pub struct SyncReport {
     pub looks_offset: bool,
     /// Wall time, s.
     pub time_s: f64,
+    /// Per camera in rig order, the fraction the bundle adjustment starts from (`subframe`).
+    #[serde(skip)]
+    pub(crate) fractions: Vec<f64>,
 }
 
 /// Per camera and frame, the most confident person's keypoints that are above the threshold.
@@ -374,6 +401,13 @@ fn estimate(
         SyncMode::Frames => integer as f64,
         SyncMode::Subframe => estimate_frames,
     };
+    // The whole frames re-indexed; in `subframe` mode the fraction goes to the bundle
+    // adjustment.
+    let integer_frames = match opts.mode {
+        SyncMode::None => 0.0,
+        SyncMode::Frames => integer as f64,
+        SyncMode::Subframe => estimate_frames.round(),
+    };
     Some((
         CameraOffset {
             camera: String::new(),
@@ -386,6 +420,8 @@ fn estimate(
             cost_at_zero_px2: zero,
             cost_at_best_px2: best_cost,
             correspondences: n,
+            integer_frames,
+            bundle_adjustment: None,
         },
         integer as f64,
     ))
@@ -598,6 +634,7 @@ pub fn stage(
         cameras: Vec::new(),
         looks_offset: false,
         time_s: 0.0,
+        fractions: vec![0.0; n],
     };
     if max == 0 {
         report.warnings.push(format!(
@@ -670,7 +707,8 @@ pub fn stage(
                 ));
             }
         }
-        offsets[c] = e.offset_frames;
+        offsets[c] = e.integer_frames;
+        rep.fractions[c] = e.offset_frames - e.integer_frames;
         rep.cameras.push(e);
     }
     rep.time_s = start.elapsed().as_secs_f64();
@@ -696,4 +734,69 @@ pub fn stage(
         Some(clean.as_slice()),
         opts.confidence,
     )))
+}
+
+/// The bundle adjustment's time offsets in `subframe` mode, starting from the fractions the
+/// stage left ([`SyncReport`]); `None` in the other modes.
+pub fn bundle_offsets(
+    report: &super::pipeline::CalibrationReport,
+) -> Option<crate::solve::TimeOffsetOptions> {
+    let rep = report
+        .sync
+        .as_ref()
+        .filter(|r| r.mode == SyncMode::Subframe)?;
+    let mut t = crate::solve::TimeOffsetOptions::zeros(rep.fractions.len());
+    for (o, f) in t.initial_frames.iter_mut().zip(&rep.fractions).skip(1) {
+        *o = f.clamp(-t.max_abs_frames, t.max_abs_frames);
+    }
+    (t.initial_frames.len() >= 2).then_some(t)
+}
+
+/// The next pass starts from the offsets `refined` reached.
+pub fn carry(opts: &mut crate::solve::RefineOptions, refined: &crate::solve::Refinement) {
+    if let Some(t) = opts.problem.time_offsets.as_mut() {
+        if refined.time_offsets.len() == t.initial_frames.len() {
+            t.initial_frames.clone_from(&refined.time_offsets);
+        }
+    }
+}
+
+/// Writes the bundle adjustment's offsets into `report.sync` (`subframe` mode): each
+/// camera's `offset_frames` becomes `integer_frames + τ`, its σ the covariance's, in frames
+/// and ms; a warning where an offset is not determined.
+pub fn settle(report: &mut super::pipeline::CalibrationReport, refined: &crate::solve::Refinement) {
+    let Some(rep) = report.sync.as_mut() else {
+        return;
+    };
+    if rep.mode != SyncMode::Subframe || refined.time_offsets.len() != report.cameras.len() {
+        return;
+    }
+    let ms = 1000.0 / rep.frame_rate_hz;
+    let sigmas = refined.report.uncertainty.as_ref();
+    for e in rep.cameras.iter_mut() {
+        let Some(c) = report.cameras.iter().position(|n| *n == e.camera) else {
+            continue;
+        };
+        let tau = refined.time_offsets[c];
+        let sigma = sigmas
+            .and_then(|u| u.cameras.get(c))
+            .and_then(|u| u.time_offset_frames);
+        e.bundle_adjustment = Some(BundleOffset {
+            start_frames: rep.fractions[c],
+            fraction_frames: tau,
+            epipolar_sigma_frames: e.sigma_frames,
+            sigma_frames: sigma,
+        });
+        e.offset_frames = e.integer_frames + tau;
+        e.offset_ms = e.offset_frames * ms;
+        e.sigma_frames = sigma;
+        e.sigma_ms = sigma.map(|s| s * ms);
+        if sigma.is_none() {
+            report.warnings.push(format!(
+                "sync: {}'s time offset is not determined by the bundle adjustment (the joints \
+                 barely move?); {:+.2} frames is its value, without σ",
+                e.camera, e.offset_frames
+            ));
+        }
+    }
 }

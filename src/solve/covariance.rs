@@ -11,7 +11,8 @@
 //!
 //! Each camera's free parameters are mapped to what users read (the rotation error angle, the
 //! camera centre, `fx`, `cx`, `cy`, `k1`, `k2`) through the solver's own update by central
-//! differences, `Σ_g = J Σ Jᵀ`, so shared parameters and the gauge's sphere are covered.
+//! differences, `Σ_g = J Σ Jᵀ`, so shared parameters and the gauge's sphere are covered; a
+//! camera's time offset, a parameter of its own, is read off the diagonal.
 
 use super::parameterization::Layout;
 use super::problem::{Problem, State};
@@ -42,6 +43,9 @@ pub struct CameraUncertainty {
     pub k1: Option<f64>,
     /// Radial distortion `k2`.
     pub k2: Option<f64>,
+    /// The time offset ([`super::time_offset`]), frames; `None` without one (and for the
+    /// reference camera 0).
+    pub time_offset_frames: Option<f64>,
 }
 
 /// The uncertainty report of a refinement.
@@ -178,6 +182,7 @@ pub fn uncertainty(problem: &Problem, state: &State) -> Option<Uncertainty> {
                 cy_px: sd(8),
                 k1: sd(9),
                 k2: sd(10),
+                time_offset_frames: problem.time_column(c).map(|g| cov[(g, g)].max(0.0).sqrt()),
             }
         })
         .collect();

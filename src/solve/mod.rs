@@ -13,7 +13,8 @@
 //! detection confidence; camera-only families — the Sampson error ([`SampsonFamily`]) and
 //! the Gröbner-basis families GB-2/3/4 through the plug-in trait [`CameraResidualFamily`];
 //! bone-length constancy over frames ([`BoneLengthOptions`]); temporal smoothness of the
-//! joints ([`SmoothnessOptions`]). The cost is `½ Σ w ρ(||r||²)`.
+//! joints ([`SmoothnessOptions`]). With [`TimeOffsetOptions`], each camera's reprojection sees
+//! the joints at its own continuous time offset ([`time_offset`]). The cost is `½ Σ w ρ(||r||²)`.
 //!
 //! **Robust losses** enter the normal equations through Ceres' corrector (Triggs
 //! correction where `ρ'' > 0`, IRLS weighting `√ρ'` otherwise, see [`robust_scaling`]).
@@ -58,6 +59,7 @@ mod schur_banded;
 mod smoothness;
 mod sparse;
 pub mod synthetic;
+pub mod time_offset;
 
 pub use camera_residual::{CameraBlock, CameraResidualFamily};
 pub use covariance::{CameraUncertainty, Uncertainty, uncertainty};
@@ -69,3 +71,4 @@ pub use options::{
 pub use problem::{Observation, PointBlock, Problem, State};
 pub use refine::{CameraStats, Detection, DetectionGrid, RefineReport, Refinement, Round, refine};
 pub use sampson::{SampsonFamily, SampsonPair};
+pub use time_offset::TimeOffsetOptions;

@@ -269,6 +269,9 @@ pub struct ProblemOptions {
     pub gc: Option<GcOptions>,
     /// Gauge. Default [`Gauge::CameraBaseline`] with the second camera 1.
     pub gauge: Gauge,
+    /// A continuous time offset per camera ([`crate::solve::time_offset`]); `None` (default)
+    /// takes the streams as synchronized.
+    pub time_offsets: Option<crate::solve::time_offset::TimeOffsetOptions>,
 }
 
 impl Default for ProblemOptions {
@@ -281,6 +284,7 @@ impl Default for ProblemOptions {
             smoothness: None,
             gc: None,
             gauge: Gauge::default(),
+            time_offsets: None,
         }
     }
 }
@@ -372,6 +376,9 @@ impl ProblemOptions {
         if let Some(r) = &self.reprojection {
             positive("reprojection.weight", r.weight)?;
             loss("reprojection.loss", &r.loss)?;
+        }
+        if let Some(t) = &self.time_offsets {
+            t.validate(num_cameras)?;
         }
         if let Some(s) = &self.sampson {
             positive("sampson.weight", s.weight)?;

@@ -4,8 +4,9 @@
 //!
 //! Full per-camera parameter order of every Jacobian entering the solver (the first 11 are
 //! [`crate::camera::Camera::projection_matrix_jacobian`]'s order):
-//! `[δr (3), t (3), fx, fy, cx, cy, skew, k1, k2, p1, p2, k3]`, rotations by left
-//! perturbation `R' = exp(δr) R` ([`crate::camera::so3::plus`]).
+//! `[δr (3), t (3), fx, fy, cx, cy, skew, k1, k2, p1, p2, k3, τ]`, rotations by left
+//! perturbation `R' = exp(δr) R` ([`crate::camera::so3::plus`]), `τ` the camera's time offset
+//! ([`super::time_offset`]; its column is 0 without one).
 //!
 //! Gauge (the 7-dimensional similarity null space of the problem): camera 0's pose is held
 //! (no pose parameters), and the scale either by the baseline camera, whose centre `C` moves
@@ -19,7 +20,7 @@ use arrayvec::ArrayVec;
 use nalgebra::Vector3;
 
 /// Length of the full per-camera parameter vector of reprojection Jacobians.
-pub const FULL_CAMERA_PARAMS: usize = 16;
+pub const FULL_CAMERA_PARAMS: usize = 17;
 /// Length of the per-camera parameter vector of camera-only families
 /// (`[δr (3), t (3), fx, fy, cx, cy, skew]`, no distortion).
 pub const PROJECTION_PARAMS: usize = 11;
@@ -43,6 +44,8 @@ pub(crate) enum CameraParam {
     Cy,
     K1,
     K2,
+    /// The camera's time offset, frames ([`super::time_offset`]; in the state, not the camera).
+    TimeOffset,
 }
 
 /// The sphere on which the baseline camera's centre moves.
@@ -65,7 +68,7 @@ pub(crate) struct ColumnMap {
 
 impl ColumnMap {
     /// Free-parameter Jacobian (`rows × cols.len()`, column-major into `out`) from a full
-    /// Jacobian given column-major with `full_cols` columns (16 or 11; columns beyond are 0).
+    /// Jacobian given column-major with `full_cols` columns (17 or 11; columns beyond are 0).
     #[inline]
     pub fn apply(&self, full: &[f64], rows: usize, full_cols: usize, out: &mut [f64]) {
         debug_assert_eq!(out.len(), rows * self.cols.len());
@@ -198,6 +201,22 @@ impl Layout {
         }
     }
 
+    /// Appends a time offset to every camera but camera 0 (the reference), after every other
+    /// parameter; returns the global index of each camera's (`None` for camera 0).
+    pub fn add_time_offsets(&mut self) -> Vec<Option<usize>> {
+        let mut out = Vec::with_capacity(self.cameras.len());
+        for (c, params) in self.cameras.iter_mut().enumerate() {
+            if c == 0 {
+                out.push(None);
+                continue;
+            }
+            params.push((CameraParam::TimeOffset, self.num_reduced));
+            out.push(Some(self.num_reduced));
+            self.num_reduced += 1;
+        }
+        out
+    }
+
     /// The column maps of every camera at the current state.
     pub fn column_maps(&self, rig: &Rig) -> Vec<ColumnMap> {
         rig.cameras
@@ -243,6 +262,9 @@ impl Layout {
                     CameraParam::Cy => r.push((9, 1.0)),
                     CameraParam::K1 => r.push((11, 1.0)),
                     CameraParam::K2 => r.push((12, 1.0)),
+                    CameraParam::TimeOffset => {
+                        r.push((super::time_offset::TIME_COLUMN as u8, 1.0));
+                    }
                 }
                 r
             })
@@ -286,6 +308,8 @@ impl Layout {
                 CameraParam::Cy => k[3] += v,
                 CameraParam::K1 => d.k1 += v,
                 CameraParam::K2 => d.k2 += v,
+                // Held in the state ([`super::problem::Problem::plus`]).
+                CameraParam::TimeOffset => {}
             }
         }
         if about_centre {

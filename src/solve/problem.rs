@@ -4,6 +4,7 @@
 use super::camera_residual::CameraResidualFamily;
 use super::options::{FamilyOptions, Gauge, ProblemOptions, ReprojectionOptions};
 use super::parameterization::Layout;
+use super::time_offset::{self, Motion};
 use super::{bone_length, reprojection, smoothness};
 use crate::camera::Rig;
 use crate::robust::loss::Loss;
@@ -47,6 +48,9 @@ pub struct State {
     pub points: Vec<Vector3<f64>>,
     /// The bone lengths, metres (empty without the bone-length family).
     pub bone_lengths: Vec<f64>,
+    /// Each camera's time offset, frames ([`super::time_offset`]; empty without
+    /// [`ProblemOptions::time_offsets`]).
+    pub time_offsets: Vec<f64>,
 }
 
 /// Checks that every camera has finite parameters and positive focal lengths.
@@ -134,6 +138,10 @@ pub struct Problem {
     pub(crate) bones: Option<BoneSettings>,
     pub(crate) camera_terms: Vec<CameraTerm>,
     pub(crate) layout: Layout,
+    /// The points' velocities and accelerations with time offsets on (held in one solve).
+    pub(crate) motion: Option<Motion>,
+    /// Global index of each camera's time offset.
+    pub(crate) time_columns: Vec<Option<usize>>,
 }
 
 impl Problem {
@@ -357,12 +365,20 @@ impl Problem {
                 *l *= s;
             }
         }
-        let layout = Layout::new(
+        let mut layout = Layout::new(
             &rig,
             &options.intrinsics,
             &options.gauge,
             bone_lengths.len(),
         );
+        let (motion, time_columns, time_offsets) = match &options.time_offsets {
+            Some(t) => (
+                Some(Motion::new(&meta, &positions, t.max_abs_frames)),
+                layout.add_time_offsets(),
+                t.initial_frames.clone(),
+            ),
+            None => (None, Vec::new(), Vec::new()),
+        };
         let problem = Self {
             meta,
             obs,
@@ -386,11 +402,14 @@ impl Problem {
             }),
             camera_terms: Vec::new(),
             layout,
+            motion,
+            time_columns,
         };
         let state = State {
             rig,
             points: positions,
             bone_lengths,
+            time_offsets,
         };
         Ok((problem, state))
     }
@@ -446,6 +465,56 @@ impl Problem {
         self.layout.num_reduced + 3 * self.meta.len()
     }
 
+    /// The displacement of point `i` seen by camera `c` at the state's time offset
+    /// ([`super::time_offset`]) and its derivative in the offset; `None` without offsets.
+    #[inline]
+    pub(crate) fn time_shift(
+        &self,
+        state: &State,
+        i: usize,
+        c: usize,
+    ) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        let m = self.motion.as_ref()?;
+        let tau = state.time_offsets.get(c).copied().unwrap_or(0.0);
+        Some(m.shift(i, tau))
+    }
+
+    /// The reprojection residual of observation `o` of point `i` (px), through the time
+    /// offset when it is on.
+    #[inline]
+    pub(crate) fn observation_residual(
+        &self,
+        state: &State,
+        i: usize,
+        o: &Observation,
+    ) -> [f64; 2] {
+        let cam = &state.rig.cameras[o.camera];
+        match self.time_shift(state, i, o.camera) {
+            Some((s, _)) => time_offset::residual(cam, &state.points[i], &s, &o.pixel),
+            None => reprojection::residual(cam, &state.points[i], &o.pixel),
+        }
+    }
+
+    /// [`Self::observation_residual`] with its Jacobians.
+    #[inline]
+    pub(crate) fn linearize_observation(
+        &self,
+        state: &State,
+        i: usize,
+        o: &Observation,
+    ) -> reprojection::Reprojection {
+        let cam = &state.rig.cameras[o.camera];
+        match self.time_shift(state, i, o.camera) {
+            Some((s, ds)) => time_offset::linearize(cam, &state.points[i], &s, &ds, &o.pixel),
+            None => reprojection::linearize(cam, &state.points[i], &o.pixel),
+        }
+    }
+
+    /// Global index of camera `c`'s time offset in the reduced system (`None` without one).
+    pub(crate) fn time_column(&self, c: usize) -> Option<usize> {
+        self.time_columns.get(c).copied().flatten()
+    }
+
     /// Observation weight `w` of the cost `½ w ρ(||r||²)`.
     pub(crate) fn obs_weight(&self, o: &Observation) -> f64 {
         let c = if self.reprojection.use_confidence {
@@ -485,6 +554,16 @@ impl Problem {
         if validate_rig(&state.rig).is_err() {
             return f64::INFINITY;
         }
+        // The time expansion holds within about a frame ([`super::time_offset`]).
+        if let Some(m) = &self.motion {
+            if state
+                .time_offsets
+                .iter()
+                .any(|t| !(t.is_finite() && t.abs() <= m.max_abs_frames))
+            {
+                return f64::INFINITY;
+            }
+        }
         let loss = self.reprojection.loss;
         let point_costs: Vec<f64> = self
             .groups
@@ -494,11 +573,7 @@ impl Problem {
                 let mut c = 0.0;
                 for i in range.clone() {
                     for o in self.observations(i) {
-                        let r = reprojection::residual(
-                            &state.rig.cameras[o.camera],
-                            &state.points[i],
-                            &o.pixel,
-                        );
+                        let r = self.observation_residual(state, i, o);
                         c += 0.5 * self.obs_weight(o) * loss.evaluate(r[0] * r[0] + r[1] * r[1])[0];
                     }
                 }
@@ -565,6 +640,11 @@ impl Problem {
         for (l, g) in next.bone_lengths.iter_mut().zip(&self.layout.bones) {
             if let Some(g) = g {
                 *l += delta_c[*g];
+            }
+        }
+        for (t, g) in next.time_offsets.iter_mut().zip(&self.time_columns) {
+            if let Some(g) = g {
+                *t += delta_c[*g];
             }
         }
         next

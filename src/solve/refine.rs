@@ -95,6 +95,9 @@ pub struct Refinement {
     pub points: Vec<Vec<Option<Vector3<f64>>>>,
     /// Bone lengths, metres, when the bone-length family is on.
     pub bone_lengths: Vec<f64>,
+    /// Each camera's time offset, frames, with [`super::ProblemOptions::time_offsets`]
+    /// (empty without).
+    pub time_offsets: Vec<f64>,
     /// The detections the last round used, indexed as the input (`[camera][frame][joint]`):
     /// the input's, less those at or below `min_confidence`, those of joints seen by fewer
     /// than `min_views` cameras, and the outliers the rounds dropped.
@@ -240,19 +243,38 @@ pub fn refine(
     let (ids, mut kept): (Vec<(usize, usize)>, Vec<Vec<Observation>>) = all.into_iter().unzip();
     let mut last: Option<(Problem, State, Vec<usize>)> = None;
     let mut bone_lengths = Vec::new();
+    // With time offsets, each joint's displacement per camera at the last solve's offsets
+    // (indexed as `kept`): the outlier rounds measure and triangulate through it.
+    let mut shifts: Vec<Option<Vec<Vector3<f64>>>> = Vec::new();
+    fn view_camera<'a>(
+        shifts: &[Option<Vec<Vector3<f64>>>],
+        k: usize,
+        c: usize,
+        rig: &'a Rig,
+    ) -> std::borrow::Cow<'a, crate::camera::Camera> {
+        match shifts.get(k).and_then(|s| s.as_ref()) {
+            Some(s) => {
+                std::borrow::Cow::Owned(super::time_offset::moved_camera(&rig.cameras[c], &s[c]))
+            }
+            None => std::borrow::Cow::Borrowed(&rig.cameras[c]),
+        }
+    }
     for threshold in thresholds {
         let mut dropped = 0;
         if let Some(t) = threshold {
             // Per joint, drop the worst observation above the threshold and re-triangulate
             // the rest, until every remaining one is within it: a gross error in one view
             // drags the joint and would otherwise push its good views over the threshold too.
-            for (obs, pos) in kept.iter_mut().zip(positions.iter_mut()) {
+            for (kk, (obs, pos)) in kept.iter_mut().zip(positions.iter_mut()).enumerate() {
                 let Some(mut x) = *pos else { continue };
                 loop {
                     let worst = obs
                         .iter()
                         .enumerate()
-                        .map(|(k, o)| (k, (rig_now.cameras[o.camera].project(&x) - o.pixel).norm()))
+                        .map(|(k, o)| {
+                            let cam = view_camera(&shifts, kk, o.camera, &rig_now);
+                            (k, (cam.project(&x) - o.pixel).norm())
+                        })
                         .max_by(|a, b| a.1.total_cmp(&b.1));
                     let Some((k, e)) = worst else { break };
                     if e <= t || obs.len() < options.min_views {
@@ -260,9 +282,14 @@ pub fn refine(
                     }
                     obs.remove(k);
                     dropped += 1;
+                    let cams: Vec<_> = obs
+                        .iter()
+                        .map(|o| view_camera(&shifts, kk, o.camera, &rig_now))
+                        .collect();
                     let views: Vec<_> = obs
                         .iter()
-                        .map(|o| (&rig_now.cameras[o.camera], o.pixel, o.confidence))
+                        .zip(&cams)
+                        .map(|(o, cam)| (cam.as_ref(), o.pixel, o.confidence))
                         .collect();
                     match triangulate(&views) {
                         Some(y) => x = y,
@@ -348,6 +375,20 @@ pub fn refine(
         }
         rig_now = state.rig.clone();
         bone_lengths = state.bone_lengths.clone();
+        if problem.motion.is_some() {
+            shifts = vec![None; ids.len()];
+            for (i, &k) in index.iter().enumerate() {
+                shifts[k] = Some(
+                    (0..rig.len())
+                        .map(|c| {
+                            problem
+                                .time_shift(&state, i, c)
+                                .map_or(Vector3::zeros(), |s| s.0)
+                        })
+                        .collect(),
+                );
+            }
+        }
         last = Some((problem, state, index));
     }
     let (problem, state, index) =
@@ -363,8 +404,8 @@ pub fn refine(
     let mut errors: Vec<Vec<f64>> = vec![Vec::new(); rig.len()];
     for i in 0..problem.num_points() {
         for o in problem.observations(i) {
-            errors[o.camera]
-                .push((state.rig.cameras[o.camera].project(&state.points[i]) - o.pixel).norm());
+            let r = problem.observation_residual(&state, i, o);
+            errors[o.camera].push((r[0] * r[0] + r[1] * r[1]).sqrt());
         }
     }
     let cameras: Vec<CameraStats> = errors
@@ -426,6 +467,7 @@ pub fn refine(
         rig: state.rig,
         points,
         bone_lengths,
+        time_offsets: state.time_offsets,
         inliers,
         report,
     })

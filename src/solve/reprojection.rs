@@ -12,7 +12,8 @@ pub(crate) struct Reprojection {
     pub r: [f64; 2],
     /// `d r / d X` (2 x 3).
     pub d_point: [f64; 6],
-    /// `d r / d θ` (2 x 16), full camera order (see [`super::parameterization`]).
+    /// `d r / d θ` (2 x 17), full camera order (see [`super::parameterization`]; the time
+    /// column is 0 here, [`super::time_offset::linearize`] fills it).
     pub d_camera: [f64; 2 * FULL_CAMERA_PARAMS],
 }
 
@@ -104,7 +105,7 @@ mod tests {
         assert_jacobian(
             f,
             &DVector::zeros(16),
-            &DMatrix::from_column_slice(2, 16, &lin.d_camera),
+            &DMatrix::from_column_slice(2, 16, &lin.d_camera[..32]),
             1e-7,
         );
     }

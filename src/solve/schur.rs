@@ -16,7 +16,6 @@
 use super::bone_length;
 use super::parameterization::{ColumnMap, FULL_CAMERA_PARAMS, PROJECTION_PARAMS};
 use super::problem::{Problem, State};
-use super::reprojection;
 use super::robust_scaling::Corrector;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::{cholesky_in_place, cholesky_in_place_scratch};
@@ -103,11 +102,7 @@ impl GroupSystem {
         for (li, i) in range.clone().enumerate() {
             let p = 3 * li;
             for o in problem.observations(i) {
-                let lin = reprojection::linearize(
-                    &state.rig.cameras[o.camera],
-                    &state.points[i],
-                    &o.pixel,
-                );
+                let lin = problem.linearize_observation(state, i, o);
                 let map = &maps[o.camera];
                 let nc = map.cols.len();
                 // [E | F], 2 rows, column-major.
@@ -506,7 +501,6 @@ fn eliminate_point(
     data: &mut Vec<f64>,
 ) -> bool {
     let loss = problem.reprojection.loss;
-    let x = &state.points[i];
     let obs = problem.observations(i);
     cols.clear();
     for o in obs {
@@ -521,7 +515,7 @@ fn eliminate_point(
     let mut off = 0;
     let mut jac = [0.0f64; 2 * (3 + MAX_CAMERA_COLS)];
     for o in obs {
-        let lin = reprojection::linearize(&state.rig.cameras[o.camera], x, &o.pixel);
+        let lin = problem.linearize_observation(state, i, o);
         let map = &maps[o.camera];
         let nc = map.cols.len();
         let jac = &mut jac[..2 * (3 + nc)];
@@ -637,7 +631,7 @@ fn reduce_with(
                 .clone()
                 .map(|i| problem.observations(i).len())
                 .sum::<usize>()
-                * 16
+                * FULL_CAMERA_PARAMS
                 + problem.layout.bones.len();
             n3 * (n3 + 3 + m)
         })

@@ -1,0 +1,379 @@
+//! Continuous time offsets of the cameras in the bundle adjustment (issue 15, `--sync
+//! subframe`): camera `c` samples the motion at camera 0's frame `f + τ_c`, so it observes
+//! joint `j` of frame `f` at
+//!
+//! `m = π_c(X_j(f + τ_c)) ≈ π_c(X_j(f) + τ_c V_j(f) + ½ τ_c² A_j(f))`,
+//!
+//! the second-order Taylor expansion in time, with `V` and `A` the joint's velocity and
+//! acceleration (per frame) from the current 3D estimate by central differences over the
+//! frames `f - 1, f, f + 1` (one-sided at the ends of a joint's track, zero for a joint seen in
+//! one frame). `V` and `A` are held within one Levenberg-Marquardt solve and computed again
+//! when the next solve's problem is set up (every outlier round and pass of
+//! [`crate::solve::refine()`]), so the points stay independent given the cameras and the
+//! Schur elimination keeps its blocks: `τ_c` is one more camera parameter, whose Jacobian
+//! column is `∂π/∂X · (V + τ_c A)`.
+//!
+//! The expansion holds within about a frame: the integer part of an offset is applied by
+//! re-indexing the frames before ([`crate::calibrate::sync`]), and the cost is infinite
+//! beyond [`TimeOffsetOptions::max_abs_frames`], so that no step leaves the model's domain.
+//! Camera 0 is the reference (no offset).
+
+use super::parameterization::FULL_CAMERA_PARAMS;
+use super::reprojection::Reprojection;
+use crate::camera::Camera;
+use crate::{Error, Result};
+use nalgebra::{Vector2, Vector3};
+use serde::Serialize;
+
+/// The default [`TimeOffsetOptions::max_abs_frames`].
+pub const MAX_ABS_FRAMES: f64 = 1.0;
+
+/// The full-Jacobian column of the time offset (after the 16 of
+/// [`super::parameterization`]'s camera order).
+pub(crate) const TIME_COLUMN: usize = 16;
+
+/// A continuous time offset per camera, estimated in the bundle adjustment (module
+/// documentation).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct TimeOffsetOptions {
+    /// The starting offset of each camera, frames, in rig order; camera 0's must be 0 (the
+    /// reference).
+    pub initial_frames: Vec<f64>,
+    /// Largest offset the model accepts, frames (the cost is infinite beyond). Default
+    /// [`MAX_ABS_FRAMES`].
+    pub max_abs_frames: f64,
+}
+
+impl TimeOffsetOptions {
+    /// Every camera starting at 0.
+    pub fn zeros(num_cameras: usize) -> Self {
+        Self {
+            initial_frames: vec![0.0; num_cameras],
+            max_abs_frames: MAX_ABS_FRAMES,
+        }
+    }
+
+    /// Checks the offsets against a rig of `num_cameras` cameras.
+    pub fn validate(&self, num_cameras: usize) -> Result<()> {
+        if !(self.max_abs_frames.is_finite() && self.max_abs_frames > 0.0) {
+            return Err(Error::Invalid(format!(
+                "time_offsets.max_abs_frames must be positive and finite, got {}",
+                self.max_abs_frames
+            )));
+        }
+        if self.initial_frames.len() != num_cameras {
+            return Err(Error::Invalid(format!(
+                "time_offsets: {} initial offsets for {num_cameras} cameras",
+                self.initial_frames.len()
+            )));
+        }
+        for (c, &o) in self.initial_frames.iter().enumerate() {
+            if !(o.is_finite() && o.abs() <= self.max_abs_frames) {
+                return Err(Error::Invalid(format!(
+                    "time_offsets: camera {c}'s initial offset {o} frames is not within ±{}",
+                    self.max_abs_frames
+                )));
+            }
+        }
+        if self.initial_frames.first().is_some_and(|&o| o != 0.0) {
+            return Err(Error::Invalid(format!(
+                "time_offsets: camera 0 is the reference, its offset must be 0, got {}",
+                self.initial_frames[0]
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Each point's velocity and acceleration, per frame, held within one solve.
+#[derive(Clone, Debug)]
+pub(crate) struct Motion {
+    pub velocity: Vec<Vector3<f64>>,
+    pub acceleration: Vec<Vector3<f64>>,
+    pub max_abs_frames: f64,
+}
+
+impl Motion {
+    /// The central differences of the points `positions` with ids `meta` (`(frame, joint)`).
+    pub fn new(meta: &[(usize, usize)], positions: &[Vector3<f64>], max_abs_frames: f64) -> Self {
+        let index: std::collections::HashMap<(usize, usize), usize> =
+            meta.iter().enumerate().map(|(i, &fj)| (fj, i)).collect();
+        let mut velocity = vec![Vector3::zeros(); meta.len()];
+        let mut acceleration = vec![Vector3::zeros(); meta.len()];
+        for (i, &(f, j)) in meta.iter().enumerate() {
+            let before = f
+                .checked_sub(1)
+                .and_then(|b| index.get(&(b, j)))
+                .map(|&k| positions[k]);
+            let after = index.get(&(f + 1, j)).map(|&k| positions[k]);
+            let x = positions[i];
+            match (before, after) {
+                (Some(b), Some(a)) => {
+                    velocity[i] = (a - b) * 0.5;
+                    acceleration[i] = a - 2.0 * x + b;
+                }
+                (Some(b), None) => velocity[i] = x - b,
+                (None, Some(a)) => velocity[i] = a - x,
+                (None, None) => {}
+            }
+        }
+        Self {
+            velocity,
+            acceleration,
+            max_abs_frames,
+        }
+    }
+
+    /// The displacement `τ V + ½ τ² A` of point `i` at offset `tau` and its derivative.
+    #[inline]
+    pub fn shift(&self, i: usize, tau: f64) -> (Vector3<f64>, Vector3<f64>) {
+        let (v, a) = (&self.velocity[i], &self.acceleration[i]);
+        (v * tau + a * (0.5 * tau * tau), v + a * tau)
+    }
+}
+
+/// The reprojection residual `π(X + s) - m` with the displacement `s` at the point.
+#[inline]
+pub(crate) fn residual(
+    cam: &Camera,
+    x: &Vector3<f64>,
+    s: &Vector3<f64>,
+    m: &Vector2<f64>,
+) -> [f64; 2] {
+    let p = cam.project(&(x + s)) - m;
+    [p.x, p.y]
+}
+
+/// The residual with its Jacobians, the time column `∂π/∂X · ds/dτ` in the full column
+/// [`TIME_COLUMN`].
+#[inline]
+pub(crate) fn linearize(
+    cam: &Camera,
+    x: &Vector3<f64>,
+    s: &Vector3<f64>,
+    ds: &Vector3<f64>,
+    m: &Vector2<f64>,
+) -> Reprojection {
+    let mut lin = super::reprojection::linearize(cam, &(x + s), m);
+    let d = &lin.d_point;
+    for r in 0..2 {
+        lin.d_camera[2 * TIME_COLUMN + r] = d[r] * ds.x + d[2 + r] * ds.y + d[4 + r] * ds.z;
+    }
+    debug_assert!(TIME_COLUMN < FULL_CAMERA_PARAMS);
+    lin
+}
+
+/// A camera that sees `X` where `cam` sees `X + s`: `R (X + s) + t = R X + (t + R s)`
+/// (the outlier rounds triangulate a joint from its observations through these).
+pub(crate) fn moved_camera(cam: &Camera, s: &Vector3<f64>) -> Camera {
+    let mut out = cam.clone();
+    out.pose.t += cam.pose.r * s;
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::{Distortion, Intrinsics, Pose, Rig};
+    use crate::numdiff::assert_jacobian;
+    use crate::solve::{DetectionGrid, ProblemOptions, RefineOptions, refine};
+    use nalgebra::{DMatrix, DVector};
+
+    fn camera() -> Camera {
+        let mut cam = Camera::new(
+            "c",
+            Intrinsics::new(900.0, 640.0, 360.0),
+            Pose::from_rodrigues(&Vector3::new(0.3, -1.0, 0.2), Vector3::new(0.1, 0.2, 4.0)),
+            [1280.0, 720.0],
+        );
+        cam.distortion = Distortion {
+            k1: -0.2,
+            ..Distortion::none()
+        };
+        cam
+    }
+
+    /// The time column and the point columns of the offset residual against central
+    /// differences of `π(X + τ V + ½ τ² A) - m` in `(X, τ)`.
+    #[test]
+    fn jacobian_matches_central_differences() {
+        let cam = camera();
+        let meta = [(0, 0), (1, 0), (2, 0)];
+        let pos = [
+            Vector3::new(0.2, 0.1, 0.9),
+            Vector3::new(0.25, 0.08, 0.95),
+            Vector3::new(0.32, 0.07, 0.97),
+        ];
+        let motion = Motion::new(&meta, &pos, 1.0);
+        assert!((motion.velocity[1] - (pos[2] - pos[0]) * 0.5).norm() < 1e-15);
+        assert!(motion.acceleration[1].norm() > 1e-3);
+        let m = Vector2::new(600.0, 300.0);
+        for tau in [-0.45, 0.0, 0.7] {
+            let (s, ds) = motion.shift(1, tau);
+            let lin = linearize(&cam, &pos[1], &s, &ds, &m);
+            let r = residual(&cam, &pos[1], &s, &m);
+            assert!((lin.r[0] - r[0]).abs() < 1e-9 && (lin.r[1] - r[1]).abs() < 1e-9);
+            let mut analytic = DMatrix::zeros(2, 4);
+            for row in 0..2 {
+                for k in 0..3 {
+                    analytic[(row, k)] = lin.d_point[2 * k + row];
+                }
+                analytic[(row, 3)] = lin.d_camera[2 * TIME_COLUMN + row];
+            }
+            let f = |p: &DVector<f64>| {
+                let (s, _) = motion.shift(1, p[3]);
+                DVector::from_row_slice(&residual(&cam, &Vector3::new(p[0], p[1], p[2]), &s, &m))
+            };
+            let x0 = DVector::from_vec(vec![pos[1].x, pos[1].y, pos[1].z, tau]);
+            assert_jacobian(f, &x0, &analytic, 1e-7);
+        }
+    }
+
+    /// The second-order expansion is exact on a quadratic motion inside a track, and the
+    /// moved camera sees `X` where the camera sees `X + s`.
+    #[test]
+    fn expansion_is_exact_on_quadratic_motion_and_moved_camera_agrees() {
+        let path = |t: f64| Vector3::new(0.1 * t * t, 0.3 - 0.05 * t, 0.8 + 0.02 * t * t);
+        let meta: Vec<(usize, usize)> = (0..5).map(|f| (f, 3)).collect();
+        let pos: Vec<Vector3<f64>> = (0..5).map(|f| path(f as f64)).collect();
+        let motion = Motion::new(&meta, &pos, 1.0);
+        for i in 1..4 {
+            for tau in [-0.8, 0.37] {
+                let (s, _) = motion.shift(i, tau);
+                assert!(
+                    (pos[i] + s - path(i as f64 + tau)).norm() < 1e-12,
+                    "{i} {tau}"
+                );
+            }
+        }
+        let cam = camera();
+        let s = Vector3::new(0.03, -0.02, 0.05);
+        let x = Vector3::new(0.1, 0.2, 0.9);
+        let moved = moved_camera(&cam, &s);
+        assert!((moved.project(&x) - cam.project(&(x + s))).norm() < 1e-9);
+    }
+
+    fn validate_refuses(o: TimeOffsetOptions, n: usize, needle: &str) {
+        let e = o.validate(n).expect_err("refused").to_string();
+        assert!(e.contains(needle), "{e}");
+    }
+
+    #[test]
+    fn validate_names_the_bad_field() {
+        assert!(TimeOffsetOptions::zeros(3).validate(3).is_ok());
+        validate_refuses(TimeOffsetOptions::zeros(2), 3, "2 initial offsets for 3");
+        let mut o = TimeOffsetOptions::zeros(3);
+        o.initial_frames[0] = 0.1;
+        validate_refuses(o.clone(), 3, "camera 0 is the reference");
+        o.initial_frames = vec![0.0, 1.5, 0.0];
+        validate_refuses(o.clone(), 3, "camera 1's initial offset 1.5");
+        o.initial_frames[1] = f64::NAN;
+        validate_refuses(o, 3, "camera 1's initial offset NaN");
+        let mut o = TimeOffsetOptions::zeros(3);
+        o.max_abs_frames = 0.0;
+        validate_refuses(o, 3, "max_abs_frames");
+    }
+
+    /// A ring of four 1280 x 720 cameras around 12 joints moving at up to 5 cm per frame, the
+    /// cameras sampling the motion at frames `f + τ_c`; joint `j`'s path at frame time `t`.
+    fn moving_joint(j: usize, t: f64) -> Vector3<f64> {
+        let a = j as f64;
+        Vector3::new(
+            0.3 * (0.9 * a).sin() + 0.04 * t,
+            0.3 * (1.7 * a).cos() + 0.25 * (0.15 * t + a).sin(),
+            1.0 + 0.5 * (0.6 * a).sin() + 0.12 * (0.2 * t + 0.5 * a).cos(),
+        )
+    }
+
+    fn offset_scene(offsets: &[f64], frames: usize) -> (Rig, DetectionGrid) {
+        let lens = crate::rigs::Lens {
+            image_size: [1280.0, 720.0],
+            focal_px: 800.0,
+        };
+        let mut rig =
+            crate::rigs::ring(4, 3.5, 1.4, &Vector3::new(0.0, 0.0, 1.0), &lens).expect("ring");
+        for (i, cam) in rig.cameras.iter_mut().enumerate() {
+            cam.intrinsics.fx += 30.0 * i as f64;
+            cam.intrinsics.fy = cam.intrinsics.fx;
+        }
+        let det = rig
+            .cameras
+            .iter()
+            .zip(offsets)
+            .map(|(cam, &o)| {
+                (0..frames)
+                    .map(|f| {
+                        (0..12)
+                            .map(|j| Some((cam.project(&moving_joint(j, f as f64 + o)), 1.0)))
+                            .collect()
+                    })
+                    .collect()
+            })
+            .collect();
+        (rig, det)
+    }
+
+    fn worst_rotation_deg(a: &Rig, b: &Rig) -> f64 {
+        a.cameras
+            .iter()
+            .zip(&b.cameras)
+            .map(|(x, y)| {
+                crate::camera::so3::log(&(x.pose.r * y.pose.r.transpose()))
+                    .norm()
+                    .to_degrees()
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// Convergence from a perturbed start: from offsets of 0, the bundle adjustment recovers
+    /// offsets of 0, +0.4, -0.3, +0.25 frames within 0.01 frame with σ from the covariance,
+    /// and the rig within 0.01°, where without the offsets the rig is off by far more.
+    #[test]
+    fn offsets_are_recovered_from_zero_and_the_rig_with_them() {
+        let truth = [0.0, 0.4, -0.3, 0.25];
+        let (rig, det) = offset_scene(&truth, 40);
+        let mut start = rig.clone();
+        for cam in start.cameras.iter_mut() {
+            cam.intrinsics.fx *= 1.02;
+            cam.intrinsics.fy = cam.intrinsics.fx;
+        }
+        let mut opts = RefineOptions::default();
+        opts.problem = ProblemOptions {
+            time_offsets: Some(TimeOffsetOptions::zeros(4)),
+            ..ProblemOptions::default()
+        };
+        opts.outlier_thresholds_px = vec![10.0, 5.0];
+        let with = refine(&start, &det, &opts).expect("refined");
+        for (g, t) in with.time_offsets.iter().zip(truth) {
+            assert!(
+                (g - t).abs() < 0.01,
+                "{:?} against {truth:?}",
+                with.time_offsets
+            );
+        }
+        let unc = with.report.uncertainty.as_ref().expect("covariance");
+        assert!(unc.cameras[0].time_offset_frames.is_none());
+        for c in &unc.cameras[1..] {
+            assert!(
+                c.time_offset_frames.is_some_and(|s| s > 0.0 && s < 0.01),
+                "{c:?}"
+            );
+        }
+        let without = refine(&start, &det, &RefineOptions::default()).expect("refined");
+        let (e_with, e_without) = (
+            worst_rotation_deg(&with.rig, &rig),
+            worst_rotation_deg(&without.rig, &rig),
+        );
+        assert!(e_with < 0.01, "with offsets {e_with}°");
+        assert!(
+            e_without > 10.0 * e_with.max(1e-3),
+            "without {e_without}°, with {e_with}°"
+        );
+        assert!(
+            with.report.rms_px < 0.05 * without.report.rms_px,
+            "{} {}",
+            with.report.rms_px,
+            without.report.rms_px
+        );
+    }
+}
