@@ -253,6 +253,73 @@ mod tests {
         assert!((moved.project(&x) - cam.project(&(x + s))).norm() < 1e-9);
     }
 
+    /// The solver's reduced gradient (Schur complement on the points) with time offsets free,
+    /// against central differences of the cost through the solver's own update: the time
+    /// columns as the solver assembles them, the cost's `τ` included.
+    #[test]
+    fn reduced_gradient_with_offsets_matches_central_differences_of_the_cost() {
+        use crate::solve::problem::{Observation, PointBlock, Problem};
+        let (rig, det) = offset_scene(&[0.0, 0.4, -0.3, 0.25], 6);
+        let mut start = rig.clone();
+        start.cameras[2].intrinsics.fx *= 1.03;
+        start.cameras[3].pose.t.x += 0.05;
+        let blocks: Vec<PointBlock> = (0..6)
+            .flat_map(|f| (0..12).map(move |j| (f, j)))
+            .map(|(f, j)| PointBlock {
+                frame: f,
+                joint: j,
+                position: moving_joint(j, f as f64) + Vector3::new(0.01, -0.02, 0.005),
+                observations: (0..4)
+                    .filter_map(|c| {
+                        det[c][f][j].map(|(px, _)| Observation {
+                            camera: c,
+                            pixel: px,
+                            confidence: 1.0,
+                        })
+                    })
+                    .collect(),
+            })
+            .collect();
+        let opts = ProblemOptions {
+            reprojection: Some(crate::solve::ReprojectionOptions {
+                loss: crate::robust::loss::Loss::Cauchy(2.0),
+                ..Default::default()
+            }),
+            time_offsets: Some(TimeOffsetOptions {
+                initial_frames: vec![0.0, 0.1, -0.2, 0.05],
+                max_abs_frames: 1.0,
+            }),
+            ..ProblemOptions::default()
+        };
+        let (problem, state) = Problem::new(&start, blocks, &opts).expect("problem");
+        assert_eq!(problem.time_column(0), None);
+        assert!((1..4).all(|c| problem.time_column(c).is_some()));
+        let maps = problem.layout.column_maps(&state.rig);
+        let red = super::super::schur::reduce(&problem, &state, &maps, 1e-4, &mut Vec::new());
+        assert!(red.ok);
+        let n = problem.layout.num_reduced;
+        let zeros = vec![Vector3::zeros(); problem.num_points()];
+        let f = |d: &DVector<f64>| {
+            DVector::from_element(1, problem.cost(&problem.plus(&state, d.as_slice(), &zeros)))
+        };
+        let num = crate::numdiff::central_jacobian(f, &DVector::zeros(n), 1e-6);
+        let analytic = DMatrix::from_row_slice(1, n, red.gc.as_slice());
+        let d = crate::numdiff::relative_discrepancy(&analytic, &num, 1e-12);
+        assert!(
+            d < 1e-6,
+            "relative discrepancy {d:.3e}\n{analytic:.4e}\n{num:.4e}"
+        );
+        // The time columns carry gradient (the start is off the true offsets).
+        for c in 1..4 {
+            let g = problem.time_column(c).expect("column");
+            assert!(red.gc[g].abs() > 1e-6 * analytic.amax(), "camera {c}");
+        }
+        // Beyond the model's domain the cost is infinite.
+        let mut far = state.clone();
+        far.time_offsets[2] = 1.5;
+        assert_eq!(problem.cost(&far), f64::INFINITY);
+    }
+
     fn validate_refuses(o: TimeOffsetOptions, n: usize, needle: &str) {
         let e = o.validate(n).expect_err("refused").to_string();
         assert!(e.contains(needle), "{e}");
@@ -363,6 +430,16 @@ mod tests {
         let (e_with, e_without) = (
             worst_rotation_deg(&with.rig, &rig),
             worst_rotation_deg(&without.rig, &rig),
+        );
+        eprintln!(
+            "offsets {:?} (σ {:?}); worst rotation {e_with:.2e}° with, {e_without:.3}° without; rms {:.3e} px with, {:.3} px without",
+            with.time_offsets,
+            unc.cameras
+                .iter()
+                .map(|c| c.time_offset_frames)
+                .collect::<Vec<_>>(),
+            with.report.rms_px,
+            without.report.rms_px
         );
         assert!(e_with < 0.01, "with offsets {e_with}°");
         assert!(
