@@ -243,12 +243,42 @@ fn fractional_offsets_are_recovered() {
 /// The issue's target: with the offsets estimated, the rotations within 0.2° of the
 /// synchronized scene's.
 #[test]
-#[ignore = "target of issue 15 not met: with --sync subframe (offsets within 0.1 frame) the rig is 0.87° (worst camera rotation, aligned by the centres) from the synchronized scene's; against the truth worst rotation 0.75° (synchronized 0.54°), median relative rotation 0.24° (0.26°), worst focal 3.9% (2.3%); the offsets are not in the bundle adjustment, the interpolated detections are used as measured"]
+#[ignore = "target of issue 15 not met: with --sync subframe (offsets in the bundle adjustment, within 0.015 frame) the rig is 0.42° (worst camera rotation, aligned by the centres) from the synchronized scene's; but against the truth it is as close as the synchronized scene's rig: worst rotation 0.51° (synchronized 0.54°), median relative rotation 0.21° (0.24°), worst focal 1.1% (2.5%): the two scenes' noise draws differ, and each rig is about 0.5° from the truth (fractional_offsets_cost_nothing_against_the_truth)"]
 fn fractional_offsets_give_the_synchronized_rig() {
     let (out, _) = subframe_run();
     let est = calibration::read(&out.path().join("calibration.toml")).expect("rig");
     let e = compare_rigs(&est, &synchronized_rig().1).expect("same size");
     assert!(e.rotation_deg.expect("cameras").max <= 0.2, "{e:?}");
+}
+
+/// The issue's tolerance against the truth: with the offsets in the bundle adjustment, the
+/// offset scene's worst camera rotation error is within 0.2° of the synchronized scene's, and
+/// its worst focal error and median relative rotation error no larger than that scene's (on
+/// this scene 0.51° against 0.54°, 1.1% against 2.5%, 0.21° against 0.24°;
+/// with the interpolated detections before, 0.75°, 3.9%, 0.24°).
+#[test]
+fn fractional_offsets_cost_nothing_against_the_truth() {
+    let truth = calibration::read(&scenes().2.join("calibration.toml")).expect("true rig");
+    let sync_truth = calibration::read(&scenes().1.join("calibration.toml")).expect("true rig");
+    let (out, _) = subframe_run();
+    let est = calibration::read(&out.path().join("calibration.toml")).expect("rig");
+    let sub = compare_rigs(&est, &truth).expect("same size");
+    let sync = compare_rigs(&synchronized_rig().1, &sync_truth).expect("same size");
+    let worst = |e: &gcpose::eval::RigErrors| e.rotation_deg.as_ref().expect("cameras").max;
+    let focal = |e: &gcpose::eval::RigErrors| e.focal_pct.as_ref().expect("cameras").max;
+    let rel = |e: &gcpose::eval::RigErrors| e.relative_rotation_deg.as_ref().expect("pairs").median;
+    eprintln!(
+        "against the truth: worst rotation {:.3}° (synchronized {:.3}°), worst focal {:.2}% ({:.2}%), median relative rotation {:.3}° ({:.3}°)",
+        worst(&sub),
+        worst(&sync),
+        focal(&sub),
+        focal(&sync),
+        rel(&sub),
+        rel(&sync)
+    );
+    assert!(worst(&sub) <= worst(&sync) + 0.2, "{sub:?}");
+    assert!(rel(&sub) <= rel(&sync), "{sub:?}");
+    assert!(focal(&sub) <= focal(&sync), "{sub:?}");
 }
 
 /// Detections of one camera whose single person's keypoint 0 follows `x = t²`, `y = 3 t + 1`
