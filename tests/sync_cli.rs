@@ -243,7 +243,7 @@ fn fractional_offsets_are_recovered() {
 /// The issue's target: with the offsets estimated, the rotations within 0.2° of the
 /// synchronized scene's.
 #[test]
-#[ignore = "target of issue 15 not met: with --sync subframe (offsets in the bundle adjustment, within 0.015 frame) the rig is 0.42° (worst camera rotation, aligned by the centres) from the synchronized scene's; but against the truth it is as close as the synchronized scene's rig: worst rotation 0.51° (synchronized 0.54°), median relative rotation 0.21° (0.24°), worst focal 1.1% (2.5%): the two scenes' noise draws differ, and each rig is about 0.5° from the truth (fractional_offsets_cost_nothing_against_the_truth)"]
+#[ignore = "target of issue 15 not met: with --sync subframe (offsets in the bundle adjustment from its final pass, within 0.01 frame) the rig is 0.55° (worst camera rotation, aligned by the centres) from the synchronized scene's; against the truth worst rotation 0.70° (synchronized scene 0.54°), median relative rotation 0.22° (0.26°), worst focal 2.24% (2.27%): the two scenes' noise draws differ and each rig is 0.5-0.7° from the truth (fractional_offsets_cost_nothing_against_the_truth)"]
 fn fractional_offsets_give_the_synchronized_rig() {
     let (out, _) = subframe_run();
     let est = calibration::read(&out.path().join("calibration.toml")).expect("rig");
@@ -254,8 +254,8 @@ fn fractional_offsets_give_the_synchronized_rig() {
 /// The issue's tolerance against the truth: with the offsets in the bundle adjustment, the
 /// offset scene's worst camera rotation error is within 0.2° of the synchronized scene's, and
 /// its worst focal error and median relative rotation error no larger than that scene's (on
-/// this scene 0.51° against 0.54°, 1.1% against 2.5%, 0.21° against 0.24°;
-/// with the interpolated detections before, 0.75°, 3.9%, 0.24°).
+/// this scene 0.70° against 0.54°, 2.24% against 2.27%, 0.22° against 0.26°; with the
+/// interpolated detections before, 0.75°, 3.9%, 0.24°).
 #[test]
 fn fractional_offsets_cost_nothing_against_the_truth() {
     let truth = calibration::read(&scenes().2.join("calibration.toml")).expect("true rig");

@@ -146,9 +146,9 @@ pub fn stage(
 ) -> Result<Refined> {
     let (opts, det, tau, thr0) = (cx.opts, cx.det, cx.opts.confidence, cx.first_threshold_px());
     let mut ropts = pass_options(opts);
-    // Issue 15 (`--sync subframe`): the cameras' continuous time offsets are estimated in
-    // every pass, each starting from the last one's (src/calibrate/sync.rs).
-    ropts.problem.time_offsets = super::sync::bundle_offsets(report);
+    // Issue 15 (`--sync subframe`): the cameras' continuous time offsets, estimated from the
+    // final pass on, each later pass starting from the last one's (src/calibrate/sync.rs).
+    let offsets = super::sync::bundle_offsets(report);
     if ropts.problem.intrinsics.focal == Freedom::Shared {
         share_focal(&mut rig0, cx.sizes());
     }
@@ -164,7 +164,6 @@ pub fn stage(
     // Second pass: the first rig's inlier sets were chosen on a rough geometry; choose them
     // again on the refined rig (subjects too), repair left/right label swaps against the
     // refined joints, and refine once more from it.
-    super::sync::carry(&mut ropts, &refined);
     steps.time("cross-view subject choice", |_| {
         subject.reselect(&refined.rig, det, tau)
     });
@@ -201,7 +200,7 @@ pub fn stage(
         )),
     }
     drop(detections);
-    super::sync::carry(&mut ropts, &refined);
+    ropts.problem.time_offsets = offsets;
     // Final pass: the robust loss and the shrinking outlier thresholds scaled to the noise
     // the second pass measured, on every detection of the subject (the rounds choose the
     // inliers again, so the gate of the rough robust triangulation no longer binds).

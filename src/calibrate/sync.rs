@@ -736,8 +736,13 @@ pub fn stage(
     )))
 }
 
-/// The bundle adjustment's time offsets in `subframe` mode, starting from the fractions the
-/// stage left ([`SyncReport`]); `None` in the other modes.
+/// The bundle adjustment's time offsets in `subframe` mode, starting at the fractions the
+/// stage left ([`SyncReport`]); `None` in the other modes. The refinement frees them from its
+/// final pass on: free (or merely applied) from the first pass, where the rough rig
+/// triangulates some joints far off and their velocities with them, they left the
+/// synchronized webcam scene's rig at a worst focal error of 10.7% (held at the epipolar
+/// fractions) or ran a focal length to 7934 px (free), where the first two passes without
+/// them give 2.3%.
 pub fn bundle_offsets(
     report: &super::pipeline::CalibrationReport,
 ) -> Option<crate::solve::TimeOffsetOptions> {

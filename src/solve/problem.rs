@@ -374,7 +374,11 @@ impl Problem {
         let (motion, time_columns, time_offsets) = match &options.time_offsets {
             Some(t) => (
                 Some(Motion::new(&meta, &positions, t.max_abs_frames)),
-                layout.add_time_offsets(),
+                if t.free {
+                    layout.add_time_offsets()
+                } else {
+                    Vec::new()
+                },
                 t.initial_frames.clone(),
             ),
             None => (None, Vec::new(), Vec::new()),

@@ -11,7 +11,11 @@
 //! `A`: the noise of `V` attenuates the estimated offsets, as in any errors-in-variables
 //! regression; on the synthetic webcam scene of `tests/sync_cli.rs` the offsets' errors fell
 //! from 0.055, 0.023, 0.020 frames with central differences to 0.013, 0.004, 0.007), else central differences over `f - 1, f, f + 1` (one-sided at the ends of a
-//! joint's track, zero for a joint seen in one frame). `V` and `A` are held within one Levenberg-Marquardt solve and computed again
+//! joint's track, zero for a joint seen in one frame). A point whose speed exceeds
+//! [`SPEED_OUTLIER_FACTOR`] times the upper quartile of the points' speeds is taken as next to
+//! a mis-triangulated one and given no motion (its acceleration alone where that exceeds the
+//! same multiple of its quartile) (its displacement would move its observations by
+//! metres). `V` and `A` are held within one Levenberg-Marquardt solve and computed again
 //! when the next solve's problem is set up (every outlier round and pass of
 //! [`crate::solve::refine()`]), so the points stay independent given the cameras and the
 //! Schur elimination keeps its blocks: `τ_c` is one more camera parameter, whose Jacobian
@@ -32,6 +36,11 @@ use serde::Serialize;
 /// The default [`TimeOffsetOptions::max_abs_frames`].
 pub const MAX_ABS_FRAMES: f64 = 1.0;
 
+/// A point moving faster than this many times the upper quartile of the points' speeds gets
+/// no motion (a walking person's limbs move up to about four times as fast as the body; the
+/// quartile, not the median, so that a person who mostly stands keeps the moving limbs).
+pub const SPEED_OUTLIER_FACTOR: f64 = 10.0;
+
 /// The full-Jacobian column of the time offset (after the 16 of
 /// [`super::parameterization`]'s camera order).
 pub(crate) const TIME_COLUMN: usize = 16;
@@ -46,6 +55,9 @@ pub struct TimeOffsetOptions {
     /// Largest offset the model accepts, frames (the cost is infinite beyond). Default
     /// [`MAX_ABS_FRAMES`].
     pub max_abs_frames: f64,
+    /// Whether the offsets are parameters; `false` holds them at `initial_frames` (the
+    /// joints are still observed at them). Default `true`.
+    pub free: bool,
 }
 
 impl TimeOffsetOptions {
@@ -54,6 +66,7 @@ impl TimeOffsetOptions {
         Self {
             initial_frames: vec![0.0; num_cameras],
             max_abs_frames: MAX_ABS_FRAMES,
+            free: true,
         }
     }
 
@@ -126,6 +139,22 @@ impl Motion {
                 (Some(b), None) => velocity[i] = x - b,
                 (None, Some(a)) => velocity[i] = a - x,
                 (None, None) => {}
+            }
+        }
+        // The same for the accelerations, whose five-frame fit includes the point itself.
+        let quartile = |v: &[Vector3<f64>]| {
+            let mut n: Vec<f64> = v.iter().map(|v| v.norm()).collect();
+            n.sort_by(f64::total_cmp);
+            n.get(3 * n.len() / 4).copied()
+        };
+        if let (Some(qv), Some(qa)) = (quartile(&velocity), quartile(&acceleration)) {
+            for (v, a) in velocity.iter_mut().zip(acceleration.iter_mut()) {
+                if !(v.norm() <= SPEED_OUTLIER_FACTOR * qv) {
+                    *v = Vector3::zeros();
+                    *a = Vector3::zeros();
+                } else if !(a.norm() <= SPEED_OUTLIER_FACTOR * qa) {
+                    *a = Vector3::zeros();
+                }
             }
         }
         Self {
@@ -300,6 +329,7 @@ mod tests {
             time_offsets: Some(TimeOffsetOptions {
                 initial_frames: vec![0.0, 0.1, -0.2, 0.05],
                 max_abs_frames: 1.0,
+                free: true,
             }),
             ..ProblemOptions::default()
         };
@@ -330,6 +360,28 @@ mod tests {
         let mut far = state.clone();
         far.time_offsets[2] = 1.5;
         assert_eq!(problem.cost(&far), f64::INFINITY);
+    }
+
+    /// A mis-triangulated point far off its neighbours gets no motion; the others keep theirs.
+    #[test]
+    fn a_point_far_off_its_track_gets_no_motion() {
+        let meta: Vec<(usize, usize)> = (0..6).flat_map(|f| (0..4).map(move |j| (f, j))).collect();
+        let mut pos: Vec<Vector3<f64>> = meta
+            .iter()
+            .map(|&(f, j)| Vector3::new(0.04 * f as f64, j as f64, 1.0))
+            .collect();
+        // Frame 3's joint 2 triangulated 40 m away.
+        let bad = meta.iter().position(|&m| m == (3, 2)).expect("point");
+        pos[bad].z += 40.0;
+        let m = Motion::new(&meta, &pos, 1.0);
+        let near = meta.iter().position(|&m| m == (2, 2)).expect("point");
+        assert_eq!(m.velocity[near], Vector3::zeros());
+        assert_eq!(m.acceleration[near], Vector3::zeros());
+        // The point itself keeps its velocity (its neighbours are fine), not its acceleration.
+        assert!((m.velocity[bad] - Vector3::new(0.04, 0.0, 0.0)).norm() < 1e-12);
+        assert_eq!(m.acceleration[bad], Vector3::zeros());
+        let fine = meta.iter().position(|&m| m == (2, 1)).expect("point");
+        assert!((m.velocity[fine] - Vector3::new(0.04, 0.0, 0.0)).norm() < 1e-12);
     }
 
     fn validate_refuses(o: TimeOffsetOptions, n: usize, needle: &str) {
