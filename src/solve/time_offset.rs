@@ -147,12 +147,13 @@ impl Motion {
             n.sort_by(f64::total_cmp);
             n.get(3 * n.len() / 4).copied()
         };
+        let too_fast = |n: f64, q: f64| n.is_nan() || n > SPEED_OUTLIER_FACTOR * q;
         if let (Some(qv), Some(qa)) = (quartile(&velocity), quartile(&acceleration)) {
             for (v, a) in velocity.iter_mut().zip(acceleration.iter_mut()) {
-                if !(v.norm() <= SPEED_OUTLIER_FACTOR * qv) {
+                if too_fast(v.norm(), qv) {
                     *v = Vector3::zeros();
                     *a = Vector3::zeros();
-                } else if !(a.norm() <= SPEED_OUTLIER_FACTOR * qa) {
+                } else if too_fast(a.norm(), qa) {
                     *a = Vector3::zeros();
                 }
             }
@@ -199,7 +200,7 @@ pub(crate) fn linearize(
     for r in 0..2 {
         lin.d_camera[2 * TIME_COLUMN + r] = d[r] * ds.x + d[2 + r] * ds.y + d[4 + r] * ds.z;
     }
-    debug_assert!(TIME_COLUMN < FULL_CAMERA_PARAMS);
+    const { assert!(TIME_COLUMN < FULL_CAMERA_PARAMS) };
     lin
 }
 
@@ -278,13 +279,10 @@ mod tests {
         let pos: Vec<Vector3<f64>> = (0..5).map(|f| path(f as f64)).collect();
         let motion = Motion::new(&meta, &pos, 1.0);
         // Frame 2 has all five frames (the quadratic's fit), frames 1 and 3 three.
-        for i in 1..4 {
+        for (i, p) in pos.iter().enumerate().take(4).skip(1) {
             for tau in [-0.8, 0.37] {
                 let (s, _) = motion.shift(i, tau);
-                assert!(
-                    (pos[i] + s - path(i as f64 + tau)).norm() < 1e-12,
-                    "{i} {tau}"
-                );
+                assert!((p + s - path(i as f64 + tau)).norm() < 1e-12, "{i} {tau}");
             }
         }
         let cam = camera();
@@ -333,6 +331,7 @@ mod tests {
             }),
             ..ProblemOptions::default()
         };
+        let blocks_again = blocks.clone();
         let (problem, state) = Problem::new(&start, blocks, &opts).expect("problem");
         assert_eq!(problem.time_column(0), None);
         assert!((1..4).all(|c| problem.time_column(c).is_some()));
@@ -356,6 +355,18 @@ mod tests {
             let g = problem.time_column(c).expect("column");
             assert!(red.gc[g].abs() > 1e-6 * analytic.amax(), "camera {c}");
         }
+        // Held offsets: no time columns, the same cost (the joints still seen at them).
+        let held = ProblemOptions {
+            time_offsets: opts
+                .time_offsets
+                .clone()
+                .map(|t| TimeOffsetOptions { free: false, ..t }),
+            ..opts.clone()
+        };
+        let (fixed, fixed_state) = Problem::new(&start, blocks_again, &held).expect("problem");
+        assert!((0..4).all(|c| fixed.time_column(c).is_none()));
+        assert_eq!(fixed.layout.num_reduced, n - 3);
+        assert_eq!(fixed.cost(&fixed_state), problem.cost(&state));
         // Beyond the model's domain the cost is infinite.
         let mut far = state.clone();
         far.time_offsets[2] = 1.5;
@@ -468,12 +479,14 @@ mod tests {
             cam.intrinsics.fx *= 1.02;
             cam.intrinsics.fy = cam.intrinsics.fx;
         }
-        let mut opts = RefineOptions::default();
-        opts.problem = ProblemOptions {
-            time_offsets: Some(TimeOffsetOptions::zeros(4)),
-            ..ProblemOptions::default()
+        let opts = RefineOptions {
+            problem: ProblemOptions {
+                time_offsets: Some(TimeOffsetOptions::zeros(4)),
+                ..ProblemOptions::default()
+            },
+            outlier_thresholds_px: vec![10.0, 5.0],
+            ..RefineOptions::default()
         };
-        opts.outlier_thresholds_px = vec![10.0, 5.0];
         let with = refine(&start, &det, &opts).expect("refined");
         for (g, t) in with.time_offsets.iter().zip(truth) {
             assert!(
