@@ -202,9 +202,10 @@ fn subframe_run() -> &'static (tempfile::TempDir, Value) {
     })
 }
 
-/// `--sync subframe` recovers each fractional offset within 0.1 frame (on this scene 0.406,
-/// -2.206, +4.731 against 0.4, -2.3, +4.7), and the rig comes closer to the truth than the
-/// whole-frame correction's (median relative rotation 0.24° against 0.37°).
+/// `--sync subframe` recovers each fractional offset within 0.1 frame, both the epipolar
+/// grid's estimate (on this scene 0.406, -2.206, +4.731 against 0.4, -2.3, +4.7) and the
+/// bundle adjustment's from it, which reports σ from its covariance in frames and ms; and the
+/// rig comes closer to the truth than the whole-frame correction's.
 #[test]
 fn fractional_offsets_are_recovered() {
     let (out, rep) = subframe_run();
@@ -212,7 +213,26 @@ fn fractional_offsets_are_recovered() {
     for (g, t) in got.iter().zip(OFFSETS) {
         assert!((g - t).abs() <= 0.1, "{got:?} against {OFFSETS:?}");
     }
-    assert_eq!(offsets(rep, "estimate_frames"), got);
+    let grid = offsets(rep, "estimate_frames");
+    for (g, t) in grid.iter().zip(OFFSETS) {
+        assert!((g - t).abs() <= 0.1, "{grid:?} against {OFFSETS:?}");
+    }
+    eprintln!("epipolar {grid:?}, bundle adjustment {got:?}");
+    for c in rep["sync"]["cameras"].as_array().expect("cameras") {
+        let ba = &c["bundle_adjustment"];
+        let (whole, tau) = (
+            c["integer_frames"].as_f64().expect("integer"),
+            ba["fraction_frames"].as_f64().expect("fraction"),
+        );
+        assert!(tau.abs() <= 1.0, "{c}");
+        let f = c["offset_frames"].as_f64().expect("frames");
+        assert!((f - (whole + tau)).abs() < 1e-12, "{c}");
+        assert!((c["offset_ms"].as_f64().expect("ms") - f * 1000.0 / 30.0).abs() < 1e-9);
+        let sigma = c["sigma_frames"].as_f64().expect("σ");
+        assert!(sigma > 0.0 && sigma < 0.1, "{c}");
+        assert_eq!(ba["sigma_frames"].as_f64(), Some(sigma));
+        assert!((c["sigma_ms"].as_f64().expect("σ ms") - sigma * 1000.0 / 30.0).abs() < 1e-9);
+    }
     let (sub, whole) = (
         relative_rotation(out.path()),
         relative_rotation(frames_run().0.path()),
@@ -223,12 +243,42 @@ fn fractional_offsets_are_recovered() {
 /// The issue's target: with the offsets estimated, the rotations within 0.2° of the
 /// synchronized scene's.
 #[test]
-#[ignore = "target of issue 15 not met: with --sync subframe (offsets within 0.1 frame) the rig is 0.87° (worst camera rotation, aligned by the centres) from the synchronized scene's; against the truth worst rotation 0.75° (synchronized 0.54°), median relative rotation 0.24° (0.26°), worst focal 3.9% (2.3%); the offsets are not in the bundle adjustment, the interpolated detections are used as measured"]
+#[ignore = "target of issue 15 not met: with --sync subframe (offsets in the bundle adjustment from its final pass, within 0.01 frame) the rig is 0.55° (worst camera rotation, aligned by the centres) from the synchronized scene's; against the truth worst rotation 0.70° (synchronized scene 0.54°), median relative rotation 0.22° (0.26°), worst focal 2.24% (2.27%): the two scenes' noise draws differ and each rig is 0.5-0.7° from the truth (fractional_offsets_cost_nothing_against_the_truth)"]
 fn fractional_offsets_give_the_synchronized_rig() {
     let (out, _) = subframe_run();
     let est = calibration::read(&out.path().join("calibration.toml")).expect("rig");
     let e = compare_rigs(&est, &synchronized_rig().1).expect("same size");
     assert!(e.rotation_deg.expect("cameras").max <= 0.2, "{e:?}");
+}
+
+/// The issue's tolerance against the truth: with the offsets in the bundle adjustment, the
+/// offset scene's worst camera rotation error is within 0.2° of the synchronized scene's, and
+/// its worst focal error and median relative rotation error no larger than that scene's (on
+/// this scene 0.70° against 0.54°, 2.24% against 2.27%, 0.22° against 0.26°; with the
+/// interpolated detections before, 0.75°, 3.9%, 0.24°).
+#[test]
+fn fractional_offsets_cost_nothing_against_the_truth() {
+    let truth = calibration::read(&scenes().2.join("calibration.toml")).expect("true rig");
+    let sync_truth = calibration::read(&scenes().1.join("calibration.toml")).expect("true rig");
+    let (out, _) = subframe_run();
+    let est = calibration::read(&out.path().join("calibration.toml")).expect("rig");
+    let sub = compare_rigs(&est, &truth).expect("same size");
+    let sync = compare_rigs(&synchronized_rig().1, &sync_truth).expect("same size");
+    let worst = |e: &gcpose::eval::RigErrors| e.rotation_deg.as_ref().expect("cameras").max;
+    let focal = |e: &gcpose::eval::RigErrors| e.focal_pct.as_ref().expect("cameras").max;
+    let rel = |e: &gcpose::eval::RigErrors| e.relative_rotation_deg.as_ref().expect("pairs").median;
+    eprintln!(
+        "against the truth: worst rotation {:.3}° (synchronized {:.3}°), worst focal {:.2}% ({:.2}%), median relative rotation {:.3}° ({:.3}°)",
+        worst(&sub),
+        worst(&sync),
+        focal(&sub),
+        focal(&sync),
+        rel(&sub),
+        rel(&sync)
+    );
+    assert!(worst(&sub) <= worst(&sync) + 0.2, "{sub:?}");
+    assert!(rel(&sub) <= rel(&sync), "{sub:?}");
+    assert!(focal(&sub) <= focal(&sync), "{sub:?}");
 }
 
 /// Detections of one camera whose single person's keypoint 0 follows `x = t²`, `y = 3 t + 1`
