@@ -52,6 +52,9 @@ pub struct TtrArgs {
     /// Adam's learning rate.
     #[arg(long, value_name = "LR", default_value_t = 1e-3)]
     lr: f64,
+    /// Learning-rate schedule: constant, or cosine (decays to 0 over the run).
+    #[arg(long, value_name = "SCHEDULE", default_value = "constant")]
+    lr_schedule: String,
     /// Scenes per step.
     #[arg(long, value_name = "K", default_value_t = 4)]
     scenes_per_step: usize,
@@ -151,6 +154,7 @@ fn ttr(a: &TtrArgs) -> Result<(), Failure> {
         scenes_per_step: a.scenes_per_step,
         eval_scenes: a.eval_scenes,
         camera_warmup_steps: a.camera_warmup,
+        lr_schedule: gcpose::learned::train::LrSchedule::from_name(&a.lr_schedule)?,
         ..TrainOptions::default()
     };
     options.validate()?;

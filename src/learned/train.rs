@@ -48,6 +48,56 @@ pub struct TrainOptions {
     /// from 6.2 to 0.7). Default 0 (older manifests lack it).
     #[serde(default)]
     pub camera_warmup_steps: usize,
+    /// How the learning rate changes over the run. Default constant (older manifests lack
+    /// it).
+    #[serde(default)]
+    pub lr_schedule: LrSchedule,
+}
+
+/// The learning rate over a run of `steps` steps.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LrSchedule {
+    /// [`TrainOptions::learning_rate`] throughout.
+    #[default]
+    Constant,
+    /// Cosine decay (Loshchilov & Hutter 2017, one cycle, no restart): step `s` of `S` runs
+    /// at `lr (1 + cos(π s / S)) / 2`, from `lr` down to near 0 at the last step. It depends
+    /// on `S`: a checkpoint resumes only into a run of the same length.
+    Cosine,
+}
+
+impl LrSchedule {
+    /// The command-line name (`constant`, `cosine`).
+    pub fn name(&self) -> &'static str {
+        match self {
+            LrSchedule::Constant => "constant",
+            LrSchedule::Cosine => "cosine",
+        }
+    }
+
+    /// The schedule of a command-line name; the error lists the valid names.
+    pub fn from_name(s: &str) -> Result<Self> {
+        [LrSchedule::Constant, LrSchedule::Cosine]
+            .into_iter()
+            .find(|v| v.name() == s)
+            .ok_or_else(|| {
+                Error::Invalid(format!(
+                    "unknown learning-rate schedule `{s}` (valid: constant, cosine)"
+                ))
+            })
+    }
+
+    /// The learning rate of step `step` (0-based) of `steps` from the base rate `lr`.
+    pub fn rate(&self, lr: f64, step: usize, steps: usize) -> f64 {
+        match self {
+            LrSchedule::Constant => lr,
+            LrSchedule::Cosine => {
+                let x = step as f64 / steps.max(1) as f64;
+                lr * 0.5 * (1.0 + (std::f64::consts::PI * x).cos())
+            }
+        }
+    }
 }
 
 impl Default for TrainOptions {
@@ -62,6 +112,7 @@ impl Default for TrainOptions {
             checkpoint_every: 100,
             eval_scenes: 32,
             camera_warmup_steps: 0,
+            lr_schedule: LrSchedule::Constant,
         }
     }
 }
@@ -106,21 +157,36 @@ pub struct StepReport {
     pub skipped: usize,
 }
 
-/// The held-out figures of a model.
+/// The held-out figures of a model. A figure the variant cannot give is `NaN` (JSON has no
+/// `NaN`: it is written `null` and read back as `NaN`): the camera figures of Direct-F and
+/// Direct-3D, the MPJPE of Direct-F.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct HeldOutMetrics {
     /// Scenes evaluated.
     pub scenes: usize,
     /// Mean training loss on them.
+    #[serde(deserialize_with = "nan_if_null")]
     pub loss: f64,
     /// Median over scenes of the worst camera rotation error, degrees (camera variants).
+    #[serde(deserialize_with = "nan_if_null")]
     pub median_worst_rotation_deg: f64,
-    /// Median over scenes of the worst relative focal error.
+    /// Median over scenes of the worst relative focal error (camera variants).
+    #[serde(deserialize_with = "nan_if_null")]
     pub median_worst_focal: f64,
-    /// Mean MPJPE of the TTR's own 3D joints, mm.
+    /// Mean MPJPE of the TTR's own 3D joints (triangulated on its cameras, or regressed by
+    /// Direct-3D), mm.
+    #[serde(deserialize_with = "nan_if_null")]
     pub mean_mpjpe_mm: f64,
-    /// Fraction of scenes with worst rotation <= 2 degrees and worst focal <= 5 %.
+    /// Fraction of scenes with worst rotation <= 2 degrees and worst focal <= 5 % (camera
+    /// variants).
+    #[serde(deserialize_with = "nan_if_null")]
     pub success_rate: f64,
+}
+
+/// An `f64` written by `serde_json`, which writes a non-finite number as `null`: `null`
+/// reads back as `NaN`.
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 /// The manifest written beside a weight file.
@@ -363,15 +429,23 @@ pub fn evaluate(
 ) -> Result<HeldOutMetrics> {
     let mut rot = Vec::new();
     let mut foc = Vec::new();
-    let (mut mpjpe, mut loss, mut ok) = (0.0, 0.0, 0usize);
+    let (mut mpjpe, mut loss, mut ok, mut measured) = (0.0, 0.0, 0usize, 0usize);
+    let cameras = model.config().variant.predicts_cameras();
     tch::set_num_threads(1);
     tch::no_grad(|| -> Result<()> {
         for i in 0..scenes as u64 {
             let (l, views, targets, out) = scene_loss(model, source, i, w)?;
             loss += f64::try_from(&l.total).unwrap_or(f64::NAN);
-            let e = ttr::camera_errors(&out, &views, &targets).unwrap_or_default();
-            mpjpe += e.mpjpe_mm;
-            if model.config().variant.predicts_cameras() {
+            let e = ttr::camera_errors(&out, &views, &targets).ok_or_else(|| {
+                Error::Invalid(format!(
+                    "held-out scene {i}: the TTR's output cannot be read"
+                ))
+            })?;
+            if e.mpjpe_mm.is_finite() {
+                mpjpe += e.mpjpe_mm;
+                measured += 1;
+            }
+            if cameras {
                 rot.push(e.worst_rotation_deg);
                 foc.push(e.worst_focal);
                 ok += (e.worst_rotation_deg <= 2.0 && e.worst_focal <= 0.05) as usize;
@@ -392,8 +466,14 @@ pub fn evaluate(
         loss: loss / n,
         median_worst_rotation_deg: median(&mut rot),
         median_worst_focal: median(&mut foc),
-        mean_mpjpe_mm: mpjpe / n,
-        success_rate: ok as f64 / n,
+        // Over the scenes with a joint seen twice (all of them but where the variant has no
+        // joints, Direct-F: NaN).
+        mean_mpjpe_mm: if measured > 0 {
+            mpjpe / measured as f64
+        } else {
+            f64::NAN
+        },
+        success_rate: if cameras { ok as f64 / n } else { f64::NAN },
     })
 }
 
@@ -427,7 +507,10 @@ pub fn train(
             steps: options.steps,
             ..state.options.clone()
         };
-        if same == *options && state.step <= options.steps {
+        // A cosine schedule depends on the run's length: only the same length resumes.
+        let length_ok =
+            options.lr_schedule == LrSchedule::Constant || state.options.steps == options.steps;
+        if same == *options && state.step <= options.steps && length_ok {
             let saved =
                 Tensor::read_safetensors(&ckpt).map_err(|e| Error::parse(&ckpt, e.to_string()))?;
             adam.restore(&saved, state.step as i64)?;
@@ -460,6 +543,9 @@ pub fn train(
         } else {
             options.loss
         };
+        adam.lr = options
+            .lr_schedule
+            .rate(options.learning_rate, step, options.steps);
         adam.zero_grad();
         let mut r = StepReport {
             step: step + 1,
@@ -591,7 +677,7 @@ pub fn held_out_scene_options() -> SceneOptions {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::learned::scenes::{Split, SyntheticScenes, motion_dir_for_tests};
+    use crate::learned::scenes::{Scene, Split, SyntheticScenes, motion_dir_for_tests};
 
     fn small() -> TrainOptions {
         TrainOptions {
@@ -820,8 +906,352 @@ mod tests {
         assert!(m.metrics.median_worst_focal < 0.05, "{:?}", m.metrics);
     }
 
+    #[test]
+    fn the_cosine_schedule_decays_and_resumes_only_into_its_own_length() {
+        let s = LrSchedule::Cosine;
+        assert_eq!(s.rate(1e-3, 0, 100), 1e-3);
+        assert!((s.rate(1e-3, 50, 100) - 5e-4).abs() < 1e-12);
+        let r: Vec<f64> = (0..100).map(|i| s.rate(1e-3, i, 100)).collect();
+        assert!(r.windows(2).all(|w| w[1] < w[0]) && r[99] > 0.0, "{r:?}");
+        assert_eq!(LrSchedule::Constant.rate(1e-3, 99, 100), 1e-3);
+        assert_eq!(LrSchedule::from_name("cosine").unwrap(), s);
+        let e = LrSchedule::from_name("step").unwrap_err().to_string();
+        assert!(e.contains("cosine") && e.contains("constant"), "{e}");
+        let Some(dir) = motion_dir_for_tests() else {
+            return;
+        };
+        let tr = SyntheticScenes::new(Split::Train, &dir, SceneOptions::default(), 5).unwrap();
+        let ho = SyntheticScenes::new(Split::HeldOut, &dir, SceneOptions::default(), 5).unwrap();
+        let tmp = tempfile::tempdir().unwrap();
+        let w = tmp.path().join("w.safetensors");
+        let cosine = TrainOptions {
+            steps: 3,
+            lr_schedule: LrSchedule::Cosine,
+            ..small()
+        };
+        let m3 = train(&cosine, &tr, &ho, &w, vec![], |_| {}).unwrap();
+        // The schedule changes the weights (against the constant rate, same seed).
+        let c = tmp.path().join("c.safetensors");
+        let constant = TrainOptions {
+            lr_schedule: LrSchedule::Constant,
+            ..cosine.clone()
+        };
+        let mc = train(&constant, &tr, &ho, &c, vec![], |_| {}).unwrap();
+        assert_ne!(weights_of(&w), weights_of(&c));
+        assert_ne!(m3.final_loss.to_bits(), 0);
+        assert_ne!(mc.options.lr_schedule, m3.options.lr_schedule);
+        // A longer cosine run would have run the first steps at other rates: refused.
+        let longer = TrainOptions {
+            steps: 6,
+            ..cosine.clone()
+        };
+        let e = train(&longer, &tr, &ho, &w, vec![], |_| {})
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("checkpoint"), "{e}");
+        // The manifest names the schedule and loads back.
+        assert_eq!(load(&w).unwrap().manifest.options.lr_schedule, s);
+    }
+
+    /// Issue 12's repro bugs: the Direct-F and Direct-3D variants (no cameras) get their
+    /// MPJPE (Direct-3D: of its regressed joints, recomputed here from the model; Direct-F
+    /// has no joints: NaN, not 0), and their manifests, whose camera figures are NaN and
+    /// written `null`, load back.
+    #[test]
+    fn direct_variants_report_their_mpjpe_and_their_manifests_load() {
+        let Some(dir) = motion_dir_for_tests() else {
+            return;
+        };
+        let tr = SyntheticScenes::new(Split::Train, &dir, SceneOptions::default(), 5).unwrap();
+        let ho = SyntheticScenes::new(Split::HeldOut, &dir, SceneOptions::default(), 5).unwrap();
+        let tmp = tempfile::tempdir().unwrap();
+        for variant in [ttr::Variant::Direct3d, ttr::Variant::DirectF] {
+            let opts = TrainOptions {
+                config: Config {
+                    variant,
+                    ..small().config
+                },
+                steps: 2,
+                checkpoint_every: 2,
+                ..small()
+            };
+            let out = tmp.path().join(format!("{}.safetensors", variant.name()));
+            let m = train(&opts, &tr, &ho, &out, vec![], |_| {}).unwrap();
+            let text = std::fs::read_to_string(manifest_path(&out)).unwrap();
+            assert!(
+                text.contains("\"median_worst_rotation_deg\": null"),
+                "{variant:?}: {text}"
+            );
+            let loaded = load(&out).unwrap_or_else(|e| panic!("{variant:?}: {e}"));
+            let g = loaded.manifest.metrics;
+            assert!(
+                g.median_worst_rotation_deg.is_nan()
+                    && g.median_worst_focal.is_nan()
+                    && g.success_rate.is_nan(),
+                "{variant:?}: {g:?}"
+            );
+            assert_eq!(g.loss, m.metrics.loss);
+            // The MPJPE by hand: the model's joints against the targets, joints seen twice.
+            let mut sum = 0.0;
+            for i in 0..opts.eval_scenes as u64 {
+                let sc = ho.scene(i).unwrap();
+                let v = Views::from_scene(&sc).unwrap();
+                let tg = Targets::from_scene(&sc).unwrap();
+                let o = tch::no_grad(|| loaded.model.forward(&v));
+                let Some(j) = o.joints else { continue };
+                let d = Vec::<f64>::try_from(
+                    (j - &tg.joints)
+                        .to_kind(tch::Kind::Double)
+                        .square()
+                        .sum_dim_intlist([-1i64].as_slice(), false, None)
+                        .sqrt(),
+                )
+                .unwrap();
+                let seen =
+                    Vec::<f64>::try_from(v.mask().to_kind(tch::Kind::Double).sum_dim_intlist(
+                        [0i64].as_slice(),
+                        false,
+                        None,
+                    ))
+                    .unwrap();
+                let (mut s, mut n) = (0.0, 0.0);
+                for (d, c) in d.iter().zip(&seen) {
+                    if *c >= 2.0 {
+                        s += d;
+                        n += 1.0;
+                    }
+                }
+                sum += 1000.0 * tg.baseline * s / n;
+            }
+            let want = sum / opts.eval_scenes as f64;
+            match variant {
+                ttr::Variant::Direct3d => {
+                    assert!(want > 0.0, "{want}");
+                    assert!(
+                        (g.mean_mpjpe_mm - want).abs() <= 1e-3 * want,
+                        "{g:?} vs {want} mm"
+                    );
+                }
+                _ => assert!(g.mean_mpjpe_mm.is_nan(), "{g:?}"),
+            }
+        }
+    }
+
+    /// A scene built as the repro's benchmark builds its Human3.6M scenes
+    /// (`examples/paper_repro/repro/bench.rs`: the held-out rig of `subject` without its
+    /// distortion, the whole clip resampled to 50 Hz, at most 500 frames, its mean moved
+    /// horizontally to where the optical axes meet, Gaussian σ = 3 px, 10 % outliers, 5 %
+    /// swaps, occlusion), then thinned as `Views::from_detections` thins it for the TTR (at
+    /// most 100 evenly spaced frames).
+    fn repro_scene(dir: &Path, subject: &str, clip: &str, seed: u64) -> Scene {
+        use crate::layout::Layout;
+        use crate::motion::{Bvh, CMU_UNIT_METRES, Motion, mapping, resample::resample_linear};
+        use crate::synth::noise::{BodyParts, NoiseOptions, detect_sequence};
+        use nalgebra::Vector3;
+        let mut rig = crate::rigs::h36m_rig(subject).unwrap();
+        for c in &mut rig.cameras {
+            c.distortion = crate::camera::Distortion::none();
+        }
+        let bvh = Bvh::read(&dir.join(format!("{clip}.bvh"))).unwrap();
+        let motion = Motion::from_bvh(&bvh, CMU_UNIT_METRES);
+        let layout = Layout::H36m17;
+        let kp = mapping::keypoints(&motion, layout).unwrap();
+        let source = (1.0 / bvh.frame_time).round();
+        let (frames, fps) = (500usize, 50.0);
+        let available = ((kp.len() - 1) as f64 * fps / source).floor() as usize;
+        let mut joints = resample_linear(&kp, source, fps, frames.min(available.max(1))).unwrap();
+        let n: usize = joints.iter().map(Vec::len).sum();
+        let centre = joints.iter().flatten().sum::<Vector3<f64>>() / n as f64;
+        let target = crate::rigs::spec::axes_convergence(&rig.cameras).unwrap();
+        let off = Vector3::new(target.x - centre.x, target.y - centre.y, 0.0);
+        for p in joints.iter_mut().flatten() {
+            *p += off;
+        }
+        let pairs: Vec<(usize, usize)> = layout
+            .left_right_pairs()
+            .iter()
+            .map(|p| (p[0], p[1]))
+            .collect();
+        let torso: Vec<usize> = ["LHip", "RHip", "LShoulder", "RShoulder"]
+            .iter()
+            .filter_map(|n| layout.index_of(n))
+            .collect();
+        let noise = NoiseOptions {
+            sigma_px: 3.0,
+            student_t_nu: None,
+            outlier_rate: 0.10,
+            swap_rate: 0.05,
+            occlusion: true,
+            ..NoiseOptions::default()
+        };
+        let parts = BodyParts {
+            left_right: &pairs,
+            torso: &torso,
+        };
+        let views = detect_sequence(&rig, &joints, &parts, &noise, seed).unwrap();
+        let step = joints.len().div_ceil(100);
+        Scene {
+            rig,
+            joints: joints.iter().step_by(step).cloned().collect(),
+            detections: views
+                .iter()
+                .step_by(step)
+                .map(|v| v.iter().map(|d| d.subject.clone()).collect())
+                .collect(),
+            fps: fps / step as f64,
+            layout,
+            provenance: crate::learned::scenes::Provenance {
+                index: seed,
+                rig: format!("h36m:{subject}"),
+                motion: clip.into(),
+                start_s: 0.0,
+                speed: 1.0,
+                yaw_deg: 0.0,
+            },
+        }
+    }
+
+    /// The first `frames` frames of a scene.
+    fn first_frames(sc: &Scene, frames: usize) -> Scene {
+        Scene {
+            joints: sc.joints.iter().take(frames).cloned().collect(),
+            detections: sc.detections.iter().take(frames).cloned().collect(),
+            ..sc.clone()
+        }
+    }
+
+    /// The errors of `model` on `sc`: the worst rotation in camera 0's gauge (the training
+    /// metric), the median and worst rotation after `compare_rigs`' alignment of the centres
+    /// (the repro's), the worst relative rotation over pairs, the worst focal error, the
+    /// median centre error (% of the rig's diameter).
+    fn probe_errors(model: &Ttr, sc: &Scene) -> [f64; 6] {
+        let v = Views::from_scene(sc).unwrap();
+        let tg = Targets::from_scene(sc).unwrap();
+        let out = tch::no_grad(|| model.forward(&v));
+        let e = ttr::camera_errors(&out, &v, &tg).unwrap();
+        let sizes: Vec<[f64; 2]> = sc.rig.cameras.iter().map(|c| c.image_size).collect();
+        let rig = ttr::predicted_rig(&out, &sizes, 1.0).unwrap();
+        let ce = crate::eval::rig::compare_rigs(&rig, &sc.rig).unwrap();
+        let rot = ce.rotation_deg.unwrap();
+        [
+            e.worst_rotation_deg,
+            rot.median,
+            rot.max,
+            ce.relative_rotation_deg.map_or(f64::NAN, |s| s.max),
+            e.worst_focal,
+            ce.centre_pct.map_or(f64::NAN, |s| s.median),
+        ]
+    }
+
+    /// Prints a set of scenes' errors both ways: medians over scenes (the held-out metric's
+    /// way) and the repro's (mean of the per-scene median rotation, worst of the worst).
+    fn probe_summary(name: &str, rows: &[[f64; 6]]) {
+        let col = |i: usize| rows.iter().map(|r| r[i]).collect::<Vec<f64>>();
+        let med = |mut v: Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        let mean = |v: Vec<f64>| v.iter().sum::<f64>() / v.len() as f64;
+        let max = |v: Vec<f64>| v.iter().copied().fold(f64::NAN, f64::max);
+        let ok = rows.iter().filter(|r| r[2] <= 2.0 && r[4] <= 0.05).count();
+        eprintln!(
+            "{name} ({} scenes): medians: worst rot cam0 {:.1} deg, aligned {:.1} (median \
+             {:.1}), pairs {:.1}, focal {:.1} %, centre {:.0} % | repro's aggregates: median \
+             rot {:.1}, worst rot {:.1}, worst focal {:.1} % | success {ok}",
+            rows.len(),
+            med(col(0)),
+            med(col(2)),
+            med(col(1)),
+            med(col(3)),
+            100.0 * med(col(4)),
+            med(col(5)),
+            mean(col(1)),
+            max(col(2)),
+            100.0 * max(col(4)),
+        );
+    }
+
+    /// Not a test: the measurement behind the gap between the shipped TTR's held-out metric
+    /// (median worst rotation over 20-frame cuts) and the repro's "TTR alone" row (8 scenes of
+    /// 100 frames read at 10 Hz; mean of the per-scene median rotation and worst of the worst
+    /// after `compare_rigs`' similarity alignment). Held-out settings (S9/S11 rigs, held-out
+    /// clips, seed 0) varying the frames and the rate, then the repro's own scenes rebuilt
+    /// (per scene, then all of them and their first 20 frames). `TTR_WEIGHTS` picks the
+    /// weights (default the shipped ones), `PROBE_SCENES` the held-out count (32). Run with
+    /// `-- --ignored --exact learned::train::tests::probe_benchmark_gap --nocapture`.
+    #[test]
+    #[ignore]
+    fn probe_benchmark_gap() {
+        let dir = motion_dir_for_tests().expect("the CMU clips");
+        let path = std::env::var("TTR_WEIGHTS").map_or_else(
+            |_| Path::new(env!("CARGO_MANIFEST_DIR")).join("weights/ttr.safetensors"),
+            PathBuf::from,
+        );
+        let n: u64 = std::env::var("PROBE_SCENES")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(32);
+        let t = load(&path).unwrap();
+        let settings: [(&str, usize, f64); 4] = [
+            (
+                "held-out, 20 frames at 10 or 120 Hz (the held-out metric)",
+                20,
+                0.0,
+            ),
+            ("held-out, 20 frames at 10 Hz", 20, 10.0),
+            ("held-out, 100 frames at 50 Hz", 100, 50.0),
+            (
+                "held-out, 100 frames at 10 Hz (the repro's rate)",
+                100,
+                10.0,
+            ),
+        ];
+        for (name, frames, fps) in settings {
+            let opts = SceneOptions {
+                frames,
+                fps: if fps > 0.0 {
+                    vec![fps]
+                } else {
+                    SceneOptions::default().fps
+                },
+                ..SceneOptions::default()
+            };
+            let ho = SyntheticScenes::new(Split::HeldOut, &dir, opts, 0).unwrap();
+            let rows: Vec<[f64; 6]> = (0..n)
+                .map(|i| probe_errors(&t.model, &ho.scene(i).unwrap()))
+                .collect();
+            probe_summary(name, &rows);
+        }
+        let mut all = Vec::new();
+        let mut short = Vec::new();
+        let mut seed = 12_000;
+        for s in ["S9", "S11"] {
+            for clip in ["01_01", "06_01", "131_03", "05_02"] {
+                seed += 1;
+                let sc = repro_scene(&dir, s, clip, seed);
+                let r = probe_errors(&t.model, &sc);
+                eprintln!(
+                    "repro {s}/{clip} ({} frames at {:.1} Hz): rot cam0 {:.1}, aligned median \
+                     {:.1} worst {:.1}, focal {:.1} %, centre {:.0} %",
+                    sc.joints.len(),
+                    sc.fps,
+                    r[0],
+                    r[1],
+                    r[2],
+                    100.0 * r[4],
+                    r[5]
+                );
+                all.push(r);
+                short.push(probe_errors(&t.model, &first_frames(&sc, 20)));
+            }
+        }
+        probe_summary("the repro's scenes", &all);
+        probe_summary("the repro's scenes, first 20 frames", &short);
+    }
+
     /// Trains the shipped weights (`weights/ttr.safetensors`) with the options of `gcpose
-    /// train ttr --out weights/ttr.safetensors --seed 0 --steps N --camera-warmup W --lr LR`
+    /// train ttr --out weights/ttr.safetensors --seed 0 --steps N --camera-warmup W --lr LR
+    /// --lr-schedule SCHEDULE` (`TTR_STEPS`, `TTR_WARMUP`, `TTR_LR`, `TTR_SCHEDULE`)
     /// (the same function on the same sources, so the same weights). Not a test: run with
     /// `-- --ignored --exact learned::train::tests::train_the_shipped_weights`, and the
     /// figures go to the manifest.
@@ -833,10 +1263,12 @@ mod tests {
         let steps = env("TTR_STEPS").expect("TTR_STEPS") as usize;
         let warmup = env("TTR_WARMUP").expect("TTR_WARMUP") as usize;
         let lr = env("TTR_LR").expect("TTR_LR");
+        let schedule = std::env::var("TTR_SCHEDULE").unwrap_or_else(|_| "constant".into());
         let options = TrainOptions {
             steps,
             camera_warmup_steps: warmup,
             learning_rate: lr,
+            lr_schedule: LrSchedule::from_name(&schedule).unwrap(),
             ..TrainOptions::default()
         };
         let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("weights/ttr.safetensors");
@@ -844,7 +1276,7 @@ mod tests {
         let ho = SyntheticScenes::new(Split::HeldOut, &dir, SceneOptions::default(), 0).unwrap();
         let command = format!(
             "gcpose train ttr --out weights/ttr.safetensors --seed 0 --steps {steps} \
-             --camera-warmup {warmup} --lr {lr}"
+             --camera-warmup {warmup} --lr {lr} --lr-schedule {schedule}"
         );
         let t0 = std::time::Instant::now();
         let m = train(

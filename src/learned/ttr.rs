@@ -896,8 +896,10 @@ pub fn loss(out: &Output, v: &Views, tg: &Targets, w: &LossWeights, seed: u64) -
     }
 }
 
-/// Camera errors of a prediction against the truth.
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+/// Camera errors of a prediction against the truth. A figure the variant cannot give is
+/// `NaN`: the camera errors of Direct-F and Direct-3D (no cameras), the MPJPE of Direct-F
+/// (no joints).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct CameraErrors {
     /// Worst rotation error over cameras 1.., degrees.
     pub worst_rotation_deg: f64,
@@ -905,8 +907,8 @@ pub struct CameraErrors {
     pub worst_focal: f64,
     /// Worst translation direction error over cameras 1.., degrees.
     pub worst_translation_deg: f64,
-    /// MPJPE of the triangulated joints seen by two or more cameras, mm (baseline units
-    /// times the true baseline).
+    /// MPJPE of the 3D joints (triangulated, or regressed by Direct-3D) seen by two or more
+    /// cameras, mm (baseline units times the true baseline).
     pub mpjpe_mm: f64,
 }
 
@@ -944,10 +946,17 @@ pub fn predicted_rig(out: &Output, sizes: &[[f64; 2]], baseline_m: f64) -> Optio
     Some(Rig::new(cams))
 }
 
-/// The camera errors and MPJPE of `out` on a scene with targets `tg`.
+/// The camera errors and MPJPE of `out` on a scene with targets `tg`, for every variant
+/// (what a variant does not predict is `NaN`; see [`CameraErrors`]). `None` only when a
+/// tensor cannot be read back.
 pub fn camera_errors(out: &Output, v: &Views, tg: &Targets) -> Option<CameraErrors> {
     let to = |x: &Tensor| Vec::<f64>::try_from(x.to_kind(Kind::Double).flatten(0, -1)).ok();
-    let mut e = CameraErrors::default();
+    let mut e = CameraErrors {
+        worst_rotation_deg: f64::NAN,
+        worst_focal: f64::NAN,
+        worst_translation_deg: f64::NAN,
+        mpjpe_mm: f64::NAN,
+    };
     if let Some(j) = &out.joints {
         let d = to(&(j - &tg.joints)
             .square()
@@ -961,15 +970,19 @@ pub fn camera_errors(out: &Output, v: &Views, tg: &Targets) -> Option<CameraErro
                 n += 1.0;
             }
         }
-        e.mpjpe_mm = 1000.0 * tg.baseline * s / n.max(1.0);
+        if n > 0.0 {
+            e.mpjpe_mm = 1000.0 * tg.baseline * s / n;
+        }
     }
-    let (k, r, t) = (
-        to(out.k.as_ref()?)?,
-        to(out.r.as_ref()?)?,
-        to(out.t.as_ref()?)?,
-    );
+    let (Some(k), Some(r), Some(t)) = (&out.k, &out.r, &out.t) else {
+        return Some(e);
+    };
+    let (k, r, t) = (to(k)?, to(r)?, to(t)?);
     let (kt, rt, tt) = (to(&tg.k)?, to(&tg.r)?, to(&tg.t)?);
     let c = v.cameras() as usize;
+    e.worst_rotation_deg = 0.0;
+    e.worst_focal = 0.0;
+    e.worst_translation_deg = 0.0;
     for i in 0..c {
         let f = (k[9 * i] + k[9 * i + 4]) / 2.0;
         let ft = (kt[9 * i] + kt[9 * i + 4]) / 2.0;

@@ -281,18 +281,13 @@ pub fn train_ttr(
     )
     .map_err(err)?;
     let train_s = start.elapsed().as_secs_f64();
-    // A variant without cameras gives no rig (and its manifest's camera medians are NaN,
-    // written as null, which `train::load` cannot read back): nothing to load.
-    let estimates = if variant.predicts_cameras() {
-        let trained = train::load(&out).map_err(err)?;
-        scenes
-            .iter()
-            .map(|s| ttr_alone(&trained.model, s))
-            .collect()
-    } else {
-        let why = format!("the TTR variant {} predicts no cameras", variant.name());
-        scenes.iter().map(|_| Err(why.clone())).collect()
-    };
+    // Loaded back from its files (a variant without cameras too: its manifest's camera
+    // figures are NaN, written null, read back as NaN); such a variant gives no rig.
+    let trained = train::load(&out).map_err(err)?;
+    let estimates = scenes
+        .iter()
+        .map(|s| ttr_alone(&trained.model, s))
+        .collect();
     Ok(TtrRun {
         held_out: manifest.metrics,
         train_s,

@@ -500,13 +500,9 @@ fn run_ablations(scenes: &[Scene], quick: bool, dir: &Path, tick: &dyn Fn(&str))
                 bench.map_or(Cell::Blank, |b| num(b.0)),
                 Cell::Blank,
                 bench.map_or(Cell::Blank, |b| num(b.1)),
-                // train::evaluate's MPJPE is 0 for a variant without cameras (its camera
-                // errors are None and default to zeros): no number rather than that.
-                if cams {
-                    num(h.mean_mpjpe_mm)
-                } else {
-                    Cell::Blank
-                },
+                // train::evaluate's MPJPE: of the triangulated joints, of Direct-3D's
+                // regressed joints; NaN (blank) for Direct-F, which has no joints.
+                num(h.mean_mpjpe_mm),
                 if cams {
                     num(h.median_worst_rotation_deg)
                 } else {
