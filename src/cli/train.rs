@@ -55,6 +55,10 @@ pub struct TtrArgs {
     /// Learning-rate schedule: constant, or cosine (decays to 0 over the run).
     #[arg(long, value_name = "SCHEDULE", default_value = "constant")]
     lr_schedule: String,
+    /// How far (m) a training scene's subject may stand from where a Human3.6M rig's
+    /// optical axes meet (default: 0.5, as on the other rigs).
+    #[arg(long, value_name = "M")]
+    h36m_reach: Option<f64>,
     /// Scenes per step.
     #[arg(long, value_name = "K", default_value_t = 4)]
     scenes_per_step: usize,
@@ -158,7 +162,11 @@ fn ttr(a: &TtrArgs) -> Result<(), Failure> {
         ..TrainOptions::default()
     };
     options.validate()?;
-    let train_src = SyntheticScenes::new(Split::Train, &dir, SceneOptions::default(), a.seed)?;
+    let train_opts = SceneOptions {
+        h36m_translation_m: a.h36m_reach,
+        ..SceneOptions::default()
+    };
+    let train_src = SyntheticScenes::new(Split::Train, &dir, train_opts, a.seed)?;
     let held_out = SyntheticScenes::new(Split::HeldOut, &dir, SceneOptions::default(), 0)?;
     for s in train_src.skipped() {
         eprintln!("note: clip skipped: {s}");

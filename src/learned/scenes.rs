@@ -30,7 +30,8 @@
 //!    uniform in [`SceneOptions::limb_scale`], one per anatomical segment so that left and right
 //!    agree; the body turns about the vertical through its mean pelvis by a uniform angle; the
 //!    mean pelvis goes horizontally to where the cameras' axes converge, plus a uniform
-//!    horizontal translation of up to [`SceneOptions::translation_m`].
+//!    horizontal translation of up to [`SceneOptions::translation_m`] (on a Human3.6M rig
+//!    [`SceneOptions::h36m_translation_m`] where it is set).
 //! 4. *Detections.* [`detect_sequence`] with [`SceneOptions::noise`] (default: the σ =
 //!    3 px, 10 % outliers, 5 % swaps, over the other defaults of [`NoiseOptions`]).
 //!
@@ -90,6 +91,11 @@ pub struct SceneOptions {
     pub limb_scale: (f64, f64),
     /// Largest horizontal translation of the subject from the rig's centre, m. Default 0.5.
     pub translation_m: f64,
+    /// The same on a Human3.6M rig (from where its optical axes meet), where the subject
+    /// walks about a room that the cameras see whole; `None`: [`SceneOptions::translation_m`].
+    /// Default `None`. The repro's benchmark moves only the whole clip's mean there, so a
+    /// walking subject is up to 2.2 m off it (`probe_benchmark_gap` in `learned::train`).
+    pub h36m_translation_m: Option<f64>,
     /// Detector model. Default σ = 3 px, 10 % outliers, 5 % swaps.
     #[serde(serialize_with = "serialize_noise")]
     pub noise: NoiseOptions,
@@ -131,6 +137,7 @@ impl Default for SceneOptions {
             speed: (0.8, 1.25),
             limb_scale: (0.9, 1.1),
             translation_m: 0.5,
+            h36m_translation_m: None,
             noise: NoiseOptions {
                 sigma_px: 3.0,
                 outlier_rate: 0.1,
@@ -178,6 +185,11 @@ impl SceneOptions {
                 "translation_m = {} must be >= 0",
                 self.translation_m
             ));
+        }
+        if let Some(t) = self.h36m_translation_m
+            && !(t.is_finite() && t >= 0.0)
+        {
+            return bad(format!("h36m_translation_m = {t} must be >= 0"));
         }
         self.noise.validate()
     }
@@ -608,7 +620,11 @@ impl SceneSource for SyntheticScenes {
             (name, rig, Vector3::zeros())
         };
         let a = rng.random_range(0.0..2.0 * PI);
-        let r = o.translation_m * rng.random::<f64>().sqrt();
+        let reach = match o.h36m_translation_m {
+            Some(t) if use_h36m => t,
+            _ => o.translation_m,
+        };
+        let r = reach * rng.random::<f64>().sqrt();
         let shift = Vector3::new(target.x + r * a.cos(), target.y + r * a.sin(), 0.0);
         for f in joints.iter_mut() {
             for x in f.iter_mut() {
@@ -806,5 +822,59 @@ mod tests {
             ..SceneOptions::default()
         };
         assert!(o.validate().unwrap_err().to_string().contains("speed"));
+        let o = SceneOptions {
+            h36m_translation_m: Some(-1.0),
+            ..SceneOptions::default()
+        };
+        let e = o.validate().unwrap_err().to_string();
+        assert!(e.contains("h36m_translation_m"), "{e}");
+    }
+
+    /// `h36m_translation_m` sets how far the subject's mean pelvis lies from where a
+    /// Human3.6M rig's axes meet, and changes nothing else: at 0 it is there, at the default
+    /// (`None`, i.e. `translation_m`) within 0.5 m and the scenes are those of `Some(0.5)`,
+    /// at 3 m some held-out scene has it beyond 1 m.
+    #[test]
+    fn the_h36m_reach_moves_only_the_subject() {
+        let Some(dir) = motion_dir_for_tests() else {
+            return;
+        };
+        let with = |t: Option<f64>| {
+            let o = SceneOptions {
+                h36m_translation_m: t,
+                ..SceneOptions::default()
+            };
+            SyntheticScenes::new(Split::HeldOut, &dir, o, 4).unwrap()
+        };
+        let (none, half, zero, far) = (
+            with(None),
+            with(Some(0.5)),
+            with(Some(0.0)),
+            with(Some(3.0)),
+        );
+        let offset = |src: &SyntheticScenes, sc: &Scene| {
+            let n = sc.joints.len() as f64;
+            let m = sc
+                .joints
+                .iter()
+                .map(|f| src.pelvis(f))
+                .sum::<Vector3<f64>>()
+                / n;
+            let t = axes_convergence(&sc.rig.cameras).unwrap();
+            (m - t).xy().norm()
+        };
+        let mut beyond = 0;
+        for i in 0..12 {
+            let a = none.scene(i).unwrap();
+            assert_eq!(a, half.scene(i).unwrap());
+            assert!(offset(&none, &a) <= 0.5 + 1e-9);
+            let z = zero.scene(i).unwrap();
+            assert!(offset(&zero, &z) < 1e-9, "{}", offset(&zero, &z));
+            assert_eq!(z.rig, a.rig);
+            let f = far.scene(i).unwrap();
+            assert!(offset(&far, &f) <= 3.0 + 1e-9);
+            beyond += (offset(&far, &f) > 1.0) as usize;
+        }
+        assert!(beyond > 0);
     }
 }

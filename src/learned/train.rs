@@ -1043,7 +1043,8 @@ mod tests {
     /// horizontally to where the optical axes meet, Gaussian σ = 3 px, 10 % outliers, 5 %
     /// swaps, occlusion), then thinned as `Views::from_detections` thins it for the TTR (at
     /// most 100 evenly spaced frames).
-    fn repro_scene(dir: &Path, subject: &str, clip: &str, seed: u64) -> Scene {
+    /// `yaw_deg` turns the motion about the vertical through that point (0: as the repro).
+    fn repro_scene(dir: &Path, subject: &str, clip: &str, seed: u64, yaw_deg: f64) -> Scene {
         use crate::layout::Layout;
         use crate::motion::{Bvh, CMU_UNIT_METRES, Motion, mapping, resample::resample_linear};
         use crate::synth::noise::{BodyParts, NoiseOptions, detect_sequence};
@@ -1064,8 +1065,10 @@ mod tests {
         let centre = joints.iter().flatten().sum::<Vector3<f64>>() / n as f64;
         let target = crate::rigs::spec::axes_convergence(&rig.cameras).unwrap();
         let off = Vector3::new(target.x - centre.x, target.y - centre.y, 0.0);
+        let turn = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), yaw_deg.to_radians());
+        let axis = Vector3::new(target.x, target.y, 0.0);
         for p in joints.iter_mut().flatten() {
-            *p += off;
+            *p = axis + turn * (*p + off - axis);
         }
         let pairs: Vec<(usize, usize)> = layout
             .left_right_pairs()
@@ -1192,21 +1195,35 @@ mod tests {
             .and_then(|v| v.parse().ok())
             .unwrap_or(32);
         let t = load(&path).unwrap();
-        let settings: [(&str, usize, f64); 4] = [
+        let settings: [(&str, usize, f64, f64); 6] = [
             (
                 "held-out, 20 frames at 10 or 120 Hz (the held-out metric)",
                 20,
                 0.0,
+                0.5,
             ),
-            ("held-out, 20 frames at 10 Hz", 20, 10.0),
-            ("held-out, 100 frames at 50 Hz", 100, 50.0),
+            ("held-out, 20 frames at 10 Hz", 20, 10.0, 0.5),
+            ("held-out, 100 frames at 50 Hz", 100, 50.0, 0.5),
             (
                 "held-out, 100 frames at 10 Hz (the repro's rate)",
                 100,
                 10.0,
+                0.5,
+            ),
+            (
+                "held-out, subject up to 1.5 m off the rig's centre",
+                20,
+                0.0,
+                1.5,
+            ),
+            (
+                "held-out, subject up to 2.5 m off the rig's centre",
+                20,
+                0.0,
+                2.5,
             ),
         ];
-        for (name, frames, fps) in settings {
+        for (name, frames, fps, reach) in settings {
             let opts = SceneOptions {
                 frames,
                 fps: if fps > 0.0 {
@@ -1214,6 +1231,7 @@ mod tests {
                 } else {
                     SceneOptions::default().fps
                 },
+                h36m_translation_m: Some(reach),
                 ..SceneOptions::default()
             };
             let ho = SyntheticScenes::new(Split::HeldOut, &dir, opts, 0).unwrap();
@@ -1224,11 +1242,23 @@ mod tests {
         }
         let mut all = Vec::new();
         let mut short = Vec::new();
+        let mut dropped = Vec::new();
         let mut seed = 12_000;
         for s in ["S9", "S11"] {
             for clip in ["01_01", "06_01", "131_03", "05_02"] {
                 seed += 1;
-                let sc = repro_scene(&dir, s, clip, seed);
+                let sc = repro_scene(&dir, s, clip, seed, 0.0);
+                let turned: Vec<String> = [90.0, 180.0, 270.0]
+                    .iter()
+                    .map(|y| {
+                        let q = probe_errors(&t.model, &repro_scene(&dir, s, clip, seed, *y));
+                        format!("{y:.0} deg: {:.1}", q[2])
+                    })
+                    .collect();
+                eprintln!(
+                    "  turned about the vertical, aligned worst {}",
+                    turned.join(", ")
+                );
                 let r = probe_errors(&t.model, &sc);
                 eprintln!(
                     "repro {s}/{clip} ({} frames at {:.1} Hz): rot cam0 {:.1}, aligned median \
@@ -1241,17 +1271,46 @@ mod tests {
                     100.0 * r[4],
                     r[5]
                 );
+                // Frame 0 of a cgspeed (MB) clip is the converter's T-pose, which
+                // `SyntheticScenes` drops and the repro's `clip_joints` keeps.
+                let rest = Scene {
+                    joints: sc.joints[1..].to_vec(),
+                    detections: sc.detections[1..].to_vec(),
+                    ..sc.clone()
+                };
+                let mean = rest.joints.iter().flatten().sum::<nalgebra::Vector3<f64>>()
+                    / (rest.joints.len() * rest.joints[0].len()) as f64;
+                let f0 =
+                    sc.joints[0].iter().sum::<nalgebra::Vector3<f64>>() / sc.joints[0].len() as f64;
+                let seen0 = sc.detections[0]
+                    .iter()
+                    .map(|d| d.keypoints.iter().filter(|k| k.is_some()).count())
+                    .sum::<usize>();
+                let q = probe_errors(&t.model, &rest);
+                eprintln!(
+                    "  frame 0 {:.2} m from the others' mean ({seen0} keypoints seen); \
+                     without it: rot cam0 {:.1}, aligned median {:.1} worst {:.1}, focal \
+                     {:.1} %",
+                    (f0 - mean).norm(),
+                    q[0],
+                    q[1],
+                    q[2],
+                    100.0 * q[4]
+                );
                 all.push(r);
+                dropped.push(q);
                 short.push(probe_errors(&t.model, &first_frames(&sc, 20)));
             }
         }
         probe_summary("the repro's scenes", &all);
         probe_summary("the repro's scenes, first 20 frames", &short);
+        probe_summary("the repro's scenes without frame 0", &dropped);
     }
 
     /// Trains the shipped weights (`weights/ttr.safetensors`) with the options of `gcpose
     /// train ttr --out weights/ttr.safetensors --seed 0 --steps N --camera-warmup W --lr LR
-    /// --lr-schedule SCHEDULE` (`TTR_STEPS`, `TTR_WARMUP`, `TTR_LR`, `TTR_SCHEDULE`)
+    /// --lr-schedule SCHEDULE [--h36m-reach M]` (`TTR_STEPS`, `TTR_WARMUP`, `TTR_LR`,
+    /// `TTR_SCHEDULE`, `TTR_H36M_REACH`)
     /// (the same function on the same sources, so the same weights). Not a test: run with
     /// `-- --ignored --exact learned::train::tests::train_the_shipped_weights`, and the
     /// figures go to the manifest.
@@ -1272,11 +1331,19 @@ mod tests {
             ..TrainOptions::default()
         };
         let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("weights/ttr.safetensors");
-        let tr = SyntheticScenes::new(Split::Train, &dir, SceneOptions::default(), 0).unwrap();
+        // The training scenes' reach of the subject on a Human3.6M rig (the held-out set
+        // keeps the default).
+        let reach = env("TTR_H36M_REACH");
+        let train_opts = SceneOptions {
+            h36m_translation_m: reach,
+            ..SceneOptions::default()
+        };
+        let tr = SyntheticScenes::new(Split::Train, &dir, train_opts, 0).unwrap();
         let ho = SyntheticScenes::new(Split::HeldOut, &dir, SceneOptions::default(), 0).unwrap();
         let command = format!(
             "gcpose train ttr --out weights/ttr.safetensors --seed 0 --steps {steps} \
-             --camera-warmup {warmup} --lr {lr} --lr-schedule {schedule}"
+             --camera-warmup {warmup} --lr {lr} --lr-schedule {schedule}{}",
+            reach.map_or(String::new(), |r| format!(" --h36m-reach {r}"))
         );
         let t0 = std::time::Instant::now();
         let m = train(
