@@ -52,6 +52,13 @@ pub struct TtrArgs {
     /// Adam's learning rate.
     #[arg(long, value_name = "LR", default_value_t = 1e-3)]
     lr: f64,
+    /// Learning-rate schedule: constant, or cosine (decays to 0 over the run).
+    #[arg(long, value_name = "SCHEDULE", default_value = "constant")]
+    lr_schedule: String,
+    /// How far (m) a training scene's subject may stand from where a Human3.6M rig's
+    /// optical axes meet (default: 0.5, as on the other rigs).
+    #[arg(long, value_name = "M")]
+    h36m_reach: Option<f64>,
     /// Scenes per step.
     #[arg(long, value_name = "K", default_value_t = 4)]
     scenes_per_step: usize,
@@ -151,10 +158,15 @@ fn ttr(a: &TtrArgs) -> Result<(), Failure> {
         scenes_per_step: a.scenes_per_step,
         eval_scenes: a.eval_scenes,
         camera_warmup_steps: a.camera_warmup,
+        lr_schedule: gcpose::learned::train::LrSchedule::from_name(&a.lr_schedule)?,
         ..TrainOptions::default()
     };
     options.validate()?;
-    let train_src = SyntheticScenes::new(Split::Train, &dir, SceneOptions::default(), a.seed)?;
+    let train_opts = SceneOptions {
+        h36m_translation_m: a.h36m_reach,
+        ..SceneOptions::default()
+    };
+    let train_src = SyntheticScenes::new(Split::Train, &dir, train_opts, a.seed)?;
     let held_out = SyntheticScenes::new(Split::HeldOut, &dir, SceneOptions::default(), 0)?;
     for s in train_src.skipped() {
         eprintln!("note: clip skipped: {s}");
