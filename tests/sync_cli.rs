@@ -358,3 +358,122 @@ fn offsets_are_applied_by_reindexing_and_spline_interpolation() {
         );
     }
 }
+
+/// `--sync-search exhaustive` on the offset scene, shared.
+fn exhaustive_run() -> &'static (tempfile::TempDir, Value) {
+    static R: OnceLock<(tempfile::TempDir, Value)> = OnceLock::new();
+    R.get_or_init(|| {
+        let out = tempfile::tempdir().expect("temp dir");
+        let o = calibrate(
+            &scenes().2,
+            out.path(),
+            &["--sync", "frames", "--sync-search", "exhaustive"],
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+        let rep = report(out.path());
+        (out, rep)
+    })
+}
+
+/// The per-camera figures of `report.json` `sync` that the search decides.
+fn decided(rep: &Value) -> Vec<(f64, f64, f64, Option<f64>, f64)> {
+    rep["sync"]["cameras"]
+        .as_array()
+        .expect("sync cameras")
+        .iter()
+        .map(|c| {
+            (
+                c["offset_frames"].as_f64().expect("offset"),
+                c["integer_frames"].as_f64().expect("integer"),
+                c["estimate_frames"].as_f64().expect("estimate"),
+                c["sigma_frames"].as_f64(),
+                c["cost_at_zero_px2"].as_f64().expect("cost at 0"),
+            )
+        })
+        .collect()
+}
+
+/// The default local search finds the offset scene's offsets (0, -2, +5 after cam_01) exactly
+/// as the exhaustive one does, with the same estimates, σ and rig, byte for byte.
+#[test]
+fn local_search_finds_the_exhaustive_offsets_on_the_offset_scene() {
+    let (local_out, local) = frames_run();
+    let (full_out, full) = exhaustive_run();
+    assert_eq!(local["sync"]["search"], "local");
+    assert_eq!(full["sync"]["search"], "exhaustive");
+    assert_eq!(decided(local), decided(full), "{}\n{}", local["sync"], full["sync"]);
+    for c in full["sync"]["cameras"].as_array().expect("cameras") {
+        assert_eq!(c["offsets_scored"], 31, "{c}");
+    }
+    let toml = |d: &Path| std::fs::read(d.join("calibration.toml")).expect("calibration.toml");
+    assert!(toml(local_out.path()) == toml(full_out.path()));
+}
+
+/// On the synchronized Pose2Sim demo the local search stops after offsets 0 and ±1 for every
+/// camera (3 fits of F, not 31) and gives the exhaustive search's offsets, estimates, σ and
+/// calibration.toml byte for byte.
+#[test]
+fn local_search_stops_early_on_the_demo_with_the_exhaustive_answer() {
+    let run = |extra: &[&str]| {
+        let out = tempfile::tempdir().expect("temp dir");
+        let keypoints = common::demo_keypoints();
+        let mut args = vec![
+            "calibrate",
+            "--keypoints",
+            keypoints.to_str().expect("utf-8"),
+            "--layout",
+            "body25b",
+            "--image-size",
+            "1088x1920",
+            "--out",
+            out.path().to_str().expect("utf-8"),
+            "--quiet",
+        ];
+        args.extend(extra);
+        let o = gcpose(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let rep = report(out.path());
+        (out, rep)
+    };
+    let (local_out, local) = run(&[]);
+    let (full_out, full) = run(&["--sync-search", "exhaustive"]);
+    assert_eq!(decided(&local), decided(&full), "{}\n{}", local["sync"], full["sync"]);
+    for (l, f) in local["sync"]["cameras"]
+        .as_array()
+        .expect("cameras")
+        .iter()
+        .zip(full["sync"]["cameras"].as_array().expect("cameras"))
+    {
+        assert_eq!(l["offsets_scored"], 3, "{l}");
+        assert_eq!(f["offsets_scored"], 31, "{f}");
+    }
+    let toml = |d: &Path| std::fs::read(d.join("calibration.toml")).expect("calibration.toml");
+    assert!(toml(local_out.path()) == toml(full_out.path()));
+}
+
+/// The stopping rule: a sharp minimum at 0 at the noise floor stops; a minimum nearer ±1, a
+/// cost that rises too little for the correspondences to tell, one far above the floor its
+/// parabola reaches, a flat or downward cost, and non-finite costs do not.
+#[test]
+fn the_local_stopping_rule() {
+    use gcpose::calibrate::sync::settled_at_zero;
+    // Floor 10, curvature 2, vertex at 0: χ² rise 100 · 2 / 10 = 20 either way.
+    assert!(settled_at_zero(12.0, 10.0, 12.0, 100));
+    // Vertex at +0.3 (floor 10, curvature 2): C(0) = 10.18, still within 1.25 of the floor.
+    let c = |x: f64| 10.0 + 2.0 * (x - 0.3) * (x - 0.3);
+    assert!(settled_at_zero(c(-1.0), c(0.0), c(1.0), 200));
+    // Vertex at +0.6: +1 is nearer.
+    let c = |x: f64| 10.0 + 2.0 * (x - 0.6) * (x - 0.6);
+    assert!(!settled_at_zero(c(-1.0), c(0.0), c(1.0), 1000));
+    // A rise of χ² 2 (100 · 0.2 / 10): too little to call ±1 worse.
+    assert!(!settled_at_zero(10.2, 10.0, 10.2, 100));
+    // A steep valley whose vertex value is far below C(0): vertex at 0.45, curvature 40,
+    // floor 2.35 against C(0) = 10.45.
+    let c = |x: f64| 2.35 + 40.0 * (x - 0.45) * (x - 0.45);
+    assert!(!settled_at_zero(c(-1.0), c(0.0), c(1.0), 1000));
+    // Flat and downward.
+    assert!(!settled_at_zero(10.0, 10.0, 10.0, 1000));
+    assert!(!settled_at_zero(9.0, 10.0, 9.0, 1000));
+    assert!(!settled_at_zero(f64::NAN, 10.0, 12.0, 100));
+    assert!(!settled_at_zero(12.0, 0.0, 12.0, 100));
+}

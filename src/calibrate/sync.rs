@@ -17,6 +17,11 @@
 //! least cost over the integers `|o| <= N` (`--max-offset`), and, in `subframe` mode, the
 //! vertex of a parabola fitted to `C` on a 0.1-frame grid around it.
 //!
+//! The integers are not all scored by default ([`SyncSearch::Local`]): `C(-1)`, `C(0)` and
+//! `C(+1)` come first, and the search stops there when offset 0 is at the pairwise noise
+//! floor and a frame either way is clearly worse ([`settled_at_zero`]); the other `2 N - 2`
+//! candidates are scored only where it is not. `--sync-search exhaustive` scores them all.
+//!
 //! Its σ comes from the cost's curvature: with `n` correspondences and the cost at the
 //! minimum `C*` as the variance of one correspondence, the χ² `n C(o) / C*` rises by one at
 //! `σ = sqrt(C* / (n a))`, `a` the parabola's quadratic coefficient. The keypoints of one frame
@@ -52,6 +57,73 @@ pub enum SyncMode {
     /// A continuous offset per camera: the whole frames applied by re-indexing, the fraction
     /// estimated in the bundle adjustment (module documentation).
     Subframe,
+}
+
+/// How the integer offsets `|o| <= N` are searched.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SyncSearch {
+    /// `C(-1)`, `C(0)`, `C(+1)` first; the other integers only where [`settled_at_zero`]
+    /// does not hold. The default: the same offsets as [`SyncSearch::Exhaustive`] on the
+    /// webcam offset scene and the Pose2Sim demo (`tests/sync_cli.rs`), 3 fits of `F` per
+    /// camera instead of `2 N + 1` on synchronized streams.
+    #[default]
+    Local,
+    /// Every integer `|o| <= N` is scored.
+    Exhaustive,
+}
+
+impl std::str::FromStr for SyncSearch {
+    type Err = String;
+
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "local" => Ok(Self::Local),
+            "exhaustive" => Ok(Self::Exhaustive),
+            _ => Err(format!(
+                "unknown sync search `{s}` (expected local or exhaustive)"
+            )),
+        }
+    }
+}
+
+/// The χ² of the cost (`n C(o) / C(0)`, module documentation) must rise by at least this much
+/// from offset 0 to each of ±1 for [`settled_at_zero`]: offset 0 is then better than either
+/// neighbour by three of the cost's σ. On the Pose2Sim demo (a slow motion at 60 Hz, where
+/// `C(±1)` is only about 5% above `C(0)`) the rise is about 40.
+pub const LOCAL_CHI2_RISE: f64 = 9.0;
+
+/// Whether the integer search may stop after `C(-1)`, `C(0)`, `C(+1)` with the answer 0 (the
+/// rule of [`SyncSearch::Local`]); `n` is the number of correspondences at 0. It holds when
+/// the parabola through the three costs is curved upwards, its vertex `v` lies within half a
+/// frame of 0 (so 0 is the nearest integer to the minimum), the χ² `n C / C(0)` rises by at
+/// least [`LOCAL_CHI2_RISE`] to each of ±1 (a frame either way is clearly worse), and `C(0)`
+/// is within [`OFFSET_COST_RATIO`] of the parabola's value at `v`, taken as the pairwise
+/// noise floor.
+///
+/// Its assumption: no offset scores below that noise floor (the cost of a perfectly
+/// synchronized pair with the detector's noise). Then no offset beats 0 by
+/// [`OFFSET_COST_RATIO`], and the exhaustive search would answer 0 too. It fails only where
+/// the cost has a second, deeper valley further out while 0 is a sharp local minimum at what
+/// looks like the noise floor; `--sync-search exhaustive` is the check.
+pub fn settled_at_zero(minus: f64, zero: f64, plus: f64, n: usize) -> bool {
+    if ![minus, zero, plus].iter().all(|c| c.is_finite()) || zero <= 0.0 || n == 0 {
+        return false;
+    }
+    // The parabola c0 + c1 x + c2 x² through (-1, minus), (0, zero), (+1, plus).
+    let c2 = 0.5 * (minus + plus) - zero;
+    if c2 <= 0.0 {
+        return false;
+    }
+    let c1 = 0.5 * (plus - minus);
+    let v = -c1 / (2.0 * c2);
+    let floor = zero - c2 * v * v;
+    let rise = |c: f64| n as f64 * (c - zero) / zero;
+    v.abs() <= 0.5
+        && rise(minus) >= LOCAL_CHI2_RISE
+        && rise(plus) >= LOCAL_CHI2_RISE
+        && floor > 0.0
+        && zero <= OFFSET_COST_RATIO * floor
 }
 
 impl std::str::FromStr for SyncMode {
@@ -105,6 +177,8 @@ pub struct SyncOptions {
     pub max_offset_frames: usize,
     /// Frame rate, Hz, to state the offsets in ms. Default 60 (the CLI's `--fps`).
     pub frame_rate_hz: f64,
+    /// How the integers are searched. Default [`SyncSearch::Local`].
+    pub search: SyncSearch,
 }
 
 impl Default for SyncOptions {
@@ -113,6 +187,7 @@ impl Default for SyncOptions {
             mode: SyncMode::Frames,
             max_offset_frames: DEFAULT_MAX_OFFSET,
             frame_rate_hz: 60.0,
+            search: SyncSearch::Local,
         }
     }
 }
@@ -162,6 +237,10 @@ pub struct CameraOffset {
     pub correspondences: usize,
     /// The whole frames applied by re-indexing the detections.
     pub integer_frames: f64,
+    /// How many integer offsets were scored (a fit of `F` each): 3 where the local search
+    /// stopped at 0 ([`settled_at_zero`]), `2 N + 1` otherwise. With the local search,
+    /// `cost_at_best_px2` is the least of those scored.
+    pub offsets_scored: usize,
     /// In `subframe` mode, the bundle adjustment's estimate ([`settle`]); `offset_frames`,
     /// `sigma_frames` and their ms are then its figures, `estimate_frames` the epipolar one.
     pub bundle_adjustment: Option<BundleOffset>,
@@ -188,6 +267,8 @@ pub struct SyncReport {
     pub mode: SyncMode,
     /// Largest offset searched, frames.
     pub max_offset_frames: usize,
+    /// `local` or `exhaustive` ([`SyncSearch`]).
+    pub search: SyncSearch,
     /// The frame rate of the ms figures, Hz.
     pub frame_rate_hz: f64,
     /// The reference camera (offset 0).
@@ -343,10 +424,26 @@ fn estimate(
 ) -> Option<(CameraOffset, f64)> {
     use rayon::prelude::*;
     let m = max as i64;
-    let costs: Vec<(i64, Option<(f64, usize)>)> = (-m..=m)
-        .into_par_iter()
-        .map(|o| (o, cost(reference, other, o as f64, tau_px, min_corr, seed)))
-        .collect();
+    let score = |os: Vec<i64>| -> Vec<(i64, Option<(f64, usize)>)> {
+        os.into_par_iter()
+            .map(|o| (o, cost(reference, other, o as f64, tau_px, min_corr, seed)))
+            .collect()
+    };
+    // `cost` is a pure function of the offset, so scoring the integers in two batches gives
+    // the exhaustive search's costs exactly.
+    let mut costs = score((-1..=1).filter(|o: &i64| o.abs() <= m).collect());
+    let settled = opts.search == SyncSearch::Local && {
+        let at = |o: i64| costs.iter().find(|c| c.0 == o).and_then(|c| c.1);
+        match (at(-1), at(0), at(1)) {
+            (Some(a), Some((z, n)), Some(b)) => settled_at_zero(a.0, z, b.0, n),
+            _ => false,
+        }
+    };
+    if !settled {
+        costs.extend(score((-m..=m).filter(|o| o.abs() > 1).collect()));
+        costs.sort_by_key(|c| c.0);
+    }
+    let offsets_scored = costs.len();
     let of = |o: i64| costs.iter().find(|c| c.0 == o).and_then(|c| c.1);
     let (zero, _) = of(0)?;
     let (best, (best_cost, best_n)) = costs
@@ -421,6 +518,7 @@ fn estimate(
             cost_at_best_px2: best_cost,
             correspondences: n,
             integer_frames,
+            offsets_scored,
             bundle_adjustment: None,
         },
         integer as f64,
@@ -629,6 +727,7 @@ pub fn stage(
     let mut rep = SyncReport {
         mode: so.mode,
         max_offset_frames: max,
+        search: so.search,
         frame_rate_hz: so.frame_rate_hz,
         reference: name(0),
         cameras: Vec::new(),

@@ -131,6 +131,11 @@ pub struct CalibrateArgs {
     /// Largest time offset searched by --sync, frames (at most a third of the frames).
     #[arg(long, value_name = "N", default_value_t = gcpose::calibrate::sync::DEFAULT_MAX_OFFSET)]
     max_offset: usize,
+    /// How --sync searches the whole-frame offsets: `local` (offsets 0 and ±1 first, the rest
+    /// only where 0 is not clearly settled at the noise floor) or `exhaustive` (every offset
+    /// up to --max-offset).
+    #[arg(long, value_name = "local|exhaustive", default_value = "local")]
+    sync_search: gcpose::calibrate::sync::SyncSearch,
     /// Frame rate of the cameras, Hz: the `DataRate` of points3d.trc, the time step of
     /// `--smooth`, and the ms of the --sync offsets.
     #[arg(long, value_name = "HZ", default_value_t = 60.0)]
@@ -572,6 +577,7 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
         mode: args.sync,
         max_offset_frames: args.max_offset,
         frame_rate_hz: args.fps,
+        search: args.sync_search,
     };
     if args.no_motion_pass {
         opts.motion = None;
