@@ -401,7 +401,13 @@ fn local_search_finds_the_exhaustive_offsets_on_the_offset_scene() {
     let (full_out, full) = exhaustive_run();
     assert_eq!(local["sync"]["search"], "local");
     assert_eq!(full["sync"]["search"], "exhaustive");
-    assert_eq!(decided(local), decided(full), "{}\n{}", local["sync"], full["sync"]);
+    assert_eq!(
+        decided(local),
+        decided(full),
+        "{}\n{}",
+        local["sync"],
+        full["sync"]
+    );
     for c in full["sync"]["cameras"].as_array().expect("cameras") {
         assert_eq!(c["offsets_scored"], 31, "{c}");
     }
@@ -437,7 +443,13 @@ fn local_search_stops_early_on_the_demo_with_the_exhaustive_answer() {
     };
     let (local_out, local) = run(&[]);
     let (full_out, full) = run(&["--sync-search", "exhaustive"]);
-    assert_eq!(decided(&local), decided(&full), "{}\n{}", local["sync"], full["sync"]);
+    assert_eq!(
+        decided(&local),
+        decided(&full),
+        "{}\n{}",
+        local["sync"],
+        full["sync"]
+    );
     for (l, f) in local["sync"]["cameras"]
         .as_array()
         .expect("cameras")
