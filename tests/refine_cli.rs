@@ -125,8 +125,11 @@ fn demo_refinement_lowers_reprojection_and_keeps_relative_rotations() {
     assert!(out.join("points3d.json").is_file());
 }
 
-/// With the principal points free, the report shows what the detections leave undetermined:
-/// every principal point is uncertain by tens of pixels, the focal lengths by a few percent.
+/// With the principal points free, the demo's detections leave them undetermined and the rig
+/// slides with them (measured: every principal point uncertain by tens of pixels, cam_04's
+/// moved by about 500 px, relative rotations by up to 37°). `gcpose refine` refuses that rig
+/// (exit 3, the jump named, nothing written); the library's report of the same solve shows
+/// why: every principal point uncertain by tens of pixels, the focal lengths by a few percent.
 #[test]
 fn demo_uncertainty_shows_the_principal_point_undetermined() {
     let tmp = tempfile::tempdir().expect("temp dir");
@@ -147,8 +150,36 @@ fn demo_uncertainty_shows_the_principal_point_undetermined() {
             "--json",
         ],
     );
-    assert!(o.status.success(), "{}", stderr(&o));
-    let report: Value = serde_json::from_slice(&o.stdout).expect("stdout is JSON");
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(3), "exit status, stderr: {err}");
+    assert!(
+        err.contains("relative rotation") && err.contains("jumped"),
+        "{err}"
+    );
+    assert!(!out.exists(), "a refused refine writes nothing");
+
+    let rig = calibration::read(&demo_calibration()).expect("demo calibration");
+    let (detections, _) = gcpose::io::openpose::read_folder_with_notes(
+        &demo_keypoints(),
+        Some(gcpose::layout::Layout::Body25b),
+    )
+    .expect("demo keypoints");
+    let subjects = gcpose::check::select_subjects(&rig, &detections, 0.3).expect("subjects");
+    let grid = gcpose::check::subject_grid(&detections, &subjects);
+    let mut options = gcpose::solve::RefineOptions {
+        min_confidence: 0.3,
+        outlier_thresholds_px: vec![15.0, 10.0, 6.0],
+        ..Default::default()
+    };
+    options.problem.intrinsics.focal = gcpose::solve::Freedom::PerCamera;
+    options.problem.intrinsics.principal_point = gcpose::solve::Freedom::PerCamera;
+    options.problem.intrinsics.k1 = gcpose::solve::Freedom::Fixed;
+    options.problem.intrinsics.k2 = gcpose::solve::Freedom::Fixed;
+    if let Some(r) = options.problem.reprojection.as_mut() {
+        r.loss = gcpose::robust::loss::Loss::Huber(5.0);
+    }
+    let refined = gcpose::solve::refine(&rig, &grid, &options).expect("refine");
+    let report = serde_json::json!({ "solve": refined.report });
     let u = &report["solve"]["uncertainty"];
     let sigma = u["sigma"].as_f64().expect("σ̂");
     assert!(sigma > 1.0 && sigma < 6.0, "σ̂ {sigma} px");
@@ -371,4 +402,83 @@ fn a_held_rig_refines_the_motion_alone() {
         &["--layout", "body25b", "--smooth", "20"],
     );
     assert_bad_input(&o, &["--smooth needs --hold-rig and --free none"]);
+}
+
+/// Human3.6M S11, 60 frames of CMU 131_01, BODY_25B, `gcpose synth`'s default detector noise
+/// (σ 3 px Student-t ν 5, 2% outliers, 2% left/right swaps), refined from its TRUE rig. Under a squared loss
+/// with no outlier rounds the rig runs away (measured before this test: 39.7° of relative
+/// rotation, focal 67% off, median reprojection 2.64 -> 6.45 px, exit 0): now that run exits 3
+/// with a diagnosis and writes nothing, and the defaults (calibrate's first-pass loss and
+/// outlier round) stay at the true rig (measured: 0.86° of relative rotation, focal 10.6%).
+#[test]
+fn refine_from_the_true_rig_on_noisy_detections_does_not_diverge_silently() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let scene = tmp.path().join("scene");
+    let o = gcpose(&[
+        "synth",
+        "--rig",
+        "h36m:S11",
+        "--layout",
+        "body25b",
+        "--frames",
+        "60",
+        "--fps",
+        "120",
+        "--motion",
+        s(&root().join("data/mocap/cmu/131_01.bvh")),
+        "--out",
+        s(&scene),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let truth = scene.join("calibration.toml");
+    let pose = scene.join("pose");
+
+    // A squared loss, no outlier rounds: refused, and nothing written, neither into a new
+    // folder nor over an earlier result.
+    let fresh = tmp.path().join("fresh");
+    let squared = [
+        "--layout",
+        "body25b",
+        "--loss",
+        "trivial",
+        "--outliers",
+        "none",
+    ];
+    let o = refine(&truth, &pose, &fresh, &squared);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(3), "exit status, stderr: {err}");
+    assert!(err.contains("diverged"), "{err}");
+    assert!(o.stdout.is_empty(), "stdout must stay empty on failure");
+    assert!(
+        !fresh.exists(),
+        "a failed refine must not create its output"
+    );
+    let earlier = tmp.path().join("earlier");
+    std::fs::create_dir(&earlier).expect("mkdir");
+    std::fs::write(earlier.join("calibration.toml"), "earlier result").expect("write");
+    let o = refine(&truth, &pose, &earlier, &squared);
+    assert_eq!(o.status.code(), Some(3), "stderr: {}", stderr(&o));
+    assert_eq!(
+        std::fs::read_to_string(earlier.join("calibration.toml")).expect("read"),
+        "earlier result"
+    );
+
+    // The defaults: the rig stays where it was.
+    let out = tmp.path().join("refined");
+    let o = refine(&truth, &pose, &out, &["--layout", "body25b"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rotation = max_relative_rotation_deg(&out.join("calibration.toml"), &truth);
+    let est = calibration::read(&out.join("calibration.toml")).expect("estimate");
+    let reference = calibration::read(&truth).expect("truth");
+    let focal = est
+        .cameras
+        .iter()
+        .zip(&reference.cameras)
+        .map(|(e, t)| (e.intrinsics.fx / t.intrinsics.fx - 1.0).abs())
+        .fold(0.0, f64::max);
+    eprintln!(
+        "defaults: largest relative rotation error {rotation:.3}°, focal {:.2}%",
+        100.0 * focal
+    );
+    assert!(rotation < 2.0 && focal < 0.2, "{rotation}° {focal}");
 }

@@ -40,8 +40,10 @@ pub struct RefineArgs {
     #[arg(long, value_name = "LIST", default_value = "")]
     shared: String,
     /// Robust loss on the squared reprojection error: trivial, huber:A, cauchy:A, soft_l1:A,
-    /// tukey:A (A in px).
-    #[arg(long, value_name = "LOSS", default_value = "trivial")]
+    /// tukey:A (A in px). The default is `gcpose calibrate`'s first-pass loss: detections have
+    /// gross outliers and left/right swaps, and under a squared loss they pull the rig away
+    /// (on Human3.6M S11 from the true rig: 27.5° and 1727% of focal off).
+    #[arg(long, value_name = "LOSS", default_value = "soft_l1:5")]
     loss: String,
     /// Gröbner-basis residual families to add next to the reprojection error: any of 2
     /// (GB-2 over camera pairs), 3 (GB-3 over triples), 4 (GB-4 over quadruples), comma
@@ -52,9 +54,10 @@ pub struct RefineArgs {
     #[arg(long, value_name = "W", default_value_t = 1.0)]
     gc_weight: f64,
     /// Outlier-rejection thresholds, px, decreasing: after each solve, observations above the
-    /// next threshold are dropped and the problem solved again.
-    #[arg(long, value_name = "PX,...")]
-    outliers: Option<String>,
+    /// next threshold are dropped and the problem solved again; `none` for one solve on every
+    /// observation. The default is `gcpose calibrate`'s first pass's.
+    #[arg(long, value_name = "PX,...|none", default_value = "30")]
+    outliers: String,
     /// Keypoints are used when their confidence is above this.
     #[arg(long, value_name = "C", default_value_t = 0.3)]
     confidence: f64,
@@ -116,6 +119,9 @@ fn free_intrinsics(free: &str, shared: &str) -> Result<IntrinsicsOptions, Failur
 }
 
 fn thresholds(list: &str) -> Result<Vec<f64>, Failure> {
+    if list.trim() == "none" {
+        return Ok(Vec::new());
+    }
     let t = list
         .split(',')
         .map(str::trim)
@@ -189,10 +195,7 @@ pub fn run(args: &RefineArgs) -> Result<(), Failure> {
         .map_err(|e| Failure::Input(format!("--confidence: {e}")))?;
     let mut options = RefineOptions {
         min_confidence: args.confidence,
-        outlier_thresholds_px: match &args.outliers {
-            Some(list) => thresholds(list)?,
-            None => Vec::new(),
-        },
+        outlier_thresholds_px: thresholds(&args.outliers)?,
         ..RefineOptions::default()
     };
     options.problem.intrinsics = free_intrinsics(&args.free, &args.shared)?;
@@ -266,6 +269,18 @@ pub fn run(args: &RefineArgs) -> Result<(), Failure> {
     let before = check(&rig, &detections, &check_options)?;
     let refined = refine(&rig, &input, &options)?;
     let after = check(&refined.rig, &detections, &check_options)?;
+    // A rig that is bad by this run's own figures is a failure, and nothing is written: the
+    // user's earlier output stays as it was.
+    let problems = diagnose(&rig, &refined, &before, &after)?;
+    if !problems.is_empty() {
+        return Err(Failure::Calibration(format!(
+            "the refinement of {} on {} diverged, nothing was written: {}; try a more robust \
+             --loss (e.g. soft_l1:5, cauchy:5) with --outliers, or --free none",
+            args.calibration.display(),
+            args.keypoints.display(),
+            problems.join("; ")
+        )));
+    }
 
     let report = Report {
         calibration: args.calibration.display().to_string(),
@@ -318,6 +333,77 @@ pub fn run(args: &RefineArgs) -> Result<(), Failure> {
         return emit_after(&report_text, &args.out);
     }
     emit_after(&summary(args, &report), &args.out)
+}
+
+/// A refinement whose median reprojection error (as `gcpose check` measures it, before and
+/// after) grows by more than this factor has diverged: the solve minimises that error, so
+/// a robust refinement from a calibration of this rig never makes it much worse.
+const MAX_REPROJECTION_GROWTH: f64 = 1.5;
+/// A focal length that changes by more than this factor (either way) has run away: a
+/// calibration to refine is not off by a factor of two in field of view.
+const MAX_FOCAL_FACTOR: f64 = 2.0;
+/// A change of any relative rotation between two cameras larger than this, degrees, is a
+/// jump, not a refinement: bundle adjustment is a local method, and a start this far off is
+/// not in its basin.
+const MAX_ROTATION_JUMP_DEG: f64 = 10.0;
+/// The outlier rounds may drop at most half of the observations of the first round.
+const MIN_KEPT_SHARE: f64 = 0.5;
+
+/// Why `refined` (started from `start`) is bad by its own figures; empty when it is not.
+fn diagnose(
+    start: &gcpose::camera::Rig,
+    refined: &gcpose::solve::Refinement,
+    before: &CheckReport,
+    after: &CheckReport,
+) -> Result<Vec<String>, Failure> {
+    let mut problems = Vec::new();
+    match (before.median_reprojection_px, after.median_reprojection_px) {
+        (Some(b), Some(a)) if a > MAX_REPROJECTION_GROWTH * b => problems.push(format!(
+            "the median reprojection error grew from {b:.3} px to {a:.3} px (more than \
+             {MAX_REPROJECTION_GROWTH}x)"
+        )),
+        (Some(b), None) => problems.push(format!(
+            "the median reprojection error was {b:.3} px before and cannot be measured after \
+             (no joint triangulates on the refined rig)"
+        )),
+        _ => {}
+    }
+    for (s, r) in start.cameras.iter().zip(&refined.rig.cameras) {
+        let factor = r.intrinsics.fx / s.intrinsics.fx;
+        if !(factor.is_finite() && (1.0 / MAX_FOCAL_FACTOR..=MAX_FOCAL_FACTOR).contains(&factor)) {
+            problems.push(format!(
+                "camera `{}`: the focal length ran away from {:.1} px to {:.1} px",
+                s.name, s.intrinsics.fx, r.intrinsics.fx
+            ));
+        }
+    }
+    let moved = gcpose::eval::compare_rigs(&refined.rig, start)?;
+    if let Some(p) = moved
+        .pairs
+        .iter()
+        .filter(|p| !(p.relative_rotation_deg <= MAX_ROTATION_JUMP_DEG))
+        .max_by(|a, b| a.relative_rotation_deg.total_cmp(&b.relative_rotation_deg))
+    {
+        problems.push(format!(
+            "the relative rotation of cameras `{}` and `{}` jumped by {:.2}° (more than \
+             {MAX_ROTATION_JUMP_DEG}°)",
+            start.cameras[p.i].name, start.cameras[p.j].name, p.relative_rotation_deg
+        ));
+    }
+    let rounds = &refined.report.rounds;
+    if let (Some(first), Some(last)) = (rounds.first(), rounds.last()) {
+        let kept = last.observations as f64 / first.observations.max(1) as f64;
+        if kept < MIN_KEPT_SHARE {
+            problems.push(format!(
+                "the outlier rounds kept {} of {} observations ({:.0}%, less than {:.0}%)",
+                last.observations,
+                first.observations,
+                100.0 * kept,
+                100.0 * MIN_KEPT_SHARE
+            ));
+        }
+    }
+    Ok(problems)
 }
 
 fn changes(before: &CheckReport, after: &CheckReport) -> Vec<CameraChange> {
