@@ -381,7 +381,9 @@ fn diagnose(
     if let Some(p) = moved
         .pairs
         .iter()
-        .filter(|p| !(p.relative_rotation_deg <= MAX_ROTATION_JUMP_DEG))
+        .filter(|p| {
+            p.relative_rotation_deg.is_nan() || p.relative_rotation_deg > MAX_ROTATION_JUMP_DEG
+        })
         .max_by(|a, b| a.relative_rotation_deg.total_cmp(&b.relative_rotation_deg))
     {
         problems.push(format!(
