@@ -1335,6 +1335,106 @@ fn webcam_distortion_is_held_where_the_person_stays_in_the_image_centre() {
     }
 }
 
+/// The webcam scene of the tests above (σ = 2 px, 10% outliers, 150 frames at 30 Hz) with the
+/// webcam rig's poses changed by `far`, in `work/name`.
+fn far_webcam_scene(work: &Path, name: &str, far: impl Fn(&mut gcpose::camera::Pose)) -> PathBuf {
+    let mut rig = gcpose::rigs::webcam_rig().expect("webcam rig");
+    for c in rig.cameras.iter_mut() {
+        far(&mut c.pose);
+    }
+    let toml = work.join(format!("{name}.toml"));
+    calibration::write(&toml, &rig).expect("rig written");
+    let spec = format!("toml:{}", toml.display());
+    synth_scene(
+        work,
+        name,
+        "data/mocap/cmu/131_01.bvh",
+        "coco17",
+        150,
+        &[
+            "--rig",
+            &spec,
+            "--fps",
+            "30",
+            "--sigma",
+            "2",
+            "--outliers",
+            "0.1",
+        ],
+    )
+}
+
+/// Asserts that `calibrate --distortion MODE` of `scene` exits 3 with no calibration written and
+/// a diagnosis naming one of its cameras; returns the diagnosis.
+fn diagnosed(scene: &Path, mode: &str, out: &Path) -> String {
+    let o = run_calibrate_scene(scene, "coco17", &["--distortion", mode], out);
+    assert_eq!(o.status.code(), Some(3), "{mode}: {}", stderr(&o));
+    assert!(!out.join("calibration.toml").exists(), "{mode}");
+    let rep = report(out);
+    let error = rep["error"].as_str().expect("the diagnosis").to_string();
+    let names = rep["cameras"].as_array().expect("camera names");
+    assert_eq!(names.len(), 4);
+    assert!(
+        names.iter().any(|n| n
+            .as_str()
+            .is_some_and(|n| error.contains(&format!("camera {n}:")))),
+        "{mode}: {error}"
+    );
+    error
+}
+
+/// Issue 15, the person small in the image: the webcam rig with every camera 2.5 times as far
+/// (its translation scaled, as in the test above: the cameras also 2.5 times as high, the
+/// person low in the image) and the same lenses. Before the kept-share diagnosis
+/// (`MIN_KEPT_FRACTION`) the run wrote a rig 4.0° off (focal 20% off, README) with exit 0; now the
+/// last bundle adjustment keeps 61-62% of the confident detections and the run is diagnosed
+/// with exit 3, with `--distortion auto` and `none` alike.
+#[test]
+fn webcam_rig_far_from_the_person_is_diagnosed_not_written() {
+    let work = tempfile::tempdir().expect("temp dir");
+    let scene = far_webcam_scene(work.path(), "far", |p| p.t *= 2.5);
+    for mode in ["auto", "none"] {
+        let e = diagnosed(&scene, mode, &work.path().join(mode));
+        assert!(
+            e.contains("fits only part of the detections"),
+            "{mode}: {e}"
+        );
+    }
+}
+
+/// Issue 15, the person centred and small: every webcam 2.5 times as far along its line of
+/// sight to the target, the same lenses. `--distortion auto` finds k1 significant but
+/// undetermined on cam_01 (-0.77 ± 0.18 for -0.35) and cam_04, holds every k1, and the rig it
+/// then fitted was 3.8° off with cam_03's focal 30% off, written with exit 0; now that is a
+/// diagnosis (exit 3). With `--distortion none` the tool cannot know of the lens: the rig is
+/// written (exit 0), within the 5° that a written rig must meet but not the issue's 1° and 3%.
+#[test]
+fn webcam_rig_far_along_the_line_of_sight_is_diagnosed_by_its_lens() {
+    let work = tempfile::tempdir().expect("temp dir");
+    let target = gcpose::rigs::procedural::default_target();
+    // The centre C moved to target + 2.5 (C - target), the rotation kept: t' = 2.5 t + 1.5 R target.
+    let scene = far_webcam_scene(work.path(), "far-centred", |p| {
+        p.t = 2.5 * p.t + 1.5 * p.r * target
+    });
+    let e = diagnosed(&scene, "auto", &work.path().join("auto"));
+    assert!(
+        e.contains("distorted but do not measure") && e.contains("camera cam_"),
+        "{e}"
+    );
+    let (est, truth) = calibrate_scene(
+        &scene,
+        "coco17",
+        &["--distortion", "none"],
+        &work.path().join("none"),
+    );
+    let rot = compare_rigs(&est, &truth)
+        .expect("same size")
+        .rotation_deg
+        .expect("cameras")
+        .max;
+    assert!(rot <= 5.0, "{rot}");
+}
+
 /// The synthetic detections and the solver use one lens model (issue 15's check for a
 /// convention mismatch, k1 on coordinates normalized by f against another length): on the
 /// webcam scene without noise, through the Pose2Sim/Anipose TOML that `gcpose synth` writes

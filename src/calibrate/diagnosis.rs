@@ -3,6 +3,7 @@
 //! reprojection figures show to be wrong for a camera, or that fits only part of the
 //! detections (end of stage 8).
 
+use super::distortion::{DistortionReport, MAX_K1_SIGMA, WALD_CRITICAL};
 use super::observations::SubjectObservations;
 use super::pipeline::{CalibrateOptions, CalibrationReport};
 use crate::camera::Rig;
@@ -170,6 +171,34 @@ pub const SIMILAR_FOCAL_RATIO: f64 = 1.15;
 /// demo, `--principal-point shared` drove it 820 px off, with a rig 45° wrong.
 pub const MAX_PRINCIPAL_POINT_OFFSET: f64 = 0.1;
 
+/// The diagnosis of `--distortion auto` holding a camera's `k1` at 0 as undetermined
+/// (σ above [`MAX_K1_SIGMA`]) although its free estimate is significant (`(k1 / σ)²` above
+/// [`WALD_CRITICAL`]): the detections reject the undistorted lens that the rig is then fitted
+/// with, but do not determine the distortion, so the focal lengths and rotations absorb it.
+/// The camera named is the one whose undistorted lens is rejected most strongly. On the webcam
+/// scene with every camera 2.5 times as far along its line of sight to the target (the person
+/// centred and small), cam_01's k1 came out -0.77 ± 0.18 (truth -0.35, statistic 18.9) and
+/// cam_04's -1.25 ± 0.36 (truth 0), every k1 was held, and the rig written with exit 0 was
+/// 3.8° off with a focal length 30% off; twice as far (cam_01 -0.56 ± 0.09) 0.66° and 3.8%.
+/// On the webcam scene itself every such k1 is kept (σ at most 0.026) or not significant.
+pub fn undetermined_lens(d: &DistortionReport) -> Option<Error> {
+    d.cameras
+        .iter()
+        .filter(|c| c.held.is_some())
+        .filter_map(|c| {
+            let s = c.k1_sigma?;
+            let z2 = (c.k1_estimate / s).powi(2);
+            (s > MAX_K1_SIGMA && z2 > WALD_CRITICAL).then_some((c, s, z2))
+        })
+        .max_by(|a, b| a.2.total_cmp(&b.2))
+        .map(|(c, s, z2)| {
+            Error::Degenerate(format!(
+                "camera {}: the detections show its lens to be distorted but do not measure the distortion: with k1 free it comes out {:.2} ± {s:.2} ((k1 / σ)² = {z2:.1} > {WALD_CRITICAL}, an undistorted lens rejected; σ > {MAX_K1_SIGMA}, so k1 was held at 0), and the rig fitted with k1 held at 0 is biased (on a webcam rig far from the person, 3.8° off with a focal length 30% off); record the person nearer to the cameras and through the image's edges, where the lens bends most",
+                c.camera, c.k1_estimate
+            ))
+        })
+}
+
 /// The checks of the refined rig (end of stage 6): focal lengths out of the plausible range,
 /// a free principal point far from the image centre, or a focal length that the profile of the
 /// cost hardly constrains (`report.focal_uncertainty`) are diagnoses; cameras of one image size
@@ -248,6 +277,11 @@ pub fn check_refined(
             "camera {name}: the detections ({frames} frames, the subject moving {moving:.0} px RMS at most) do not determine its rotation: ± {sigma:.1}° (one σ of the final bundle adjustment's covariance; above {MAX_ROTATION_SIGMA_DEG}° the rig can be more than 5° off); record more frames with the person moving through the whole view, or give --focal-px"
         )));
     }
+    // A lens that the detections show to be distorted but do not measure: the rig fitted with
+    // its k1 held at 0 is biased.
+    if let Some(e) = report.distortion.as_ref().and_then(undetermined_lens) {
+        return Err(e);
+    }
     // Cameras of one image size whose focal lengths came out close are likely one model.
     if opts.focal == Freedom::PerCamera && opts.intrinsics.is_none() && opts.focal_px.is_none() {
         let f: Vec<f64> = rig.cameras.iter().map(|c| c.intrinsics.fx).collect();
@@ -316,5 +350,58 @@ mod tests {
             "{e}"
         );
         assert!(bad_camera(&part, &[200, 200, 200, 200], &diag, &names).is_none());
+    }
+
+    /// `--distortion auto`'s figures on the webcam scenes: 2.5 times as far along each line of
+    /// sight (every k1 held, two significant: a rig 3.8° off), the webcam scene itself (kept,
+    /// or held as not significant), and 2.5 times as far by the translation (cam_04 held as
+    /// undetermined but not significant: no lens diagnosis there).
+    #[test]
+    fn a_significant_but_undetermined_k1_is_diagnosed() {
+        use super::super::distortion::{CameraDistortion, DistortionMode};
+        let lens = |name: &str, estimate: f64, sigma: f64, held: bool| CameraDistortion {
+            camera: name.to_string(),
+            k1: if held { 0.0 } else { estimate },
+            k1_sigma: Some(sigma),
+            k1_estimate: estimate,
+            k2: 0.0,
+            k2_sigma: None,
+            held: held.then(|| "held".to_string()),
+        };
+        let rig = |cameras| DistortionReport {
+            mode: DistortionMode::Auto,
+            test: String::new(),
+            cameras,
+        };
+        let far = rig(vec![
+            lens("cam_01", -0.767, 0.177, true),
+            lens("cam_02", -0.448, 0.208, true),
+            lens("cam_03", 0.109, 0.268, true),
+            lens("cam_04", -1.247, 0.359, true),
+        ]);
+        let e = undetermined_lens(&far)
+            .expect("cam_01 rejected")
+            .to_string();
+        assert!(
+            e.contains("camera cam_01:") && e.contains("-0.77 ± 0.18"),
+            "{e}"
+        );
+        let near = rig(vec![
+            lens("cam_01", -0.372, 0.007, false),
+            lens("cam_02", -0.220, 0.016, false),
+            lens("cam_03", 0.129, 0.020, false),
+            lens("cam_04", -0.051, 0.031, true),
+        ]);
+        assert!(undetermined_lens(&near).is_none());
+        let translated = rig(vec![
+            lens("cam_01", -0.237, 0.037, false),
+            lens("cam_02", -0.179, 0.032, false),
+            lens("cam_03", 0.072, 0.049, true),
+            lens("cam_04", 0.054, 0.080, true),
+        ]);
+        assert!(undetermined_lens(&translated).is_none());
+        // A kept k1 with a large σ is not this diagnosis (auto never keeps one; k1 mode does).
+        let kept = rig(vec![lens("cam_01", -0.767, 0.177, false)]);
+        assert!(undetermined_lens(&kept).is_none());
     }
 }
