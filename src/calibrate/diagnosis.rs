@@ -171,16 +171,23 @@ pub const SIMILAR_FOCAL_RATIO: f64 = 1.15;
 /// demo, `--principal-point shared` drove it 820 px off, with a rig 45° wrong.
 pub const MAX_PRINCIPAL_POINT_OFFSET: f64 = 0.1;
 
+/// A held `k1` whose σ exceeds this (twice [`MAX_K1_SIGMA`]) and whose free estimate is
+/// significant is [`undetermined_lens`]'s diagnosis. Between the two bars the run goes on: the
+/// Pose2Sim demo under `--distortion auto` holds cam2 at 0.193 ± 0.051 ((k1/σ)² = 14.1) with a
+/// rig 1.73° off (median relative rotation), and the webcam rig twice as far along each line of
+/// sight holds cam_01 at -0.56 ± 0.093 with a rig 0.66° off and a focal 3.8% off.
+pub const MIN_UNDETERMINED_LENS_SIGMA: f64 = 2.0 * MAX_K1_SIGMA;
+
 /// The diagnosis of `--distortion auto` holding a camera's `k1` at 0 as undetermined
-/// (σ above [`MAX_K1_SIGMA`]) although its free estimate is significant (`(k1 / σ)²` above
+/// (σ above [`MIN_UNDETERMINED_LENS_SIGMA`]) although its free estimate is significant (`(k1 / σ)²` above
 /// [`WALD_CRITICAL`]): the detections reject the undistorted lens that the rig is then fitted
 /// with, but do not determine the distortion, so the focal lengths and rotations absorb it.
 /// The camera named is the one whose undistorted lens is rejected most strongly. On the webcam
 /// scene with every camera 2.5 times as far along its line of sight to the target (the person
 /// centred and small), cam_01's k1 came out -0.77 ± 0.18 (truth -0.35, statistic 18.9) and
 /// cam_04's -1.25 ± 0.36 (truth 0), every k1 was held, and the rig written with exit 0 was
-/// 3.8° off with a focal length 30% off; twice as far (cam_01 -0.56 ± 0.09) 0.66° and 3.8%.
-/// On the webcam scene itself every such k1 is kept (σ at most 0.026) or not significant.
+/// 3.8° off with a focal length 30% off. On the webcam scene itself every such k1 is kept (σ
+/// at most 0.026) or not significant.
 pub fn undetermined_lens(d: &DistortionReport) -> Option<Error> {
     d.cameras
         .iter()
@@ -188,12 +195,12 @@ pub fn undetermined_lens(d: &DistortionReport) -> Option<Error> {
         .filter_map(|c| {
             let s = c.k1_sigma?;
             let z2 = (c.k1_estimate / s).powi(2);
-            (s > MAX_K1_SIGMA && z2 > WALD_CRITICAL).then_some((c, s, z2))
+            (s > MIN_UNDETERMINED_LENS_SIGMA && z2 > WALD_CRITICAL).then_some((c, s, z2))
         })
         .max_by(|a, b| a.2.total_cmp(&b.2))
         .map(|(c, s, z2)| {
             Error::Degenerate(format!(
-                "camera {}: the detections show its lens to be distorted but do not measure the distortion: with k1 free it comes out {:.2} ± {s:.2} ((k1 / σ)² = {z2:.1} > {WALD_CRITICAL}, an undistorted lens rejected; σ > {MAX_K1_SIGMA}, so k1 was held at 0), and the rig fitted with k1 held at 0 is biased (on a webcam rig far from the person, 3.8° off with a focal length 30% off); record the person nearer to the cameras and through the image's edges, where the lens bends most",
+                "camera {}: the detections show its lens to be distorted but do not measure the distortion: with k1 free it comes out {:.2} ± {s:.2} ((k1 / σ)² = {z2:.1} > {WALD_CRITICAL}, an undistorted lens rejected; σ > {MIN_UNDETERMINED_LENS_SIGMA}, so k1 was held at 0), and the rig fitted with k1 held at 0 is biased (on a webcam rig far from the person, 3.8° off with a focal length 30% off); record the person nearer to the cameras and through the image's edges, where the lens bends most",
                 c.camera, c.k1_estimate
             ))
         })
@@ -400,6 +407,16 @@ mod tests {
             lens("cam_04", 0.054, 0.080, true),
         ]);
         assert!(undetermined_lens(&translated).is_none());
+        // Held with σ between the two bars: the demo's cam2, and the rig twice as far.
+        let demo = rig(vec![
+            lens("cam1", 0.104, 0.038, true),
+            lens("cam2", 0.193, 0.051, true),
+            lens("cam3", -0.166, 0.033, false),
+            lens("cam4", 0.166, 0.044, false),
+        ]);
+        assert!(undetermined_lens(&demo).is_none());
+        let twice = rig(vec![lens("cam_01", -0.56, 0.093, true)]);
+        assert!(undetermined_lens(&twice).is_none());
         // A kept k1 with a large σ is not this diagnosis (auto never keeps one; k1 mode does).
         let kept = rig(vec![lens("cam_01", -0.767, 0.177, false)]);
         assert!(undetermined_lens(&kept).is_none());
