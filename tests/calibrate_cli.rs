@@ -1281,32 +1281,11 @@ fn webcam_distortion_is_recovered_and_the_rig_is_that_of_the_undistorted_scene()
 #[test]
 fn webcam_distortion_is_held_where_the_person_stays_in_the_image_centre() {
     let work = tempfile::tempdir().expect("temp dir");
-    let mut rig = gcpose::rigs::webcam_rig().expect("webcam rig");
-    for c in rig.cameras.iter_mut() {
+    let scene = webcam_scene_with(work.path(), "tele", |c| {
         c.pose.t *= 3.0;
         c.intrinsics.fx *= 3.0;
         c.intrinsics.fy *= 3.0;
-    }
-    let toml = work.path().join("tele.toml");
-    calibration::write(&toml, &rig).expect("rig written");
-    let spec = format!("toml:{}", toml.display());
-    let scene = synth_scene(
-        work.path(),
-        "tele",
-        "data/mocap/cmu/131_01.bvh",
-        "coco17",
-        150,
-        &[
-            "--rig",
-            &spec,
-            "--fps",
-            "30",
-            "--sigma",
-            "2",
-            "--outliers",
-            "0.1",
-        ],
-    );
+    });
     let out = work.path().join("auto");
     let o = run_calibrate_scene(&scene, "coco17", &["--distortion", "auto"], &out);
     assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
@@ -1335,12 +1314,16 @@ fn webcam_distortion_is_held_where_the_person_stays_in_the_image_centre() {
     }
 }
 
-/// The webcam scene of the tests above (σ = 2 px, 10% outliers, 150 frames at 30 Hz) with the
-/// webcam rig's poses changed by `far`, in `work/name`.
-fn far_webcam_scene(work: &Path, name: &str, far: impl Fn(&mut gcpose::camera::Pose)) -> PathBuf {
+/// The webcam scene of the tests above (σ = 2 px, 10% outliers, 150 frames at 30 Hz) with each
+/// of the webcam rig's cameras changed by `change`, in `work/name`.
+fn webcam_scene_with(
+    work: &Path,
+    name: &str,
+    change: impl Fn(&mut gcpose::camera::Camera),
+) -> PathBuf {
     let mut rig = gcpose::rigs::webcam_rig().expect("webcam rig");
     for c in rig.cameras.iter_mut() {
-        far(&mut c.pose);
+        change(c);
     }
     let toml = work.join(format!("{name}.toml"));
     calibration::write(&toml, &rig).expect("rig written");
@@ -1392,7 +1375,7 @@ fn diagnosed(scene: &Path, mode: &str, out: &Path) -> String {
 #[test]
 fn webcam_rig_far_from_the_person_is_diagnosed_not_written() {
     let work = tempfile::tempdir().expect("temp dir");
-    let scene = far_webcam_scene(work.path(), "far", |p| p.t *= 2.5);
+    let scene = webcam_scene_with(work.path(), "far", |c| c.pose.t *= 2.5);
     for mode in ["auto", "none"] {
         let e = diagnosed(&scene, mode, &work.path().join(mode));
         assert!(
@@ -1413,8 +1396,8 @@ fn webcam_rig_far_along_the_line_of_sight_is_diagnosed_by_its_lens() {
     let work = tempfile::tempdir().expect("temp dir");
     let target = gcpose::rigs::procedural::default_target();
     // The centre C moved to target + 2.5 (C - target), the rotation kept: t' = 2.5 t + 1.5 R target.
-    let scene = far_webcam_scene(work.path(), "far-centred", |p| {
-        p.t = 2.5 * p.t + 1.5 * p.r * target
+    let scene = webcam_scene_with(work.path(), "far-centred", |c| {
+        c.pose.t = 2.5 * c.pose.t + 1.5 * c.pose.r * target
     });
     let e = diagnosed(&scene, "auto", &work.path().join("auto"));
     assert!(

@@ -950,6 +950,33 @@ pub(crate) fn back_substitute(
     (out.len() == problem.num_points()).then_some((out, dg, dd))
 }
 
+/// Test support: asserts that the reduced gradient `g_c` of `state` (every family, robust
+/// losses and weights included) matches central differences of `problem`'s cost through the
+/// parameter updates, to 1e-6 relative; returns `g_c`.
+#[cfg(test)]
+pub(crate) fn assert_reduced_gradient_matches_the_cost(
+    problem: &Problem,
+    state: &State,
+) -> Vec<f64> {
+    use nalgebra::{DMatrix, DVector};
+    let maps = problem.layout.column_maps(&state.rig);
+    let red = reduce(problem, state, &maps, 1e-4, &mut Vec::new());
+    assert!(red.ok);
+    let n = problem.layout.num_reduced;
+    let zeros = vec![Vector3::zeros(); problem.num_points()];
+    let f = |d: &DVector<f64>| {
+        DVector::from_element(1, problem.cost(&problem.plus(state, d.as_slice(), &zeros)))
+    };
+    let num = crate::numdiff::central_jacobian(f, &DVector::zeros(n), 1e-6);
+    let analytic = DMatrix::from_row_slice(1, n, red.gc.as_slice());
+    let d = crate::numdiff::relative_discrepancy(&analytic, &num, 1e-12);
+    assert!(
+        d < 1e-6,
+        "relative discrepancy {d:.3e}\n{analytic:.4e}\n{num:.4e}"
+    );
+    red.gc.as_slice().to_vec()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1090,21 +1117,7 @@ mod tests {
     #[test]
     fn reduced_gradient_matches_central_differences_of_the_cost() {
         let (problem, state) = small_problem(41, false);
-        let maps = problem.layout.column_maps(&state.rig);
-        let red = reduce(&problem, &state, &maps, 1e-4, &mut Vec::new());
-        assert!(red.ok);
-        let n = problem.layout.num_reduced;
-        let zeros = vec![Vector3::zeros(); problem.num_points()];
-        let f = |d: &DVector<f64>| {
-            DVector::from_element(1, problem.cost(&problem.plus(&state, d.as_slice(), &zeros)))
-        };
-        let num = crate::numdiff::central_jacobian(f, &DVector::zeros(n), 1e-6);
-        let analytic = DMatrix::from_row_slice(1, n, red.gc.as_slice());
-        let d = crate::numdiff::relative_discrepancy(&analytic, &num, 1e-12);
-        assert!(
-            d < 1e-6,
-            "relative discrepancy {d:.3e}\n{analytic:.4e}\n{num:.4e}"
-        );
+        assert_reduced_gradient_matches_the_cost(&problem, &state);
     }
 
     /// The Schur step solves the full damped system: its predicted decrease matches the

@@ -335,25 +335,12 @@ mod tests {
         let (problem, state) = Problem::new(&start, blocks, &opts).expect("problem");
         assert_eq!(problem.time_column(0), None);
         assert!((1..4).all(|c| problem.time_column(c).is_some()));
-        let maps = problem.layout.column_maps(&state.rig);
-        let red = super::super::schur::reduce(&problem, &state, &maps, 1e-4, &mut Vec::new());
-        assert!(red.ok);
-        let n = problem.layout.num_reduced;
-        let zeros = vec![Vector3::zeros(); problem.num_points()];
-        let f = |d: &DVector<f64>| {
-            DVector::from_element(1, problem.cost(&problem.plus(&state, d.as_slice(), &zeros)))
-        };
-        let num = crate::numdiff::central_jacobian(f, &DVector::zeros(n), 1e-6);
-        let analytic = DMatrix::from_row_slice(1, n, red.gc.as_slice());
-        let d = crate::numdiff::relative_discrepancy(&analytic, &num, 1e-12);
-        assert!(
-            d < 1e-6,
-            "relative discrepancy {d:.3e}\n{analytic:.4e}\n{num:.4e}"
-        );
+        let gc = super::super::schur::assert_reduced_gradient_matches_the_cost(&problem, &state);
+        let amax = gc.iter().fold(0.0f64, |m, g| m.max(g.abs()));
         // The time columns carry gradient (the start is off the true offsets).
         for c in 1..4 {
             let g = problem.time_column(c).expect("column");
-            assert!(red.gc[g].abs() > 1e-6 * analytic.amax(), "camera {c}");
+            assert!(gc[g].abs() > 1e-6 * amax, "camera {c}");
         }
         // Held offsets: no time columns, the same cost (the joints still seen at them).
         let held = ProblemOptions {
@@ -365,7 +352,7 @@ mod tests {
         };
         let (fixed, fixed_state) = Problem::new(&start, blocks_again, &held).expect("problem");
         assert!((0..4).all(|c| fixed.time_column(c).is_none()));
-        assert_eq!(fixed.layout.num_reduced, n - 3);
+        assert_eq!(fixed.layout.num_reduced, problem.layout.num_reduced - 3);
         assert_eq!(fixed.cost(&fixed_state), problem.cost(&state));
         // Beyond the model's domain the cost is infinite.
         let mut far = state.clone();
