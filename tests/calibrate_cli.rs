@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{gcpose, modified_copy, stderr, trc_roughness};
+use common::{calibrate_body25b, gcpose, modified_copy, stderr, trc_roughness};
 use gcpose::eval::compare_rigs;
 use gcpose::io::calibration;
 use serde_json::Value;
@@ -16,27 +16,10 @@ fn root() -> PathBuf {
 }
 
 fn calibrate(keypoints: &Path, out: &Path) -> Output {
-    calibrate_with(keypoints, out, &[])
+    calibrate_body25b(keypoints, out, &[])
 }
 
 /// `gcpose calibrate` on the demo's layout and image size, with `extra` arguments.
-fn calibrate_with(keypoints: &Path, out: &Path, extra: &[&str]) -> Output {
-    let mut args = vec![
-        "calibrate",
-        "--keypoints",
-        keypoints.to_str().expect("utf-8"),
-        "--layout",
-        "body25b",
-        "--image-size",
-        "1088x1920",
-        "--out",
-        out.to_str().expect("utf-8"),
-        "--quiet",
-    ];
-    args.extend(extra);
-    gcpose(&args)
-}
-
 fn report(out: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report.json"))
         .expect("JSON")
@@ -132,7 +115,7 @@ fn demo_report_times_every_stage_and_the_stages_add_up_to_the_total() {
 fn demo_focal_sigma_from_the_covariance_agrees_with_the_profile() {
     let (dir, _) = demo();
     let fast = tempfile::tempdir().expect("temp dir");
-    let o = calibrate_with(
+    let o = calibrate_body25b(
         &root().join("pose"),
         fast.path(),
         &["--focal-uncertainty", "covariance"],
@@ -286,7 +269,7 @@ fn demo_with_the_principal_points_given_meets_the_rotation_target() {
         .collect();
     let dir = tempfile::tempdir().expect("temp dir");
     let pp = pp.join(",");
-    let o = calibrate_with(
+    let o = calibrate_body25b(
         &root().join("pose"),
         dir.path(),
         &["--principal-point-px", &pp],
@@ -311,7 +294,7 @@ fn demo_with_the_principal_points_given_meets_the_rotation_target() {
 #[test]
 fn demo_with_one_focal_length_meets_the_rotation_target() {
     let dir = tempfile::tempdir().expect("temp dir");
-    let o = calibrate_with(&root().join("pose"), dir.path(), &["--focal", "shared"]);
+    let o = calibrate_body25b(&root().join("pose"), dir.path(), &["--focal", "shared"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let hints = report(dir.path())["hints"].clone();
     let hints = hints.as_array().expect("array");
@@ -339,7 +322,7 @@ fn demo_with_one_focal_length_meets_the_rotation_target() {
 #[test]
 fn demo_with_one_focal_length_and_rigid_bones_meets_every_target() {
     let dir = tempfile::tempdir().expect("temp dir");
-    let o = calibrate_with(
+    let o = calibrate_body25b(
         &root().join("pose"),
         dir.path(),
         &["--focal", "shared", "--bone-lengths"],
@@ -501,7 +484,7 @@ fn demo_outputs_are_complete_and_in_the_pose2sim_layout() {
 #[test]
 fn demo_gc_pass_is_kept() {
     let dir = tempfile::tempdir().expect("temp dir");
-    let o = calibrate_with(&root().join("pose"), dir.path(), &["--gc", "2"]);
+    let o = calibrate_body25b(&root().join("pose"), dir.path(), &["--gc", "2"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let rep = report(dir.path());
     let pass = &rep["gc_pass"];
@@ -528,7 +511,7 @@ fn demo_gc_pass_is_kept() {
 #[test]
 fn a_known_height_sets_the_metric_scale() {
     let dir = tempfile::tempdir().expect("temp dir");
-    let o = calibrate_with(&root().join("pose"), dir.path(), &["--height", "1.63"]);
+    let o = calibrate_body25b(&root().join("pose"), dir.path(), &["--height", "1.63"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let rep = report(dir.path());
     let wf = &rep["world_frame"];
@@ -567,7 +550,7 @@ fn a_known_height_sets_the_metric_scale() {
 #[test]
 fn smoothness_at_the_given_frame_rate_smooths_the_joints_and_leaves_the_rig() {
     let dir = tempfile::tempdir().expect("temp dir");
-    let o = calibrate_with(
+    let o = calibrate_body25b(
         &root().join("pose"),
         dir.path(),
         &["--fps", "50", "--smooth", "20"],
@@ -610,7 +593,7 @@ fn assert_diagnosis(keypoints: &Path, needle: &str) {
 
 fn assert_diagnosis_with(keypoints: &Path, extra: &[&str], needle: &str) {
     let out = tempfile::tempdir().expect("temp dir");
-    let o = calibrate_with(keypoints, out.path(), extra);
+    let o = calibrate_body25b(keypoints, out.path(), extra);
     assert_eq!(
         o.status.code(),
         Some(3),

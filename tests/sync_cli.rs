@@ -422,21 +422,7 @@ fn local_search_finds_the_exhaustive_offsets_on_the_offset_scene() {
 fn local_search_stops_early_on_the_demo_with_the_exhaustive_answer() {
     let run = |extra: &[&str]| {
         let out = tempfile::tempdir().expect("temp dir");
-        let keypoints = common::demo_keypoints();
-        let mut args = vec![
-            "calibrate",
-            "--keypoints",
-            keypoints.to_str().expect("utf-8"),
-            "--layout",
-            "body25b",
-            "--image-size",
-            "1088x1920",
-            "--out",
-            out.path().to_str().expect("utf-8"),
-            "--quiet",
-        ];
-        args.extend(extra);
-        let o = gcpose(&args);
+        let o = common::calibrate_demo(out.path(), extra);
         assert!(o.status.success(), "{}", stderr(&o));
         let rep = report(out.path());
         (out, rep)

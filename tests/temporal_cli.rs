@@ -3,26 +3,8 @@
 
 mod common;
 
-use common::{demo_keypoints, gcpose, stderr, trc_roughness};
+use common::{calibrate_demo as calibrate, gcpose, stderr, trc_roughness};
 use std::path::Path;
-
-fn calibrate(out: &Path, extra: &[&str]) -> std::process::Output {
-    let keypoints = demo_keypoints();
-    let mut args = vec![
-        "calibrate",
-        "--keypoints",
-        keypoints.to_str().expect("utf-8"),
-        "--layout",
-        "body25b",
-        "--image-size",
-        "1088x1920",
-        "--out",
-        out.to_str().expect("utf-8"),
-        "--quiet",
-    ];
-    args.extend(extra);
-    gcpose(&args)
-}
 
 #[test]
 fn butterworth_filters_the_joints_and_leaves_the_rig() {

@@ -29,6 +29,30 @@ pub fn gcpose(args: &[&str]) -> Output {
         .expect("the gcpose binary runs")
 }
 
+/// Runs `gcpose calibrate` on `keypoints` (BODY_25B, 1088x1920, the demo's detections or a copy
+/// of them) into `out`, quietly, with `extra` arguments after the usual ones.
+pub fn calibrate_body25b(keypoints: &Path, out: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "calibrate",
+        "--keypoints",
+        keypoints.to_str().expect("utf-8"),
+        "--layout",
+        "body25b",
+        "--image-size",
+        "1088x1920",
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--quiet",
+    ];
+    args.extend(extra);
+    gcpose(&args)
+}
+
+/// Runs `gcpose calibrate` on the demo's detections into `out`, with `extra` arguments.
+pub fn calibrate_demo(out: &Path, extra: &[&str]) -> Output {
+    calibrate_body25b(&demo_keypoints(), out, extra)
+}
+
 /// A run's standard error, as text.
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
