@@ -25,11 +25,12 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from . import _gcpose
-from ._gcpose import CalibrationError
+from ._gcpose import CalibrationError, RefineDivergedError
 
 __all__ = [
     "Calibration",
     "CalibrationError",
+    "RefineDivergedError",
     "calibrate",
     "check",
     "estimate_fundamental",
@@ -211,14 +212,22 @@ def refine(
     *,
     layout: Optional[str] = None,
     confidence: float = 0.3,
-    outliers: Sequence[float] = (),
+    outliers: Sequence[float] = (30.0,),
     loss: str = "soft_l1:5",
     hold_rig: bool = False,
     bone_lengths: bool = False,
 ) -> Calibration:
-    """Bundle-adjusts a rig and the subject's joints on keypoints, as ``gcpose refine`` does:
-    per camera and frame the subject is the person the rig agrees with. Returns a new
-    :class:`Calibration` with ``points3d`` and the solver's ``report``."""
+    """Bundle-adjusts a rig and the subject's joints on keypoints, as ``gcpose refine`` does,
+    with its defaults (``loss="soft_l1:5"``, one outlier round at 30 px, the focal lengths
+    free): per camera and frame the subject is the person the rig agrees with. Returns a new
+    :class:`Calibration` with ``points3d`` and the solver's ``report``. ``outliers=()`` is
+    the CLI's ``--outliers none``.
+
+    A refinement that is bad by its own figures raises :class:`RefineDivergedError` (a
+    :class:`CalibrationError`) and returns nothing, as the CLI exits 3 and writes nothing:
+    the median reprojection error grew more than 1.5x, a focal length changed more than 2x,
+    a relative rotation jumped more than 10°, or the outlier rounds kept less than half. Its
+    ``problems`` lists each failed criterion (``criterion``, ``cameras``, ``message``)."""
     d = _gcpose.refine(
         calibration,
         _f64(keypoints),

@@ -30,6 +30,17 @@ create_exception!(
      `report` holds the report up to the stage that stopped (a dict), or None."
 );
 
+create_exception!(
+    gcpose,
+    RefineDivergedError,
+    CalibrationError,
+    "A refinement that is bad by its own figures (as `gcpose refine`'s exit 3): the median \
+     reprojection error grew more than 1.5x, a focal length changed more than 2x, a relative \
+     rotation jumped more than 10°, or the outlier rounds kept less than half. `problems` lists \
+     each failed criterion as a dict (`criterion`, `cameras`, `message` and its figures); \
+     `report` holds the solver's report and `check` before and after."
+);
+
 /// The Python exception for a crate error: `OSError` for a file that cannot be read or
 /// written, a `CalibrationError` (report `None`) for a diagnosis, `ValueError` otherwise.
 /// A float64 numpy array.
@@ -780,17 +791,74 @@ fn refine<'py>(
     det.check_image_extent_from(&sizes, confidence, "the calibration's image_sizes")
         .map_err(py_err)?;
     let joints = det.num_keypoints;
-    let refined = py
-        .detach(|| {
-            let subjects = gcpose::check::select_subjects(&rig, &det, confidence)?;
-            let input = gcpose::check::subject_grid(&det, &subjects);
-            gcpose::solve::refine(&rig, &input, &options)
-        })
+    let check_options = gcpose::check::CheckOptions { confidence };
+    let checked = py
+        .detach(|| gcpose::eval::divergence::refine_checked(&rig, &det, &options, &check_options))
         .map_err(py_err)?;
+    if !checked.divergence.is_empty() {
+        return Err(diverged(py, &checked));
+    }
+    let refined = &checked.refinement;
     let d = rig_to_py(py, &refined.rig)?;
     d.set_item("points3d", points_to_py(py, &refined.points, joints)?)?;
     d.set_item("report", json_to_py(py, &refined.report)?)?;
     Ok(d)
+}
+
+/// The `RefineDivergedError` of a refinement that fails the divergence check: its message names
+/// every failed criterion (and camera) as `gcpose refine` prints them.
+fn diverged(py: Python<'_>, checked: &gcpose::eval::divergence::CheckedRefinement) -> PyErr {
+    #[derive(serde::Serialize)]
+    struct Problem<'a> {
+        #[serde(flatten)]
+        divergence: &'a gcpose::eval::divergence::Divergence,
+        cameras: Vec<&'a str>,
+        message: String,
+    }
+    #[derive(serde::Serialize)]
+    struct Report<'a> {
+        solve: &'a gcpose::solve::RefineReport,
+        before: &'a gcpose::check::CheckReport,
+        after: &'a gcpose::check::CheckReport,
+    }
+    let problems: Vec<Problem> = checked
+        .divergence
+        .iter()
+        .map(|d| Problem {
+            divergence: d,
+            cameras: d.cameras(),
+            message: d.to_string(),
+        })
+        .collect();
+    let message = format!(
+        "the refinement diverged, nothing was returned: {}; try a more robust loss (e.g. \
+         soft_l1:5, cauchy:5) with outliers, or hold the rig",
+        problems
+            .iter()
+            .map(|p| p.message.as_str())
+            .collect::<Vec<_>>()
+            .join("; ")
+    );
+    let report = Report {
+        solve: &checked.refinement.report,
+        before: &checked.before,
+        after: &checked.after,
+    };
+    let attrs = json_to_py(py, &problems).and_then(|p| Ok((p, json_to_py(py, &report)?)));
+    match attrs {
+        Ok((problems, report)) => {
+            let err = RefineDivergedError::new_err(message);
+            match err
+                .value(py)
+                .setattr("problems", problems)
+                .and_then(|()| err.value(py).setattr("report", report))
+            {
+                Ok(()) => err,
+                Err(e) => e,
+            }
+        }
+        Err(e) => e,
+    }
 }
 
 // ------------------------------------------------------------------------------------------------
@@ -1000,6 +1068,10 @@ fn version() -> &'static str {
 #[pymodule]
 fn _gcpose(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("CalibrationError", m.py().get_type::<CalibrationError>())?;
+    m.add(
+        "RefineDivergedError",
+        m.py().get_type::<RefineDivergedError>(),
+    )?;
     m.add_function(wrap_pyfunction!(read_openpose, m)?)?;
     m.add_function(wrap_pyfunction!(write_openpose, m)?)?;
     m.add_function(wrap_pyfunction!(read_calibration, m)?)?;

@@ -4,12 +4,13 @@
 
 use super::staging::{Staging, output_error};
 use super::{Failure, emit_after, say};
-use gcpose::check::{CheckOptions, CheckReport, check, select_subjects, subject_grid};
+use gcpose::check::{CheckOptions, CheckReport};
+use gcpose::eval::divergence::refine_checked;
 use gcpose::io::trc::{Axes, TrcHeader, format_trc};
 use gcpose::io::{calibration, openpose, points3d};
 use gcpose::layout::Layout;
 use gcpose::robust::loss::Loss;
-use gcpose::solve::{Freedom, IntrinsicsOptions, RefineOptions, refine};
+use gcpose::solve::{Freedom, IntrinsicsOptions, RefineOptions};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -264,15 +265,11 @@ pub fn run(args: &RefineArgs) -> Result<(), Failure> {
             args.calibration.display()
         ),
     )?;
-    let subjects = select_subjects(&rig, &detections, args.confidence)?;
-    let input = subject_grid(&detections, &subjects);
-    let before = check(&rig, &detections, &check_options)?;
-    let refined = refine(&rig, &input, &options)?;
-    let after = check(&refined.rig, &detections, &check_options)?;
+    let checked = refine_checked(&rig, &detections, &options, &check_options)?;
     // A rig that is bad by this run's own figures is a failure, and nothing is written: the
     // user's earlier output stays as it was.
-    let problems = diagnose(&rig, &refined, &before, &after)?;
-    if !problems.is_empty() {
+    if !checked.divergence.is_empty() {
+        let problems: Vec<String> = checked.divergence.iter().map(ToString::to_string).collect();
         return Err(Failure::Calibration(format!(
             "the refinement of {} on {} diverged, nothing was written: {}; try a more robust \
              --loss (e.g. soft_l1:5, cauchy:5) with --outliers, or --free none",
@@ -281,6 +278,7 @@ pub fn run(args: &RefineArgs) -> Result<(), Failure> {
             problems.join("; ")
         )));
     }
+    let (before, after, refined) = (&checked.before, &checked.after, &checked.refinement);
 
     let report = Report {
         calibration: args.calibration.display().to_string(),
@@ -292,7 +290,7 @@ pub fn run(args: &RefineArgs) -> Result<(), Failure> {
         median_reprojection_after_px: after.median_reprojection_px,
         median_sampson_before_px: before.median_sampson_px,
         median_sampson_after_px: after.median_sampson_px,
-        cameras: changes(&before, &after),
+        cameras: changes(before, after),
         solve: &refined.report,
     };
     let mut report_text = serde_json::to_string_pretty(&report)
@@ -333,79 +331,6 @@ pub fn run(args: &RefineArgs) -> Result<(), Failure> {
         return emit_after(&report_text, &args.out);
     }
     emit_after(&summary(args, &report), &args.out)
-}
-
-/// A refinement whose median reprojection error (as `gcpose check` measures it, before and
-/// after) grows by more than this factor has diverged: the solve minimises that error, so
-/// a robust refinement from a calibration of this rig never makes it much worse.
-const MAX_REPROJECTION_GROWTH: f64 = 1.5;
-/// A focal length that changes by more than this factor (either way) has run away: a
-/// calibration to refine is not off by a factor of two in field of view.
-const MAX_FOCAL_FACTOR: f64 = 2.0;
-/// A change of any relative rotation between two cameras larger than this, degrees, is a
-/// jump, not a refinement: bundle adjustment is a local method, and a start this far off is
-/// not in its basin.
-const MAX_ROTATION_JUMP_DEG: f64 = 10.0;
-/// The outlier rounds may drop at most half of the observations of the first round.
-const MIN_KEPT_SHARE: f64 = 0.5;
-
-/// Why `refined` (started from `start`) is bad by its own figures; empty when it is not.
-fn diagnose(
-    start: &gcpose::camera::Rig,
-    refined: &gcpose::solve::Refinement,
-    before: &CheckReport,
-    after: &CheckReport,
-) -> Result<Vec<String>, Failure> {
-    let mut problems = Vec::new();
-    match (before.median_reprojection_px, after.median_reprojection_px) {
-        (Some(b), Some(a)) if a > MAX_REPROJECTION_GROWTH * b => problems.push(format!(
-            "the median reprojection error grew from {b:.3} px to {a:.3} px (more than \
-             {MAX_REPROJECTION_GROWTH}x)"
-        )),
-        (Some(b), None) => problems.push(format!(
-            "the median reprojection error was {b:.3} px before and cannot be measured after \
-             (no joint triangulates on the refined rig)"
-        )),
-        _ => {}
-    }
-    for (s, r) in start.cameras.iter().zip(&refined.rig.cameras) {
-        let factor = r.intrinsics.fx / s.intrinsics.fx;
-        if !(factor.is_finite() && (1.0 / MAX_FOCAL_FACTOR..=MAX_FOCAL_FACTOR).contains(&factor)) {
-            problems.push(format!(
-                "camera `{}`: the focal length ran away from {:.1} px to {:.1} px",
-                s.name, s.intrinsics.fx, r.intrinsics.fx
-            ));
-        }
-    }
-    let moved = gcpose::eval::compare_rigs(&refined.rig, start)?;
-    if let Some(p) = moved
-        .pairs
-        .iter()
-        .filter(|p| {
-            p.relative_rotation_deg.is_nan() || p.relative_rotation_deg > MAX_ROTATION_JUMP_DEG
-        })
-        .max_by(|a, b| a.relative_rotation_deg.total_cmp(&b.relative_rotation_deg))
-    {
-        problems.push(format!(
-            "the relative rotation of cameras `{}` and `{}` jumped by {:.2}° (more than \
-             {MAX_ROTATION_JUMP_DEG}°)",
-            start.cameras[p.i].name, start.cameras[p.j].name, p.relative_rotation_deg
-        ));
-    }
-    let rounds = &refined.report.rounds;
-    if let (Some(first), Some(last)) = (rounds.first(), rounds.last()) {
-        let kept = last.observations as f64 / first.observations.max(1) as f64;
-        if kept < MIN_KEPT_SHARE {
-            problems.push(format!(
-                "the outlier rounds kept {} of {} observations ({:.0}%, less than {:.0}%)",
-                last.observations,
-                first.observations,
-                100.0 * kept,
-                100.0 * MIN_KEPT_SHARE
-            ));
-        }
-    }
-    Ok(problems)
 }
 
 fn changes(before: &CheckReport, after: &CheckReport) -> Vec<CameraChange> {

@@ -1,7 +1,9 @@
 //! Evaluation metrics: 3D pose errors (MPJPE, PA-MPJPE, N-MPJPE) and rig-against-rig errors,
-//! after a similarity alignment and alignment-free.
+//! after a similarity alignment and alignment-free; and the divergence check of a refinement
+//! ([`divergence`]).
 
 pub mod align;
+pub mod divergence;
 pub mod pose;
 pub mod rig;
 
