@@ -147,6 +147,28 @@ pub use error::{Error, Result};
 pub use nalgebra;
 
 /// The names a caller uses most: `use gcpose::prelude::*;`.
+///
+/// # Example
+///
+/// The three triangulators of the prelude agree on exact projections:
+///
+/// ```
+/// use gcpose::prelude::*;
+///
+/// let lens = gcpose::rigs::Lens { image_size: [1000.0, 1000.0], focal_px: 1150.0 };
+/// let rig: Rig = gcpose::rigs::ring(3, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens)?;
+/// let cams: Vec<&Camera> = rig.cameras.iter().collect();
+/// let x = Vector3::new(0.1, -0.2, 1.1);
+/// let px: Vec<Vector2<f64>> = cams.iter().map(|c| c.project(&x)).collect();
+/// let p: Vec<Matrix3x4<f64>> = rig.projection_matrices();
+/// assert!((triangulate_dlt(&p, &px, None)? - x).norm() < 1e-9);
+/// assert!((triangulate_weighted(&cams, &px, &[1.0; 3], 0.3)? - x).norm() < 1e-9);
+/// assert!((triangulate_robust(&cams, &px, &RobustOptions::default())?.point - x).norm() < 1e-9);
+/// let k: Matrix3<f64> = cams[0].intrinsics.matrix();
+/// assert_eq!(Intrinsics::from_matrix(&k), Some(cams[0].intrinsics));
+/// assert_eq!(Layout::from_name("coco17")?.keypoint_names().len(), 17);
+/// # Ok::<(), Error>(())
+/// ```
 pub mod prelude {
     pub use crate::calibrate::pipeline::{
         CalibrateOptions, Calibration, CalibrationFailure, calibrate,

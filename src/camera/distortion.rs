@@ -1,10 +1,41 @@
 //! Radial-tangential lens distortion with five coefficients `k1, k2, p1, p2, k3`, in two
 //! models: OpenCV's (Brown-Conrady) and the Human3.6M dataset's.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::camera::distortion::{Distortion, DistortionModel};
+//! use gcpose::nalgebra::Vector2;
+//!
+//! let d = Distortion::from_array(&[-0.2, 0.05, 1e-3, -5e-4, 0.0]);
+//! assert_eq!(d.to_array(), [-0.2, 0.05, 1e-3, -5e-4, 0.0]);
+//! assert!(!d.is_zero() && Distortion::none().is_zero());
+//! assert_eq!(d.with_model(DistortionModel::H36m).model, DistortionModel::H36m);
+//! // A barrel k1 alone folds back at r² = -1 / (3 k1).
+//! let barrel = Distortion::from_array(&[-0.2, 0.0, 0.0, 0.0, 0.0]);
+//! assert!(barrel.radially_monotonic(1.0) && !barrel.radially_monotonic(2.0));
+//! let xn = Vector2::new(0.3, -0.2);
+//! let xd = d.distort(&xn);
+//! assert!((d.undistort(&xd).expect("invertible here") - xn).norm() < 1e-10);
+//! // The Jacobians against central differences.
+//! let h = 1e-6;
+//! let e = Vector2::new(h, 0.0);
+//! let fd = (d.distort(&(xn + e)) - d.distort(&(xn - e))) / (2.0 * h);
+//! assert!((d.d_distort_d_point(&xn).column(0) - fd).norm() < 1e-7);
+//! let mut p = d.to_array();
+//! p[0] += h;
+//! let up = Distortion::from_array(&p).distort(&xn);
+//! p[0] -= 2.0 * h;
+//! let down = Distortion::from_array(&p).distort(&xn);
+//! assert!((d.d_distort_d_params(&xn).column(0) - (up - down) / (2.0 * h)).norm() < 1e-7);
+//! ```
 
 use nalgebra::{Matrix2, Matrix2x5, Vector2};
 
 /// Which polynomial the five coefficients feed. With `r² = x² + y²` on normalized coordinates
 /// and `radial = 1 + k1 r² + k2 r⁴ + k3 r⁶`:
+///
+/// Example: [the module's](crate::camera::distortion#example).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum DistortionModel {
     /// OpenCV: `x_d = x radial + 2 p1 x y + p2 (r² + 2x²)`,
@@ -19,6 +50,8 @@ pub enum DistortionModel {
 
 /// Distortion coefficients. Parameter order wherever a vector of them appears:
 /// `[k1, k2, p1, p2, k3]`, which is OpenCV's own order; the formulas are those of `model`.
+///
+/// Example: [the module's](crate::camera::distortion#example).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Distortion {
     /// Radial, r².
@@ -42,16 +75,22 @@ const UNDISTORT_MAX_ITERS: usize = 50;
 
 impl Distortion {
     /// No distortion.
+    ///
+    /// Example: [the module's](crate::camera::distortion#example).
     pub fn none() -> Self {
         Self::default()
     }
 
     /// Coefficients as `[k1, k2, p1, p2, k3]`.
+    ///
+    /// Example: [the module's](crate::camera::distortion#example).
     pub fn to_array(&self) -> [f64; 5] {
         [self.k1, self.k2, self.p1, self.p2, self.k3]
     }
 
     /// Inverse of [`Distortion::to_array`], in the OpenCV model.
+    ///
+    /// Example: [the module's](crate::camera::distortion#example).
     pub fn from_array(p: &[f64; 5]) -> Self {
         Self {
             k1: p[0],
@@ -64,11 +103,15 @@ impl Distortion {
     }
 
     /// The same coefficients under another model.
+    ///
+    /// Example: [the module's](crate::camera::distortion#example).
     pub fn with_model(self, model: DistortionModel) -> Self {
         Self { model, ..self }
     }
 
     /// Whether every coefficient is exactly zero.
+    ///
+    /// Example: [the module's](crate::camera::distortion#example).
     pub fn is_zero(&self) -> bool {
         self.to_array().iter().all(|&c| c == 0.0)
     }
@@ -78,6 +121,8 @@ impl Distortion {
     /// first radius where it stops growing the lens model folds back (a barrel `k1 < 0` alone
     /// folds at `s = -1 / (3 k1)`): a real lens does not image such rays where the model puts
     /// them, and undistortion cannot recover them.
+    ///
+    /// Example: [the module's](crate::camera::distortion#example).
     pub fn radially_monotonic(&self, r2: f64) -> bool {
         // The cubic's sign on [0, r2], sampled finely enough that a root pair between two
         // samples would need a dip narrower than r2 / 256 (no webcam-like coefficients have
@@ -90,6 +135,8 @@ impl Distortion {
     }
 
     /// Distorts a normalized point.
+    ///
+    /// Example: [the module's](crate::camera::distortion#example).
     #[inline]
     pub fn distort(&self, xn: &Vector2<f64>) -> Vector2<f64> {
         let (x, y) = (xn.x, xn.y);
@@ -108,6 +155,8 @@ impl Distortion {
     }
 
     /// `d distort / d xn`.
+    ///
+    /// Example: [the module's](crate::camera::distortion#example).
     #[inline]
     pub fn d_distort_d_point(&self, xn: &Vector2<f64>) -> Matrix2<f64> {
         let (x, y) = (xn.x, xn.y);
@@ -137,6 +186,8 @@ impl Distortion {
     }
 
     /// `d distort / d [k1, k2, p1, p2, k3]`.
+    ///
+    /// Example: [the module's](crate::camera::distortion#example).
     #[inline]
     pub fn d_distort_d_params(&self, xn: &Vector2<f64>) -> Matrix2x5<f64> {
         let (x, y) = (xn.x, xn.y);
@@ -166,6 +217,8 @@ impl Distortion {
     /// Inverts [`Distortion::distort`] by Newton's method on the analytic Jacobian, started at
     /// the distorted point. `None` when it does not converge (a point outside the region where
     /// the polynomial model is invertible).
+    ///
+    /// Example: [the module's](crate::camera::distortion#example).
     pub fn undistort(&self, xd: &Vector2<f64>) -> Option<Vector2<f64>> {
         if self.is_zero() {
             return Some(*xd);

@@ -1,9 +1,31 @@
 //! Pinhole intrinsics `K = [[fx, s, cx], [0, fy, cy], [0, 0, 1]]`.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::camera::Intrinsics;
+//! use gcpose::nalgebra::{Matrix3, Vector2};
+//!
+//! let k = Intrinsics::new(1000.0, 960.0, 540.0);
+//! assert!((k.matrix() * k.inverse_matrix() - Matrix3::identity()).norm() < 1e-12);
+//! assert_eq!(Intrinsics::from_matrix(&k.matrix()), Some(k));
+//! assert_eq!(Intrinsics::from_array(&k.to_array()), k);
+//! let xn = Vector2::new(0.1, -0.05);
+//! let px = k.to_pixel(&xn);
+//! assert!((px - Vector2::new(1060.0, 490.0)).norm() < 1e-9);
+//! assert!((k.to_normalized(&px) - xn).norm() < 1e-12);
+//! // The pixel is linear in xn and in the parameters: the Jacobians reproduce it exactly.
+//! assert!((k.d_pixel_d_normalized() * xn + Vector2::new(k.cx, k.cy) - px).norm() < 1e-9);
+//! let p = gcpose::nalgebra::Vector5::from(k.to_array());
+//! assert!((k.d_pixel_d_params(&xn) * p - px).norm() < 1e-9);
+//! ```
 
 use nalgebra::{Matrix2, Matrix2x5, Matrix3, Vector2};
 
 /// Pinhole intrinsics in pixels. Parameter order wherever a vector of them appears
 /// (Jacobians, solver blocks): `[fx, fy, cx, cy, skew]`.
+///
+/// Example: [the module's](crate::camera::intrinsics#example).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Intrinsics {
     /// Focal length along x, px.
@@ -20,6 +42,8 @@ pub struct Intrinsics {
 
 impl Intrinsics {
     /// Square pixels, no skew.
+    ///
+    /// Example: [the module's](crate::camera::intrinsics#example).
     pub fn new(f: f64, cx: f64, cy: f64) -> Self {
         Self {
             fx: f,
@@ -31,6 +55,8 @@ impl Intrinsics {
     }
 
     /// The matrix `K`.
+    ///
+    /// Example: [the module's](crate::camera::intrinsics#example).
     pub fn matrix(&self) -> Matrix3<f64> {
         Matrix3::new(
             self.fx, self.skew, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0,
@@ -38,6 +64,8 @@ impl Intrinsics {
     }
 
     /// `K^-1`, in closed form.
+    ///
+    /// Example: [the module's](crate::camera::intrinsics#example).
     pub fn inverse_matrix(&self) -> Matrix3<f64> {
         let (fx, fy, s, cx, cy) = (self.fx, self.fy, self.skew, self.cx, self.cy);
         Matrix3::new(
@@ -55,6 +83,8 @@ impl Intrinsics {
 
     /// Intrinsics from an upper-triangular `K` (scaled so that `K[2][2] = 1`). `None` when `K`
     /// is not upper triangular or has a non-positive focal length.
+    ///
+    /// Example: [the module's](crate::camera::intrinsics#example).
     pub fn from_matrix(k: &Matrix3<f64>) -> Option<Self> {
         let k = k / k[(2, 2)];
         let lower = k[(1, 0)].abs() + k[(2, 0)].abs() + k[(2, 1)].abs();
@@ -72,11 +102,15 @@ impl Intrinsics {
     }
 
     /// Parameters as `[fx, fy, cx, cy, skew]`.
+    ///
+    /// Example: [the module's](crate::camera::intrinsics#example).
     pub fn to_array(&self) -> [f64; 5] {
         [self.fx, self.fy, self.cx, self.cy, self.skew]
     }
 
     /// Inverse of [`Intrinsics::to_array`].
+    ///
+    /// Example: [the module's](crate::camera::intrinsics#example).
     pub fn from_array(p: &[f64; 5]) -> Self {
         Self {
             fx: p[0],
@@ -88,6 +122,8 @@ impl Intrinsics {
     }
 
     /// Pixel of a (distorted) normalized image point.
+    ///
+    /// Example: [the module's](crate::camera::intrinsics#example).
     #[inline]
     pub fn to_pixel(&self, xn: &Vector2<f64>) -> Vector2<f64> {
         Vector2::new(
@@ -97,18 +133,24 @@ impl Intrinsics {
     }
 
     /// Normalized image point of a pixel (inverse of [`Intrinsics::to_pixel`]).
+    ///
+    /// Example: [the module's](crate::camera::intrinsics#example).
     pub fn to_normalized(&self, px: &Vector2<f64>) -> Vector2<f64> {
         let y = (px.y - self.cy) / self.fy;
         Vector2::new((px.x - self.cx - self.skew * y) / self.fx, y)
     }
 
     /// `d pixel / d xn`.
+    ///
+    /// Example: [the module's](crate::camera::intrinsics#example).
     #[inline]
     pub fn d_pixel_d_normalized(&self) -> Matrix2<f64> {
         Matrix2::new(self.fx, self.skew, 0.0, self.fy)
     }
 
     /// `d pixel / d [fx, fy, cx, cy, skew]` at the normalized point `xn`.
+    ///
+    /// Example: [the module's](crate::camera::intrinsics#example).
     #[inline]
     pub fn d_pixel_d_params(&self, xn: &Vector2<f64>) -> Matrix2x5<f64> {
         Matrix2x5::new(xn.x, 0.0, 1.0, 0.0, xn.y, 0.0, xn.y, 0.0, 1.0, 0.0)

@@ -1,10 +1,49 @@
 //! A full camera: intrinsics, distortion, pose and image size, with projection and its
 //! analytic Jacobians.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::camera::{Camera, Distortion, Intrinsics, Pose, ProjectionJacobians};
+//! use gcpose::nalgebra::{Vector2, Vector3, Vector4};
+//!
+//! let pose = Pose::look_at(&Vector3::new(0.0, -4.0, 1.5), &Vector3::new(0.0, 0.0, 1.0), &Vector3::z())
+//!     .expect("a valid view");
+//! let mut cam = Camera::new("cam1", Intrinsics::new(1000.0, 960.0, 540.0), pose, [1920.0, 1080.0]);
+//! let x = Vector3::new(0.2, 0.1, 1.2);
+//! assert!((cam.center() - Vector3::new(0.0, -4.0, 1.5)).norm() < 1e-12);
+//! assert!(cam.depth(&x) > 0.0);
+//! // Without distortion, `project` is the projection matrix.
+//! let px = cam.project(&x);
+//! let h = cam.projection_matrix() * Vector4::new(x.x, x.y, x.z, 1.0);
+//! assert!((px - Vector2::new(h.x / h.z, h.y / h.z)).norm() < 1e-9);
+//! assert!(cam.in_image(&px) && !cam.in_image(&Vector2::new(-1.0, 0.0)));
+//! // With distortion: undistorting the pixel gives the pinhole pixel, and the ray.
+//! cam.distortion = Distortion::from_array(&[-0.1, 0.01, 0.0, 0.0, 0.0]);
+//! let pd = cam.project(&x);
+//! assert!((cam.undistort_pixel(&pd).expect("invertible") - px).norm() < 1e-6);
+//! let ray = cam.normalized_ray(&pd).expect("invertible");
+//! let xc = cam.pose.transform(&x);
+//! assert!((ray - Vector2::new(xc.x / xc.z, xc.y / xc.z)).norm() < 1e-9);
+//! // The analytic Jacobians against a central difference.
+//! let j: ProjectionJacobians = cam.project_with_jacobians(&x);
+//! assert!((j.pixel - pd).norm() < 1e-12);
+//! let e = Vector3::new(1e-6, 0.0, 0.0);
+//! let fd = (cam.project(&(x + e)) - cam.project(&(x - e))) / 2e-6;
+//! assert!((j.d_point.column(0) - fd).norm() < 1e-4);
+//! let dp = cam.projection_matrix_jacobian();
+//! let mut wider = cam.clone();
+//! wider.intrinsics.fx += 1e-3;
+//! let fd_p = (wider.projection_matrix() - cam.projection_matrix()) / 1e-3;
+//! assert!((dp[6] - fd_p).norm() < 1e-6, "index 6 is fx");
+//! ```
 
 use super::{Distortion, Intrinsics, Pose, so3};
 use nalgebra::{Matrix2, Matrix2x3, Matrix2x5, Matrix3x4, Vector2, Vector3};
 
 /// One camera of a rig.
+///
+/// Example: [the module's](crate::camera::pinhole#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Camera {
     /// Name, as in the calibration file (for example `cam_01`).
@@ -21,6 +60,8 @@ pub struct Camera {
 
 /// A projection and its derivatives. Rotation derivatives are with respect to the left
 /// perturbation `R' = exp(δ) R` at `δ = 0` (see [`so3::plus`]).
+///
+/// Example: [the module's](crate::camera::pinhole#example).
 #[derive(Clone, Copy, Debug)]
 pub struct ProjectionJacobians {
     /// The projected pixel.
@@ -39,6 +80,8 @@ pub struct ProjectionJacobians {
 
 impl Camera {
     /// An undistorted camera.
+    ///
+    /// Example: [the module's](crate::camera::pinhole#example).
     pub fn new(
         name: impl Into<String>,
         intrinsics: Intrinsics,
@@ -56,6 +99,8 @@ impl Camera {
 
     /// The projection matrix `P = K [R | t]` of the pinhole part (distortion is not linear and
     /// is left out; undistort pixels with [`Camera::undistort_pixel`] before using `P`).
+    ///
+    /// Example: [the module's](crate::camera::pinhole#example).
     pub fn projection_matrix(&self) -> Matrix3x4<f64> {
         self.intrinsics.matrix() * self.pose.matrix()
     }
@@ -63,6 +108,8 @@ impl Camera {
     /// Derivatives of `P = K [R | t]` with respect to the camera's parameters, in the order
     /// `[δr (3), t (3), fx, fy, cx, cy, skew]` (rotation by left perturbation, see
     /// [`so3::plus`]). Distortion does not enter `P`.
+    ///
+    /// Example: [the module's](crate::camera::pinhole#example).
     pub fn projection_matrix_jacobian(&self) -> [Matrix3x4<f64>; 11] {
         let k = self.intrinsics.matrix();
         let rt = self.pose.matrix();
@@ -90,17 +137,23 @@ impl Camera {
     }
 
     /// The camera centre in world coordinates.
+    ///
+    /// Example: [the module's](crate::camera::pinhole#example).
     pub fn center(&self) -> Vector3<f64> {
         self.pose.center()
     }
 
     /// Depth of a world point along the optical axis (positive in front of the camera).
+    ///
+    /// Example: [the module's](crate::camera::pinhole#example).
     pub fn depth(&self, x: &Vector3<f64>) -> f64 {
         self.pose.transform(x).z
     }
 
     /// Projects a world point to a pixel, through the distortion. No cheirality test: check
     /// [`Camera::depth`] when the point may lie behind the camera.
+    ///
+    /// Example: [the module's](crate::camera::pinhole#example).
     #[inline]
     pub fn project(&self, x: &Vector3<f64>) -> Vector2<f64> {
         let xc = self.pose.transform(x);
@@ -109,6 +162,8 @@ impl Camera {
     }
 
     /// Projects a world point and returns every analytic derivative.
+    ///
+    /// Example: [the module's](crate::camera::pinhole#example).
     #[inline]
     pub fn project_with_jacobians(&self, x: &Vector3<f64>) -> ProjectionJacobians {
         let rx = self.pose.r * x;
@@ -133,6 +188,8 @@ impl Camera {
 
     /// Removes lens distortion from a pixel: the pixel at which the ideal pinhole camera `P`
     /// would see the same ray. `None` where the distortion model cannot be inverted.
+    ///
+    /// Example: [the module's](crate::camera::pinhole#example).
     pub fn undistort_pixel(&self, px: &Vector2<f64>) -> Option<Vector2<f64>> {
         let xd = self.intrinsics.to_normalized(px);
         let xn = self.distortion.undistort(&xd)?;
@@ -141,12 +198,16 @@ impl Camera {
 
     /// The undistorted normalized image point (ray direction `(x, y, 1)` in camera
     /// coordinates) of a pixel.
+    ///
+    /// Example: [the module's](crate::camera::pinhole#example).
     pub fn normalized_ray(&self, px: &Vector2<f64>) -> Option<Vector2<f64>> {
         self.distortion
             .undistort(&self.intrinsics.to_normalized(px))
     }
 
     /// Whether a pixel lies inside the image.
+    ///
+    /// Example: [the module's](crate::camera::pinhole#example).
     pub fn in_image(&self, px: &Vector2<f64>) -> bool {
         px.x >= 0.0 && px.y >= 0.0 && px.x < self.image_size[0] && px.y < self.image_size[1]
     }

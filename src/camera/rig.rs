@@ -1,4 +1,26 @@
 //! A rig: an ordered set of named cameras.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::camera::{Rig, rig::MIN_BASELINE_FRACTION};
+//! use gcpose::nalgebra::Vector3;
+//! use gcpose::rigs::{Lens, ring};
+//!
+//! let lens = Lens { image_size: [1000.0, 1000.0], focal_px: 1150.0 };
+//! let rig = ring(4, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens).expect("a ring of 4");
+//! assert_eq!(rig.len(), 4);
+//! assert!(!rig.is_empty() && Rig::default().is_empty());
+//! let names = rig.names();
+//! assert_eq!(rig.get(names[2]).map(|c| &c.name), Some(&rig.cameras[2].name));
+//! assert_eq!(rig.cameras_at(&[1])?[0].name, names[1]);
+//! assert_eq!(rig.projection_matrices()[0], rig.cameras[0].projection_matrix());
+//! assert!(rig.check_baselines().is_ok());
+//! // The same camera twice has no baseline.
+//! let same = Rig::new(vec![rig.cameras[0].clone(), rig.cameras[0].clone()]);
+//! assert!(same.check_baselines().is_err() && MIN_BASELINE_FRACTION > 0.0);
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::Camera;
 use crate::{Error, Result};
@@ -6,6 +28,8 @@ use nalgebra::Matrix3x4;
 
 /// An ordered set of named cameras. The order is the order of the calibration file's sections
 /// and of the keypoint folders.
+///
+/// Example: [the module's](crate::camera::rig#example).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Rig {
     /// The cameras, in order.
@@ -14,21 +38,29 @@ pub struct Rig {
 
 impl Rig {
     /// A rig from cameras in order.
+    ///
+    /// Example: [the module's](crate::camera::rig#example).
     pub fn new(cameras: Vec<Camera>) -> Self {
         Self { cameras }
     }
 
     /// Number of cameras.
+    ///
+    /// Example: [the module's](crate::camera::rig#example).
     pub fn len(&self) -> usize {
         self.cameras.len()
     }
 
     /// Whether the rig has no camera.
+    ///
+    /// Example: [the module's](crate::camera::rig#example).
     pub fn is_empty(&self) -> bool {
         self.cameras.is_empty()
     }
 
     /// The camera named `name`.
+    ///
+    /// Example: [the module's](crate::camera::rig#example).
     pub fn get(&self, name: &str) -> Option<&Camera> {
         self.cameras.iter().find(|c| c.name == name)
     }
@@ -61,11 +93,15 @@ impl Rig {
     }
 
     /// The camera names, in order.
+    ///
+    /// Example: [the module's](crate::camera::rig#example).
     pub fn names(&self) -> Vec<&str> {
         self.cameras.iter().map(|c| c.name.as_str()).collect()
     }
 
     /// The pinhole projection matrices `K [R | t]`, in order.
+    ///
+    /// Example: [the module's](crate::camera::rig#example).
     pub fn projection_matrices(&self) -> Vec<Matrix3x4<f64>> {
         self.cameras.iter().map(Camera::projection_matrix).collect()
     }
@@ -74,6 +110,8 @@ impl Rig {
     /// two of them are apart (by more than [`MIN_BASELINE_FRACTION`] of the centres' distance
     /// from the origin, and 1 µm). Cameras that share one centre see every joint along the
     /// same ray, so no joint has a depth: `Err(Degenerate)` says so, naming the cameras.
+    ///
+    /// Example: [the module's](crate::camera::rig#example).
     pub fn check_baselines(&self) -> Result<()> {
         let centres: Vec<_> = self.cameras.iter().map(Camera::center).collect();
         for (c, x) in self.cameras.iter().zip(&centres) {
@@ -101,6 +139,8 @@ impl Rig {
 
 /// Two camera centres closer than this fraction of their distance from the origin coincide
 /// ([`Rig::check_baselines`]): a baseline of 1e-9 of the rig's size triangulates nothing.
+///
+/// Example: [the module's](crate::camera::rig#example).
 pub const MIN_BASELINE_FRACTION: f64 = 1e-9;
 
 #[cfg(test)]

@@ -1,16 +1,45 @@
 //! The rotation group SO(3): exponential and logarithm maps, the `plus`/`minus` manifold
 //! updates used by the solvers, and the continuous 6D rotation representation of Zhou et al.
 //! (CVPR 2019) mapped to SO(3) by Gram-Schmidt (paper section 3.3, `GS(r̂)`).
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::camera::so3;
+//! use gcpose::nalgebra::{Matrix3, Vector3};
+//!
+//! let w = Vector3::new(0.3, -0.1, 0.2);
+//! let r = so3::exp(&w);
+//! assert!((r.transpose() * r - Matrix3::identity()).norm() < 1e-12 && (r.determinant() - 1.0).abs() < 1e-12);
+//! assert!((so3::log(&r) - w).norm() < 1e-12);
+//! assert_eq!(so3::from_rodrigues(&w), r);
+//! // `hat(v) u = v × u`.
+//! let u = Vector3::new(1.0, 2.0, 3.0);
+//! assert!((so3::hat(&w) * u - w.cross(&u)).norm() < 1e-12);
+//! // `plus` and `minus` are inverse; the geodesic angle is |δ|.
+//! let d = Vector3::new(0.01, 0.02, -0.03);
+//! let r1 = so3::plus(&r, &d);
+//! assert!((so3::minus(&r1, &r) - d).norm() < 1e-12);
+//! assert!((so3::angle_between(&r1, &r) - d.norm()).abs() < 1e-12);
+//! // A perturbed rotation projects back onto SO(3); the 6D form round-trips.
+//! let p = so3::project_to_so3(&(r + Matrix3::repeat(1e-3)));
+//! assert!((p.transpose() * p - Matrix3::identity()).norm() < 1e-12);
+//! assert!((so3::from_6d(&so3::to_6d(&r)).expect("independent columns") - r).norm() < 1e-12);
+//! ```
 
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3, Vector6};
 
 /// The skew-symmetric matrix `[v]x`, with `[v]x w = v × w`.
+///
+/// Example: [the module's](crate::camera::so3#example).
 #[inline]
 pub fn hat(v: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
 }
 
 /// The exponential map `exp([w]x)` (Rodrigues' formula), exact to rounding also for tiny `|w|`.
+///
+/// Example: [the module's](crate::camera::so3#example).
 pub fn exp(w: &Vector3<f64>) -> Matrix3<f64> {
     let theta2 = w.norm_squared();
     let k = hat(w);
@@ -27,6 +56,8 @@ pub fn exp(w: &Vector3<f64>) -> Matrix3<f64> {
 /// The logarithm map: the rotation vector `w` (axis times angle, `|w| <= π`) with
 /// `exp(w) = r`. Goes through the unit quaternion, which stays well conditioned near `θ = π`
 /// where the trace formula loses all precision.
+///
+/// Example: [the module's](crate::camera::so3#example).
 pub fn log(r: &Matrix3<f64>) -> Vector3<f64> {
     // Closed-form (Shepperd) conversion; `UnitQuaternion::from_matrix` is iterative and loses
     // the relative precision of tiny rotations.
@@ -45,27 +76,37 @@ pub fn log(r: &Matrix3<f64>) -> Vector3<f64> {
 }
 
 /// Rotation from a Rodrigues (axis-angle) vector, as stored in Pose2Sim/Anipose calibrations.
+///
+/// Example: [the module's](crate::camera::so3#example).
 pub fn from_rodrigues(v: &Vector3<f64>) -> Matrix3<f64> {
     exp(v)
 }
 
 /// Manifold update on SO(3), left perturbation: `plus(R, δ) = exp(δ) R`. All solvers in the
 /// crate use this convention, so `d(R X)/dδ = -[R X]x` at `δ = 0`.
+///
+/// Example: [the module's](crate::camera::so3#example).
 pub fn plus(r: &Matrix3<f64>, delta: &Vector3<f64>) -> Matrix3<f64> {
     exp(delta) * r
 }
 
 /// Inverse of [`plus`]: `minus(R1, R0) = log(R1 R0^T)`, so that `plus(R0, minus(R1, R0)) = R1`.
+///
+/// Example: [the module's](crate::camera::so3#example).
 pub fn minus(r1: &Matrix3<f64>, r0: &Matrix3<f64>) -> Vector3<f64> {
     log(&(r1 * r0.transpose()))
 }
 
 /// Geodesic angle between two rotations, in radians.
+///
+/// Example: [the module's](crate::camera::so3#example).
 pub fn angle_between(r1: &Matrix3<f64>, r0: &Matrix3<f64>) -> f64 {
     minus(r1, r0).norm()
 }
 
 /// Projects an arbitrary 3x3 matrix onto the nearest rotation (in Frobenius norm) by SVD.
+///
+/// Example: [the module's](crate::camera::so3#example).
 pub fn project_to_so3(m: &Matrix3<f64>) -> Matrix3<f64> {
     let svd = m.svd(true, true);
     let (u, vt) = (svd.u.expect("u requested"), svd.v_t.expect("v_t requested"));
@@ -79,6 +120,8 @@ pub fn project_to_so3(m: &Matrix3<f64>) -> Matrix3<f64> {
 /// The 6D representation of Zhou et al. mapped to SO(3) by Gram-Schmidt (paper eq. after 14):
 /// `b1 = a1/|a1|`, `b2 = normalize(a2 - (b1·a2) b1)`, `b3 = b1 × b2`, `R = [b1 b2 b3]`
 /// (columns). `None` when `a1` and `a2` are (nearly) parallel or zero.
+///
+/// Example: [the module's](crate::camera::so3#example).
 pub fn from_6d(a: &Vector6<f64>) -> Option<Matrix3<f64>> {
     let a1 = Vector3::new(a[0], a[1], a[2]);
     let a2 = Vector3::new(a[3], a[4], a[5]);
@@ -98,6 +141,8 @@ pub fn from_6d(a: &Vector6<f64>) -> Option<Matrix3<f64>> {
 }
 
 /// The 6D representation of a rotation: its first two columns, stacked.
+///
+/// Example: [the module's](crate::camera::so3#example).
 pub fn to_6d(r: &Matrix3<f64>) -> Vector6<f64> {
     Vector6::new(
         r[(0, 0)],

@@ -8,6 +8,59 @@
 //! `L_GB-2 = Σ_j r(j)² + r_det² + ε`, which is eq. 16 with `A` the stacked rows
 //! `(m̃1 ⊗ m̃2)^T` of the pair's joints. `F` from two cameras has rank 2 identically, so
 //! `r_det` vanishes up to rounding; it is kept, as in the paper, for completeness.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::gc::bilinear::{Gb2, det_residual_gradient, fundamental_jacobian, joint_residual_gradient};
+//! use gcpose::gc::view::{NormalizedCamera, identity_derivatives};
+//! use gcpose::geometry::fundamental::from_projections;
+//! use gcpose::nalgebra::{SMatrix, SVector, Vector3};
+//! use gcpose::rigs::{Lens, ring};
+//!
+//! let lens = Lens { image_size: [1000.0, 1000.0], focal_px: 1150.0 };
+//! let rig = ring(3, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens)?;
+//! let n: Vec<NormalizedCamera> =
+//!     rig.cameras.iter().map(NormalizedCamera::from_camera).collect::<Result<_, _>>()?;
+//! let m = |k: usize, x: &Vector3<f64>| n[k].normalization.point(&rig.cameras[k].project(x));
+//! let gb2 = Gb2::new(&n[0].p, &n[1].p)?;
+//! let f = from_projections(&n[0].p, &n[1].p);
+//! assert!((gb2.fundamental().normalize() - f.normalize()).norm() < 1e-12);
+//! let x = Vector3::new(0.1, -0.2, 1.1);
+//! let (m0, m1) = (m(0, &x), m(1, &x));
+//! assert!(gb2.residual(&m0, &m1).abs() < 1e-12 && gb2.det_residual().abs() < 1e-12);
+//! // A detection off its epipolar line: the residual is the formula's, the loss sums its square.
+//! let off = m1 + Vector3::new(0.0, 0.01, 0.0);
+//! let r = gb2.residual(&m0, &off);
+//! assert!(r.abs() > 1e-5);
+//! assert!((joint_residual_gradient(gb2.fundamental(), &m0, &off).0 - r).abs() < 1e-15);
+//! let eps = 1e-9;
+//! assert!((gb2.loss([(&m0, &off)], eps) - (r * r + gb2.det_residual().powi(2) + eps)).abs() < 1e-15);
+//! // Jacobians with respect to the entries of P̃ (identity derivatives), against central differences.
+//! let e = identity_derivatives();
+//! let h = 1e-6;
+//! let (mut up, mut down) = (n[0].p, n[0].p);
+//! up[(1, 2)] += h;
+//! down[(1, 2)] -= h;
+//! let mut jac = [SMatrix::<f64, 1, 12>::zeros(); 2];
+//! assert!((gb2.residual_and_jacobian(&m0, &off, [&e, &e], &mut jac) - r).abs() < 1e-15);
+//! let fd = (Gb2::new(&up, &n[1].p)?.residual(&m0, &off) - Gb2::new(&down, &n[1].p)?.residual(&m0, &off)) / (2.0 * h);
+//! assert!((jac[0][3 * 2 + 1] - fd).abs() < 1e-7);
+//! let mut djac = [SMatrix::<f64, 1, 12>::zeros(); 2];
+//! let rd = gb2.det_residual_and_jacobian([&e, &e], &mut djac);
+//! assert!((rd - det_residual_gradient(gb2.fundamental()).0).abs() < 1e-15);
+//! let fd_det = (Gb2::new(&up, &n[1].p)?.det_residual() - Gb2::new(&down, &n[1].p)?.det_residual()) / (2.0 * h);
+//! assert!((djac[0][3 * 2 + 1] - fd_det).abs() < 1e-7);
+//! let pj = gb2.point_jacobian(&m0, &off);
+//! let dx = Vector3::new(h, 0.0, 0.0);
+//! let fd_m = (gb2.residual(&(m0 + dx), &off) - gb2.residual(&(m0 - dx), &off)) / (2.0 * h);
+//! assert!((pj[0][0] - fd_m).abs() < 1e-7);
+//! // `d vec(F) / d vec(P)`: F is linear in each entry of P.
+//! let fd_f = (from_projections(&up, &n[1].p) - from_projections(&down, &n[1].p)) / (2.0 * h);
+//! let col = fundamental_jacobian(&n[0].p, &n[1].p).column(3 * 2 + 1).into_owned();
+//! assert!((col - SVector::<f64, 9>::from_column_slice(fd_f.as_slice())).norm() < 1e-8);
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use crate::gc::exterior::{chain, det4_gradients};
 use crate::gc::view::entry_index;
@@ -18,6 +71,8 @@ use nalgebra::{Matrix3, Matrix3x4, RowVector3, SMatrix, Vector3, Vector4};
 
 /// `d vec(F) / d [vec(P1); vec(P2)]` for `F = fundamental::from_projections(P1, P2)`: rows
 /// `3 col + row` of `F` (column-major), columns as [`entry_index`].
+///
+/// Example: [the module's](crate::gc::bilinear#example).
 pub fn fundamental_jacobian(p1: &Matrix3x4<f64>, p2: &Matrix3x4<f64>) -> SMatrix<f64, 9, 24> {
     let mut jac = SMatrix::<f64, 9, 24>::zeros();
     let r1: [Vector4<f64>; 3] = std::array::from_fn(|i| p1.row(i).transpose());
@@ -41,6 +96,8 @@ pub fn fundamental_jacobian(p1: &Matrix3x4<f64>, p2: &Matrix3x4<f64>) -> SMatrix
 }
 
 /// `r = m2^T F m1 / ||F||_F` and `dr/dF` (product and quotient rule).
+///
+/// Example: [the module's](crate::gc::bilinear#example).
 pub fn joint_residual_gradient(
     f: &Matrix3<f64>,
     m1: &Vector3<f64>,
@@ -52,6 +109,8 @@ pub fn joint_residual_gradient(
 }
 
 /// `r_det = det F / ||F||_F^3` and `d r_det / dF = (cof F - 3 r_det ||F|| F) / ||F||^3`.
+///
+/// Example: [the module's](crate::gc::bilinear#example).
 pub fn det_residual_gradient(f: &Matrix3<f64>) -> (f64, Matrix3<f64>) {
     let n = f.norm();
     let n3 = n * n * n;
@@ -65,6 +124,8 @@ pub fn det_residual_gradient(f: &Matrix3<f64>) -> (f64, Matrix3<f64>) {
 /// GB-2 for one camera pair, with everything that does not depend on the joint precomputed.
 /// Build it from normalized cameras `P̃ = N P` and feed it normalized points `m̃ = N m` (see
 /// [`crate::gc::view`]).
+///
+/// Example: [the module's](crate::gc::bilinear#example).
 #[derive(Clone, Debug)]
 pub struct Gb2 {
     f: Matrix3<f64>,
@@ -124,11 +185,15 @@ impl Gb2 {
     }
 
     /// The pair's `F` (of the normalized cameras).
+    ///
+    /// Example: [the module's](crate::gc::bilinear#example).
     pub fn fundamental(&self) -> &Matrix3<f64> {
         &self.f
     }
 
     /// Per joint residual `m̃2^T F m̃1 / ||F||_F`.
+    ///
+    /// Example: [the module's](crate::gc::bilinear#example).
     #[inline]
     pub fn residual(&self, m1: &Vector3<f64>, m2: &Vector3<f64>) -> f64 {
         m2.dot(&(self.f * m1)) / self.norm
@@ -136,6 +201,8 @@ impl Gb2 {
 
     /// Per joint residual and its derivatives with respect to the `NP` parameters of each
     /// camera, given `dP̃_k/dθ` (for example [`crate::gc::view::ImageNormalization::camera_derivatives`]).
+    ///
+    /// Example: [the module's](crate::gc::bilinear#example).
     pub fn residual_and_jacobian<const NP: usize>(
         &self,
         m1: &Vector3<f64>,
@@ -150,6 +217,8 @@ impl Gb2 {
 
     /// `d r / d m̃1` and `d r / d m̃2` (for pixels multiply the first two entries by the
     /// normalization scale `s`).
+    ///
+    /// Example: [the module's](crate::gc::bilinear#example).
     pub fn point_jacobian(&self, m1: &Vector3<f64>, m2: &Vector3<f64>) -> [RowVector3<f64>; 2] {
         [
             (self.f.transpose() * m2).transpose() / self.norm,
@@ -158,11 +227,15 @@ impl Gb2 {
     }
 
     /// The determinant residual `det F / ||F||_F^3` of the pair.
+    ///
+    /// Example: [the module's](crate::gc::bilinear#example).
     pub fn det_residual(&self) -> f64 {
         det_residual_gradient(&self.f).0
     }
 
     /// The determinant residual and its derivatives with respect to each camera's parameters.
+    ///
+    /// Example: [the module's](crate::gc::bilinear#example).
     pub fn det_residual_and_jacobian<const NP: usize>(
         &self,
         dp: [&[Matrix3x4<f64>; NP]; 2],
@@ -187,6 +260,8 @@ impl Gb2 {
     }
 
     /// `L_GB-2` of eq. 16 over the given joints: `Σ_j r(j)² + r_det² + ε`.
+    ///
+    /// Example: [the module's](crate::gc::bilinear#example).
     pub fn loss<'a>(
         &self,
         joints: impl IntoIterator<Item = (&'a Vector3<f64>, &'a Vector3<f64>)>,

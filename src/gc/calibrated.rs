@@ -12,20 +12,34 @@
 //! that depends on the pair's geometry (about 0.1 for cameras 5 m away with f = 1150 px), and
 //! every residual vanishes where the detections are exact projections.
 //!
+//! # Example
+//!
 //! ```
-//! use gcpose::gc::calibrated::PixelGb2;
-//! use gcpose::nalgebra::Vector3;
+//! use gcpose::gc::calibrated::{PixelGb2, PixelGb3, PixelGb4};
+//! use gcpose::nalgebra::{Vector2, Vector3};
 //! use gcpose::rigs::{Lens, ring};
 //!
 //! let lens = Lens { image_size: [1000.0, 1000.0], focal_px: 1150.0 };
-//! let rig = ring(3, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens).unwrap();
-//! let [a, b] = [&rig.cameras[0], &rig.cameras[1]];
-//! let gb2 = PixelGb2::new([a, b]).unwrap();
+//! let rig = ring(4, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens).unwrap();
+//! let [a, b, c, d] = [&rig.cameras[0], &rig.cameras[1], &rig.cameras[2], &rig.cameras[3]];
 //! let x = Vector3::new(0.1, -0.2, 1.1);
-//! let (pa, pb) = (a.project(&x), b.project(&x));
+//! let [pa, pb, pc, pd] = [a, b, c, d].map(|cam| cam.project(&x));
+//! let gb2 = PixelGb2::new([a, b]).unwrap();
 //! assert!(gb2.residual_px([&pa, &pb]).unwrap().abs() < 1e-9);
+//! let gb3 = PixelGb3::new([a, b, c]).unwrap();
+//! assert!(gb3.residuals_px([&pa, &pb, &pc]).unwrap().norm() < 1e-9);
+//! let gb4 = PixelGb4::new([a, b, c, d]).unwrap();
+//! assert!(gb4.residuals_px([&pa, &pb, &pc, &pd]).unwrap().norm() < 1e-9);
+//! // A detection 3 px off its epipolar line moves GB-2 by a fraction of those 3 px (on the scale
+//! // of pixels, not of the unit square), and GB-4 off zero.
+//! let off = pb + Vector2::new(0.0, 3.0);
+//! let r2 = gb2.residual_px([&pa, &off]).unwrap().abs();
+//! assert!(r2 > 1e-2 && r2 <= 3.0, "{r2}");
+//! assert!(gb4.residuals_px([&pa, &off, &pc, &pd]).unwrap().norm() > 1e-6);
 //! // The same camera twice has no epipolar geometry: an error, not a residual.
-//! assert!(PixelGb2::new([a, a]).is_err());
+//! assert!(PixelGb2::new([a, a]).is_err() && PixelGb3::new([a, b, a]).is_err());
+//! // A pixel that is not finite is an error too.
+//! assert!(gb2.residual_px([&pa, &Vector2::new(f64::NAN, 0.0)]).is_err());
 //! ```
 
 use super::bilinear::Gb2;
@@ -130,6 +144,8 @@ impl<const K: usize> Views<K> {
 }
 
 /// GB-2 (paper eq. 16) of one camera pair, on raw pixels, on the scale of pixels.
+///
+/// Example: [the module's](crate::gc::calibrated#example).
 #[derive(Clone, Debug)]
 pub struct PixelGb2 {
     views: Views<2>,
@@ -140,6 +156,8 @@ impl PixelGb2 {
     /// Errors when a camera is not finite or has no valid image size ([`Error::Invalid`]), or
     /// the pair has no epipolar geometry (a shared centre, the same camera twice:
     /// [`Error::Degenerate`], see [`Gb2::new`]).
+    ///
+    /// Example: [the module's](crate::gc::calibrated#example).
     pub fn new(cameras: [&Camera; 2]) -> Result<Self> {
         let views = Views::new(cameras)?;
         let gb = Gb2::new(&views.normalized[0].p, &views.normalized[1].p)
@@ -149,6 +167,8 @@ impl PixelGb2 {
 
     /// The residual `m̃2ᵀ F̃ m̃1 / (||F̃|| s̄)` of one joint seen at `pixels` (distorted, as
     /// detected). Errors when a pixel is not finite or cannot be undistorted.
+    ///
+    /// Example: [the module's](crate::gc::calibrated#example).
     pub fn residual_px(&self, pixels: [&Vector2<f64>; 2]) -> Result<f64> {
         let m = self.views.points(pixels)?;
         Ok(self.gb.residual(&m[0], &m[1]) * self.views.px_per_unit)
@@ -156,6 +176,8 @@ impl PixelGb2 {
 }
 
 /// GB-3 (paper eq. 20) of one camera triple, on raw pixels, on the scale of pixels.
+///
+/// Example: [the module's](crate::gc::calibrated#example).
 #[derive(Clone, Debug)]
 pub struct PixelGb3 {
     views: Views<3>,
@@ -164,6 +186,8 @@ pub struct PixelGb3 {
 
 impl PixelGb3 {
     /// Errors as [`PixelGb2::new`] (see [`Gb3::new`] for the degeneracy).
+    ///
+    /// Example: [the module's](crate::gc::calibrated#example).
     pub fn new(cameras: [&Camera; 3]) -> Result<Self> {
         let views = Views::new(cameras)?;
         let n = &views.normalized;
@@ -173,6 +197,8 @@ impl PixelGb3 {
 
     /// The nine residuals `R3 / s̄` of one joint seen at `pixels` (distorted). Errors as
     /// [`PixelGb2::residual_px`].
+    ///
+    /// Example: [the module's](crate::gc::calibrated#example).
     pub fn residuals_px(&self, pixels: [&Vector2<f64>; 3]) -> Result<SVector<f64, 9>> {
         let m = self.views.points(pixels)?;
         Ok(self.gb.residuals([&m[0], &m[1], &m[2]]) * self.views.px_per_unit)
@@ -180,6 +206,8 @@ impl PixelGb3 {
 }
 
 /// GB-4 (paper eq. 24) of one camera quadruple, on raw pixels, on the scale of pixels.
+///
+/// Example: [the module's](crate::gc::calibrated#example).
 #[derive(Clone, Debug)]
 pub struct PixelGb4 {
     views: Views<4>,
@@ -188,6 +216,8 @@ pub struct PixelGb4 {
 
 impl PixelGb4 {
     /// Errors as [`PixelGb2::new`] (see [`Gb4::new`] for the degeneracy).
+    ///
+    /// Example: [the module's](crate::gc::calibrated#example).
     pub fn new(cameras: [&Camera; 4]) -> Result<Self> {
         let views = Views::new(cameras)?;
         let n = &views.normalized;
@@ -198,6 +228,8 @@ impl PixelGb4 {
 
     /// The 81 residuals `R4 / s̄` of one joint seen at `pixels` (distorted). Errors as
     /// [`PixelGb2::residual_px`].
+    ///
+    /// Example: [the module's](crate::gc::calibrated#example).
     pub fn residuals_px(&self, pixels: [&Vector2<f64>; 4]) -> Result<SVector<f64, 81>> {
         let m = self.views.points(pixels)?;
         Ok(self.gb.residuals([&m[0], &m[1], &m[2], &m[3]]) * self.views.px_per_unit)

@@ -24,6 +24,8 @@ use rand_chacha::ChaCha8Rng;
 use std::collections::HashSet;
 
 /// Options of one family (pairs, triples or quadruples) of `L_GC`.
+///
+/// Example: [here](gc_loss#examples).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SubsetFamilyOptions {
     /// Whether the family enters `L_GC`. Default `true`.
@@ -36,6 +38,8 @@ pub struct SubsetFamilyOptions {
 }
 
 /// Options of `L_GC` (paper eq. 25).
+///
+/// Example: [here](gc_loss#examples).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CorrectorOptions {
     /// GB-2 over pairs. Default: enabled, weight 1, 64 sampled pairs.
@@ -74,6 +78,8 @@ impl Default for CorrectorOptions {
 
 impl CorrectorOptions {
     /// Checks every field; the message names the field at fault.
+    ///
+    /// Example: [here](gc_loss#examples).
     pub fn validate(&self) -> Result<()> {
         for (name, f) in [
             ("pairs", &self.pairs),
@@ -103,6 +109,8 @@ impl CorrectorOptions {
 }
 
 /// `C(n, k)`, saturating.
+///
+/// Example: [here](gc_loss#examples).
 pub fn binomial(n: usize, k: usize) -> usize {
     if k > n {
         return 0;
@@ -118,6 +126,8 @@ pub fn binomial(n: usize, k: usize) -> usize {
 }
 
 /// Every `K`-subset of `0..n`, each sorted, in lexicographic order.
+///
+/// Example: [here](gc_loss#examples).
 pub fn all_subsets<const K: usize>(n: usize) -> Vec<[usize; K]> {
     let mut out = Vec::with_capacity(binomial(n, K));
     if K == 0 || K > n {
@@ -140,6 +150,8 @@ pub fn all_subsets<const K: usize>(n: usize) -> Vec<[usize; K]> {
 /// The camera subsets of one family: [`all_subsets`] when `n <= exhaustive_up_to` or when
 /// `sample_size >= C(n, K)`; otherwise `sample_size` distinct sorted subsets drawn uniformly
 /// by a `ChaCha8Rng` seeded from `seed` and `K` (deterministic; in draw order).
+///
+/// Example: [here](gc_loss#examples).
 pub fn camera_subsets<const K: usize>(
     n: usize,
     exhaustive_up_to: usize,
@@ -169,6 +181,8 @@ pub fn camera_subsets<const K: usize>(
 }
 
 /// A rig's normalized cameras and normalized observations, ready for the GB residuals.
+///
+/// Example: [here](gc_loss#examples).
 #[derive(Clone, Debug)]
 pub struct NormalizedViews {
     /// Per camera `P̃ = N P` and `N`.
@@ -183,6 +197,8 @@ impl NormalizedViews {
     /// an image size is invalid or a pixel is not finite; the message names the camera and
     /// joint. Cameras that share a centre (the same camera twice) are not an error here: their
     /// subsets are counted as [`FamilyLoss::degenerate`] and left out of the losses.
+    ///
+    /// Example: [here](gc_loss#examples).
     pub fn new<P: AsRef<[Option<Vector2<f64>>]>>(
         cameras: &[Matrix3x4<f64>],
         image_sizes: &[[f64; 2]],
@@ -239,12 +255,16 @@ impl NormalizedViews {
     }
 
     /// Number of joints `J`.
+    ///
+    /// Example: [here](gc_loss#examples).
     pub fn joints(&self) -> usize {
         self.points.first().map_or(0, Vec::len)
     }
 
     /// The normalized points of the joints seen by every camera of `subset`, with the joint
     /// index.
+    ///
+    /// Example: [here](gc_loss#examples).
     pub fn joints_seen_by<const K: usize>(
         &self,
         subset: &[usize; K],
@@ -267,6 +287,8 @@ impl NormalizedViews {
 static ZERO: Vector3<f64> = Vector3::new(0.0, 0.0, 0.0);
 
 /// The losses of one family over its subsets.
+///
+/// Example: [here](gc_loss#examples).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct FamilyLoss {
     /// `Σ_subsets Σ_j ||R_k(j)||²` (unweighted).
@@ -284,17 +306,23 @@ pub struct FamilyLoss {
 
 impl FamilyLoss {
     /// The family's contribution to eq. 25 before weighting: `joint_sum + subset_terms`.
+    ///
+    /// Example: [here](gc_loss#examples).
     pub fn loss(&self) -> f64 {
         self.joint_sum + self.subset_terms
     }
 
     /// The mean per joint loss `joint_sum / joint_terms`; `None` without terms.
+    ///
+    /// Example: [here](gc_loss#examples).
     pub fn mean_per_joint(&self) -> Option<f64> {
         (self.joint_terms > 0).then(|| self.joint_sum / self.joint_terms as f64)
     }
 }
 
 /// `L_GC` and its parts.
+///
+/// Example: [here](gc_loss#examples).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct GcReport {
     /// `L_GC = w2 L_pairs + w3 L_triples + w4 L_quadruples` (eq. 25), enabled families only.
@@ -337,6 +365,8 @@ fn family_loss<const K: usize, G>(
 }
 
 /// GB-2 (eq. 16) summed over `subsets`: `Σ_j r(j)²` plus `r_det² + ε` per pair.
+///
+/// Example: [here](gc_loss#examples).
 pub fn pairs_loss(views: &NormalizedViews, subsets: &[[usize; 2]], epsilon: f64) -> FamilyLoss {
     family_loss(
         views,
@@ -348,6 +378,8 @@ pub fn pairs_loss(views: &NormalizedViews, subsets: &[[usize; 2]], epsilon: f64)
 }
 
 /// GB-3 (eq. 20) summed over `subsets`.
+///
+/// Example: [here](gc_loss#examples).
 pub fn triples_loss(views: &NormalizedViews, subsets: &[[usize; 3]]) -> FamilyLoss {
     family_loss(
         views,
@@ -359,6 +391,8 @@ pub fn triples_loss(views: &NormalizedViews, subsets: &[[usize; 3]]) -> FamilyLo
 }
 
 /// GB-4 (eq. 24) summed over `subsets`.
+///
+/// Example: [here](gc_loss#examples).
 pub fn quadruples_loss(views: &NormalizedViews, subsets: &[[usize; 4]]) -> FamilyLoss {
     family_loss(
         views,
@@ -374,7 +408,11 @@ pub fn quadruples_loss(views: &NormalizedViews, subsets: &[[usize; 4]]) -> Famil
 /// # Examples
 ///
 /// ```
-/// use gcpose::gc::corrector::{CorrectorOptions, NormalizedViews, gc_loss};
+/// use gcpose::gc::corrector::{
+///     CorrectorOptions, FamilyLoss, GbMeans, GcReport, NormalizedViews, SubsetFamilyOptions,
+///     all_subsets, binomial, camera_subsets, gc_loss, mean_gb_losses, pairs_loss, quadruples_loss,
+///     triples_loss,
+/// };
 /// use gcpose::nalgebra::{Matrix3x4, Vector2, Vector3};
 /// use gcpose::rigs::{Lens, ring};
 /// let lens = Lens { image_size: [1000.0, 1000.0], focal_px: 1150.0 };
@@ -400,6 +438,30 @@ pub fn quadruples_loss(views: &NormalizedViews, subsets: &[[usize; 4]]) -> Famil
 /// assert_eq!(exact.pairs.joint_terms, 6 * 17);
 /// assert!(exact.pairs.joint_sum < 1e-18 && moved.pairs.joint_sum > 1e-8);
 /// assert!(exact.total < moved.total);
+/// assert!(opts.validate().is_ok());
+/// let bad = CorrectorOptions { pairs: SubsetFamilyOptions { weight: -1.0, ..opts.pairs }, ..opts };
+/// assert!(bad.validate().is_err());
+/// // The subsets: every one of a small rig, a seeded sample of a large one.
+/// assert_eq!((binomial(4, 2), binomial(4, 3), binomial(4, 4)), (6, 4, 1));
+/// assert_eq!(all_subsets::<3>(4), vec![[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]]);
+/// let sampled = camera_subsets::<2>(20, 6, 10, 7);
+/// assert_eq!(sampled.len(), 10);
+/// assert!(sampled.iter().all(|s| s[0] < s[1] && s[1] < 20));
+/// assert_eq!(sampled, camera_subsets::<2>(20, 6, 10, 7)); // seeded
+/// // The families one by one add up to `L_GC` (each of weight 1).
+/// let views = NormalizedViews::new(&p, &sizes, &pixels(5.0))?;
+/// assert_eq!(views.joints(), 17);
+/// assert_eq!(views.joints_seen_by(&[0, 1, 2]).count(), 17);
+/// let pairs: FamilyLoss = pairs_loss(&views, &all_subsets::<2>(4), opts.epsilon);
+/// let triples = triples_loss(&views, &all_subsets::<3>(4));
+/// let quads = quadruples_loss(&views, &all_subsets::<4>(4));
+/// let report: GcReport = moved;
+/// assert!((pairs.loss() + triples.loss() + quads.loss() - report.total).abs() < 1e-12 * report.total);
+/// assert!((pairs.mean_per_joint().unwrap() - pairs.joint_sum / 102.0).abs() < 1e-18);
+/// // `gcpose check`'s figures: the per family means over every subset.
+/// let means: GbMeans = mean_gb_losses(&p, &sizes, &pixels(5.0))?;
+/// assert!((means.gb2.unwrap() - pairs.mean_per_joint().unwrap()).abs() < 1e-12);
+/// assert!(means.gb3.unwrap() > 0.0 && means.families[2].joint_terms == 17);
 /// # Ok::<(), gcpose::Error>(())
 /// ```
 ///
@@ -430,6 +492,8 @@ pub fn gc_loss(views: &NormalizedViews, options: &CorrectorOptions) -> Result<Gc
 }
 
 /// Mean per joint GB losses of a rig on detections, for `gcpose check`.
+///
+/// Example: [here](gc_loss#examples).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct GbMeans {
     /// Mean of `r(j)²` (GB-2, eq. 16 without the determinant term) over every pair and every
@@ -448,6 +512,8 @@ pub struct GbMeans {
 /// camera per joint optional undistorted pixels. Residuals are evaluated in the normalized
 /// coordinates of [`crate::gc::view`], so the numbers are comparable between rigs with the
 /// same image sizes.
+///
+/// Example: [here](gc_loss#examples).
 pub fn mean_gb_losses<P: AsRef<[Option<Vector2<f64>>]>>(
     cameras: &[Matrix3x4<f64>],
     image_sizes: &[[f64; 2]],

@@ -6,14 +6,44 @@
 //! bivectors, `det[a; b; c; d] = <a ∧ b, c ∧ d>`, gives its value and all four row gradients
 //! (the cofactor rows) with a handful of multiplications, which is what the GB residuals and
 //! their Jacobians need per joint.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::gc::exterior::{Bivector, chain, contract, det4_gradients, levi_civita, pairing, pairing_matrix, wedge};
+//! use gcpose::nalgebra::{Matrix3x4, Matrix4, Vector4};
+//!
+//! let a = Vector4::new(1.0, 2.0, 0.5, -1.0);
+//! let b = Vector4::new(0.0, 1.0, 3.0, 2.0);
+//! let c = Vector4::new(2.0, -1.0, 1.0, 0.0);
+//! let d = Vector4::new(1.0, 1.0, -2.0, 4.0);
+//! let det = Matrix4::from_rows(&[a.transpose(), b.transpose(), c.transpose(), d.transpose()]).determinant();
+//! let (ab, cd): (Bivector, Bivector) = (wedge(&a, &b), wedge(&c, &d));
+//! // `<a ∧ b, c ∧ d> = det[a; b; c; d]`, and `u^T S(x) v = <x, u ∧ v>`.
+//! assert!((pairing(&ab, &cd) - det).abs() < 1e-12);
+//! assert!(((a.transpose() * pairing_matrix(&cd) * b)[0] - det).abs() < 1e-12);
+//! assert!((contract(&cd, &b) - pairing_matrix(&cd) * b).norm() < 1e-12);
+//! // The determinant is linear in each row: the gradient row dotted with the row is the value.
+//! let (value, grads) = det4_gradients([&a, &b, &c, &d]);
+//! assert!((value - det).abs() < 1e-12 && (grads[0].dot(&a) - det).abs() < 1e-12);
+//! assert_eq!((levi_civita(0, 1, 2), levi_civita(1, 0, 2), levi_civita(0, 0, 2)), (1.0, -1.0, 0.0));
+//! // The chain rule from d/dP to d/dθ is a Frobenius inner product.
+//! let g = Matrix3x4::from_fn(|r, c| (r + 2 * c) as f64);
+//! let dp = [Matrix3x4::from_fn(|r, c| if (r, c) == (1, 2) { 1.0 } else { 0.0 })];
+//! assert_eq!(chain(&g, &dp)[0], g[(1, 2)]);
+//! ```
 
 use nalgebra::{Matrix4, Vector4, Vector6};
 
 /// A bivector of `R^4` in the basis `e01, e02, e03, e12, e13, e23` (for `a ∧ b`: the 2x2 minors
 /// `a_k b_l - a_l b_k`, `k < l`, i.e. the Plücker coordinates of the line joining `a` and `b`).
+///
+/// Example: [the module's](crate::gc::exterior#example).
 pub type Bivector = Vector6<f64>;
 
 /// `a ∧ b`.
+///
+/// Example: [the module's](crate::gc::exterior#example).
 #[inline]
 pub fn wedge(a: &Vector4<f64>, b: &Vector4<f64>) -> Bivector {
     Bivector::new(
@@ -28,6 +58,8 @@ pub fn wedge(a: &Vector4<f64>, b: &Vector4<f64>) -> Bivector {
 
 /// The symmetric pairing with `<a ∧ b, c ∧ d> = det[a; b; c; d]` (Laplace expansion of the
 /// determinant along its first two rows).
+///
+/// Example: [the module's](crate::gc::exterior#example).
 #[inline]
 pub fn pairing(x: &Bivector, y: &Bivector) -> f64 {
     x[0] * y[5] - x[1] * y[4] + x[2] * y[3] + x[3] * y[2] - x[4] * y[1] + x[5] * y[0]
@@ -36,6 +68,8 @@ pub fn pairing(x: &Bivector, y: &Bivector) -> f64 {
 /// The antisymmetric 4x4 matrix `S(x)` with `u^T S(x) v = <x, u ∧ v>` for all `u, v`.
 /// For `x = c ∧ d`, the gradient of `det[u; v; c; d]` with respect to `u` is `S(x) v` and with
 /// respect to `v` is `-S(x) u`.
+///
+/// Example: [the module's](crate::gc::exterior#example).
 #[inline]
 pub fn pairing_matrix(x: &Bivector) -> Matrix4<f64> {
     // Hodge dual: x*_{01} = x23, x*_{02} = -x13, x*_{03} = x12, x*_{12} = x03, ...
@@ -49,6 +83,8 @@ pub fn pairing_matrix(x: &Bivector) -> Matrix4<f64> {
 }
 
 /// `S(x) v` (see [`pairing_matrix`]) without forming the matrix.
+///
+/// Example: [the module's](crate::gc::exterior#example).
 #[inline]
 pub fn contract(x: &Bivector, v: &Vector4<f64>) -> Vector4<f64> {
     let (h01, h02, h03, h12, h13, h23) = (x[5], -x[4], x[3], x[2], -x[1], x[0]);
@@ -62,6 +98,8 @@ pub fn contract(x: &Bivector, v: &Vector4<f64>) -> Vector4<f64> {
 
 /// `det[r0; r1; r2; r3]` and its gradient with respect to each row (the rows of the cofactor
 /// matrix).
+///
+/// Example: [the module's](crate::gc::exterior#example).
 pub fn det4_gradients(rows: [&Vector4<f64>; 4]) -> (f64, [Vector4<f64>; 4]) {
     let top = wedge(rows[0], rows[1]);
     let bottom = wedge(rows[2], rows[3]);
@@ -75,6 +113,8 @@ pub fn det4_gradients(rows: [&Vector4<f64>; 4]) -> (f64, [Vector4<f64>; 4]) {
 
 /// The Levi-Civita symbol `ε_{ijk}` (0-based indices): `+1` for even permutations of
 /// `(0, 1, 2)`, `-1` for odd ones, `0` otherwise. `([x]x)_{ij} = ε_{ikj} x_k`.
+///
+/// Example: [the module's](crate::gc::exterior#example).
 #[inline]
 pub const fn levi_civita(i: usize, j: usize, k: usize) -> f64 {
     match (i, j, k) {
@@ -86,6 +126,8 @@ pub const fn levi_civita(i: usize, j: usize, k: usize) -> f64 {
 
 /// `Σ_e g_e d_e`, the Frobenius inner product of a gradient with respect to the entries of a
 /// camera matrix and one derivative `dP/dθ`: the chain rule from `d/dP` to `d/dθ`.
+///
+/// Example: [the module's](crate::gc::exterior#example).
 #[inline]
 pub fn chain<const NP: usize>(
     g: &nalgebra::Matrix3x4<f64>,

@@ -5,6 +5,30 @@
 //! ([`view`]), precomputes per camera subset what does not depend on the joint (`F`, `T`, `Q`
 //! and the gradients of their norms), and returns per joint residuals with analytic Jacobians
 //! with respect to any parameters `θ` of the cameras, given `dP̃/dθ`.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::gc::view::NormalizedCamera;
+//! use gcpose::gc::{CENTRE_TOL, DEGENERACY_TOL};
+//! use gcpose::geometry::fundamental::from_projections;
+//! use gcpose::nalgebra::Vector3;
+//! use gcpose::rigs::{Lens, ring};
+//!
+//! let lens = Lens { image_size: [1000.0, 1000.0], focal_px: 1150.0 };
+//! let rig = ring(2, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens)?;
+//! let [a, b] = [0, 1].map(|k| NormalizedCamera::from_camera(&rig.cameras[k]));
+//! let (a, b) = (a?, b?);
+//! // The same camera twice: rounding leaves F about 1e-15, below the tolerance; two views pass it.
+//! let scale = |p: &gcpose::nalgebra::Matrix3x4<f64>, q: &gcpose::nalgebra::Matrix3x4<f64>| p.norm_squared() * q.norm_squared();
+//! assert!(from_projections(&a.p, &a.p).norm() <= DEGENERACY_TOL * scale(&a.p, &a.p));
+//! assert!(from_projections(&a.p, &b.p).norm() > DEGENERACY_TOL * scale(&a.p, &b.p));
+//! // Two centres 5 m apart are far more than `CENTRE_TOL` apart as unit homogeneous 4-vectors.
+//! let h = |c: Vector3<f64>| c.push(1.0).normalize();
+//! let (ca, cb) = (h(rig.cameras[0].center()), h(rig.cameras[1].center()));
+//! assert!((ca - cb).norm().min((ca + cb).norm()) > CENTRE_TOL);
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 pub mod bilinear;
 pub mod calibrated;
@@ -20,11 +44,15 @@ pub mod view;
 /// its cameras' norms (each to the degree the tensor has in it) is taken as zero: the cameras
 /// share a centre. Rounding leaves about `1e-15` for the same camera twice; a baseline of
 /// `1e-6` of the scene's scale still gives about `1e-6`.
+///
+/// Example: [the module's](crate::gc#example).
 pub const DEGENERACY_TOL: f64 = 1e-12;
 
 /// Two homogeneous camera centres (unit 4-vectors, up to sign) closer than this are one centre.
 /// The centre of a normalized camera is known to rounding (about `1e-15`); a baseline of
 /// `1e-6` of the scene's scale is about `1e-6` apart.
+///
+/// Example: [the module's](crate::gc#example).
 pub const CENTRE_TOL: f64 = 1e-9;
 
 /// The homogeneous centre of `p` (its right null vector, from the four 3x3 minors), scaled to

@@ -19,6 +19,52 @@
 //! entry of `Q` appears 16 times in `M4`, with sign ±1.
 //! Under `P̃_k -> λ_k P̃_k` the residual is multiplied by `sign(λ1 λ2 λ3 λ4)`; the loss is
 //! invariant.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::gc::quadrilinear::{Gb4, macaulay, segre};
+//! use gcpose::gc::view::{NormalizedCamera, identity_derivatives};
+//! use gcpose::nalgebra::{SMatrix, SVector, Vector3};
+//! use gcpose::rigs::{Lens, ring};
+//!
+//! let lens = Lens { image_size: [1000.0, 1000.0], focal_px: 1150.0 };
+//! let rig = ring(4, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens)?;
+//! let n: Vec<NormalizedCamera> =
+//!     rig.cameras.iter().map(NormalizedCamera::from_camera).collect::<Result<_, _>>()?;
+//! let x = Vector3::new(0.1, -0.2, 1.1);
+//! let ms: Vec<Vector3<f64>> =
+//!     (0..4).map(|k| n[k].normalization.point(&rig.cameras[k].project(&x))).collect();
+//! let gb4 = Gb4::new([&n[0].p, &n[1].p, &n[2].p, &n[3].p])?;
+//! assert!(gb4.residuals([&ms[0], &ms[1], &ms[2], &ms[3]]).norm() < 1e-12);
+//! // `R4 = M4 m / η` with `η = ||M4||`.
+//! let m4 = macaulay(gb4.quadrifocal());
+//! assert!((m4.norm() - gb4.eta()).abs() < 1e-12 * gb4.eta());
+//! let off = ms[3] + Vector3::new(0.0, 0.01, 0.0);
+//! let mm = [&ms[0], &ms[1], &ms[2], &off];
+//! let r = gb4.residuals(mm);
+//! assert!(r.norm() > 1e-6);
+//! let s = segre(mm);
+//! assert!(((&m4 * gcpose::nalgebra::DVector::from_column_slice(s.as_slice())) / gb4.eta() - gcpose::nalgebra::DVector::from_column_slice(r.as_slice())).norm() < 1e-12);
+//! assert!((gb4.loss([mm]) - r.norm_squared()).abs() < 1e-15);
+//! // Jacobians against central differences: camera 0's entry (1, 2), and the fourth point's x.
+//! let e = identity_derivatives();
+//! let (mut rr, mut jac) = (SVector::<f64, 81>::zeros(), [SMatrix::<f64, 81, 12>::zeros(); 4]);
+//! gb4.residuals_and_jacobian(mm, [&e, &e, &e, &e], &mut rr, &mut jac);
+//! assert!((rr - r).norm() < 1e-12);
+//! let h = 1e-6;
+//! let (mut up, mut down) = (n[0].p, n[0].p);
+//! up[(1, 2)] += h;
+//! down[(1, 2)] -= h;
+//! let r_up = Gb4::new([&up, &n[1].p, &n[2].p, &n[3].p])?.residuals(mm);
+//! let r_down = Gb4::new([&down, &n[1].p, &n[2].p, &n[3].p])?.residuals(mm);
+//! let fd = (r_up - r_down) / (2.0 * h);
+//! assert!((jac[0].column(3 * 2 + 1) - fd).norm() < 1e-7);
+//! let dx = Vector3::new(h, 0.0, 0.0);
+//! let fd_m = (gb4.residuals([&ms[0], &ms[1], &ms[2], &(off + dx)]) - gb4.residuals([&ms[0], &ms[1], &ms[2], &(off - dx)])) / (2.0 * h);
+//! assert!((gb4.point_jacobian(mm)[3].column(0) - fd_m).norm() < 1e-7);
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use crate::gc::exterior::{Bivector, chain, contract, levi_civita, pairing, wedge};
 use crate::geometry::quadrifocal::{self, Quadrifocal};
@@ -27,6 +73,8 @@ use nalgebra::{DMatrix, Matrix3x4, SMatrix, SVector, Vector3, Vector4};
 
 /// The Segre vector `m1 ⊗ m2 ⊗ m3 ⊗ m4 ∈ R^81` (paper eq. 22), Kronecker order: index
 /// `27 i + 9 j + 3 k + l`.
+///
+/// Example: [the module's](crate::gc::quadrilinear#example).
 pub fn segre(m: [&Vector3<f64>; 4]) -> SVector<f64, 81> {
     SVector::from_fn(|n, _| m[0][n / 27] * m[1][(n / 9) % 3] * m[2][(n / 3) % 3] * m[3][n % 3])
 }
@@ -34,6 +82,8 @@ pub fn segre(m: [&Vector3<f64>; 4]) -> SVector<f64, 81> {
 /// The Macaulay matrix `M4` (paper eq. 23), 81x81: row `27 w + 9 x + 3 y + z`, column
 /// `27 i + 9 j + 3 k + l` (as [`segre`]),
 /// `M4[wxyz, ijkl] = Σ_{pqrs} ε_{wip} ε_{xjq} ε_{ykr} ε_{zls} Q^{pqrs}`.
+///
+/// Example: [the module's](crate::gc::quadrilinear#example).
 pub fn macaulay(q: &Quadrifocal) -> DMatrix<f64> {
     let digits = |n: usize| [n / 27, (n / 9) % 3, (n / 3) % 3, n % 3];
     DMatrix::from_fn(81, 81, |row, col| {
@@ -54,6 +104,8 @@ pub fn macaulay(q: &Quadrifocal) -> DMatrix<f64> {
 
 /// GB-4 for one camera quadruple, with everything that does not depend on the joint
 /// precomputed. Build it from normalized cameras `P̃ = N P` and feed it normalized points.
+///
+/// Example: [the module's](crate::gc::quadrilinear#example).
 #[derive(Clone, Debug)]
 pub struct Gb4 {
     p: [Matrix3x4<f64>; 4],
@@ -102,6 +154,8 @@ impl Gb4 {
     ///
     /// As [`crate::gc::bilinear::Gb2::new`]'s, with four cameras; on cameras and raw pixels,
     /// [`crate::gc::calibrated::PixelGb4`] (example in [`crate::gc::calibrated`]).
+    ///
+    /// Example: [the module's](crate::gc::quadrilinear#example).
     pub fn new(p: [&Matrix3x4<f64>; 4]) -> Result<Self> {
         let q = quadrifocal::from_projections(p);
         let qn2 = q.norm_squared();
@@ -127,11 +181,15 @@ impl Gb4 {
     }
 
     /// The quadruple's quadrifocal tensor (of the normalized cameras).
+    ///
+    /// Example: [the module's](crate::gc::quadrilinear#example).
     pub fn quadrifocal(&self) -> &Quadrifocal {
         &self.q
     }
 
     /// `η_quad = ||M4||_F`.
+    ///
+    /// Example: [the module's](crate::gc::quadrilinear#example).
     pub fn eta(&self) -> f64 {
         self.eta
     }
@@ -205,6 +263,8 @@ impl Gb4 {
     }
 
     /// `R4(j) = M4 m(j) / ||M4||_F` (eq. 24), index `27 w + 9 x + 3 y + z`.
+    ///
+    /// Example: [the module's](crate::gc::quadrilinear#example).
     pub fn residuals(&self, m: [&Vector3<f64>; 4]) -> SVector<f64, 81> {
         let mut r = SVector::zeros();
         self.values(&self.planes(m), &mut r);
@@ -213,6 +273,8 @@ impl Gb4 {
 
     /// `R4(j)` and its derivatives with respect to the `NP` parameters of each camera, given
     /// `dP̃_k/dθ`. No heap allocation.
+    ///
+    /// Example: [the module's](crate::gc::quadrilinear#example).
     pub fn residuals_and_jacobian<const NP: usize>(
         &self,
         m: [&Vector3<f64>; 4],
@@ -234,6 +296,8 @@ impl Gb4 {
 
     /// `d R4 / d m̃_k` for the four views (81x3 each); for pixels multiply the first two
     /// columns by the normalization scale `s`.
+    ///
+    /// Example: [the module's](crate::gc::quadrilinear#example).
     pub fn point_jacobian(&self, m: [&Vector3<f64>; 4]) -> [SMatrix<f64, 81, 3>; 4] {
         let pl = self.planes(m);
         let mut r = SVector::zeros();
@@ -248,6 +312,8 @@ impl Gb4 {
     }
 
     /// `L_GB-4 = Σ_j ||R4(j)||²` (eq. 24) over the given joints.
+    ///
+    /// Example: [the module's](crate::gc::quadrilinear#example).
     pub fn loss<'a>(&self, joints: impl IntoIterator<Item = [&'a Vector3<f64>; 4]>) -> f64 {
         joints
             .into_iter()

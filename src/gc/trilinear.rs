@@ -17,6 +17,51 @@
 //! of `[m̃3]x^T P̃3` (planes through the rays of views 2 and 3). `||M3||_F = 2 ||T||_F`
 //! because every entry of `T` appears four times in `M3`, with sign ±1.
 //! Under `P̃_k -> λ_k P̃_k` the residual is multiplied by `sign(λ2 λ3)`; the loss is invariant.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::gc::trilinear::{Gb3, incidence_matrix, macaulay, segre};
+//! use gcpose::gc::view::{NormalizedCamera, identity_derivatives};
+//! use gcpose::nalgebra::{SMatrix, SVector, Vector3};
+//! use gcpose::rigs::{Lens, ring};
+//!
+//! let lens = Lens { image_size: [1000.0, 1000.0], focal_px: 1150.0 };
+//! let rig = ring(3, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens)?;
+//! let n: Vec<NormalizedCamera> =
+//!     rig.cameras.iter().map(NormalizedCamera::from_camera).collect::<Result<_, _>>()?;
+//! let x = Vector3::new(0.1, -0.2, 1.1);
+//! let ms: Vec<Vector3<f64>> =
+//!     (0..3).map(|k| n[k].normalization.point(&rig.cameras[k].project(&x))).collect();
+//! let gb3 = Gb3::new([&n[0].p, &n[1].p, &n[2].p])?;
+//! assert!(gb3.residuals([&ms[0], &ms[1], &ms[2]]).norm() < 1e-12);
+//! // `R3 = M3 m / η` with `η = ||M3||`: the incidence matrix, entry (s, t) at index 3 s + t.
+//! let t = gb3.trifocal();
+//! assert!((macaulay(t).norm() - gb3.eta()).abs() < 1e-12 * gb3.eta());
+//! let off = ms[2] + Vector3::new(0.0, 0.01, 0.0);
+//! let mm = [&ms[0], &ms[1], &off];
+//! let r = gb3.residuals(mm);
+//! assert!(r.norm() > 1e-5);
+//! assert!((r * gb3.eta() - macaulay(t) * segre(&ms[0], &ms[1], &off)).norm() < 1e-12);
+//! let inc = incidence_matrix(t, mm);
+//! assert!((0..9).all(|k| (r[k] * gb3.eta() - inc[(k / 3, k % 3)]).abs() < 1e-12));
+//! assert!((gb3.loss([mm]) - r.norm_squared()).abs() < 1e-15);
+//! // Jacobians against central differences: camera 0's entry (1, 2), and the third point's x.
+//! let e = identity_derivatives();
+//! let (mut rr, mut jac) = (SVector::<f64, 9>::zeros(), [SMatrix::<f64, 9, 12>::zeros(); 3]);
+//! gb3.residuals_and_jacobian(mm, [&e, &e, &e], &mut rr, &mut jac);
+//! assert!((rr - r).norm() < 1e-12);
+//! let h = 1e-6;
+//! let (mut up, mut down) = (n[0].p, n[0].p);
+//! up[(1, 2)] += h;
+//! down[(1, 2)] -= h;
+//! let fd = (Gb3::new([&up, &n[1].p, &n[2].p])?.residuals(mm) - Gb3::new([&down, &n[1].p, &n[2].p])?.residuals(mm)) / (2.0 * h);
+//! assert!((jac[0].column(3 * 2 + 1) - fd).norm() < 1e-7);
+//! let dx = Vector3::new(h, 0.0, 0.0);
+//! let fd_m = (gb3.residuals([&ms[0], &ms[1], &(off + dx)]) - gb3.residuals([&ms[0], &ms[1], &(off - dx)])) / (2.0 * h);
+//! assert!((gb3.point_jacobian(mm)[2].column(0) - fd_m).norm() < 1e-7);
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use crate::gc::exterior::{Bivector, chain, contract, levi_civita, pairing, wedge};
 use crate::geometry::trifocal::{self, Trifocal, other_rows};
@@ -25,6 +70,8 @@ use nalgebra::{Matrix3, Matrix3x4, SMatrix, SVector, Vector3, Vector4};
 
 /// The Segre vector `m1 ⊗ m2 ⊗ m3 ∈ R^27` (paper eq. 18), Kronecker order: index
 /// `9 i + 3 j + k` holds `m1^i m2^j m3^k`.
+///
+/// Example: [the module's](crate::gc::trilinear#example).
 pub fn segre(m1: &Vector3<f64>, m2: &Vector3<f64>, m3: &Vector3<f64>) -> SVector<f64, 27> {
     SVector::from_fn(|n, _| m1[n / 9] * m2[(n / 3) % 3] * m3[n % 3])
 }
@@ -32,6 +79,8 @@ pub fn segre(m1: &Vector3<f64>, m2: &Vector3<f64>, m3: &Vector3<f64>) -> SVector
 /// The Macaulay matrix `M3` (paper eq. 19): row `3 s + t` holds the coefficients, on the
 /// Segre vector of [`segre`], of entry `(s, t)` of `[m2]x (Σ_i m1^i T_i) [m3]x`:
 /// `M3[3s + t, 9i + 3j + k] = Σ_{q,r} ε_{sjq} T_i^{qr} ε_{rkt}`.
+///
+/// Example: [the module's](crate::gc::trilinear#example).
 pub fn macaulay(t: &Trifocal) -> SMatrix<f64, 9, 27> {
     SMatrix::from_fn(|row, col| {
         let (s, tt) = (row / 3, row % 3);
@@ -48,6 +97,8 @@ pub fn macaulay(t: &Trifocal) -> SMatrix<f64, 9, 27> {
 
 /// GB-3 for one camera triple, with everything that does not depend on the joint precomputed.
 /// Build it from normalized cameras `P̃ = N P` and feed it normalized points `m̃ = N m`.
+///
+/// Example: [the module's](crate::gc::trilinear#example).
 #[derive(Clone, Debug)]
 pub struct Gb3 {
     p: [Matrix3x4<f64>; 3],
@@ -74,6 +125,8 @@ impl Gb3 {
     ///
     /// As [`crate::gc::bilinear::Gb2::new`]'s, with three cameras; on cameras and raw pixels,
     /// [`crate::gc::calibrated::PixelGb3`] (example in [`crate::gc::calibrated`]).
+    ///
+    /// Example: [the module's](crate::gc::trilinear#example).
     pub fn new(p: [&Matrix3x4<f64>; 3]) -> Result<Self> {
         let t = trifocal::from_projections(p[0], p[1], p[2]);
         let tn2 = trifocal::norm_squared(&t);
@@ -106,11 +159,15 @@ impl Gb3 {
     }
 
     /// The triple's trifocal tensor (of the normalized cameras).
+    ///
+    /// Example: [the module's](crate::gc::trilinear#example).
     pub fn trifocal(&self) -> &Trifocal {
         &self.t
     }
 
     /// `η_tri = ||M3||_F`.
+    ///
+    /// Example: [the module's](crate::gc::trilinear#example).
     pub fn eta(&self) -> f64 {
         self.eta
     }
@@ -129,6 +186,8 @@ impl Gb3 {
     }
 
     /// `R3(j) = M3 m(j) / ||M3||_F` (eq. 20), index `3 s + t`.
+    ///
+    /// Example: [the module's](crate::gc::trilinear#example).
     pub fn residuals(&self, m: [&Vector3<f64>; 3]) -> SVector<f64, 9> {
         let l = self.line(m[0]);
         let (pi2, pi3) = self.planes(m);
@@ -139,6 +198,8 @@ impl Gb3 {
     /// `R3(j)` and its derivatives with respect to the `NP` parameters of each camera, given
     /// `dP̃_k/dθ` (for example `N dP/dθ` from
     /// [`crate::gc::view::ImageNormalization::camera_derivatives`]). No heap allocation.
+    ///
+    /// Example: [the module's](crate::gc::trilinear#example).
     pub fn residuals_and_jacobian<const NP: usize>(
         &self,
         m: [&Vector3<f64>; 3],
@@ -189,6 +250,8 @@ impl Gb3 {
 
     /// `d R3 / d m̃_k` for the three views (9x3 each); for pixels multiply the first two
     /// columns by the normalization scale `s`.
+    ///
+    /// Example: [the module's](crate::gc::trilinear#example).
     pub fn point_jacobian(&self, m: [&Vector3<f64>; 3]) -> [SMatrix<f64, 9, 3>; 3] {
         let l = self.line(m[0]);
         let (pi2, pi3) = self.planes(m);
@@ -212,6 +275,8 @@ impl Gb3 {
     }
 
     /// `L_GB-3 = Σ_j ||R3(j)||²` (eq. 20) over the given joints.
+    ///
+    /// Example: [the module's](crate::gc::trilinear#example).
     pub fn loss<'a>(&self, joints: impl IntoIterator<Item = [&'a Vector3<f64>; 3]>) -> f64 {
         joints
             .into_iter()
@@ -221,6 +286,8 @@ impl Gb3 {
 }
 
 /// The 3x3 matrix form of [`Gb3::residuals`] (unnormalized), for reference: `[m2]x (Σ m1^i T_i) [m3]x`.
+///
+/// Example: [the module's](crate::gc::trilinear#example).
 pub fn incidence_matrix(t: &Trifocal, m: [&Vector3<f64>; 3]) -> Matrix3<f64> {
     trifocal::point_point_point(t, m[0], m[1], m[2])
 }

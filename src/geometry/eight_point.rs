@@ -1,5 +1,39 @@
 //! The normalized eight-point algorithm for `F` (Hartley & Zisserman, Alg. 11.1; Hartley 1997),
 //! optionally weighted for IRLS and local optimization.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::camera::{Camera, Intrinsics, Pose};
+//! use gcpose::geometry::eight_point::{design_row, fundamental_8pt, fundamental_8pt_weighted};
+//! use gcpose::geometry::fundamental::{epipolar_residual, from_projections, normalized};
+//! use gcpose::nalgebra::{SVector, Vector3};
+//!
+//! let view = |eye: Vector3<f64>| {
+//!     let pose = Pose::look_at(&eye, &Vector3::new(0.0, 0.0, 1.0), &Vector3::z()).expect("a valid view");
+//!     Camera::new("cam", Intrinsics::new(1000.0, 960.0, 540.0), pose, [1920.0, 1080.0])
+//! };
+//! let (c1, c2) = (view(Vector3::new(0.0, -4.0, 1.5)), view(Vector3::new(3.0, -3.0, 2.5)));
+//! let truth = normalized(&from_projections(&c1.projection_matrix(), &c2.projection_matrix()));
+//! let pts: Vec<Vector3<f64>> = (0..20)
+//!     .map(|i| {
+//!         let a = i as f64;
+//!         Vector3::new((1.3 * a).sin() * 0.8, (0.7 * a).cos() * 0.6, 0.2 + 0.09 * a)
+//!     })
+//!     .collect();
+//! let x1: Vec<_> = pts.iter().map(|p| c1.project(p)).collect();
+//! let x2: Vec<_> = pts.iter().map(|p| c2.project(p)).collect();
+//! assert!((normalized(&fundamental_8pt(&x1, &x2)?) - truth).norm() < 1e-6);
+//! let w = vec![1.0; pts.len()];
+//! assert!((normalized(&fundamental_8pt_weighted(&x1, &x2, &w)?) - truth).norm() < 1e-6);
+//! // A design row dotted with F (row-major) is the epipolar residual.
+//! let f_row_major = SVector::<f64, 9>::from_iterator(truth.transpose().iter().copied());
+//! let r = design_row(&x1[0], &x2[0]).dot(&f_row_major);
+//! assert!((r - epipolar_residual(&truth, &x1[0], &x2[0])).abs() < 1e-9);
+//! // Too few matches is an error, not a guess.
+//! assert!(fundamental_8pt(&x1[..7], &x2[..7]).is_err());
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::fundamental::{enforce_rank2, normalized};
 use super::normalize::{apply, hartley_transform};
@@ -8,6 +42,8 @@ use nalgebra::{Matrix3, SMatrix, SVector, SymmetricEigen, Vector2};
 
 /// The row of the design matrix `A f = 0` of one correspondence, for `f` the row-major entries
 /// of `F` (`x2^T F x1 = sum_ij x2_i F_ij x1_j`).
+///
+/// Example: [the module's](crate::geometry::eight_point#example).
 pub fn design_row(x1: &Vector2<f64>, x2: &Vector2<f64>) -> SVector<f64, 9> {
     SVector::<f64, 9>::from_column_slice(&[
         x2.x * x1.x,
@@ -30,6 +66,8 @@ pub fn design_row(x1: &Vector2<f64>, x2: &Vector2<f64>) -> SVector<f64, 9> {
 /// Errors: `Invalid` when the slices differ in length or hold non-finite values, `Degenerate`
 /// with fewer than 8 correspondences or when the null space is not one-dimensional (for
 /// example all points on a line, or coincident).
+///
+/// Example: [the module's](crate::geometry::eight_point#example).
 pub fn fundamental_8pt(x1: &[Vector2<f64>], x2: &[Vector2<f64>]) -> Result<Matrix3<f64>> {
     solve(x1, x2, None)
 }
@@ -39,6 +77,8 @@ pub fn fundamental_8pt(x1: &[Vector2<f64>], x2: &[Vector2<f64>]) -> Result<Matri
 /// unweighted), then enforces rank 2 and denormalizes. With `w_i = 1 / ||grad||^2` from a
 /// previous estimate this is one IRLS step towards the Sampson error (Hartley & Zisserman,
 /// sec. 11.4.3). Weights must be finite and `>= 0`; at least 8 must be positive.
+///
+/// Example: [the module's](crate::geometry::eight_point#example).
 pub fn fundamental_8pt_weighted(
     x1: &[Vector2<f64>],
     x2: &[Vector2<f64>],

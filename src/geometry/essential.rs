@@ -1,12 +1,56 @@
 //! The essential matrix: from `F` and the intrinsics, projection onto the essential manifold,
 //! the four-fold decomposition into `(R, t)` and the cheirality test (Hartley & Zisserman,
 //! sec. 9.6).
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::camera::{Intrinsics, Pose};
+//! use gcpose::geometry::essential::{
+//!     decompose_essential, essential_from_fundamental, pose_from_essential, pose_from_fundamental,
+//!     project_to_essential, two_view_depths,
+//! };
+//! use gcpose::geometry::fundamental::{essential_from_pose, from_calibrated};
+//! use gcpose::nalgebra::{Vector2, Vector3};
+//!
+//! // Camera 2 relative to camera 1: `x2 = R x1 + t`, a unit baseline.
+//! let rel = Pose::from_rodrigues(&Vector3::new(0.05, -0.3, 0.02), Vector3::new(1.0, 0.1, 0.2).normalize());
+//! let e = essential_from_pose(&rel);
+//! let e = e / e.norm();
+//! assert!((project_to_essential(&(e * 3.0)).normalize() - e).norm() < 1e-9);
+//! // Points in front of both cameras, as normalized rays.
+//! let pts: Vec<Vector3<f64>> = (0..12)
+//!     .map(|i| Vector3::new(0.1 * i as f64 - 0.5, 0.07 * (i % 5) as f64 - 0.1, 4.0 + 0.1 * i as f64))
+//!     .collect();
+//! let ray = |x: Vector3<f64>| Vector2::new(x.x / x.z, x.y / x.z);
+//! let x1: Vec<_> = pts.iter().map(|p| ray(*p)).collect();
+//! let x2: Vec<_> = pts.iter().map(|p| ray(rel.transform(p))).collect();
+//! let (d1, d2) = two_view_depths(&rel, &x1[0], &x2[0]).expect("rays not parallel");
+//! assert!((d1 - pts[0].z).abs() < 1e-9 && (d2 - rel.transform(&pts[0]).z).abs() < 1e-9);
+//! // One of the four decompositions is the pose; cheirality picks it.
+//! assert!(decompose_essential(&e).iter().any(|p| (p.r - rel.r).norm() < 1e-9));
+//! let (pose, in_front) = pose_from_essential(&e, &x1, &x2)?;
+//! assert_eq!(in_front, 12);
+//! assert!((pose.r - rel.r).norm() < 1e-9 && (pose.t - rel.t).norm() < 1e-9);
+//! // In pixels: the same pose from F and the intrinsics.
+//! let k = Intrinsics::new(800.0, 320.0, 240.0);
+//! let f = from_calibrated(&k, &k, &Pose::identity(), &rel);
+//! let e_back = essential_from_fundamental(&f, &k, &k);
+//! assert!((e_back.normalize() - e).norm() < 1e-9 || (e_back.normalize() + e).norm() < 1e-9);
+//! let p1: Vec<_> = x1.iter().map(|x| k.to_pixel(x)).collect();
+//! let p2: Vec<_> = x2.iter().map(|x| k.to_pixel(x)).collect();
+//! let (pose, _) = pose_from_fundamental(&f, &k, &k, &p1, &p2)?;
+//! assert!((pose.r - rel.r).norm() < 1e-9);
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use crate::camera::{Intrinsics, Pose};
 use crate::{Error, Result};
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 
 /// `E = K2^T F K1` (Hartley & Zisserman eq. 9.12), for `x2^T F x1 = 0` in pixels.
+///
+/// Example: [the module's](crate::geometry::essential#example).
 pub fn essential_from_fundamental(
     f: &Matrix3<f64>,
     k1: &Intrinsics,
@@ -17,6 +61,8 @@ pub fn essential_from_fundamental(
 
 /// The nearest essential matrix in Frobenius norm up to scale: `U diag(1, 1, 0) V^T` from the
 /// SVD `E = U diag(a, b, c) V^T` (Hartley & Zisserman, Result 9.19 with unit scale).
+///
+/// Example: [the module's](crate::geometry::essential#example).
 pub fn project_to_essential(e: &Matrix3<f64>) -> Matrix3<f64> {
     let svd = e.svd(true, true);
     let (u, v_t) = (svd.u.expect("computed"), svd.v_t.expect("computed"));
@@ -32,6 +78,8 @@ pub fn project_to_essential(e: &Matrix3<f64>) -> Matrix3<f64> {
 /// `R ∈ {U W V^T, U W^T V^T}`, `t = ±u3` (Hartley & Zisserman, Result 9.19), in the order
 /// `(R_a, t), (R_a, -t), (R_b, t), (R_b, -t)`. `E` need not be exactly essential; it is
 /// projected first.
+///
+/// Example: [the module's](crate::geometry::essential#example).
 pub fn decompose_essential(e: &Matrix3<f64>) -> [Pose; 4] {
     let svd = project_to_essential(e).svd(true, true);
     let (mut u, mut v_t) = (svd.u.expect("computed"), svd.v_t.expect("computed"));
@@ -65,6 +113,8 @@ pub fn decompose_essential(e: &Matrix3<f64>) -> [Pose; 4] {
 /// Depths `(λ1, λ2)` of the least-squares two-view triangulation of the normalized rays
 /// `a = (x1, 1)`, `b = (x2, 1)` under `x2 = R x1 + t`: minimizes `|λ2 b - λ1 R a - t|`.
 /// `None` for parallel rays.
+///
+/// Example: [the module's](crate::geometry::essential#example).
 pub fn two_view_depths(pose: &Pose, x1: &Vector2<f64>, x2: &Vector2<f64>) -> Option<(f64, f64)> {
     let ra = pose.r * x1.push(1.0);
     let b = x2.push(1.0);
@@ -83,6 +133,8 @@ pub fn two_view_depths(pose: &Pose, x1: &Vector2<f64>, x2: &Vector2<f64>) -> Opt
 /// front of both cameras (cheirality, Hartley & Zisserman sec. 9.6.3), and that count. Points
 /// are normalized image coordinates (`K^-1 x`). `Err(Degenerate)` when no point lies in front
 /// of both cameras for any candidate, `Err(Invalid)` on slices of different length.
+///
+/// Example: [the module's](crate::geometry::essential#example).
 pub fn pose_from_essential(
     e: &Matrix3<f64>,
     x1: &[Vector2<f64>],
@@ -121,6 +173,8 @@ pub fn pose_from_essential(
 
 /// The relative pose from `F`, the intrinsics and pixel correspondences: `E = K2^T F K1`, then
 /// [`pose_from_essential`] on `K^-1 x`. Distortion must already be removed.
+///
+/// Example: [the module's](crate::geometry::essential#example).
 pub fn pose_from_fundamental(
     f: &Matrix3<f64>,
     k1: &Intrinsics,

@@ -1,6 +1,35 @@
 //! Focal lengths from `F` when the principal points are known and pixels are square with zero
 //! skew: Bougnoux's formula for two focal lengths, and the closed form for one focal length
 //! shared by both cameras from the linear Kruppa equations (Sturm 2001).
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::camera::{Camera, Intrinsics, Pose};
+//! use gcpose::geometry::focal::{bougnoux, bougnoux_squared, shared_focal, shared_focal_squared};
+//! use gcpose::geometry::fundamental::from_projections;
+//! use gcpose::nalgebra::{Vector2, Vector3};
+//!
+//! // Two cameras of focal length 1200 px whose optical axes do not meet.
+//! let view = |eye: Vector3<f64>, target: Vector3<f64>| {
+//!     let pose = Pose::look_at(&eye, &target, &Vector3::z()).expect("a valid view");
+//!     Camera::new("cam", Intrinsics::new(1200.0, 960.0, 540.0), pose, [1920.0, 1080.0])
+//! };
+//! let c1 = view(Vector3::new(0.0, -4.0, 1.5), Vector3::new(0.0, 0.0, 1.0));
+//! let c2 = view(Vector3::new(3.0, -3.0, 2.5), Vector3::new(0.3, 0.2, 0.8));
+//! let f = from_projections(&c1.projection_matrix(), &c2.projection_matrix());
+//! let pp = Vector2::new(960.0, 540.0);
+//! let (f1, f2) = bougnoux(&f, &pp, &pp).expect("axes not coplanar");
+//! assert!((f1 - 1200.0).abs() < 1e-6 && (f2 - 1200.0).abs() < 1e-6);
+//! let (s1, s2) = bougnoux_squared(&f, &pp, &pp);
+//! assert!((s1.sqrt() - f1).abs() < 1e-9 && (s2.sqrt() - f2).abs() < 1e-9);
+//! let shared = shared_focal(&f, &pp, &pp).expect("determined");
+//! assert!((shared - 1200.0).abs() < 1e-6);
+//! assert!((shared_focal_squared(&f, &pp, &pp) - shared * shared).abs() < 1e-6);
+//! // Both cameras looking at one point: the axes are coplanar, and Bougnoux's formula says so.
+//! let c3 = view(Vector3::new(3.0, -3.0, 2.5), Vector3::new(0.0, 0.0, 1.0));
+//! assert_eq!(bougnoux(&from_projections(&c1.projection_matrix(), &c3.projection_matrix()), &pp, &pp), None);
+//! ```
 
 use crate::camera::so3::hat;
 use nalgebra::{Matrix3, Vector2, Vector3};
@@ -16,6 +45,8 @@ use nalgebra::{Matrix3, Vector2, Vector3};
 /// The raw values may be negative or meaningless on noisy or degenerate input: when the
 /// optical axes lie in one plane (for example both cameras look at the same point) numerator
 /// and denominator vanish together. Use [`bougnoux`] for checked values.
+///
+/// Example: [the module's](crate::geometry::focal#example).
 pub fn bougnoux_squared(f: &Matrix3<f64>, pp1: &Vector2<f64>, pp2: &Vector2<f64>) -> (f64, f64) {
     let ([n1, d1], [n2, d2], c) = bougnoux_terms(f, pp1, pp2);
     (n1 / d1 * c * c, n2 / d2 * c * c)
@@ -25,6 +56,8 @@ pub fn bougnoux_squared(f: &Matrix3<f64>, pp1: &Vector2<f64>, pp2: &Vector2<f64>
 /// [`bougnoux_squared`]); `None` when either `f²` is not finite and positive (noise), or when a
 /// denominator is below `1e-10` in the centred, unit-norm frame (optical axes coplanar or
 /// nearly so: the focal lengths are not determined by `F`).
+///
+/// Example: [the module's](crate::geometry::focal#example).
 pub fn bougnoux(f: &Matrix3<f64>, pp1: &Vector2<f64>, pp2: &Vector2<f64>) -> Option<(f64, f64)> {
     let ([n1, d1], [n2, d2], c) = bougnoux_terms(f, pp1, pp2);
     if !(d1.abs() > BOUGNOUX_MIN_DENOMINATOR && d2.abs() > BOUGNOUX_MIN_DENOMINATOR) {
@@ -76,6 +109,8 @@ fn bougnoux_terms(
 /// root is returned (Sturm's fallback). Returns the raw value, which may be `<= 0`; NaN when the
 /// quadratic has no or two positive roots (for example cameras equidistant from the point where
 /// the axes meet).
+///
+/// Example: [the module's](crate::geometry::focal#example).
 pub fn shared_focal_squared(f: &Matrix3<f64>, pp1: &Vector2<f64>, pp2: &Vector2<f64>) -> f64 {
     let (g, c) = centred(f, pp1, pp2);
     let svd = g.svd(true, true);
@@ -126,6 +161,8 @@ const SHARED_MIN_LINEAR: f64 = 1e-10;
 
 /// The focal length (px) shared by both cameras of `F` (see [`shared_focal_squared`]); `None`
 /// when `f²` is not finite and positive, or not determined.
+///
+/// Example: [the module's](crate::geometry::focal#example).
 pub fn shared_focal(f: &Matrix3<f64>, pp1: &Vector2<f64>, pp2: &Vector2<f64>) -> Option<f64> {
     let w = shared_focal_squared(f, pp1, pp2);
     (w.is_finite() && w > 0.0).then(|| w.sqrt())

@@ -4,12 +4,54 @@
 //! Convention: `F` maps points of the first view to epipolar lines in the second,
 //! `x2^T F x1 = 0` (Hartley & Zisserman). The paper writes `m_μ^T F_{μν} m_ν = 0`; its
 //! `F_{μν}` is our `F` for the pair (ν, μ), i.e. the transpose.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::camera::{Camera, Intrinsics, Pose};
+//! use gcpose::geometry::fundamental::{
+//!     enforce_rank2, epipolar_residual, epipoles, essential_from_pose, from_calibrated,
+//!     from_projections, normalized, sampson, sampson_squared, sampson_squared_weighted,
+//! };
+//! use gcpose::nalgebra::{Matrix3, Vector2, Vector3};
+//!
+//! let view = |eye: Vector3<f64>, target: Vector3<f64>| {
+//!     let pose = Pose::look_at(&eye, &target, &Vector3::z()).expect("a valid view");
+//!     Camera::new("cam", Intrinsics::new(1000.0, 960.0, 540.0), pose, [1920.0, 1080.0])
+//! };
+//! let c1 = view(Vector3::new(0.0, -4.0, 1.5), Vector3::new(0.0, 0.0, 1.0));
+//! let c2 = view(Vector3::new(3.0, -3.0, 2.5), Vector3::new(0.3, 0.2, 0.8));
+//! let f = normalized(&from_projections(&c1.projection_matrix(), &c2.projection_matrix()));
+//! assert!((f.norm() - 1.0).abs() < 1e-12);
+//! // The same F from the intrinsics and the poses.
+//! let fc = normalized(&from_calibrated(&c1.intrinsics, &c2.intrinsics, &c1.pose, &c2.pose));
+//! assert!((fc - f).norm() < 1e-9);
+//! // An exact match satisfies the epipolar constraint; a pixel moved off its epipolar line does not.
+//! let x = Vector3::new(0.3, -0.2, 1.1);
+//! let (m1, m2) = (c1.project(&x), c2.project(&x));
+//! assert!(epipolar_residual(&f, &m1, &m2).abs() < 1e-9 && sampson(&f, &m1, &m2) < 1e-9);
+//! let off = m2 + Vector2::new(0.0, 3.0);
+//! assert!(sampson(&f, &m1, &off) > 0.1 && sampson(&f, &m1, &off) <= 3.0 + 1e-9);
+//! assert_eq!(sampson_squared_weighted(&f, &m1, &off, 1.0), sampson_squared(&f, &m1, &off));
+//! // E = [t]x R of the relative pose on normalized rays.
+//! let e = essential_from_pose(&c1.pose.relative_to(&c2.pose));
+//! let (n1, n2) = (c1.intrinsics.to_normalized(&m1), c2.intrinsics.to_normalized(&m2));
+//! assert!(n2.push(1.0).dot(&(e * n1.push(1.0))).abs() < 1e-12);
+//! // The epipoles are the images of the other camera's centre.
+//! let (e1, e2) = epipoles(&f);
+//! assert!((f * e1).norm() < 1e-9 && (f.transpose() * e2).norm() < 1e-9);
+//! let seen = c1.projection_matrix() * c2.center().push(1.0);
+//! assert!(seen.normalize().cross(&e1).norm() < 1e-9);
+//! assert!(enforce_rank2(&(f + Matrix3::repeat(1e-3))).determinant().abs() < 1e-12);
+//! ```
 
 use crate::camera::{Intrinsics, Pose, so3};
 use nalgebra::{Matrix3, Matrix3x4, Matrix4, Vector2, Vector3};
 
 /// `F` of the pair (`p1`, `p2`) from the 4x4 minors of the stacked cameras (paper eq. 7):
 /// `F[b][a] = (-1)^(a+b) det [P1 without row a; P2 without row b]`, so `x2^T F x1 = 0`.
+///
+/// Example: [the module's](crate::geometry::fundamental#example).
 pub fn from_projections(p1: &Matrix3x4<f64>, p2: &Matrix3x4<f64>) -> Matrix3<f64> {
     let mut f = Matrix3::zeros();
     for a in 0..3 {
@@ -31,6 +73,8 @@ pub fn from_projections(p1: &Matrix3x4<f64>, p2: &Matrix3x4<f64>) -> Matrix3<f64
 
 /// `F = K2^-T [t]x R K1^-1` with `(R, t)` the pose of camera 2 relative to camera 1
 /// (`x2 = R x1 + t`, see [`Pose::relative_to`]).
+///
+/// Example: [the module's](crate::geometry::fundamental#example).
 pub fn from_calibrated(
     k1: &Intrinsics,
     k2: &Intrinsics,
@@ -42,12 +86,16 @@ pub fn from_calibrated(
 }
 
 /// The essential matrix `E = [t]x R` of the relative pose `x2 = R x1 + t`.
+///
+/// Example: [the module's](crate::geometry::fundamental#example).
 pub fn essential_from_pose(rel: &Pose) -> Matrix3<f64> {
     so3::hat(&rel.t) * rel.r
 }
 
 /// Scales `F` to unit Frobenius norm, with a deterministic sign (largest entry positive), so
 /// that two fundamental matrices can be compared entry-wise.
+///
+/// Example: [the module's](crate::geometry::fundamental#example).
 pub fn normalized(f: &Matrix3<f64>) -> Matrix3<f64> {
     let n = f.norm();
     let (i, _) =
@@ -60,6 +108,8 @@ pub fn normalized(f: &Matrix3<f64>) -> Matrix3<f64> {
 }
 
 /// The algebraic epipolar residual `x2^T F x1` on pixel points.
+///
+/// Example: [the module's](crate::geometry::fundamental#example).
 pub fn epipolar_residual(f: &Matrix3<f64>, x1: &Vector2<f64>, x2: &Vector2<f64>) -> f64 {
     x2.push(1.0).dot(&(f * x1.push(1.0)))
 }
@@ -67,6 +117,8 @@ pub fn epipolar_residual(f: &Matrix3<f64>, x1: &Vector2<f64>, x2: &Vector2<f64>)
 /// The squared Sampson distance (first-order geometric error, Hartley & Zisserman eq. 11.9),
 /// in squared pixels when the points are pixels:
 /// `(x2^T F x1)^2 / ((F x1)_1^2 + (F x1)_2^2 + (F^T x2)_1^2 + (F^T x2)_2^2)`.
+///
+/// Example: [the module's](crate::geometry::fundamental#example).
 pub fn sampson_squared(f: &Matrix3<f64>, x1: &Vector2<f64>, x2: &Vector2<f64>) -> f64 {
     sampson_squared_weighted(f, x1, x2, 1.0)
 }
@@ -76,6 +128,8 @@ pub fn sampson_squared(f: &Matrix3<f64>, x1: &Vector2<f64>, x2: &Vector2<f64>) -
 /// `∂e/∂x1 = (Fᵀ x2)_{1,2}`. Its expectation under noise does not depend on `g`; `g = 1` is
 /// [`sampson_squared`], bit for bit. The time-offset search weighs interpolated keypoints,
 /// whose noise is smaller, with it (`calibrate::sync`).
+///
+/// Example: [the module's](crate::geometry::fundamental#example).
 pub fn sampson_squared_weighted(
     f: &Matrix3<f64>,
     x1: &Vector2<f64>,
@@ -92,11 +146,15 @@ pub fn sampson_squared_weighted(
 }
 
 /// The Sampson distance, px (the square root of [`sampson_squared`]).
+///
+/// Example: [the module's](crate::geometry::fundamental#example).
 pub fn sampson(f: &Matrix3<f64>, x1: &Vector2<f64>, x2: &Vector2<f64>) -> f64 {
     sampson_squared(f, x1, x2).sqrt()
 }
 
 /// The nearest rank-2 matrix in Frobenius norm (smallest singular value set to zero).
+///
+/// Example: [the module's](crate::geometry::fundamental#example).
 pub fn enforce_rank2(f: &Matrix3<f64>) -> Matrix3<f64> {
     let mut svd = f.svd(true, true);
     svd.singular_values[2] = 0.0;
@@ -107,6 +165,8 @@ pub fn enforce_rank2(f: &Matrix3<f64>) -> Matrix3<f64> {
 /// rank-2 `F` (apply [`enforce_rank2`] first to an estimate). Computed as the largest cross
 /// product of two rows (columns) of `F`, which stays exact on the badly scaled `F` of pixel
 /// cameras where an SVD null vector loses about six digits.
+///
+/// Example: [the module's](crate::geometry::fundamental#example).
 pub fn epipoles(f: &Matrix3<f64>) -> (Vector3<f64>, Vector3<f64>) {
     let best = |v: [Vector3<f64>; 3]| {
         [v[0].cross(&v[1]), v[0].cross(&v[2]), v[1].cross(&v[2])]

@@ -9,12 +9,48 @@
 //! not for `x_k` (the test `paper_sign_factor_breaks_the_incidence_relation` shows it). The
 //! trifocal tensor needs its cofactor sign `(-1)^{α+1}` because a row is removed; here no row
 //! is removed and no sign is needed.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::camera::{Camera, Intrinsics, Pose};
+//! use gcpose::geometry::quadrifocal::{Quadrifocal, from_projections, incidence, jacobian};
+//! use gcpose::nalgebra::{Vector3, Vector4};
+//!
+//! let view = |eye: Vector3<f64>| {
+//!     let pose = Pose::look_at(&eye, &Vector3::new(0.0, 0.0, 1.0), &Vector3::z()).expect("a valid view");
+//!     Camera::new("cam", Intrinsics::new(1.0, 0.0, 0.0), pose, [2.0, 2.0]).projection_matrix()
+//! };
+//! let p = [
+//!     view(Vector3::new(0.0, -4.0, 1.5)),
+//!     view(Vector3::new(3.0, -3.0, 2.5)),
+//!     view(Vector3::new(-3.0, -2.0, 1.0)),
+//!     view(Vector3::new(1.0, 4.0, 2.0)),
+//! ];
+//! let q: Quadrifocal = from_projections([&p[0], &p[1], &p[2], &p[3]]);
+//! assert!(q.norm() > 1e-3);
+//! // The images of one point satisfy the quadrilinear incidence; a wrong fourth point does not.
+//! let x = Vector4::new(0.3, -0.2, 1.1, 1.0);
+//! let m: [Vector3<f64>; 4] = std::array::from_fn(|k| p[k] * x);
+//! assert!(incidence(&q, [&m[0], &m[1], &m[2], &m[3]]).norm() < 1e-12);
+//! let wrong = m[3] + Vector3::new(0.05, 0.0, 0.0);
+//! assert!(incidence(&q, [&m[0], &m[1], &m[2], &wrong]).norm() > 1e-5);
+//! // The Jacobian's column for entry (0, 0) of the first camera against a central difference.
+//! let h = 1e-4; // the tensors are linear in each entry: no truncation error
+//! let (mut up, mut down) = (p[0], p[0]);
+//! up[(0, 0)] += h;
+//! down[(0, 0)] -= h;
+//! let fd = (from_projections([&up, &p[1], &p[2], &p[3]]) - from_projections([&down, &p[1], &p[2], &p[3]])) / (2.0 * h);
+//! assert!((jacobian([&p[0], &p[1], &p[2], &p[3]]).column(0) - fd).norm() < 1e-8);
+//! ```
 
 use crate::gc::exterior::{det4_gradients, pairing, wedge};
 use crate::gc::view::entry_index;
 use nalgebra::{Matrix3, Matrix3x4, SMatrix, SVector, Vector3, Vector4};
 
 /// The 81 entries of a quadrifocal tensor, `Q^{pqrs}` at index `27 p + 9 q + 3 r + s`.
+///
+/// Example: [the module's](crate::geometry::quadrifocal#example).
 pub type Quadrifocal = SVector<f64, 81>;
 
 fn rows(p: &Matrix3x4<f64>) -> [Vector4<f64>; 3] {
@@ -24,6 +60,8 @@ fn rows(p: &Matrix3x4<f64>) -> [Vector4<f64>; 3] {
 /// `Q^{pqrs} = det[a^p; b^q; c^r; d^s]` where `a^p` is row `p` of `P1` and so on (H&Z
 /// eq. 17.21). Under `P_k -> P_k H^-1` every entry is multiplied by `1 / det H`; under
 /// `P_k -> λ_k P_k` by `λ1 λ2 λ3 λ4`.
+///
+/// Example: [the module's](crate::geometry::quadrifocal#example).
 pub fn from_projections(p: [&Matrix3x4<f64>; 4]) -> Quadrifocal {
     let [a, b, c, d] = p.map(rows);
     let mut q = Quadrifocal::zeros();
@@ -43,6 +81,8 @@ pub fn from_projections(p: [&Matrix3x4<f64>; 4]) -> Quadrifocal {
 /// `d Q / d [vec(P1); ...; vec(P4)]`: rows as [`Quadrifocal`], columns `12 k + 3 c + a` for
 /// entry `(a, c)` of camera `k` (see [`entry_index`]). Each entry of `Q` depends on one row of
 /// each camera, through the cofactor rows of its 4x4 determinant.
+///
+/// Example: [the module's](crate::geometry::quadrifocal#example).
 pub fn jacobian(p: [&Matrix3x4<f64>; 4]) -> SMatrix<f64, 81, 48> {
     let r = p.map(rows);
     let mut jac = SMatrix::<f64, 81, 48>::zeros();
@@ -62,6 +102,8 @@ pub fn jacobian(p: [&Matrix3x4<f64>; 4]) -> SMatrix<f64, 81, 48> {
 /// `27 w + 9 x + 3 y + z` (H&Z eq. 17.22 with `([x]x)_{wp} = ε_{wip} x^i`); it vanishes when
 /// the four points are images of one point. Sixteen of the 81 entries are independent as
 /// linear equations on `Q`.
+///
+/// Example: [the module's](crate::geometry::quadrifocal#example).
 pub fn incidence(q: &Quadrifocal, x: [&Vector3<f64>; 4]) -> SVector<f64, 81> {
     let h: [Matrix3<f64>; 4] = x.map(|v| v.cross_matrix());
     let mut out = SVector::<f64, 81>::zeros();

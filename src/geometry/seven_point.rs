@@ -1,6 +1,33 @@
 //! The seven-point minimal solver for `F` (Hartley & Zisserman, sec. 11.1.2): the two-dimensional
 //! null space of seven epipolar constraints is a pencil `F1 + λ F2`, and `det F = 0` is a cubic
 //! in `λ` with one or three real roots.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::camera::{Camera, Intrinsics, Pose};
+//! use gcpose::geometry::fundamental::{from_projections, normalized, sampson};
+//! use gcpose::geometry::seven_point::fundamental_7pt;
+//! use gcpose::nalgebra::{Vector2, Vector3};
+//!
+//! let view = |eye: Vector3<f64>| {
+//!     let pose = Pose::look_at(&eye, &Vector3::new(0.0, 0.0, 1.0), &Vector3::z()).expect("a valid view");
+//!     Camera::new("cam", Intrinsics::new(1000.0, 960.0, 540.0), pose, [1920.0, 1080.0])
+//! };
+//! let (c1, c2) = (view(Vector3::new(0.0, -4.0, 1.5)), view(Vector3::new(3.0, -3.0, 2.5)));
+//! let truth = normalized(&from_projections(&c1.projection_matrix(), &c2.projection_matrix()));
+//! let pts: [Vector3<f64>; 7] = std::array::from_fn(|i| {
+//!     let a = i as f64;
+//!     Vector3::new((1.3 * a).sin() * 0.8, (0.7 * a).cos() * 0.6, 0.2 + 0.2 * a)
+//! });
+//! let x1: [Vector2<f64>; 7] = std::array::from_fn(|i| c1.project(&pts[i]));
+//! let x2: [Vector2<f64>; 7] = std::array::from_fn(|i| c2.project(&pts[i]));
+//! let all = fundamental_7pt(&x1, &x2);
+//! // One to three solutions, each fitting the seven matches; the true F is among them.
+//! assert!(!all.is_empty() && all.len() <= 3);
+//! assert!(all.iter().all(|f| (0..7).all(|i| sampson(f, &x1[i], &x2[i]) < 1e-6)));
+//! assert!(all.iter().any(|f| (normalized(f) - truth).norm() < 1e-6));
+//! ```
 
 use super::eight_point::design_row;
 use super::fundamental::normalized;
@@ -16,6 +43,8 @@ use nalgebra::{Matrix3, SMatrix, Vector2};
 ///
 /// Returns no solution when the points coincide in a view, are not finite, or when the seven
 /// constraints are dependent (null space of dimension > 2).
+///
+/// Example: [the module's](crate::geometry::seven_point#example).
 pub fn fundamental_7pt(
     x1: &[Vector2<f64>; 7],
     x2: &[Vector2<f64>; 7],

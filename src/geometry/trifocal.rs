@@ -3,12 +3,42 @@
 //!
 //! Convention: `T[i][(q, r)] = T_i^{qr}`, indices 0-based, the first camera carries the
 //! covariant index `i`. With `P1 = [I | 0]` this is H&Z's `T_i = a_i b_4^T - a_4 b_i^T`.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::camera::{Camera, Intrinsics, Pose};
+//! use gcpose::geometry::trifocal::{Trifocal, from_projections, jacobian, norm_squared, point_point_point, to_vector};
+//! use gcpose::nalgebra::{Vector3, Vector4};
+//!
+//! let view = |eye: Vector3<f64>| {
+//!     let pose = Pose::look_at(&eye, &Vector3::new(0.0, 0.0, 1.0), &Vector3::z()).expect("a valid view");
+//!     Camera::new("cam", Intrinsics::new(1.0, 0.0, 0.0), pose, [2.0, 2.0]).projection_matrix()
+//! };
+//! let p = [view(Vector3::new(0.0, -4.0, 1.5)), view(Vector3::new(3.0, -3.0, 2.5)), view(Vector3::new(-3.0, -2.0, 1.0))];
+//! let t: Trifocal = from_projections(&p[0], &p[1], &p[2]);
+//! assert!((norm_squared(&t) - to_vector(&t).norm_squared()).abs() < 1e-12);
+//! // The images of one point satisfy the point-point-point incidence; a wrong third point does not.
+//! let x = Vector4::new(0.3, -0.2, 1.1, 1.0);
+//! let [a, b, c] = [p[0] * x, p[1] * x, p[2] * x];
+//! assert!(point_point_point(&t, &a, &b, &c).norm() < 1e-12);
+//! assert!(point_point_point(&t, &a, &b, &(c + Vector3::new(0.0, 0.05, 0.0))).norm() > 1e-4);
+//! // The Jacobian's column for entry (0, 0) of the first camera against a central difference.
+//! let h = 1e-4; // the tensors are linear in each entry: no truncation error
+//! let (mut up, mut down) = (p[0], p[0]);
+//! up[(0, 0)] += h;
+//! down[(0, 0)] -= h;
+//! let fd = (to_vector(&from_projections(&up, &p[1], &p[2])) - to_vector(&from_projections(&down, &p[1], &p[2]))) / (2.0 * h);
+//! assert!((jacobian(&p[0], &p[1], &p[2]).column(0) - fd).norm() < 1e-8);
+//! ```
 
 use crate::gc::exterior::{det4_gradients, wedge};
 use crate::gc::view::entry_index;
 use nalgebra::{Matrix3, Matrix3x4, SMatrix, Vector3, Vector4};
 
 /// The three 3x3 slices `T_i` of a trifocal tensor, `T[i][(q, r)] = T_i^{qr}`.
+///
+/// Example: [the module's](crate::geometry::trifocal#example).
 pub type Trifocal = [Matrix3<f64>; 3];
 
 /// The rows of `P1` other than `i`, in increasing order, and the cofactor sign `(-1)^i`
@@ -29,6 +59,8 @@ fn row(p: &Matrix3x4<f64>, i: usize) -> Vector4<f64> {
 /// eq. 17.12), satisfying `[x2]x (Σ_i x1^i T_i) [x3]x = 0` for the images `x1, x2, x3` of one
 /// point (see [`point_point_point`]). Under a world projective transform `P_k -> P_k H^-1`
 /// every entry is multiplied by `1 / det H`; under `P_k -> λ_k P_k` by `λ1² λ2 λ3`.
+///
+/// Example: [the module's](crate::geometry::trifocal#example).
 pub fn from_projections(p1: &Matrix3x4<f64>, p2: &Matrix3x4<f64>, p3: &Matrix3x4<f64>) -> Trifocal {
     let mut t = [Matrix3::zeros(); 3];
     for (i, ti) in t.iter_mut().enumerate() {
@@ -46,6 +78,8 @@ pub fn from_projections(p1: &Matrix3x4<f64>, p2: &Matrix3x4<f64>, p3: &Matrix3x4
 }
 
 /// The flattened tensor, index `9 i + 3 q + r`.
+///
+/// Example: [the module's](crate::geometry::trifocal#example).
 pub fn to_vector(t: &Trifocal) -> SMatrix<f64, 27, 1> {
     SMatrix::from_fn(|k, _| t[k / 9][((k / 3) % 3, k % 3)])
 }
@@ -54,6 +88,8 @@ pub fn to_vector(t: &Trifocal) -> SMatrix<f64, 27, 1> {
 /// columns `12 k + 3 c + a` for entry `(a, c)` of camera `k` (column-major `vec(P)`, see
 /// [`crate::gc::view::entry_index`]). Each entry of `T` is a 4x4 determinant, so its row of
 /// the Jacobian holds the four cofactor rows.
+///
+/// Example: [the module's](crate::geometry::trifocal#example).
 pub fn jacobian(
     p1: &Matrix3x4<f64>,
     p2: &Matrix3x4<f64>,
@@ -85,6 +121,8 @@ pub fn jacobian(
 /// vanishes when `x1, x2, x3` are the images of one point (H&Z Table 15.1; the rows of the
 /// paper's `M3` evaluated at the Segre vector, eq. 20). Four of its nine entries are
 /// independent as linear equations on `T`.
+///
+/// Example: [the module's](crate::geometry::trifocal#example).
 pub fn point_point_point(
     t: &Trifocal,
     x1: &Vector3<f64>,
@@ -96,6 +134,8 @@ pub fn point_point_point(
 }
 
 /// The squared Frobenius norm `||T||²` (the sum of the squares of the 27 entries).
+///
+/// Example: [the module's](crate::geometry::trifocal#example).
 pub fn norm_squared(t: &Trifocal) -> f64 {
     t.iter().map(|m| m.norm_squared()).sum()
 }

@@ -39,6 +39,10 @@
 //!     let (pa, pb) = (a.projection_matrix(), b.projection_matrix());
 //!     assert!(a.name == b.name && (pa - pb).norm() < 1e-9 * pa.norm());
 //! }
+//! let toml = calibration::to_toml_string(&rig)?;
+//! assert_eq!(calibration::parse(&toml, "in memory".as_ref())?.names(), rig.names());
+//! calibration::write_atomic(&path, toml.as_bytes())?; // what `write` does with the text
+//! assert_eq!(std::fs::read_to_string(&path)?, toml);
 //! let text = std::fs::read_to_string(&path)?.replacen("matrix", "matrx", 1);
 //! let e = calibration::parse(&text, "broken.toml".as_ref()).expect_err("no matrix");
 //! assert!(e.to_string().contains("broken.toml") && e.to_string().contains("matrix"), "{e}");
@@ -57,12 +61,16 @@ const METADATA: &str = "metadata";
 
 /// Reads a calibration file into a [`Rig`], cameras in the order of the file's tables.
 /// Every error names the file, the camera table and the field.
+///
+/// Example: [the module's](crate::io::calibration#examples).
 pub fn read(path: &Path) -> Result<Rig> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     parse(&text, path)
 }
 
 /// Parses calibration TOML text; `path` is only used in error messages.
+///
+/// Example: [the module's](crate::io::calibration#examples).
 pub fn parse(text: &str, path: &Path) -> Result<Rig> {
     let table: toml::Table = text
         .parse()
@@ -199,6 +207,8 @@ fn as_number(v: &toml::Value) -> Option<f64> {
 /// shortest form that reads back to the same `f64`. `distortions` has 4 values, or 5 when
 /// `k3 != 0`. Errors on non-finite values, empty or repeated names, and a camera named
 /// `metadata`.
+///
+/// Example: [the module's](crate::io::calibration#examples).
 pub fn to_toml_string(rig: &Rig) -> Result<String> {
     let mut out = String::new();
     for (i, cam) in rig.cameras.iter().enumerate() {
@@ -249,12 +259,16 @@ pub fn to_toml_string(rig: &Rig) -> Result<String> {
 }
 
 /// Writes a rig to `path` atomically (see [`write_atomic`]).
+///
+/// Example: [the module's](crate::io::calibration#examples).
 pub fn write(path: &Path, rig: &Rig) -> Result<()> {
     write_atomic(path, to_toml_string(rig)?.as_bytes())
 }
 
 /// Writes `bytes` to `path` atomically: to a temporary file in the same directory, flushed to
 /// disk, then renamed over `path`. A failure leaves `path` as it was and no temporary file.
+///
+/// Example: [the module's](crate::io::calibration#examples).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let file_name = path
         .file_name()

@@ -26,6 +26,40 @@
 //! but the hands' and the feet's extra points. MediaPipe's `foot_index` (the tip of the foot)
 //! stands for the big toe of BODY_25/BODY_25B/HALPE_26; points MediaPipe has no landmark for
 //! (neck, mid-hip, head top, small toes) are missing (confidence 0) in those layouts.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::io::mediapipe::{Coordinates, MEDIAPIPE33, layout_sources, read};
+//! use gcpose::layout::Layout;
+//!
+//! let coco = Layout::from_name("coco17")?;
+//! // COCO-17 is a subset of MediaPipe's 33 landmarks: every keypoint has a source.
+//! let sources = layout_sources(coco);
+//! assert_eq!(sources.len(), 17);
+//! assert!(sources.iter().all(|s| s.is_some_and(|i| i < MEDIAPIPE33.len())));
+//! assert_eq!(MEDIAPIPE33[sources[0].unwrap()], coco.keypoint_names()[0]);
+//! // caliscope's long CSV: two cameras, one frame, every landmark at (0.5, 0.25) of the image.
+//! let mut csv = String::from("sync_index,port,point_id,img_loc_x,img_loc_y\n");
+//! for port in 0..2 {
+//!     for id in 0..33 {
+//!         csv += &format!("0,{port},{id},0.5,0.25\n");
+//!     }
+//! }
+//! let path = std::env::temp_dir().join(format!("gcpose-mediapipe-doc-{}.csv", std::process::id()));
+//! std::fs::write(&path, csv)?;
+//! let det = read(&path, coco, Coordinates::Auto, Some(&[[640.0, 480.0]]))?;
+//! assert_eq!(det.camera_names(), ["cam_0", "cam_1"]);
+//! let nose = det.cameras[1].frames[0][0].keypoints[0];
+//! assert_eq!((nose.x, nose.y, nose.confidence), (320.0, 120.0, 1.0));
+//! // The same file as pixels needs no image size.
+//! let px = read(&path, coco, Coordinates::Pixels, None)?;
+//! assert_eq!(px.cameras[0].frames[0][0].keypoints[0].x, 0.5);
+//! // Normalized coordinates without an image size: an error, not a guess.
+//! assert!(read(&path, coco, Coordinates::Normalized, None).is_err());
+//! std::fs::remove_file(&path)?;
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 use super::openpose::{CameraDetections, Detections, Keypoint, Person};
 use crate::layout::Layout;
@@ -35,6 +69,8 @@ use std::path::Path;
 
 /// MediaPipe Pose's 33 landmarks, in its order, under the crate's keypoint names where a
 /// layout has the same point (`foot_index` is named `BigToe`).
+///
+/// Example: [the module's](crate::io::mediapipe#example).
 pub const MEDIAPIPE33: [&str; 33] = [
     "Nose",
     "LEyeInner",
@@ -73,6 +109,8 @@ pub const MEDIAPIPE33: [&str; 33] = [
 
 /// For each keypoint of `layout`, the MediaPipe landmark that is the same point, by name
 /// (`None` where MediaPipe has none).
+///
+/// Example: [the module's](crate::io::mediapipe#example).
 pub fn layout_sources(layout: Layout) -> Vec<Option<usize>> {
     layout
         .keypoint_names()
@@ -82,6 +120,8 @@ pub fn layout_sources(layout: Layout) -> Vec<Option<usize>> {
 }
 
 /// How the file's positions are to be read.
+///
+/// Example: [the module's](crate::io::mediapipe#example).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Coordinates {
     /// Normalized when every finite position lies in `[0, 1]`, else pixels.
@@ -113,6 +153,8 @@ struct Table {
 /// confidence or missing given confidence 0). `image_sizes` (`[width, height]` per camera, px,
 /// or one for every camera) scales normalized coordinates; they are needed only then. Only the frames every camera has
 /// are kept. Errors name the file, and the row, camera or landmark at fault.
+///
+/// Example: [the module's](crate::io::mediapipe#example).
 pub fn read(
     path: &Path,
     layout: Layout,

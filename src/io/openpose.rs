@@ -22,6 +22,62 @@
 //!
 //! The writer ([`write_camera`], [`write_frame`]) writes OpenPose's own naming,
 //! `<camera>_json/<camera>_<12-digit frame>_keypoints.json`, which the reader reads back.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::io::openpose::{
+//!     self, CameraDetections, Detections, ImageExtent, IMAGE_MARGIN, Keypoint, MAX_OUTSIDE_FRACTION,
+//!     MAX_PIXEL, MIN_EXTENT_FRACTION, MIN_EXTENT_KEYPOINTS, Person, ReadNotes, camera_folder_name,
+//!     frame_file_name, frame_number, frame_to_json_string, most_confident, read_folder_with_notes,
+//!     read_frame, write_camera, write_frame,
+//! };
+//!
+//! let kp = |x: f64, y: f64, confidence: f64| Keypoint { x, y, confidence };
+//! let person = |dx: f64, c: f64| Person { keypoints: vec![kp(100.0 + dx, 200.0, c), kp(0.0, 0.0, 0.0)] };
+//! let (sure, unsure) = (person(0.0, 0.9), person(50.0, 0.4));
+//! assert!(sure.keypoints[0].is_confident(0.3) && !sure.keypoints[1].is_confident(0.0));
+//! assert_eq!(sure.keypoints[0].pixel(), gcpose::nalgebra::Vector2::new(100.0, 200.0));
+//! assert!((sure.confidence_score(0.3) - 0.45).abs() < 1e-12 && sure.confident_count(0.3) == 1);
+//! assert_eq!(most_confident(&[unsure.clone(), sure.clone()], 0.3), Some(1));
+//! assert_eq!(most_confident(&[], 0.3), None);
+//!
+//! // Two cameras of three frames, written in OpenPose's naming and read back.
+//! let dir = std::env::temp_dir().join(format!("gcpose-openpose-doc-{}", std::process::id()));
+//! let _ = std::fs::remove_dir_all(&dir);
+//! std::fs::create_dir_all(&dir)?;
+//! let frames: Vec<(u64, Vec<Person>)> = (0..3).map(|f| (f, vec![unsure.clone(), sure.clone()])).collect();
+//! let cam1 = write_camera(&dir, "cam1", &frames)?;
+//! write_camera(&dir, "cam2", &frames)?;
+//! assert_eq!(cam1, dir.join(camera_folder_name("cam1")));
+//! assert_eq!(frame_number(&frame_file_name("cam1", 2)), Some(2));
+//! assert_eq!(frame_number("cam01.0042.json"), Some(42));
+//! assert_eq!(read_frame(&cam1.join(frame_file_name("cam1", 1)))?, frames[1].1);
+//! assert!(frame_to_json_string(&frames[0].1).contains("pose_keypoints_2d"));
+//! let (det, notes): (Detections, ReadNotes) = read_folder_with_notes(&dir, None)?;
+//! assert!(notes.messages().is_empty() && notes.empty_people == 0);
+//! assert!(det.validate().is_ok());
+//! assert_eq!((det.num_cameras(), det.camera_names(), det.frames.clone()), (2, vec!["cam1_json", "cam2_json"], vec![0, 1, 2]));
+//! let cam: &CameraDetections = &det.cameras[0];
+//! assert_eq!(cam.frames[2][1], sure);
+//! assert_eq!(openpose::read_folder(&dir, None)?, det);
+//! // Where the confident keypoints lie against declared image sizes.
+//! let extents: Vec<ImageExtent> = det.image_extent(&[[1920.0, 1080.0]; 2], 0.3)?;
+//! assert_eq!((extents[0].keypoints, extents[0].outside, extents[0].min, extents[0].max), (6, 0, [100.0, 200.0], [150.0, 200.0]));
+//! assert!(det.check_image_extent(&[[1920.0, 1080.0]; 2], 0.3).is_ok());
+//! // Declared 100 px wide, every keypoint is past the margin: the size is not these keypoints'.
+//! assert!(150.0 > 100.0 * (1.0 + IMAGE_MARGIN) && MAX_OUTSIDE_FRACTION < 0.5);
+//! assert!(det.check_image_extent_from(&[[100.0, 100.0]; 2], 0.3, "--image-size").is_err());
+//! assert!(MIN_EXTENT_KEYPOINTS > 6 && MIN_EXTENT_FRACTION > 0.0); // too few keypoints to judge the extent
+//! // A coordinate of a million pixels is corrupt, and the error names the file.
+//! write_frame(&dir.join("one.json"), &[sure.clone()])?;
+//! assert_eq!(read_frame(&dir.join("one.json"))?, [sure.clone()]);
+//! let bad = dir.join("bad.json");
+//! std::fs::write(&bad, format!(r#"{{"people": [{{"pose_keypoints_2d": [{}, 0.0, 0.9]}}]}}"#, 2.0 * MAX_PIXEL))?;
+//! assert!(read_frame(&bad).unwrap_err().to_string().contains("bad.json"));
+//! std::fs::remove_dir_all(&dir)?;
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 use crate::layout::Layout;
 use crate::{Error, Result};
@@ -31,6 +87,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 /// One detected keypoint: pixel and detector confidence (0 when missing).
+///
+/// Example: [the module's](crate::io::openpose#example).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Keypoint {
     /// Column, px (distorted image).
@@ -43,18 +101,24 @@ pub struct Keypoint {
 
 impl Keypoint {
     /// The pixel `(x, y)`.
+    ///
+    /// Example: [the module's](crate::io::openpose#example).
     pub fn pixel(&self) -> Vector2<f64> {
         Vector2::new(self.x, self.y)
     }
 
     /// Whether the keypoint is used at confidence threshold `threshold`: `confidence >
     /// threshold` (strictly, so a missing keypoint is never used at a threshold >= 0).
+    ///
+    /// Example: [the module's](crate::io::openpose#example).
     pub fn is_confident(&self, threshold: f64) -> bool {
         self.confidence > threshold
     }
 }
 
 /// One detected person: a keypoint per layout index.
+///
+/// Example: [the module's](crate::io::openpose#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Person {
     /// The keypoints, in layout order.
@@ -66,6 +130,8 @@ impl Person {
     /// `c · [c > threshold]`, i.e. the sum of the confidences above the threshold divided by
     /// the number of keypoints (so that a detection with more confident keypoints scores
     /// higher). 0 for a person without keypoints.
+    ///
+    /// Example: [the module's](crate::io::openpose#example).
     pub fn confidence_score(&self, threshold: f64) -> f64 {
         if self.keypoints.is_empty() {
             return 0.0;
@@ -80,6 +146,8 @@ impl Person {
     }
 
     /// The number of keypoints with confidence above `threshold`.
+    ///
+    /// Example: [the module's](crate::io::openpose#example).
     pub fn confident_count(&self, threshold: f64) -> usize {
         self.keypoints
             .iter()
@@ -91,6 +159,8 @@ impl Person {
 /// The index of the most confident person by [`Person::confidence_score`] (the first on ties),
 /// `None` when there is nobody or nobody has a keypoint above the threshold. This is the
 /// person-selection rule when no calibration is available.
+///
+/// Example: [the module's](crate::io::openpose#example).
 pub fn most_confident(people: &[Person], threshold: f64) -> Option<usize> {
     let mut best: Option<(usize, f64)> = None;
     for (i, p) in people.iter().enumerate() {
@@ -103,6 +173,8 @@ pub fn most_confident(people: &[Person], threshold: f64) -> Option<usize> {
 }
 
 /// The detections of one camera.
+///
+/// Example: [the module's](crate::io::openpose#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct CameraDetections {
     /// The subfolder's name (for example `cam1_json`).
@@ -114,6 +186,8 @@ pub struct CameraDetections {
 }
 
 /// The detections of all cameras over the frames they all have.
+///
+/// Example: [the module's](crate::io::openpose#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Detections {
     /// The folder that was read.
@@ -132,11 +206,15 @@ pub struct Detections {
 
 impl Detections {
     /// Number of cameras.
+    ///
+    /// Example: [the module's](crate::io::openpose#example).
     pub fn num_cameras(&self) -> usize {
         self.cameras.len()
     }
 
     /// The camera folder names, in order.
+    ///
+    /// Example: [the module's](crate::io::openpose#example).
     pub fn camera_names(&self) -> Vec<&str> {
         self.cameras.iter().map(|c| c.name.as_str()).collect()
     }
@@ -226,6 +304,8 @@ impl Detections {
     /// `confidence`) lie against its declared image `sizes[c] = [width, height]` px: how many
     /// fall outside the image widened by [`IMAGE_MARGIN`] of its larger side on every edge,
     /// and their extent. Errors when `sizes` does not have one entry per camera.
+    ///
+    /// Example: [the module's](crate::io::openpose#example).
     pub fn image_extent(&self, sizes: &[[f64; 2]], confidence: f64) -> Result<Vec<ImageExtent>> {
         if sizes.len() != self.cameras.len() {
             return Err(Error::Invalid(format!(
@@ -284,6 +364,8 @@ impl Detections {
     /// Also refused: a camera whose confident keypoints span less than
     /// [`MIN_EXTENT_FRACTION`] of its declared image's larger side (a size far too large makes
     /// a moving subject look static).
+    ///
+    /// Example: [the module's](crate::io::openpose#example).
     pub fn check_image_extent(
         &self,
         sizes: &[[f64; 2]],
@@ -298,6 +380,8 @@ impl Detections {
 
     /// [`Detections::check_image_extent`] for sizes that come from `source` (named in the
     /// error: `--image-size`, or the calibration's `size` entries for `check` and `refine`).
+    ///
+    /// Example: [the module's](crate::io::openpose#example).
     pub fn check_image_extent_from(
         &self,
         sizes: &[[f64; 2]],
@@ -360,12 +444,16 @@ impl Detections {
 
 /// Keypoints may lie this fraction of the larger image side outside the image before they
 /// count as outside it: detectors extrapolate a limb that leaves the frame a little.
+///
+/// Example: [the module's](crate::io::openpose#example).
 pub const IMAGE_MARGIN: f64 = 0.05;
 
 /// More than this fraction of a camera's confident keypoints outside its declared image
 /// (with [`IMAGE_MARGIN`]) means the declared size does not belong to the keypoints. On the
 /// Pose2Sim demo with width and height exchanged, 1054 of its 12 469 confident keypoints
 /// (8.5%) are outside (18% with no margin); with the right size, none.
+///
+/// Example: [the module's](crate::io::openpose#example).
 pub const MAX_OUTSIDE_FRACTION: f64 = 0.02;
 
 /// A camera's confident keypoints spanning less than this fraction of its declared image's
@@ -373,14 +461,20 @@ pub const MAX_OUTSIDE_FRACTION: f64 = 0.02;
 /// large: a person 1% of a 4K frame tall is 38 px, too small for any detector to place joints.
 /// The Pose2Sim demo's confident keypoints (above 0.3, every person) span 44-54% of their
 /// 1920 px side, per camera.
+///
+/// Example: [the module's](crate::io::openpose#example).
 pub const MIN_EXTENT_FRACTION: f64 = 0.01;
 
 /// The extent test of [`MIN_EXTENT_FRACTION`] needs this many confident keypoints in the camera
 /// (a camera that glimpses a few joints once says nothing about the image size).
+///
+/// Example: [the module's](crate::io::openpose#example).
 pub const MIN_EXTENT_KEYPOINTS: usize = 100;
 
 /// Where one camera's confident keypoints lie against its declared image
 /// ([`Detections::image_extent`]).
+///
+/// Example: [the module's](crate::io::openpose#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ImageExtent {
     /// The camera's folder name.
@@ -401,9 +495,13 @@ pub struct ImageExtent {
 
 /// The largest |x| or |y| of a detected keypoint, px: no camera has a million pixels across,
 /// so a coordinate beyond is a corrupt value, not a detection far outside the image.
+///
+/// Example: [the module's](crate::io::openpose#example).
 pub const MAX_PIXEL: f64 = 1e6;
 
 /// What [`read_folder_with_notes`] skipped without failing.
+///
+/// Example: [the module's](crate::io::openpose#example).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ReadNotes {
     /// People with an empty `pose_keypoints_2d` (no detection), skipped.
@@ -414,6 +512,8 @@ pub struct ReadNotes {
 
 impl ReadNotes {
     /// One line per note, for the user (empty when there is nothing to say).
+    ///
+    /// Example: [the module's](crate::io::openpose#example).
     pub fn messages(&self) -> Vec<String> {
         match &self.first_empty {
             Some(first) if self.empty_people > 0 => vec![format!(
@@ -438,6 +538,8 @@ struct PersonJson {
 
 /// The frame number of a file name: the last run of ASCII digits before the extension
 /// (`cam01.0042.json` -> 42). `None` when there is no digit or the number overflows.
+///
+/// Example: [the module's](crate::io::openpose#example).
 pub fn frame_number(file_name: &str) -> Option<u64> {
     parse_frame_number(file_name).ok()
 }
@@ -470,6 +572,8 @@ fn parse_frame_number(file_name: &str) -> std::result::Result<u64, String> {
 /// have a multiple of 3 values, and each keypoint with a confidence above 0 must be a pixel
 /// (finite, within [`MAX_PIXEL`]); a person with no value at all is skipped (no detection).
 /// Errors name the file, the person and the keypoint.
+///
+/// Example: [the module's](crate::io::openpose#example).
 pub fn read_frame(path: &Path) -> Result<Vec<Person>> {
     read_frame_counted(path).map(|(people, _)| people)
 }
@@ -563,6 +667,8 @@ pub fn read_folder(dir: &Path, layout: Option<Layout>) -> Result<Detections> {
 }
 
 /// [`read_folder`], and what it skipped without failing.
+///
+/// Example: [the module's](crate::io::openpose#example).
 pub fn read_folder_with_notes(
     dir: &Path,
     layout: Option<Layout>,
@@ -685,12 +791,16 @@ pub fn read_folder_with_notes(
 }
 
 /// The folder of a camera's OpenPose files: `<camera>_json`.
+///
+/// Example: [the module's](crate::io::openpose#example).
 pub fn camera_folder_name(camera: &str) -> String {
     format!("{camera}_json")
 }
 
 /// The OpenPose file name of a frame: `<camera>_<12-digit frame>_keypoints.json` (as OpenPose
 /// writes them; [`frame_number`] reads the frame back).
+///
+/// Example: [the module's](crate::io::openpose#example).
 pub fn frame_file_name(camera: &str, frame: u64) -> String {
     format!("{camera}_{frame:012}_keypoints.json")
 }
@@ -718,6 +828,8 @@ struct FrameOut<'a> {
 /// "pose_keypoints_2d":[x,y,c,...], ...}]}` with the face, hand and 3D arrays empty. A
 /// keypoint with confidence `<= 0` or a non-finite value is written `0 0 0` (missing), as
 /// OpenPose does.
+///
+/// Example: [the module's](crate::io::openpose#example).
 pub fn frame_to_json_string(people: &[Person]) -> String {
     let people = people
         .iter()
@@ -756,6 +868,8 @@ pub fn frame_to_json_string(people: &[Person]) -> String {
 }
 
 /// Writes one frame's people to `path` atomically ([`crate::io::calibration::write_atomic`]).
+///
+/// Example: [the module's](crate::io::openpose#example).
 pub fn write_frame(path: &Path, people: &[Person]) -> Result<()> {
     crate::io::calibration::write_atomic(path, frame_to_json_string(people).as_bytes())
 }
@@ -766,6 +880,8 @@ pub fn write_frame(path: &Path, people: &[Person]) -> Result<()> {
 /// camera folders to a calibration's cameras in the sorted order of the folder names, so name
 /// the cameras so that their sorted order is the rig's (`cam_01`, `cam_02`, ...). Errors on an
 /// empty or path-like camera name and on a repeated frame number, before anything is written.
+///
+/// Example: [the module's](crate::io::openpose#example).
 pub fn write_camera(dir: &Path, camera: &str, frames: &[(u64, Vec<Person>)]) -> Result<PathBuf> {
     if camera.is_empty() || camera.contains(['/', '\\']) || camera.starts_with('.') {
         return Err(Error::Invalid(format!(

@@ -34,6 +34,11 @@
 //! let path = dir.path().join("points3d.json");
 //! points3d::write(&path, &points)?;
 //! assert_eq!(points3d::read(&path)?, points);
+//! let text = points3d::to_json_string(&points)?;
+//! assert!(text.contains(points3d::FORMAT));
+//! assert_eq!(points3d::parse(&text, "in memory".as_ref())?, points);
+//! assert_eq!(points.frame(2).map(|f| f[5]), Some(None));
+//! assert!(points.validate().is_ok() && points.frame(7).is_none());
 //! # Ok(()) }
 //! ```
 
@@ -44,9 +49,13 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// The value of the `format` field.
+///
+/// Example: [the module's](crate::io::points3d#examples).
 pub const FORMAT: &str = "gcpose-points3d";
 
 /// A sequence of 3D keypoints of one layout.
+///
+/// Example: [the module's](crate::io::points3d#examples).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Points3d {
     /// The keypoint layout.
@@ -61,6 +70,8 @@ pub struct Points3d {
 
 impl Points3d {
     /// Frames numbered `0, 1, 2, ...`, every keypoint present.
+    ///
+    /// Example: [the module's](crate::io::points3d#examples).
     pub fn from_positions(layout: Layout, fps: f64, frames: &[Vec<Vector3<f64>>]) -> Self {
         Self {
             layout,
@@ -74,12 +85,16 @@ impl Points3d {
     }
 
     /// The frame of number `frame`, if present.
+    ///
+    /// Example: [the module's](crate::io::points3d#examples).
     pub fn frame(&self, frame: u64) -> Option<&[Option<Vector3<f64>>]> {
         let i = self.frame_numbers.binary_search(&frame).ok()?;
         Some(&self.frames[i])
     }
 
     /// Checks the invariants the file format promises; the message names the field.
+    ///
+    /// Example: [the module's](crate::io::points3d#examples).
     pub fn validate(&self) -> std::result::Result<(), String> {
         if !(self.fps.is_finite() && self.fps > 0.0) {
             return Err(format!("fps: {} is not a positive number", self.fps));
@@ -131,6 +146,8 @@ struct FileJson {
 }
 
 /// The JSON text of a sequence. Errors when [`Points3d::validate`] fails.
+///
+/// Example: [the module's](crate::io::points3d#examples).
 pub fn to_json_string(points: &Points3d) -> Result<String> {
     points.validate().map_err(Error::Invalid)?;
     let file = FileJson {
@@ -156,11 +173,15 @@ pub fn to_json_string(points: &Points3d) -> Result<String> {
 }
 
 /// Writes a sequence to `path` atomically.
+///
+/// Example: [the module's](crate::io::points3d#examples).
 pub fn write(path: &Path, points: &Points3d) -> Result<()> {
     crate::io::calibration::write_atomic(path, to_json_string(points)?.as_bytes())
 }
 
 /// Parses points3d JSON text; `path` is only used in messages, which name the field.
+///
+/// Example: [the module's](crate::io::points3d#examples).
 pub fn parse(text: &str, path: &Path) -> Result<Points3d> {
     let file: FileJson = serde_json::from_str(text)
         .map_err(|e| Error::parse(path, format!("malformed points3d JSON: {e}")))?;
@@ -207,6 +228,8 @@ pub fn parse(text: &str, path: &Path) -> Result<Points3d> {
 }
 
 /// Reads a points3d file.
+///
+/// Example: [the module's](crate::io::points3d#examples).
 pub fn read(path: &Path) -> Result<Points3d> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     parse(&text, path)

@@ -11,7 +11,7 @@
 //! # Examples
 //!
 //! ```
-//! use gcpose::io::trc::{Axes, TrcHeader, format_trc};
+//! use gcpose::io::trc::{Axes, TrcHeader, format_trc, write_trc};
 //! use gcpose::nalgebra::Vector3;
 //! let header = TrcHeader {
 //!     markers: vec!["Hip".into(), "Nose".into()],
@@ -25,6 +25,15 @@
 //! assert!(lines[0].starts_with("PathFileType\t4\t(X/Y/Z)\twalk.trc"));
 //! assert_eq!(lines.len(), 5 + 2); // five header lines, one line per frame
 //! assert!(lines[5].starts_with("1\t0.02")); // frame 1 at 1/50 s
+//! // OpenSim's y up: (0, 0, 1) is written as (0, 1, 0).
+//! let y_up = TrcHeader { axes: Axes::ZUpToYUp, ..header.clone() };
+//! assert_ne!(format_trc("walk.trc", &y_up, &frames)?, text);
+//! // `write_trc` writes the same text, named after the file, atomically.
+//! let path = std::env::temp_dir().join(format!("gcpose-trc-doc-{}.trc", std::process::id()));
+//! write_trc(&path, &header, &frames)?;
+//! let name = path.file_name().and_then(|n| n.to_str()).unwrap();
+//! assert_eq!(std::fs::read_to_string(&path).unwrap(), format_trc(name, &header, &frames)?);
+//! std::fs::remove_file(&path).unwrap();
 //! # Ok::<(), gcpose::Error>(())
 //! ```
 //!
@@ -38,6 +47,8 @@ use std::io::Write as _;
 use std::path::Path;
 
 /// Axis convention of the written coordinates.
+///
+/// Example: [the module's](crate::io::trc#examples).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Axes {
     /// As computed (gcpose worlds are z up).
@@ -48,6 +59,8 @@ pub enum Axes {
 }
 
 /// What a TRC file holds besides the markers.
+///
+/// Example: [the module's](crate::io::trc#examples).
 #[derive(Clone, Debug, PartialEq)]
 pub struct TrcHeader {
     /// Marker names, in column order.
@@ -63,6 +76,8 @@ pub struct TrcHeader {
 
 /// The TRC text of `frames[frame][marker]` (metres; `None` for a missing marker). `file_name`
 /// goes on the `PathFileType` line.
+///
+/// Example: [the module's](crate::io::trc#examples).
 pub fn format_trc(
     file_name: &str,
     header: &TrcHeader,
@@ -135,6 +150,8 @@ pub fn format_trc(
 
 /// Writes a TRC file atomically: the text goes to a temporary file in the same folder, which
 /// is then renamed over `path`; on failure nothing is left at `path`.
+///
+/// Example: [the module's](crate::io::trc#examples).
 pub fn write_trc(
     path: &Path,
     header: &TrcHeader,

@@ -6,6 +6,51 @@
 //! one common factor `s` (mean distance `sqrt(2)` over both images). A common scale keeps the
 //! Sampson distance a distance (it is invariant to translations and scales with `s`), so the
 //! threshold and the cost are those of pixels times `s`.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::geometry::fundamental::{normalized, sampson_squared};
+//! use gcpose::nalgebra::{SVector, Vector2};
+//! use gcpose::robust::fundamental::{
+//!     FundamentalOptions, FundamentalRefineReport, Rank2Fundamental, SampleSolver,
+//!     estimate_fundamental_with, refine_fundamental, sampson_residual_and_gradient,
+//! };
+//! use gcpose::robust::ransac::RansacOptions;
+//! use gcpose::synth::scene::ReferenceScene;
+//!
+//! let m = ReferenceScene::standard(1).pair(0, 1);
+//! let eight = FundamentalOptions { solver: SampleSolver::EightPoint, ..FundamentalOptions::default() };
+//! assert!(eight.validate().is_ok());
+//! assert!(FundamentalOptions { lo_points: 3, ..eight.clone() }.validate().is_err());
+//! let (f, report) = estimate_fundamental_with(&m.x1, &m.x2, &RansacOptions::default(), &eight)?;
+//! let good = m.bad.iter().filter(|b| !**b).count();
+//! assert!(report.num_inliers >= good * 9 / 10);
+//! // Refinement on the clean matches lowers the Sampson cost to about zero.
+//! let (g, r): (_, FundamentalRefineReport) = refine_fundamental(&f, &m.clean1, &m.clean2, None, 50)?;
+//! assert!(r.final_cost <= r.initial_cost && r.final_cost < 1e-6); // px², over every match
+//! assert!((g.norm() - 1.0).abs() < 1e-12);
+//! // The signed Sampson residual squares to the Sampson distance; its gradient is d r / d F.
+//! let (x1, x2) = (m.x1[3], m.x2[3] + Vector2::new(0.0, 2.0));
+//! let (res, grad) = sampson_residual_and_gradient(&g, &x1, &x2).expect("off both epipoles");
+//! assert!((res * res - sampson_squared(&g, &x1, &x2)).abs() < 1e-9 * res * res);
+//! // Entries of a pixel F differ by orders of magnitude: the step is relative to the entry.
+//! let h = 1e-5 * g[(0, 1)].abs();
+//! let mut up = g;
+//! up[(0, 1)] += h;
+//! let mut down = g;
+//! down[(0, 1)] -= h;
+//! let fd = (sampson_residual_and_gradient(&up, &x1, &x2).unwrap().0 - sampson_residual_and_gradient(&down, &x1, &x2).unwrap().0) / (2.0 * h);
+//! assert!((grad[(0, 1)] - fd).abs() < 1e-6 * grad[(0, 1)].abs(), "{} vs {fd}", grad[(0, 1)]);
+//! // The rank-2 manifold: its matrix is F (up to scale), and `jacobian` is d F / d δ.
+//! let rank2 = Rank2Fundamental::from_matrix(&g);
+//! assert!((normalized(&rank2.matrix()) - normalized(&g)).norm() < 1e-9);
+//! let mut d = SVector::<f64, 7>::zeros();
+//! d[6] = 1e-6;
+//! let fd = (rank2.plus(&d).matrix() - rank2.plus(&-d).matrix()) / 2e-6;
+//! assert!((rank2.jacobian()[6] - fd).norm() < 1e-8);
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::ransac::{Estimator, RansacOptions, RansacReport, ransac};
 use crate::camera::so3;
@@ -17,6 +62,8 @@ use crate::{Error, Result};
 use nalgebra::{Matrix3, SMatrix, SVector, Vector2, Vector3};
 
 /// The minimal solver that generates RANSAC hypotheses.
+///
+/// Example: [the module's](crate::robust::fundamental#example).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SampleSolver {
     /// Seven-point samples, up to three `F` each ([`fundamental_7pt`]). The default.
@@ -26,6 +73,8 @@ pub enum SampleSolver {
 }
 
 /// Settings of [`estimate_fundamental_with`] beyond the RANSAC loop.
+///
+/// Example: [the module's](crate::robust::fundamental#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct FundamentalOptions {
     /// Hypothesis generator. Default [`SampleSolver::SevenPoint`].
@@ -55,6 +104,8 @@ impl Default for FundamentalOptions {
 
 impl FundamentalOptions {
     /// `Err(Invalid)` naming the field when a setting is out of range.
+    ///
+    /// Example: [the module's](crate::robust::fundamental#example).
     pub fn validate(&self) -> Result<()> {
         if self.lo_points < 8 {
             return Err(Error::Invalid(format!(
@@ -110,6 +161,8 @@ pub fn estimate_fundamental(
 /// Errors: `Invalid` for slices of different lengths, non-finite points or invalid options;
 /// `Degenerate` with fewer correspondences than a sample, coincident points, or when no
 /// sample yields a model.
+///
+/// Example: [the module's](crate::robust::fundamental#example).
 pub fn estimate_fundamental_with(
     x1: &[Vector2<f64>],
     x2: &[Vector2<f64>],
@@ -174,6 +227,8 @@ pub fn estimate_fundamental_with(
 }
 
 /// What [`refine_fundamental`] did.
+///
+/// Example: [the module's](crate::robust::fundamental#example).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FundamentalRefineReport {
     /// Truncated Sampson cost `sum_i min(d_i², τ²)` at the start, px².
@@ -192,6 +247,8 @@ pub struct FundamentalRefineReport {
 ///
 /// Errors: `Invalid` for slices of different lengths or non-finite points; `Degenerate` for
 /// coincident points.
+///
+/// Example: [the module's](crate::robust::fundamental#example).
 pub fn refine_fundamental(
     f: &Matrix3<f64>,
     x1: &[Vector2<f64>],
@@ -221,6 +278,8 @@ pub fn refine_fundamental(
 /// [`sampson_squared`]) and its gradient with respect to the entries of `F`:
 /// `dr/dF_ij = (x2_i x1_j - (e/d) ([i<2] (F x1)_i x1_j + [j<2] (F^T x2)_j x2_i)) / sqrt(d)`.
 /// `None` where `d = 0` (on both epipoles).
+///
+/// Example: [the module's](crate::robust::fundamental#example).
 pub fn sampson_residual_and_gradient(
     f: &Matrix3<f64>,
     x1: &Vector2<f64>,
@@ -247,6 +306,8 @@ pub fn sampson_residual_and_gradient(
 /// parameters for seven degrees of freedom, no scale gauge (Bartoli & Sturm 2004; PoseLib's
 /// `FactorizedFundamentalMatrix`). Updates: `U' = U exp([δu]x)`, `V' = V exp([δv]x)`,
 /// `θ' = θ + δθ`.
+///
+/// Example: [the module's](crate::robust::fundamental#example).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Rank2Fundamental {
     /// Left singular vectors (a rotation).
@@ -259,6 +320,8 @@ pub struct Rank2Fundamental {
 
 impl Rank2Fundamental {
     /// The factorization of the nearest rank-2 matrix to `f` (scale dropped).
+    ///
+    /// Example: [the module's](crate::robust::fundamental#example).
     pub fn from_matrix(f: &Matrix3<f64>) -> Self {
         let svd = f.svd(true, true);
         let (u0, v_t0) = (svd.u.expect("computed"), svd.v_t.expect("computed"));
@@ -286,6 +349,8 @@ impl Rank2Fundamental {
     }
 
     /// `U diag(cos θ, sin θ, 0) V^T`.
+    ///
+    /// Example: [the module's](crate::robust::fundamental#example).
     pub fn matrix(&self) -> Matrix3<f64> {
         let (s, c) = self.theta.sin_cos();
         self.u.column(0) * self.v.column(0).transpose() * c
@@ -293,6 +358,8 @@ impl Rank2Fundamental {
     }
 
     /// The update by `δ = [δu (3), δv (3), δθ]`.
+    ///
+    /// Example: [the module's](crate::robust::fundamental#example).
     pub fn plus(&self, delta: &SVector<f64, 7>) -> Self {
         Self {
             u: self.u * so3::exp(&Vector3::new(delta[0], delta[1], delta[2])),
@@ -303,6 +370,8 @@ impl Rank2Fundamental {
 
     /// `dF/dδ_k` at `δ = 0`: `U [e_k]x S V^T`, `-U S [e_k]x V^T`, `U diag(-sin θ, cos θ, 0) V^T`
     /// with `S = diag(cos θ, sin θ, 0)`.
+    ///
+    /// Example: [the module's](crate::robust::fundamental#example).
     pub fn jacobian(&self) -> [Matrix3<f64>; 7] {
         let (s, c) = self.theta.sin_cos();
         let sm = Matrix3::from_diagonal(&Vector3::new(c, s, 0.0));

@@ -4,11 +4,35 @@
 //!
 //! The scale `a` is in the residual's units (pixels for reprojection errors): residuals much
 //! smaller than `a` are treated as inliers.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::robust::loss::Loss;
+//!
+//! for loss in [Loss::Trivial, Loss::Huber(2.0), Loss::Cauchy(2.0), Loss::SoftL1(2.0), Loss::Tukey(2.0)] {
+//!     assert!(loss.validate().is_ok());
+//!     // ρ(0) = 0, ρ'(0) = 1: small residuals cost what they cost in least squares.
+//!     let [rho, d1, _] = loss.evaluate(0.0);
+//!     assert!(rho == 0.0 && (d1 - 1.0).abs() < 1e-12);
+//!     // ρ' against a central difference.
+//!     let (s, h) = (3.0, 1e-6);
+//!     let fd = (loss.evaluate(s + h)[0] - loss.evaluate(s - h)[0]) / (2.0 * h);
+//!     assert!((loss.evaluate(s)[1] - fd).abs() < 1e-6, "{loss}");
+//!     // The CLI's spelling round-trips.
+//!     assert_eq!(loss.to_string().parse::<Loss>(), Ok(loss));
+//! }
+//! assert_eq!(Loss::SoftL1(5.0).scale(), Some(5.0));
+//! assert_eq!(Loss::Trivial.scale(), None);
+//! assert!(Loss::Huber(-1.0).validate().is_err());
+//! ```
 
 use std::fmt;
 use std::str::FromStr;
 
 /// A robust loss with its scale `a > 0`.
+///
+/// Example: [the module's](crate::robust::loss#example).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Loss {
     /// `ρ(s) = s`.
@@ -26,6 +50,8 @@ pub enum Loss {
 
 impl Loss {
     /// `[ρ(s), ρ'(s), ρ''(s)]` at the squared residual norm `s >= 0`.
+    ///
+    /// Example: [the module's](crate::robust::loss#example).
     #[inline]
     pub fn evaluate(&self, s: f64) -> [f64; 3] {
         match *self {
@@ -64,6 +90,8 @@ impl Loss {
     }
 
     /// The scale `a` (`None` for [`Loss::Trivial`]).
+    ///
+    /// Example: [the module's](crate::robust::loss#example).
     pub fn scale(&self) -> Option<f64> {
         match *self {
             Loss::Trivial => None,
@@ -72,6 +100,8 @@ impl Loss {
     }
 
     /// Checks that the scale is positive and finite.
+    ///
+    /// Example: [the module's](crate::robust::loss#example).
     pub fn validate(&self) -> Result<(), String> {
         match self.scale() {
             Some(a) if !(a.is_finite() && a > 0.0) => {

@@ -3,12 +3,66 @@
 //! References: Fischler & Bolles 1981 (RANSAC); Torr & Zisserman 2000 (MSAC: the truncated
 //! quadratic cost `sum_i min(r_i², τ²)`); Chum, Matas & Kittler 2003 (LO-RANSAC); the estimator
 //! contract follows PoseLib's `ransac_impl.h`, written here as a trait.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::robust::ransac::{Estimator, RansacOptions, RansacReport, Termination, adaptive_iterations, inlier_mask, msac_score, ransac};
+//!
+//! /// Points on the line `y = a x + b`, a fifth of them gross outliers.
+//! struct Line(Vec<[f64; 2]>);
+//!
+//! impl Estimator for Line {
+//!     type Model = [f64; 2];
+//!     fn sample_size(&self) -> usize {
+//!         2
+//!     }
+//!     fn num_data(&self) -> usize {
+//!         self.0.len()
+//!     }
+//!     fn generate(&self, s: &[usize], models: &mut Vec<[f64; 2]>) {
+//!         let ([x0, y0], [x1, y1]) = (self.0[s[0]], self.0[s[1]]);
+//!         if (x1 - x0).abs() > 1e-12 {
+//!             let a = (y1 - y0) / (x1 - x0);
+//!             models.push([a, y0 - a * x0]);
+//!         }
+//!     }
+//!     fn residual_squared(&self, [a, b]: &[f64; 2], i: usize) -> f64 {
+//!         let [x, y] = self.0[i];
+//!         (y - a * x - b).powi(2)
+//!     }
+//!     fn refine(&self, m: &[f64; 2], _inliers: &[usize]) -> Option<[f64; 2]> {
+//!         Some(*m)
+//!     }
+//! }
+//!
+//! let line = Line((0..100).map(|i| {
+//!     let x = i as f64;
+//!     [x, if i % 5 == 0 { 500.0 - x } else { 2.0 * x + 1.0 }]
+//! }).collect());
+//! let opts = RansacOptions { threshold: 0.5, ..RansacOptions::default() };
+//! assert!(opts.validate().is_ok());
+//! let (model, report): (Option<[f64; 2]>, RansacReport) = ransac(&line, &opts)?;
+//! let [a, b] = model.expect("a line");
+//! assert!((a - 2.0).abs() < 1e-9 && (b - 1.0).abs() < 1e-9);
+//! assert_eq!(report.num_inliers, 80);
+//! assert_eq!(report.termination, Termination::Confident);
+//! assert!(report.inlier_indices().iter().all(|i| i % 5 != 0));
+//! assert_eq!(inlier_mask(&line, &[a, b], 0.25), (report.inlier_mask.clone(), 80));
+//! // MSAC: each outlier costs τ², each exact inlier nothing.
+//! assert!((msac_score(&line, &[a, b], 0.25, f64::INFINITY) - 20.0 * 0.25).abs() < 1e-9);
+//! // More inliers, fewer samples needed.
+//! assert!(adaptive_iterations(0.8, 2, 0.999) < adaptive_iterations(0.5, 2, 0.999));
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use crate::{Error, Result};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 /// What RANSAC needs from a problem. Data are addressed by index `0..num_data()`.
+///
+/// Example: [the module's](crate::robust::ransac#example).
 pub trait Estimator {
     /// The model (for example a fundamental matrix).
     type Model: Clone;
@@ -30,6 +84,8 @@ pub trait Estimator {
 }
 
 /// RANSAC settings.
+///
+/// Example: [the module's](crate::robust::ransac#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct RansacOptions {
     /// Inlier threshold `τ` on the residual (for `F`: the Sampson distance, px). Default 6 px:
@@ -71,6 +127,8 @@ impl Default for RansacOptions {
 
 impl RansacOptions {
     /// `Err(Invalid)` naming the field when a setting is out of range.
+    ///
+    /// Example: [the module's](crate::robust::ransac#example).
     pub fn validate(&self) -> Result<()> {
         if !(self.threshold.is_finite() && self.threshold > 0.0) {
             return Err(Error::Invalid(format!(
@@ -95,6 +153,8 @@ impl RansacOptions {
 }
 
 /// Why RANSAC stopped.
+///
+/// Example: [the module's](crate::robust::ransac#example).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Termination {
     /// The adaptive number of iterations for the requested confidence was reached.
@@ -108,6 +168,8 @@ pub enum Termination {
 }
 
 /// Statistics returned with the model.
+///
+/// Example: [the module's](crate::robust::ransac#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct RansacReport {
     /// `inlier_mask[i]`: datum `i` has `r_i < τ` under the returned model.
@@ -126,6 +188,8 @@ pub struct RansacReport {
 
 impl RansacReport {
     /// The indices of the inliers, ascending.
+    ///
+    /// Example: [the module's](crate::robust::ransac#example).
     pub fn inlier_indices(&self) -> Vec<usize> {
         inliers_of(&self.inlier_mask)
     }
@@ -151,6 +215,8 @@ fn inliers_of(mask: &[bool]) -> Vec<usize> {
 
 /// MSAC score `sum_i min(r_i², τ²)` of `model`, or `f64::INFINITY` as soon as the partial sum
 /// exceeds `bail` (the model cannot beat the best one).
+///
+/// Example: [the module's](crate::robust::ransac#example).
 pub fn msac_score<E: Estimator>(est: &E, model: &E::Model, tau_sq: f64, bail: f64) -> f64 {
     let n = est.num_data();
     let mut score = 0.0;
@@ -169,6 +235,8 @@ pub fn msac_score<E: Estimator>(est: &E, model: &E::Model, tau_sq: f64, bail: f6
 }
 
 /// Inlier mask (`r_i² < τ²`) and count of `model`.
+///
+/// Example: [the module's](crate::robust::ransac#example).
 pub fn inlier_mask<E: Estimator>(est: &E, model: &E::Model, tau_sq: f64) -> (Vec<bool>, usize) {
     let mask: Vec<bool> = (0..est.num_data())
         .map(|i| est.residual_squared(model, i) < tau_sq)
@@ -179,6 +247,8 @@ pub fn inlier_mask<E: Estimator>(est: &E, model: &E::Model, tau_sq: f64) -> (Vec
 
 /// The number of samples that gives `confidence` of one all-inlier sample of size `s` when a
 /// fraction `w` of the data are inliers: `log(1 - p) / log(1 - w^s)`.
+///
+/// Example: [the module's](crate::robust::ransac#example).
 pub fn adaptive_iterations(w: f64, s: usize, confidence: f64) -> usize {
     let ws = w.clamp(0.0, 1.0).powi(s as i32);
     if ws >= 1.0 {
@@ -214,6 +284,8 @@ fn draw_sample(rng: &mut ChaCha8Rng, n: usize, k: usize, out: &mut Vec<usize>) {
 /// report; never panics on small inputs (see [`Termination::TooFewData`]).
 ///
 /// Errors: `Invalid` from [`RansacOptions::validate`].
+///
+/// Example: [the module's](crate::robust::ransac#example).
 pub fn ransac<E: Estimator>(
     est: &E,
     opts: &RansacOptions,

@@ -8,6 +8,8 @@ use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
 use nalgebra::{Dyn, OMatrix, OVector, Owned, U3, Vector2, Vector3};
 
 /// Options for [`refine_point`].
+///
+/// Example: [here](refine_point#examples).
 #[derive(Clone, Copy, Debug)]
 pub struct PointRefineOptions {
     /// Relative tolerance on the cost reduction (MINPACK `ftol`). Default `1e-12`.
@@ -29,6 +31,8 @@ impl Default for PointRefineOptions {
 }
 
 /// Outcome of [`refine_point`].
+///
+/// Example: [here](refine_point#examples).
 #[derive(Clone, Copy, Debug)]
 pub struct RefinedPoint {
     /// The refined point.
@@ -111,14 +115,14 @@ impl LeastSquaresProblem<f64, Dyn, U3> for PointProblem<'_> {
 /// use gcpose::camera::Camera;
 /// use gcpose::nalgebra::{Vector2, Vector3};
 /// use gcpose::rigs::{Lens, ring};
-/// use gcpose::triangulation::refine::{PointRefineOptions, refine_point};
+/// use gcpose::triangulation::refine::{PointRefineOptions, RefinedPoint, refine_point};
 /// let lens = Lens { image_size: [1000.0, 1000.0], focal_px: 1150.0 };
 /// let rig = ring(3, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens)?;
 /// let cams: Vec<&Camera> = rig.cameras.iter().collect();
 /// let x = Vector3::new(0.1, -0.2, 1.1);
 /// let px: Vec<Vector2<f64>> = cams.iter().map(|c| c.project(&x)).collect();
 /// let start = x + Vector3::new(0.05, -0.04, 0.03); // e.g. a DLT solution on noisy pixels
-/// let r = refine_point(&cams, &px, None, &start, &PointRefineOptions::default())?;
+/// let r: RefinedPoint = refine_point(&cams, &px, None, &start, &PointRefineOptions::default())?;
 /// assert!(r.converged && (r.point - x).norm() < 1e-9);
 /// assert!(r.final_rms < 1e-6 && r.initial_rms > 1.0);
 /// // Three cameras and two pixels: an error naming the counts, not a panic.

@@ -8,6 +8,8 @@ use crate::{Error, Result};
 use nalgebra::{Matrix3x4, Vector2, Vector3};
 
 /// Options for [`triangulate_robust`].
+///
+/// Example: [here](triangulate_robust#examples).
 #[derive(Clone, Copy, Debug)]
 pub struct RobustOptions {
     /// A view is an inlier when the point reprojects within this many pixels. Default 15 px.
@@ -26,6 +28,8 @@ impl Default for RobustOptions {
 }
 
 /// A robustly triangulated point.
+///
+/// Example: [here](triangulate_robust#examples).
 #[derive(Clone, Debug)]
 pub struct RobustPoint {
     /// The point.
@@ -64,16 +68,19 @@ fn reprojection_errors(cameras: &[&Camera], pixels: &[Vector2<f64>], x: &Vector3
 /// use gcpose::camera::Camera;
 /// use gcpose::nalgebra::{Vector2, Vector3};
 /// use gcpose::rigs::{Lens, ring};
-/// use gcpose::triangulation::robust::{RobustOptions, triangulate_robust};
+/// use gcpose::triangulation::robust::{RobustOptions, RobustPoint, triangulate_robust};
 /// let lens = Lens { image_size: [1000.0, 1000.0], focal_px: 1150.0 };
 /// let rig = ring(4, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens).unwrap();
 /// let cams: Vec<&Camera> = rig.cameras.iter().collect();
 /// let x = Vector3::new(0.1, 0.2, 1.0);
 /// let mut px: Vec<Vector2<f64>> = cams.iter().map(|c| c.project(&x)).collect();
 /// px[3] += Vector2::new(120.0, -80.0); // one gross outlier
-/// let r = triangulate_robust(&cams, &px, &RobustOptions::default()).unwrap();
+/// let opts = RobustOptions::default();
+/// assert!(opts.threshold_px == 15.0 && opts.refine); // the documented defaults
+/// let r: RobustPoint = triangulate_robust(&cams, &px, &opts).unwrap();
 /// assert_eq!(r.inliers, [true, true, true, false]);
 /// assert!((r.point - x).norm() < 1e-9);
+/// assert!(r.errors_px[3] > opts.threshold_px && r.errors_px[..3].iter().all(|e| *e < 1e-6));
 /// ```
 pub fn triangulate_robust(
     cameras: &[&Camera],
