@@ -228,7 +228,7 @@ pub struct CheckedRefinement {
 
 /// `gcpose refine`'s stages on detections read or built in code: the subject of each camera
 /// and frame ([`select_subjects`] at `check_options.confidence`), [`check`] of `rig`, the
-/// bundle adjustment ([`refine`]), [`check`] of the refined rig, and [`diagnose`].
+/// bundle adjustment ([`refine()`]), [`check`] of the refined rig, and [`diagnose`].
 pub fn refine_checked(
     rig: &Rig,
     detections: &Detections,
