@@ -59,6 +59,14 @@ pub struct TtrArgs {
     /// optical axes meet (default: 0.5, as on the other rigs).
     #[arg(long, value_name = "M")]
     h36m_reach: Option<f64>,
+    /// Of the training scenes on a Human3.6M rig, the fraction placed within --h36m-reach;
+    /// the others stay within 0.5 m (a mixture of centred and off-centre walks).
+    #[arg(long, value_name = "P", default_value_t = 1.0)]
+    h36m_off_centre: f64,
+    /// Fraction of the training scenes on a Human3.6M training rig rather than a procedural
+    /// ring or dome.
+    #[arg(long, value_name = "P", default_value_t = 0.3)]
+    h36m_fraction: f64,
     /// Scenes per step.
     #[arg(long, value_name = "K", default_value_t = 4)]
     scenes_per_step: usize,
@@ -164,8 +172,11 @@ fn ttr(a: &TtrArgs) -> Result<(), Failure> {
     options.validate()?;
     let train_opts = SceneOptions {
         h36m_translation_m: a.h36m_reach,
+        h36m_off_centre_fraction: a.h36m_off_centre,
+        h36m_fraction: a.h36m_fraction,
         ..SceneOptions::default()
     };
+    train_opts.validate()?;
     let train_src = SyntheticScenes::new(Split::Train, &dir, train_opts, a.seed)?;
     let held_out = SyntheticScenes::new(Split::HeldOut, &dir, SceneOptions::default(), 0)?;
     for s in train_src.skipped() {

@@ -31,7 +31,9 @@
 //!    agree; the body turns about the vertical through its mean pelvis by a uniform angle; the
 //!    mean pelvis goes horizontally to where the cameras' axes converge, plus a uniform
 //!    horizontal translation of up to [`SceneOptions::translation_m`] (on a Human3.6M rig
-//!    [`SceneOptions::h36m_translation_m`] where it is set).
+//!    [`SceneOptions::h36m_translation_m`] where it is set, for the fraction
+//!    [`SceneOptions::h36m_off_centre_fraction`] of those scenes: a mixture of centred and
+//!    off-centre walks, see there why).
 //! 4. *Detections.* [`detect_sequence`] with [`SceneOptions::noise`] (default: the σ =
 //!    3 px, 10 % outliers, 5 % swaps, over the other defaults of [`NoiseOptions`]).
 //!
@@ -96,6 +98,14 @@ pub struct SceneOptions {
     /// Default `None`. The repro's benchmark moves only the whole clip's mean there, so a
     /// walking subject is up to 2.2 m off it (`probe_benchmark_gap` in `learned::train`).
     pub h36m_translation_m: Option<f64>,
+    /// Of the scenes on a Human3.6M rig, the fraction whose subject is placed within
+    /// [`SceneOptions::h36m_translation_m`]; the others keep [`SceneOptions::translation_m`].
+    /// Below 1 the training scenes mix centred and off-centre walks (one extra draw per
+    /// Human3.6M scene, made only then, so at 1 the scenes are exactly those without it).
+    /// Default 1. Why a mixture: the shipped TTR, trained with every Human3.6M scene within
+    /// 0.5 m, fails on the repro's subject 1.4 to 2.2 m off the centre, and trained with
+    /// every one within 2.5 m it fails the centred held-out set; a mixture keeps both.
+    pub h36m_off_centre_fraction: f64,
     /// Detector model. Default σ = 3 px, 10 % outliers, 5 % swaps.
     #[serde(serialize_with = "serialize_noise")]
     pub noise: NoiseOptions,
@@ -138,6 +148,7 @@ impl Default for SceneOptions {
             limb_scale: (0.9, 1.1),
             translation_m: 0.5,
             h36m_translation_m: None,
+            h36m_off_centre_fraction: 1.0,
             noise: NoiseOptions {
                 sigma_px: 3.0,
                 outlier_rate: 0.1,
@@ -175,6 +186,7 @@ impl SceneOptions {
         for (name, v) in [
             ("h36m_fraction", self.h36m_fraction),
             ("principal_offset", self.principal_offset),
+            ("h36m_off_centre_fraction", self.h36m_off_centre_fraction),
         ] {
             if !(0.0..=1.0).contains(&v) {
                 return bad(format!("{name} = {v} must lie in [0, 1]"));
@@ -621,7 +633,13 @@ impl SceneSource for SyntheticScenes {
         };
         let a = rng.random_range(0.0..2.0 * PI);
         let reach = match o.h36m_translation_m {
-            Some(t) if use_h36m => t,
+            Some(t)
+                if use_h36m
+                    && (o.h36m_off_centre_fraction >= 1.0
+                        || rng.random::<f64>() < o.h36m_off_centre_fraction) =>
+            {
+                t
+            }
             _ => o.translation_m,
         };
         let r = reach * rng.random::<f64>().sqrt();
@@ -828,6 +846,54 @@ mod tests {
         };
         let e = o.validate().unwrap_err().to_string();
         assert!(e.contains("h36m_translation_m"), "{e}");
+        let o = SceneOptions {
+            h36m_off_centre_fraction: 1.5,
+            ..SceneOptions::default()
+        };
+        let e = o.validate().unwrap_err().to_string();
+        assert!(e.contains("h36m_off_centre_fraction"), "{e}");
+    }
+
+    /// `h36m_off_centre_fraction` mixes the two placements: at 0.5 with a 3 m reach some
+    /// held-out scenes have the subject beyond 1 m and some within 0.5 m, and the rigs and
+    /// motions are drawn as before the mixture's draw.
+    #[test]
+    fn the_off_centre_fraction_mixes_centred_and_far_scenes() {
+        let Some(dir) = motion_dir_for_tests() else {
+            return;
+        };
+        let with = |fraction: f64| {
+            let o = SceneOptions {
+                h36m_translation_m: Some(3.0),
+                h36m_off_centre_fraction: fraction,
+                ..SceneOptions::default()
+            };
+            SyntheticScenes::new(Split::HeldOut, &dir, o, 4).unwrap()
+        };
+        let (mixed, far) = (with(0.5), with(1.0));
+        let offset = |src: &SyntheticScenes, sc: &Scene| {
+            let n = sc.joints.len() as f64;
+            let m = sc
+                .joints
+                .iter()
+                .map(|f| src.pelvis(f))
+                .sum::<Vector3<f64>>()
+                / n;
+            let t = axes_convergence(&sc.rig.cameras).unwrap();
+            (m - t).xy().norm()
+        };
+        let (mut near, mut beyond) = (0, 0);
+        for i in 0..24 {
+            let m = mixed.scene(i).unwrap();
+            let f = far.scene(i).unwrap();
+            assert_eq!(m.rig, f.rig);
+            assert_eq!(m.provenance, f.provenance);
+            let d = offset(&mixed, &m);
+            assert!(d <= 3.0 + 1e-9, "{d}");
+            near += (d <= 0.5 + 1e-9) as usize;
+            beyond += (d > 1.0) as usize;
+        }
+        assert!(near > 0 && beyond > 0, "near {near}, beyond {beyond}");
     }
 
     /// `h36m_translation_m` sets how far the subject's mean pelvis lies from where a

@@ -1309,8 +1309,9 @@ mod tests {
 
     /// Trains the shipped weights (`weights/ttr.safetensors`) with the options of `gcpose
     /// train ttr --out weights/ttr.safetensors --seed 0 --steps N --camera-warmup W --lr LR
-    /// --lr-schedule SCHEDULE [--h36m-reach M]` (`TTR_STEPS`, `TTR_WARMUP`, `TTR_LR`,
-    /// `TTR_SCHEDULE`, `TTR_H36M_REACH`)
+    /// --lr-schedule SCHEDULE [--h36m-reach M] [--h36m-off-centre P] [--h36m-fraction P]`
+    /// (`TTR_STEPS`, `TTR_WARMUP`, `TTR_LR`, `TTR_SCHEDULE`, `TTR_H36M_REACH`,
+    /// `TTR_H36M_OFF_CENTRE`, `TTR_H36M_FRACTION`)
     /// (the same function on the same sources, so the same weights). Not a test: run with
     /// `-- --ignored --exact learned::train::tests::train_the_shipped_weights`, and the
     /// figures go to the manifest.
@@ -1334,8 +1335,12 @@ mod tests {
         // The training scenes' reach of the subject on a Human3.6M rig (the held-out set
         // keeps the default).
         let reach = env("TTR_H36M_REACH");
+        let off_centre = env("TTR_H36M_OFF_CENTRE");
+        let fraction = env("TTR_H36M_FRACTION");
         let train_opts = SceneOptions {
             h36m_translation_m: reach,
+            h36m_off_centre_fraction: off_centre.unwrap_or(1.0),
+            h36m_fraction: fraction.unwrap_or(SceneOptions::default().h36m_fraction),
             ..SceneOptions::default()
         };
         let tr = SyntheticScenes::new(Split::Train, &dir, train_opts, 0).unwrap();
@@ -1343,7 +1348,14 @@ mod tests {
         let command = format!(
             "gcpose train ttr --out weights/ttr.safetensors --seed 0 --steps {steps} \
              --camera-warmup {warmup} --lr {lr} --lr-schedule {schedule}{}",
-            reach.map_or(String::new(), |r| format!(" --h36m-reach {r}"))
+            [
+                ("--h36m-reach", reach),
+                ("--h36m-off-centre", off_centre),
+                ("--h36m-fraction", fraction)
+            ]
+            .iter()
+            .filter_map(|(flag, v)| v.map(|v| format!(" {flag} {v}")))
+            .collect::<String>()
         );
         let t0 = std::time::Instant::now();
         let m = train(
