@@ -12,6 +12,17 @@
 //! `W.ckpt.safetensors` with `W.ckpt.json` the checkpoint (weights, Adam moments, step),
 //! rewritten every [`TrainOptions::checkpoint_every`] steps and kept after the run, so that a
 //! longer run with the same options resumes from it.
+//!
+//! Placement. The shipped weights train on a mixture of subject placements rather than on
+//! an input normalized against placement: of the Human3.6M-rig scenes (60 % of the training
+//! scenes, `--h36m-fraction 0.6`), half keep the subject within 0.5 m of where the optical
+//! axes meet and half put it up to 2.5 m off (`--h36m-reach 2.5 --h36m-off-centre 0.5`,
+//! [`SceneOptions::h36m_off_centre_fraction`]). One reach for every scene fails one side:
+//! 0.5 m, the repro's walks 1.4 to 2.2 m off the centre (worst rotation 179°); 2.5 m, the
+//! centred held-out cuts (16.2°). The mixture keeps as many centred Human3.6M scenes as the
+//! 0.5 m run had (30 % of all) and adds as many off-centre ones. Normalizing the TTR's input
+//! against placement was not tried: it changes the model's tokens, the mixture only the data.
+//! The figures are in the README (Learned path: the TTR).
 
 use super::scenes::{SceneOptions, SceneSource};
 use super::ttr::{self, Config, LossWeights, Targets, Ttr, Views};
