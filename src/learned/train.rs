@@ -12,6 +12,17 @@
 //! `W.ckpt.safetensors` with `W.ckpt.json` the checkpoint (weights, Adam moments, step),
 //! rewritten every [`TrainOptions::checkpoint_every`] steps and kept after the run, so that a
 //! longer run with the same options resumes from it.
+//!
+//! Placement. The shipped weights train on a mixture of subject placements rather than on
+//! an input normalized against placement: of the Human3.6M-rig scenes (60 % of the training
+//! scenes, `--h36m-fraction 0.6`), half keep the subject within 0.5 m of where the optical
+//! axes meet and half put it up to 2.5 m off (`--h36m-reach 2.5 --h36m-off-centre 0.5`,
+//! [`SceneOptions::h36m_off_centre_fraction`]). One reach for every scene fails one side:
+//! 0.5 m, the repro's walks 1.4 to 2.2 m off the centre (worst rotation 179°); 2.5 m, the
+//! centred held-out cuts (16.2°). The mixture keeps as many centred Human3.6M scenes as the
+//! 0.5 m run had (30 % of all) and adds as many off-centre ones. Normalizing the TTR's input
+//! against placement was not tried: it changes the model's tokens, the mixture only the data.
+//! The figures are in the README (Learned path: the TTR).
 
 use super::scenes::{SceneOptions, SceneSource};
 use super::ttr::{self, Config, LossWeights, Targets, Ttr, Views};
@@ -1309,8 +1320,9 @@ mod tests {
 
     /// Trains the shipped weights (`weights/ttr.safetensors`) with the options of `gcpose
     /// train ttr --out weights/ttr.safetensors --seed 0 --steps N --camera-warmup W --lr LR
-    /// --lr-schedule SCHEDULE [--h36m-reach M]` (`TTR_STEPS`, `TTR_WARMUP`, `TTR_LR`,
-    /// `TTR_SCHEDULE`, `TTR_H36M_REACH`)
+    /// --lr-schedule SCHEDULE [--h36m-reach M] [--h36m-off-centre P] [--h36m-fraction P]`
+    /// (`TTR_STEPS`, `TTR_WARMUP`, `TTR_LR`, `TTR_SCHEDULE`, `TTR_H36M_REACH`,
+    /// `TTR_H36M_OFF_CENTRE`, `TTR_H36M_FRACTION`)
     /// (the same function on the same sources, so the same weights). Not a test: run with
     /// `-- --ignored --exact learned::train::tests::train_the_shipped_weights`, and the
     /// figures go to the manifest.
@@ -1334,8 +1346,12 @@ mod tests {
         // The training scenes' reach of the subject on a Human3.6M rig (the held-out set
         // keeps the default).
         let reach = env("TTR_H36M_REACH");
+        let off_centre = env("TTR_H36M_OFF_CENTRE");
+        let fraction = env("TTR_H36M_FRACTION");
         let train_opts = SceneOptions {
             h36m_translation_m: reach,
+            h36m_off_centre_fraction: off_centre.unwrap_or(1.0),
+            h36m_fraction: fraction.unwrap_or(SceneOptions::default().h36m_fraction),
             ..SceneOptions::default()
         };
         let tr = SyntheticScenes::new(Split::Train, &dir, train_opts, 0).unwrap();
@@ -1343,7 +1359,14 @@ mod tests {
         let command = format!(
             "gcpose train ttr --out weights/ttr.safetensors --seed 0 --steps {steps} \
              --camera-warmup {warmup} --lr {lr} --lr-schedule {schedule}{}",
-            reach.map_or(String::new(), |r| format!(" --h36m-reach {r}"))
+            [
+                ("--h36m-reach", reach),
+                ("--h36m-off-centre", off_centre),
+                ("--h36m-fraction", fraction)
+            ]
+            .iter()
+            .filter_map(|(flag, v)| v.map(|v| format!(" {flag} {v}")))
+            .collect::<String>()
         );
         let t0 = std::time::Instant::now();
         let m = train(
