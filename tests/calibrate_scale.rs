@@ -1,14 +1,24 @@
 //! Issue 16's shortcuts against their exhaustive paths, on `gcpose synth` scenes (the bundled
 //! CMU 131_01 clip): the field-of-view search on selected camera pairs against every pair
 //! (`dome:8`), and the rig estimated on a spread frame subset against every frame (the
-//! Human3.6M S11 rig). Each pair of rigs must agree within issue 16's tolerance of a shortcut:
-//! 0.05° of rotation and 0.2% of focal length. No timing is asserted.
+//! Human3.6M S11 rig); the warm-started passes of stage 6 against the cold ones (the Pose2Sim
+//! demo, and [`gcpose::solve::refine_from`] on a synthetic scene). Each pair of rigs must agree
+//! within issue 16's tolerance of a shortcut: 0.05° of rotation and 0.2% of focal length. No
+//! timing is asserted.
 
 use gcpose::calibrate::pipeline::{CalibrateOptions, SearchPairs, calibrate};
 use gcpose::camera::Rig;
 use gcpose::eval::compare_rigs;
 use gcpose::io::{calibration, openpose};
 use gcpose::layout::Layout;
+use gcpose::robust::loss::Loss;
+use gcpose::solve::synthetic::{Scene, SceneSpec, perturb_rig};
+use gcpose::solve::{
+    BoneLengthOptions, Freedom, Gauge, IntrinsicsOptions, RefineOptions, ReprojectionOptions,
+    refine, refine_from,
+};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 use std::path::Path;
 use std::process::Command;
 
@@ -195,4 +205,149 @@ fn the_rig_refined_on_a_frame_subset_agrees_with_every_frame() {
         &truth,
         "h36m:S11 refinement frames",
     );
+}
+
+/// `CalibrateOptions::warm_start` (the final pass's joints started at the second pass's, the
+/// focal profile's at the final pass's, the motion pass's at the rig's refinement's) against
+/// the cold solves on the Pose2Sim demo (real detections): the rig within issue 16's shortcut
+/// tolerance of the cold one and every camera's focal σ from the profile within 2% of the
+/// cold profile's. The joints' distance is printed, not asserted: the two runs' rigs and world
+/// frames differ (by the solver's tolerance), so it is not the motion pass's alone (that is
+/// asserted on one held rig in `a_warm_start_reaches_the_cold_optimum`). Measured: rigs
+/// 0.0100° and 0.0418% apart, σ within 0.11%, joints 0.02 mm apart (median), 2.76 mm (worst).
+#[test]
+fn the_warm_started_passes_agree_with_the_cold_ones_on_the_demo() {
+    let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/pose2sim-demo");
+    let det = openpose::read_folder(&demo.join("pose"), Some(Layout::Body25b)).expect("demo");
+    let truth = calibration::read(&demo.join("calibration/Calib_qualisys.toml")).expect("rig");
+    let opts = CalibrateOptions::for_layout(Layout::Body25b, vec![[1088.0, 1920.0]; 4]);
+    assert!(opts.warm_start, "the default");
+    let warm = calibrate(&det, &opts).expect("calibrates warm");
+    let cold = calibrate(
+        &det,
+        &CalibrateOptions {
+            warm_start: false,
+            ..opts
+        },
+    )
+    .expect("calibrates cold");
+    agree(&warm.rig, &cold.rig, &truth, "demo warm start");
+    let sigmas = |c: &gcpose::calibrate::pipeline::Calibration| -> Vec<f64> {
+        c.report
+            .focal_uncertainty
+            .iter()
+            .map(|u| u.sigma_pct)
+            .collect()
+    };
+    let (w, c) = (sigmas(&warm), sigmas(&cold));
+    println!("focal σ, %: warm {w:?}, cold {c:?}");
+    assert_eq!(w.len(), 4);
+    assert_eq!(c.len(), 4);
+    for (a, b) in w.iter().zip(&c) {
+        assert!((a / b - 1.0).abs() < 0.02, "warm {w:?} against cold {c:?}");
+    }
+    let mut mm: Vec<f64> = warm
+        .points
+        .iter()
+        .zip(&cold.points)
+        .flat_map(|(a, b)| a.iter().zip(b))
+        .filter_map(|(a, b)| Some(1e3 * (a.as_ref()? - b.as_ref()?).norm()))
+        .collect();
+    mm.sort_by(f64::total_cmp);
+    assert!(mm.len() > 1000, "{} joints in both", mm.len());
+    let (median, worst) = (mm[mm.len() / 2], mm[mm.len() - 1]);
+    println!("joints, warm against cold: median {median:.4} mm, worst {worst:.4} mm");
+}
+
+/// The two uses of [`gcpose::solve::refine_from`] in `gcpose calibrate`, against the cold solve from the
+/// same rig: a pass under another loss started at the last pass's joints (the final
+/// pass), a solve with a focal length moved by 3% and held (the focal profile), and the
+/// joints alone on the held rig under bone-length constancy (the motion pass). Each reaches
+/// the cold solve's optimum (cost within 1e-5 relative, rig within 0.005° and 0.005% of focal
+/// length, joints within 0.1% of the rig's size) in no more iterations. An empty start is the
+/// cold solve.
+#[test]
+fn a_warm_start_reaches_the_cold_optimum() {
+    let scene = Scene::generate(
+        &SceneSpec {
+            frames: 60,
+            ..SceneSpec::standard()
+        },
+        5,
+    );
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let start = perturb_rig(&scene.rig, &mut rng, 1.0, 0.05, 0.03);
+    let first = RefineOptions {
+        outlier_thresholds_px: vec![8.0],
+        ..RefineOptions::default()
+    };
+    let pass = refine(&start, &scene.detections, &first).expect("first pass");
+    let mut huber = first.clone();
+    huber.problem.reprojection = Some(ReprojectionOptions {
+        loss: Loss::Huber(4.0),
+        ..ReprojectionOptions::default()
+    });
+    let mut held = RefineOptions::default();
+    held.problem.intrinsics.focal = Freedom::Fixed;
+    let mut motion = held.clone();
+    motion.problem.gauge = Gauge::Rig;
+    motion.problem.intrinsics = IntrinsicsOptions {
+        focal: Freedom::Fixed,
+        principal_point: Freedom::Fixed,
+        k1: Freedom::Fixed,
+        k2: Freedom::Fixed,
+        ..IntrinsicsOptions::default()
+    };
+    motion.problem.bone_length = Some(BoneLengthOptions::new(scene.bones.clone()));
+    let size = scene.rig.cameras[0].center().norm();
+    let mut moved = pass.rig.clone();
+    moved.cameras[1].intrinsics.fx *= 1.03;
+    moved.cameras[1].intrinsics.fy *= 1.03;
+    for (what, rig, opts) in [
+        ("final pass", &pass.rig, &huber),
+        ("profile solve", &moved, &held),
+        ("motion pass", &pass.rig, &motion),
+    ] {
+        let cold = refine(rig, &scene.detections, opts).expect("cold");
+        let warm = refine_from(rig, &scene.detections, opts, Some(&pass.points)).expect("warm");
+        let e = compare_rigs(&warm.rig, &cold.rig).expect("same cameras");
+        let (r, f) = (
+            e.rotation_deg.expect("cameras").max,
+            e.focal_pct.expect("cameras").max,
+        );
+        let dc = (warm.report.final_cost / cold.report.final_cost - 1.0).abs();
+        eprintln!(
+            "{what}: cold {} iterations, warm {}; cost {dc:.2e} apart, rig {r:.2e}° and {f:.2e}%",
+            cold.report.iterations, warm.report.iterations
+        );
+        let moved_most = warm
+            .points
+            .iter()
+            .zip(&cold.points)
+            .flat_map(|(a, b)| a.iter().zip(b))
+            .filter_map(|(a, b)| Some((a.as_ref()? - b.as_ref()?).norm()))
+            .fold(0.0, f64::max);
+        eprintln!(
+            "{what}: joints up to {:.2e} of the rig's size apart",
+            moved_most / size
+        );
+        assert!(
+            dc < 1e-5 && r < 5e-3 && f < 5e-3,
+            "{what}: {dc:e}, {r}°, {f}%"
+        );
+        assert!(
+            moved_most < 1e-3 * size,
+            "{what}: joints {moved_most} apart"
+        );
+        assert!(
+            warm.report.iterations <= cold.report.iterations,
+            "{what}: warm {} iterations, cold {}",
+            warm.report.iterations,
+            cold.report.iterations
+        );
+    }
+    let cold = refine(&start, &scene.detections, &first).expect("cold");
+    let empty = refine_from(&start, &scene.detections, &first, Some(&[])).expect("empty");
+    assert_eq!(cold.report.final_cost, empty.report.final_cost);
+    assert_eq!(cold.report.iterations, empty.report.iterations);
 }

@@ -2,7 +2,8 @@
 //! profile of its cost ([`focal_profile`]).
 
 use crate::camera::Rig;
-use crate::solve::{Freedom, RefineOptions, refine};
+use crate::solve::{Freedom, RefineOptions, refine_from};
+use nalgebra::Vector3;
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -32,18 +33,27 @@ const PROFILE_STEP: f64 = 0.03;
 /// each camera reports its share of it (the same relative σ). The cameras' solves are
 /// independent and run in parallel, as many cameras at a time as rayon has threads;
 /// `on_solves(k)` is called as each batch of `k` solves ends (`1 + 2 × cameras` solves in all,
-/// `3` with a shared focal length).
+/// `3` with a shared focal length). With `start` (the joints of the solve that gave `rig`,
+/// [`crate::solve::Refinement::points`]) every solve starts its joints there
+/// ([`refine_from`]): the solve at `rig` itself then begins at its optimum, and the profile
+/// is the same to the solver's tolerance (`CalibrateOptions::warm_start`); `None`
+/// triangulates them afresh on each solve's rig.
 pub fn focal_profile(
     rig: &Rig,
     detections: &crate::solve::DetectionGrid,
     ropts: &RefineOptions,
+    start: Option<&[Vec<Option<Vector3<f64>>>]>,
     on_solves: &mut dyn FnMut(usize),
 ) -> Vec<FocalUncertainty> {
     let shared = ropts.problem.intrinsics.focal == Freedom::Shared;
     let mut fixed = ropts.clone();
     fixed.problem.intrinsics.focal = Freedom::Fixed;
     fixed.outlier_thresholds_px.clear();
-    let cost = |r: &Rig| refine(r, detections, &fixed).ok().map(|x| x.report);
+    let cost = |r: &Rig| {
+        refine_from(r, detections, &fixed, start)
+            .ok()
+            .map(|x| x.report)
+    };
     let base = cost(rig);
     on_solves(1);
     let Some(base) = base else {

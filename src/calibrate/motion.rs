@@ -10,7 +10,7 @@ use super::timing::Steps;
 use super::world_frame::BodyModel;
 use crate::camera::Rig;
 use crate::robust::loss::Loss;
-use crate::solve::{BoneLengthOptions, Freedom, RefineOptions, refine};
+use crate::solve::{BoneLengthOptions, Freedom, RefineOptions, refine_from};
 use crate::{Error, Result};
 use nalgebra::Vector3;
 use serde::Serialize;
@@ -105,8 +105,10 @@ pub struct MotionPassReport {
 }
 
 /// The motion pass ([`MotionPass`]) on `rig`, which is held (`points` are the rig's
-/// refinement's joints, for the RMS before); `None` when it has nothing to add (no body
-/// model: neither bones nor a metric scale for the smoothness).
+/// refinement's joints, for the RMS before, and with `warm` the joints it starts from,
+/// [`crate::solve::refine_from`], instead of their triangulation on `rig`); `None` when it has
+/// nothing to add (no body model: neither bones nor a metric scale for the smoothness).
+#[allow(clippy::too_many_arguments)] // The pass's inputs, each from another stage.
 pub fn motion_pass(
     rig: &Rig,
     points: &Points,
@@ -115,6 +117,7 @@ pub fn motion_pass(
     pass: &MotionPass,
     body: Option<&BodyModel>,
     layout: Option<crate::layout::Layout>,
+    warm: bool,
 ) -> Result<Option<(Points, MotionPassReport)>> {
     let Some(body) = body else {
         return Ok(None);
@@ -142,7 +145,7 @@ pub fn motion_pass(
     });
     o.problem.smoothness = pass.smoothness.map(|s| s.family());
     let smoothness_sigma_m = o.problem.smoothness.map(|s| s.sigma_m);
-    let r = refine(rig, detections, &o)?;
+    let r = refine_from(rig, detections, &o, warm.then_some(points.as_slice()))?;
     let name = |k: usize| {
         layout
             .and_then(|l| l.keypoint_names().get(k).copied())
@@ -214,6 +217,7 @@ pub fn stage(
                 m,
                 cx.opts.body.as_ref(),
                 cx.det.layout,
+                cx.opts.warm_start,
             )
         });
         match pass {

@@ -122,6 +122,12 @@ pub struct CalibrateOptions {
     /// exhaustive) or the covariance the last pass already computed (no solve; on the
     /// Pose2Sim demo within 5.2% of the profile's σ, see [`FocalUncertaintyFrom`]).
     pub focal_uncertainty_from: FocalUncertaintyFrom,
+    /// Warm-start the later bundle adjustments (issue 16, scale): the final pass's joints
+    /// start at the second pass's, the focal profile's at the final pass's and the motion
+    /// pass's at the rig's refinement's ([`crate::solve::refine_from`]), instead of being
+    /// triangulated afresh on each solve's rig. The same optimum to the solver's tolerance, in fewer iterations. Default true;
+    /// false is the exhaustive (cold) path.
+    pub warm_start: bool,
     /// Seed of every random choice (RANSAC). Default 0.
     pub seed: u64,
     /// Which camera pairs build the field-of-view search's candidate rigs (issue 16, scale):
@@ -180,6 +186,7 @@ impl CalibrateOptions {
             gc: None,
             focal_uncertainty: true,
             focal_uncertainty_from: FocalUncertaintyFrom::Profile,
+            warm_start: true,
             bone_length: false,
             principal_points: None,
             final_pass: Some(FinalPass::default()),

@@ -17,7 +17,7 @@ use super::structure::{InlierMask, Points, triangulate_all_in};
 use super::timing::Steps;
 use crate::camera::Rig;
 use crate::robust::loss::Loss;
-use crate::solve::{Freedom, RefineOptions, Refinement, ReprojectionOptions, refine};
+use crate::solve::{Freedom, RefineOptions, Refinement, ReprojectionOptions, refine, refine_from};
 use crate::{Error, Result};
 use serde::Serialize;
 
@@ -98,12 +98,14 @@ fn share_focal(rig: &mut Rig, sizes: &[[f64; 2]]) {
 
 /// The final pass ([`FinalPass`]) from the second pass `refined` on `every` detection of the
 /// subject: `σ̂` is the median over cameras of the second pass's median reprojection error,
-/// over 1.1774. `None` when no camera has a median.
+/// over 1.1774. `None` when no camera has a median. With `warm`, its joints start at the
+/// second pass's ([`refine_from`]), not at their triangulation on its rig.
 fn final_pass(
     refined: &Refinement,
     every: &crate::solve::DetectionGrid,
     ropts: &RefineOptions,
     fp: &FinalPass,
+    warm: bool,
 ) -> Option<Result<(Refinement, RefineOptions, FinalPassReport)>> {
     let mut medians: Vec<f64> = refined
         .report
@@ -121,7 +123,8 @@ fn final_pass(
         ..ReprojectionOptions::default()
     });
     fopts.outlier_thresholds_px = fp.threshold_sigmas.iter().map(|k| k * sigma).collect();
-    Some(refine(&refined.rig, every, &fopts).map(|r| {
+    let start = warm.then_some(refined.points.as_slice());
+    Some(refine_from(&refined.rig, every, &fopts, start).map(|r| {
         let rep = FinalPassReport {
             sigma_px: sigma,
             huber_px: fp.huber_sigmas * sigma,
@@ -210,7 +213,7 @@ pub fn stage(
     let every = subject.view.to_refine_input(None);
     if let Some(fp) = &opts.final_pass {
         let pass = steps.time("final pass", |s| {
-            let r = final_pass(&refined, &every, &ropts, fp);
+            let r = final_pass(&refined, &every, &ropts, fp, opts.warm_start);
             s.advance();
             r
         });
@@ -284,11 +287,18 @@ pub fn stage(
         };
         steps.expect(solves);
         report.focal_uncertainty = steps.time("focal profile", |s| {
-            focal_profile(&refined.rig, &profile_detections, &profile_opts, &mut |k| {
-                for _ in 0..k {
-                    s.advance();
-                }
-            })
+            let start = opts.warm_start.then_some(refined.points.as_slice());
+            focal_profile(
+                &refined.rig,
+                &profile_detections,
+                &profile_opts,
+                start,
+                &mut |k| {
+                    for _ in 0..k {
+                        s.advance();
+                    }
+                },
+            )
         });
     }
     if ropts.problem.intrinsics.focal == Freedom::Shared {

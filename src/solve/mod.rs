@@ -69,6 +69,8 @@ pub use options::{
     ProblemOptions, RefineOptions, ReprojectionOptions, SmoothnessOptions, SolverOptions,
 };
 pub use problem::{Observation, PointBlock, Problem, State};
-pub use refine::{CameraStats, Detection, DetectionGrid, RefineReport, Refinement, Round, refine};
+pub use refine::{
+    CameraStats, Detection, DetectionGrid, RefineReport, Refinement, Round, refine, refine_from,
+};
 pub use sampson::{SampsonFamily, SampsonPair};
 pub use time_offset::TimeOffsetOptions;

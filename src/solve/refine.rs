@@ -160,6 +160,21 @@ pub fn refine(
     detections: &[Vec<Vec<Option<Detection>>>],
     options: &RefineOptions,
 ) -> Result<Refinement> {
+    refine_from(rig, detections, options, None)
+}
+
+/// [`refine`] warm-started: each joint starts at `start_points[frame][joint]` (such as the joints of
+/// an earlier solve of the same detections, [`Refinement::points`]) where that is given and in
+/// front of every camera that sees it, instead of at its triangulation on `rig`; the others
+/// are triangulated as in [`refine`]. `None` is [`refine`]. The optimum is the same; a start
+/// near it takes fewer iterations to reach it (the warm-started and the cold solve agree to
+/// the solver's tolerance: `tests/calibrate_scale.rs`, `a_warm_start_reaches_the_cold_optimum`).
+pub fn refine_from(
+    rig: &Rig,
+    detections: &[Vec<Vec<Option<Detection>>>],
+    options: &RefineOptions,
+    start_points: Option<&[Vec<Option<Vector3<f64>>>]>,
+) -> Result<Refinement> {
     let start = std::time::Instant::now();
     if detections.len() != rig.len() {
         return Err(Error::Invalid(format!(
@@ -227,7 +242,18 @@ pub fn refine(
     let mut rig_now = rig.clone();
     let mut positions: Vec<Option<Vector3<f64>>> = all
         .par_iter()
-        .map(|(_, obs)| {
+        .map(|((f, j), obs)| {
+            let (f, j) = (*f, *j);
+            let warm = start_points
+                .and_then(|s| s.get(f))
+                .and_then(|row| row.get(j).copied().flatten())
+                .filter(|x| {
+                    x.iter().all(|v| v.is_finite())
+                        && obs.iter().all(|o| rig_now.cameras[o.camera].depth(x) > 0.0)
+                });
+            if warm.is_some() {
+                return warm;
+            }
             let views: Vec<_> = obs
                 .iter()
                 .map(|o| (&rig_now.cameras[o.camera], o.pixel, o.confidence))
