@@ -14,8 +14,7 @@ use gcpose::layout::Layout;
 use gcpose::robust::loss::Loss;
 use gcpose::solve::synthetic::{Scene, SceneSpec, perturb_rig};
 use gcpose::solve::{
-    BoneLengthOptions, Freedom, Gauge, IntrinsicsOptions, RefineOptions, ReprojectionOptions,
-    refine, refine_from,
+    BoneLengthOptions, Freedom, RefineOptions, ReprojectionOptions, refine, refine_from,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -290,14 +289,7 @@ fn a_warm_start_reaches_the_cold_optimum() {
     let mut held = RefineOptions::default();
     held.problem.intrinsics.focal = Freedom::Fixed;
     let mut motion = held.clone();
-    motion.problem.gauge = Gauge::Rig;
-    motion.problem.intrinsics = IntrinsicsOptions {
-        focal: Freedom::Fixed,
-        principal_point: Freedom::Fixed,
-        k1: Freedom::Fixed,
-        k2: Freedom::Fixed,
-        ..IntrinsicsOptions::default()
-    };
+    motion.problem.hold_rig();
     motion.problem.bone_length = Some(BoneLengthOptions::new(scene.bones.clone()));
     let size = scene.rig.cameras[0].center().norm();
     let mut moved = pass.rig.clone();

@@ -10,7 +10,7 @@ use super::timing::Steps;
 use super::world_frame::BodyModel;
 use crate::camera::Rig;
 use crate::robust::loss::Loss;
-use crate::solve::{BoneLengthOptions, Freedom, RefineOptions, refine_from};
+use crate::solve::{BoneLengthOptions, RefineOptions, refine_from};
 use crate::{Error, Result};
 use nalgebra::Vector3;
 use serde::Serialize;
@@ -127,14 +127,7 @@ pub fn motion_pass(
     }
     let start = std::time::Instant::now();
     let mut o = ropts.clone();
-    o.problem.gauge = crate::solve::Gauge::Rig;
-    o.problem.intrinsics = crate::solve::IntrinsicsOptions {
-        focal: Freedom::Fixed,
-        principal_point: Freedom::Fixed,
-        k1: Freedom::Fixed,
-        k2: Freedom::Fixed,
-        ..crate::solve::IntrinsicsOptions::default()
-    };
+    o.problem.hold_rig();
     // Camera-only families are constant on a held rig.
     o.problem.gc = None;
     o.problem.sampson = None;

@@ -289,6 +289,22 @@ impl Default for ProblemOptions {
     }
 }
 
+impl ProblemOptions {
+    /// Holds the whole rig: every camera pose ([`Gauge::Rig`]) and every intrinsic, so that
+    /// only the joints (and the bone lengths, with that family) move: the motion pass on a
+    /// settled rig.
+    pub fn hold_rig(&mut self) {
+        self.gauge = Gauge::Rig;
+        self.intrinsics = IntrinsicsOptions {
+            focal: Freedom::Fixed,
+            principal_point: Freedom::Fixed,
+            k1: Freedom::Fixed,
+            k2: Freedom::Fixed,
+            ..IntrinsicsOptions::default()
+        };
+    }
+}
+
 /// Options of [`crate::solve::refine()`].
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct RefineOptions {
