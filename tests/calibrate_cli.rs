@@ -1389,8 +1389,8 @@ fn webcam_rig_far_from_the_person_is_diagnosed_not_written() {
 /// sight to the target, the same lenses. `--distortion auto` finds k1 significant but
 /// undetermined on cam_01 (-0.77 ± 0.18 for -0.35) and cam_04, holds every k1, and the rig it
 /// then fitted was 3.8° off with cam_03's focal 30% off, written with exit 0; now that is a
-/// diagnosis (exit 3). With `--distortion none` the tool cannot know of the lens: the rig is
-/// written (exit 0), within the 5° that a written rig must meet but not the issue's 1° and 3%.
+/// diagnosis (exit 3). `--distortion none` wrote the same rig with exit 0; it now probes the
+/// undistorted lens with k1 free (the same figures) and is diagnosed alike, naming cam_01.
 #[test]
 fn webcam_rig_far_along_the_line_of_sight_is_diagnosed_by_its_lens() {
     let work = tempfile::tempdir().expect("temp dir");
@@ -1399,23 +1399,18 @@ fn webcam_rig_far_along_the_line_of_sight_is_diagnosed_by_its_lens() {
     let scene = webcam_scene_with(work.path(), "far-centred", |c| {
         c.pose.t = 2.5 * c.pose.t + 1.5 * c.pose.r * target
     });
-    let e = diagnosed(&scene, "auto", &work.path().join("auto"));
-    assert!(
-        e.contains("distorted but do not measure") && e.contains("camera cam_"),
-        "{e}"
-    );
-    let (est, truth) = calibrate_scene(
-        &scene,
-        "coco17",
-        &["--distortion", "none"],
-        &work.path().join("none"),
-    );
-    let rot = compare_rigs(&est, &truth)
-        .expect("same size")
-        .rotation_deg
-        .expect("cameras")
-        .max;
-    assert!(rot <= 5.0, "{rot}");
+    for (mode, held) in [
+        ("auto", "so k1 was held at 0"),
+        ("none", "held at 0 by --distortion none"),
+    ] {
+        let e = diagnosed(&scene, mode, &work.path().join(mode));
+        assert!(
+            e.contains("distorted but do not measure")
+                && e.contains("camera cam_01:")
+                && e.contains(held),
+            "{mode}: {e}"
+        );
+    }
 }
 
 /// The synthetic detections and the solver use one lens model (issue 15's check for a

@@ -178,7 +178,8 @@ pub const MAX_PRINCIPAL_POINT_OFFSET: f64 = 0.1;
 /// sight holds cam_01 at -0.56 ± 0.093 with a rig 0.66° off and a focal 3.8% off.
 pub const MIN_UNDETERMINED_LENS_SIGMA: f64 = 2.0 * MAX_K1_SIGMA;
 
-/// The diagnosis of `--distortion auto` holding a camera's `k1` at 0 as undetermined
+/// The diagnosis of `--distortion auto` holding a camera's `k1` at 0 as undetermined (or of
+/// `--distortion none`, whose probe with `k1` free finds the same)
 /// (σ above [`MIN_UNDETERMINED_LENS_SIGMA`]) although its free estimate is significant (`(k1 / σ)²` above
 /// [`WALD_CRITICAL`]): the detections reject the undistorted lens that the rig is then fitted
 /// with, but do not determine the distortion, so the focal lengths and rotations absorb it.
@@ -199,9 +200,19 @@ pub fn undetermined_lens(d: &DistortionReport) -> Option<Error> {
         })
         .max_by(|a, b| a.2.total_cmp(&b.2))
         .map(|(c, s, z2)| {
+            let held = if d.mode == super::distortion::DistortionMode::None {
+                "held at 0 by --distortion none"
+            } else {
+                "so k1 was held at 0"
+            };
             Error::Degenerate(format!(
-                "camera {}: the detections show its lens to be distorted but do not measure the distortion: with k1 free it comes out {:.2} ± {s:.2} ((k1 / σ)² = {z2:.1} > {WALD_CRITICAL}, an undistorted lens rejected; σ > {MIN_UNDETERMINED_LENS_SIGMA}, so k1 was held at 0), and the rig fitted with k1 held at 0 is biased (on a webcam rig far from the person, 3.8° off with a focal length 30% off); record the person nearer to the cameras and through the image's edges, where the lens bends most",
-                c.camera, c.k1_estimate
+                "camera {}: the detections show its lens to be distorted but do not measure the distortion: with k1 free it comes out {:.2} ± {s:.2} ((k1 / σ)² = {z2:.1} > {WALD_CRITICAL}, an undistorted lens rejected; σ > {MIN_UNDETERMINED_LENS_SIGMA}, {held}{}), and the rig fitted with k1 at 0 is biased (on a webcam rig far from the person, 3.8° off with a focal length 30% off); record the person nearer to the cameras and through the image's edges, where the lens bends most, or undistort the keypoints with the lenses' own calibration first",
+                c.camera,
+                c.k1_estimate,
+                c.fx_px_k1_free.map_or_else(String::new, |f| format!(
+                    "; its focal length {:.0} px, {f:.0} px with k1 free",
+                    c.fx_px
+                )),
             ))
         })
 }
@@ -374,6 +385,11 @@ mod tests {
             k2: 0.0,
             k2_sigma: None,
             held: held.then(|| "held".to_string()),
+            fx_sigma_pct_k1_free: None,
+            fx_px_k1_free: None,
+            fx_px: 600.0,
+            trimming_factor: None,
+            k1_sigma_trimmed: None,
         };
         let rig = |cameras| DistortionReport {
             mode: DistortionMode::Auto,

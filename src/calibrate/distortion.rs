@@ -11,7 +11,8 @@
 //! `σ` exceeds [`MAX_K1_SIGMA`] is undetermined whatever its value (a person who stays in the
 //! image centre, where `r²` is small, determines nothing). An undetermined camera's `k1` is held
 //! at 0, the others at their estimates, and the rig is refined once more so that the held
-//! values are the ones the geometry is fitted to.
+//! values are the ones the geometry is fitted to. `none` runs the same refinement with `k1`
+//! free as a probe of the lens it assumes, and keeps the rig fitted with `k1` held.
 
 use crate::camera::Rig;
 use crate::solve::{DetectionGrid, Freedom, RefineOptions, Refinement, refine};
@@ -21,7 +22,10 @@ use serde::Serialize;
 /// Which radial terms the bundle adjustment estimates.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 pub enum DistortionMode {
-    /// Every term held at the input's value (0 without intrinsics). The default.
+    /// Every term held at the input's value (0 without intrinsics). The default. The
+    /// undistorted lens is probed once with `k1` free ([`settle`]): a measured `k1` is a
+    /// warning, a significant but undetermined one a diagnosis
+    /// ([`super::diagnosis::undetermined_lens`]).
     #[default]
     None,
     /// `k1` free per camera.
@@ -91,6 +95,21 @@ pub struct CameraDistortion {
     pub k2_sigma: Option<f64>,
     /// Why a term was held, `None` where every free term was kept.
     pub held: Option<String>,
+    /// One-σ uncertainty of the focal length with `k1` free (percent of `fx`, the
+    /// covariance of the refinement with `k1` free): what the focal length is worth once the
+    /// lens is not assumed; `None` without that refinement.
+    pub fx_sigma_pct_k1_free: Option<f64>,
+    /// The focal length `fx` of the refinement with `k1` free, px (`None` without it): against
+    /// the rig's `fx`, how far the lens held moves the focal length.
+    pub fx_px_k1_free: Option<f64>,
+    /// The rig's focal length `fx` as written, px.
+    pub fx_px: f64,
+    /// The factor [`trimming_factor`] on this camera's σ for the outlier rounds of the
+    /// refinement with `k1` free (1 without them); `None` without that refinement.
+    pub trimming_factor: Option<f64>,
+    /// `k1_sigma` times `trimming_factor`: the σ of the skipped estimator that the outlier
+    /// rounds make of the bundle adjustment.
+    pub k1_sigma_trimmed: Option<f64>,
 }
 
 /// What the distortion stage did.
@@ -152,6 +171,69 @@ pub fn gated(
         .collect()
 }
 
+/// The half-width of the band about the last outlier threshold `t` in which
+/// [`trimming_factor`] counts residuals, as a fraction of `t`.
+pub const TRIM_BAND_FRACTION: f64 = 0.1;
+
+/// The factor on the σ of a bundle adjustment whose outlier rounds dropped every detection
+/// farther than `threshold_px` from its reprojection, from the residual norms of every
+/// detection it started from (`residuals_px`, dropped ones included); `None` when none lies
+/// within the threshold.
+///
+/// The covariance `σ̂² S⁻¹` treats the kept detections as all there are. The rounds make the
+/// fit a skipped M-estimator, `ψ(r) = r 1{|r| < t}`, whose sandwich covariance is
+/// `E[ψ']⁻¹ E[ψ ψᵀ] E[ψ']⁻¹`: the jump of `ψ` at `t` adds `-t δ(|r| - t) r̂ r̂ᵀ` to `ψ'`, so for
+/// isotropic 2D residuals `E[ψ'] = P - t f(t) / 2`, `P` the share within `t` and `f` the density
+/// of `|r|` at `t`, where the plain covariance has `P`. Every σ grows by
+/// `κ = P / (P - t f(t) / 2) = 1 / (1 - t n_band / (4 h n_in))`, `n_in` the residuals within
+/// `t` and `n_band` those within `h = TRIM_BAND_FRACTION t` of it. For Gaussian residuals of
+/// unit σ per axis, κ is 1.05 at `t = 3`, 1.46 at `t = 2` and 3.15 at `t = 1.2`: a detection
+/// near the threshold moves the estimate twice, by its residual and by whether it is kept.
+/// Without an outlier round (`threshold_px` infinite) κ = 1. The denominator is bounded
+/// below by 0.1 (κ at most 10).
+pub fn trimming_factor(residuals_px: &[f64], threshold_px: f64) -> Option<f64> {
+    let n_in = residuals_px.iter().filter(|&&r| r <= threshold_px).count();
+    if n_in == 0 {
+        return None;
+    }
+    if !threshold_px.is_finite() {
+        return Some(1.0);
+    }
+    let h = TRIM_BAND_FRACTION * threshold_px;
+    let n_band = residuals_px
+        .iter()
+        .filter(|&&r| (r - threshold_px).abs() <= h)
+        .count();
+    let x = threshold_px * n_band as f64 / (4.0 * h * n_in as f64);
+    Some(1.0 / (1.0 - x).max(0.1))
+}
+
+/// Per camera, the reprojection error norms through `rig` of every detection of `grid`
+/// (`[camera][frame][joint]`) whose joint `points` (`[frame][joint]`) has and that lies in
+/// front of the camera.
+pub fn residual_norms(
+    rig: &Rig,
+    points: &[Vec<Option<Vector3<f64>>>],
+    grid: &DetectionGrid,
+) -> Vec<Vec<f64>> {
+    grid.iter()
+        .zip(&rig.cameras)
+        .map(|(frames, cam)| {
+            frames
+                .iter()
+                .enumerate()
+                .flat_map(|(f, joints)| {
+                    joints.iter().enumerate().filter_map(move |(j, d)| {
+                        let x = points.get(f)?.get(j).copied().flatten()?;
+                        let (px, _) = (*d)?;
+                        (cam.depth(&x) > 0.0).then(|| (cam.project(&x) - px).norm())
+                    })
+                })
+                .collect()
+        })
+        .collect()
+}
+
 /// The outlier thresholds of the refinement with `k1` free: half and a quarter of the gate,
 /// then those of `ropts` below them.
 pub fn free_thresholds(gate_px: f64, ropts: &RefineOptions) -> Vec<f64> {
@@ -168,7 +250,9 @@ pub fn free_thresholds(gate_px: f64, ropts: &RefineOptions) -> Vec<f64> {
         .collect()
 }
 
-/// The report of a refinement `settled` whose passes ran with `mode`'s freedoms, and, in
+/// The report of a refinement `settled` whose passes ran with `mode`'s freedoms (in
+/// [`DistortionMode::None`], with the free estimates of the probe and a warning per camera
+/// whose `k1` it measures), and, in
 /// [`DistortionMode::Auto`], the refinement with `k1` free or with the undetermined terms held
 /// (refined once more with `ropts` on the detections of `every` that [`gated`] keeps; `None`
 /// when `mode` is not `auto` or that solve failed: the caller keeps `settled`, and the report
@@ -190,7 +274,10 @@ pub fn settle(
     let detections = gated(&settled.rig, &settled.points, every, gate_px);
     let mut wide = ropts.clone();
     wide.outlier_thresholds_px = free_thresholds(gate_px, ropts);
-    let freed = (mode == DistortionMode::Auto).then(|| {
+    // `none`: the same refinement with k1 free, as a probe of the undistorted lens that the
+    // rig is fitted to; its rig is not kept ([`super::diagnosis::undetermined_lens`] reads it).
+    let probe = mode == DistortionMode::None;
+    let freed = (mode == DistortionMode::Auto || probe).then(|| {
         let mut free = wide.clone();
         free.problem.intrinsics.k1 = Freedom::PerCamera;
         refine(&settled.rig, &detections, &free)
@@ -199,9 +286,11 @@ pub fn settle(
     let refined = match &freed {
         Some(Ok(r)) => r,
         Some(Err(e)) => {
-            warnings.push(format!(
-                "the refinement with k1 free failed ({e}); every k1 is held"
-            ));
+            warnings.push(if probe {
+                format!("the probe of the lens (the refinement with k1 free) failed ({e}); the undistorted lens is untested")
+            } else {
+                format!("the refinement with k1 free failed ({e}); every k1 is held")
+            });
             settled
         }
         None => settled,
@@ -214,6 +303,32 @@ pub fn settle(
             .and_then(|u| u.cameras.get(c))
             .and_then(|u| if k2 { u.k2 } else { u.k1 })
     };
+    let fx_free = |c: usize| {
+        matches!(&freed, Some(Ok(_)))
+            .then(|| {
+                refined
+                    .report
+                    .uncertainty
+                    .as_ref()
+                    .and_then(|u| u.cameras.get(c))
+                    .and_then(|u| u.fx_pct)
+            })
+            .flatten()
+    };
+    // The outlier rounds' factor on each camera's σ (the refinement with k1 free).
+    let last_threshold = wide
+        .outlier_thresholds_px
+        .last()
+        .copied()
+        .unwrap_or(f64::INFINITY);
+    let trim: Vec<Option<f64>> = if matches!(&freed, Some(Ok(_))) {
+        residual_norms(&refined.rig, &refined.points, &detections)
+            .iter()
+            .map(|r| trimming_factor(r, last_threshold))
+            .collect()
+    } else {
+        vec![None; refined.rig.len()]
+    };
     let mut cameras: Vec<CameraDistortion> = refined
         .rig
         .cameras
@@ -221,16 +336,39 @@ pub fn settle(
         .enumerate()
         .map(|(c, cam)| CameraDistortion {
             camera: cam.name.clone(),
-            k1: cam.distortion.k1,
+            k1: if probe {
+                settled.rig.cameras[c].distortion.k1
+            } else {
+                cam.distortion.k1
+            },
             k1_sigma: sigma(c, false),
             k1_estimate: cam.distortion.k1,
             k2: cam.distortion.k2,
             k2_sigma: sigma(c, true),
-            held: (mode == DistortionMode::None).then(|| "--distortion none".to_string()),
+            held: probe.then(|| "--distortion none".to_string()),
+            fx_sigma_pct_k1_free: fx_free(c),
+            fx_px_k1_free: matches!(&freed, Some(Ok(_))).then_some(cam.intrinsics.fx),
+            fx_px: settled.rig.cameras[c].intrinsics.fx,
+            trimming_factor: trim[c],
+            k1_sigma_trimmed: sigma(c, false).zip(trim[c]).map(|(s, k)| s * k),
         })
         .collect();
     let mut again = None;
-    if let Some(Err(_)) = &freed {
+    if probe {
+        // A lens that the detections measure: a hint, the rig is fitted without it.
+        for d in &cameras {
+            let Some(s) = d.k1_sigma.filter(|&s| s <= MAX_K1_SIGMA) else {
+                continue;
+            };
+            let z2 = (d.k1_estimate / s).powi(2);
+            if z2 > WALD_CRITICAL {
+                warnings.push(format!(
+                    "camera {}: the detections measure a radial distortion that --distortion none holds at 0: k1 = {:.3} ± {s:.3} with k1 free ((k1 / σ)² = {z2:.1} > {WALD_CRITICAL}); --distortion auto estimates it",
+                    d.camera, d.k1_estimate
+                ));
+            }
+        }
+    } else if let Some(Err(_)) = &freed {
         for d in cameras.iter_mut() {
             d.held = Some("the refinement with k1 free failed; held".into());
         }
@@ -289,9 +427,15 @@ pub fn settle(
     }
     let report = DistortionReport {
         mode,
-        test: format!(
-            "k1 free per camera, kept where (k1 / σ)² > {WALD_CRITICAL} (Wald form of the likelihood-ratio test, p = 0.001) and σ <= {MAX_K1_SIGMA}"
-        ),
+        test: if probe {
+            format!(
+                "--distortion none: every k1 held at 0; probed once with k1 free per camera (σ from the covariance, the Wald statistic (k1 / σ)² against {WALD_CRITICAL}), the rig not kept"
+            )
+        } else {
+            format!(
+                "k1 free per camera, kept where (k1 / σ)² > {WALD_CRITICAL} (Wald form of the likelihood-ratio test, p = 0.001) and σ <= {MAX_K1_SIGMA}"
+            )
+        },
         cameras,
     };
     (report, again, warnings)
@@ -354,6 +498,76 @@ mod tests {
         let kept: Vec<bool> = kept[0][0].iter().map(Option::is_some).collect();
         assert_eq!(kept, [true, true, false, false, false]);
         assert_eq!(gated(&rig, &points, &every, 20.0)[0][0][1], d(19.0));
+    }
+
+    /// [`trimming_factor`] against the scatter of the skipped estimator it describes: a 2D
+    /// location fitted to 2000 unit Gaussian points, the points farther than `t` from the
+    /// estimate dropped and the estimate refitted to a fixed point. Over 400 draws, the plain
+    /// σ (the kept points' spread over their count) is too small by κ, and κ times it matches
+    /// the scatter; κ is the Gaussian's analytic value. Without the rounds (`t` infinite) κ is
+    /// 1 and the plain σ is the scatter.
+    #[test]
+    fn the_trimming_factor_matches_the_scatter_of_the_trimmed_estimate() {
+        use crate::synth::scene::gaussian;
+        use nalgebra::Vector2;
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(15);
+        for (t, analytic) in [
+            (1.2f64, Some(3.15)),
+            (2.0, Some(1.46)),
+            (f64::INFINITY, None),
+        ] {
+            let (mut est, mut plain, mut kappa) = (Vec::new(), Vec::new(), Vec::new());
+            for _ in 0..400 {
+                let x: Vec<Vector2<f64>> = (0..2000)
+                    .map(|_| Vector2::new(gaussian(&mut rng), gaussian(&mut rng)))
+                    .collect();
+                let mut m = x.iter().sum::<Vector2<f64>>() / x.len() as f64;
+                for _ in 0..100 {
+                    let kept: Vec<&Vector2<f64>> =
+                        x.iter().filter(|p| (*p - m).norm() <= t).collect();
+                    let next = kept.iter().copied().sum::<Vector2<f64>>() / kept.len() as f64;
+                    let done = (next - m).norm() < 1e-12;
+                    m = next;
+                    if done {
+                        break;
+                    }
+                }
+                let r: Vec<f64> = x.iter().map(|p| (p - m).norm()).collect();
+                let kept: Vec<f64> = x
+                    .iter()
+                    .filter(|p| (*p - m).norm() <= t)
+                    .map(|p| p.x - m.x)
+                    .collect();
+                let var = kept.iter().map(|d| d * d).sum::<f64>() / kept.len() as f64;
+                plain.push((var / kept.len() as f64).sqrt());
+                kappa.push(trimming_factor(&r, t).expect("points within t"));
+                est.push(m.x);
+            }
+            let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+            let scatter = (est.iter().map(|e| e * e).sum::<f64>() / est.len() as f64).sqrt();
+            let (plain, kappa) = (mean(&plain), mean(&kappa));
+            // 400 draws: the RMS of the estimates has a standard error of 3.5%.
+            let ratio = scatter / (kappa * plain);
+            assert!(
+                (0.88..1.12).contains(&ratio),
+                "t = {t}: scatter {scatter:.5}, plain σ {plain:.5}, κ {kappa:.3}"
+            );
+            match analytic {
+                Some(a) => {
+                    assert!(
+                        (kappa / a - 1.0).abs() < 0.1,
+                        "t = {t}: κ {kappa:.3} against {a}"
+                    );
+                    assert!(
+                        scatter > 1.3 * plain,
+                        "t = {t}: the plain σ is not too small"
+                    );
+                }
+                None => assert_eq!(kappa, 1.0),
+            }
+        }
+        assert_eq!(trimming_factor(&[3.0, 4.0], 1.0), None);
     }
 
     #[test]

@@ -228,8 +228,8 @@ pub fn stage(
             None => {}
         }
     }
-    // Keep only the radial terms the data determine.
-    if opts.distortion != super::distortion::DistortionMode::None && opts.intrinsics.is_none() {
+    // Keep only the radial terms the data determine (`none`: probe the undistorted lens).
+    if opts.intrinsics.is_none() {
         let (rep, held, warnings) = steps.time("distortion", |_| {
             super::distortion::settle(opts.distortion, &refined, &every, &profile_opts)
         });
