@@ -1413,6 +1413,35 @@ fn webcam_rig_far_along_the_line_of_sight_is_diagnosed_by_its_lens() {
     }
 }
 
+/// Issue 15: every webcam three times as far along its line of sight. No held k1 is
+/// significant (cam_03's free estimate 1.59 ± 0.53, statistic 9.1), but with k1 free cam_03's
+/// focal length moves from 711 to 791 px (truth 800): `--distortion auto`, asked to measure
+/// the lens, wrote a rig 1.52° off with that focal 11% off and exit 0; now a diagnosis naming
+/// cam_03. `--distortion none` asserts the undistorted lens, and the probe finds nothing
+/// significant: that rig is still written (exit 0), the limit of what the detections show.
+#[test]
+fn webcam_rig_three_times_as_far_is_diagnosed_under_auto() {
+    let work = tempfile::tempdir().expect("temp dir");
+    let target = gcpose::rigs::procedural::default_target();
+    let scene = webcam_scene_with(work.path(), "far3-centred", |c| {
+        c.pose.t = 3.0 * c.pose.t + 2.0 * c.pose.r * target
+    });
+    let e = diagnosed(&scene, "auto", &work.path().join("auto"));
+    assert!(
+        e.contains("camera cam_03: the detections do not measure its lens")
+            && e.contains("focal length moves from"),
+        "{e}"
+    );
+    let (est, truth) = calibrate_scene(
+        &scene,
+        "coco17",
+        &["--distortion", "none"],
+        &work.path().join("none"),
+    );
+    let e = compare_rigs(&est, &truth).expect("same size");
+    assert!(e.rotation_deg.expect("cameras").max <= 5.0, "{e:?}");
+}
+
 /// The synthetic detections and the solver use one lens model (issue 15's check for a
 /// convention mismatch, k1 on coordinates normalized by f against another length): on the
 /// webcam scene without noise, through the Pose2Sim/Anipose TOML that `gcpose synth` writes

@@ -178,11 +178,24 @@ pub const MAX_PRINCIPAL_POINT_OFFSET: f64 = 0.1;
 /// sight holds cam_01 at -0.56 ± 0.093 with a rig 0.66° off and a focal 3.8% off.
 pub const MIN_UNDETERMINED_LENS_SIGMA: f64 = 2.0 * MAX_K1_SIGMA;
 
+/// [`undetermined_lens`] also needs the lens to bend the rig: some camera's focal length moves
+/// by more than this fraction between the rig fitted with `k1` held and the refinement with
+/// `k1` free. On the webcam rig 2.5 times as far along each line of sight cam_03's moves from
+/// 560 to 731 px (+31%; truth 800), three times as far cam_03's from 711 to 791 px (+11%).
+/// On the 120 runs of `examples/few_frames.rs` (no distortion) the probe of `--distortion
+/// none` finds two significant, undetermined k1 (20 frames at 10 Hz cut 3: 0.63 ± 0.14,
+/// statistic 19.6, a rig 1.32° off; 50 frames at 10 Hz cut 18: 0.40 ± 0.11, 0.83° off) where
+/// no focal length moves by more than this: without the bar both were diagnosed. On the demo
+/// the focal lengths move at most 2.4%, on the webcam rig twice as far 2.6%.
+pub const MIN_LENS_FOCAL_SHIFT: f64 = 0.1;
+
 /// The diagnosis of `--distortion auto` holding a camera's `k1` at 0 as undetermined (or of
 /// `--distortion none`, whose probe with `k1` free finds the same)
 /// (σ above [`MIN_UNDETERMINED_LENS_SIGMA`]) although its free estimate is significant (`(k1 / σ)²` above
-/// [`WALD_CRITICAL`]): the detections reject the undistorted lens that the rig is then fitted
-/// with, but do not determine the distortion, so the focal lengths and rotations absorb it.
+/// [`WALD_CRITICAL`]), where freeing `k1` moves some camera's focal length by more than
+/// [`MIN_LENS_FOCAL_SHIFT`]: the detections reject the undistorted lens that the rig is then
+/// fitted with, but do not determine the distortion, so the focal lengths and rotations absorb
+/// it.
 /// The camera named is the one whose undistorted lens is rejected most strongly. On the webcam
 /// scene with every camera 2.5 times as far along its line of sight to the target (the person
 /// centred and small), cam_01's k1 came out -0.77 ± 0.18 (truth -0.35, statistic 18.9) and
@@ -190,13 +203,27 @@ pub const MIN_UNDETERMINED_LENS_SIGMA: f64 = 2.0 * MAX_K1_SIGMA;
 /// 3.8° off with a focal length 30% off. On the webcam scene itself every such k1 is kept (σ
 /// at most 0.026) or not significant.
 pub fn undetermined_lens(d: &DistortionReport) -> Option<Error> {
+    // The largest move of a focal length between the rig fitted with k1 held and the
+    // refinement with k1 free: below MIN_LENS_FOCAL_SHIFT the held lens does not bend the rig.
+    let shift = d
+        .cameras
+        .iter()
+        .filter_map(|c| Some((c, c.fx_px_k1_free? / c.fx_px - 1.0)))
+        .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()));
+    if shift.is_some_and(|(_, s)| s.abs() <= MIN_LENS_FOCAL_SHIFT) {
+        return None;
+    }
+    // `auto` was asked to measure the lens: an undetermined k1 that moves the rig is a
+    // diagnosis even where its estimate is not significant (`none` asserts the lens).
+    let auto = d.mode == super::distortion::DistortionMode::Auto;
     d.cameras
         .iter()
         .filter(|c| c.held.is_some())
         .filter_map(|c| {
             let s = c.k1_sigma?;
             let z2 = (c.k1_estimate / s).powi(2);
-            (s > MIN_UNDETERMINED_LENS_SIGMA && z2 > WALD_CRITICAL).then_some((c, s, z2))
+            (s > MIN_UNDETERMINED_LENS_SIGMA && (z2 > WALD_CRITICAL || auto && shift.is_some()))
+                .then_some((c, s, z2))
         })
         .max_by(|a, b| a.2.total_cmp(&b.2))
         .map(|(c, s, z2)| {
@@ -205,14 +232,25 @@ pub fn undetermined_lens(d: &DistortionReport) -> Option<Error> {
             } else {
                 "so k1 was held at 0"
             };
+            let moved = shift.map_or_else(String::new, |(m, r)| {
+                format!(
+                    "; with k1 free camera {}'s focal length moves from {:.0} to {:.0} px ({:+.0}%, more than {:.0}%)",
+                    m.camera,
+                    m.fx_px,
+                    m.fx_px * (1.0 + r),
+                    100.0 * r,
+                    100.0 * MIN_LENS_FOCAL_SHIFT
+                )
+            });
+            if z2 <= WALD_CRITICAL {
+                return Error::Degenerate(format!(
+                    "camera {}: the detections do not measure its lens distortion (with k1 free {:.2} ± {s:.2}, σ > {MIN_UNDETERMINED_LENS_SIGMA}; held at 0), and the rig depends on it{moved}: the focal lengths are a guess at the lens; record the person nearer to the cameras and through the image's edges, where the lens bends most, or undistort the keypoints with the lenses' own calibration first and run --distortion none",
+                    c.camera, c.k1_estimate,
+                ));
+            }
             Error::Degenerate(format!(
-                "camera {}: the detections show its lens to be distorted but do not measure the distortion: with k1 free it comes out {:.2} ± {s:.2} ((k1 / σ)² = {z2:.1} > {WALD_CRITICAL}, an undistorted lens rejected; σ > {MIN_UNDETERMINED_LENS_SIGMA}, {held}{}), and the rig fitted with k1 at 0 is biased (on a webcam rig far from the person, 3.8° off with a focal length 30% off); record the person nearer to the cameras and through the image's edges, where the lens bends most, or undistort the keypoints with the lenses' own calibration first",
-                c.camera,
-                c.k1_estimate,
-                c.fx_px_k1_free.map_or_else(String::new, |f| format!(
-                    "; its focal length {:.0} px, {f:.0} px with k1 free",
-                    c.fx_px
-                )),
+                "camera {}: the detections show its lens to be distorted but do not measure the distortion: with k1 free it comes out {:.2} ± {s:.2} ((k1 / σ)² = {z2:.1} > {WALD_CRITICAL}, an undistorted lens rejected; σ > {MIN_UNDETERMINED_LENS_SIGMA}, {held}{moved}), and the rig fitted with k1 at 0 is biased (on a webcam rig far from the person, 3.8° off with a focal length 30% off); record the person nearer to the cameras and through the image's edges, where the lens bends most, or undistort the keypoints with the lenses' own calibration first",
+                c.camera, c.k1_estimate,
             ))
         })
 }
@@ -396,19 +434,61 @@ mod tests {
             test: String::new(),
             cameras,
         };
-        let far = rig(vec![
+        let mut far = rig(vec![
             lens("cam_01", -0.767, 0.177, true),
             lens("cam_02", -0.448, 0.208, true),
             lens("cam_03", 0.109, 0.268, true),
             lens("cam_04", -1.247, 0.359, true),
         ]);
+        // The focal lengths with k1 held and free (truth 600, 700, 800, 900 px).
+        for (c, (held, free)) in far.cameras.iter_mut().zip([
+            (588.4, 630.6),
+            (642.0, 641.7),
+            (559.6, 731.3),
+            (935.3, 848.5),
+        ]) {
+            c.fx_px = held;
+            c.fx_px_k1_free = Some(free);
+        }
         let e = undetermined_lens(&far)
             .expect("cam_01 rejected")
             .to_string();
         assert!(
-            e.contains("camera cam_01:") && e.contains("-0.77 ± 0.18"),
+            e.contains("camera cam_01:")
+                && e.contains("-0.77 ± 0.18")
+                && e.contains("camera cam_03's focal length moves from 560 to 731 px (+31%"),
             "{e}"
         );
+        // The same statistics where freeing k1 moves no focal length by more than 10%.
+        far.cameras[2].fx_px_k1_free = Some(600.0);
+        assert!(undetermined_lens(&far).is_none());
+        // Three times as far along each line of sight: no held k1 significant (cam_03's
+        // statistic 9.1 the largest), but with k1 free cam_03's focal moves 711 -> 791 px
+        // (truth 800; the rig written was 1.52° off, focal 11%): `auto` is diagnosed,
+        // `none` (which asserts the lens) is not.
+        let mut three = rig(vec![
+            lens("cam_01", 0.069, 0.107, true),
+            lens("cam_02", 0.545, 0.338, true),
+            lens("cam_03", 1.587, 0.527, true),
+            lens("cam_04", -0.217, 0.549, true),
+        ]);
+        for (c, (held, free)) in three.cameras.iter_mut().zip([
+            (612.0, 625.0),
+            (632.0, 671.0),
+            (711.0, 791.0),
+            (883.0, 882.0),
+        ]) {
+            c.fx_px = held;
+            c.fx_px_k1_free = Some(free);
+        }
+        let e = undetermined_lens(&three).expect("auto").to_string();
+        assert!(
+            e.contains("camera cam_03: the detections do not measure its lens")
+                && e.contains("from 711 to 791 px (+11%"),
+            "{e}"
+        );
+        three.mode = DistortionMode::None;
+        assert!(undetermined_lens(&three).is_none());
         let near = rig(vec![
             lens("cam_01", -0.372, 0.007, false),
             lens("cam_02", -0.220, 0.016, false),

@@ -102,7 +102,7 @@ pub struct CameraDistortion {
     /// The focal length `fx` of the refinement with `k1` free, px (`None` without it): against
     /// the rig's `fx`, how far the lens held moves the focal length.
     pub fx_px_k1_free: Option<f64>,
-    /// The rig's focal length `fx` as written, px.
+    /// The focal length `fx` of the rig fitted with `k1` held (the settled pass's), px.
     pub fx_px: f64,
     /// The factor [`trimming_factor`] on this camera's σ for the outlier rounds of the
     /// refinement with `k1` free (1 without them); `None` without that refinement.
