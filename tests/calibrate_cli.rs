@@ -1372,8 +1372,8 @@ fn webcam_rig_far_from_the_person_is_diagnosed_not_written() {
 /// sight to the target, the same lenses. `--distortion auto` finds k1 significant but
 /// undetermined on cam_01 (-0.77 ± 0.18 for -0.35) and cam_04, holds every k1, and the rig it
 /// then fitted was 3.8° off with cam_03's focal 30% off, written with exit 0; now that is a
-/// diagnosis (exit 3). With `--distortion none` the tool cannot know of the lens: the rig is
-/// written (exit 0), within the 5° that a written rig must meet but not the issue's 1° and 3%.
+/// diagnosis (exit 3). `--distortion none` wrote the same rig with exit 0; it now probes the
+/// undistorted lens with k1 free (the same figures) and is diagnosed alike, naming cam_01.
 #[test]
 fn webcam_rig_far_along_the_line_of_sight_is_diagnosed_by_its_lens() {
     let work = tempfile::tempdir().expect("temp dir");
@@ -1382,9 +1382,37 @@ fn webcam_rig_far_along_the_line_of_sight_is_diagnosed_by_its_lens() {
     let scene = webcam_scene_with(work.path(), "far-centred", |c| {
         c.pose.t = 2.5 * c.pose.t + 1.5 * c.pose.r * target
     });
+    for (mode, held) in [
+        ("auto", "so k1 was held at 0"),
+        ("none", "held at 0 by --distortion none"),
+    ] {
+        let e = diagnosed(&scene, mode, &work.path().join(mode));
+        assert!(
+            e.contains("distorted but do not measure")
+                && e.contains("camera cam_01:")
+                && e.contains(held),
+            "{mode}: {e}"
+        );
+    }
+}
+
+/// Issue 15: every webcam three times as far along its line of sight. No held k1 is
+/// significant (cam_03's free estimate 1.59 ± 0.53, statistic 9.1), but with k1 free cam_03's
+/// focal length moves from 711 to 791 px (truth 800): `--distortion auto`, asked to measure
+/// the lens, wrote a rig 1.52° off with that focal 11% off and exit 0; now a diagnosis naming
+/// cam_03. `--distortion none` asserts the undistorted lens, and the probe finds nothing
+/// significant: that rig is still written (exit 0), the limit of what the detections show.
+#[test]
+fn webcam_rig_three_times_as_far_is_diagnosed_under_auto() {
+    let work = tempfile::tempdir().expect("temp dir");
+    let target = gcpose::rigs::procedural::default_target();
+    let scene = webcam_scene_with(work.path(), "far3-centred", |c| {
+        c.pose.t = 3.0 * c.pose.t + 2.0 * c.pose.r * target
+    });
     let e = diagnosed(&scene, "auto", &work.path().join("auto"));
     assert!(
-        e.contains("distorted but do not measure") && e.contains("camera cam_"),
+        e.contains("camera cam_03: the detections do not measure its lens")
+            && e.contains("focal length moves from"),
         "{e}"
     );
     let (est, truth) = calibrate_scene(
@@ -1393,12 +1421,8 @@ fn webcam_rig_far_along_the_line_of_sight_is_diagnosed_by_its_lens() {
         &["--distortion", "none"],
         &work.path().join("none"),
     );
-    let rot = compare_rigs(&est, &truth)
-        .expect("same size")
-        .rotation_deg
-        .expect("cameras")
-        .max;
-    assert!(rot <= 5.0, "{rot}");
+    let e = compare_rigs(&est, &truth).expect("same size");
+    assert!(e.rotation_deg.expect("cameras").max <= 5.0, "{e:?}");
 }
 
 /// The synthetic detections and the solver use one lens model (issue 15's check for a
