@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{calibrate_demo as calibrate, gcpose, stderr, trc_roughness};
+use common::{calibrate_demo as calibrate, stderr, trc_roughness};
 use std::path::Path;
 
 #[test]
@@ -58,7 +58,7 @@ fn without_the_feature_ter_exits_2_naming_it() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("feature `learned`"), "{}", stderr(&o));
     let out = dir.path().join("ter.safetensors");
-    let o = gcpose(&["train", "ter", "--out", out.to_str().unwrap()]);
+    let o = common::gcpose(&["train", "ter", "--out", out.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("feature `learned`"), "{}", stderr(&o));
     assert!(!out.exists());
