@@ -216,12 +216,26 @@ def refine(
     loss: str = "soft_l1:5",
     hold_rig: bool = False,
     bone_lengths: bool = False,
+    free: Sequence[str] = ("focal",),
+    shared: Sequence[str] = (),
+    gc: Sequence[int] = (),
+    gc_weight: float = 1.0,
+    smooth: Optional[float] = None,
+    fps: float = 60.0,
 ) -> Calibration:
     """Bundle-adjusts a rig and the subject's joints on keypoints, as ``gcpose refine`` does,
     with its defaults (``loss="soft_l1:5"``, one outlier round at 30 px, the focal lengths
     free): per camera and frame the subject is the person the rig agrees with. Returns a new
     :class:`Calibration` with ``points3d`` and the solver's ``report``. ``outliers=()`` is
     the CLI's ``--outliers none``.
+
+    The other keywords are the CLI's flags, checked by the same code
+    (``gcpose::eval::divergence::RefineSettings``): ``free`` and ``shared`` (``--free``,
+    ``--shared``: intrinsics from ``"focal"``, ``"pp"``, ``"k1"``, ``"k2"`` estimated per
+    camera or as one shared update; ``free=()`` holds them), ``gc`` and ``gc_weight`` (the
+    GB families 2, 3, 4 beside the reprojection error), ``smooth`` (an acceleration in m/s²
+    that costs one pixel; needs ``hold_rig=True`` and ``free=()``) at ``fps`` frames per
+    second. Settings that do not fit together raise ``ValueError`` naming them.
 
     A refinement that is bad by its own figures raises :class:`RefineDivergedError` (a
     :class:`CalibrationError`) and returns nothing, as the CLI exits 3 and writes nothing:
@@ -237,6 +251,12 @@ def refine(
         str(loss),
         bool(hold_rig),
         bool(bone_lengths),
+        [str(v) for v in free],
+        [str(v) for v in shared],
+        [int(v) for v in gc],
+        float(gc_weight),
+        None if smooth is None else float(smooth),
+        float(fps),
     )
     return Calibration._from_dict(d)
 

@@ -756,42 +756,42 @@ fn refine<'py>(
     loss: &str,
     hold_rig: bool,
     bone_lengths: bool,
+    free: Vec<String>,
+    shared: Vec<String>,
+    gc: Vec<usize>,
+    gc_weight: f64,
+    smooth: Option<f64>,
+    fps: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
-    use gcpose::solve::RefineOptions;
     let rig = rig_of(calibration)?;
     let layout = layout_of(layout)?;
     let det = detections_from(&keypoints.as_array(), &owned_names(&rig), layout)?;
-    gcpose::check::CheckOptions { confidence }
-        .validate()
-        .map_err(py_err)?;
-    let mut options = RefineOptions {
-        min_confidence: confidence,
-        outlier_thresholds_px: outliers
-            .iter()
-            .map(|&v| positive("outliers", v))
-            .collect::<PyResult<_>>()?,
-        ..RefineOptions::default()
-    };
-    if hold_rig {
-        options.problem.gauge = gcpose::solve::Gauge::Rig;
-    }
-    if bone_lengths {
-        let body = layout
-            .and_then(|l| BodyModel::for_layout(l, None))
-            .ok_or_else(|| bad("bone_lengths: needs a layout with bones"))?;
-        options.problem.bone_length = Some(body.bone_length_family());
-    }
     let loss: gcpose::robust::loss::Loss = loss
         .parse()
         .map_err(|e: String| bad(format!("loss: {e}")))?;
-    if let Some(r) = options.problem.reprojection.as_mut() {
-        r.loss = loss;
-    }
+    let bone_lengths = match (bone_lengths, layout) {
+        (false, _) => None,
+        (true, Some(l)) => Some(l),
+        (true, None) => return Err(bad("bone_lengths: needs a layout with bones")),
+    };
+    let settings = gcpose::eval::divergence::RefineSettings {
+        free,
+        shared,
+        loss,
+        gc,
+        gc_weight,
+        outliers_px: outliers,
+        confidence,
+        fps,
+        hold_rig,
+        bone_lengths,
+        smooth,
+    };
+    let (options, check_options) = settings.options().map_err(py_err)?;
     let sizes: Vec<[f64; 2]> = rig.cameras.iter().map(|c| c.image_size).collect();
     det.check_image_extent_from(&sizes, confidence, "the calibration's image_sizes")
         .map_err(py_err)?;
     let joints = det.num_keypoints;
-    let check_options = gcpose::check::CheckOptions { confidence };
     let checked = py
         .detach(|| gcpose::eval::divergence::refine_checked(&rig, &det, &options, &check_options))
         .map_err(py_err)?;

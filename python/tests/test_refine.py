@@ -92,3 +92,56 @@ def test_demo_refine_matches_the_cli(cli, tmp_path):
     assert len(pairs) > 20
     for path, x, y in pairs:
         assert x == pytest.approx(y, rel=0, abs=1e-9), path
+
+
+@pytest.mark.parametrize(
+    "flags, kwargs",
+    [
+        (["--free", "none", "--shared", "focal,pp"], dict(free=(), shared=("focal", "pp"))),
+        (["--gc", "2,3", "--gc-weight", "0.5"], dict(gc=(2, 3), gc_weight=0.5)),
+        (["--free", "none", "--hold-rig", "--smooth", "20", "--fps", "60"],
+         dict(free=(), hold_rig=True, smooth=20.0, fps=60.0)),
+    ],
+    ids=["shared", "gc", "smooth"],
+)
+def test_the_cli_flags_are_keywords_with_the_same_result(cli, tmp_path, flags, kwargs):
+    """Every `gcpose refine` flag is a keyword of `gcpose.refine`, built into the solver's
+    options by the same code: the demo refined from the reference agrees with the CLI's."""
+    out = tmp_path / "refined"
+    o = cli_refine(cli, REFERENCE, DEMO, out, *flags)
+    assert o.returncode == 0, o.stderr
+    start = gcpose.Calibration.from_toml(REFERENCE)
+    kp = gcpose.read_openpose(DEMO, "body25b", people="all")
+    py = gcpose.refine(start, kp, layout="body25b", **kwargs)
+    ref = gcpose.Calibration.from_toml(out / "calibration.toml")
+    for name in ["K", "dist", "R", "t"]:
+        np.testing.assert_allclose(getattr(py, name), getattr(ref, name), rtol=0, atol=1e-9, err_msg=name)
+    np.testing.assert_allclose(py.points3d, read_trc(out / "points3d.trc"), rtol=0, atol=1e-9)
+    if kwargs.get("free") == () and "shared" not in kwargs:
+        # Nothing of the rig is free: it stays exactly the reference.
+        for name in ["K", "R", "t"]:
+            np.testing.assert_allclose(getattr(py, name), getattr(start, name), rtol=0, atol=1e-9)
+    if "shared" in kwargs:
+        # One shared update (additive, px): the focal lengths keep their differences.
+        moved = py.K[:, 0, 0] - start.K[:, 0, 0]
+        assert np.ptp(moved) < 1e-6 and abs(moved[0]) > 0.1, moved
+
+
+@pytest.mark.parametrize(
+    "kwargs, words",
+    [
+        (dict(shared=("focal",)), ["`focal` is in both free and shared"]),
+        (dict(free=("k3",)), ["free", "`k3`"]),
+        (dict(smooth=20.0), ["smooth needs hold_rig and free none"]),
+        (dict(gc=(5,)), ["gc", "2, 3 and 4"]),
+        (dict(outliers=(10.0, 30.0)), ["outliers", "decreasing"]),
+        (dict(fps=0.0), ["fps", "positive"]),
+    ],
+)
+def test_settings_that_do_not_fit_raise_naming_them(kwargs, words):
+    start = gcpose.Calibration.from_toml(REFERENCE)
+    kp = gcpose.read_openpose(DEMO, "body25b", people="all")
+    with pytest.raises(ValueError) as e:
+        gcpose.refine(start, kp, layout="body25b", **kwargs)
+    for w in words:
+        assert w in str(e.value)

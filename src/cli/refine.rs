@@ -4,13 +4,13 @@
 
 use super::staging::{Staging, output_error};
 use super::{Failure, emit_after, say};
-use gcpose::check::{CheckOptions, CheckReport};
-use gcpose::eval::divergence::refine_checked;
+use gcpose::check::CheckReport;
+use gcpose::eval::divergence::{RefineSettings, refine_checked};
 use gcpose::io::trc::{Axes, TrcHeader, format_trc};
 use gcpose::io::{calibration, openpose, points3d};
 use gcpose::layout::Layout;
 use gcpose::robust::loss::Loss;
-use gcpose::solve::{Freedom, IntrinsicsOptions, RefineOptions};
+use gcpose::solve::RefineOptions;
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -82,66 +82,28 @@ pub struct RefineArgs {
     json: bool,
 }
 
-/// The estimated intrinsics: per camera from `--free`, shared by the rig from `--shared`.
-fn free_intrinsics(free: &str, shared: &str) -> Result<IntrinsicsOptions, Failure> {
-    let mut o = IntrinsicsOptions {
-        focal: Freedom::Fixed,
-        principal_point: Freedom::Fixed,
-        k1: Freedom::Fixed,
-        k2: Freedom::Fixed,
-        ..IntrinsicsOptions::default()
-    };
-    for (flag, list, how) in [
-        ("--free", free, Freedom::PerCamera),
-        ("--shared", shared, Freedom::Shared),
-    ] {
-        for item in list.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-            let slot = match item {
-                "focal" => &mut o.focal,
-                "pp" => &mut o.principal_point,
-                "k1" => &mut o.k1,
-                "k2" => &mut o.k2,
-                "none" => continue,
-                other => {
-                    return Err(Failure::Input(format!(
-                        "{flag}: unknown parameter `{other}` (expected focal, pp, k1, k2 or none)"
-                    )));
-                }
-            };
-            if *slot != Freedom::Fixed {
-                return Err(Failure::Input(format!(
-                    "`{item}` is in both --free and --shared: it is estimated per camera or shared, not both"
-                )));
-            }
-            *slot = how;
-        }
-    }
-    Ok(o)
-}
-
-fn thresholds(list: &str) -> Result<Vec<f64>, Failure> {
-    if list.trim() == "none" {
-        return Ok(Vec::new());
-    }
-    let t = list
-        .split(',')
+/// A comma-separated list, blanks dropped.
+fn list(text: &str) -> Vec<String> {
+    text.split(',')
         .map(str::trim)
         .filter(|s| !s.is_empty())
-        .map(|s| {
-            s.parse::<f64>()
-                .ok()
-                .filter(|v| v.is_finite() && *v > 0.0)
-                .ok_or_else(|| {
-                    Failure::Input(format!("--outliers: `{s}` is not a positive number of px"))
-                })
-        })
-        .collect::<Result<Vec<_>, _>>()?;
-    if t.windows(2).any(|w| w[1] > w[0]) {
-        return Err(Failure::Input(format!(
-            "--outliers {list}: thresholds must be decreasing"
-        )));
+        .map(String::from)
+        .collect()
+}
+
+/// `--outliers`: `none`, or numbers (their order and sign are [`RefineSettings`]' checks).
+fn thresholds(text: &str) -> Result<Vec<f64>, Failure> {
+    if text.trim() == "none" {
+        return Ok(Vec::new());
     }
-    Ok(t)
+    list(text)
+        .iter()
+        .map(|s| {
+            s.parse::<f64>().map_err(|_| {
+                Failure::Input(format!("--outliers: `{s}` is not a positive number of px"))
+            })
+        })
+        .collect()
 }
 
 /// Per camera median reprojection error before and after, as `gcpose check` measures it
@@ -171,72 +133,36 @@ struct Report<'a> {
 
 /// Runs `gcpose refine`.
 pub fn run(args: &RefineArgs) -> Result<(), Failure> {
-    let gc = args
-        .gc
-        .as_deref()
-        .map(|l| super::parse_gc(l, args.gc_weight))
-        .transpose()?;
     let layout =
         Layout::from_name(&args.layout).map_err(|e| Failure::Input(format!("--layout: {e}")))?;
     let loss: Loss = args
         .loss
         .parse()
         .map_err(|e: String| Failure::Input(format!("--loss: {e}")))?;
-    if !(args.fps.is_finite() && args.fps > 0.0) {
-        return Err(Failure::Input(format!(
-            "--fps {} must be positive",
-            args.fps
-        )));
-    }
-    let check_options = CheckOptions {
-        confidence: args.confidence,
-    };
-    check_options
-        .validate()
-        .map_err(|e| Failure::Input(format!("--confidence: {e}")))?;
-    let mut options = RefineOptions {
-        min_confidence: args.confidence,
-        outlier_thresholds_px: thresholds(&args.outliers)?,
-        ..RefineOptions::default()
-    };
-    options.problem.intrinsics = free_intrinsics(&args.free, &args.shared)?;
-    if args.hold_rig {
-        options.problem.gauge = gcpose::solve::Gauge::Rig;
-    }
-    if args.bone_lengths {
-        let body = gcpose::calibrate::world_frame::BodyModel::for_layout(layout, None).ok_or_else(
-            || {
-                Failure::Input(format!(
-                    "--bone-lengths: layout {} has no bones",
-                    layout.name()
-                ))
-            },
-        )?;
-        options.problem.bone_length = Some(body.bone_length_family());
-    }
-    if let Some(a) = args.smooth {
-        let smoothness = gcpose::calibrate::pipeline::Smoothness {
-            frame_rate_hz: args.fps,
-            acceleration_m_s2: a,
-        };
-        smoothness
-            .validate()
-            .map_err(|e| Failure::Input(format!("--smooth: {e}")))?;
-        let i = &options.problem.intrinsics;
-        let held = [i.focal, i.principal_point, i.k1, i.k2]
+    let gc = match args.gc.as_deref() {
+        None => Vec::new(),
+        Some(l) => list(l)
             .iter()
-            .all(|f| *f == Freedom::Fixed);
-        if !(args.hold_rig && held) {
-            return Err(Failure::Input(
-                "--smooth needs --hold-rig and --free none: the smoothness is in metres, and a rig whose poses or focal lengths move lets the scene shrink under it".into(),
-            ));
-        }
-        options.problem.smoothness = Some(smoothness.family());
-    }
-    options.problem.gc = gc;
-    if let Some(r) = options.problem.reprojection.as_mut() {
-        r.loss = loss;
-    }
+            .map(|o| o.parse::<usize>())
+            .collect::<Result<_, _>>()
+            .map_err(|_| Failure::Input(format!("--gc {l}: expected a list of 2, 3 and 4")))?,
+    };
+    let settings = RefineSettings {
+        free: list(&args.free),
+        shared: list(&args.shared),
+        loss,
+        gc,
+        gc_weight: args.gc_weight,
+        outliers_px: thresholds(&args.outliers)?,
+        confidence: args.confidence,
+        fps: args.fps,
+        hold_rig: args.hold_rig,
+        bone_lengths: args.bone_lengths.then_some(layout),
+        smooth: args.smooth,
+    };
+    let (options, check_options) = settings
+        .options_named(|f| format!("--{}", f.replace('_', "-")))
+        .map_err(|e| Failure::Input(e.to_string()))?;
 
     let rig = calibration::read(&args.calibration)?;
     let (detections, notes) = openpose::read_folder_with_notes(&args.keypoints, Some(layout))?;

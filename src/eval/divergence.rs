@@ -17,11 +17,17 @@
 //! assert!(d.to_string().starts_with("camera `cam2`: the focal length ran away"));
 //! ```
 
-use crate::Result;
+use crate::calibrate::motion::Smoothness;
+use crate::calibrate::world_frame::BodyModel;
 use crate::camera::Rig;
 use crate::check::{CheckOptions, CheckReport, check, select_subjects, subject_grid};
 use crate::io::openpose::Detections;
-use crate::solve::{RefineOptions, Refinement, refine};
+use crate::layout::Layout;
+use crate::robust::loss::Loss;
+use crate::solve::{
+    FamilyOptions, Freedom, Gauge, GcOptions, IntrinsicsOptions, RefineOptions, Refinement, refine,
+};
+use crate::{Error, Result};
 use serde::Serialize;
 
 /// A refinement whose median reprojection error (as `gcpose check` measures it, before and
@@ -247,4 +253,233 @@ pub fn refine_checked(
         after,
         divergence,
     })
+}
+
+/// The settings of `gcpose refine`, with its defaults, as the CLI's flags and the Python
+/// bindings' keyword arguments spell them; [`RefineSettings::options`] checks them together
+/// and gives the solver's [`RefineOptions`] (and the [`CheckOptions`] of the divergence
+/// check), so that every caller refines with the same defaults and the same refusals.
+///
+/// # Example
+///
+/// ```
+/// use gcpose::eval::divergence::RefineSettings;
+/// use gcpose::solve::Freedom;
+///
+/// let (options, _) = RefineSettings::default().options().unwrap();
+/// assert_eq!(options.problem.intrinsics.focal, Freedom::PerCamera);
+/// assert_eq!(options.outlier_thresholds_px, [30.0]);
+///
+/// let shared = RefineSettings { free: vec![], shared: vec!["focal".into()], ..Default::default() };
+/// assert_eq!(shared.options().unwrap().0.problem.intrinsics.focal, Freedom::Shared);
+///
+/// // A parameter in both lists, or the smoothness with a free focal length, is refused, and
+/// // the message names the settings as the caller spells them.
+/// let both = RefineSettings { shared: vec!["focal".into()], ..Default::default() };
+/// let e = both.options_named(|f| format!("--{}", f.replace('_', "-"))).unwrap_err();
+/// assert!(e.to_string().contains("`focal` is in both --free and --shared"));
+/// let smooth = RefineSettings { smooth: Some(20.0), ..Default::default() };
+/// assert!(smooth.options().unwrap_err().to_string().starts_with("smooth needs hold_rig and free none"));
+/// ```
+#[derive(Clone, Debug, PartialEq)]
+pub struct RefineSettings {
+    /// Intrinsics estimated per camera, from `focal`, `pp`, `k1`, `k2` (`none` is skipped);
+    /// the others are held. Default `["focal"]`.
+    pub free: Vec<String>,
+    /// Intrinsics estimated as one update shared by every camera (the paper's shared base of
+    /// S+Δ), from the same names; a name may not be in both lists. Default empty.
+    pub shared: Vec<String>,
+    /// Robust loss on the squared reprojection error. Default `soft_l1:5`, `gcpose
+    /// calibrate`'s first-pass loss.
+    pub loss: Loss,
+    /// Gröbner-basis residual families next to the reprojection error: orders 2, 3, 4.
+    /// Default none.
+    pub gc: Vec<usize>,
+    /// Weight of each GC family. Default 1.
+    pub gc_weight: f64,
+    /// Outlier-rejection thresholds, px, decreasing; empty for one solve on every
+    /// observation. Default `[30]`.
+    pub outliers_px: Vec<f64>,
+    /// Keypoints are used when their confidence is above this, in `[0, 1)`. Default 0.3.
+    pub confidence: f64,
+    /// Frame rate, Hz: the time step of `smooth`. Default 60.
+    pub fps: f64,
+    /// Hold every camera pose (and, with nothing in `free` or `shared`, the whole rig).
+    pub hold_rig: bool,
+    /// Bone-length constancy over frames of this layout's bones (σ = 2% of each length).
+    pub bone_lengths: Option<Layout>,
+    /// Temporal smoothness: an acceleration of this many m/s² costs one pixel. In metres, so
+    /// only with `hold_rig` and nothing in `free` or `shared`.
+    pub smooth: Option<f64>,
+}
+
+impl Default for RefineSettings {
+    fn default() -> Self {
+        Self {
+            free: vec!["focal".into()],
+            shared: Vec::new(),
+            loss: Loss::SoftL1(5.0),
+            gc: Vec::new(),
+            gc_weight: 1.0,
+            outliers_px: vec![30.0],
+            confidence: 0.3,
+            fps: 60.0,
+            hold_rig: false,
+            bone_lengths: None,
+            smooth: None,
+        }
+    }
+}
+
+impl RefineSettings {
+    /// [`RefineSettings::options_named`] with the fields' own names in the messages.
+    pub fn options(&self) -> Result<(RefineOptions, CheckOptions)> {
+        self.options_named(str::to_string)
+    }
+
+    /// The solver's options and the divergence check's, or [`Error::Invalid`] naming the
+    /// first setting that is wrong, as `name` spells it (`name("free")`, `name("hold_rig")`,
+    /// ...: the CLI passes its flags).
+    pub fn options_named(
+        &self,
+        name: impl Fn(&str) -> String,
+    ) -> Result<(RefineOptions, CheckOptions)> {
+        let invalid = |m: String| Err(Error::Invalid(m));
+        let check_options = CheckOptions {
+            confidence: self.confidence,
+        };
+        if let Err(e) = check_options.validate() {
+            return invalid(format!("{}: {e}", name("confidence")));
+        }
+        if !(self.fps.is_finite() && self.fps > 0.0) {
+            return invalid(format!("{} {} must be positive", name("fps"), self.fps));
+        }
+        if let Some(t) = self
+            .outliers_px
+            .iter()
+            .find(|t| !(t.is_finite() && **t > 0.0))
+        {
+            return invalid(format!(
+                "{}: {t} is not a positive number of px",
+                name("outliers")
+            ));
+        }
+        if self.outliers_px.windows(2).any(|w| w[1] > w[0]) {
+            return invalid(format!(
+                "{} {:?}: thresholds must be decreasing",
+                name("outliers"),
+                self.outliers_px
+            ));
+        }
+        let mut options = RefineOptions {
+            min_confidence: self.confidence,
+            outlier_thresholds_px: self.outliers_px.clone(),
+            ..RefineOptions::default()
+        };
+        options.problem.intrinsics = self.intrinsics(&name)?;
+        if self.hold_rig {
+            options.problem.gauge = Gauge::Rig;
+        }
+        if let Some(layout) = self.bone_lengths {
+            let Some(body) = BodyModel::for_layout(layout, None) else {
+                return invalid(format!(
+                    "{}: layout {} has no bones",
+                    name("bone_lengths"),
+                    layout.name()
+                ));
+            };
+            options.problem.bone_length = Some(body.bone_length_family());
+        }
+        if let Some(a) = self.smooth {
+            let smoothness = Smoothness {
+                frame_rate_hz: self.fps,
+                acceleration_m_s2: a,
+            };
+            if let Err(e) = smoothness.validate() {
+                return invalid(format!("{}: {e}", name("smooth")));
+            }
+            let i = &options.problem.intrinsics;
+            let held = [i.focal, i.principal_point, i.k1, i.k2]
+                .iter()
+                .all(|f| *f == Freedom::Fixed);
+            if !(self.hold_rig && held) {
+                return invalid(format!(
+                    "{} needs {} and {} none: the smoothness is in metres, and a rig whose poses \
+                     or focal lengths move lets the scene shrink under it",
+                    name("smooth"),
+                    name("hold_rig"),
+                    name("free")
+                ));
+            }
+            options.problem.smoothness = Some(smoothness.family());
+        }
+        if !self.gc.is_empty() {
+            if self.gc.iter().any(|o| !(2..=4).contains(o)) {
+                return invalid(format!(
+                    "{} {:?}: expected a list of 2, 3 and 4",
+                    name("gc"),
+                    self.gc
+                ));
+            }
+            if !(self.gc_weight.is_finite() && self.gc_weight > 0.0) {
+                return invalid(format!(
+                    "{} {} must be positive",
+                    name("gc_weight"),
+                    self.gc_weight
+                ));
+            }
+            options.problem.gc = Some(GcOptions {
+                orders: self.gc.clone(),
+                family: FamilyOptions {
+                    weight: self.gc_weight,
+                    ..Default::default()
+                },
+            });
+        }
+        if let Some(r) = options.problem.reprojection.as_mut() {
+            r.loss = self.loss;
+        }
+        Ok((options, check_options))
+    }
+
+    /// The estimated intrinsics: per camera from `free`, shared by the rig from `shared`.
+    fn intrinsics(&self, name: &impl Fn(&str) -> String) -> Result<IntrinsicsOptions> {
+        let mut o = IntrinsicsOptions {
+            focal: Freedom::Fixed,
+            principal_point: Freedom::Fixed,
+            k1: Freedom::Fixed,
+            k2: Freedom::Fixed,
+            ..IntrinsicsOptions::default()
+        };
+        for (field, list, how) in [
+            ("free", &self.free, Freedom::PerCamera),
+            ("shared", &self.shared, Freedom::Shared),
+        ] {
+            for item in list.iter().map(|s| s.trim()) {
+                let slot = match item {
+                    "focal" => &mut o.focal,
+                    "pp" => &mut o.principal_point,
+                    "k1" => &mut o.k1,
+                    "k2" => &mut o.k2,
+                    "none" | "" => continue,
+                    other => {
+                        return Err(Error::Invalid(format!(
+                            "{}: unknown parameter `{other}` (expected focal, pp, k1, k2 or none)",
+                            name(field)
+                        )));
+                    }
+                };
+                if *slot != Freedom::Fixed {
+                    return Err(Error::Invalid(format!(
+                        "`{item}` is in both {} and {}: it is estimated per camera or shared, \
+                         not both",
+                        name("free"),
+                        name("shared")
+                    )));
+                }
+                *slot = how;
+            }
+        }
+        Ok(o)
+    }
 }
