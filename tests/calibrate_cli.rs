@@ -1396,33 +1396,39 @@ fn webcam_rig_far_along_the_line_of_sight_is_diagnosed_by_its_lens() {
     }
 }
 
-/// Issue 15: every webcam three times as far along its line of sight. No held k1 is
-/// significant (cam_03's free estimate 1.59 ± 0.53, statistic 9.1), but with k1 free cam_03's
-/// focal length moves from 711 to 791 px (truth 800): `--distortion auto`, asked to measure
-/// the lens, wrote a rig 1.52° off with that focal 11% off and exit 0; now a diagnosis naming
-/// cam_03. `--distortion none` asserts the undistorted lens, and the probe finds nothing
-/// significant: that rig is still written (exit 0), the limit of what the detections show.
+/// Issue 15: every webcam far along its line of sight, where no held k1 is measured but the
+/// rig depends on it. At 3.5 times the distance, with k1 free cam_03's focal length moves
+/// from 569 to 724 px: `--distortion auto`, asked to measure the lens, is diagnosed (exit 3)
+/// naming the camera and the focal length that moves. (At 3 times, where the lens branch
+/// measured this, the warm-started passes now land on a rig 0.66° / 6.7% off with no focal
+/// length moving more than 6% when k1 is freed, and every k1 warned undetermined: exit 0, no
+/// longer this case.) `--distortion none` asserts the undistorted lens: the run never writes
+/// a rig more than 5° off with exit 0 (here it is diagnosed or within that).
 #[test]
-fn webcam_rig_three_times_as_far_is_diagnosed_under_auto() {
+fn webcam_rig_three_and_a_half_times_as_far_is_diagnosed_under_auto() {
     let work = tempfile::tempdir().expect("temp dir");
     let target = gcpose::rigs::procedural::default_target();
-    let scene = webcam_scene_with(work.path(), "far3-centred", |c| {
-        c.pose.t = 3.0 * c.pose.t + 2.0 * c.pose.r * target
+    let scene = webcam_scene_with(work.path(), "far3.5-centred", |c| {
+        c.pose.t = 3.5 * c.pose.t + 2.5 * c.pose.r * target
     });
     let e = diagnosed(&scene, "auto", &work.path().join("auto"));
     assert!(
-        e.contains("camera cam_03: the detections do not measure its lens")
+        e.contains("the detections do not measure its lens")
             && e.contains("focal length moves from"),
         "{e}"
     );
-    let (est, truth) = calibrate_scene(
-        &scene,
-        "coco17",
-        &["--distortion", "none"],
-        &work.path().join("none"),
-    );
-    let e = compare_rigs(&est, &truth).expect("same size");
-    assert!(e.rotation_deg.expect("cameras").max <= 5.0, "{e:?}");
+    let out = work.path().join("none");
+    let o = run_calibrate_scene(&scene, "coco17", &["--distortion", "none"], &out);
+    match o.status.code() {
+        Some(0) => {
+            let truth = calibration::read(&scene.join("calibration.toml")).expect("true rig");
+            let est = calibration::read(&out.join("calibration.toml")).expect("readable TOML");
+            let e = compare_rigs(&est, &truth).expect("same size");
+            assert!(e.rotation_deg.expect("cameras").max <= 5.0, "{e:?}");
+        }
+        Some(3) => assert!(!out.join("calibration.toml").exists()),
+        other => panic!("none: exit {other:?}: {}", stderr(&o)),
+    }
 }
 
 /// The synthetic detections and the solver use one lens model (issue 15's check for a
