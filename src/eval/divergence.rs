@@ -483,3 +483,79 @@ impl RefineSettings {
         Ok(o)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::io::{calibration, openpose};
+    use nalgebra::{Rotation3, Vector3};
+
+    /// The Pose2Sim demo and its Qualisys reference: a rig the refinement must not move far.
+    fn demo() -> (Rig, Detections) {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/pose2sim-demo");
+        let rig = calibration::read(&root.join("calibration/Calib_qualisys.toml")).unwrap();
+        let det = openpose::read_folder(&root.join("pose"), Some(Layout::Body25b)).unwrap();
+        (rig, det)
+    }
+
+    fn criteria(d: &[Divergence]) -> Vec<&'static str> {
+        d.iter().map(Divergence::criterion).collect()
+    }
+
+    #[test]
+    fn a_sound_refinement_passes_and_each_spoilt_one_names_its_criterion() {
+        let (rig, det) = demo();
+        let (options, check_options) = RefineSettings::default().options().unwrap();
+        let checked = refine_checked(&rig, &det, &options, &check_options).unwrap();
+        assert!(checked.divergence.is_empty(), "{:?}", checked.divergence);
+        let judge = |spoilt: &Refinement| {
+            let after = check(&spoilt.rig, &det, &check_options).unwrap();
+            diagnose(&rig, spoilt, &checked.before, &after).unwrap()
+        };
+
+        // One focal length 2.5 times longer: a runaway of that camera alone, and the fit breaks.
+        let mut long = checked.refinement.clone();
+        long.rig.cameras[1].intrinsics.fx *= 2.5;
+        long.rig.cameras[1].intrinsics.fy *= 2.5;
+        let d = judge(&long);
+        let runaway: Vec<_> = d
+            .iter()
+            .filter(|p| p.criterion() == "focal_runaway")
+            .flat_map(Divergence::cameras)
+            .collect();
+        assert_eq!(runaway, [rig.cameras[1].name.as_str()], "{d:?}");
+        assert!(criteria(&d).contains(&"reprojection_growth"), "{d:?}");
+
+        // A focal length changed by less than the factor is no runaway.
+        let mut near = checked.refinement.clone();
+        near.rig.cameras[1].intrinsics.fx *= 1.8;
+        near.rig.cameras[1].intrinsics.fy *= 1.8;
+        assert!(!criteria(&judge(&near)).contains(&"focal_runaway"));
+
+        // One camera turned by 15° about its vertical axis: a jump of a pair that holds it.
+        let mut turned = checked.refinement.clone();
+        let turn = Rotation3::from_axis_angle(&Vector3::y_axis(), 15f64.to_radians());
+        turned.rig.cameras[2].pose.r = turn.matrix() * turned.rig.cameras[2].pose.r;
+        let d = judge(&turned);
+        let jump = d
+            .iter()
+            .find(|p| p.criterion() == "rotation_jump")
+            .unwrap_or_else(|| panic!("{d:?}"));
+        assert!(
+            jump.cameras().contains(&rig.cameras[2].name.as_str()),
+            "{jump:?}"
+        );
+        match jump {
+            Divergence::RotationJump { degrees, .. } => {
+                assert!((degrees - 15.0).abs() < 2.0, "{degrees}")
+            }
+            other => panic!("{other:?}"),
+        }
+
+        // The last outlier round keeping a third of the first's observations.
+        let mut few = checked.refinement.clone();
+        let first = few.report.rounds[0].observations;
+        few.report.rounds.last_mut().unwrap().observations = first / 3;
+        assert_eq!(criteria(&judge(&few)), ["few_kept"]);
+    }
+}
