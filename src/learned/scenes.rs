@@ -692,6 +692,20 @@ impl SceneSource for SyntheticScenes {
 mod tests {
     use super::*;
 
+    /// How far (horizontally, m) the subject's mean pelvis lies from where the rig's optical
+    /// axes meet.
+    fn subject_offset(src: &SyntheticScenes, sc: &Scene) -> f64 {
+        let n = sc.joints.len() as f64;
+        let m = sc
+            .joints
+            .iter()
+            .map(|f| src.pelvis(f))
+            .sum::<Vector3<f64>>()
+            / n;
+        let t = axes_convergence(&sc.rig.cameras).unwrap();
+        (m - t).xy().norm()
+    }
+
     fn source(split: Split, seed: u64) -> Option<SyntheticScenes> {
         let dir = motion_dir_for_tests()?;
         Some(SyntheticScenes::new(split, &dir, SceneOptions::default(), seed).unwrap())
@@ -871,24 +885,13 @@ mod tests {
             SyntheticScenes::new(Split::HeldOut, &dir, o, 4).unwrap()
         };
         let (mixed, far) = (with(0.5), with(1.0));
-        let offset = |src: &SyntheticScenes, sc: &Scene| {
-            let n = sc.joints.len() as f64;
-            let m = sc
-                .joints
-                .iter()
-                .map(|f| src.pelvis(f))
-                .sum::<Vector3<f64>>()
-                / n;
-            let t = axes_convergence(&sc.rig.cameras).unwrap();
-            (m - t).xy().norm()
-        };
         let (mut near, mut beyond) = (0, 0);
         for i in 0..24 {
             let m = mixed.scene(i).unwrap();
             let f = far.scene(i).unwrap();
             assert_eq!(m.rig, f.rig);
             assert_eq!(m.provenance, f.provenance);
-            let d = offset(&mixed, &m);
+            let d = subject_offset(&mixed, &m);
             assert!(d <= 3.0 + 1e-9, "{d}");
             near += (d <= 0.5 + 1e-9) as usize;
             beyond += (d > 1.0) as usize;
@@ -918,28 +921,21 @@ mod tests {
             with(Some(0.0)),
             with(Some(3.0)),
         );
-        let offset = |src: &SyntheticScenes, sc: &Scene| {
-            let n = sc.joints.len() as f64;
-            let m = sc
-                .joints
-                .iter()
-                .map(|f| src.pelvis(f))
-                .sum::<Vector3<f64>>()
-                / n;
-            let t = axes_convergence(&sc.rig.cameras).unwrap();
-            (m - t).xy().norm()
-        };
         let mut beyond = 0;
         for i in 0..12 {
             let a = none.scene(i).unwrap();
             assert_eq!(a, half.scene(i).unwrap());
-            assert!(offset(&none, &a) <= 0.5 + 1e-9);
+            assert!(subject_offset(&none, &a) <= 0.5 + 1e-9);
             let z = zero.scene(i).unwrap();
-            assert!(offset(&zero, &z) < 1e-9, "{}", offset(&zero, &z));
+            assert!(
+                subject_offset(&zero, &z) < 1e-9,
+                "{}",
+                subject_offset(&zero, &z)
+            );
             assert_eq!(z.rig, a.rig);
             let f = far.scene(i).unwrap();
-            assert!(offset(&far, &f) <= 3.0 + 1e-9);
-            beyond += (offset(&far, &f) > 1.0) as usize;
+            assert!(subject_offset(&far, &f) <= 3.0 + 1e-9);
+            beyond += (subject_offset(&far, &f) > 1.0) as usize;
         }
         assert!(beyond > 0);
     }
