@@ -25,8 +25,7 @@ use gcpose::learned::ter_train::{
 };
 use gcpose::robust::loss::Loss;
 use gcpose::solve::{
-    BoneLengthOptions, Freedom, Gauge, IntrinsicsOptions, RefineOptions, ReprojectionOptions,
-    SmoothnessOptions, refine,
+    BoneLengthOptions, RefineOptions, ReprojectionOptions, SmoothnessOptions, refine,
 };
 use nalgebra::Vector3;
 use std::path::PathBuf;
@@ -41,14 +40,7 @@ fn motion_pass(
     let body = BodyModel::for_layout(Layout::H36m17, None)
         .ok_or_else(|| gcpose::Error::Invalid("no body model for h36m17".into()))?;
     let mut o = RefineOptions::default();
-    o.problem.gauge = Gauge::Rig;
-    o.problem.intrinsics = IntrinsicsOptions {
-        focal: Freedom::Fixed,
-        principal_point: Freedom::Fixed,
-        k1: Freedom::Fixed,
-        k2: Freedom::Fixed,
-        ..IntrinsicsOptions::default()
-    };
+    o.problem.hold_rig();
     o.problem.reprojection = Some(ReprojectionOptions {
         loss: Loss::Huber(6.0),
         ..ReprojectionOptions::default()

@@ -1332,6 +1332,16 @@ fn webcam_scene_with(
 
 /// Asserts that `calibrate --distortion MODE` of `scene` exits 3 with no calibration written and
 /// a diagnosis naming one of its cameras; returns the diagnosis.
+/// The webcam scene with every camera `k` times as far from the target along its line of
+/// sight: the centre C moved to target + k (C - target), the rotation kept, so
+/// t' = k t + (k - 1) R target.
+fn webcam_scene_along_the_line_of_sight(work: &Path, name: &str, k: f64) -> PathBuf {
+    let target = gcpose::rigs::procedural::default_target();
+    webcam_scene_with(work, name, |c| {
+        c.pose.t = k * c.pose.t + (k - 1.0) * c.pose.r * target
+    })
+}
+
 fn diagnosed(scene: &Path, mode: &str, out: &Path) -> String {
     let o = run_calibrate_scene(scene, "coco17", &["--distortion", mode], out);
     assert_eq!(o.status.code(), Some(3), "{mode}: {}", stderr(&o));
@@ -1377,11 +1387,7 @@ fn webcam_rig_far_from_the_person_is_diagnosed_not_written() {
 #[test]
 fn webcam_rig_far_along_the_line_of_sight_is_diagnosed_by_its_lens() {
     let work = tempfile::tempdir().expect("temp dir");
-    let target = gcpose::rigs::procedural::default_target();
-    // The centre C moved to target + 2.5 (C - target), the rotation kept: t' = 2.5 t + 1.5 R target.
-    let scene = webcam_scene_with(work.path(), "far-centred", |c| {
-        c.pose.t = 2.5 * c.pose.t + 1.5 * c.pose.r * target
-    });
+    let scene = webcam_scene_along_the_line_of_sight(work.path(), "far-centred", 2.5);
     for (mode, held) in [
         ("auto", "so k1 was held at 0"),
         ("none", "held at 0 by --distortion none"),
@@ -1407,10 +1413,7 @@ fn webcam_rig_far_along_the_line_of_sight_is_diagnosed_by_its_lens() {
 #[test]
 fn webcam_rig_three_and_a_half_times_as_far_is_diagnosed_under_auto() {
     let work = tempfile::tempdir().expect("temp dir");
-    let target = gcpose::rigs::procedural::default_target();
-    let scene = webcam_scene_with(work.path(), "far3.5-centred", |c| {
-        c.pose.t = 3.5 * c.pose.t + 2.5 * c.pose.r * target
-    });
+    let scene = webcam_scene_along_the_line_of_sight(work.path(), "far3.5-centred", 3.5);
     let e = diagnosed(&scene, "auto", &work.path().join("auto"));
     assert!(
         e.contains("the detections do not measure its lens")

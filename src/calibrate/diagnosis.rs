@@ -434,6 +434,13 @@ mod tests {
             test: String::new(),
             cameras,
         };
+        // Each camera's focal length with k1 held and with k1 free, px.
+        let focals = |d: &mut DistortionReport, fx: [(f64, f64); 4]| {
+            for (c, (held, free)) in d.cameras.iter_mut().zip(fx) {
+                c.fx_px = held;
+                c.fx_px_k1_free = Some(free);
+            }
+        };
         let mut far = rig(vec![
             lens("cam_01", -0.767, 0.177, true),
             lens("cam_02", -0.448, 0.208, true),
@@ -441,15 +448,15 @@ mod tests {
             lens("cam_04", -1.247, 0.359, true),
         ]);
         // The focal lengths with k1 held and free (truth 600, 700, 800, 900 px).
-        for (c, (held, free)) in far.cameras.iter_mut().zip([
-            (588.4, 630.6),
-            (642.0, 641.7),
-            (559.6, 731.3),
-            (935.3, 848.5),
-        ]) {
-            c.fx_px = held;
-            c.fx_px_k1_free = Some(free);
-        }
+        focals(
+            &mut far,
+            [
+                (588.4, 630.6),
+                (642.0, 641.7),
+                (559.6, 731.3),
+                (935.3, 848.5),
+            ],
+        );
         let e = undetermined_lens(&far)
             .expect("cam_01 rejected")
             .to_string();
@@ -472,15 +479,15 @@ mod tests {
             lens("cam_03", 1.587, 0.527, true),
             lens("cam_04", -0.217, 0.549, true),
         ]);
-        for (c, (held, free)) in three.cameras.iter_mut().zip([
-            (612.0, 625.0),
-            (632.0, 671.0),
-            (711.0, 791.0),
-            (883.0, 882.0),
-        ]) {
-            c.fx_px = held;
-            c.fx_px_k1_free = Some(free);
-        }
+        focals(
+            &mut three,
+            [
+                (612.0, 625.0),
+                (632.0, 671.0),
+                (711.0, 791.0),
+                (883.0, 882.0),
+            ],
+        );
         let e = undetermined_lens(&three).expect("auto").to_string();
         assert!(
             e.contains("camera cam_03: the detections do not measure its lens")

@@ -14,8 +14,8 @@
 //! values are the ones the geometry is fitted to. `none` runs the same refinement with `k1`
 //! free as a probe of the lens it assumes, and keeps the rig fitted with `k1` held.
 
-use crate::camera::Rig;
-use crate::solve::{DetectionGrid, Freedom, RefineOptions, Refinement, refine};
+use crate::camera::{Camera, Rig};
+use crate::solve::{Detection, DetectionGrid, Freedom, RefineOptions, Refinement, refine};
 use nalgebra::Vector3;
 use serde::Serialize;
 
@@ -159,10 +159,9 @@ pub fn gated(
                         .iter()
                         .enumerate()
                         .map(|(j, d)| {
-                            let x = points.get(f)?.get(j).copied().flatten()?;
-                            let (px, conf) = (*d)?;
-                            (cam.depth(&x) > 0.0 && (cam.project(&x) - px).norm() <= gate_px)
-                                .then_some((px, conf))
+                            residual_px(cam, points, f, j, d)
+                                .filter(|&r| r <= gate_px)
+                                .and(*d)
                         })
                         .collect()
                 })
@@ -223,15 +222,28 @@ pub fn residual_norms(
                 .iter()
                 .enumerate()
                 .flat_map(|(f, joints)| {
-                    joints.iter().enumerate().filter_map(move |(j, d)| {
-                        let x = points.get(f)?.get(j).copied().flatten()?;
-                        let (px, _) = (*d)?;
-                        (cam.depth(&x) > 0.0).then(|| (cam.project(&x) - px).norm())
-                    })
+                    joints
+                        .iter()
+                        .enumerate()
+                        .filter_map(move |(j, d)| residual_px(cam, points, f, j, d))
                 })
                 .collect()
         })
         .collect()
+}
+
+/// The reprojection error norm through `cam` of detection `d` of joint `points[f][j]`, px;
+/// `None` without the joint or the detection, or with the joint behind the camera.
+fn residual_px(
+    cam: &Camera,
+    points: &[Vec<Option<Vector3<f64>>>],
+    f: usize,
+    j: usize,
+    d: &Option<Detection>,
+) -> Option<f64> {
+    let x = points.get(f)?.get(j).copied().flatten()?;
+    let (px, _) = (*d)?;
+    (cam.depth(&x) > 0.0).then(|| (cam.project(&x) - px).norm())
 }
 
 /// The outlier thresholds of the refinement with `k1` free: half and a quarter of the gate,
@@ -303,8 +315,10 @@ pub fn settle(
             .and_then(|u| u.cameras.get(c))
             .and_then(|u| if k2 { u.k2 } else { u.k1 })
     };
+    // Whether the refinement with k1 free ran: its figures are reported only then.
+    let probed = matches!(&freed, Some(Ok(_)));
     let fx_free = |c: usize| {
-        matches!(&freed, Some(Ok(_)))
+        probed
             .then(|| {
                 refined
                     .report
@@ -321,7 +335,7 @@ pub fn settle(
         .last()
         .copied()
         .unwrap_or(f64::INFINITY);
-    let trim: Vec<Option<f64>> = if matches!(&freed, Some(Ok(_))) {
+    let trim: Vec<Option<f64>> = if probed {
         residual_norms(&refined.rig, &refined.points, &detections)
             .iter()
             .map(|r| trimming_factor(r, last_threshold))
@@ -347,7 +361,7 @@ pub fn settle(
             k2_sigma: sigma(c, true),
             held: probe.then(|| "--distortion none".to_string()),
             fx_sigma_pct_k1_free: fx_free(c),
-            fx_px_k1_free: matches!(&freed, Some(Ok(_))).then_some(cam.intrinsics.fx),
+            fx_px_k1_free: probed.then_some(cam.intrinsics.fx),
             fx_px: settled.rig.cameras[c].intrinsics.fx,
             trimming_factor: trim[c],
             k1_sigma_trimmed: sigma(c, false).zip(trim[c]).map(|(s, k)| s * k),

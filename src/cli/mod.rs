@@ -114,29 +114,26 @@ pub fn say(line: &str) {
     let _ = writeln!(err, "{line}").and_then(|()| err.flush());
 }
 
+/// The numbers of `--gc LIST`, comma separated (their range is [`GcOptions::new`]'s check).
+///
+/// [`GcOptions::new`]: gcpose::solve::GcOptions::new
+pub fn parse_gc_orders(list: &str) -> Result<Vec<usize>, Failure> {
+    list.split(',')
+        .map(|t| t.trim().parse::<usize>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| gc_orders_error(list))
+}
+
+fn gc_orders_error(list: &str) -> Failure {
+    Failure::Input(format!("--gc {list}: expected a list of 2, 3 and 4"))
+}
+
 /// Parses `--gc LIST` (any of 2, 3, 4) into the solver's GC options with weight `weight`.
 pub fn parse_gc(list: &str, weight: f64) -> Result<gcpose::solve::GcOptions, Failure> {
-    let orders = list
-        .split(',')
-        .map(|t| {
-            t.trim()
-                .parse::<usize>()
-                .ok()
-                .filter(|o| (2..=4).contains(o))
-        })
-        .collect::<Option<Vec<usize>>>()
-        .ok_or_else(|| Failure::Input(format!("--gc {list}: expected a list of 2, 3 and 4")))?;
-    if !(weight.is_finite() && weight > 0.0) {
-        return Err(Failure::Input(format!(
-            "--gc-weight {weight} must be positive"
-        )));
-    }
-    Ok(gcpose::solve::GcOptions {
-        orders,
-        family: gcpose::solve::FamilyOptions {
-            weight,
-            ..Default::default()
-        },
+    use gcpose::solve::{GcArgument, GcOptions};
+    GcOptions::new(parse_gc_orders(list)?, weight).map_err(|e| match e {
+        GcArgument::Orders => gc_orders_error(list),
+        GcArgument::Weight => Failure::Input(format!("--gc-weight {weight} must be positive")),
     })
 }
 

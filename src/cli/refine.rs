@@ -139,14 +139,12 @@ pub fn run(args: &RefineArgs) -> Result<(), Failure> {
         .loss
         .parse()
         .map_err(|e: String| Failure::Input(format!("--loss: {e}")))?;
-    let gc = match args.gc.as_deref() {
-        None => Vec::new(),
-        Some(l) => list(l)
-            .iter()
-            .map(|o| o.parse::<usize>())
-            .collect::<Result<_, _>>()
-            .map_err(|_| Failure::Input(format!("--gc {l}: expected a list of 2, 3 and 4")))?,
-    };
+    let gc = args
+        .gc
+        .as_deref()
+        .map(super::parse_gc_orders)
+        .transpose()?
+        .unwrap_or_default();
     let settings = RefineSettings {
         free: list(&args.free),
         shared: list(&args.shared),

@@ -25,7 +25,7 @@ use crate::io::openpose::Detections;
 use crate::layout::Layout;
 use crate::robust::loss::Loss;
 use crate::solve::{
-    FamilyOptions, Freedom, Gauge, GcOptions, IntrinsicsOptions, RefineOptions, Refinement, refine,
+    Freedom, Gauge, GcArgument, GcOptions, IntrinsicsOptions, RefineOptions, Refinement, refine,
 };
 use crate::{Error, Result};
 use serde::Serialize;
@@ -398,11 +398,7 @@ impl RefineSettings {
             if let Err(e) = smoothness.validate() {
                 return invalid(format!("{}: {e}", name("smooth")));
             }
-            let i = &options.problem.intrinsics;
-            let held = [i.focal, i.principal_point, i.k1, i.k2]
-                .iter()
-                .all(|f| *f == Freedom::Fixed);
-            if !(self.hold_rig && held) {
+            if !(self.hold_rig && options.problem.intrinsics == IntrinsicsOptions::held()) {
                 return invalid(format!(
                     "{} needs {} and {} none: the smoothness is in metres, and a rig whose poses \
                      or focal lengths move lets the scene shrink under it",
@@ -414,27 +410,21 @@ impl RefineSettings {
             options.problem.smoothness = Some(smoothness.family());
         }
         if !self.gc.is_empty() {
-            if self.gc.iter().any(|o| !(2..=4).contains(o)) {
-                return invalid(format!(
-                    "{} {:?}: expected a list of 2, 3 and 4",
-                    name("gc"),
-                    self.gc
-                ));
-            }
-            if !(self.gc_weight.is_finite() && self.gc_weight > 0.0) {
-                return invalid(format!(
-                    "{} {} must be positive",
-                    name("gc_weight"),
-                    self.gc_weight
-                ));
-            }
-            options.problem.gc = Some(GcOptions {
-                orders: self.gc.clone(),
-                family: FamilyOptions {
-                    weight: self.gc_weight,
-                    ..Default::default()
-                },
-            });
+            let gc = GcOptions::new(self.gc.clone(), self.gc_weight).map_err(|e| {
+                Error::Invalid(match e {
+                    GcArgument::Orders => {
+                        format!(
+                            "{} {:?}: expected a list of 2, 3 and 4",
+                            name("gc"),
+                            self.gc
+                        )
+                    }
+                    GcArgument::Weight => {
+                        format!("{} {} must be positive", name("gc_weight"), self.gc_weight)
+                    }
+                })
+            })?;
+            options.problem.gc = Some(gc);
         }
         if let Some(r) = options.problem.reprojection.as_mut() {
             r.loss = self.loss;
@@ -444,13 +434,7 @@ impl RefineSettings {
 
     /// The estimated intrinsics: per camera from `free`, shared by the rig from `shared`.
     fn intrinsics(&self, name: &impl Fn(&str) -> String) -> Result<IntrinsicsOptions> {
-        let mut o = IntrinsicsOptions {
-            focal: Freedom::Fixed,
-            principal_point: Freedom::Fixed,
-            k1: Freedom::Fixed,
-            k2: Freedom::Fixed,
-            ..IntrinsicsOptions::default()
-        };
+        let mut o = IntrinsicsOptions::held();
         for (field, list, how) in [
             ("free", &self.free, Freedom::PerCamera),
             ("shared", &self.shared, Freedom::Shared),

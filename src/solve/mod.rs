@@ -65,8 +65,9 @@ pub use camera_residual::{CameraBlock, CameraResidualFamily};
 pub use covariance::{CameraUncertainty, Uncertainty, uncertainty};
 pub use levenberg_marquardt::{SolveSummary, Termination, solve};
 pub use options::{
-    BoneLengthOptions, FamilyOptions, Freedom, Gauge, GcOptions, IntrinsicsOptions, LinearSolver,
-    ProblemOptions, RefineOptions, ReprojectionOptions, SmoothnessOptions, SolverOptions,
+    BoneLengthOptions, FamilyOptions, Freedom, Gauge, GcArgument, GcOptions, IntrinsicsOptions,
+    LinearSolver, ProblemOptions, RefineOptions, ReprojectionOptions, SmoothnessOptions,
+    SolverOptions,
 };
 pub use problem::{Observation, PointBlock, Problem, State};
 pub use refine::{

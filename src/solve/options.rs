@@ -36,6 +36,20 @@ pub struct IntrinsicsOptions {
     pub k2: Freedom,
 }
 
+impl IntrinsicsOptions {
+    /// Every intrinsic held (focal length, principal point, `k1`, `k2`), `fx = fy` tied as
+    /// by default: the start of a list of freed terms, or a rig whose lens is settled.
+    pub fn held() -> Self {
+        Self {
+            focal: Freedom::Fixed,
+            principal_point: Freedom::Fixed,
+            k1: Freedom::Fixed,
+            k2: Freedom::Fixed,
+            ..Self::default()
+        }
+    }
+}
+
 impl Default for IntrinsicsOptions {
     fn default() -> Self {
         Self {
@@ -242,6 +256,43 @@ pub struct GcOptions {
     pub family: FamilyOptions,
 }
 
+/// Which argument of [`GcOptions::new`] is wrong.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GcArgument {
+    /// An order that is not 2, 3 or 4, or none at all.
+    Orders,
+    /// A weight that is not positive and finite.
+    Weight,
+}
+
+impl GcOptions {
+    /// The families of `orders` (each 2, 3 or 4), each weighted by `weight` (positive) with
+    /// the default loss; the error names the argument that is wrong, for the caller to word
+    /// in its own names (a flag, a keyword).
+    ///
+    /// ```
+    /// use gcpose::solve::{GcArgument, GcOptions};
+    /// assert_eq!(GcOptions::new(vec![2, 3], 0.5).unwrap().family.weight, 0.5);
+    /// assert_eq!(GcOptions::new(vec![5], 1.0), Err(GcArgument::Orders));
+    /// assert_eq!(GcOptions::new(vec![2], 0.0), Err(GcArgument::Weight));
+    /// ```
+    pub fn new(orders: Vec<usize>, weight: f64) -> std::result::Result<Self, GcArgument> {
+        if orders.is_empty() || orders.iter().any(|o| !(2..=4).contains(o)) {
+            return Err(GcArgument::Orders);
+        }
+        if !(weight.is_finite() && weight > 0.0) {
+            return Err(GcArgument::Weight);
+        }
+        Ok(Self {
+            orders,
+            family: FamilyOptions {
+                weight,
+                ..FamilyOptions::default()
+            },
+        })
+    }
+}
+
 impl Default for GcOptions {
     fn default() -> Self {
         Self {
@@ -295,13 +346,7 @@ impl ProblemOptions {
     /// settled rig.
     pub fn hold_rig(&mut self) {
         self.gauge = Gauge::Rig;
-        self.intrinsics = IntrinsicsOptions {
-            focal: Freedom::Fixed,
-            principal_point: Freedom::Fixed,
-            k1: Freedom::Fixed,
-            k2: Freedom::Fixed,
-            ..IntrinsicsOptions::default()
-        };
+        self.intrinsics = IntrinsicsOptions::held();
     }
 }
 

@@ -14,8 +14,7 @@ use gcpose::robust::fundamental::{FundamentalOptions, SampleSolver, estimate_fun
 use gcpose::robust::loss::Loss;
 use gcpose::robust::ransac::RansacOptions;
 use gcpose::solve::{
-    FamilyOptions, Freedom, Gauge, GcOptions, IntrinsicsOptions, RefineOptions,
-    ReprojectionOptions, refine,
+    FamilyOptions, Freedom, GcOptions, RefineOptions, ReprojectionOptions, refine,
 };
 use nalgebra::{Vector2, Vector3};
 use std::time::Instant;
@@ -394,14 +393,7 @@ pub fn motion_pass_on_truth(scene: &Scene) -> Result<Points, String> {
     let detections = gather(scene, Some(&inliers));
     let body = BodyModel::for_layout(scene.layout, None).ok_or("layout without a body model")?;
     let mut o = RefineOptions::default();
-    o.problem.gauge = Gauge::Rig;
-    o.problem.intrinsics = IntrinsicsOptions {
-        focal: Freedom::Fixed,
-        principal_point: Freedom::Fixed,
-        k1: Freedom::Fixed,
-        k2: Freedom::Fixed,
-        ..IntrinsicsOptions::default()
-    };
+    o.problem.hold_rig();
     o.problem.reprojection = Some(ReprojectionOptions {
         loss: LOSS,
         ..ReprojectionOptions::default()
