@@ -12,7 +12,8 @@
 //!
 //! ```sh
 //! cargo build --release --features learned --bin gcpose
-//! cargo run --release --features learned --example ttr_few_frames [-- --cuts 20 --weights W]
+//! cargo run --release --features learned --example ttr_few_frames [-- --cuts 20 --weights W
+//!     --frames 5,20,50 --keep DIR]
 //! ```
 
 use gcpose::eval::rig::compare_rigs;
@@ -76,6 +77,11 @@ fn main() {
     };
     let cuts: u64 = arg("--cuts").and_then(|v| v.parse().ok()).unwrap_or(20);
     let weights = arg("--weights");
+    // `--frames 20,50` runs only those cut lengths; `--keep DIR` keeps every cut and run there.
+    let lengths: Vec<usize> = arg("--frames")
+        .map(|v| v.split(',').filter_map(|f| f.parse().ok()).collect())
+        .unwrap_or_else(|| vec![5, 20, 50]);
+    let keep = arg("--keep").map(PathBuf::from);
     let exe = std::env::current_exe().expect("own path");
     let bin: PathBuf = exe
         .parent()
@@ -88,12 +94,13 @@ fn main() {
         bin.display()
     );
     let dir = gcpose::learned::scenes::default_motion_dir().expect("the CMU clips");
-    let work = tempfile::tempdir().expect("temp dir");
+    let temp = tempfile::tempdir().expect("temp dir");
+    let work = keep.as_deref().unwrap_or(temp.path());
     println!(
         "| frames | rate | init | exit 0 | success | median worst rot (deg) | median worst focal (%) | exit 0 with rot > 5 deg | ttr rig chosen |"
     );
     println!("|---|---|---|---|---|---|---|---|---|");
-    for frames in [5usize, 20, 50] {
+    for frames in lengths {
         for fps in [10.0, 120.0] {
             let opts = SceneOptions {
                 frames,
@@ -104,7 +111,7 @@ fn main() {
             let mut tallies = [Tally::default(), Tally::default()];
             for cut in 0..cuts {
                 let scene = source.scene(cut).expect("scene");
-                let sdir = work.path().join(format!("s{frames}_{fps}_{cut}"));
+                let sdir = work.join(format!("s{frames}_{fps}_{cut}"));
                 let sizes = write_scene(&scene, &sdir);
                 for (i, init) in ["classical", "ttr"].iter().enumerate() {
                     let out = sdir.join(format!("out_{init}"));
@@ -119,6 +126,14 @@ fn main() {
                         cmd.args(["--weights", w]);
                     }
                     let status = cmd.output().expect("run gcpose");
+                    if keep.is_some() {
+                        let log = format!(
+                            "exit {:?}\n{}",
+                            status.status.code(),
+                            String::from_utf8_lossy(&status.stderr)
+                        );
+                        std::fs::write(sdir.join(format!("{init}.log")), log).expect("write log");
+                    }
                     let t = &mut tallies[i];
                     t.runs += 1;
                     if !status.status.success() {
