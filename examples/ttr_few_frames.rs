@@ -113,6 +113,9 @@ fn main() {
                 let scene = source.scene(cut).expect("scene");
                 let sdir = work.join(format!("s{frames}_{fps}_{cut}"));
                 let sizes = write_scene(&scene, &sdir);
+                if keep.is_some() {
+                    calibration::write(&sdir.join("truth.toml"), &scene.rig).expect("truth");
+                }
                 for (i, init) in ["classical", "ttr"].iter().enumerate() {
                     let out = sdir.join(format!("out_{init}"));
                     let mut cmd = Command::new(&bin);

@@ -598,3 +598,42 @@ fn gc_families_that_drive_the_rig_away_are_rejected() {
     );
     common::assert_same_cameras(&with.rig, &without.rig);
 }
+
+/// A candidate initial rig (`CalibrateOptions::initial_candidate`, what `--init ttr` passes):
+/// the true rig scores better than the classical stage-4 rig on the multi-view reprojection
+/// and is chosen, and the report records the candidate's focal lengths whether or not it was
+/// chosen (`initialization.candidate_focal_px`), here 8% above the truth so that they differ
+/// from the calibrated ones.
+#[test]
+fn a_candidate_rig_is_scored_chosen_and_its_focal_lengths_reported() {
+    let s = scene(200);
+    let mut opts = CalibrateOptions::for_layout(
+        s.layout,
+        s.truth.cameras.iter().map(|c| c.image_size).collect(),
+    );
+    let mut candidate = s.truth.clone();
+    for c in &mut candidate.cameras {
+        c.intrinsics.fx *= 1.08;
+        c.intrinsics.fy *= 1.08;
+    }
+    opts.initial_candidate = Some(("truth".into(), candidate.clone()));
+    let cal = calibrate(&detections(&s), &opts)
+        .unwrap_or_else(|f| panic!("{}: {:?}", f.error, f.report.warnings));
+    let init = cal
+        .report
+        .initialization
+        .as_ref()
+        .expect("an initialization report");
+    let expected: Vec<f64> = candidate.cameras.iter().map(|c| c.intrinsics.fx).collect();
+    assert_eq!(init.candidate_focal_px, expected);
+    let (cand, classical) = (init.candidate_score_px, init.classical_score_px);
+    eprintln!("{}: {cand:?} px against {classical:?} px", init.chosen);
+    assert_eq!(init.chosen, "truth", "{}", init.reason);
+    assert!(cand.expect("scored") < classical.expect("scored"));
+    let e = compare_rigs(&Rig::new(cal.rig.cameras.clone()), &s.truth).expect("same size");
+    let rot = e.rotation_deg.expect("cameras").max;
+    assert!(
+        rot < 2.0,
+        "the rig from the chosen candidate is {rot:.2}° off"
+    );
+}

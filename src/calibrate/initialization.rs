@@ -25,6 +25,9 @@ pub struct InitializationReport {
     pub classical_score_px: Option<f64>,
     /// The candidate's score, `None` when its joints do not triangulate in three views.
     pub candidate_score_px: Option<f64>,
+    /// The candidate's focal length `fx` per camera (px), whether or not it was chosen: what
+    /// a learned candidate predicted, to compare with the calibrated focal lengths.
+    pub candidate_focal_px: Vec<f64>,
     /// Why, in words.
     pub reason: String,
 }
@@ -333,6 +336,7 @@ pub fn stage(
             },
             classical_score_px: classical,
             candidate_score_px: score,
+            candidate_focal_px: cand.cameras.iter().map(|c| c.intrinsics.fx).collect(),
             reason,
         });
         if wins {
