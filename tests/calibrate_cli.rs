@@ -108,8 +108,8 @@ fn demo_report_times_every_stage_and_the_stages_add_up_to_the_total() {
 
 /// `--focal-uncertainty covariance` (no solve) against the default profile of the cost (`1 + 2
 /// × cameras` solves) on the demo: the same rig, byte for byte, and every camera's focal σ
-/// within 10% of the profile's. The σ only feeds the 20% diagnosis (`MAX_FOCAL_SIGMA_PCT`),
-/// which 10% moves by 2 points. Measured: 0.71, 0.95, 0.93, 0.86% against 0.69, 0.94, 0.98,
+/// within 10% of the profile's. The σ only feeds the 10% diagnosis (`MAX_FOCAL_SIGMA_PCT`),
+/// which 10% moves by 1 point. Measured: 0.71, 0.95, 0.93, 0.86% against 0.69, 0.94, 0.98,
 /// 0.91%, at most 5.2% apart (cam4).
 #[test]
 fn demo_focal_sigma_from_the_covariance_agrees_with_the_profile() {

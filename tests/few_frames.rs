@@ -10,7 +10,9 @@
 //! minima with a small σ, whose bundle adjustment kept 65% and 64% of the detections.
 
 use gcpose::calibrate::diagnosis::{FinalReprojection, MIN_KEPT_FRACTION, bad_camera};
-use gcpose::calibrate::pipeline::{CalibrateOptions, MAX_ROTATION_SIGMA_DEG, calibrate};
+use gcpose::calibrate::pipeline::{
+    CalibrateOptions, MAX_FOCAL_SIGMA_PCT, MAX_ROTATION_SIGMA_DEG, calibrate,
+};
 use gcpose::eval::rig::compare_rigs;
 use gcpose::layout::Layout;
 use gcpose::learned::scenes::{SceneOptions, SceneSource, Split, SyntheticScenes};
@@ -52,6 +54,15 @@ fn runs_of(
     .collect()
 }
 
+/// Whether `e` is the diagnosis of a focal length whose σ is above `MAX_FOCAL_SIGMA_PCT`,
+/// naming the camera and saying what would help.
+fn undetermined_focal(e: &str) -> bool {
+    e.contains("camera ")
+        && e.contains("do not determine its focal length")
+        && e.contains(&format!("above {MAX_FOCAL_SIGMA_PCT}%"))
+        && e.contains("give --focal-px")
+}
+
 #[test]
 fn no_rig_written_from_few_frames_is_more_than_five_degrees_off() {
     let five = runs(5, 10.0, 10);
@@ -69,11 +80,12 @@ fn no_rig_written_from_few_frames_is_more_than_five_degrees_off() {
             Err(_) => {}
         }
     }
-    // The diagnosis stops the two cuts that were returned more than 5° off...
+    // The diagnosis stops the two cuts that were returned more than 5° off (cut 3 is stopped
+    // first by the focal-σ bar since it is 10%, `MAX_FOCAL_SIGMA_PCT`: 1048 px ± 12%)...
     for cut in [3, 8] {
         let e = five[cut].1.as_ref().expect_err("diagnosed");
         assert!(
-            e.contains("do not determine its rotation"),
+            e.contains("do not determine its rotation") || undetermined_focal(e),
             "cut {cut}: {e}"
         );
     }
@@ -102,16 +114,17 @@ fn a_wrong_minimum_with_a_small_sigma_is_diagnosed_by_what_it_kept() {
             );
         }
     }
+    // The kept share, or the focal-σ bar, which comes first in the checks and since it is
+    // 10% (`MAX_FOCAL_SIGMA_PCT`) stops cut 18 of 20 frames (1738 px ± 11%, 52% off); the
+    // kept share on cut 18's own figures is `the_kept_share_reads_every_camera_together`.
     let needle = format!("below {:.0}%", 100.0 * MIN_KEPT_FRACTION);
     for e in [&twenty[2].1, &fifty[1].1] {
         let e = e.as_ref().expect_err("diagnosed");
-        assert!(
-            e.contains("camera ")
-                && e.contains("fits only part of the detections")
-                && e.contains(&needle)
-                && e.contains("record more frames"),
-            "{e}"
-        );
+        let kept_share = e.contains("camera ")
+            && e.contains("fits only part of the detections")
+            && e.contains(&needle)
+            && e.contains("record more frames");
+        assert!(kept_share || undetermined_focal(e), "{e}");
     }
     // Cuts 1 and 2 of 20 frames (1.5° and 1.2° off) and cut 2 of 50 (1.3°) stay returned.
     for (cut, r) in twenty[..2].iter().chain(&fifty[..1]) {

@@ -146,8 +146,14 @@ pub fn bad_camera(
 
 /// A focal length whose profile uncertainty (one σ, percent) exceeds this is not determined by
 /// the detections: a diagnosis. The Pose2Sim demo's are 0.9-1.3%; the 20-frame cut of the
-/// synthetic Human3.6M scene has 7-117%, with a rig 42° off.
-pub const MAX_FOCAL_SIGMA_PCT: f64 = 20.0;
+/// synthetic Human3.6M scene has 7-117%, with a rig 42° off. The bar was 20% until the
+/// few-frame benchmark (`examples/ttr_few_frames.rs`, 20 cuts of 20 frames at 10 and 120 Hz,
+/// both initializations): of its 49 rigs written with exit 0, every one with a focal σ above
+/// 10% (six) was more than 5% off in focal length, and two of them, σ 13.6% and 15.7%, more
+/// than 5° off in rotation (one 246% off in focal); the rigs within 2° and 5% had σ of at
+/// most 8.0%. A σ is a local figure that understates the error of such rigs (focal lengths
+/// 3 to 7 σ off were written there), so the bar sits at twice the 5% a focal length should meet.
+pub const MAX_FOCAL_SIGMA_PCT: f64 = 10.0;
 
 /// A camera whose rotation the final bundle adjustment determines only to more than this (one
 /// σ, degrees: the RMS rotation error angle of the last pass's marginal covariance, relative to
