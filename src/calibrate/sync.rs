@@ -150,6 +150,24 @@ pub const DEFAULT_MAX_OFFSET: usize = 15;
 /// the least cost was at 0.
 pub const OFFSET_COST_RATIO: f64 = 1.25;
 
+/// Whether a whole-frame offset of least cost `best` is identified by the search: its cost
+/// is below the median `typical` of every offset scored by [`OFFSET_COST_RATIO`], as it is
+/// where the streams are offset (at one frame of mismatch the synthetic webcam scene's cost
+/// doubles, so most offsets of a search cost far more than the right one).
+///
+/// Where the subject's motion over the take does not tell the instants apart, the cost of
+/// every offset is the same up to the noise of its `F` fit: on 20-frame cuts at 120 Hz
+/// (0.17 s of a walk, the synchronized scenes of `examples/ttr_few_frames.rs`) the costs of
+/// -6 to +6 frames spread from 7.3 to 10.1 px² with no valley (0 the highest, the median
+/// 8.8), and the offset 1.25 times below the cost at 0 was a draw of that noise; applied, it
+/// re-indexed 6 of 20 frames away and the rig came out 6.5° off with exit 0. A short near-
+/// uniform motion is like this in principle, not by chance: over a fraction of a second a
+/// walking body translates almost rigidly, and a time offset then looks like a moved camera,
+/// which the `F` refitted for each offset absorbs.
+pub fn identified(best: f64, typical: f64) -> bool {
+    typical > OFFSET_COST_RATIO * best
+}
+
 /// A fraction of a frame this large in the integer costs' parabola at 0 is checked on the fine
 /// grid of `subframe`.
 pub const WARN_FRACTION: f64 = 0.3;
@@ -233,6 +251,9 @@ pub struct CameraOffset {
     pub cost_at_zero_px2: f64,
     /// The same at the integer of least cost, px².
     pub cost_at_best_px2: f64,
+    /// The median of the costs of every integer offset scored, px²: a whole-frame offset is
+    /// applied only where its cost stands out from it ([`identified`]).
+    pub cost_median_px2: f64,
     /// Correspondences at the estimate.
     pub correspondences: usize,
     /// The whole frames applied by re-indexing the detections.
@@ -458,12 +479,18 @@ fn estimate(
     let fraction_at_zero = parabola(&near(0))
         .map(|(x, _)| x)
         .filter(|x| x.abs() <= 1.5);
-    // The integer offset is kept only when it beats offset 0 clearly.
-    let integer = if best != 0 && zero > OFFSET_COST_RATIO * best_cost {
-        best
-    } else {
-        0
-    };
+    // The typical cost of the offsets scored: where a whole search was made, the median.
+    let mut levels: Vec<f64> = costs.iter().filter_map(|c| c.1.map(|x| x.0)).collect();
+    levels.sort_by(f64::total_cmp);
+    let typical = levels[levels.len() / 2];
+    // The integer offset is kept only when it beats offset 0 clearly, and the offsets as a
+    // whole ([`identified`]).
+    let integer =
+        if best != 0 && zero > OFFSET_COST_RATIO * best_cost && identified(best_cost, typical) {
+            best
+        } else {
+            0
+        };
     // The fine grid: in `subframe` mode, and to confirm a fraction that the integer costs
     // suggest (their parabola alone warned on the synchronized Pose2Sim demo, 0.30 frames,
     // where the grid finds 0.014).
@@ -516,6 +543,7 @@ fn estimate(
             fraction_at_zero_frames: fraction_at_zero,
             cost_at_zero_px2: zero,
             cost_at_best_px2: best_cost,
+            cost_median_px2: typical,
             correspondences: n,
             integer_frames,
             offsets_scored,
@@ -794,6 +822,21 @@ pub fn stage(
                 name(0),
                 e.cost_at_zero_px2,
                 e.cost_at_best_px2
+            ));
+        } else if e.cost_at_zero_px2 > OFFSET_COST_RATIO * e.cost_at_best_px2
+            && !identified(e.cost_at_best_px2, e.cost_median_px2)
+        {
+            report.warnings.push(format!(
+                "sync: {} - {}: the epipolar cost hardly depends on the time offset (least \
+                 {:.1} px², median {:.1} px² over ±{max} frames, {:.1} px² at 0): the motion \
+                 does not tell the instants apart, and {} is taken as synchronized with {}",
+                name(0),
+                e.camera,
+                e.cost_at_best_px2,
+                e.cost_median_px2,
+                e.cost_at_zero_px2,
+                e.camera,
+                name(0)
             ));
         } else if let Some(x) = fraction {
             rep.looks_offset = true;
