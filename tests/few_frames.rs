@@ -160,3 +160,49 @@ fn the_kept_share_reads_every_camera_together() {
     // At 70% and above it passes: the bar is the share over every camera.
     assert!(bad_camera(&cut18, &[200, 200, 200, 200], &diag, &names).is_none());
 }
+
+/// No whole-frame time offset on synchronized takes too short for the motion to tell the
+/// instants apart: the 20 cuts each of 20 and 50 frames at 120 Hz (0.17 and 0.42 s).
+/// Before `sync::identified`, the integer search re-indexed 7 of their 60 cameras at 20
+/// frames and 6 of 60 at 50 frames by 1 to 15 frames (the cost at 0 above 1.25 times the
+/// least of a profile without a valley), and one of those rigs was written 6.5° off.
+#[test]
+fn synchronized_short_takes_get_no_whole_frame_offset() {
+    use gcpose::calibrate::pipeline::CalibrationReport;
+    let dir = gcpose::learned::scenes::default_motion_dir()
+        .expect("the CMU clips (shared/data/mocap/cmu, or GCPOSE_MOCAP_DIR)");
+    let mut unidentified = 0;
+    for frames in [20, 50] {
+        let opts = SceneOptions {
+            frames,
+            fps: vec![120.0],
+            ..SceneOptions::default()
+        };
+        let source = SyntheticScenes::new(Split::HeldOut, &dir, opts, 2026).expect("scenes");
+        for cut in 0..20 {
+            let scene = source.scene(cut).expect("scene");
+            let sizes = scene.rig.cameras.iter().map(|c| c.image_size).collect();
+            let opts = CalibrateOptions::for_layout(Layout::H36m17, sizes);
+            let mut report = CalibrationReport {
+                cameras: scene.rig.cameras.iter().map(|c| c.name.clone()).collect(),
+                ..CalibrationReport::default()
+            };
+            let det = scene.openpose_detections();
+            gcpose::calibrate::sync::stage(&det, &opts, &mut report).expect("the sync stage");
+            for c in &report.sync.as_ref().expect("a sync report").cameras {
+                assert_eq!(
+                    c.integer_frames, 0.0,
+                    "{frames} frames, cut {cut}, camera {}: {} frames applied (cost {:.2} px² at 0, {:.2} at best, median {:.2})",
+                    c.camera, c.integer_frames, c.cost_at_zero_px2, c.cost_at_best_px2, c.cost_median_px2
+                );
+            }
+            unidentified += report
+                .warnings
+                .iter()
+                .filter(|w| w.contains("hardly depends on the time offset"))
+                .count();
+        }
+    }
+    // The cameras that the old rule re-indexed are now said to be taken as synchronized.
+    assert!(unidentified > 0, "no warning about an unidentified offset");
+}
