@@ -136,10 +136,15 @@ pub struct CalibrateArgs {
     /// up to --max-offset).
     #[arg(long, value_name = "local|exhaustive", default_value = "local")]
     sync_search: gcpose::calibrate::sync::SyncSearch,
-    /// Frame rate of the cameras, Hz: the `DataRate` of points3d.trc, the time step of
-    /// `--smooth`, and the ms of the --sync offsets.
-    #[arg(long, value_name = "HZ", default_value_t = 60.0)]
-    fps: f64,
+    /// Frame rate of the cameras, Hz, for every camera, or one per camera folder separated by
+    /// commas (in the folders' order). Where the rates differ, the frames are put on one
+    /// timeline at their least common multiple (60 and 30 Hz: 60 Hz, the 30 Hz camera's
+    /// frame k is timeline frame 2k; at most 1000 Hz; report.json `frame_rates`), and every
+    /// frame count (`--max-offset`, the sync offsets, points3d.trc) is in timeline frames. The
+    /// timeline's rate is the `DataRate` of points3d.trc, the time step of `--smooth`, and the
+    /// ms of the --sync offsets.
+    #[arg(long, value_name = "HZ[,HZ...]", default_value = "60")]
+    fps: String,
     /// Add temporal smoothness to the motion pass: an acceleration of A m/s² costs as much as
     /// one pixel of reprojection error (Huber loss at 3 A, so impacts pull linearly). The time step
     /// is 1 / --fps, so give the true frame rate.
@@ -226,14 +231,14 @@ fn parse_focal_freedom(s: &str) -> Result<gcpose::solve::Freedom, String> {
     }
 }
 
-/// `--temporal` and `--ter-weights`. Without the feature `learned`, `--temporal ter` is bad
-/// input (exit 2) whose message names the feature.
-fn temporal(args: &CalibrateArgs) -> Result<Option<Temporal>, Failure> {
+/// `--temporal` and `--ter-weights` at the frame rate `rate_hz`. Without the feature
+/// `learned`, `--temporal ter` is bad input (exit 2) whose message names the feature.
+fn temporal(args: &CalibrateArgs, rate_hz: f64) -> Result<Option<Temporal>, Failure> {
     match args.temporal.as_deref() {
         None => Ok(None),
         Some("butterworth") => Ok(Some(Temporal::Butterworth {
             cutoff_hz: gcpose::motion::butterworth::POSE2SIM_CUTOFF_HZ,
-            frame_rate_hz: args.fps,
+            frame_rate_hz: rate_hz,
         })),
         Some("ter") => {
             if !cfg!(feature = "learned") {
@@ -308,6 +313,94 @@ fn parse_principal_points(s: &str, n: usize) -> Result<Vec<[f64; 2]>, Failure> {
             (x.is_finite() && y.is_finite()).then_some([x, y])
         },
     )
+}
+
+/// `--fps`: the numbers as given, before the camera count is known.
+fn parse_rates(s: &str) -> Result<Vec<f64>, Failure> {
+    s.split(',')
+        .map(|t| {
+            t.trim().parse::<f64>().map_err(|_| {
+                Failure::Input(format!(
+                    "--fps: `{t}` is not a frame rate in Hz (for example 30)"
+                ))
+            })
+        })
+        .collect()
+}
+
+/// `--fps` for the `names` cameras: one rate for all, or one per camera, each positive and
+/// finite; the errors name `--fps` and the camera as the user counts them (from 1) and its
+/// folder.
+fn camera_rates(given: &[f64], names: &[&str]) -> Result<Vec<f64>, Failure> {
+    let n = names.len();
+    let rates = match given.len() {
+        1 => vec![given[0]; n],
+        k if k == n => given.to_vec(),
+        k => {
+            return Err(Failure::Input(format!(
+                "--fps: {k} rates for {n} cameras (give one for all, or one per camera)"
+            )));
+        }
+    };
+    for (c, (r, name)) in rates.iter().zip(names).enumerate() {
+        if !(r.is_finite() && *r > 0.0) {
+            return Err(Failure::Input(format!(
+                "--fps: {r} for camera {} ({name}) is not a positive frame rate",
+                c + 1
+            )));
+        }
+    }
+    Ok(rates)
+}
+
+/// The keypoints of `--keypoints` at the rates of `--fps`: at one rate, the frames every
+/// camera has; at several, every camera on their common timeline
+/// ([`gcpose::io::timeline::on_timeline`]), with its report. Also the rate of the frames, and
+/// at one rate a hint where the folders' frame spans suggest different rates.
+fn read_keypoints(
+    args: &CalibrateArgs,
+) -> Result<
+    (
+        openpose::Detections,
+        openpose::ReadNotes,
+        f64,
+        Option<gcpose::io::timeline::TimelineReport>,
+        Option<String>,
+    ),
+    Failure,
+> {
+    let given = parse_rates(&args.fps)?;
+    if args.keypoints.is_file() {
+        // MediaPipe landmarks: normalized coordinates need the image sizes before the
+        // camera count is known, so they are parsed as many as given.
+        let sizes = parse_sizes(&args.image_size, args.image_size.split(',').count())?;
+        let det = gcpose::io::mediapipe::read(
+            &args.keypoints,
+            args.layout,
+            gcpose::io::mediapipe::Coordinates::Auto,
+            Some(&sizes),
+        )?;
+        let rates = camera_rates(&given, &det.camera_names())?;
+        if rates.iter().any(|r| *r != rates[0]) {
+            return Err(Failure::Input(format!(
+                "--fps: one rate per camera needs a folder of per-camera OpenPose JSON                  folders; {} holds every camera's frames on one clock (give one rate)",
+                args.keypoints.display()
+            )));
+        }
+        return Ok((det, openpose::ReadNotes::default(), rates[0], None, None));
+    }
+    let (streams, notes) = openpose::read_streams_with_notes(&args.keypoints, Some(args.layout))?;
+    let names: Vec<&str> = streams.cameras.iter().map(|c| c.name.as_str()).collect();
+    let rates = camera_rates(&given, &names)?;
+    if rates.iter().all(|r| *r == rates[0]) {
+        let hint = gcpose::io::timeline::rate_hint(&streams, rates[0]);
+        return Ok((streams.common_frames()?, notes, rates[0], None, hint));
+    }
+    let timeline = gcpose::io::timeline::Timeline::new(&rates, &names)
+        .map_err(|e| Failure::Input(format!("--fps: {e}")))?;
+    let (det, report) = gcpose::io::timeline::on_timeline(streams, &timeline)
+        .map_err(|e| Failure::Input(format!("--fps: {e}")))?;
+    Ok((det, notes, timeline.rate_hz, Some(report), None))
 }
 
 /// Every principal point inside its camera's image; the error names `--principal-point-px`,
@@ -421,6 +514,9 @@ struct ReportFile<'a> {
     keypoints: String,
     layout: &'static str,
     image_sizes: &'a [[f64; 2]],
+    /// Only where the cameras' rates differ.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    frame_rates: Option<&'a gcpose::io::timeline::TimelineReport>,
     #[serde(flatten)]
     report: &'a CalibrationReport,
 }
@@ -494,20 +590,7 @@ const FAILED_REPORT: &str = "report.failed.json";
 /// calibration, [`FAILED_REPORT`] beside an earlier run's results, which it leaves as they
 /// were.
 pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
-    let (det, notes) = if args.keypoints.is_file() {
-        // MediaPipe landmarks: normalized coordinates need the image sizes before the
-        // camera count is known, so they are parsed as many as given.
-        let given = parse_sizes(&args.image_size, args.image_size.split(',').count())?;
-        let det = gcpose::io::mediapipe::read(
-            &args.keypoints,
-            args.layout,
-            gcpose::io::mediapipe::Coordinates::Auto,
-            Some(&given),
-        )?;
-        (det, openpose::ReadNotes::default())
-    } else {
-        openpose::read_folder_with_notes(&args.keypoints, Some(args.layout))?
-    };
+    let (det, notes, rate_hz, frame_rates, rate_hint) = read_keypoints(args)?;
     if !args.quiet {
         for m in notes.messages() {
             say(&format!("gcpose calibrate: note: {m}"));
@@ -567,16 +650,10 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
     if args.no_final_pass {
         opts.final_pass = None;
     }
-    if !(args.fps.is_finite() && args.fps > 0.0) {
-        return Err(Failure::Input(format!(
-            "--fps: {} is not a positive frame rate",
-            args.fps
-        )));
-    }
     opts.sync = gcpose::calibrate::sync::SyncOptions {
         mode: args.sync,
         max_offset_frames: args.max_offset,
-        frame_rate_hz: args.fps,
+        frame_rate_hz: rate_hz,
         search: args.sync_search,
     };
     if args.no_motion_pass {
@@ -586,11 +663,11 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
         if let Some(a) = args.smooth {
             // `validate` below refuses a non-positive acceleration, naming --smooth.
             pass.smoothness = Some(Smoothness {
-                frame_rate_hz: args.fps,
+                frame_rate_hz: rate_hz,
                 acceleration_m_s2: a,
             });
         }
-        pass.temporal = temporal(args)?;
+        pass.temporal = temporal(args, rate_hz)?;
         opts.motion = Some(pass);
     }
     opts.seed = args.seed;
@@ -633,8 +710,19 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
     let staging = Replacing::new(&args.out)?;
     let quiet = args.quiet;
     let mut progress = StageProgress::new(quiet);
-    let result = calibrate_observed(&det, &opts, &mut progress);
+    let mut result = calibrate_observed(&det, &opts, &mut progress);
     drop(progress);
+    // What the frame rates imply goes first among the warnings and hints.
+    let report = match &mut result {
+        Ok(cal) => &mut cal.report,
+        Err(failure) => &mut failure.report,
+    };
+    if let Some(t) = &frame_rates {
+        report.warnings.splice(0..0, t.warnings());
+    }
+    if let Some(h) = &rate_hint {
+        report.hints.insert(0, h.clone());
+    }
     let file = |name: &str| args.out.join(name);
     match result {
         Ok(cal) => {
@@ -646,7 +734,7 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
                     .iter()
                     .map(|s| s.to_string())
                     .collect(),
-                rate_hz: args.fps,
+                rate_hz,
                 start_frame: det.frames.first().copied().unwrap_or(0) as usize,
                 axes: Axes::AsIs,
             };
@@ -679,6 +767,7 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
                 keypoints: args.keypoints.display().to_string(),
                 layout: args.layout.name(),
                 image_sizes: &sizes,
+                frame_rates: frame_rates.as_ref(),
                 report: &cal.report,
             };
             write_json(&staged("report.json"), &rep)?;
@@ -717,11 +806,14 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
                 keypoints: args.keypoints.display().to_string(),
                 layout: args.layout.name(),
                 image_sizes: &sizes,
+                frame_rates: frame_rates.as_ref(),
                 report: &failure.report,
             };
             write_json(&file(name), &rep)?;
+            // At one rate, frame spans that suggest different rates may be the cause.
+            let rates = rate_hint.map_or_else(String::new, |h| format!("; {h}"));
             Err(Failure::Calibration(format!(
-                "{} (diagnosis in {}{})",
+                "{}{rates} (diagnosis in {}{})",
                 failure.error,
                 file(name).display(),
                 if earlier {

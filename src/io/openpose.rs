@@ -18,7 +18,9 @@
 //!   [`MAX_PIXEL`] of the origin; anything else is an error naming the file, the person and
 //!   the keypoint (it would otherwise sink the whole calibration).
 //! - Only the frames that every camera has are kept; the others are counted in
-//!   [`Detections::dropped_frames`].
+//!   [`Detections::dropped_frames`]. Cameras of different frame rates are read as
+//!   [`Streams`] ([`read_streams_with_notes`]) and put on one timeline by
+//!   [`crate::io::timeline::on_timeline`] instead.
 //!
 //! The writer ([`write_camera`], [`write_frame`]) writes OpenPose's own naming,
 //! `<camera>_json/<camera>_<12-digit frame>_keypoints.json`, which the reader reads back.
@@ -673,6 +675,82 @@ pub fn read_folder_with_notes(
     dir: &Path,
     layout: Option<Layout>,
 ) -> Result<(Detections, ReadNotes)> {
+    let (streams, notes) = read_streams_with_notes(dir, layout)?;
+    Ok((streams.common_frames()?, notes))
+}
+
+/// One camera's frames as read, by frame number, before the cameras are matched.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CameraStream {
+    /// The subfolder's name (for example `cam1_json`).
+    pub name: String,
+    /// The subfolder.
+    pub folder: PathBuf,
+    /// The people of each frame the camera has, by frame number.
+    pub frames: BTreeMap<u64, Vec<Person>>,
+}
+
+/// Every camera's frames as read ([`read_streams_with_notes`]), each camera with its own
+/// frame numbers: [`Streams::common_frames`] keeps the frames that every camera has (what
+/// [`read_folder`] returns); [`crate::io::timeline::on_timeline`] puts cameras of different
+/// frame rates on one timeline.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Streams {
+    /// The folder that was read.
+    pub folder: PathBuf,
+    /// The layout the keypoint counts were checked against, if one was given.
+    pub layout: Option<Layout>,
+    /// Keypoints per person.
+    pub num_keypoints: usize,
+    /// The cameras, in folder-name order.
+    pub cameras: Vec<CameraStream>,
+}
+
+impl Streams {
+    /// The detections of the frame numbers that every camera has; the others go to
+    /// [`Detections::dropped_frames`]. An error names the folder when no frame number is in
+    /// every camera.
+    pub fn common_frames(self) -> Result<Detections> {
+        let mut all: BTreeSet<u64> = BTreeSet::new();
+        for c in &self.cameras {
+            all.extend(c.frames.keys());
+        }
+        let (common, dropped): (Vec<u64>, Vec<u64>) = all
+            .into_iter()
+            .partition(|f| self.cameras.iter().all(|c| c.frames.contains_key(f)));
+        if common.is_empty() {
+            return Err(Error::parse(
+                &self.folder,
+                "no frame number is present in every camera folder",
+            ));
+        }
+        let cameras = self
+            .cameras
+            .into_iter()
+            .map(|mut c| CameraDetections {
+                name: c.name,
+                folder: c.folder,
+                frames: common
+                    .iter()
+                    .map(|f| c.frames.remove(f).unwrap_or_default())
+                    .collect(),
+            })
+            .collect();
+        Ok(Detections {
+            folder: self.folder,
+            layout: self.layout,
+            num_keypoints: self.num_keypoints,
+            frames: common,
+            dropped_frames: dropped,
+            cameras,
+        })
+    }
+}
+
+/// The keypoint folder's cameras, each with every frame it has (the module documentation's
+/// rules, less the matching of frames across cameras), and what was skipped. The errors are
+/// [`read_folder`]'s but the last.
+pub fn read_streams_with_notes(dir: &Path, layout: Option<Layout>) -> Result<(Streams, ReadNotes)> {
     let mut notes = ReadNotes::default();
     let mut folders: Vec<(String, PathBuf)> = Vec::new();
     for entry in std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))? {
@@ -748,19 +826,6 @@ pub fn read_folder_with_notes(
         per_camera.push(frames);
     }
 
-    let mut all: BTreeSet<u64> = BTreeSet::new();
-    for frames in &per_camera {
-        all.extend(frames.keys());
-    }
-    let (common, dropped): (Vec<u64>, Vec<u64>) = all
-        .into_iter()
-        .partition(|f| per_camera.iter().all(|c| c.contains_key(f)));
-    if common.is_empty() {
-        return Err(Error::parse(
-            dir,
-            "no frame number is present in every camera folder",
-        ));
-    }
     let num_keypoints = layout.map_or_else(
         || expected.as_ref().map_or(0, |(n, _)| *n),
         |l| l.num_keypoints(),
@@ -768,22 +833,17 @@ pub fn read_folder_with_notes(
     let cameras = folders
         .into_iter()
         .zip(per_camera)
-        .map(|((name, folder), mut frames)| CameraDetections {
+        .map(|((name, folder), frames)| CameraStream {
             name,
             folder,
-            frames: common
-                .iter()
-                .map(|f| frames.remove(f).unwrap_or_default())
-                .collect(),
+            frames,
         })
         .collect();
     Ok((
-        Detections {
+        Streams {
             folder: dir.to_path_buf(),
             layout,
             num_keypoints,
-            frames: common,
-            dropped_frames: dropped,
             cameras,
         },
         notes,
