@@ -70,10 +70,11 @@ fn calibrate(scene: &Path, out: &Path, fps: &str) -> Output {
 }
 
 fn calibrate_with(scene: &Path, out: &Path, fps: &str, extra: &[&str]) -> Output {
+    let pose = scene.join("pose");
     let mut args = vec![
         "calibrate",
         "--keypoints",
-        scene.join("pose").to_str().expect("utf-8"),
+        pose.to_str().expect("utf-8"),
         "--layout",
         "coco17",
         "--image-size",

@@ -353,22 +353,22 @@ fn camera_rates(given: &[f64], names: &[&str]) -> Result<Vec<f64>, Failure> {
     Ok(rates)
 }
 
+/// The keypoints of `--keypoints` at the rates of `--fps` ([`read_keypoints`]).
+struct Keypoints {
+    det: openpose::Detections,
+    notes: openpose::ReadNotes,
+    /// The rate of the frames, Hz: the cameras' one rate, or the timeline's.
+    rate_hz: f64,
+    /// Where the rates differ, the timeline's report.
+    frame_rates: Option<gcpose::io::timeline::TimelineReport>,
+    /// At one rate, a hint where the folders' frame spans suggest different rates.
+    rate_hint: Option<String>,
+}
+
 /// The keypoints of `--keypoints` at the rates of `--fps`: at one rate, the frames every
 /// camera has; at several, every camera on their common timeline
-/// ([`gcpose::io::timeline::on_timeline`]), with its report. Also the rate of the frames, and
-/// at one rate a hint where the folders' frame spans suggest different rates.
-fn read_keypoints(
-    args: &CalibrateArgs,
-) -> Result<
-    (
-        openpose::Detections,
-        openpose::ReadNotes,
-        f64,
-        Option<gcpose::io::timeline::TimelineReport>,
-        Option<String>,
-    ),
-    Failure,
-> {
+/// ([`gcpose::io::timeline::on_timeline`]), with its report.
+fn read_keypoints(args: &CalibrateArgs) -> Result<Keypoints, Failure> {
     let given = parse_rates(&args.fps)?;
     if args.keypoints.is_file() {
         // MediaPipe landmarks: normalized coordinates need the image sizes before the
@@ -387,20 +387,38 @@ fn read_keypoints(
                 args.keypoints.display()
             )));
         }
-        return Ok((det, openpose::ReadNotes::default(), rates[0], None, None));
+        return Ok(Keypoints {
+            det,
+            notes: openpose::ReadNotes::default(),
+            rate_hz: rates[0],
+            frame_rates: None,
+            rate_hint: None,
+        });
     }
     let (streams, notes) = openpose::read_streams_with_notes(&args.keypoints, Some(args.layout))?;
     let names: Vec<&str> = streams.cameras.iter().map(|c| c.name.as_str()).collect();
     let rates = camera_rates(&given, &names)?;
     if rates.iter().all(|r| *r == rates[0]) {
-        let hint = gcpose::io::timeline::rate_hint(&streams, rates[0]);
-        return Ok((streams.common_frames()?, notes, rates[0], None, hint));
+        let rate_hint = gcpose::io::timeline::rate_hint(&streams, rates[0]);
+        return Ok(Keypoints {
+            det: streams.common_frames()?,
+            notes,
+            rate_hz: rates[0],
+            frame_rates: None,
+            rate_hint,
+        });
     }
     let timeline = gcpose::io::timeline::Timeline::new(&rates, &names)
         .map_err(|e| Failure::Input(format!("--fps: {e}")))?;
     let (det, report) = gcpose::io::timeline::on_timeline(streams, &timeline)
         .map_err(|e| Failure::Input(format!("--fps: {e}")))?;
-    Ok((det, notes, timeline.rate_hz, Some(report), None))
+    Ok(Keypoints {
+        det,
+        notes,
+        rate_hz: timeline.rate_hz,
+        frame_rates: Some(report),
+        rate_hint: None,
+    })
 }
 
 /// Every principal point inside its camera's image; the error names `--principal-point-px`,
@@ -590,7 +608,13 @@ const FAILED_REPORT: &str = "report.failed.json";
 /// calibration, [`FAILED_REPORT`] beside an earlier run's results, which it leaves as they
 /// were.
 pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
-    let (det, notes, rate_hz, frame_rates, rate_hint) = read_keypoints(args)?;
+    let Keypoints {
+        det,
+        notes,
+        rate_hz,
+        frame_rates,
+        rate_hint,
+    } = read_keypoints(args)?;
     if frame_rates.is_some() && args.sync == gcpose::calibrate::sync::SyncMode::Subframe {
         // The fine grid interpolates a camera between consecutive timeline frames, which a
         // slower camera does not have: on the 60/30 Hz webcam scene it put a 30 Hz camera at

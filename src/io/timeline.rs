@@ -513,12 +513,12 @@ mod tests {
         let s = streams(vec![stream("a", 0..25), stream("b", 1..31)]);
         let (det, rep) = on_timeline(s, &t).expect("timeline");
         assert!(det.validate().is_ok());
-        // a covers 0..=144, b 5..=150.
+        // a covers 0..=144, b 5..=150: a's frame 0 and b's 29 and 30 are left out.
         assert_eq!(
             (det.frames[0], *det.frames.last().expect("frames")),
             (5, 144)
         );
-        assert_eq!(det.dropped_frames, vec![0, 150]);
+        assert_eq!(det.dropped_frames, vec![0, 145, 150]);
         for (k, &f) in det.frames.iter().enumerate() {
             assert_eq!(!det.cameras[0].frames[k].is_empty(), f % 6 == 0, "a at {f}");
             assert_eq!(!det.cameras[1].frames[k].is_empty(), f % 5 == 0, "b at {f}");
