@@ -35,6 +35,70 @@
 //! The rule is not iterative: it compares with the other cameras' anchors, not with their
 //! selected subjects, so the result does not depend on the camera order.
 //! `scripts/reference_check.py` implements the same rule.
+//!
+//! # Example
+//!
+//! A synthetic capture with a second person in view: the exact rig explains the subject's
+//! detections to about the noise, and the subject is picked out in every view.
+//!
+//! ```
+//! use gcpose::check::{
+//!     CameraCheck, CheckOptions, CheckReport, CheckSettings, MIN_SELECTION_CORRESPONDENCES, PairCheck, check,
+//!     median, select_subjects, select_subjects_from, subject_grid,
+//! };
+//! use gcpose::io::openpose::{CameraDetections, Detections};
+//! use gcpose::layout::Layout;
+//! use gcpose::rigs::spec::RigSpec;
+//! use gcpose::synth::capture::{CaptureOptions, capture, openpose_person};
+//! use gcpose::synth::noise::NoiseOptions;
+//!
+//! let noise = NoiseOptions { sigma_px: 1.0, second_person: true, ..NoiseOptions::ideal() };
+//! let cap = capture(&CaptureOptions {
+//!     rig: RigSpec::Ring(4),
+//!     motion: "data/mocap/cmu/01_01_first360.bvh".into(),
+//!     unit: gcpose::motion::CMU_UNIT_METRES,
+//!     layout: Layout::Coco17,
+//!     frames: 6,
+//!     fps: Some(10.0),
+//!     noise,
+//!     seed: 3,
+//!     k1: None,
+//!     k2: None,
+//!     time_offsets: None,
+//! })?;
+//! // Every view holds the second person (less confident) first, then the subject.
+//! let mut det: Detections = cap.subject_detections(Layout::Coco17);
+//! for (c, cam) in det.cameras.iter_mut().enumerate() {
+//!     let cam: &mut CameraDetections = cam;
+//!     for (f, people) in cam.frames.iter_mut().enumerate() {
+//!         let mut second = openpose_person(cap.views[f][c].second_person.as_ref().expect("a second person"));
+//!         second.keypoints.iter_mut().for_each(|k| k.confidence *= 0.5);
+//!         people.insert(0, second);
+//!     }
+//! }
+//! let opts = CheckOptions::default();
+//! opts.validate()?;
+//! assert!(CheckOptions { confidence: 1.0 }.validate().is_err());
+//! let subjects = select_subjects(&cap.rig, &det, opts.confidence)?;
+//! assert!(subjects.iter().flatten().all(|s| *s == Some(1)));
+//! assert_eq!(select_subjects_from(&cap.rig, &det, opts.confidence, &subjects)?, subjects);
+//! let grid = subject_grid(&det, &subjects);
+//! assert_eq!((grid.len(), grid[0].len(), grid[0][0].len()), (4, 6, 17));
+//!
+//! let report: CheckReport = check(&cap.rig, &det, &opts)?;
+//! let settings: &CheckSettings = &report.settings;
+//! assert_eq!(settings.min_selection_correspondences, MIN_SELECTION_CORRESPONDENCES);
+//! let cam: &CameraCheck = &report.cameras[0];
+//! assert_eq!((cam.frames_with_subject, cam.frames_with_several_people), (6, 6));
+//! let pair: &PairCheck = &report.pairs[0];
+//! assert_eq!((report.pairs.len(), pair.indices), (6, [0, 1]));
+//! assert!(report.median_reprojection_px.unwrap() < 2.0 && report.median_sampson_px.unwrap() < 2.0);
+//! assert!(report.gb4_mean.is_some() && report.frames_used == 6);
+//! // numpy's median: the mean of the two middle values.
+//! assert_eq!(median(&mut [4.0, 1.0, 3.0, 2.0]), Some(2.5));
+//! assert_eq!(median(&mut []), None);
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use crate::camera::{Camera, Rig};
 use crate::gc;
@@ -47,9 +111,13 @@ use serde::Serialize;
 
 /// A candidate needs at least this many joints shared with the other views' anchors for its
 /// consistency score to count (with one or two, a wrong person can match by chance).
+///
+/// Example: [the module's](crate::check#example).
 pub const MIN_SELECTION_CORRESPONDENCES: usize = 3;
 
 /// Options of [`check`].
+///
+/// Example: [the module's](crate::check#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct CheckOptions {
     /// A keypoint is used when its confidence is strictly above this. Default 0.3.
@@ -64,6 +132,8 @@ impl Default for CheckOptions {
 
 impl CheckOptions {
     /// The threshold must be finite and in `[0, 1)`.
+    ///
+    /// Example: [the module's](crate::check#example).
     pub fn validate(&self) -> Result<()> {
         if self.confidence.is_finite() && (0.0..1.0).contains(&self.confidence) {
             Ok(())
@@ -77,6 +147,8 @@ impl CheckOptions {
 }
 
 /// The settings a report was computed with (so that a fixture can be compared like for like).
+///
+/// Example: [the module's](crate::check#example).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct CheckSettings {
     /// Keypoints are used when their confidence is above this.
@@ -94,6 +166,8 @@ pub struct CheckSettings {
 }
 
 /// Figures of one camera.
+///
+/// Example: [the module's](crate::check#example).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct CameraCheck {
     /// The calibration's camera name.
@@ -113,6 +187,8 @@ pub struct CameraCheck {
 }
 
 /// Figures of one camera pair.
+///
+/// Example: [the module's](crate::check#example).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct PairCheck {
     /// The two cameras' names, first the lower index.
@@ -126,6 +202,8 @@ pub struct PairCheck {
 }
 
 /// The result of [`check`].
+///
+/// Example: [the module's](crate::check#example).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct CheckReport {
     /// The settings used.
@@ -217,6 +295,8 @@ fn fundamentals(rig: &Rig) -> Vec<Vec<Matrix3<f64>>> {
 
 /// numpy's median: the middle value or the mean of the two middle ones; `None` when empty.
 /// Sorts `values` in place. The one median of the crate's reports.
+///
+/// Example: [the module's](crate::check#example).
 pub fn median(values: &mut [f64]) -> Option<f64> {
     if values.is_empty() {
         return None;
@@ -310,6 +390,8 @@ fn select_with(
 /// `detections.cameras[camera].frames[frame]`, `None` when the camera sees nobody usable. The
 /// rule is in the module documentation. Errors when the rig and the detections have different
 /// numbers of cameras, or the detections are inconsistent (frame or keypoint counts).
+///
+/// Example: [the module's](crate::check#example).
 pub fn select_subjects(
     rig: &Rig,
     detections: &Detections,
@@ -321,6 +403,8 @@ pub fn select_subjects(
 /// The chosen subjects' keypoints as the solver's input grid `[camera][frame][joint]`: the
 /// keypoints of `subjects[camera][frame]` with a positive confidence, `None` elsewhere (no
 /// subject, no such keypoint, or confidence 0). `subjects` as [`select_subjects`] returns it.
+///
+/// Example: [the module's](crate::check#example).
 pub fn subject_grid(
     detections: &Detections,
     subjects: &[Vec<Option<usize>>],
@@ -354,6 +438,8 @@ pub fn subject_grid(
 /// holds in the other cameras instead of their most confident people (which, with two people
 /// in view, can be the other person). A camera with no current subject in a frame falls back
 /// to its most confident person there.
+///
+/// Example: [the module's](crate::check#example).
 pub fn select_subjects_from(
     rig: &Rig,
     detections: &Detections,

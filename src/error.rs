@@ -1,9 +1,27 @@
 //! The crate's error type. Every message names the file, camera, frame or field at fault.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::{Error, Result};
+//!
+//! fn focal(x: f64) -> Result<f64> {
+//!     if x > 0.0 { Ok(x) } else { Err(Error::Invalid(format!("focal {x} px: not positive"))) }
+//! }
+//! assert!(matches!(focal(-1.0), Err(Error::Invalid(m)) if m.contains("-1")));
+//! let e = Error::parse("cam0.json", "frame 3: no people");
+//! assert_eq!(e.to_string(), "cam0.json: frame 3: no people");
+//! let e = Error::io("missing/", std::io::Error::from(std::io::ErrorKind::NotFound));
+//! assert!(matches!(&e, Error::Io { path, .. } if path.ends_with("missing")));
+//! assert!(std::error::Error::source(&e).is_some());
+//! ```
 
 use std::path::PathBuf;
 
 /// Errors returned by gcpose. Bad input is always an `Err` whose message names where the
 /// problem is; "not enough data" for an estimator is reported in that estimator's report.
+///
+/// Example: [the module's](crate::error#example).
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum Error {
@@ -33,10 +51,14 @@ pub enum Error {
 }
 
 /// Shorthand for `Result<T, gcpose::Error>`.
+///
+/// Example: [the module's](crate::error#example).
 pub type Result<T> = std::result::Result<T, Error>;
 
 impl Error {
     /// An I/O error on `path`.
+    ///
+    /// Example: [the module's](crate::error#example).
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         Error::Io {
             path: path.into(),
@@ -45,6 +67,8 @@ impl Error {
     }
 
     /// A parse error in `path`.
+    ///
+    /// Example: [the module's](crate::error#example).
     pub fn parse(path: impl Into<PathBuf>, message: impl Into<String>) -> Self {
         Error::Parse {
             path: path.into(),

@@ -4,12 +4,36 @@
 //! The SVG is written directly: the drawing is a few hundred line segments under one fixed
 //! orthographic projection, and plotting crates would need a system font library for the
 //! labels, which SVG leaves to the viewer.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::figure::{FigureOptions, Skeleton, rig_svg};
+//! use gcpose::nalgebra::Vector3;
+//! use gcpose::rigs::{Lens, ring};
+//!
+//! let lens = Lens { image_size: [1000.0, 1000.0], focal_px: 1150.0 };
+//! let rig = ring(4, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens)?;
+//! let joints = [Some(Vector3::new(0.0, 0.0, 1.0)), Some(Vector3::new(0.0, 0.0, 1.7)), None];
+//! let skeleton = Skeleton { joints: &joints, bones: &[(0, 1), (1, 2)] };
+//! let opts = FigureOptions { width: 400.0, height: 300.0, ..FigureOptions::default() };
+//! let svg = rig_svg(&rig, Some(&rig), Some(&skeleton), &opts);
+//! assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
+//! assert!(svg.contains(r#"width="400""#));
+//! // Every camera is labelled twice (estimate and reference).
+//! for cam in &rig.cameras {
+//!     assert_eq!(svg.matches(&format!(">{}</text>", cam.name)).count(), 2);
+//! }
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use crate::camera::Rig;
 use nalgebra::{Matrix3, Vector2, Vector3};
 use std::fmt::Write;
 
 /// Options for [`rig_svg`].
+///
+/// Example: [the module's](crate::figure#example).
 #[derive(Clone, Copy, Debug)]
 pub struct FigureOptions {
     /// Viewing azimuth about the world z axis, degrees. Default 35.
@@ -37,6 +61,8 @@ impl Default for FigureOptions {
 }
 
 /// One skeleton frame to draw: joints (`None` if missing) and bones as joint index pairs.
+///
+/// Example: [the module's](crate::figure#example).
 pub struct Skeleton<'a> {
     /// Joint positions, world frame.
     pub joints: &'a [Option<Vector3<f64>>],
@@ -74,6 +100,8 @@ fn frustum(cam: &crate::camera::Camera, depth: f64) -> (Vector3<f64>, [Vector3<f
 }
 
 /// Renders the rig (and optionally a reference rig and a skeleton) as an SVG document.
+///
+/// Example: [the module's](crate::figure#example).
 pub fn rig_svg(
     rig: &Rig,
     reference: Option<&Rig>,

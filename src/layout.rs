@@ -20,6 +20,52 @@
 //! the widths between joint centres come from other sources, stated on each [`Segment`]. The
 //! face and foot points that no skeleton has are placed by the [`adult`] model, and the
 //! segments between them take their lengths from it.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::layout::{ADULT_STATURE_M, Bone, Layout, Segment, Vertical, adult};
+//!
+//! let l: Layout = "BODY25B".parse()?;
+//! assert_eq!((l, l.name(), l.to_string()), (Layout::Body25b, "body25b", "body25b".to_string()));
+//! assert!(Layout::from_name("body26").unwrap_err().to_string().contains(&Layout::valid_names()));
+//! for l in Layout::ALL {
+//!     let n = l.num_keypoints();
+//!     assert_eq!(l.keypoint_names().len(), n);
+//!     let k = l.index_of("LAnkle").expect("every layout has ankles");
+//!     assert_eq!(l.keypoint_names()[k], "LAnkle");
+//!     // The bones are a tree over all keypoints.
+//!     let bones: Vec<Bone> = l.bones();
+//!     assert_eq!(bones.len(), n - 1);
+//!     assert!(bones.iter().all(|b| b.parent < n && b.child < n && b.default_length() > 0.0));
+//!     // Mirroring swaps each left/right pair and is an involution.
+//!     let m = l.mirror();
+//!     for [a, b] in l.left_right_pairs() {
+//!         assert_eq!((m[a], m[b]), (b, a));
+//!     }
+//!     assert!((0..n).all(|k| m[m[k]] == k));
+//!     let Vertical { bottom, top } = l.vertical();
+//!     assert!(bottom.contains(&k) && !top.is_empty());
+//!     assert!(!l.feet().is_empty());
+//! }
+//! // Lengths scale with stature; the defaults are for the adult of ADULT_STATURE_M.
+//! let s = Segment::Thigh;
+//! assert!((s.default_length() - s.fraction_of_stature() * ADULT_STATURE_M).abs() < 1e-12);
+//! assert!((s.length_for_stature(1.5) / s.default_length() - 1.5 / ADULT_STATURE_M).abs() < 1e-12);
+//! assert!(s.is_rigid() && !Segment::Trunk.is_rigid());
+//! // The face and foot segments come from the adult head and foot model.
+//! let d = |a: [f64; 3], b: [f64; 3]| (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt();
+//! assert_eq!(adult::HEAD_TOP, [0.0, 0.0, adult::HEAD_TOP_ABOVE_NOSE]);
+//! assert!((Segment::NoseToHeadTop.default_length() - d(adult::NOSE, adult::HEAD_TOP)).abs() < 1e-12);
+//! assert!((Segment::EyeToEar.default_length() - d(adult::LEFT_EYE, adult::LEFT_EAR)).abs() < 1e-12);
+//! assert!((Segment::AnkleToHeel.default_length() - d(adult::LEFT_HEEL, [0.0; 3])).abs() < 1e-12);
+//! let (big, small) = (adult::LEFT_BIG_TOE, adult::LEFT_SMALL_TOE);
+//! let toe_end = [big[0], adult::TOE_SEGMENT + big[1], big[2]];
+//! assert!((Segment::BigToeToSmallToe.default_length() - d(toe_end, small)).abs() < 1e-12);
+//! let big_tip = [big[0], adult::ANKLE_TO_TOE_TIP_FORWARD, adult::LEFT_HEEL[2] - big[2]];
+//! assert!((Segment::AnkleToBigToe.default_length() - d(big_tip, [0.0; 3])).abs() < 1e-12);
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use crate::{Error, Result};
 use nalgebra::Vector3;
@@ -27,6 +73,8 @@ use std::fmt;
 use std::str::FromStr;
 
 /// A keypoint layout (the order of the `x y c` triples in a detection).
+///
+/// Example: [the module's](crate::layout#example).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 #[non_exhaustive]
@@ -196,6 +244,8 @@ const HALPE26: [&str; 26] = [
 
 impl Layout {
     /// Every layout, in the order they are listed in messages.
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub const ALL: [Layout; 6] = [
         Layout::Coco17,
         Layout::H36m17,
@@ -207,6 +257,8 @@ impl Layout {
 
     /// The layout of a command-line name (`coco17`, `h36m17`, `body25`, `body25b`, `coco19`,
     /// `halpe26`; case-insensitive). The error lists the valid names.
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub fn from_name(name: &str) -> Result<Self> {
         let lower = name.to_ascii_lowercase();
         Self::ALL
@@ -221,11 +273,15 @@ impl Layout {
     }
 
     /// The valid names, comma separated (for messages and help text).
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub fn valid_names() -> String {
         Self::ALL.map(|l| l.name()).join(", ")
     }
 
     /// The command-line name.
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub fn name(&self) -> &'static str {
         match self {
             Layout::Coco17 => "coco17",
@@ -238,6 +294,8 @@ impl Layout {
     }
 
     /// The keypoint names, in the order of the detections.
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub fn keypoint_names(&self) -> &'static [&'static str] {
         match self {
             Layout::Coco17 => &COCO17,
@@ -250,17 +308,23 @@ impl Layout {
     }
 
     /// Number of keypoints per person.
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub fn num_keypoints(&self) -> usize {
         self.keypoint_names().len()
     }
 
     /// The index of a keypoint by name (case-sensitive, as in [`Layout::keypoint_names`]).
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub fn index_of(&self, keypoint: &str) -> Option<usize> {
         self.keypoint_names().iter().position(|&k| k == keypoint)
     }
 }
 
 /// The stature of the adult that [`Segment::default_length`] describes, metres.
+///
+/// Example: [the module's](crate::layout#example).
 pub const ADULT_STATURE_M: f64 = 1.75;
 
 /// The adult head and foot model: where the keypoints that a motion-capture skeleton lacks
@@ -280,28 +344,50 @@ pub const ADULT_STATURE_M: f64 = 1.75;
 ///   0.02 m below the toe joints' axis (half a toe's thickness); the big toe is 0.015 m medial
 ///   of the toe segment's end and the small toe 0.035 m lateral and 0.035 m in front of the
 ///   toe (metatarsophalangeal) joint.
+///
+/// Example: [the module's](crate::layout#example).
 pub mod adult {
     /// Nose tip, from the head axis at nose height.
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub const NOSE: [f64; 3] = [0.0, 0.11, 0.0];
     /// Left eye (mirror `left` for the right eye), from the head axis at nose height.
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub const LEFT_EYE: [f64; 3] = [0.032, 0.08, 0.045];
     /// Left ear (tragion; mirror for the right), from the head axis at nose height.
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub const LEFT_EAR: [f64; 3] = [0.075, 0.0, 0.03];
     /// Head top (vertex) above the head axis at nose height.
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub const HEAD_TOP_ABOVE_NOSE: f64 = 0.157;
     /// Head top, from the head axis at nose height.
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub const HEAD_TOP: [f64; 3] = [0.0, 0.0, HEAD_TOP_ABOVE_NOSE];
     /// Left heel from the left ankle centre (mirror for the right).
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub const LEFT_HEEL: [f64; 3] = [0.0, -0.066, -0.068];
     /// Left big-toe tip from the end of the left toe segment.
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub const LEFT_BIG_TOE: [f64; 3] = [-0.015, 0.0, -0.02];
     /// Left small-toe tip from the left toe (metatarsophalangeal) joint.
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub const LEFT_SMALL_TOE: [f64; 3] = [0.035, 0.035, -0.02];
     /// Forward length of the toe segment (toe joint to the big toe's end) of the model,
     /// used only for [`super::Segment::BigToeToSmallToe`] (0.064 m, CMU's typical toe).
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub const TOE_SEGMENT: f64 = 0.064;
     /// Distance of the big-toe tip ahead of the ankle centre, `(0.75 · 0.152) H`: the foot
     /// minus the heel's quarter.
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub const ANKLE_TO_TOE_TIP_FORWARD: f64 = 0.75 * 0.152 * super::ADULT_STATURE_M;
 }
 
@@ -315,6 +401,8 @@ fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
 
 /// An anatomical segment between two keypoints, with a default adult length. Sources are in
 /// the [module documentation](self) and on each variant.
+///
+/// Example: [the module's](crate::layout#example).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 #[non_exhaustive]
@@ -381,6 +469,8 @@ pub enum Segment {
 impl Segment {
     /// The segment's length as a fraction of stature `H` (the lengths that the sources give
     /// in metres are divided by [`ADULT_STATURE_M`]).
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub fn fraction_of_stature(&self) -> f64 {
         let h = ADULT_STATURE_M;
         let nose_below_top = adult::HEAD_TOP_ABOVE_NOSE;
@@ -426,11 +516,15 @@ impl Segment {
     }
 
     /// The length for a subject of stature `stature_m`, metres.
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub fn length_for_stature(&self, stature_m: f64) -> f64 {
         self.fraction_of_stature() * stature_m
     }
 
     /// The default adult length ([`ADULT_STATURE_M`] = 1.75 m), metres.
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub fn default_length(&self) -> f64 {
         self.length_for_stature(ADULT_STATURE_M)
     }
@@ -438,6 +532,8 @@ impl Segment {
     /// Whether both ends lie on one rigid body part (a long bone, the skull, the foot or the
     /// toes), so that the distance between them does not change with the pose. Trunk, neck and
     /// face-to-neck links cross joints and are not rigid.
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub fn is_rigid(&self) -> bool {
         matches!(
             self,
@@ -456,6 +552,8 @@ impl Segment {
 
 /// A bone of a layout: two keypoint indices (`parent` nearer the root of the layout's tree)
 /// and the anatomical segment it spans.
+///
+/// Example: [the module's](crate::layout#example).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
 pub struct Bone {
     /// Parent keypoint index.
@@ -468,6 +566,8 @@ pub struct Bone {
 
 impl Bone {
     /// The default adult length of the bone, metres ([`Segment::default_length`]).
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub fn default_length(&self) -> f64 {
         self.segment.default_length()
     }
@@ -475,6 +575,8 @@ impl Bone {
 
 /// The keypoints that define the body's vertical: the up direction of a person standing
 /// upright is from the mean of `bottom` to the mean of `top`.
+///
+/// Example: [the module's](crate::layout#example).
 #[derive(Clone, Debug, PartialEq, Eq, serde::Serialize)]
 pub struct Vertical {
     /// Keypoints whose mean is the bottom end (the ankles).
@@ -656,6 +758,8 @@ impl Layout {
     /// follow each format's published skeleton (COCO's links, OpenPose's pose pairs, the
     /// Human3.6M / VideoPose3D tree, Panoptic's edges), less the links that would close a
     /// cycle.
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub fn bones(&self) -> Vec<Bone> {
         self.bone_names()
             .iter()
@@ -671,6 +775,8 @@ impl Layout {
 
     /// The left/right pairs `[left, right]`: keypoints named `L<part>` and `R<part>`. A mirror
     /// image of a person swaps each pair.
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub fn left_right_pairs(&self) -> Vec<[usize; 2]> {
         let names = self.keypoint_names();
         names
@@ -688,6 +794,8 @@ impl Layout {
 
     /// The permutation that a mirror image applies: `mirror()[k]` is the keypoint that `k`
     /// becomes (its other-side twin, or itself on the midline). An involution.
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub fn mirror(&self) -> Vec<usize> {
         let mut p: Vec<usize> = (0..self.num_keypoints()).collect();
         for [l, r] in self.left_right_pairs() {
@@ -700,6 +808,8 @@ impl Layout {
     /// calibration: from the mid-ankle up to the head top where the layout has one
     /// (`HeadTop`, or `Head` in HALPE-26 and Human3.6M), else to the mid-shoulder. On a person
     /// standing upright this direction is the world's up.
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub fn vertical(&self) -> Vertical {
         let top = match self {
             Layout::Body25b => vec!["HeadTop"],
@@ -715,6 +825,8 @@ impl Layout {
     /// The keypoints that touch (or nearly touch) the floor when standing: heels and toe
     /// tips where the layout has them, else the ankles (which sit an ankle height, about
     /// 0.039 H = 0.07 m, above the floor).
+    ///
+    /// Example: [the module's](crate::layout#example).
     pub fn feet(&self) -> Vec<usize> {
         match self {
             Layout::Body25 | Layout::Body25b | Layout::Halpe26 => self.indices(&[
