@@ -10,6 +10,40 @@
 //!
 //! The 32 joints of the motion-capture skeleton map to the usual 17-joint Human3.6M layout by
 //! [`H36M_32_TO_17`] (VideoPose3D's `remove_joints` keeps these).
+//!
+//! # Example
+//!
+//! The test fixtures hold subjects S1 and S9, two actions each, in VideoPose3D's format:
+//!
+//! ```
+//! use gcpose::datasets::h36m::{
+//!     H36M_32_TO_17, H36M17_LEFT_RIGHT, H36M17_NAMES, H36M17_TORSO, H36M_MOCAP_JOINTS, H36mDetections2d,
+//!     H36mMetadata, H36mPoses3d, Sequence2d, Sequence3d, select_17,
+//! };
+//! use gcpose::layout::Layout;
+//!
+//! let poses = H36mPoses3d::read("tests/fixtures/datasets/data_3d_h36m.npz".as_ref())?;
+//! let walk: &Sequence3d = poses.sequence("S9", "Walking 1").expect("in the fixture");
+//! assert!(walk.iter().all(|f| f.len() == H36M_MOCAP_JOINTS));
+//! let p17 = poses.to_17_joints()?;
+//! let walk17 = p17.sequence("S9", "Walking 1").expect("in the fixture");
+//! assert_eq!(walk17[2][3], walk[2][H36M_32_TO_17[3]]);
+//! assert_eq!(select_17(&walk[2]).as_ref(), Some(&walk17[2]));
+//! assert_eq!(select_17(&walk[2][..31]), None);
+//!
+//! let det = H36mDetections2d::read("tests/fixtures/datasets/data_2d_h36m_gt.npz".as_ref())?;
+//! let meta: &H36mMetadata = det.metadata.as_ref().expect("metadata");
+//! assert_eq!(meta.num_joints, Some(H36M17_NAMES.len()));
+//! let cam0: &Sequence2d = &det.subjects["S1"]["Directions"][0];
+//! assert_eq!(cam0[0].len(), 17);
+//! // The pairs and the torso match the crate's Human3.6M layout.
+//! let layout = Layout::H36m17;
+//! assert_eq!(layout.num_keypoints(), H36M17_NAMES.len());
+//! let [left, right] = meta.keypoints_symmetry.clone().expect("symmetry");
+//! assert!(H36M17_LEFT_RIGHT.iter().all(|(l, r)| left.contains(l) && right.contains(r)));
+//! assert!(H36M17_TORSO.iter().all(|&j| H36M17_NAMES[j].ends_with("hip") || H36M17_NAMES[j].ends_with("shoulder")));
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::npy::{ArrayData, Npz, ndarray_from_pickle};
 use super::pickle::Value;
@@ -19,10 +53,14 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 /// Indices into the 32 motion-capture joints of the 17 joints of the Human3.6M layout.
+///
+/// Example: [the module's](crate::datasets::h36m#example).
 pub const H36M_32_TO_17: [usize; 17] =
     [0, 1, 2, 3, 6, 7, 8, 12, 13, 14, 15, 17, 18, 19, 25, 26, 27];
 
 /// Names of the 17 joints, in order.
+///
+/// Example: [the module's](crate::datasets::h36m#example).
 pub const H36M17_NAMES: [&str; 17] = [
     "pelvis",
     "r_hip",
@@ -44,22 +82,34 @@ pub const H36M17_NAMES: [&str; 17] = [
 ];
 
 /// Mirror pairs `(left, right)` of the 17-joint layout (VideoPose3D's `keypoints_symmetry`).
+///
+/// Example: [the module's](crate::datasets::h36m#example).
 pub const H36M17_LEFT_RIGHT: [(usize, usize); 6] =
     [(4, 1), (5, 2), (6, 3), (11, 14), (12, 15), (13, 16)];
 
 /// Hips and shoulders of the 17-joint layout: the torso for the occlusion proxy.
+///
+/// Example: [the module's](crate::datasets::h36m#example).
 pub const H36M17_TORSO: [usize; 4] = [1, 4, 11, 14];
 
 /// Joints per frame of `positions_3d`.
+///
+/// Example: [the module's](crate::datasets::h36m#example).
 pub const H36M_MOCAP_JOINTS: usize = 32;
 
 /// One sequence of 3D poses: `positions[frame][joint]`, metres.
+///
+/// Example: [the module's](crate::datasets::h36m#example).
 pub type Sequence3d = Vec<Vec<Vector3<f64>>>;
 
 /// One camera's 2D keypoints: `keypoints[frame][joint]`, pixels.
+///
+/// Example: [the module's](crate::datasets::h36m#example).
 pub type Sequence2d = Vec<Vec<Vector2<f64>>>;
 
 /// The 3D poses of `data_3d_h36m.npz`.
+///
+/// Example: [the module's](crate::datasets::h36m#example).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct H36mPoses3d {
     /// `subject -> action -> positions[frame][joint]` (32 joints, or 17 after
@@ -68,6 +118,8 @@ pub struct H36mPoses3d {
 }
 
 /// The 2D keypoints of a `data_2d_h36m_<name>.npz`.
+///
+/// Example: [the module's](crate::datasets::h36m#example).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct H36mDetections2d {
     /// `subject -> action -> [camera] -> keypoints[frame][joint]`.
@@ -77,6 +129,8 @@ pub struct H36mDetections2d {
 }
 
 /// The `metadata` dict of a VideoPose3D 2D archive.
+///
+/// Example: [the module's](crate::datasets::h36m#example).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct H36mMetadata {
     /// `layout_name` (`h36m`, `coco`).
@@ -172,6 +226,8 @@ fn object_root(npz: &mut Npz, key: &str, path: &Path) -> Result<Value> {
 impl H36mPoses3d {
     /// Reads `data_3d_h36m.npz`. Every sequence must be `(frames, 32, 3)`; errors name the
     /// file, the subject and the action.
+    ///
+    /// Example: [the module's](crate::datasets::h36m#example).
     pub fn read(path: &Path) -> Result<Self> {
         let mut npz = Npz::open(path)?;
         let root = object_root(&mut npz, "positions_3d", path)?;
@@ -192,11 +248,15 @@ impl H36mPoses3d {
     }
 
     /// The sequence of one subject and action.
+    ///
+    /// Example: [the module's](crate::datasets::h36m#example).
     pub fn sequence(&self, subject: &str, action: &str) -> Option<&Sequence3d> {
         self.subjects.get(subject)?.get(action)
     }
 
     /// The same poses in the 17-joint layout ([`H36M_32_TO_17`]).
+    ///
+    /// Example: [the module's](crate::datasets::h36m#example).
     pub fn to_17_joints(&self) -> Result<Self> {
         let mut out = BTreeMap::new();
         for (s, actions) in &self.subjects {
@@ -223,6 +283,8 @@ impl H36mPoses3d {
 }
 
 /// The 17 layout joints of one frame of 32 (`None` if the frame does not have 32 joints).
+///
+/// Example: [the module's](crate::datasets::h36m#example).
 pub fn select_17<T: Clone>(frame: &[T]) -> Option<Vec<T>> {
     (frame.len() == H36M_MOCAP_JOINTS)
         .then(|| H36M_32_TO_17.iter().map(|&i| frame[i].clone()).collect())
@@ -232,6 +294,8 @@ impl H36mDetections2d {
     /// Reads a `data_2d_h36m_<name>.npz` (`positions_2d`, and `metadata` when present). Every
     /// camera's array must be `(frames, J, 2)` with one `J` for the whole file; errors name
     /// the file, subject, action and camera.
+    ///
+    /// Example: [the module's](crate::datasets::h36m#example).
     pub fn read(path: &Path) -> Result<Self> {
         let mut npz = Npz::open(path)?;
         let root = object_root(&mut npz, "positions_2d", path)?;

@@ -5,6 +5,61 @@
 //! Format: `\x93NUMPY`, major and minor version, a header length (`u16` in version 1, `u32` in
 //! 2 and 3), then a Python dict literal `{'descr': '<f4', 'fortran_order': False, 'shape':
 //! (3, 32, 3), }` and the data (numpy's `lib/format.py`).
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::datasets::npy::{ArrayData, NdArray, Npz, ndarray_from_pickle, parse_npy};
+//! use gcpose::datasets::pickle::Value;
+//!
+//! // A 2 x 2 float64 array as `np.save` writes it: magic, version 1.0, header, data.
+//! let mut header = "{'descr': '<f8', 'fortran_order': False, 'shape': (2, 2), }".to_string();
+//! while (10 + header.len() + 1) % 64 != 0 {
+//!     header.push(' ');
+//! }
+//! header.push('\n');
+//! let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+//! bytes.extend((header.len() as u16).to_le_bytes());
+//! bytes.extend(header.as_bytes());
+//! for x in [1.0f64, 2.0, 3.0, 4.0] {
+//!     bytes.extend(x.to_le_bytes());
+//! }
+//! let a: NdArray = parse_npy(&bytes).expect("a valid .npy");
+//! assert_eq!((a.shape.as_slice(), a.dtype()), (&[2, 2][..], "float64"));
+//! assert_eq!(a.to_f64(), Some(vec![1.0, 2.0, 3.0, 4.0]));
+//! assert!(parse_npy(&bytes[..8]).is_err());
+//!
+//! // The same array pickled, as object arrays hold their items.
+//! let global = |module: &str, name: &str| Box::new(Value::Global { module: module.into(), name: name.into() });
+//! let dtype = Value::Object {
+//!     callable: global("numpy", "dtype"),
+//!     args: Box::new(Value::Tuple(vec![Value::Str("f8".into()), Value::Bool(false), Value::Bool(true)])),
+//!     state: Some(Box::new(Value::Tuple(vec![Value::Int(3), Value::Str("<".into())]))),
+//! };
+//! let data: Vec<u8> = bytes[bytes.len() - 32..].to_vec();
+//! let pickled = Value::Object {
+//!     callable: global("numpy.core.multiarray", "_reconstruct"),
+//!     args: Box::new(Value::Tuple(vec![])),
+//!     state: Some(Box::new(Value::Tuple(vec![
+//!         Value::Int(1),
+//!         Value::Tuple(vec![Value::Int(2), Value::Int(2)]),
+//!         dtype,
+//!         Value::Bool(false),
+//!         Value::Bytes(data.into()),
+//!     ]))),
+//! };
+//! assert_eq!(ndarray_from_pickle(&pickled).expect("an array"), a);
+//!
+//! // An archive: plain arrays, and a dict saved as a 0-d object array.
+//! let mut z = Npz::open("tests/fixtures/datasets/arrays.npz".as_ref())?;
+//! assert_eq!(z.keys(), ["a", "b", "c"]);
+//! assert_eq!(z.array("b")?.data, ArrayData::F32(vec![0.5, 1.5, 2.5, 3.5, 4.5, 5.5]));
+//! let mut h36m = Npz::open("tests/fixtures/datasets/data_3d_h36m.npz".as_ref())?;
+//! let poses = h36m.array("positions_3d")?;
+//! let dict = poses.object_item().expect("a pickled dict");
+//! assert!(dict.get("S1").is_some() && poses.to_f64().is_none());
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::pickle::{self, Value};
 use crate::{Error, Result};
@@ -13,6 +68,8 @@ use std::io::{BufReader, Read};
 use std::path::{Path, PathBuf};
 
 /// The elements of an array, in C (row-major) order whatever the file's order.
+///
+/// Example: [the module's](crate::datasets::npy#example).
 #[derive(Clone, Debug, PartialEq)]
 pub enum ArrayData {
     /// `float32`.
@@ -24,6 +81,8 @@ pub enum ArrayData {
 }
 
 /// An n-dimensional array.
+///
+/// Example: [the module's](crate::datasets::npy#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct NdArray {
     /// The shape; empty for a 0-d array (one element).
@@ -34,6 +93,8 @@ pub struct NdArray {
 
 impl NdArray {
     /// Numeric elements as `f64` (`None` for an object array).
+    ///
+    /// Example: [the module's](crate::datasets::npy#example).
     pub fn to_f64(&self) -> Option<Vec<f64>> {
         match &self.data {
             ArrayData::F32(v) => Some(v.iter().map(|&x| x as f64).collect()),
@@ -43,6 +104,8 @@ impl NdArray {
     }
 
     /// The single element of a 0-d object array (how `np.save` stores a dict).
+    ///
+    /// Example: [the module's](crate::datasets::npy#example).
     pub fn object_item(&self) -> Option<&Value> {
         match &self.data {
             ArrayData::Object(v) if self.shape.is_empty() && v.len() == 1 => v.first(),
@@ -51,6 +114,8 @@ impl NdArray {
     }
 
     /// `numpy`-style dtype name, for messages.
+    ///
+    /// Example: [the module's](crate::datasets::npy#example).
     pub fn dtype(&self) -> &'static str {
         match self.data {
             ArrayData::F32(_) => "float32",
@@ -197,6 +262,8 @@ fn parse_header(header: &str) -> std::result::Result<(Dtype, bool, Vec<usize>), 
 }
 
 /// Parses a `.npy` file's bytes. Errors name the header field or the pickle opcode at fault.
+///
+/// Example: [the module's](crate::datasets::npy#example).
 pub fn parse_npy(bytes: &[u8]) -> std::result::Result<NdArray, String> {
     if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
         return Err("not a .npy file (no \\x93NUMPY magic)".into());
@@ -279,6 +346,8 @@ fn pickled_descr(v: &Value) -> std::result::Result<String, String> {
 /// Interprets a pickled numpy array: `numpy.core.multiarray._reconstruct(ndarray, (0,), b'b')`
 /// built with the state `(version, shape, dtype, is_fortran, data)`, where `data` is the raw
 /// bytes, or a list of objects for an object array.
+///
+/// Example: [the module's](crate::datasets::npy#example).
 pub fn ndarray_from_pickle(v: &Value) -> std::result::Result<NdArray, String> {
     let Value::Object {
         callable, state, ..
@@ -336,6 +405,8 @@ pub fn ndarray_from_pickle(v: &Value) -> std::result::Result<NdArray, String> {
 }
 
 /// An open `.npz` archive.
+///
+/// Example: [the module's](crate::datasets::npy#example).
 pub struct Npz {
     path: PathBuf,
     archive: zip::ZipArchive<BufReader<File>>,
@@ -343,6 +414,8 @@ pub struct Npz {
 
 impl Npz {
     /// Opens an archive written by `np.savez` or `np.savez_compressed`.
+    ///
+    /// Example: [the module's](crate::datasets::npy#example).
     pub fn open(path: &Path) -> Result<Self> {
         let file = File::open(path).map_err(|e| Error::io(path, e))?;
         let archive = zip::ZipArchive::new(BufReader::new(file))
@@ -354,6 +427,8 @@ impl Npz {
     }
 
     /// The array names (`np.savez` keywords), in archive order.
+    ///
+    /// Example: [the module's](crate::datasets::npy#example).
     pub fn keys(&self) -> Vec<String> {
         self.archive
             .file_names()
@@ -362,6 +437,8 @@ impl Npz {
     }
 
     /// The array saved under `key`. Errors name the archive and the key.
+    ///
+    /// Example: [the module's](crate::datasets::npy#example).
     pub fn array(&mut self, key: &str) -> Result<NdArray> {
         let name = format!("{key}.npy");
         let keys = self.keys().join(", ");

@@ -4,6 +4,30 @@
 //! [x, y, z, confidence, ... 19 times]}]}`, in centimetres in the Panoptic world (y down, see
 //! [`crate::rigs::panoptic`]), converted here to metres. The calibration file of the same
 //! sequence is read by [`crate::rigs::read_panoptic_rig`].
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::datasets::panoptic::{
+//!     PANOPTIC19_JOINTS, PANOPTIC19_LEFT_RIGHT, PANOPTIC19_NAMES, PANOPTIC19_TORSO, PanopticBody, PanopticFrame,
+//!     read_frame, read_sequence,
+//! };
+//! use std::path::Path;
+//!
+//! let dir = Path::new("tests/fixtures/datasets/panoptic/hdPose3d_stage1_coco19");
+//! let frames: Vec<PanopticFrame> = read_sequence(dir)?;
+//! assert!(frames.windows(2).all(|w| w[0].index < w[1].index));
+//! assert_eq!(read_frame(&dir.join("body3DScene_00000120.json"))?, frames[0]);
+//! let body: &PanopticBody = &frames[0].bodies[0];
+//! assert_eq!((body.joints.len(), body.confidence.len()), (PANOPTIC19_JOINTS, PANOPTIC19_JOINTS));
+//! assert_eq!(PANOPTIC19_NAMES.len(), PANOPTIC19_JOINTS);
+//! for (l, r) in PANOPTIC19_LEFT_RIGHT {
+//!     assert_eq!(PANOPTIC19_NAMES[l].strip_prefix("l_"), PANOPTIC19_NAMES[r].strip_prefix("r_"));
+//! }
+//! assert!(PANOPTIC19_TORSO.iter().all(|&j| PANOPTIC19_NAMES[j].ends_with("hip") || PANOPTIC19_NAMES[j].ends_with("shoulder")));
+//! assert!(read_sequence(Path::new("tests/fixtures/datasets/panoptic")).is_err()); // no frames there
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use crate::rigs::fields::{At, read_json};
 use crate::rigs::panoptic::PANOPTIC_CM;
@@ -12,9 +36,13 @@ use nalgebra::Vector3;
 use std::path::Path;
 
 /// Joints of the `coco19` skeleton.
+///
+/// Example: [the module's](crate::datasets::panoptic#example).
 pub const PANOPTIC19_JOINTS: usize = 19;
 
 /// Names of the 19 joints, in order (the Panoptic toolbox's `joint_names`).
+///
+/// Example: [the module's](crate::datasets::panoptic#example).
 pub const PANOPTIC19_NAMES: [&str; 19] = [
     "neck",
     "nose",
@@ -38,6 +66,8 @@ pub const PANOPTIC19_NAMES: [&str; 19] = [
 ];
 
 /// Mirror pairs `(left, right)` of the 19-joint skeleton.
+///
+/// Example: [the module's](crate::datasets::panoptic#example).
 pub const PANOPTIC19_LEFT_RIGHT: [(usize, usize); 8] = [
     (3, 9),
     (4, 10),
@@ -50,9 +80,13 @@ pub const PANOPTIC19_LEFT_RIGHT: [(usize, usize); 8] = [
 ];
 
 /// Hips and shoulders: the torso for the occlusion proxy.
+///
+/// Example: [the module's](crate::datasets::panoptic#example).
 pub const PANOPTIC19_TORSO: [usize; 4] = [3, 6, 9, 12];
 
 /// One person in one frame.
+///
+/// Example: [the module's](crate::datasets::panoptic#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct PanopticBody {
     /// `id`: the same person keeps the same id through a sequence.
@@ -65,6 +99,8 @@ pub struct PanopticBody {
 }
 
 /// One frame of a sequence.
+///
+/// Example: [the module's](crate::datasets::panoptic#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct PanopticFrame {
     /// The HD frame index, from the file name (`body3DScene_00000120.json` is 120).
@@ -85,6 +121,8 @@ fn frame_index(path: &Path) -> Option<u64> {
 }
 
 /// Reads one `body3DScene_<8 digits>.json`. Errors name the file, the body and the field.
+///
+/// Example: [the module's](crate::datasets::panoptic#example).
 pub fn read_frame(path: &Path) -> Result<PanopticFrame> {
     let index = frame_index(path)
         .ok_or_else(|| Error::parse(path, "file name is not body3DScene_<digits>.json"))?;
@@ -132,6 +170,8 @@ pub fn read_frame(path: &Path) -> Result<PanopticFrame> {
 
 /// Reads every `body3DScene_<digits>.json` of a folder (such as `hdPose3d_stage1_coco19/`),
 /// sorted by frame index; other files are ignored. An empty folder is an error.
+///
+/// Example: [the module's](crate::datasets::panoptic#example).
 pub fn read_sequence(dir: &Path) -> Result<Vec<PanopticFrame>> {
     let entries = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
     let mut paths = Vec::new();

@@ -6,10 +6,35 @@
 //! stays a [`Value::Object`] holding the callable, its arguments and its `BUILD` state, for the
 //! caller to interpret (see `npy::ndarray_from_pickle`). `serde-pickle` 1.2 was considered:
 //! it can only replace unresolved globals by `None`, which loses the array data.
+//!
+//! # Example
+//!
+//! `pickle.dumps({'a': 1, 'b': [2.5, 'x'], 'c': numpy.dtype}, protocol=2)`, opcode by opcode:
+//!
+//! ```
+//! use gcpose::datasets::pickle::{Value, loads};
+//!
+//! let mut p = b"\x80\x02}(".to_vec(); // PROTO 2, EMPTY_DICT, MARK
+//! p.extend(b"X\x01\x00\x00\x00aK\x01"); // 'a', 1
+//! p.extend(b"X\x01\x00\x00\x00b]G"); // 'b', EMPTY_LIST, BINFLOAT
+//! p.extend(2.5f64.to_be_bytes());
+//! p.extend(b"aX\x01\x00\x00\x00xa"); // APPEND, 'x', APPEND
+//! p.extend(b"X\x01\x00\x00\x00ccnumpy\ndtype\n"); // 'c', GLOBAL
+//! p.extend(b"u."); // SETITEMS, STOP
+//! let v = loads(&p).expect("a valid stream");
+//! assert_eq!((v.kind(), v.as_dict().map(<[_]>::len)), ("dict", Some(3)));
+//! assert_eq!(v.get("a").expect("an entry").as_int(), Some(1));
+//! let b = v.get("b").expect("an entry").as_seq().expect("a list");
+//! assert_eq!((&b[0], b[1].as_str()), (&Value::Float(2.5), Some("x")));
+//! assert!(v.get("c").expect("a global").is_global("numpy", "dtype"));
+//! assert!(loads(&p[..p.len() - 1]).is_err()); // no STOP
+//! ```
 
 use std::rc::Rc;
 
 /// A value of the pickle stream.
+///
+/// Example: [the module's](crate::datasets::pickle#example).
 #[derive(Clone, Debug, PartialEq)]
 pub enum Value {
     /// `None`.
@@ -52,6 +77,8 @@ pub enum Value {
 
 impl Value {
     /// The text of a `Str` (or of UTF-8 `Bytes`, as Python 2 pickles store text).
+    ///
+    /// Example: [the module's](crate::datasets::pickle#example).
     pub fn as_str(&self) -> Option<&str> {
         match self {
             Value::Str(s) => Some(s),
@@ -61,6 +88,8 @@ impl Value {
     }
 
     /// The integer of an `Int` (or `Bool`).
+    ///
+    /// Example: [the module's](crate::datasets::pickle#example).
     pub fn as_int(&self) -> Option<i64> {
         match self {
             Value::Int(i) => Some(*i),
@@ -70,6 +99,8 @@ impl Value {
     }
 
     /// The items of a `Tuple` or `List`.
+    ///
+    /// Example: [the module's](crate::datasets::pickle#example).
     pub fn as_seq(&self) -> Option<&[Value]> {
         match self {
             Value::Tuple(v) | Value::List(v) => Some(v),
@@ -78,6 +109,8 @@ impl Value {
     }
 
     /// The entries of a `Dict`.
+    ///
+    /// Example: [the module's](crate::datasets::pickle#example).
     pub fn as_dict(&self) -> Option<&[(Value, Value)]> {
         match self {
             Value::Dict(d) => Some(d),
@@ -86,6 +119,8 @@ impl Value {
     }
 
     /// The value under a text key of a `Dict`.
+    ///
+    /// Example: [the module's](crate::datasets::pickle#example).
     pub fn get(&self, key: &str) -> Option<&Value> {
         self.as_dict()?
             .iter()
@@ -94,11 +129,15 @@ impl Value {
     }
 
     /// Whether this is the global `module.name`.
+    ///
+    /// Example: [the module's](crate::datasets::pickle#example).
     pub fn is_global(&self, module: &str, name: &str) -> bool {
         matches!(self, Value::Global { module: m, name: n } if m == module && n == name)
     }
 
     /// A short name of the variant, for error messages.
+    ///
+    /// Example: [the module's](crate::datasets::pickle#example).
     pub fn kind(&self) -> &'static str {
         match self {
             Value::None => "None",
@@ -504,6 +543,8 @@ impl<'a> Machine<'a> {
 
 /// Runs a pickle stream to its `STOP` and returns the value it built. Errors say which opcode
 /// at which byte is unsupported or malformed.
+///
+/// Example: [the module's](crate::datasets::pickle#example).
 pub fn loads(data: &[u8]) -> Result<Value, String> {
     let mut m = Machine {
         data,

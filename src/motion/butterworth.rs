@@ -17,6 +17,38 @@
 //! (`lfilter_zi`) of a constant signal equal to its first sample. A trajectory is filtered
 //! in its runs of consecutive known samples; runs of at most [`PADLEN`] samples are too short
 //! to pad and stay as they are (Pose2Sim skips them too).
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::motion::butterworth::{Butterworth, PADLEN, POSE2SIM_CUTOFF_HZ, smooth_trajectories};
+//! use gcpose::nalgebra::Vector3;
+//!
+//! let fs = 60.0;
+//! let f = Butterworth::low_pass(POSE2SIM_CUTOFF_HZ, fs)?;
+//! assert!(Butterworth::low_pass(40.0, fs).is_err()); // above Nyquist
+//! assert!((f.zero_phase_gain(0.0) - 1.0).abs() < 1e-12);
+//! assert!((f.zero_phase_gain(POSE2SIM_CUTOFF_HZ) - 0.5).abs() < 1e-9);
+//! assert!(f.zero_phase_gain(20.0) < 0.01);
+//! // From the steady state, a constant input passes unchanged.
+//! let z = f.steady_state();
+//! let y = f.lfilter(&[2.0; 20], [2.0 * z[0], 2.0 * z[1]]);
+//! assert!(y.iter().all(|v| (v - 2.0).abs() < 1e-12));
+//! // Zero phase: a slow sine keeps its timing; a fast one is removed.
+//! let x: Vec<f64> = (0..120).map(|i| {
+//!     let t = i as f64 / fs;
+//!     (2.0 * std::f64::consts::PI * t).sin() + 0.3 * (2.0 * std::f64::consts::PI * 25.0 * t).sin()
+//! }).collect();
+//! let s = f.filtfilt(&x).expect("longer than PADLEN");
+//! let err = (20..100).map(|i| (s[i] - (2.0 * std::f64::consts::PI * i as f64 / fs).sin()).abs()).fold(0.0, f64::max);
+//! assert!(err < 0.02, "{err}");
+//! assert!(f.filtfilt(&x[..PADLEN]).is_none());
+//! // Per joint and coordinate, over runs of known frames.
+//! let points: Vec<Vec<Option<Vector3<f64>>>> = x.iter().map(|&v| vec![Some(Vector3::new(v, 0.0, 1.0)), None]).collect();
+//! let smooth = smooth_trajectories(&f, &points)?;
+//! assert!(smooth.iter().zip(&s).all(|(p, v)| (p[0].unwrap().x - v).abs() < 1e-12 && p[1].is_none()));
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use crate::{Error, Result};
 use nalgebra::Vector3;
@@ -24,13 +56,19 @@ use std::f64::consts::{PI, SQRT_2};
 
 /// Samples of odd padding at each end of a run (scipy's `padlen` for a second-order section,
 /// `3 max(len(a), len(b))`). A run must be longer than this to be filtered.
+///
+/// Example: [the module's](crate::motion::butterworth#example).
 pub const PADLEN: usize = 9;
 
 /// Pose2Sim's default cut-off frequency for 3D joints, Hz.
+///
+/// Example: [the module's](crate::motion::butterworth#example).
 pub const POSE2SIM_CUTOFF_HZ: f64 = 6.0;
 
 /// One second-order Butterworth low-pass section, `y[n] = b·x[n..n-2] - a[1..]·y[n-1..n-2]`
 /// (`a[0] = 1`), and its zero-phase (forward-backward) application.
+///
+/// Example: [the module's](crate::motion::butterworth#example).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Butterworth {
     /// Numerator coefficients.
@@ -44,6 +82,8 @@ pub struct Butterworth {
 impl Butterworth {
     /// The second-order section with cut-off `cutoff_hz` at `sample_rate_hz` (module
     /// documentation). Errors, naming the values, unless `0 < cutoff_hz < sample_rate_hz / 2`.
+    ///
+    /// Example: [the module's](crate::motion::butterworth#example).
     pub fn low_pass(cutoff_hz: f64, sample_rate_hz: f64) -> Result<Self> {
         if !(sample_rate_hz.is_finite() && sample_rate_hz > 0.0) {
             return Err(Error::Invalid(format!(
@@ -67,6 +107,8 @@ impl Butterworth {
     }
 
     /// The gain of the zero-phase filter at `frequency_hz`: `|H(e^{iω})|²`, `ω = 2π f / fs`.
+    ///
+    /// Example: [the module's](crate::motion::butterworth#example).
     pub fn zero_phase_gain(&self, frequency_hz: f64) -> f64 {
         let w = 2.0 * PI * frequency_hz / self.sample_rate_hz;
         // H(z) at z = e^{iω}: polynomials in z^-1 = e^{-iω}.
@@ -79,6 +121,8 @@ impl Butterworth {
     }
 
     /// One causal pass (direct form II transposed) from the state `zi`.
+    ///
+    /// Example: [the module's](crate::motion::butterworth#example).
     pub fn lfilter(&self, x: &[f64], zi: [f64; 2]) -> Vec<f64> {
         let [b0, b1, b2] = self.b;
         let [_, a1, a2] = self.a;
@@ -95,6 +139,8 @@ impl Butterworth {
 
     /// The state of the section after a constant input of 1 forever (scipy's `lfilter_zi`):
     /// the solution of `(I - Aᵀ) z = b[1..] - a[1..] b0`, `A` the companion matrix of `a`.
+    ///
+    /// Example: [the module's](crate::motion::butterworth#example).
     pub fn steady_state(&self) -> [f64; 2] {
         let [b0, b1, b2] = self.b;
         let [_, a1, a2] = self.a;
@@ -105,6 +151,8 @@ impl Butterworth {
 
     /// The zero-phase filter of `x` (scipy's `filtfilt` with odd padding of [`PADLEN`]
     /// samples). `None` when `x` has at most [`PADLEN`] samples.
+    ///
+    /// Example: [the module's](crate::motion::butterworth#example).
     pub fn filtfilt(&self, x: &[f64]) -> Option<Vec<f64>> {
         let n = x.len();
         if n <= PADLEN {
@@ -129,6 +177,8 @@ impl Butterworth {
 /// `points[frame][joint]`, each coordinate apart, over each run of consecutive frames where
 /// the joint is known; runs of at most [`PADLEN`] frames and missing joints stay as they are.
 /// Errors (naming the joint) when the frames disagree on the number of joints.
+///
+/// Example: [the module's](crate::motion::butterworth#example).
 pub fn smooth_trajectories(
     filter: &Butterworth,
     points: &[Vec<Option<Vector3<f64>>>],

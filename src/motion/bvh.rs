@@ -1,10 +1,51 @@
 //! A reader for BVH (Biovision hierarchy) motion-capture files, as distributed by the CMU
 //! Graphics Lab Motion Capture Database.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::motion::bvh::{Bvh, Channel, Joint};
+//!
+//! let text = "HIERARCHY
+//! ROOT Hips
+//! {
+//!   OFFSET 0 0 0
+//!   CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+//!   JOINT Knee
+//!   {
+//!     OFFSET 0 -10 0
+//!     CHANNELS 3 Zrotation Xrotation Yrotation
+//!     End Site
+//!     {
+//!       OFFSET 0 -10 0
+//!     }
+//!   }
+//! }
+//! MOTION
+//! Frames: 2
+//! Frame Time: 0.1
+//! 0 20 0 0 0 0 0 0 0
+//! 0 20 0 0 0 0 90 0 0
+//! ";
+//! let bvh = Bvh::parse(text).expect("valid BVH");
+//! assert_eq!((bvh.joints.len(), bvh.num_channels, bvh.frames.len(), bvh.frame_time), (3, 9, 2, 0.1));
+//! let knee: &Joint = &bvh.joints[bvh.joint_index("Knee").expect("a joint")];
+//! assert_eq!((knee.parent, knee.offset, knee.first_channel), (Some(0), [0.0, -10.0, 0.0], 6));
+//! assert_eq!(knee.channels[0], Channel::Zrotation);
+//! assert!(bvh.joint_index("Knee_End").is_some());
+//! // Errors name the line.
+//! assert!(Bvh::parse(&text.replace("Frames: 2", "Frames: x")).unwrap_err().contains("line"));
+//! let walk = Bvh::read("data/mocap/cmu/01_01_first360.bvh".as_ref())?;
+//! assert_eq!(walk.frames.len(), 360);
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use crate::{Error, Result};
 use std::path::Path;
 
 /// One channel of a joint, in the order the file lists them.
+///
+/// Example: [the module's](crate::motion::bvh#example).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Channel {
     /// Translation along x.
@@ -36,6 +77,8 @@ impl Channel {
 }
 
 /// A joint of the hierarchy. End sites are joints with no channels, named `<parent>_End`.
+///
+/// Example: [the module's](crate::motion::bvh#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Joint {
     /// Name as in the file.
@@ -52,6 +95,8 @@ pub struct Joint {
 
 /// A parsed BVH file: the hierarchy (joints in file order, parents before children) and the
 /// motion (one row of channel values per frame).
+///
+/// Example: [the module's](crate::motion::bvh#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Bvh {
     /// Joints in file order.
@@ -92,12 +137,16 @@ impl<'a> Tokens<'a> {
 
 impl Bvh {
     /// Reads and parses a BVH file.
+    ///
+    /// Example: [the module's](crate::motion::bvh#example).
     pub fn read(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
         Self::parse(&text).map_err(|m| Error::parse(path, m))
     }
 
     /// Parses BVH text. The error message names the line.
+    ///
+    /// Example: [the module's](crate::motion::bvh#example).
     pub fn parse(text: &str) -> std::result::Result<Self, String> {
         let mut tok = Tokens::new(text);
         match tok.next() {
@@ -194,6 +243,8 @@ impl Bvh {
     }
 
     /// Index of the joint named `name`.
+    ///
+    /// Example: [the module's](crate::motion::bvh#example).
     pub fn joint_index(&self, name: &str) -> Option<usize> {
         self.joints.iter().position(|j| j.name == name)
     }

@@ -1,14 +1,49 @@
 //! Forward kinematics of a BVH skeleton, giving world joint positions in metres, z up.
+//!
+//! # Example
+//!
+//! A two-bone leg whose knee bends by 90° in the second frame (units of 1 cm):
+//!
+//! ```
+//! use gcpose::motion::Bvh;
+//! use gcpose::motion::kinematics::{CMU_NAMINGS, CMU_UNIT_METRES, Motion};
+//!
+//! let text = "HIERARCHY\nROOT Hips\n{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n\
+//!     JOINT Knee\n{\nOFFSET 0 -10 0\nCHANNELS 3 Zrotation Xrotation Yrotation\nEnd Site\n{\nOFFSET 0 -10 0\n}\n}\n}\n\
+//!     MOTION\nFrames: 2\nFrame Time: 0.1\n0 20 0 0 0 0 0 0 0\n0 20 0 0 0 0 90 0 0\n";
+//! let m = Motion::from_bvh(&Bvh::parse(text).expect("valid BVH"), 0.01);
+//! assert_eq!((m.len(), m.is_empty(), m.fps), (2, false, 10.0));
+//! let (hips, knee, end) = (m.joint("Hips").unwrap(), m.joint("Knee").unwrap(), m.joint("Knee_End").unwrap());
+//! assert_eq!(m.parents[end], Some(knee));
+//! // BVH's y up is the world's z up; the bones keep their length while the knee bends.
+//! assert!((m.positions[0][hips].z - 0.2).abs() < 1e-12);
+//! for f in 0..2 {
+//!     assert!(((m.positions[f][end] - m.positions[f][knee]).norm() - 0.1).abs() < 1e-12);
+//! }
+//! assert!((m.positions[1][end] - m.positions[0][end]).norm() > 0.1);
+//! assert!((m.rotations[1][end] - m.rotations[1][knee]).norm() < 1e-12);
+//!
+//! // The bundled CMU walk uses cgspeed's names; `cmu_joint` takes bvh11's too.
+//! let walk = Motion::from_bvh(&Bvh::read("data/mocap/cmu/01_01_first360.bvh".as_ref())?, CMU_UNIT_METRES);
+//! let (bvh11, cgspeed) = CMU_NAMINGS[0];
+//! assert_eq!(walk.cmu_joint(bvh11), walk.joint(cgspeed));
+//! assert!(walk.cmu_joint(bvh11).is_some());
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::bvh::{Bvh, Channel};
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
 /// One CMU motion-capture unit in metres (CMU BVH files are in these units).
+///
+/// Example: [the module's](crate::motion::kinematics#example).
 pub const CMU_UNIT_METRES: f64 = 0.056444;
 
 /// The joints whose names differ between the two namings of CMU's skeleton: `(bvh11, cgspeed)`
 /// (131_01 against 01_01). Every other joint (`Hips`, `LHipJoint`, `Head`, `Head_End`, ...) has
 /// one name in both.
+///
+/// Example: [the module's](crate::motion::kinematics#example).
 pub const CMU_NAMINGS: [(&str, &str); 25] = [
     ("LeftHip", "LeftUpLeg"),
     ("LeftKnee", "LeftLeg"),
@@ -40,6 +75,8 @@ pub const CMU_NAMINGS: [(&str, &str); 25] = [
 /// Joint trajectories: world positions of every BVH joint (end sites included) per frame.
 /// World frame: metres, z up (BVH's y-up frame mapped by `(x, y, z) -> (x, -z, y)`, a proper
 /// rotation).
+///
+/// Example: [the module's](crate::motion::kinematics#example).
 #[derive(Clone, Debug)]
 pub struct Motion {
     /// Joint names (BVH order; end sites are `<parent>_End`).
@@ -75,6 +112,8 @@ impl Motion {
     /// `T(offset + position channels) · R(c1) · R(c2) · R(c3)` with the rotation channels in the
     /// order the file lists them (the BVH convention), and the global transform is the parent's
     /// global transform times the local one.
+    ///
+    /// Example: [the module's](crate::motion::kinematics#example).
     pub fn from_bvh(bvh: &Bvh, unit_metres: f64) -> Self {
         let axes = Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0);
         let to_world = axes * unit_metres;
@@ -121,6 +160,8 @@ impl Motion {
     }
 
     /// Index of the joint named `name`.
+    ///
+    /// Example: [the module's](crate::motion::kinematics#example).
     pub fn joint(&self, name: &str) -> Option<usize> {
         self.names.iter().position(|n| n == name)
     }
@@ -133,6 +174,8 @@ impl Motion {
     /// start of its bone, but some names mean different joints (`LeftShoulder` is the
     /// glenohumeral joint in one and the clavicle's start in the other; so is `Neck`), so the
     /// naming is told from the whole skeleton, not name by name.
+    ///
+    /// Example: [the module's](crate::motion::kinematics#example).
     pub fn cmu_joint(&self, name: &str) -> Option<usize> {
         if self.joint("LeftUpLeg").is_some() && self.joint("LeftHip").is_none() {
             let other = CMU_NAMINGS
@@ -146,11 +189,15 @@ impl Motion {
     }
 
     /// Number of frames.
+    ///
+    /// Example: [the module's](crate::motion::kinematics#example).
     pub fn len(&self) -> usize {
         self.positions.len()
     }
 
     /// Whether there is no frame.
+    ///
+    /// Example: [the module's](crate::motion::kinematics#example).
     pub fn is_empty(&self) -> bool {
         self.positions.is_empty()
     }

@@ -38,6 +38,32 @@
 //! facing `-y` (world) with the left along `+x`. So the face points turn with the head (yaw,
 //! pitch and roll) and stay rigidly attached to it, and the heel and toe tips move with the
 //! foot and the toes.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::layout::Layout;
+//! use gcpose::motion::mapping::{MAX_MOTION_EXTENT_M, Source, implausible_keypoint, keypoints, source, stature_from_legs};
+//! use gcpose::motion::{Bvh, CMU_UNIT_METRES, Motion};
+//!
+//! let walk = Motion::from_bvh(&Bvh::read("data/mocap/cmu/01_01_first360.bvh".as_ref())?, CMU_UNIT_METRES);
+//! let layout = Layout::Body25b;
+//! let k = keypoints(&walk, layout)?;
+//! assert_eq!((k.len(), k[0].len()), (walk.len(), layout.num_keypoints()));
+//! assert_eq!(implausible_keypoint(&k, layout), None);
+//! let h = stature_from_legs(&walk)?;
+//! assert!((1.4..2.1).contains(&h), "stature {h} m");
+//! // The head top is above the ankles by about the stature.
+//! let (top, ankle) = (layout.index_of("HeadTop").unwrap(), layout.index_of("LAnkle").unwrap());
+//! assert!((k[0][top].z - k[0][ankle].z - h).abs() < 0.3 * h);
+//! assert!(matches!(source("LAnkle"), Some(Source::Joint(_))));
+//! assert_eq!(source("Tail"), None);
+//! // A keypoint thrown far away (a corrupt channel) is named.
+//! let mut bad = k.clone();
+//! bad[3][top].x += 2.0 * MAX_MOTION_EXTENT_M;
+//! assert!(implausible_keypoint(&bad, layout).is_some());
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::Motion;
 use super::kinematics::CMU_NAMINGS;
@@ -46,6 +72,8 @@ use crate::{Error, Result};
 use nalgebra::Vector3;
 
 /// How a keypoint is computed from the skeleton.
+///
+/// Example: [the module's](crate::motion::mapping#example).
 #[derive(Clone, Debug, PartialEq)]
 pub enum Source {
     /// The position of a joint.
@@ -71,6 +99,8 @@ fn rest(v: [f64; 3], mirror: bool) -> Vector3<f64> {
 
 /// The source of a keypoint by its layout name (see the module documentation); `None` for a
 /// name that no layout uses.
+///
+/// Example: [the module's](crate::motion::mapping#example).
 pub fn source(keypoint: &str) -> Option<Source> {
     let joint = |j: String| Some(Source::Joint(j));
     let attached = |frame: String, origin: String, offset: [f64; 3], mirror: bool| {
@@ -167,12 +197,16 @@ fn resolve(motion: &Motion, layout: Layout, keypoint: &str) -> Result<Resolved> 
 
 /// A keypoint farther than this from the motion's median position (in any frame) is not a
 /// person's: a corrupt channel value of the BVH. A subject walks a few metres in a take.
+///
+/// Example: [the module's](crate::motion::mapping#example).
 pub const MAX_MOTION_EXTENT_M: f64 = 100.0;
 
 /// The first keypoint of `keypoints` (`[frame][keypoint]`, metres, as [`keypoints`] returns
 /// them) that is not finite or lies farther than [`MAX_MOTION_EXTENT_M`] from the median of
 /// every keypoint, as a message naming the frame (of the motion's `MOTION` section, from 0) and
 /// the keypoint; `None` when every keypoint is plausible.
+///
+/// Example: [the module's](crate::motion::mapping#example).
 pub fn implausible_keypoint(keypoints: &[Vec<Vector3<f64>>], layout: Layout) -> Option<String> {
     let names = layout.keypoint_names();
     let name = |j: usize| {
@@ -220,6 +254,8 @@ pub fn implausible_keypoint(keypoints: &[Vec<Vector3<f64>>], layout: Layout) -> 
 /// The keypoints of `layout`, `[frame][keypoint]`, in the motion's world (metres, z up), by
 /// the rules of the module documentation. Errors when the skeleton lacks a CMU joint that a
 /// keypoint needs, or when the motion's rotations do not match its positions.
+///
+/// Example: [the module's](crate::motion::mapping#example).
 pub fn keypoints(motion: &Motion, layout: Layout) -> Result<Vec<Vec<Vector3<f64>>>> {
     if motion.rotations.len() != motion.positions.len() {
         return Err(Error::Invalid(format!(
@@ -262,6 +298,8 @@ pub fn keypoints(motion: &Motion, layout: Layout) -> Result<Vec<Vec<Vector3<f64>
 /// The subject's stature predicted from its leg, `H = (thigh + shank) / 0.491` with Winter's
 /// fractions (thigh 0.245 H, shank 0.246 H), averaged over both legs at the first frame.
 /// Errors when the skeleton lacks the CMU leg joints or the motion has no frame.
+///
+/// Example: [the module's](crate::motion::mapping#example).
 pub fn stature_from_legs(motion: &Motion) -> Result<f64> {
     let f = motion
         .positions

@@ -7,6 +7,23 @@
 //! interpolation of keypoint positions is as good as interpolating joint rotations here. (Rigid
 //! offsets such as the face points shrink slightly on a chord; the effect is of the same
 //! order.)
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::motion::resample::{resample_linear, resample_linear_from};
+//! use gcpose::nalgebra::Vector3;
+//!
+//! // A point moving at 1 m/s along x, sampled at 10 Hz.
+//! let source: Vec<Vec<Vector3<f64>>> = (0..11).map(|i| vec![Vector3::new(i as f64 / 10.0, 0.0, 1.0)]).collect();
+//! let out = resample_linear(&source, 10.0, 25.0, 26)?;
+//! assert!(out.iter().enumerate().all(|(k, p)| (p[0].x - k as f64 / 25.0).abs() < 1e-12));
+//! assert_eq!(resample_linear(&source, 10.0, 10.0, 11)?, source);
+//! assert!(resample_linear(&source, 10.0, 25.0, 27).is_err()); // past the last sample
+//! let late = resample_linear_from(&source, 10.0, 25.0, 5, 0.33)?;
+//! assert!((late[0][0].x - 0.33).abs() < 1e-12);
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use crate::{Error, Result};
 use nalgebra::Vector3;
@@ -19,6 +36,8 @@ const SNAP: f64 = 1e-9;
 /// starting at the first source frame. Errors when a rate is not positive and finite, or the
 /// source is too short: the last output time `(frames - 1) / fps` must not pass the last source
 /// sample `(len - 1) / source_fps`; the message gives both counts.
+///
+/// Example: [the module's](crate::motion::resample#example).
 pub fn resample_linear(
     source: &[Vec<Vector3<f64>>],
     source_fps: f64,
@@ -31,6 +50,8 @@ pub fn resample_linear(
 /// [`resample_linear`] with output frame `k` at time `start_s + k / fps` (a camera whose
 /// exposures are offset from another's). Errors as [`resample_linear`] does, and when
 /// `start_s` is negative or not finite.
+///
+/// Example: [the module's](crate::motion::resample#example).
 pub fn resample_linear_from(
     source: &[Vec<Vector3<f64>>],
     source_fps: f64,

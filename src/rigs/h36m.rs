@@ -8,6 +8,27 @@
 //! `p = [p_a, p_b]`, stored as `p1 = p_a`, `p2 = p_b` exactly as listed. Camera names are the
 //! camera ids (`54138969`, ...), which is how the dataset names its videos
 //! (`Directions.54138969.mp4`).
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::nalgebra::Vector3;
+//! use gcpose::rigs::h36m::{BUNDLED_JSON, BUNDLED_PATH, CENTER_TOL_M, DEFAULT_SUBJECT, H36mCameras, h36m_rig};
+//! use std::path::Path;
+//!
+//! let all = H36mCameras::bundled()?;
+//! assert_eq!(all.camera_order.len(), 4);
+//! assert_eq!(H36mCameras::read(Path::new(BUNDLED_PATH))?, all);
+//! let rig = h36m_rig(DEFAULT_SUBJECT)?;
+//! assert_eq!(rig, all.rig("S1")?);
+//! assert!(all.rig("S42").unwrap_err().to_string().contains("S42"));
+//! // The centres `-Rᵀ t` agree with the file's `center_world_m`.
+//! let v: serde_json::Value = serde_json::from_str(BUNDLED_JSON).expect("valid JSON");
+//! assert_eq!(H36mCameras::from_value(&v, Path::new(BUNDLED_PATH))?, all);
+//! let c: Vec<f64> = serde_json::from_value(v["subjects"]["S1"][0]["center_world_m"].clone()).expect("3 numbers");
+//! assert!((rig.cameras[0].center() - Vector3::new(c[0], c[1], c[2])).norm() < CENTER_TOL_M);
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::fields::{At, read_json};
 use crate::camera::{Camera, Distortion, DistortionModel, Intrinsics, Pose, Rig};
@@ -19,20 +40,30 @@ use std::path::Path;
 /// The subject whose extrinsics [`h36m_rig`] uses by default: S1, the first training subject
 /// (the extrinsics differ slightly from subject to subject because the cameras were
 /// recalibrated). The usual test protocol evaluates on S9 and S11: pick those to imitate it.
+///
+/// Example: [the module's](crate::rigs::h36m#example).
 pub const DEFAULT_SUBJECT: &str = "S1";
 
 /// The bundled `data/rigs/h36m_cameras.json`, compiled in so that the rig is available without
 /// the source tree.
+///
+/// Example: [the module's](crate::rigs::h36m#example).
 pub const BUNDLED_JSON: &str = include_str!("../../data/rigs/h36m_cameras.json");
 
 /// The path [`H36mCameras::bundled`] reports in error messages.
+///
+/// Example: [the module's](crate::rigs::h36m#example).
 pub const BUNDLED_PATH: &str = "data/rigs/h36m_cameras.json";
 
 /// Largest disagreement, in metres, accepted between a camera's `center_world_m` and the centre
 /// `-Rᵀ t` implied by its extrinsics (the published numbers agree to 1e-15 m).
+///
+/// Example: [the module's](crate::rigs::h36m#example).
 pub const CENTER_TOL_M: f64 = 1e-6;
 
 /// Every subject's rig from a Human3.6M camera file.
+///
+/// Example: [the module's](crate::rigs::h36m#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct H36mCameras {
     /// The file's `source` field: where the numbers come from.
@@ -45,11 +76,15 @@ pub struct H36mCameras {
 
 impl H36mCameras {
     /// Reads a camera file in the format of `data/rigs/h36m_cameras.json`.
+    ///
+    /// Example: [the module's](crate::rigs::h36m#example).
     pub fn read(path: &Path) -> Result<Self> {
         Self::from_value(&read_json(path)?, path)
     }
 
     /// The bundled camera file.
+    ///
+    /// Example: [the module's](crate::rigs::h36m#example).
     pub fn bundled() -> Result<Self> {
         let path = Path::new(BUNDLED_PATH);
         let v: Value = serde_json::from_str(BUNDLED_JSON)
@@ -58,6 +93,8 @@ impl H36mCameras {
     }
 
     /// Parses an already-read file; `path` is only used in error messages.
+    ///
+    /// Example: [the module's](crate::rigs::h36m#example).
     pub fn from_value(v: &Value, path: &Path) -> Result<Self> {
         let top = At::new(path, "");
         let source = top.str(v, "source")?.to_string();
@@ -93,6 +130,8 @@ impl H36mCameras {
     }
 
     /// The rig of one subject (`"S1"` ... `"S11"`).
+    ///
+    /// Example: [the module's](crate::rigs::h36m#example).
     pub fn rig(&self, subject: &str) -> Result<Rig> {
         self.subjects.get(subject).cloned().ok_or_else(|| {
             Error::Invalid(format!(
@@ -104,6 +143,8 @@ impl H36mCameras {
 }
 
 /// The Human3.6M rig of `subject` from the bundled camera file.
+///
+/// Example: [the module's](crate::rigs::h36m#example).
 pub fn h36m_rig(subject: &str) -> Result<Rig> {
     H36mCameras::bundled()?.rig(subject)
 }

@@ -7,6 +7,31 @@
 //! centimetres, converted here to metres. The Panoptic world frame is kept as it is: its
 //! y axis points down (the floor is roughly the plane y = 0 and people stand at negative y),
 //! unlike this crate's procedural rigs and Human3.6M, which are z up.
+//!
+//! # Example
+//!
+//! The test fixture holds two HD cameras (translations in centimetres):
+//!
+//! ```
+//! use gcpose::rigs::panoptic::{PANOPTIC_CM, PanopticCalibration, PanopticSensor, read_panoptic_rig};
+//! use std::path::Path;
+//!
+//! let path = Path::new("tests/fixtures/datasets/panoptic/calibration_fixture.json");
+//! let cal = PanopticCalibration::read(path)?;
+//! let hd: Vec<&PanopticSensor> = cal.sensors.iter().filter(|s| s.kind == "hd").collect();
+//! let rig = read_panoptic_rig(path, None)?;
+//! assert_eq!(rig.len(), hd.len());
+//! assert_eq!(rig, cal.rig("hd", None)?);
+//! let one = cal.rig("hd", Some(&[hd[0].name.as_str()]))?;
+//! assert_eq!(one.names(), [hd[0].name.as_str()]);
+//! assert!(cal.rig("hd", Some(&["99_99"])).is_err());
+//! // `t` is read in centimetres and stored in metres.
+//! let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).expect("fixture")).expect("JSON");
+//! let t_cm = v["cameras"][0]["t"][2][0].as_f64().expect("a number");
+//! assert!((rig.cameras[0].pose.t.z - t_cm * PANOPTIC_CM).abs() < 1e-12);
+//! assert_eq!(PanopticCalibration::from_value(&v, path)?, cal);
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::fields::{At, read_json};
 use crate::camera::{Camera, Distortion, Intrinsics, Pose, Rig};
@@ -15,9 +40,13 @@ use serde_json::Value;
 use std::path::{Path, PathBuf};
 
 /// Centimetres (Panoptic's unit) to metres.
+///
+/// Example: [the module's](crate::rigs::panoptic#example).
 pub const PANOPTIC_CM: f64 = 0.01;
 
 /// One entry of a Panoptic calibration file, before selection.
+///
+/// Example: [the module's](crate::rigs::panoptic#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct PanopticSensor {
     /// `name`, such as `00_03` (panel 0, node 3).
@@ -32,6 +61,8 @@ pub struct PanopticSensor {
 
 /// A Panoptic calibration file: every sensor's identity, and the parsed cameras of the type
 /// that was asked for.
+///
+/// Example: [the module's](crate::rigs::panoptic#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct PanopticCalibration {
     /// The file it came from.
@@ -47,11 +78,15 @@ pub struct PanopticCalibration {
 impl PanopticCalibration {
     /// Reads the list of sensors; cameras are parsed (strictly) when selected with
     /// [`PanopticCalibration::rig`], so that a malformed VGA entry does not block the HD rig.
+    ///
+    /// Example: [the module's](crate::rigs::panoptic#example).
     pub fn read(path: &Path) -> Result<Self> {
         Self::from_value(&read_json(path)?, path)
     }
 
     /// The sensor list of an already-read file; `path` is used in error messages.
+    ///
+    /// Example: [the module's](crate::rigs::panoptic#example).
     pub fn from_value(v: &Value, path: &Path) -> Result<Self> {
         let top = At::new(path, "");
         let source = v
@@ -83,6 +118,8 @@ impl PanopticCalibration {
     /// The cameras of type `kind` (`"hd"` for the usual rig) in file order, or only those named
     /// in `names` (in the order of `names`). Errors name the file, the camera and the field; a
     /// name that is not a camera of that type is an error too.
+    ///
+    /// Example: [the module's](crate::rigs::panoptic#example).
     pub fn rig(&self, kind: &str, names: Option<&[&str]>) -> Result<Rig> {
         let of_kind: Vec<usize> = (0..self.sensors.len())
             .filter(|&i| self.sensors[i].kind == kind)
@@ -127,6 +164,8 @@ impl PanopticCalibration {
 
 /// The HD rig (type `hd`, 31 cameras in a full file) of a Panoptic calibration file, or the
 /// HD cameras named in `names`.
+///
+/// Example: [the module's](crate::rigs::panoptic#example).
 pub fn read_panoptic_rig(path: &Path, names: Option<&[&str]>) -> Result<Rig> {
     PanopticCalibration::read(path)?.rig("hd", names)
 }

@@ -6,6 +6,42 @@
 //! [`Pose::look_at`] (world up `+z`, no roll unless asked for), so its optical axis goes
 //! through the target. Cameras are ideal pinholes: square pixels, principal point at the
 //! image centre, no skew and no distortion. Names are `cam_00`, `cam_01`, ...
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::nalgebra::Vector3;
+//! use gcpose::rigs::procedural::{
+//!     DomeOptions, Lens, RANDOM_MAX_TRIES, RandomPlacement, SubjectBox, default_target, dome, random, ring,
+//! };
+//!
+//! let lens = Lens::default();
+//! lens.validate()?;
+//! assert!(Lens { focal_px: -1.0, ..lens }.validate().is_err());
+//! let k = lens.intrinsics();
+//! assert_eq!((k.cx, k.cy), (lens.image_size[0] / 2.0, lens.image_size[1] / 2.0));
+//! let target = default_target();
+//! let rig = ring(4, 3.0, 1.5, &target, &lens)?;
+//! assert!(rig.cameras.iter().all(|c| ((c.center() - Vector3::new(0.0, 0.0, 1.5)).norm() - 3.0).abs() < 1e-9));
+//! let subject = SubjectBox::default();
+//! assert_eq!(subject.corners().len(), 8);
+//! assert!(rig.cameras.iter().all(|c| subject.seen_by(c)));
+//!
+//! let opts = DomeOptions { n: 12, ..DomeOptions::default() };
+//! opts.validate()?;
+//! let counts = opts.ring_counts();
+//! assert_eq!(counts.iter().sum::<usize>(), 12);
+//! let d = dome(&opts, &lens)?;
+//! assert!(d.cameras.iter().all(|c| ((c.center() - opts.target).norm() - opts.radius_m).abs() < 1e-9));
+//!
+//! let placement = RandomPlacement::default();
+//! placement.validate()?;
+//! // Each camera is redrawn (at most RANDOM_MAX_TRIES times) until it sees the whole subject.
+//! let r = random(5, &placement, &lens, 7)?;
+//! assert!(RANDOM_MAX_TRIES > 0 && r.cameras.iter().all(|c| placement.subject.seen_by(c)));
+//! assert_eq!(r, random(5, &placement, &lens, 7)?);
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use crate::camera::{Camera, Intrinsics, Pose, Rig};
 use crate::{Error, Result};
@@ -15,6 +51,8 @@ use rand_chacha::ChaCha8Rng;
 use std::f64::consts::PI;
 
 /// Image size and focal length shared by the cameras of a procedural rig.
+///
+/// Example: [the module's](crate::rigs::procedural#example).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Lens {
     /// Image width and height, px. Default 1920 × 1080 (Panoptic's HD cameras).
@@ -35,6 +73,8 @@ impl Default for Lens {
 
 impl Lens {
     /// Finite, positive sizes and focal length.
+    ///
+    /// Example: [the module's](crate::rigs::procedural#example).
     pub fn validate(&self) -> Result<()> {
         let ok = |v: f64| v.is_finite() && v > 0.0;
         if !(ok(self.image_size[0]) && ok(self.image_size[1]) && ok(self.focal_px)) {
@@ -47,6 +87,8 @@ impl Lens {
     }
 
     /// `K` with the principal point at the image centre.
+    ///
+    /// Example: [the module's](crate::rigs::procedural#example).
     pub fn intrinsics(&self) -> Intrinsics {
         Intrinsics::new(
             self.focal_px,
@@ -57,6 +99,8 @@ impl Lens {
 }
 
 /// An axis-aligned box that must be seen whole by every camera.
+///
+/// Example: [the module's](crate::rigs::procedural#example).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SubjectBox {
     /// Lower corner, m.
@@ -77,6 +121,8 @@ impl Default for SubjectBox {
 
 impl SubjectBox {
     /// The eight corners.
+    ///
+    /// Example: [the module's](crate::rigs::procedural#example).
     pub fn corners(&self) -> [Vector3<f64>; 8] {
         std::array::from_fn(|i| {
             Vector3::new(
@@ -88,6 +134,8 @@ impl SubjectBox {
     }
 
     /// Whether every corner is in front of `camera` and projects inside its image.
+    ///
+    /// Example: [the module's](crate::rigs::procedural#example).
     pub fn seen_by(&self, camera: &Camera) -> bool {
         self.corners()
             .iter()
@@ -96,6 +144,8 @@ impl SubjectBox {
 }
 
 /// Pelvis height of the default subject, the default target of every procedural rig.
+///
+/// Example: [the module's](crate::rigs::procedural#example).
 pub fn default_target() -> Vector3<f64> {
     Vector3::new(0.0, 0.0, 1.0)
 }
@@ -126,6 +176,8 @@ fn positive(name: &str, v: f64) -> Result<()> {
 
 /// `n` cameras evenly spaced on a horizontal circle of `radius_m` around the z axis at height
 /// `height_m`, camera `i` at azimuth `2π i / n` (camera 0 on +x), all looking at `target`.
+///
+/// Example: [the module's](crate::rigs::procedural#example).
 pub fn ring(
     n: usize,
     radius_m: f64,
@@ -151,6 +203,8 @@ pub fn ring(
 }
 
 /// A dome: cameras on a sphere around `target`, in horizontal rings at the given elevations.
+///
+/// Example: [the module's](crate::rigs::procedural#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct DomeOptions {
     /// Number of cameras. Default 31, like Panoptic Studio's HD cameras.
@@ -178,6 +232,8 @@ impl Default for DomeOptions {
 
 impl DomeOptions {
     /// At least one camera per ring, a positive radius, elevations inside (-90°, 90°).
+    ///
+    /// Example: [the module's](crate::rigs::procedural#example).
     pub fn validate(&self) -> Result<()> {
         positive("dome radius_m", self.radius_m)?;
         if self.elevations_deg.is_empty() || self.n < self.elevations_deg.len() {
@@ -201,6 +257,8 @@ impl DomeOptions {
 
     /// How many cameras each ring gets: proportional to the ring's circumference
     /// (`cos(elevation)`), at least one, by largest remainders so that they add up to `n`.
+    ///
+    /// Example: [the module's](crate::rigs::procedural#example).
     pub fn ring_counts(&self) -> Vec<usize> {
         let rings = self.elevations_deg.len();
         let w: Vec<f64> = self
@@ -233,6 +291,8 @@ impl DomeOptions {
 /// The dome of `opts`: ring `k` holds [`DomeOptions::ring_counts`]`[k]` cameras evenly spaced
 /// in azimuth, each ring rotated by half a spacing from the one below so that cameras do not
 /// stack in columns. Cameras are numbered ring by ring, lowest elevation first as listed.
+///
+/// Example: [the module's](crate::rigs::procedural#example).
 pub fn dome(opts: &DomeOptions, lens: &Lens) -> Result<Rig> {
     lens.validate()?;
     opts.validate()?;
@@ -256,6 +316,8 @@ pub fn dome(opts: &DomeOptions, lens: &Lens) -> Result<Rig> {
 }
 
 /// Random camera placements around the subject.
+///
+/// Example: [the module's](crate::rigs::procedural#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct RandomPlacement {
     /// Horizontal distance from the z axis, m, drawn uniformly in `[min, max]`. Default
@@ -288,10 +350,14 @@ impl Default for RandomPlacement {
 }
 
 /// Placements tried per camera before [`random`] gives up.
+///
+/// Example: [the module's](crate::rigs::procedural#example).
 pub const RANDOM_MAX_TRIES: usize = 1000;
 
 impl RandomPlacement {
     /// Ordered, finite, non-negative ranges with a positive radius.
+    ///
+    /// Example: [the module's](crate::rigs::procedural#example).
     pub fn validate(&self) -> Result<()> {
         let range = |name: &str, r: [f64; 2]| {
             if r[0].is_finite() && r[1].is_finite() && r[0] <= r[1] {
@@ -320,6 +386,8 @@ impl RandomPlacement {
 /// looking at a jittered target with a small roll, redrawn until it sees the subject box
 /// whole. Deterministic for a given `seed`. `Error::Degenerate` when a camera cannot be placed
 /// in [`RANDOM_MAX_TRIES`] draws (the lens is too narrow for the distances asked).
+///
+/// Example: [the module's](crate::rigs::procedural#example).
 pub fn random(n: usize, placement: &RandomPlacement, lens: &Lens, seed: u64) -> Result<Rig> {
     lens.validate()?;
     placement.validate()?;

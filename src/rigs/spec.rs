@@ -9,6 +9,26 @@
 //! | `ring:N` | [`super::ring`]: `N` cameras on a circle of radius [`RING_RADIUS_M`] at height [`RING_HEIGHT_M`], looking at the default target, default [`super::Lens`] |
 //! | `dome:N` | [`super::dome`] with `N` cameras and otherwise default [`super::DomeOptions`] and [`super::Lens`] |
 //! | `webcam` | [`super::webcam_rig`]: four 1280 × 720 webcams, f 600 to 900 px, 2.5 to 4 m away, k1 −0.35, −0.2, +0.15, 0 (issue 15) |
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::rigs::spec::{FORMS, RING_HEIGHT_M, RING_RADIUS_M, RigSpec, axes_convergence, mean_camera_up};
+//! use gcpose::nalgebra::Vector3;
+//!
+//! let spec: RigSpec = "ring:4".parse()?;
+//! assert_eq!(spec, RigSpec::Ring(4));
+//! assert!(spec.source().contains("4 cameras"));
+//! let rig = spec.rig()?;
+//! let c = rig.cameras[0].center();
+//! assert!((c.xy().norm() - RING_RADIUS_M).abs() < 1e-9 && (c.z - RING_HEIGHT_M).abs() < 1e-9);
+//! assert!("ring:1".parse::<RigSpec>().unwrap_err().to_string().contains(FORMS));
+//! // The ring's axes meet at its target, and its cameras are upright.
+//! let x = axes_convergence(&rig.cameras).expect("the axes are not parallel");
+//! assert!((x - Vector3::new(0.0, 0.0, 1.0)).norm() < 1e-9);
+//! assert!(mean_camera_up(&rig.cameras).expect("cameras").z > 0.9);
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::{DomeOptions, Lens, dome, h36m_rig, read_panoptic_rig, ring};
 use crate::camera::{Camera, Rig};
@@ -18,12 +38,18 @@ use std::path::PathBuf;
 use std::str::FromStr;
 
 /// Radius of the `ring:N` rig, m.
+///
+/// Example: [the module's](crate::rigs::spec#example).
 pub const RING_RADIUS_M: f64 = 3.0;
 /// Camera height of the `ring:N` rig, m (above the pelvis-height target, looking slightly
 /// down, as wall-mounted cameras do).
+///
+/// Example: [the module's](crate::rigs::spec#example).
 pub const RING_HEIGHT_M: f64 = 1.5;
 
 /// A parsed rig specification.
+///
+/// Example: [the module's](crate::rigs::spec#example).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum RigSpec {
     /// The Human3.6M rig of a subject (`S1` ... `S11`).
@@ -41,6 +67,8 @@ pub enum RigSpec {
 }
 
 /// The accepted forms, for error messages.
+///
+/// Example: [the module's](crate::rigs::spec#example).
 pub const FORMS: &str = "h36m, h36m:SUBJECT, toml:PATH, panoptic:PATH, ring:N, dome:N, webcam";
 
 impl FromStr for RigSpec {
@@ -82,6 +110,8 @@ impl FromStr for RigSpec {
 
 impl RigSpec {
     /// Builds (or reads) the rig. Errors name the file or the subject.
+    ///
+    /// Example: [the module's](crate::rigs::spec#example).
     pub fn rig(&self) -> Result<Rig> {
         match self {
             RigSpec::H36m(subject) => h36m_rig(subject),
@@ -106,6 +136,8 @@ impl RigSpec {
     }
 
     /// Where the rig comes from, in words (for manifests).
+    ///
+    /// Example: [the module's](crate::rigs::spec#example).
     pub fn source(&self) -> String {
         match self {
             RigSpec::H36m(s) => format!("Human3.6M subject {s}, {}", super::h36m::BUNDLED_PATH),
@@ -127,6 +159,8 @@ impl RigSpec {
 /// axis (`Rᵀ e_z`) of camera `c`, i.e. `X = (Σ P_c)⁻¹ Σ P_c C_c`, `P_c = I - a_c a_cᵀ`. Where the
 /// cameras of a capture rig converge, the subject is seen by all of them. `None` when the axes
 /// are all parallel (or there is no camera).
+///
+/// Example: [the module's](crate::rigs::spec#example).
 pub fn axes_convergence(cameras: &[Camera]) -> Option<Vector3<f64>> {
     let mut a = Matrix3::zeros();
     let mut b = Vector3::zeros();
@@ -145,6 +179,8 @@ pub fn axes_convergence(cameras: &[Camera]) -> Option<Vector3<f64>> {
 /// points down, so its up is `-Rᵀ e_y`. Capture rigs are mounted roughly upright, so this is
 /// the world's vertical to within a few degrees of tilt. `None` without cameras or when the
 /// directions cancel.
+///
+/// Example: [the module's](crate::rigs::spec#example).
 pub fn mean_camera_up(cameras: &[Camera]) -> Option<Vector3<f64>> {
     let sum: Vector3<f64> = cameras
         .iter()

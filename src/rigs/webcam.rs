@@ -14,6 +14,20 @@
 //! wide-angle webcams do. A lens with `k1 < 0` and no higher term folds back beyond the
 //! normalized radius `1 / sqrt(−3 k1)` (0.98 at −0.35): `gcpose synth` treats a point past the
 //! fold as outside the image.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::rigs::webcam::{WEBCAMS, WEBCAM_IMAGE_SIZE, webcam_rig};
+//!
+//! let rig = webcam_rig()?;
+//! assert_eq!(rig.len(), WEBCAMS.len());
+//! for (cam, [_, _, height, f, k1]) in rig.cameras.iter().zip(WEBCAMS) {
+//!     assert_eq!((cam.image_size, cam.intrinsics.fx, cam.distortion.k1), (WEBCAM_IMAGE_SIZE, f, k1));
+//!     assert!((cam.center().z - height).abs() < 1e-9);
+//! }
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::procedural::default_target;
 use crate::camera::{Camera, Distortion, Intrinsics, Pose, Rig};
@@ -21,9 +35,13 @@ use crate::{Error, Result};
 use nalgebra::Vector3;
 
 /// Image size of every webcam, px.
+///
+/// Example: [the module's](crate::rigs::webcam#example).
 pub const WEBCAM_IMAGE_SIZE: [f64; 2] = [1280.0, 720.0];
 
 /// `[azimuth (deg), distance (m), height (m), f (px), k1]` of each webcam.
+///
+/// Example: [the module's](crate::rigs::webcam#example).
 pub const WEBCAMS: [[f64; 5]; 4] = [
     [0.0, 2.5, 1.9, 600.0, -0.35],
     [95.0, 3.0, 2.1, 700.0, -0.20],
@@ -32,6 +50,8 @@ pub const WEBCAMS: [[f64; 5]; 4] = [
 ];
 
 /// The webcam rig (see the module documentation). Cameras are named `cam_00` ... `cam_03`.
+///
+/// Example: [the module's](crate::rigs::webcam#example).
 pub fn webcam_rig() -> Result<Rig> {
     let target = default_target();
     WEBCAMS

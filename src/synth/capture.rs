@@ -1,6 +1,51 @@
 //! A synthetic multi-view capture from motion capture: a rig, a BVH motion mapped to a keypoint
 //! layout and placed in the rig, and detector-like noise on its projections. `gcpose synth`
 //! writes it to files; the Python bindings return it as arrays.
+//!
+//! # Example
+//!
+//! Five frames of the bundled CMU walk in a ring of four cameras:
+//!
+//! ```
+//! use gcpose::layout::Layout;
+//! use gcpose::motion::CMU_UNIT_METRES;
+//! use gcpose::rigs::spec::RigSpec;
+//! use gcpose::synth::capture::{
+//!     Capture, CaptureOptions, bvh_rate, capture, openpose_person, rig_order_names, subject_detections, torso,
+//! };
+//! use gcpose::synth::noise::NoiseOptions;
+//!
+//! let opts = CaptureOptions {
+//!     rig: RigSpec::Ring(4),
+//!     motion: "data/mocap/cmu/01_01_first360.bvh".into(),
+//!     unit: CMU_UNIT_METRES,
+//!     layout: Layout::Coco17,
+//!     frames: 5,
+//!     fps: Some(30.0),
+//!     noise: NoiseOptions::ideal(),
+//!     seed: 1,
+//!     k1: None,
+//!     k2: None,
+//!     time_offsets: None,
+//! };
+//! let cap: Capture = capture(&opts)?;
+//! assert_eq!((cap.truth.len(), cap.views.len(), cap.views[0].len()), (5, 5, 4));
+//! assert_eq!(cap.rig.names(), rig_order_names(4));
+//! assert_eq!(rig_order_names(12)[0], "cam_01");
+//! assert_eq!((cap.fps, bvh_rate(0.008333)), (30.0, 120.0));
+//! // Ideal detections are the exact projections of the truth.
+//! let (frame, cam) = (2, 3);
+//! let p = openpose_person(&cap.views[frame][cam].subject);
+//! let k = &p.keypoints[0];
+//! assert!((k.pixel() - cap.rig.cameras[cam].project(&cap.truth[frame][0])).norm() < 1e-6);
+//! let det = cap.subject_detections(Layout::Coco17);
+//! assert_eq!((det.num_cameras(), det.frames.len()), (4, 5));
+//! assert_eq!(det.cameras[cam].frames[frame][0], p);
+//! let by_hand: Vec<Vec<_>> = cap.views.iter().map(|v| v.iter().map(|d| &d.subject).collect()).collect();
+//! assert_eq!(subject_detections(&cap.rig, Layout::Coco17, &by_hand), det);
+//! assert_eq!(torso(Layout::Coco17).len(), 4);
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::noise::{
     BodyParts, NoiseOptions, PersonDetection, ViewDetections, detect_sequence,
@@ -17,6 +62,8 @@ use nalgebra::Vector3;
 use std::path::PathBuf;
 
 /// What to synthesize.
+///
+/// Example: [the module's](crate::synth::capture#example).
 #[derive(Clone, Debug)]
 pub struct CaptureOptions {
     /// The rig (`h36m`, `ring:N`, `toml:PATH`, ...).
@@ -46,6 +93,8 @@ pub struct CaptureOptions {
 }
 
 /// A synthetic capture.
+///
+/// Example: [the module's](crate::synth::capture#example).
 #[derive(Clone, Debug)]
 pub struct Capture {
     /// The rig as written: cameras renamed `cam_01`, ... in rig order, and a distortion model
@@ -84,6 +133,8 @@ pub struct Capture {
 impl Capture {
     /// The subject's detections as the OpenPose reader returns them ([`subject_detections`]);
     /// the second person, if any, is left out.
+    ///
+    /// Example: [the module's](crate::synth::capture#example).
     pub fn subject_detections(&self, layout: Layout) -> openpose::Detections {
         let frames: Vec<Vec<&PersonDetection>> = self
             .views
@@ -96,12 +147,16 @@ impl Capture {
 
 /// Camera names `cam_01`, `cam_02`, ... (zero-padded to the rig size) so that sorting the
 /// keypoint folders by name gives the rig order.
+///
+/// Example: [the module's](crate::synth::capture#example).
 pub fn rig_order_names(n: usize) -> Vec<String> {
     let width = n.to_string().len().max(2);
     (1..=n).map(|i| format!("cam_{i:0width$}")).collect()
 }
 
 /// The joints of the torso proxy that hides keypoints: the hips and shoulders the layout has.
+///
+/// Example: [the module's](crate::synth::capture#example).
 pub fn torso(layout: Layout) -> Vec<usize> {
     ["LHip", "RHip", "LShoulder", "RShoulder"]
         .iter()
@@ -112,6 +167,8 @@ pub fn torso(layout: Layout) -> Vec<usize> {
 /// The BVH frame rate `1 / frame_time`, rounded to the nearest integer when within 0.01 Hz
 /// of it: BVH files print the frame time with 6 decimals (`0.008333` for 120 Hz), and taking
 /// 120.00048 Hz literally would make every resampled frame a blend of two source frames.
+///
+/// Example: [the module's](crate::synth::capture#example).
 pub fn bvh_rate(frame_time: f64) -> f64 {
     let rate = 1.0 / frame_time;
     if (rate - rate.round()).abs() < 0.01 {
@@ -122,6 +179,8 @@ pub fn bvh_rate(frame_time: f64) -> f64 {
 }
 
 /// A synthetic detection as an OpenPose person (`0 0 0` where the keypoint is missing).
+///
+/// Example: [the module's](crate::synth::capture#example).
 pub fn openpose_person(d: &PersonDetection) -> openpose::Person {
     openpose::Person {
         keypoints: d
@@ -136,6 +195,8 @@ pub fn openpose_person(d: &PersonDetection) -> openpose::Person {
 /// per view, cameras named `<camera>_json` after `rig`'s, frames numbered from 0. The form
 /// `calibrate` reads, for scenes built in code ([`Capture::subject_detections`],
 /// `learned::scenes::Scene::openpose_detections`).
+///
+/// Example: [the module's](crate::synth::capture#example).
 pub fn subject_detections(
     rig: &Rig,
     layout: Layout,
@@ -175,6 +236,8 @@ pub fn subject_detections(
 /// placed with its mean hip midpoint moved horizontally to where the cameras' optical axes
 /// converge (heights kept: the BVH floor is the world floor z = 0), then detected with noise.
 /// Errors name the field or the motion file.
+///
+/// Example: [the module's](crate::synth::capture#example).
 pub fn capture(opts: &CaptureOptions) -> Result<Capture> {
     opts.noise.validate()?;
     if opts.frames == 0 {

@@ -32,6 +32,64 @@
 //! frame, person, joint, purpose)` by a SplitMix64 hash, so results do not depend on the
 //! order in which views are processed, and changing one rate leaves the other decisions
 //! unchanged (raising `dropout_rate` drops a superset of joints).
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::nalgebra::Vector3;
+//! use gcpose::rigs::{Lens, ring};
+//! use gcpose::synth::noise::{
+//!     BodyParts, Fate, Keypoint, MIN_CONFIDENCE, NoiseOptions, PersonDetection, ViewDetections, ViewKey,
+//!     detect_sequence, detect_sequence_per_camera, detect_view, hidden_by_sphere, second_person_joints,
+//!     second_person_offset,
+//! };
+//!
+//! let rig = ring(3, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &Lens::default())?;
+//! // A stick figure of five joints: head, hips and hands.
+//! let person = |dx: f64| -> Vec<Vector3<f64>> {
+//!     [[0.0, 0.0, 1.7], [0.1, 0.0, 1.0], [-0.1, 0.0, 1.0], [0.3, 0.0, 1.1], [-0.3, 0.0, 1.1]]
+//!         .iter().map(|&[x, y, z]| Vector3::new(x + dx, y, z)).collect()
+//! };
+//! let frames = vec![person(0.0), person(0.05)];
+//! let parts = BodyParts { left_right: &[(1, 2), (3, 4)], torso: &[0, 1, 2] };
+//!
+//! // Without corruption, every joint is detected at its exact projection.
+//! let ideal = NoiseOptions::ideal();
+//! ideal.validate()?;
+//! let key = ViewKey { seed: 5, camera: 1, frame: 0 };
+//! let v: ViewDetections = detect_view(&rig.cameras[1], &frames[0], None, &parts, &ideal, key)?;
+//! let s: &PersonDetection = &v.subject;
+//! assert!(v.second_person.is_none() && s.fate.iter().all(|f| *f == Fate::Inlier));
+//! for (k, x) in s.keypoints.iter().zip(&s.ideal) {
+//!     let Keypoint { pixel, confidence } = k.expect("detected");
+//!     assert!((pixel - x.expect("in front")).norm() < 1e-9 && confidence == 1.0);
+//! }
+//! assert_eq!(s.openpose_triplets().len(), 5);
+//!
+//! // With the default detector, confidences stay in [MIN_CONFIDENCE, 1] and each view is the
+//! // one `detect_view` gives for its key, whichever function drew it.
+//! let mut opts: NoiseOptions = "sigma_px=2,second_person=true".parse()?;
+//! assert!(opts.set("sigma", "1").is_err());
+//! opts.set("dropout_rate", "1.5")?;
+//! assert!(opts.validate().is_err());
+//! opts.set("dropout_rate", "0.1")?;
+//! let seq = detect_sequence(&rig, &frames, &parts, &opts, 5)?;
+//! assert!(seq.iter().flatten().flat_map(|v| v.subject.keypoints.iter().flatten())
+//!     .all(|k| (MIN_CONFIDENCE..=1.0).contains(&k.confidence)));
+//! let second = second_person_joints(&frames, 0, &opts, 5);
+//! assert!(((second[0] - frames[opts.second_person_time_shift % 2][0]).norm()
+//!     - opts.second_person_distance_m).abs() < 1e-9);
+//! assert_eq!(second_person_offset(&opts, 5).z, 0.0);
+//! assert_eq!(seq[0][1], detect_view(&rig.cameras[1], &frames[0], Some(&second), &parts, &opts, key)?);
+//! let per_camera = vec![frames.clone(); 3];
+//! assert_eq!(detect_sequence_per_camera(&rig, &per_camera, &parts, &opts, 5)?, seq);
+//!
+//! // The torso proxy hides a point right behind it.
+//! let (eye, centre) = (Vector3::new(5.0, 0.0, 1.0), Vector3::new(0.0, 0.0, 1.0));
+//! assert!(hidden_by_sphere(&eye, &Vector3::new(-0.5, 0.0, 1.0), &centre, 0.15));
+//! assert!(!hidden_by_sphere(&eye, &Vector3::new(0.5, 0.0, 1.0), &centre, 0.15));
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use crate::camera::{Camera, Rig};
 use crate::{Error, Result};
@@ -42,11 +100,15 @@ use std::f64::consts::PI;
 use std::str::FromStr;
 
 /// Smallest confidence given to a detected keypoint: 0 is reserved for "missing".
+///
+/// Example: [the module's](crate::synth::noise#example).
 pub const MIN_CONFIDENCE: f64 = 0.01;
 
 /// Options of the detector model (see the module documentation for the model itself).
 /// Every field parses from a string (`f64`, `bool`, `usize`; `student_t_nu` also from
 /// `none`), and the whole struct from `key=value` pairs, see [`NoiseOptions::from_str`].
+///
+/// Example: [the module's](crate::synth::noise#example).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct NoiseOptions {
     /// Per-axis standard deviation of the keypoint error, px. Default 3 (a good detector on
@@ -105,6 +167,8 @@ impl Default for NoiseOptions {
 impl NoiseOptions {
     /// No corruption at all: exact projections with confidence 1, missing only outside the
     /// image or behind the camera.
+    ///
+    /// Example: [the module's](crate::synth::noise#example).
     pub fn ideal() -> Self {
         Self {
             sigma_px: 0.0,
@@ -120,6 +184,8 @@ impl NoiseOptions {
 
     /// Rates in `[0, 1]`, non-negative finite scales, `ν > 0`, positive torso radius and
     /// confidence scale.
+    ///
+    /// Example: [the module's](crate::synth::noise#example).
     pub fn validate(&self) -> Result<()> {
         let bad = |what: &str, v: f64| Err(Error::Invalid(format!("noise option {what} = {v}")));
         for (name, v) in [
@@ -161,6 +227,8 @@ impl NoiseOptions {
     /// `none`), `outlier_rate`, `swap_rate`, `whole_body_swap_fraction`, `dropout_rate`,
     /// `occlusion`, `torso_radius_m`, `confidence_scale_px`, `confidence_noise`,
     /// `second_person`, `second_person_distance_m`, `second_person_time_shift`).
+    ///
+    /// Example: [the module's](crate::synth::noise#example).
     pub fn set(&mut self, key: &str, value: &str) -> Result<()> {
         fn p<T: FromStr>(key: &str, value: &str) -> Result<T> {
             value
@@ -223,6 +291,8 @@ impl FromStr for NoiseOptions {
 
 /// The joints the model needs to know about, as indices into the joint list (take them from
 /// the keypoint layout).
+///
+/// Example: [the module's](crate::synth::noise#example).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct BodyParts<'a> {
     /// Mirror pairs `(left, right)`, swapped by [`NoiseOptions::swap_rate`].
@@ -260,6 +330,8 @@ impl BodyParts<'_> {
 }
 
 /// One detected keypoint.
+///
+/// Example: [the module's](crate::synth::noise#example).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Keypoint {
     /// Pixel, inside the image.
@@ -269,6 +341,8 @@ pub struct Keypoint {
 }
 
 /// What happened to one joint's detection.
+///
+/// Example: [the module's](crate::synth::noise#example).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Fate {
     /// Detected with noise.
@@ -286,6 +360,8 @@ pub enum Fate {
 }
 
 /// The detections of one person in one view, with the truth beside them.
+///
+/// Example: [the module's](crate::synth::noise#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct PersonDetection {
     /// Keypoint `j` as the detector reports it (`None`: missing). After a swap, entry `j`
@@ -302,6 +378,8 @@ pub struct PersonDetection {
 impl PersonDetection {
     /// The keypoints as OpenPose writes them: `[x, y, confidence]` per joint, `[0, 0, 0]` for a
     /// missing one.
+    ///
+    /// Example: [the module's](crate::synth::noise#example).
     pub fn openpose_triplets(&self) -> Vec<[f64; 3]> {
         self.keypoints
             .iter()
@@ -311,6 +389,8 @@ impl PersonDetection {
 }
 
 /// The detections of one view (camera and frame).
+///
+/// Example: [the module's](crate::synth::noise#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ViewDetections {
     /// The subject.
@@ -320,6 +400,8 @@ pub struct ViewDetections {
 }
 
 /// Which view a detection belongs to: with the seed, it determines every random draw.
+///
+/// Example: [the module's](crate::synth::noise#example).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ViewKey {
     /// The user's seed.
@@ -408,6 +490,8 @@ fn keypoint_error(rng: &mut ChaCha8Rng, opts: &NoiseOptions) -> Vector2<f64> {
 
 /// Whether the torso proxy (sphere of radius `rho` at `centre`) hides `x` from `eye`: `x` is
 /// outside the sphere and the segment eye → x passes through it.
+///
+/// Example: [the module's](crate::synth::noise#example).
 pub fn hidden_by_sphere(
     eye: &Vector3<f64>,
     x: &Vector3<f64>,
@@ -524,6 +608,8 @@ fn detect_person(
 
 /// Detections of one view: the subject's `joints` (one frame, world coordinates) seen by
 /// `camera`, and, when given, a second person's joints. `parts` indexes into the joint list.
+///
+/// Example: [the module's](crate::synth::noise#example).
 pub fn detect_view(
     camera: &Camera,
     joints: &[Vector3<f64>],
@@ -551,6 +637,8 @@ pub fn detect_view(
 
 /// The horizontal displacement of the second person for a given seed: length
 /// `opts.second_person_distance_m`, direction uniform in the z = 0 plane.
+///
+/// Example: [the module's](crate::synth::noise#example).
 pub fn second_person_offset(opts: &NoiseOptions, seed: u64) -> Vector3<f64> {
     let a = 2.0
         * PI
@@ -568,6 +656,8 @@ pub fn second_person_offset(opts: &NoiseOptions, seed: u64) -> Vector3<f64> {
 
 /// The second person's joints at `frame`: the subject's joints at `frame +
 /// second_person_time_shift` (modulo the sequence length) moved by [`second_person_offset`].
+///
+/// Example: [the module's](crate::synth::noise#example).
 pub fn second_person_joints(
     frames: &[Vec<Vector3<f64>>],
     frame: usize,
@@ -588,6 +678,8 @@ pub fn second_person_joints(
 /// joint `j` at frame `f` (world coordinates). Every view equals what [`detect_view`] gives
 /// with `ViewKey { seed, camera, frame }`, and with [`second_person_joints`] when
 /// `opts.second_person`.
+///
+/// Example: [the module's](crate::synth::noise#example).
 pub fn detect_sequence(
     rig: &Rig,
     frames: &[Vec<Vector3<f64>>],
@@ -602,6 +694,8 @@ pub fn detect_sequence(
 /// cameras of an unsynchronized rig expose frame `f` at different times (issue 15's time
 /// offsets), so each samples the motion at its own instants. Every sequence must have the
 /// same number of frames; the noise of view `(c, f)` is the same as [`detect_sequence`]'s.
+///
+/// Example: [the module's](crate::synth::noise#example).
 pub fn detect_sequence_per_camera(
     rig: &Rig,
     frames: &[Vec<Vec<Vector3<f64>>>],

@@ -2,6 +2,37 @@
 //! scene is reproducible from its seed.
 //!
 //! World frame: metres, `z` up, the floor at `z = 0`.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::synth::scene::{
+//!     Correspondences, ReferenceScene, gaussian, person_cloud, project_pair, random_camera, unit_vector,
+//! };
+//! use rand::SeedableRng;
+//!
+//! let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+//! let z: Vec<f64> = (0..1000).map(|_| gaussian(&mut rng)).collect();
+//! assert!((z.iter().sum::<f64>() / 1000.0).abs() < 0.15);
+//! assert!((unit_vector(&mut rng).norm() - 1.0).abs() < 1e-12);
+//! let (c1, c2) = (random_camera(&mut rng, "a", 1000.0), random_camera(&mut rng, "b", 1000.0));
+//! let d = c1.center().norm();
+//! assert!((4.0..=6.0).contains(&d));
+//! let points = person_cloud(&mut rng, 50);
+//! assert!(points.iter().all(|p| p.z.abs() <= 0.9));
+//! let (x1, x2) = project_pair(&c1, &c2, &points);
+//! assert_eq!((x1.len(), x2[0]), (50, c2.project(&points[0])));
+//!
+//! // The issue's scene: 4 cameras, 8500 points, noise and outliers.
+//! let scene = ReferenceScene::generate(3, 1.0, 0.05);
+//! assert_eq!((scene.cameras.len(), scene.points.len()), (4, 8500));
+//! let m: Correspondences = scene.pair(0, 1);
+//! let bad = m.bad.iter().filter(|b| **b).count();
+//! assert!(bad > 0 && bad < 8500 / 5);
+//! let good = (0..8500).find(|&i| !m.bad[i]).expect("inliers");
+//! assert!((m.x1[good] - m.clean1[good]).norm() < 10.0 && (m.x2[good] - m.clean2[good]).norm() < 10.0);
+//! assert_eq!(ReferenceScene::standard(1).observed, ReferenceScene::generate(1, 2.0, 0.1).observed);
+//! ```
 
 use crate::camera::{Camera, Intrinsics, Pose};
 use nalgebra::{Vector2, Vector3};
@@ -9,6 +40,8 @@ use rand::{Rng, RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 /// A standard normal sample (Box-Muller; `rand_distr` is not a dependency).
+///
+/// Example: [the module's](crate::synth::scene#example).
 pub fn gaussian<R: Rng + ?Sized>(rng: &mut R) -> f64 {
     // 1 - u lies in (0, 1], so the logarithm is finite.
     let u: f64 = 1.0 - rng.random::<f64>();
@@ -17,6 +50,8 @@ pub fn gaussian<R: Rng + ?Sized>(rng: &mut R) -> f64 {
 }
 
 /// A uniformly distributed unit vector.
+///
+/// Example: [the module's](crate::synth::scene#example).
 pub fn unit_vector<R: Rng + ?Sized>(rng: &mut R) -> Vector3<f64> {
     loop {
         let v = Vector3::new(gaussian(rng), gaussian(rng), gaussian(rng));
@@ -29,6 +64,8 @@ pub fn unit_vector<R: Rng + ?Sized>(rng: &mut R) -> Vector3<f64> {
 /// A generic camera: centre at a uniformly random direction 4 to 6 m from the origin, looking
 /// at a point within 0.3 m of the origin with a random roll; square pixels, zero skew, focal
 /// `focal` px, principal point within 25 px of the centre of a 1000x1000 image.
+///
+/// Example: [the module's](crate::synth::scene#example).
 pub fn random_camera<R: Rng + ?Sized>(rng: &mut R, name: &str, focal: f64) -> Camera {
     let pose = loop {
         let eye = unit_vector(rng) * rng.random_range(4.0..6.0);
@@ -50,6 +87,8 @@ pub fn random_camera<R: Rng + ?Sized>(rng: &mut R, name: &str, focal: f64) -> Ca
 }
 
 /// `n` points uniformly in a person-sized box (0.6 x 0.4 x 1.8 m) centred on the origin.
+///
+/// Example: [the module's](crate::synth::scene#example).
 pub fn person_cloud<R: Rng + ?Sized>(rng: &mut R, n: usize) -> Vec<Vector3<f64>> {
     (0..n)
         .map(|_| {
@@ -63,6 +102,8 @@ pub fn person_cloud<R: Rng + ?Sized>(rng: &mut R, n: usize) -> Vec<Vector3<f64>>
 }
 
 /// Exact pixel correspondences of `points` between two cameras.
+///
+/// Example: [the module's](crate::synth::scene#example).
 pub fn project_pair(
     c1: &Camera,
     c2: &Camera,
@@ -79,6 +120,8 @@ pub fn project_pair(
 /// 17 keypoints (8500 points) of a person-sized body (0.5 x 0.3 x 1.8 m) standing anywhere in a
 /// 2 x 2 m square. Every observation gets Gaussian noise of `sigma` px per coordinate, and with
 /// probability `outlier_ratio` per view is replaced by a uniform pixel of the image.
+///
+/// Example: [the module's](crate::synth::scene#example).
 #[derive(Clone, Debug)]
 pub struct ReferenceScene {
     /// The four cameras.
@@ -94,6 +137,8 @@ pub struct ReferenceScene {
 }
 
 /// Point correspondences between two views of a synthetic scene.
+///
+/// Example: [the module's](crate::synth::scene#example).
 #[derive(Clone, Debug)]
 pub struct Correspondences {
     /// Observed points in view 1, px.
@@ -110,11 +155,15 @@ pub struct Correspondences {
 
 impl ReferenceScene {
     /// The scene with the issue's parameters: sigma = 2 px, 10 % outliers per view.
+    ///
+    /// Example: [the module's](crate::synth::scene#example).
     pub fn standard(seed: u64) -> Self {
         Self::generate(seed, 2.0, 0.1)
     }
 
     /// The scene with a chosen noise level (px) and outlier ratio per view.
+    ///
+    /// Example: [the module's](crate::synth::scene#example).
     pub fn generate(seed: u64, sigma: f64, outlier_ratio: f64) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let target = Vector3::new(0.0, 0.0, 0.9);
@@ -185,6 +234,8 @@ impl ReferenceScene {
 
     /// The correspondences between cameras `a` and `b` (`0..4`); the issue's pair is `(0, 1)`,
     /// 90 degrees apart.
+    ///
+    /// Example: [the module's](crate::synth::scene#example).
     pub fn pair(&self, a: usize, b: usize) -> Correspondences {
         Correspondences {
             x1: self.observed[a].clone(),
