@@ -1,8 +1,33 @@
 //! Similarity alignment of point sets (Umeyama 1991).
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::eval::align::{Similarity, umeyama};
+//! use gcpose::nalgebra::{Rotation3, Vector3};
+//!
+//! let truth = Similarity {
+//!     scale: 2.5,
+//!     r: Rotation3::from_euler_angles(0.1, -0.4, 1.2).into_inner(),
+//!     t: Vector3::new(1.0, -2.0, 0.5),
+//! };
+//! let src = [Vector3::new(0.0, 0.0, 0.0), Vector3::new(1.0, 0.0, 0.2), Vector3::new(0.0, 1.0, 0.4), Vector3::new(0.3, 0.2, 1.0)];
+//! let dst: Vec<Vector3<f64>> = src.iter().map(|x| truth.apply(x)).collect();
+//! let s = umeyama(&src, &dst, true).expect("not collinear");
+//! assert!((s.scale - truth.scale).abs() < 1e-12 && (s.r - truth.r).norm() < 1e-12 && (s.t - truth.t).norm() < 1e-12);
+//! // Without scale, the rigid part only.
+//! assert_eq!(umeyama(&src, &dst, false).expect("not collinear").scale, 1.0);
+//! let back = s.inverse();
+//! assert!((back.apply(&dst[3]) - src[3]).norm() < 1e-12);
+//! assert_eq!(Similarity::identity().apply(&src[1]), src[1]);
+//! assert!(umeyama(&src[..2], &dst[..2], true).is_none());
+//! ```
 
 use nalgebra::{Matrix3, Vector3};
 
 /// A similarity transform `y = s R x + t`.
+///
+/// Example: [the module's](crate::eval::align#example).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Similarity {
     /// Scale `s > 0`.
@@ -15,6 +40,8 @@ pub struct Similarity {
 
 impl Similarity {
     /// The identity.
+    ///
+    /// Example: [the module's](crate::eval::align#example).
     pub fn identity() -> Self {
         Self {
             scale: 1.0,
@@ -24,11 +51,15 @@ impl Similarity {
     }
 
     /// `s R x + t`.
+    ///
+    /// Example: [the module's](crate::eval::align#example).
     pub fn apply(&self, x: &Vector3<f64>) -> Vector3<f64> {
         self.r * x * self.scale + self.t
     }
 
     /// The inverse transform.
+    ///
+    /// Example: [the module's](crate::eval::align#example).
     pub fn inverse(&self) -> Self {
         let rt = self.r.transpose();
         Self {
@@ -43,6 +74,8 @@ impl Similarity {
 /// estimation of transformation parameters between two point patterns", PAMI 1991, eqs. 40-42).
 /// With `with_scale = false`, `s = 1` (a rigid alignment). `None` for fewer than 3 points, a
 /// degenerate (collinear) source set, or mismatched lengths.
+///
+/// Example: [the module's](crate::eval::align#example).
 pub fn umeyama(src: &[Vector3<f64>], dst: &[Vector3<f64>], with_scale: bool) -> Option<Similarity> {
     let n = src.len();
     if n < 3 || n != dst.len() {

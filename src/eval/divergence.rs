@@ -16,6 +16,60 @@
 //! assert!(2500.0 / 1000.0 > MAX_FOCAL_FACTOR);
 //! assert!(d.to_string().starts_with("camera `cam2`: the focal length ran away"));
 //! ```
+//!
+//! `gcpose refine`'s stages on ten frames of a synthetic capture, from a rig with one focal
+//! length 5 % long and one camera turned by 0.6°:
+//!
+//! ```
+//! use gcpose::eval::divergence::{
+//!     CheckedRefinement, Divergence, MAX_REPROJECTION_GROWTH, MAX_ROTATION_JUMP_DEG, MIN_KEPT_SHARE,
+//!     RefineSettings, diagnose, refine_checked,
+//! };
+//! use gcpose::eval::compare_rigs;
+//! use gcpose::layout::Layout;
+//! use gcpose::rigs::spec::RigSpec;
+//! use gcpose::synth::capture::{CaptureOptions, capture};
+//! use gcpose::synth::noise::NoiseOptions;
+//!
+//! let cap = capture(&CaptureOptions {
+//!     rig: RigSpec::Ring(4),
+//!     motion: "data/mocap/cmu/01_01_first360.bvh".into(),
+//!     unit: gcpose::motion::CMU_UNIT_METRES,
+//!     layout: Layout::Coco17,
+//!     frames: 10,
+//!     fps: Some(10.0),
+//!     noise: NoiseOptions { sigma_px: 1.0, ..NoiseOptions::ideal() },
+//!     seed: 2,
+//!     k1: None,
+//!     k2: None,
+//!     time_offsets: None,
+//! })?;
+//! let det = cap.subject_detections(Layout::Coco17);
+//! let mut start = cap.rig.clone();
+//! start.cameras[1].intrinsics.fx *= 1.05;
+//! start.cameras[1].intrinsics.fy *= 1.05;
+//! let turn = gcpose::nalgebra::Rotation3::from_euler_angles(0.0, 0.0, 0.01).into_inner();
+//! let c2 = &mut start.cameras[2];
+//! c2.pose = gcpose::camera::Pose::from_center(c2.pose.r * turn, &c2.center());
+//! let (options, check_options) = RefineSettings::default().options()?;
+//! let r: CheckedRefinement = refine_checked(&start, &det, &options, &check_options)?;
+//! assert!(r.divergence.is_empty(), "{:?}", r.divergence);
+//! let (before, after) = (r.before.median_reprojection_px.unwrap(), r.after.median_reprojection_px.unwrap());
+//! assert!(after < before && after < MAX_REPROJECTION_GROWTH * before);
+//! let moved = compare_rigs(&r.refinement.rig, &start)?;
+//! assert!(moved.pairs.iter().all(|p| p.relative_rotation_deg < MAX_ROTATION_JUMP_DEG));
+//! let rounds = &r.refinement.report.rounds;
+//! let kept = rounds.last().unwrap().observations as f64 / rounds[0].observations as f64;
+//! assert!(kept >= MIN_KEPT_SHARE);
+//! assert_eq!(diagnose(&start, &r.refinement, &r.before, &r.after)?, r.divergence);
+//! // Judged the other way round (the refined rig as the start), the start's error is a growth.
+//! let growth = diagnose(&start, &r.refinement, &r.after, &r.before)?;
+//! assert!(matches!(growth[..], [Divergence::ReprojectionGrowth { .. }]));
+//! // The CLI's flags name the settings in its messages.
+//! let bad = RefineSettings { confidence: 1.5, ..RefineSettings::default() };
+//! assert!(bad.options_named(|f| format!("--{f}")).unwrap_err().to_string().starts_with("--confidence"));
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use crate::calibrate::motion::Smoothness;
 use crate::calibrate::world_frame::BodyModel;
@@ -33,19 +87,29 @@ use serde::Serialize;
 /// A refinement whose median reprojection error (as `gcpose check` measures it, before and
 /// after) grows by more than this factor has diverged: the solve minimises that error, so
 /// a robust refinement from a calibration of this rig never makes it much worse.
+///
+/// Example: [the module's](crate::eval::divergence#example).
 pub const MAX_REPROJECTION_GROWTH: f64 = 1.5;
 /// A focal length that changes by more than this factor (either way) has run away: a
 /// calibration to refine is not off by a factor of two in field of view.
+///
+/// Example: [the module's](crate::eval::divergence#example).
 pub const MAX_FOCAL_FACTOR: f64 = 2.0;
 /// A change of any relative rotation between two cameras larger than this, degrees, is a
 /// jump, not a refinement: bundle adjustment is a local method, and a start this far off is
 /// not in its basin.
+///
+/// Example: [the module's](crate::eval::divergence#example).
 pub const MAX_ROTATION_JUMP_DEG: f64 = 10.0;
 /// The outlier rounds may drop at most half of the observations of the first round.
+///
+/// Example: [the module's](crate::eval::divergence#example).
 pub const MIN_KEPT_SHARE: f64 = 0.5;
 
 /// One criterion a refinement fails, with its figures; its `Display` is the sentence
 /// `gcpose refine` prints.
+///
+/// Example: [the module's](crate::eval::divergence#example).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 #[serde(tag = "criterion", rename_all = "snake_case")]
 #[non_exhaustive]
@@ -92,6 +156,8 @@ pub enum Divergence {
 impl Divergence {
     /// The criterion's name, as serialized: `reprojection_growth`, `reprojection_lost`,
     /// `focal_runaway`, `rotation_jump` or `few_kept`.
+    ///
+    /// Example: [the module's](crate::eval::divergence#example).
     pub fn criterion(&self) -> &'static str {
         match self {
             Self::ReprojectionGrowth { .. } => "reprojection_growth",
@@ -103,6 +169,8 @@ impl Divergence {
     }
 
     /// The cameras the criterion names (none for the rig-wide ones).
+    ///
+    /// Example: [the module's](crate::eval::divergence#example).
     pub fn cameras(&self) -> Vec<&str> {
         match self {
             Self::FocalRunaway { camera, .. } => vec![camera.as_str()],
@@ -161,6 +229,8 @@ impl std::fmt::Display for Divergence {
 
 /// Why `refined` (started from `start`) is bad by its own figures; empty when it is not.
 /// `before` and `after` are `check` of `start` and of `refined.rig` on the same detections.
+///
+/// Example: [the module's](crate::eval::divergence#example).
 pub fn diagnose(
     start: &Rig,
     refined: &Refinement,
@@ -219,6 +289,8 @@ pub fn diagnose(
 }
 
 /// A refinement with the figures it was judged by.
+///
+/// Example: [the module's](crate::eval::divergence#example).
 #[derive(Clone, Debug)]
 pub struct CheckedRefinement {
     /// The solve's result.
@@ -235,6 +307,8 @@ pub struct CheckedRefinement {
 /// `gcpose refine`'s stages on detections read or built in code: the subject of each camera
 /// and frame ([`select_subjects`] at `check_options.confidence`), [`check`] of `rig`, the
 /// bundle adjustment ([`refine()`]), [`check`] of the refined rig, and [`diagnose`].
+///
+/// Example: [the module's](crate::eval::divergence#example).
 pub fn refine_checked(
     rig: &Rig,
     detections: &Detections,
@@ -333,6 +407,8 @@ impl Default for RefineSettings {
 
 impl RefineSettings {
     /// [`RefineSettings::options_named`] with the fields' own names in the messages.
+    ///
+    /// Example: [the module's](crate::eval::divergence#example).
     pub fn options(&self) -> Result<(RefineOptions, CheckOptions)> {
         self.options_named(str::to_string)
     }
@@ -340,6 +416,8 @@ impl RefineSettings {
     /// The solver's options and the divergence check's, or [`Error::Invalid`] naming the
     /// first setting that is wrong, as `name` spells it (`name("free")`, `name("hold_rig")`,
     /// ...: the CLI passes its flags).
+    ///
+    /// Example: [the module's](crate::eval::divergence#example).
     pub fn options_named(
         &self,
         name: impl Fn(&str) -> String,

@@ -2,15 +2,48 @@
 //! multiply metres by 1000).
 //!
 //! Inputs are `[frame][joint]` arrays; a joint missing in either (`None`) is left out.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::eval::pose::{Frame, PoseErrors, mpjpe, n_mpjpe, pa_mpjpe, pose_errors};
+//! use gcpose::nalgebra::{Rotation3, Vector3};
+//!
+//! let gt: Vec<Vec<Option<Vector3<f64>>>> = (0..3)
+//!     .map(|f| (0..5).map(|j| Some(Vector3::new(j as f64 * 0.1, (j * j) as f64 * 0.05, f as f64 * 0.2 + j as f64 * 0.3))).collect())
+//!     .collect();
+//! // Every joint 1 cm off along x: an MPJPE of 1 cm that no alignment is needed to see.
+//! let shifted: Vec<Vec<_>> = gt.iter().map(|f| f.iter().map(|x| x.map(|x| x + Vector3::new(0.01, 0.0, 0.0))).collect()).collect();
+//! assert!((mpjpe(&shifted, &gt).unwrap() - 0.01).abs() < 1e-12);
+//! // Rotated, scaled and moved: PA-MPJPE removes all of it, N-MPJPE only the scale and centroid.
+//! let r = Rotation3::from_euler_angles(0.0, 0.0, 0.5);
+//! let moved: Vec<Vec<_>> = gt.iter().map(|f| f.iter().map(|x| x.map(|x| r * x * 1.3)).collect()).collect();
+//! assert!(pa_mpjpe(&moved, &gt).unwrap() < 1e-9);
+//! assert!(n_mpjpe(&moved, &gt).unwrap() > 0.01);
+//! let scaled: Vec<Vec<_>> = gt.iter().map(|f| f.iter().map(|x| x.map(|x| x * 1.3)).collect()).collect();
+//! assert!(n_mpjpe(&scaled, &gt).unwrap() < 1e-9);
+//! // Missing joints are left out of every error.
+//! let mut partial = shifted.clone();
+//! partial[0][2] = None;
+//! let first: &Frame = &partial[0];
+//! assert_eq!(first.iter().flatten().count(), 4);
+//! let e: PoseErrors = pose_errors(&partial, &gt).unwrap();
+//! assert_eq!(e.joints, 14);
+//! assert!((e.mpjpe - 0.01).abs() < 1e-12 && e.pa_mpjpe < 1e-9 && e.n_mpjpe < 0.01 + 1e-9);
+//! ```
 
 use super::align::umeyama;
 use nalgebra::Vector3;
 use serde::Serialize;
 
 /// One frame's joints; `None` where a joint is missing.
+///
+/// Example: [the module's](crate::eval::pose#example).
 pub type Frame = [Option<Vector3<f64>>];
 
 /// The three standard errors over a sequence.
+///
+/// Example: [the module's](crate::eval::pose#example).
 #[derive(Clone, Copy, Debug, Serialize)]
 pub struct PoseErrors {
     /// Mean per-joint position error.
@@ -56,12 +89,16 @@ where
 }
 
 /// Mean per-joint position error, `None` when no joint is present in both.
+///
+/// Example: [the module's](crate::eval::pose#example).
 pub fn mpjpe(est: &[Vec<Option<Vector3<f64>>>], gt: &[Vec<Option<Vector3<f64>>>]) -> Option<f64> {
     mean_error(est, gt, |e, _| Some(e.to_vec())).map(|r| r.0)
 }
 
 /// Procrustes-aligned MPJPE: each frame's estimate is aligned to the truth by the similarity of
 /// [`umeyama`]. `None` when a frame has fewer than 3 (non-collinear) joints in common.
+///
+/// Example: [the module's](crate::eval::pose#example).
 pub fn pa_mpjpe(
     est: &[Vec<Option<Vector3<f64>>>],
     gt: &[Vec<Option<Vector3<f64>>>],
@@ -76,6 +113,8 @@ pub fn pa_mpjpe(
 /// Scale-normalized MPJPE (after Rhodin et al., CVPR 2018): per frame, the estimate is centred
 /// on its centroid, scaled by the least-squares factor `<e, g> / <e, e>` against the centred
 /// truth, and moved to the truth's centroid.
+///
+/// Example: [the module's](crate::eval::pose#example).
 pub fn n_mpjpe(est: &[Vec<Option<Vector3<f64>>>], gt: &[Vec<Option<Vector3<f64>>>]) -> Option<f64> {
     mean_error(est, gt, |e, g| {
         let n = e.len() as f64;
@@ -91,6 +130,8 @@ pub fn n_mpjpe(est: &[Vec<Option<Vector3<f64>>>], gt: &[Vec<Option<Vector3<f64>>
 }
 
 /// All three errors; `None` when nothing can be compared.
+///
+/// Example: [the module's](crate::eval::pose#example).
 pub fn pose_errors(
     est: &[Vec<Option<Vector3<f64>>>],
     gt: &[Vec<Option<Vector3<f64>>>],

@@ -1,5 +1,39 @@
 //! Rig-against-rig errors: after a similarity alignment of the estimate onto the reference
 //! (Umeyama on camera centres), and alignment-free through relative poses.
+//!
+//! # Example
+//!
+//! A rig against itself in another world frame (rotated, scaled by 2 and moved), with one
+//! camera's focal length 10 % too long:
+//!
+//! ```
+//! use gcpose::camera::Pose;
+//! use gcpose::eval::align::Similarity;
+//! use gcpose::eval::rig::{Alignment, CameraErrors, PairErrors, RigErrors, Stats, compare_rigs};
+//! use gcpose::nalgebra::{Rotation3, Vector3};
+//! use gcpose::rigs::{Lens, ring};
+//!
+//! let reference = ring(4, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &Lens::default())?;
+//! let s = Similarity { scale: 2.0, r: Rotation3::from_euler_angles(0.0, 0.0, 0.7).into_inner(), t: Vector3::new(3.0, 1.0, 0.0) };
+//! let mut est = reference.clone();
+//! for c in &mut est.cameras {
+//!     c.pose = Pose::from_center(c.pose.r * s.r.transpose(), &s.apply(&c.center()));
+//! }
+//! est.cameras[2].intrinsics.fx *= 1.1;
+//! est.cameras[2].intrinsics.fy *= 1.1;
+//! let e: RigErrors = compare_rigs(&est, &reference)?;
+//! let a: &Alignment = &e.alignment;
+//! assert_eq!(a.method, "umeyama_centres");
+//! assert!((a.scale - 0.5).abs() < 1e-9);
+//! let c: &CameraErrors = &e.cameras[2];
+//! assert!(c.rotation_deg < 1e-4 && c.centre_pct_of_diameter < 1e-6 && (c.focal_pct - 10.0).abs() < 1e-9);
+//! let p: &PairErrors = &e.pairs[0];
+//! assert!((p.i, p.j) == (0, 1) && p.relative_rotation_deg < 1e-4 && p.translation_direction_deg < 1e-4);
+//! let focal: Stats = e.focal_pct.expect("four cameras");
+//! assert!((focal.max - 10.0).abs() < 1e-9 && focal.median == 0.0);
+//! assert!(compare_rigs(&est, &ring(3, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &Lens::default())?).is_err());
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::align::{Similarity, umeyama};
 use crate::camera::{Pose, Rig, so3};
@@ -8,6 +42,8 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 /// Errors of one camera, after alignment.
+///
+/// Example: [the module's](crate::eval::rig#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct CameraErrors {
     /// Reference camera name.
@@ -25,6 +61,8 @@ pub struct CameraErrors {
 }
 
 /// Alignment-free errors of one camera pair.
+///
+/// Example: [the module's](crate::eval::rig#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct PairErrors {
     /// First camera index.
@@ -38,6 +76,8 @@ pub struct PairErrors {
 }
 
 /// The similarity that maps the estimate's world onto the reference's.
+///
+/// Example: [the module's](crate::eval::rig#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct Alignment {
     /// `umeyama_centres` (3 or more non-collinear centres) or `first_camera` (fewer, or
@@ -52,6 +92,8 @@ pub struct Alignment {
 }
 
 /// Summary statistics of a set of errors.
+///
+/// Example: [the module's](crate::eval::rig#example).
 #[derive(Clone, Copy, Debug, Serialize)]
 pub struct Stats {
     /// Median.
@@ -84,6 +126,8 @@ impl Stats {
 }
 
 /// Every error of an estimated rig against a reference.
+///
+/// Example: [the module's](crate::eval::rig#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct RigErrors {
     /// The alignment used for the per-camera errors.
@@ -142,6 +186,8 @@ fn alignment(est: &Rig, reference: &Rig) -> (Similarity, &'static str) {
 }
 
 /// Compares an estimated rig with a reference, camera by camera in order.
+///
+/// Example: [the module's](crate::eval::rig#example).
 pub fn compare_rigs(est: &Rig, reference: &Rig) -> Result<RigErrors> {
     if est.len() != reference.len() || est.is_empty() {
         return Err(Error::Invalid(format!(

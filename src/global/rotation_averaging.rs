@@ -17,6 +17,43 @@
 //!    condition `(Λ - C) Y = 0`, `λ_min(Λ - C) >= -ε` proves the rotations are the global
 //!    optimum of the chordal problem (the relaxation is tight), and in every case
 //!    `3n max(0, -λ_min) / 2` bounds how far their cost can be above the optimum.
+//!
+//! # Example
+//!
+//! Exact relative rotations of a ring of five cameras are averaged back to the rig, up to the
+//! gauge `R_0 = I`, with a certificate of global optimality:
+//!
+//! ```
+//! use gcpose::global::rotation_averaging::{
+//!     RelativeRotation, RotationAveragingOptions, RotationAveragingReport, average_rotations, average_rotations_with,
+//! };
+//! use gcpose::nalgebra::Vector3;
+//! use gcpose::rigs::{Lens, ring};
+//!
+//! let rig = ring(5, 4.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &Lens::default())?;
+//! let r: Vec<_> = rig.cameras.iter().map(|c| c.pose.r).collect();
+//! let rels: Vec<RelativeRotation> = (0..5)
+//!     .flat_map(|i| (i + 1..5).map(move |j| (i, j)))
+//!     .map(|(i, j)| RelativeRotation { i, j, r: rig.cameras[i].pose.relative_to(&rig.cameras[j].pose).r, weight: 1.0 })
+//!     .collect();
+//! let (avg, report): (_, RotationAveragingReport) = average_rotations(5, &rels)?;
+//! for i in 0..5 {
+//!     assert!((avg[i] - r[i] * r[0].transpose()).norm() < 1e-8);
+//! }
+//! assert!(report.tight && report.residuals_deg.iter().all(|d| *d < 1e-6));
+//! let opts = RotationAveragingOptions { max_sweeps: 0, ..RotationAveragingOptions::default() };
+//! assert!(opts.validate().is_err() && average_rotations_with(5, &rels, &opts).is_err());
+//! // Camera 4 linked to nobody: the view graph is not connected.
+//! let few: Vec<RelativeRotation> = rels.iter().copied().filter(|x| x.j != 4).collect();
+//! assert!(average_rotations(5, &few).is_err());
+//! #[cfg(feature = "sdp-clarabel")]
+//! {
+//!     use gcpose::global::rotation_averaging::average_rotations_clarabel;
+//!     let (reference, _) = average_rotations_clarabel(5, &rels, &RotationAveragingOptions::default())?;
+//!     assert!((0..5).all(|i| (reference[i] - avg[i]).norm() < 1e-6));
+//! }
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::chordal_bcd;
 use super::chordal_certificate::{self, DualBound};
@@ -27,6 +64,8 @@ use serde::Serialize;
 use std::time::Instant;
 
 /// One relative rotation: `R_j ≈ r R_i`.
+///
+/// Example: [the module's](crate::global::rotation_averaging#example).
 #[derive(Clone, Copy, Debug)]
 pub struct RelativeRotation {
     /// First camera.
@@ -40,6 +79,8 @@ pub struct RelativeRotation {
 }
 
 /// Options of [`average_rotations_with`].
+///
+/// Example: [the module's](crate::global::rotation_averaging#example).
 #[derive(Clone, Copy, Debug)]
 pub struct RotationAveragingOptions {
     /// Most sweeps of the SDP's block coordinate descent (one sweep updates every block column).
@@ -73,6 +114,8 @@ impl Default for RotationAveragingOptions {
 
 impl RotationAveragingOptions {
     /// Errors on zero sweep counts and on tolerances that are not finite and positive.
+    ///
+    /// Example: [the module's](crate::global::rotation_averaging#example).
     pub fn validate(&self) -> Result<()> {
         if self.max_sweeps == 0 || self.max_polish_sweeps == 0 {
             return Err(Error::Invalid(format!(
@@ -96,6 +139,8 @@ impl RotationAveragingOptions {
 }
 
 /// What the rotation-averaging step reports.
+///
+/// Example: [the module's](crate::global::rotation_averaging#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct RotationAveragingReport {
     /// The SDP solver: `block_coordinate` (the default) or `clarabel`.
@@ -266,6 +311,8 @@ fn problem(n: usize, rels: &[RelativeRotation]) -> Result<ChordalProblem> {
 /// `R_0 = I`: compose the result with any rotation to place the rig. Errors on fewer than two
 /// cameras, a relation naming a camera outside `0..n`, a non-finite rotation, a non-positive
 /// weight, or a view graph that is not connected.
+///
+/// Example: [the module's](crate::global::rotation_averaging#example).
 pub fn average_rotations(
     n: usize,
     rels: &[RelativeRotation],
@@ -275,6 +322,8 @@ pub fn average_rotations(
 
 /// [`average_rotations`] with explicit options: the SDP by the row-block coordinate descent of
 /// Eriksson et al. 2018, then rounding, polish and the dual certificate (module docs).
+///
+/// Example: [the module's](crate::global::rotation_averaging#example).
 pub fn average_rotations_with(
     n: usize,
     rels: &[RelativeRotation],
@@ -291,6 +340,8 @@ pub fn average_rotations_with(
 /// of the block coordinate descent, followed by the same rounding, polish and certificate. A
 /// reference for the default solver; needs the `sdp-clarabel` feature (and the system
 /// BLAS/LAPACK).
+///
+/// Example: [the module's](crate::global::rotation_averaging#example).
 #[cfg(feature = "sdp-clarabel")]
 pub fn average_rotations_clarabel(
     n: usize,

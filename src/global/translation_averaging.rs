@@ -6,6 +6,31 @@
 //! `min Σ w_ij ||C_i - C_j - d_ij u_ij||` subject to `d_ij >= 1` and `C_0 = 0`. The unsquared
 //! norm makes it robust to a minority of wrong directions; `d_ij >= 1` fixes the scale and
 //! excludes the collapsed solution.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::global::translation_averaging::{RelativeDirection, TranslationAveragingReport, average_translations};
+//! use gcpose::nalgebra::Vector3;
+//! use gcpose::rigs::{Lens, ring};
+//!
+//! let rig = ring(4, 4.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &Lens::default())?;
+//! let c: Vec<Vector3<f64>> = rig.cameras.iter().map(|c| c.center()).collect();
+//! let rels: Vec<RelativeDirection> = (0..4)
+//!     .flat_map(|i| (i + 1..4).map(move |j| (i, j)))
+//!     .map(|(i, j)| RelativeDirection { i, j, u: (c[i] - c[j]).normalize(), weight: 1.0 })
+//!     .collect();
+//! let (centres, report): (_, TranslationAveragingReport) = average_translations(4, &rels)?;
+//! // The centres come back up to the gauge: `C_0 = 0` and a scale.
+//! assert!(centres[0].norm() < 1e-12);
+//! let s = centres[1].norm() / (c[1] - c[0]).norm();
+//! for i in 1..4 {
+//!     assert!((centres[i] - (c[i] - c[0]) * s).norm() < 1e-4 * s);
+//! }
+//! assert!(report.residuals_deg.iter().all(|d| *d < 1e-2));
+//! assert!(average_translations(1, &[]).is_err());
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use crate::{Error, Result};
 use clarabel::algebra::CscMatrix;
@@ -14,6 +39,8 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 /// One relative direction between camera centres: `C_i - C_j ≈ d u` with `d > 0`.
+///
+/// Example: [the module's](crate::global::translation_averaging#example).
 #[derive(Clone, Copy, Debug)]
 pub struct RelativeDirection {
     /// First camera.
@@ -28,6 +55,8 @@ pub struct RelativeDirection {
 }
 
 /// What the translation-averaging step reports.
+///
+/// Example: [the module's](crate::global::translation_averaging#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct TranslationAveragingReport {
     /// Clarabel's termination status.
@@ -42,6 +71,8 @@ pub struct TranslationAveragingReport {
 
 /// Camera centres from relative directions over `n` cameras (gauge: `C_0 = 0`, scale set by
 /// `min d_ij = 1`). Errors on fewer than two cameras, bad indices or weights.
+///
+/// Example: [the module's](crate::global::translation_averaging#example).
 pub fn average_translations(
     n: usize,
     rels: &[RelativeDirection],
