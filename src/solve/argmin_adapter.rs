@@ -26,6 +26,45 @@
 //! adjustment (focal lengths in pixels next to rotations in radians). Use the adapter to put
 //! a gcpose problem inside an argmin-driven pipeline, to compare solvers, or to try argmin's
 //! other methods; `benches/argmin.rs` measures the ratios.
+//!
+//! # Example
+//!
+//! Gauss-Newton from argmin on a small synthetic problem (2 frames of 12 joints, a perturbed
+//! start):
+//!
+//! ```
+//! use argmin::core::{CostFunction, Executor, Gradient, State as _};
+//! use argmin::solver::gaussnewton::GaussNewtonLS;
+//! use argmin::solver::linesearch::BacktrackingLineSearch;
+//! use argmin::solver::linesearch::condition::ArmijoCondition;
+//! use gcpose::nalgebra::DVector;
+//! use gcpose::solve::argmin_adapter::ArgminProblem;
+//! use gcpose::solve::synthetic::{Scene, SceneSpec, perturb_points, perturb_rig, problem};
+//! use gcpose::solve::ProblemOptions;
+//! use rand::SeedableRng;
+//!
+//! let scene = Scene::generate(&SceneSpec { frames: 2, joints: 12, ..SceneSpec::standard() }, 5);
+//! let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
+//! let rig = perturb_rig(&scene.rig, &mut rng, 0.5, 0.02, 0.01);
+//! let points = perturb_points(&scene.points, &mut rng, 0.01);
+//! let (p, base) = problem(&scene, &rig, &points, &ProblemOptions::default())?;
+//! let a = ArgminProblem::new(&p, &base)?;
+//! let x0 = DVector::zeros(a.num_parameters());
+//! // `x = 0` is the base state.
+//! assert!((a.cost(&x0).expect("finite") - p.cost(&base)).abs() < 1e-9 * p.cost(&base));
+//! assert_eq!(a.gradient(&x0).expect("finite").len(), p.num_parameters());
+//! let scaled = ArgminProblem::new(&p, &base)?.with_jacobi_scaling();
+//! assert!((p.cost(&scaled.state(&x0)?) - p.cost(&base)).abs() < 1e-9 * p.cost(&base));
+//! let ls = BacktrackingLineSearch::new(ArmijoCondition::new(1e-4).expect("a valid constant"));
+//! let run = Executor::new(a, GaussNewtonLS::new(ls))
+//!     .configure(|c| c.param(x0).max_iters(10))
+//!     .run()
+//!     .expect("Gauss-Newton runs");
+//! let best = run.state.get_best_param().expect("a result");
+//! let a = ArgminProblem::new(&p, &base)?;
+//! assert!(p.cost(&a.state(best)?) < 0.1 * p.cost(&base));
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::problem::{Problem, State};
 use super::reprojection;
@@ -37,6 +76,8 @@ use nalgebra::{DMatrix, DVector, Vector3};
 const STEP: f64 = 1e-6;
 
 /// A [`Problem`] with a base state, as argmin sees it (see the module documentation).
+///
+/// Example: [the module's](crate::solve::argmin_adapter#example).
 pub struct ArgminProblem<'a> {
     problem: &'a Problem,
     base: State,
@@ -50,6 +91,8 @@ impl<'a> ArgminProblem<'a> {
     /// The adapter of `problem` at the base state `base` (for example the state
     /// [`Problem::new`] returns). Errors when the bone-length or smoothness family is on, or
     /// `base` does not fit the problem.
+    ///
+    /// Example: [the module's](crate::solve::argmin_adapter#example).
     pub fn new(problem: &'a Problem, base: &State) -> Result<Self> {
         if problem.bones.is_some() || problem.smoothness.is_some() {
             return Err(Error::Invalid(
@@ -82,6 +125,8 @@ impl<'a> ArgminProblem<'a> {
     /// norm). A first-order method such as L-BFGS otherwise sees focal lengths in pixels beside
     /// rotations in radians, a condition number of about 1e8. The optimum is the same; only
     /// argmin's coordinates change ([`ArgminProblem::state`] maps them back).
+    ///
+    /// Example: [the module's](crate::solve::argmin_adapter#example).
     pub fn with_jacobi_scaling(mut self) -> Self {
         let zero = DVector::zeros(self.num_parameters());
         let mut norms = DVector::zeros(self.num_parameters());
@@ -118,12 +163,16 @@ impl<'a> ArgminProblem<'a> {
     }
 
     /// Length of `x`: [`Problem::num_parameters`].
+    ///
+    /// Example: [the module's](crate::solve::argmin_adapter#example).
     pub fn num_parameters(&self) -> usize {
         self.problem.num_parameters()
     }
 
     /// The state at argmin's parameter `y` (`x = scale ∘ y`). Errors when `y` has the wrong
     /// length or is not finite.
+    ///
+    /// Example: [the module's](crate::solve::argmin_adapter#example).
     pub fn state(&self, y: &DVector<f64>) -> Result<State> {
         if y.len() != self.num_parameters() {
             return Err(Error::Invalid(format!(

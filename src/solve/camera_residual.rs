@@ -7,11 +7,51 @@
 //! [`CameraResidualFamily`] with one [`CameraBlock`] per (camera subset, joint, frame),
 //! residuals `R_k(j)` and Jacobians `d R / d [δr (3), t (3), fx, fy, cx, cy, skew]` of each
 //! camera of the subset, then pass it to [`crate::solve::Problem::add_camera_family`].
+//!
+//! # Example
+//!
+//! A family of one block that holds camera 1's focal length near 1000 px (a prior), plugged
+//! into a problem; the solve pulls the focal length to it. A fuller use, the built-in
+//! families, is in [the problem's example](crate::solve::problem#example).
+//!
+//! ```
+//! use gcpose::camera::Rig;
+//! use gcpose::nalgebra::{DMatrix, DVector};
+//! use gcpose::solve::camera_residual::{CameraBlock, CameraResidualFamily};
+//! use gcpose::solve::synthetic::{Scene, SceneSpec, problem};
+//! use gcpose::solve::{FamilyOptions, ProblemOptions, SolverOptions, solve};
+//!
+//! struct FocalPrior;
+//! impl CameraResidualFamily for FocalPrior {
+//!     fn name(&self) -> &str {
+//!         "focal_prior"
+//!     }
+//!     fn evaluate(&self, rig: &Rig, jacobians: bool) -> Vec<CameraBlock> {
+//!         let f = rig.cameras[1].intrinsics.fx;
+//!         let mut d = DMatrix::zeros(1, 11); // [δr, t, fx, fy, cx, cy, skew]
+//!         d[(0, 6)] = 1.0;
+//!         vec![CameraBlock {
+//!             cameras: vec![1],
+//!             residuals: DVector::from_element(1, f - 1000.0),
+//!             jacobians: if jacobians { vec![d] } else { vec![] },
+//!             weight: 1e6,
+//!         }]
+//!     }
+//! }
+//! let scene = Scene::generate(&SceneSpec { frames: 2, joints: 12, ..SceneSpec::standard() }, 9);
+//! let (mut p, mut state) = problem(&scene, &scene.rig, &scene.points, &ProblemOptions::default())?;
+//! p.add_camera_family(Box::new(FocalPrior), FamilyOptions::default())?;
+//! solve(&p, &mut state, &SolverOptions::default());
+//! assert!((state.rig.cameras[1].intrinsics.fx - 1000.0).abs() < 5.0);
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use crate::camera::Rig;
 use nalgebra::{DMatrix, DVector};
 
 /// One evaluated residual block of a camera-only family.
+///
+/// Example: [the module's](crate::solve::problem#example).
 #[derive(Clone, Debug)]
 pub struct CameraBlock {
     /// The cameras the block depends on (indices into the rig), in the order of `jacobians`.
@@ -37,6 +77,8 @@ pub struct CameraBlock {
 /// `pose.plus(δr, δt)` and additive intrinsics); blocks are returned in the same order and
 /// number for every call on the same family (the cost must be comparable between calls). A
 /// block that cannot be evaluated (degenerate cameras) is left out of the output.
+///
+/// Example: [the module's](crate::solve::problem#example).
 pub trait CameraResidualFamily: Send + Sync {
     /// Name used in reports.
     fn name(&self) -> &str;

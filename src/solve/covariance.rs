@@ -13,6 +13,24 @@
 //! camera centre, `fx`, `cx`, `cy`, `k1`, `k2`) through the solver's own update by central
 //! differences, `Σ_g = J Σ Jᵀ`, so shared parameters and the gauge's sphere are covered; a
 //! camera's time offset, a parameter of its own, is read off the diagonal.
+//!
+//! # Example
+//!
+//! With more frames the focal lengths are better determined (the full solve is in
+//! [the problem's example](crate::solve::problem#example)):
+//!
+//! ```
+//! use gcpose::solve::covariance::uncertainty;
+//! use gcpose::solve::synthetic::{Scene, SceneSpec, problem};
+//! use gcpose::solve::ProblemOptions;
+//!
+//! let sigma_fx = |frames: usize| {
+//!     let scene = Scene::generate(&SceneSpec { frames, joints: 12, sigma_px: 1.0, ..SceneSpec::standard() }, 10);
+//!     let (p, state) = problem(&scene, &scene.rig, &scene.points, &ProblemOptions::default()).expect("a problem");
+//!     uncertainty(&p, &state).expect("regular").cameras[2].fx_px.expect("free")
+//! };
+//! assert!(sigma_fx(8) < sigma_fx(2));
+//! ```
 
 use super::parameterization::Layout;
 use super::problem::{Problem, State};
@@ -23,6 +41,8 @@ use serde::Serialize;
 
 /// One camera's one-σ uncertainties; `None` where the quantity is held (by the options or the
 /// gauge).
+///
+/// Example: [the module's](crate::solve::problem#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct CameraUncertainty {
     /// Camera name.
@@ -49,6 +69,8 @@ pub struct CameraUncertainty {
 }
 
 /// The uncertainty report of a refinement.
+///
+/// Example: [the module's](crate::solve::problem#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct Uncertainty {
     /// How it was computed, in words.
@@ -152,6 +174,8 @@ pub(crate) fn reduced_covariance(
 }
 
 /// The per-camera uncertainties at `state`, the optimum of `problem`.
+///
+/// Example: [the module's](crate::solve::problem#example).
 pub fn uncertainty(problem: &Problem, state: &State) -> Option<Uncertainty> {
     let (cov, sigma, dof) = reduced_covariance(problem, state)?;
     let cameras = state

@@ -12,6 +12,27 @@
 //! weight and robust-loss scale mean what they mean for the reprojection error. GB-2's
 //! determinant term vanishes identically for cameras (`det F = 0` for every `F` of two
 //! camera matrices, paper section 3.4) and is left out.
+//!
+//! # Example
+//!
+//! GB-4 on exact projections vanishes at the true rig (residuals in about pixels):
+//!
+//! ```
+//! use gcpose::solve::gc_family::GcFamily;
+//! use gcpose::solve::synthetic::{Scene, SceneSpec, problem};
+//! use gcpose::solve::{CameraResidualFamily, ProblemOptions};
+//!
+//! let scene = Scene::generate(&SceneSpec { frames: 1, joints: 12, sigma_px: 0.0, ..SceneSpec::standard() }, 13);
+//! let (p, _) = problem(&scene, &scene.rig, &scene.points, &ProblemOptions::default())?;
+//! let gb4 = GcFamily::from_problem(&p, &scene.rig, 4, 1).expect("4 cameras");
+//! assert_eq!(gb4.num_blocks(), 12); // one quadruple, 12 joints
+//! let worst = |rig: &gcpose::camera::Rig| gb4.evaluate(rig, false).iter().map(|b| b.residuals.norm()).fold(0.0, f64::max);
+//! assert!(worst(&scene.rig) < 1e-6);
+//! let mut wrong = scene.rig.clone();
+//! wrong.cameras[3].intrinsics.fx *= 1.1;
+//! assert!(worst(&wrong) > 1e-2);
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::camera_residual::{CameraBlock, CameraResidualFamily};
 use super::problem::{Observation, Problem};
@@ -25,8 +46,12 @@ use nalgebra::{DMatrix, DVector, Matrix3x4, SMatrix, SVector, Vector3};
 use rayon::prelude::*;
 
 /// Subsets are all of them up to this many cameras, a seeded sample above.
+///
+/// Example: [the module's](crate::solve::problem#example).
 pub const EXHAUSTIVE_UP_TO: usize = 6;
 /// Subsets drawn above [`EXHAUSTIVE_UP_TO`] cameras, per family.
+///
+/// Example: [the module's](crate::solve::problem#example).
 pub const SAMPLED_SUBSETS: usize = 48;
 
 /// One subset of `k` cameras and the joints they all see.
@@ -38,6 +63,8 @@ struct Subset {
 }
 
 /// GB-`k` over every (camera subset, joint) of a problem.
+///
+/// Example: [the module's](crate::solve::problem#example).
 #[derive(Clone, Debug)]
 pub struct GcFamily {
     order: usize,
@@ -49,6 +76,8 @@ pub struct GcFamily {
 impl GcFamily {
     /// The GB-`order` family (`order` in 2, 3, 4) over the joints of `problem`, points
     /// undistorted with `rig`'s distortion. `None` for another order or too few cameras.
+    ///
+    /// Example: [the module's](crate::solve::problem#example).
     pub fn from_problem(problem: &Problem, rig: &Rig, order: usize, seed: u64) -> Option<Self> {
         let joints: Vec<&[Observation]> = (0..problem.num_points())
             .map(|i| problem.observations(i))
@@ -58,6 +87,8 @@ impl GcFamily {
 
     /// The same from the observations of each joint directly (a camera-only problem needs no
     /// 3D points).
+    ///
+    /// Example: [the module's](crate::solve::problem#example).
     pub fn from_observations(
         joints: &[&[Observation]],
         rig: &Rig,
@@ -128,6 +159,8 @@ impl GcFamily {
     }
 
     /// The number of (subset, joint) blocks.
+    ///
+    /// Example: [the module's](crate::solve::problem#example).
     pub fn num_blocks(&self) -> usize {
         self.subsets.iter().map(|s| s.joints.len()).sum()
     }

@@ -4,6 +4,24 @@
 //! the Schur complement (`schur.rs`). With the gain ratio `ρ` (actual over predicted
 //! decrease), a step is accepted when `ρ > min_relative_decrease`, and then
 //! `μ ← μ / max(1/3, 1 - (2ρ - 1)³)`, `ν ← 2` (Nielsen's rule); else `μ ← μ / ν`, `ν ← 2ν`.
+//!
+//! # Example
+//!
+//! A solve from the truth stops at once with a converged termination (a solve from a
+//! perturbed start is in [the problem's example](crate::solve::problem#example)):
+//!
+//! ```
+//! use gcpose::solve::levenberg_marquardt::{Termination, solve};
+//! use gcpose::solve::synthetic::{Scene, SceneSpec, problem};
+//! use gcpose::solve::{ProblemOptions, SolverOptions};
+//!
+//! let scene = Scene::generate(&SceneSpec { frames: 2, joints: 12, sigma_px: 0.0, ..SceneSpec::standard() }, 11);
+//! let (p, mut state) = problem(&scene, &scene.rig, &scene.points, &ProblemOptions::default())?;
+//! let summary = solve(&p, &mut state, &SolverOptions::default());
+//! assert!(summary.termination.converged() && summary.final_cost < 1e-12);
+//! assert!(!Termination::MaxIterations.converged());
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::options::{LinearSolver, SolverOptions};
 use super::problem::{Problem, State};
@@ -14,6 +32,8 @@ use serde::Serialize;
 use std::time::Instant;
 
 /// Why the solver stopped.
+///
+/// Example: [the module's](crate::solve::problem#example).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub enum Termination {
     /// An accepted step changed the cost by less than `function_tolerance` (relative).
@@ -34,6 +54,8 @@ pub enum Termination {
 
 impl Termination {
     /// Whether the solver met one of its convergence tolerances.
+    ///
+    /// Example: [the module's](crate::solve::problem#example).
     pub fn converged(&self) -> bool {
         matches!(
             self,
@@ -45,6 +67,8 @@ impl Termination {
 }
 
 /// What one solve did.
+///
+/// Example: [the module's](crate::solve::problem#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct SolveSummary {
     /// Cost `½ Σ w ρ(||r||²)` at the start.
@@ -118,6 +142,8 @@ pub(crate) fn model_decrease(
 }
 
 /// Minimizes the problem's cost from `state` (updated in place).
+///
+/// Example: [the module's](crate::solve::problem#example).
 pub fn solve(problem: &Problem, state: &mut State, options: &SolverOptions) -> SolveSummary {
     let start = Instant::now();
     let n = problem.layout.num_reduced;

@@ -13,6 +13,8 @@ use nalgebra::{Vector2, Vector3};
 
 /// One observation of the list: camera `camera` of the rig sees point `point` at `pixel`
 /// (distorted, as in the image).
+///
+/// Example: [`BundleAdjustment`'s](BundleAdjustment#example).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PixelObservation {
     /// Index into the rig's cameras.
@@ -24,6 +26,8 @@ pub struct PixelObservation {
 }
 
 /// A bundle adjustment set up from an observation list.
+///
+/// # Example
 ///
 /// ```
 /// use gcpose::nalgebra::Vector3;
@@ -50,6 +54,11 @@ pub struct PixelObservation {
 /// assert!(summary.final_cost < 1e-8 * summary.initial_cost);
 /// let refined = ba.points();
 /// assert!((refined[7] - points[7]).norm() < 1e-4);
+/// assert_eq!((ba.state().points.len(), ba.problem().num_points()), (40, 40));
+/// assert!((ba.rig().cameras[2].intrinsics.fx - truth.cameras[2].intrinsics.fx).abs() < 1e-3);
+/// // A point seen by one camera only is refused, naming the observation.
+/// let lone = [PixelObservation { camera: 0, point: 0, pixel: observations[0].pixel }];
+/// assert!(BundleAdjustment::new(&truth, &start[..1], &lone, &ProblemOptions::default()).is_err());
 /// ```
 pub struct BundleAdjustment {
     problem: Problem,
@@ -66,6 +75,8 @@ impl BundleAdjustment {
     /// fewer than two cameras, and options with the bone-length or smoothness family (they
     /// need frames and joints, which a plain list does not have); then everything
     /// [`Problem::new`] refuses.
+    ///
+    /// Example: [`BundleAdjustment`'s](BundleAdjustment#example).
     pub fn new(
         rig: &Rig,
         points: &[Vector3<f64>],
@@ -137,26 +148,36 @@ impl BundleAdjustment {
     }
 
     /// Runs Levenberg-Marquardt ([`solve()`]) from the current state.
+    ///
+    /// Example: [`BundleAdjustment`'s](BundleAdjustment#example).
     pub fn solve(&mut self, options: &SolverOptions) -> SolveSummary {
         solve(&self.problem, &mut self.state, options)
     }
 
     /// The problem (for [`Problem::cost`], or the argmin adapter).
+    ///
+    /// Example: [`BundleAdjustment`'s](BundleAdjustment#example).
     pub fn problem(&self) -> &Problem {
         &self.problem
     }
 
     /// The current state: rig, points (in the caller's order) and bone lengths.
+    ///
+    /// Example: [`BundleAdjustment`'s](BundleAdjustment#example).
     pub fn state(&self) -> &State {
         &self.state
     }
 
     /// The rig of the current state.
+    ///
+    /// Example: [`BundleAdjustment`'s](BundleAdjustment#example).
     pub fn rig(&self) -> &Rig {
         &self.state.rig
     }
 
     /// The points of the current state, in the caller's order.
+    ///
+    /// Example: [`BundleAdjustment`'s](BundleAdjustment#example).
     pub fn points(&self) -> &[Vector3<f64>] {
         &self.state.points[..self.num_points]
     }

@@ -1,6 +1,47 @@
 //! Options of the bundle adjustment: which parameters are free, which residual families are on
 //! (each with its weight and robust loss), the gauge and the Levenberg-Marquardt settings.
 //! Every field has a documented default; [`RefineOptions::validate`] checks them all.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::robust::loss::Loss;
+//! use gcpose::solve::{
+//!     BoneLengthOptions, FamilyOptions, Freedom, Gauge, GcArgument, GcOptions, IntrinsicsOptions, LinearSolver,
+//!     ProblemOptions, RefineOptions, ReprojectionOptions, SmoothnessOptions, SolverOptions,
+//! };
+//!
+//! let mut opts = RefineOptions::default();
+//! opts.validate(4, 17)?;
+//! let p: &ProblemOptions = &opts.problem;
+//! assert_eq!(p.intrinsics, IntrinsicsOptions::default());
+//! assert_eq!((p.intrinsics.focal, p.intrinsics.k1), (Freedom::PerCamera, Freedom::Fixed));
+//! assert_eq!(p.reprojection, Some(ReprojectionOptions::default()));
+//! assert_eq!(p.gauge, Gauge::CameraBaseline { second: 1 });
+//! assert_eq!(opts.solver.linear_solver, LinearSolver::Auto);
+//!
+//! // A robust Sampson family and GB-2/3 next to the reprojection error, bone lengths as the gauge.
+//! opts.problem.sampson = Some(FamilyOptions { weight: 0.5, loss: Loss::Huber(2.0) });
+//! opts.problem.gc = Some(GcOptions::new(vec![2, 3], 1.0).expect("valid orders and weight"));
+//! opts.problem.bone_length = Some(BoneLengthOptions::new(vec![[0, 1], [1, 2]]));
+//! opts.problem.gauge = Gauge::BoneLength { bone: 1, length_m: 0.45 };
+//! opts.validate(4, 17)?;
+//! // Errors name the field.
+//! opts.problem.gauge = Gauge::BoneLength { bone: 2, length_m: 0.45 };
+//! assert!(opts.problem.validate(4, 17).unwrap_err().to_string().contains("bone 2"));
+//! assert!(opts.problem.validate(4, 1).unwrap_err().to_string().contains("bone_length.bones[0]"));
+//! assert_eq!(GcOptions::new(vec![5], 1.0), Err(GcArgument::Orders));
+//! let solver = SolverOptions { function_tolerance: 0.0, ..SolverOptions::default() };
+//! assert!(solver.validate().unwrap_err().to_string().contains("solver.function_tolerance"));
+//!
+//! // The motion pass on a settled rig: every pose and intrinsic held, the joints smoothed.
+//! let mut motion = ProblemOptions::default();
+//! motion.hold_rig();
+//! assert_eq!((motion.gauge, motion.intrinsics), (Gauge::Rig, IntrinsicsOptions::held()));
+//! motion.smoothness = Some(SmoothnessOptions::default());
+//! motion.validate(4, 17)?;
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use crate::robust::loss::Loss;
 use crate::{Error, Result};
@@ -8,6 +49,8 @@ use serde::Serialize;
 
 /// How one intrinsic parameter is estimated across the rig, as the paper's shared base plus a
 /// per-camera update `K_c = K_shared ⊕ ΔK_c` (paper section 3.3, "S+Δ").
+///
+/// Example: [the module's](crate::solve::options#example).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub enum Freedom {
     /// Held at each camera's given value.
@@ -21,6 +64,8 @@ pub enum Freedom {
 
 /// Which intrinsics are free. Default: focal free per camera with `fx = fy` tied, principal
 /// point and distortion held at the given values.
+///
+/// Example: [the module's](crate::solve::options#example).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct IntrinsicsOptions {
     /// Focal length(s). Default [`Freedom::PerCamera`].
@@ -39,6 +84,8 @@ pub struct IntrinsicsOptions {
 impl IntrinsicsOptions {
     /// Every intrinsic held (focal length, principal point, `k1`, `k2`), `fx = fy` tied as
     /// by default: the start of a list of freed terms, or a rig whose lens is settled.
+    ///
+    /// Example: [the module's](crate::solve::options#example).
     pub fn held() -> Self {
         Self {
             focal: Freedom::Fixed,
@@ -64,6 +111,8 @@ impl Default for IntrinsicsOptions {
 
 /// The reprojection-error family `r = π(K, d, R, t; X) - m` (px), weighted by the detection
 /// confidence.
+///
+/// Example: [the module's](crate::solve::options#example).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct ReprojectionOptions {
     /// Weight of the family (multiplies each residual block's cost). Default 1.
@@ -87,6 +136,8 @@ impl Default for ReprojectionOptions {
 
 /// A camera-only family (Sampson error, or a GC family plugged in by the caller): its weight
 /// and robust loss.
+///
+/// Example: [the module's](crate::solve::options#example).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct FamilyOptions {
     /// Weight of the family. Default 1.
@@ -108,6 +159,8 @@ impl Default for FamilyOptions {
 /// Bone-length constancy over frames: `r = (||X_a - X_b|| - L_bone) / (σ L_bone)`, one unknown
 /// length `L_bone` per bone. The residual is relative, so that the family does not pull the
 /// scene's scale (see the bone-length module).
+///
+/// Example: [the module's](crate::solve::options#example).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct BoneLengthOptions {
     /// Bones as joint index pairs `[a, b]`.
@@ -124,6 +177,8 @@ pub struct BoneLengthOptions {
 
 impl BoneLengthOptions {
     /// The family on `bones` with the defaults above.
+    ///
+    /// Example: [the module's](crate::solve::options#example).
     pub fn new(bones: Vec<[usize; 2]>) -> Self {
         Self {
             bones,
@@ -136,6 +191,8 @@ impl BoneLengthOptions {
 
 /// Temporal smoothness of each joint's trajectory: `r = (X_{t+1} - 2 X_t + X_{t-1}) / σ`
 /// (a 3-vector) wherever the joint is estimated in three consecutive frames.
+///
+/// Example: [the module's](crate::solve::options#example).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct SmoothnessOptions {
     /// Second difference that costs as much as one pixel of reprojection error, metres.
@@ -161,6 +218,8 @@ impl Default for SmoothnessOptions {
 /// How the 7-dimensional similarity ambiguity (gauge) of the problem is removed. The first two
 /// choices hold the first camera's pose (6 dimensions) exactly and differ in the scale; the
 /// third holds every pose.
+///
+/// Example: [the module's](crate::solve::options#example).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub enum Gauge {
     /// Hold the distance between the centres of camera 0 and camera `second` (its centre
@@ -192,6 +251,8 @@ impl Default for Gauge {
 }
 
 /// Which factorization solves the reduced camera system.
+///
+/// Example: [the module's](crate::solve::options#example).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub enum LinearSolver {
     /// Dense below [`SolverOptions::sparse_threshold`] reduced parameters, sparse above.
@@ -203,6 +264,8 @@ pub enum LinearSolver {
 }
 
 /// Levenberg-Marquardt settings (Ceres `Solver::Options` names and defaults).
+///
+/// Example: [the module's](crate::solve::options#example).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct SolverOptions {
     /// Iterations (accepted or rejected steps) allowed. Default 100.
@@ -247,6 +310,8 @@ impl Default for SolverOptions {
 }
 
 /// The Gröbner-basis families GB-2, GB-3, GB-4 (paper eq. 25) in the bundle adjustment.
+///
+/// Example: [the module's](crate::solve::options#example).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct GcOptions {
     /// Which families: any of 2 (pairs), 3 (triples), 4 (quadruples). Default `[2, 3, 4]`.
@@ -257,6 +322,8 @@ pub struct GcOptions {
 }
 
 /// Which argument of [`GcOptions::new`] is wrong.
+///
+/// Example: [the module's](crate::solve::options#example).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum GcArgument {
     /// An order that is not 2, 3 or 4, or none at all.
@@ -303,6 +370,8 @@ impl Default for GcOptions {
 }
 
 /// Everything that defines the problem: free parameters, residual families, gauge.
+///
+/// Example: [the module's](crate::solve::options#example).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct ProblemOptions {
     /// Free intrinsics.
@@ -344,6 +413,8 @@ impl ProblemOptions {
     /// Holds the whole rig: every camera pose ([`Gauge::Rig`]) and every intrinsic, so that
     /// only the joints (and the bone lengths, with that family) move: the motion pass on a
     /// settled rig.
+    ///
+    /// Example: [the module's](crate::solve::options#example).
     pub fn hold_rig(&mut self) {
         self.gauge = Gauge::Rig;
         self.intrinsics = IntrinsicsOptions::held();
@@ -351,6 +422,8 @@ impl ProblemOptions {
 }
 
 /// Options of [`crate::solve::refine()`].
+///
+/// Example: [the module's](crate::solve::options#example).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct RefineOptions {
     /// The problem.
@@ -362,7 +435,7 @@ pub struct RefineOptions {
     /// again, for each threshold in turn (px, decreasing, e.g. `[15, 10, 6, 4]`). Default
     /// empty (one solve, nothing dropped).
     pub outlier_thresholds_px: Vec<f64>,
-    /// DetectionGrid with a confidence at or below this are ignored. Default 0.
+    /// Detections with a confidence at or below this are ignored. Default 0.
     pub min_confidence: f64,
     /// A 3D joint is estimated only where at least this many cameras see it. Default 2.
     pub min_views: usize,
@@ -397,6 +470,8 @@ fn loss(name: &str, l: &Loss) -> Result<()> {
 
 impl SolverOptions {
     /// Checks every tolerance and radius.
+    ///
+    /// Example: [the module's](crate::solve::options#example).
     pub fn validate(&self) -> Result<()> {
         positive("solver.function_tolerance", self.function_tolerance)?;
         positive("solver.gradient_tolerance", self.gradient_tolerance)?;
@@ -433,6 +508,8 @@ impl SolverOptions {
 impl ProblemOptions {
     /// Checks weights, losses, bones and the gauge against a rig of `num_cameras` cameras and
     /// skeletons of `num_joints` joints.
+    ///
+    /// Example: [the module's](crate::solve::options#example).
     pub fn validate(&self, num_cameras: usize, num_joints: usize) -> Result<()> {
         if let Some(r) = &self.reprojection {
             positive("reprojection.weight", r.weight)?;
@@ -503,6 +580,8 @@ impl ProblemOptions {
 
 impl RefineOptions {
     /// Checks every option (see [`ProblemOptions::validate`], [`SolverOptions::validate`]).
+    ///
+    /// Example: [the module's](crate::solve::options#example).
     pub fn validate(&self, num_cameras: usize, num_joints: usize) -> Result<()> {
         self.problem.validate(num_cameras, num_joints)?;
         self.solver.validate()?;

@@ -13,6 +13,20 @@
 //! on the sphere `|C - C_0| = d` (two tangent parameters; its rotation is then perturbed about
 //! its own centre), or by a held bone length (see [`crate::solve::Gauge`]); or every pose is
 //! held ([`crate::solve::Gauge::Rig`]).
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::nalgebra::Vector3;
+//! use gcpose::rigs::{Lens, ring};
+//! use gcpose::solve::parameterization::{FULL_CAMERA_PARAMS, PROJECTION_PARAMS};
+//!
+//! let rig = ring(2, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &Lens::default())?;
+//! // Camera-only families see the projection matrix's parameters, without distortion.
+//! assert_eq!(rig.cameras[0].projection_matrix_jacobian().len(), PROJECTION_PARAMS);
+//! assert_eq!(FULL_CAMERA_PARAMS, PROJECTION_PARAMS + 5 + 1); // k1 k2 p1 p2 k3, τ
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::options::{Freedom, Gauge, IntrinsicsOptions};
 use crate::camera::{Camera, Rig, so3};
@@ -20,9 +34,13 @@ use arrayvec::ArrayVec;
 use nalgebra::Vector3;
 
 /// Length of the full per-camera parameter vector of reprojection Jacobians.
+///
+/// Example: [the module's](crate::solve::problem#example).
 pub const FULL_CAMERA_PARAMS: usize = 17;
 /// Length of the per-camera parameter vector of camera-only families
 /// (`[δr (3), t (3), fx, fy, cx, cy, skew]`, no distortion).
+///
+/// Example: [the module's](crate::solve::problem#example).
 pub const PROJECTION_PARAMS: usize = 11;
 
 /// One free camera parameter.

@@ -1,5 +1,78 @@
 //! The bundle-adjustment problem: parameter blocks (cameras, 3D joints, bone lengths), the
 //! residual families that tie them, and its cost `½ Σ w ρ(||r||²)` (Ceres' convention).
+//!
+//! # Example
+//!
+//! The lower-level path on a small synthetic scene (4 cameras, 4 frames of 12 joints): the
+//! problem from point blocks, a camera-only family plugged in, one Levenberg-Marquardt solve
+//! from a perturbed start, and the uncertainty at the optimum.
+//!
+//! ```
+//! use gcpose::solve::gc_family::{EXHAUSTIVE_UP_TO, GcFamily, SAMPLED_SUBSETS};
+//! use gcpose::solve::parameterization::{FULL_CAMERA_PARAMS, PROJECTION_PARAMS};
+//! use gcpose::solve::sampson::SampsonPair;
+//! use gcpose::solve::synthetic::{self, Scene, SceneSpec, perturb_points, perturb_rig};
+//! use gcpose::solve::{
+//!     CameraBlock, CameraResidualFamily, CameraUncertainty, FamilyOptions, Observation, PointBlock, Problem,
+//!     ProblemOptions, SampsonFamily, SolveSummary, SolverOptions, State, Termination, Uncertainty, solve, uncertainty,
+//! };
+//! use rand::SeedableRng;
+//!
+//! let spec = SceneSpec { frames: 4, joints: 12, sigma_px: 0.5, ..SceneSpec::standard() };
+//! let scene = Scene::generate(&spec, 1);
+//! let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+//! let start_rig = perturb_rig(&scene.rig, &mut rng, 0.5, 0.03, 0.02);
+//! let start_points = perturb_points(&scene.points, &mut rng, 0.02);
+//!
+//! // One block per joint seen by two cameras or more.
+//! let mut blocks = Vec::new();
+//! for (f, frame) in start_points.iter().enumerate() {
+//!     for (j, x) in frame.iter().enumerate() {
+//!         let observations: Vec<Observation> = (0..scene.rig.len())
+//!             .filter_map(|c| scene.detections[c][f][j].map(|(pixel, confidence)| Observation { camera: c, pixel, confidence }))
+//!             .collect();
+//!         if observations.len() >= 2 {
+//!             blocks.push(PointBlock { frame: f, joint: j, position: *x, observations });
+//!         }
+//!     }
+//! }
+//! let options = ProblemOptions::default();
+//! let (mut problem, mut state): (Problem, State) = Problem::new(&start_rig, blocks, &options)?;
+//! let (same, _) = synthetic::problem(&scene, &start_rig, &start_points, &options)?;
+//! assert_eq!(problem.cost(&state), same.cost(&state));
+//! let n = problem.num_points();
+//! assert_eq!((n, problem.point_ids()[0]), (48, (0, 0)));
+//! assert_eq!(problem.num_observations(), (0..n).map(|i| problem.observations(i).len()).sum::<usize>());
+//! assert_eq!(problem.num_parameters(), problem.num_reduced_parameters() + 3 * n);
+//!
+//! // Camera-only families: the Sampson error over every pair, GB-3 over every triple.
+//! let sampson = SampsonFamily::from_problem(&problem, &state.rig);
+//! let pair: &SampsonPair = &sampson.pairs()[0];
+//! assert_eq!((sampson.pairs().len(), pair.x1.len()), (6, pair.x2.len()));
+//! assert_eq!(SampsonFamily::new(sampson.pairs().to_vec()).pairs().len(), 6);
+//! let gb3 = GcFamily::from_problem(&problem, &scene.rig, 3, 7).expect("4 cameras");
+//! let joints: Vec<&[Observation]> = (0..n).map(|i| problem.observations(i)).collect();
+//! assert_eq!(GcFamily::from_observations(&joints, &scene.rig, 3, 7).expect("4 cameras").num_blocks(), gb3.num_blocks());
+//! // 4 cameras: all 4 triples (up to EXHAUSTIVE_UP_TO cameras; SAMPLED_SUBSETS drawn above).
+//! assert!(4 <= EXHAUSTIVE_UP_TO && gb3.num_blocks() <= 4 * n && 4 < SAMPLED_SUBSETS);
+//! let evaluated: Vec<CameraBlock> = gb3.evaluate(&scene.rig, true);
+//! let b = &evaluated[0];
+//! assert_eq!((b.cameras.len(), b.jacobians[0].ncols()), (3, PROJECTION_PARAMS));
+//! // The reprojection Jacobians add distortion (5) and the time offset (1).
+//! assert_eq!(FULL_CAMERA_PARAMS, PROJECTION_PARAMS + 6);
+//! problem.add_camera_family(Box::new(sampson), FamilyOptions::default())?;
+//!
+//! let summary: SolveSummary = solve(&problem, &mut state, &SolverOptions::default());
+//! assert!(summary.termination.converged() && summary.termination != Termination::MaxIterations);
+//! assert!(summary.final_cost < 0.01 * summary.initial_cost);
+//! assert!((problem.cost(&state) - summary.final_cost).abs() <= 1e-9 * summary.final_cost);
+//! let focal_error = (state.rig.cameras[2].intrinsics.fx - scene.rig.cameras[2].intrinsics.fx).abs();
+//! let u: Uncertainty = uncertainty(&problem, &state).expect("a regular system");
+//! let c2: &CameraUncertainty = &u.cameras[2];
+//! // Camera 0's pose is the gauge; camera 2's focal length is known to a few sigma.
+//! assert!(u.cameras[0].rotation_deg.is_none() && focal_error < 5.0 * c2.fx_px.expect("free"));
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::camera_residual::CameraResidualFamily;
 use super::options::{FamilyOptions, Gauge, ProblemOptions, ReprojectionOptions};
@@ -14,6 +87,8 @@ use rayon::prelude::*;
 use std::ops::Range;
 
 /// One detection of a 3D joint in one camera.
+///
+/// Example: [the module's](crate::solve::problem#example).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Observation {
     /// Camera index in the rig.
@@ -26,6 +101,8 @@ pub struct Observation {
 }
 
 /// A 3D joint to estimate, with its initial position and its detections.
+///
+/// Example: [the module's](crate::solve::problem#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct PointBlock {
     /// Frame index.
@@ -40,6 +117,8 @@ pub struct PointBlock {
 
 /// The unknowns: the rig, the 3D joints (in the order given to [`Problem::new`]) and the bone
 /// lengths (in the order of [`crate::solve::BoneLengthOptions::bones`]).
+///
+/// Example: [the module's](crate::solve::problem#example).
 #[derive(Clone, Debug)]
 pub struct State {
     /// The cameras.
@@ -122,6 +201,8 @@ pub(crate) struct BoneSettings {
 /// when bone-length residuals tie the joints of a frame (3J x 3J blocks), two consecutive
 /// frames a group when smoothness residuals tie frames (then neighbouring groups are coupled
 /// and eliminated as a block-tridiagonal chain, see `schur_banded`).
+///
+/// Example: [the module's](crate::solve::problem#example).
 pub struct Problem {
     pub(crate) meta: Vec<(usize, usize)>,
     pub(crate) obs: Vec<Observation>,
@@ -153,6 +234,8 @@ impl Problem {
     /// Errors: invalid options; an observation of a camera outside the rig, a non-finite
     /// pixel or a confidence outside `(0, 1]`, or a repeated camera within a point; a
     /// non-finite camera or point; points not sorted by frame when bones are on.
+    ///
+    /// Example: [the module's](crate::solve::problem#example).
     pub fn new(
         rig: &Rig,
         points: Vec<PointBlock>,
@@ -419,6 +502,8 @@ impl Problem {
     }
 
     /// Adds a camera-only residual family (Sampson, GB-2/3/4) with its weight and loss.
+    ///
+    /// Example: [the module's](crate::solve::problem#example).
     pub fn add_camera_family(
         &mut self,
         family: Box<dyn CameraResidualFamily>,
@@ -440,31 +525,43 @@ impl Problem {
     }
 
     /// Number of 3D joints.
+    ///
+    /// Example: [the module's](crate::solve::problem#example).
     pub fn num_points(&self) -> usize {
         self.meta.len()
     }
 
     /// Frame and joint of each 3D joint, in order.
+    ///
+    /// Example: [the module's](crate::solve::problem#example).
     pub fn point_ids(&self) -> &[(usize, usize)] {
         &self.meta
     }
 
     /// Observations of point `i`.
+    ///
+    /// Example: [the module's](crate::solve::problem#example).
     pub fn observations(&self, i: usize) -> &[Observation] {
         &self.obs[self.obs_start[i]..self.obs_start[i + 1]]
     }
 
     /// Number of reprojection observations.
+    ///
+    /// Example: [the module's](crate::solve::problem#example).
     pub fn num_observations(&self) -> usize {
         self.obs.len()
     }
 
     /// Size of the reduced (camera-side and bone-length) system.
+    ///
+    /// Example: [the module's](crate::solve::problem#example).
     pub fn num_reduced_parameters(&self) -> usize {
         self.layout.num_reduced
     }
 
     /// Number of unknowns: reduced parameters plus 3 per point.
+    ///
+    /// Example: [the module's](crate::solve::problem#example).
     pub fn num_parameters(&self) -> usize {
         self.layout.num_reduced + 3 * self.meta.len()
     }
@@ -551,6 +648,8 @@ impl Problem {
     /// parallel and summed in a fixed order, so the cost (and every accept/reject decision of
     /// the solver) does not depend on how rayon splits the work: a parallel `sum` of floats
     /// rounds differently from run to run.
+    ///
+    /// Example: [the module's](crate::solve::problem#example).
     pub fn cost(&self, state: &State) -> f64 {
         // Outside the parameters' domain (a focal length at or below zero, a non-finite
         // parameter) the cost is infinite, so that the solver rejects the step there rather

@@ -1,6 +1,42 @@
 //! `gcpose refine`: refine an existing calibration on 2D detections by bundle adjustment
 //! (initial joints by weighted DLT, then [`super::solve`]), with optional Anipose-style
 //! iterative outlier rejection, and a report with per-camera reprojection statistics.
+//!
+//! # Example
+//!
+//! Two outlier rounds on the synthetic scene of [`super::synthetic`] with one wild detection,
+//! then a warm start from the result:
+//!
+//! ```
+//! use gcpose::solve::refine::{CameraStats, Detection, DetectionGrid, RefineReport, Refinement, Round, refine, refine_from};
+//! use gcpose::solve::synthetic::{Scene, SceneSpec};
+//! use gcpose::solve::RefineOptions;
+//!
+//! let scene = Scene::generate(&SceneSpec { frames: 4, joints: 12, sigma_px: 0.5, ..SceneSpec::standard() }, 4);
+//! let mut det: DetectionGrid = scene.detections.clone();
+//! let (pixel, confidence): Detection = det[1][2][3].expect("seen");
+//! det[1][2][3] = Some((pixel + gcpose::nalgebra::Vector2::new(80.0, -60.0), confidence));
+//! let mut start = scene.rig.clone();
+//! start.cameras[3].intrinsics.fx *= 1.02;
+//! start.cameras[3].intrinsics.fy *= 1.02;
+//! let options = RefineOptions { outlier_thresholds_px: vec![20.0, 5.0], ..RefineOptions::default() };
+//! let out: Refinement = refine(&start, &det, &options)?;
+//! let report: &RefineReport = &out.report;
+//! let rounds: &[Round] = &report.rounds;
+//! assert_eq!((rounds.len(), rounds[0].threshold_px, rounds[1].threshold_px), (3, None, Some(20.0)));
+//! assert!(rounds[1].dropped >= 1 && out.inliers[1][2][3].is_none());
+//! let cam: &CameraStats = &report.cameras[1];
+//! assert!(cam.median_px.expect("observations") < 1.5 && report.rms_px < 1.5);
+//! // Four frames hold the focal length loosely, but it moves towards the truth.
+//! let focal_error = |rig: &gcpose::camera::Rig| (rig.cameras[3].intrinsics.fx / scene.rig.cameras[3].intrinsics.fx - 1.0).abs();
+//! assert!(focal_error(&out.rig) < 0.7 * focal_error(&start));
+//! assert_eq!((out.points.len(), out.points[0].len()), (4, 12));
+//! // From the refined joints, the same optimum in fewer iterations.
+//! let warm = refine_from(&start, &det, &options, Some(&out.points))?;
+//! assert!(warm.report.iterations <= report.iterations);
+//! assert!((warm.report.final_cost - report.final_cost).abs() <= 1e-3 * report.final_cost);
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::levenberg_marquardt::{SolveSummary, Termination, solve};
 use super::options::{Gauge, RefineOptions};
@@ -23,6 +59,8 @@ fn triangulate(views: &[(&crate::camera::Camera, Vector2<f64>, f64)]) -> Option<
 }
 
 /// Per-camera reprojection statistics over the observations kept by the last round.
+///
+/// Example: [the module's](self#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct CameraStats {
     /// Camera name.
@@ -36,6 +74,8 @@ pub struct CameraStats {
 }
 
 /// One solve of the outlier-rejection sequence.
+///
+/// Example: [the module's](self#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct Round {
     /// Threshold that selected this round's observations (`None` for the first round).
@@ -51,6 +91,8 @@ pub struct Round {
 }
 
 /// The report of [`refine`].
+///
+/// Example: [the module's](self#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct RefineReport {
     /// Cost of the first round at the start.
@@ -81,12 +123,18 @@ pub struct RefineReport {
 }
 
 /// A detection: the pixel (distorted, as in the image) and its confidence.
+///
+/// Example: [the module's](self#example).
 pub type Detection = (Vector2<f64>, f64);
 
 /// Detections indexed `[camera][frame][joint]` (the solver's input grid; [`crate::io::openpose::Detections`] is the reader's).
+///
+/// Example: [the module's](self#example).
 pub type DetectionGrid = Vec<Vec<Vec<Option<Detection>>>>;
 
 /// The result of [`refine`].
+///
+/// Example: [the module's](self#example).
 #[derive(Clone, Debug)]
 pub struct Refinement {
     /// The refined rig.
@@ -169,6 +217,8 @@ pub fn refine(
 /// are triangulated as in [`refine`]. `None` is [`refine`]. The optimum is the same; a start
 /// near it takes fewer iterations to reach it (the warm-started and the cold solve agree to
 /// the solver's tolerance: `tests/calibrate_scale.rs`, `a_warm_start_reaches_the_cold_optimum`).
+///
+/// Example: [the module's](self#example).
 pub fn refine_from(
     rig: &Rig,
     detections: &[Vec<Vec<Option<Detection>>>],

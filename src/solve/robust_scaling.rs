@@ -9,8 +9,36 @@
 //! `ρ'' > 0`; where `ρ'' <= 0` (every loss of [`crate::robust::loss::Loss`] beyond its kink,
 //! whose exact Hessian could be indefinite) `α = 0` and the scaling is plain IRLS:
 //! `r̃ = √(w ρ') r`, `J̃ = √(w ρ') J`. In both cases `J̃ᵀ r̃ = w ρ' Jᵀ r` is the exact gradient.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::robust::loss::Loss;
+//! use gcpose::solve::robust_scaling::Corrector;
+//!
+//! let (r0, j0) = ([3.0, -4.0], [1.0, 0.5, -2.0, 0.3]); // r (2), J (2 x 2, column-major)
+//! let s = r0[0] * r0[0] + r0[1] * r0[1];
+//! let w = 0.7;
+//! // Two losses of the crate, and `ρ = s + 0.1 s²` (convex: `ρ'' > 0`, the Triggs correction).
+//! let convex = [s + 0.1 * s * s, 1.0 + 0.2 * s, 0.2];
+//! for rho in [Loss::Cauchy(2.0).evaluate(s), Loss::Huber(2.0).evaluate(s), convex] {
+//!     let c = Corrector::new(s, rho, w);
+//!     let (mut r, mut j) = (r0, j0);
+//!     c.apply(&mut r, &mut j);
+//!     // The rescaled block has the exact gradient `w ρ' Jᵀ r`.
+//!     for col in 0..2 {
+//!         let exact = w * rho[1] * (j0[2 * col] * r0[0] + j0[2 * col + 1] * r0[1]);
+//!         let scaled = j[2 * col] * r[0] + j[2 * col + 1] * r[1];
+//!         assert!((scaled - exact).abs() < 1e-12);
+//!     }
+//!     // Where `ρ'' <= 0` (Cauchy; Huber past its kink) the scaling is plain IRLS.
+//!     assert_eq!(c.is_irls(), rho[2] <= 0.0);
+//! }
+//! ```
 
 /// The rescaling of one residual block.
+///
+/// Example: [the module's](crate::solve::robust_scaling#example).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Corrector {
     /// Factor on the residual, `√(w ρ') / (1 - α)`.
@@ -24,6 +52,8 @@ pub struct Corrector {
 impl Corrector {
     /// The corrector for a block of squared norm `s`, loss values `rho = [ρ, ρ', ρ'']` and
     /// weight `w >= 0`.
+    ///
+    /// Example: [the module's](crate::solve::robust_scaling#example).
     #[inline]
     pub fn new(s: f64, rho: [f64; 3], w: f64) -> Self {
         let sqrt_rho1 = (w * rho[1]).max(0.0).sqrt();
@@ -44,12 +74,16 @@ impl Corrector {
     }
 
     /// Whether the block is a plain IRLS rescaling (`α = 0`).
+    ///
+    /// Example: [the module's](crate::solve::robust_scaling#example).
     pub fn is_irls(&self) -> bool {
         self.alpha_over_s == 0.0
     }
 
     /// Rescales a residual `r` (length `m`) and its Jacobian `jac` (column-major, `m` rows),
     /// in place.
+    ///
+    /// Example: [the module's](crate::solve::robust_scaling#example).
     #[inline]
     pub fn apply(&self, r: &mut [f64], jac: &mut [f64]) {
         let m = r.len();

@@ -8,6 +8,25 @@
 //! of its four rows, so `dF` along `dP` replaces one row at a time
 //! (`d det = Σ_rows det(row → d row)`), with `dP/dθ` from
 //! [`crate::camera::Camera::projection_matrix_jacobian`].
+//!
+//! # Example
+//!
+//! On exact projections every Sampson residual vanishes; on a wrong rig it does not:
+//!
+//! ```
+//! use gcpose::solve::sampson::{SampsonFamily, SampsonPair};
+//! use gcpose::solve::synthetic::{Scene, SceneSpec};
+//! use gcpose::solve::CameraResidualFamily;
+//!
+//! let scene = Scene::generate(&SceneSpec { frames: 1, joints: 12, sigma_px: 0.0, ..SceneSpec::standard() }, 12);
+//! let (x1, x2): (Vec<_>, Vec<_>) = (0..12).map(|j| (scene.detections[0][0][j].unwrap().0, scene.detections[1][0][j].unwrap().0)).unzip();
+//! let family = SampsonFamily::new(vec![SampsonPair { first: 0, second: 1, x1, x2, weights: vec![1.0; 12] }]);
+//! let r = |rig: &gcpose::camera::Rig| family.evaluate(rig, false).iter().map(|b| b.residuals.norm()).fold(0.0, f64::max);
+//! assert!(r(&scene.rig) < 1e-6);
+//! let mut wrong = scene.rig.clone();
+//! wrong.cameras[1].intrinsics.fx *= 1.1;
+//! assert!(r(&wrong) > 1e-3);
+//! ```
 
 use super::camera_residual::{CameraBlock, CameraResidualFamily};
 use super::parameterization::PROJECTION_PARAMS;
@@ -18,6 +37,8 @@ use nalgebra::{DMatrix, DVector, Matrix3, Matrix3x4, Matrix4, Vector2};
 use rayon::prelude::*;
 
 /// Correspondences of one camera pair on undistorted pixels.
+///
+/// Example: [the module's](crate::solve::problem#example).
 #[derive(Clone, Debug, Default)]
 pub struct SampsonPair {
     /// First camera (the `x₁` side of `x₂ᵀ F x₁ = 0`).
@@ -33,6 +54,8 @@ pub struct SampsonPair {
 }
 
 /// The Sampson family over a set of camera pairs.
+///
+/// Example: [the module's](crate::solve::problem#example).
 #[derive(Clone, Debug)]
 pub struct SampsonFamily {
     pairs: Vec<SampsonPair>,
@@ -114,6 +137,8 @@ fn sampson_with_gradient(
 
 impl SampsonFamily {
     /// The family on explicit correspondences.
+    ///
+    /// Example: [the module's](crate::solve::problem#example).
     pub fn new(pairs: Vec<SampsonPair>) -> Self {
         Self { pairs }
     }
@@ -121,6 +146,8 @@ impl SampsonFamily {
     /// Every camera pair of every point of `problem`, with pixels undistorted by the cameras
     /// of `rig` (held fixed: the family does not depend on distortion) and the smaller of the
     /// two confidences as weight.
+    ///
+    /// Example: [the module's](crate::solve::problem#example).
     pub fn from_problem(problem: &Problem, rig: &Rig) -> Self {
         let n = rig.len();
         let mut pairs: Vec<SampsonPair> = Vec::new();
@@ -160,6 +187,8 @@ impl SampsonFamily {
     }
 
     /// The camera pairs.
+    ///
+    /// Example: [the module's](crate::solve::problem#example).
     pub fn pairs(&self) -> &[SampsonPair] {
         &self.pairs
     }

@@ -1,6 +1,25 @@
 //! Synthetic bundle-adjustment scenes for tests, benchmarks and the comparison with Ceres:
 //! a ring (or dome) of cameras around a moving, person-like cloud of joints, with Gaussian
 //! pixel noise, and the perturbations of the standard start (rotation, centre, focal, points).
+//!
+//! # Example
+//!
+//! The scenes themselves are used in [the problem's example](crate::solve::problem#example);
+//! here, the specs and the random draws:
+//!
+//! ```
+//! use gcpose::solve::synthetic::{SceneSpec, gaussian, unit_vector};
+//! use rand::SeedableRng;
+//!
+//! let (standard, dome) = (SceneSpec::standard(), SceneSpec::dome());
+//! assert_eq!((standard.cameras, standard.frames, standard.dome), (4, 500, false));
+//! assert_eq!((dome.cameras, dome.joints, dome.dome, dome.focal_px), (31, 19, true, standard.focal_px));
+//! let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+//! let z: Vec<f64> = (0..2000).map(|_| gaussian(&mut rng)).collect();
+//! let var = z.iter().map(|x| x * x).sum::<f64>() / 2000.0;
+//! assert!((var - 1.0).abs() < 0.1, "{var}");
+//! assert!((unit_vector(&mut rng).norm() - 1.0).abs() < 1e-12);
+//! ```
 
 use crate::camera::{Camera, Intrinsics, Pose, Rig, so3};
 use nalgebra::{Vector2, Vector3};
@@ -57,6 +76,8 @@ const BONES: [[usize; 2]; 18] = [
 pub use super::refine::DetectionGrid;
 
 /// What to generate.
+///
+/// Example: [the module's](crate::solve::problem#example).
 #[derive(Clone, Copy, Debug)]
 pub struct SceneSpec {
     /// Number of cameras.
@@ -80,6 +101,8 @@ pub struct SceneSpec {
 impl SceneSpec {
     /// The standard scene: 4 cameras on a ring 5 m from the subject, f = 1150 px,
     /// 1000 x 1000 px, 17 joints x 500 frames, σ = 2 px.
+    ///
+    /// Example: [the module's](crate::solve::problem#example).
     pub fn standard() -> Self {
         Self {
             cameras: 4,
@@ -94,6 +117,8 @@ impl SceneSpec {
     }
 
     /// The large scene: 31 cameras on a dome, 19 joints x 2000 frames.
+    ///
+    /// Example: [the module's](crate::solve::synthetic#example).
     pub fn dome() -> Self {
         Self {
             cameras: 31,
@@ -106,6 +131,8 @@ impl SceneSpec {
 }
 
 /// A generated scene.
+///
+/// Example: [the module's](crate::solve::problem#example).
 #[derive(Clone, Debug)]
 pub struct Scene {
     /// The true rig.
@@ -119,6 +146,8 @@ pub struct Scene {
 }
 
 /// A standard normal sample (Box-Muller).
+///
+/// Example: [the module's](crate::solve::synthetic#example).
 pub fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
     let u1: f64 = rng.random_range(f64::MIN_POSITIVE..1.0);
     let u2: f64 = rng.random_range(0.0..1.0);
@@ -126,6 +155,8 @@ pub fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
 }
 
 /// A uniformly distributed unit vector.
+///
+/// Example: [the module's](crate::solve::synthetic#example).
 pub fn unit_vector(rng: &mut ChaCha8Rng) -> Vector3<f64> {
     loop {
         let v = Vector3::new(gaussian(rng), gaussian(rng), gaussian(rng));
@@ -182,6 +213,8 @@ fn skeleton_at(s: f64, joints: usize) -> Vec<Vector3<f64>> {
 
 impl Scene {
     /// Generates the scene of `spec` with the RNG seed `seed`.
+    ///
+    /// Example: [the module's](crate::solve::problem#example).
     pub fn generate(spec: &SceneSpec, seed: u64) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let target = Vector3::new(0.0, 0.0, 1.0);
@@ -254,6 +287,8 @@ impl Scene {
 
 /// The rig with every camera rotated by `rotation_deg` about a random axis, its centre moved
 /// by `centre_m` in a random direction and its focal scaled by `1 ± focal_fraction`.
+///
+/// Example: [the module's](crate::solve::problem#example).
 pub fn perturb_rig(
     rig: &Rig,
     rng: &mut ChaCha8Rng,
@@ -278,6 +313,8 @@ pub fn perturb_rig(
 }
 
 /// Every point moved by `distance_m` in a random direction.
+///
+/// Example: [the module's](crate::solve::problem#example).
 pub fn perturb_points(
     points: &[Vec<Vector3<f64>>],
     rng: &mut ChaCha8Rng,
@@ -296,6 +333,8 @@ pub fn perturb_points(
 /// The bundle-adjustment problem of `scene` started at `rig` and the joints `points`
 /// (`[frame][joint]`): every detection becomes a confidence-weighted observation, every joint
 /// seen by at least two cameras a point block.
+///
+/// Example: [the module's](crate::solve::problem#example).
 pub fn problem(
     scene: &Scene,
     rig: &Rig,

@@ -25,6 +25,33 @@
 //! re-indexing the frames before ([`crate::calibrate::sync`]), and the cost is infinite
 //! beyond [`TimeOffsetOptions::max_abs_frames`], so that no step leaves the model's domain.
 //! Camera 0 is the reference (no offset).
+//!
+//! # Example
+//!
+//! On a synchronized synthetic scene the estimated offsets stay at zero:
+//!
+//! ```
+//! use gcpose::solve::synthetic::{Scene, SceneSpec};
+//! use gcpose::solve::time_offset::{MAX_ABS_FRAMES, SPEED_OUTLIER_FACTOR, TimeOffsetOptions};
+//! use gcpose::solve::{RefineOptions, refine};
+//!
+//! let offsets = TimeOffsetOptions::zeros(4);
+//! offsets.validate(4)?;
+//! assert_eq!((offsets.max_abs_frames, offsets.free), (MAX_ABS_FRAMES, true));
+//! assert!(offsets.validate(3).is_err());
+//! let late = TimeOffsetOptions { initial_frames: vec![0.0, 0.5, 2.0, 0.0], ..offsets.clone() };
+//! assert!(late.validate(4).unwrap_err().to_string().contains("camera 2"));
+//!
+//! // A walking-speed motion over 8 frames; no joint is faster than SPEED_OUTLIER_FACTOR times
+//! // the upper quartile of the speeds, so every joint keeps its velocity in the model.
+//! let scene = Scene::generate(&SceneSpec { frames: 8, joints: 12, sigma_px: 0.3, ..SceneSpec::standard() }, 8);
+//! let mut options = RefineOptions::default();
+//! options.problem.time_offsets = Some(offsets);
+//! let out = refine(&scene.rig, &scene.detections, &options)?;
+//! assert_eq!((out.time_offsets.len(), out.time_offsets[0]), (4, 0.0));
+//! assert!(out.time_offsets.iter().all(|t| t.abs() < 0.2 * MAX_ABS_FRAMES), "{:?}", out.time_offsets);
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::parameterization::FULL_CAMERA_PARAMS;
 use super::reprojection::Reprojection;
@@ -34,11 +61,15 @@ use nalgebra::{Vector2, Vector3};
 use serde::Serialize;
 
 /// The default [`TimeOffsetOptions::max_abs_frames`].
+///
+/// Example: [the module's](crate::solve::time_offset#example).
 pub const MAX_ABS_FRAMES: f64 = 1.0;
 
 /// A point moving faster than this many times the upper quartile of the points' speeds gets
 /// no motion (a walking person's limbs move up to about four times as fast as the body; the
 /// quartile, not the median, so that a person who mostly stands keeps the moving limbs).
+///
+/// Example: [the module's](crate::solve::time_offset#example).
 pub const SPEED_OUTLIER_FACTOR: f64 = 10.0;
 
 /// The full-Jacobian column of the time offset (after the 16 of
@@ -47,6 +78,8 @@ pub(crate) const TIME_COLUMN: usize = 16;
 
 /// A continuous time offset per camera, estimated in the bundle adjustment (module
 /// documentation).
+///
+/// Example: [the module's](crate::solve::time_offset#example).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct TimeOffsetOptions {
     /// The starting offset of each camera, frames, in rig order; camera 0's must be 0 (the
@@ -62,6 +95,8 @@ pub struct TimeOffsetOptions {
 
 impl TimeOffsetOptions {
     /// Every camera starting at 0.
+    ///
+    /// Example: [the module's](crate::solve::time_offset#example).
     pub fn zeros(num_cameras: usize) -> Self {
         Self {
             initial_frames: vec![0.0; num_cameras],
@@ -71,6 +106,8 @@ impl TimeOffsetOptions {
     }
 
     /// Checks the offsets against a rig of `num_cameras` cameras.
+    ///
+    /// Example: [the module's](crate::solve::time_offset#example).
     pub fn validate(&self, num_cameras: usize) -> Result<()> {
         if !(self.max_abs_frames.is_finite() && self.max_abs_frames > 0.0) {
             return Err(Error::Invalid(format!(
