@@ -2,6 +2,101 @@
 //! intrinsics the detections do not determine (end of stage 6), and a final rig that its own
 //! reprojection figures show to be wrong for a camera, or that fits only part of the
 //! detections (end of stage 8).
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::calibrate::diagnosis::{
+//!     FinalReprojection, MAX_CAMERA_REPROJECTION_FRACTION, MAX_CAMERA_REPROJECTION_RATIO, MAX_FOCAL_SIGMA_PCT,
+//!     MAX_PRINCIPAL_POINT_OFFSET, MAX_ROTATION_SIGMA_DEG, MIN_CAMERA_KEPT_FRACTION, MIN_KEPT_FRACTION,
+//!     MIN_LENS_FOCAL_SHIFT, MIN_UNDETERMINED_LENS_SIGMA, SIMILAR_FOCAL_RATIO, bad_camera, check_refined,
+//!     final_reprojection, undetermined_lens,
+//! };
+//! use gcpose::calibrate::distortion::{CameraDistortion, DistortionMode, DistortionReport, WALD_CRITICAL};
+//! use gcpose::calibrate::focal_profile::FocalUncertainty;
+//! use gcpose::calibrate::observations::SubjectObservations;
+//! use gcpose::calibrate::pipeline::{CalibrateOptions, CalibrationReport};
+//! use gcpose::solve::Freedom;
+//! // `cap`, `det`: 10 frames of a synthetic capture of the Human3.6M rig, BODY_25B keypoints,
+//! // 1 px of noise (hidden lines; see `calibrate`'s example).
+//! # use gcpose::layout::Layout;
+//! # use gcpose::rigs::spec::RigSpec;
+//! # use gcpose::synth::capture::{CaptureOptions, capture};
+//! # use gcpose::synth::noise::NoiseOptions;
+//! # let cap = capture(&CaptureOptions {
+//! #     rig: RigSpec::H36m("S1".into()),
+//! #     motion: "data/mocap/cmu/01_01_first360.bvh".into(),
+//! #     unit: gcpose::motion::CMU_UNIT_METRES,
+//! #     layout: Layout::Body25b,
+//! #     frames: 10,
+//! #     fps: Some(30.0),
+//! #     noise: NoiseOptions { sigma_px: 1.0, ..NoiseOptions::ideal() },
+//! #     seed: 1,
+//! #     k1: None,
+//! #     k2: None,
+//! #     time_offsets: None,
+//! # })?;
+//! # let det = cap.subject_detections(Layout::Body25b);
+//! let view = SubjectObservations::gather(&det, &vec![vec![Some(0); 10]; 4], 0.3);
+//! let truth: Vec<Vec<_>> = cap.truth.iter().map(|f| f.iter().map(|x| Some(*x)).collect()).collect();
+//! let names: Vec<String> = cap.rig.names().iter().map(|n| n.to_string()).collect();
+//! let diag: Vec<f64> = cap.rig.cameras.iter().map(|c| c.image_size[0].hypot(c.image_size[1])).collect();
+//!
+//! // The true rig explains every camera's detections to the noise.
+//! let fr: FinalReprojection = final_reprojection(&cap.rig, &view, &truth);
+//! assert!(fr.overall_median_px.unwrap() < 2.0);
+//! assert!(bad_camera(&fr, &fr.observations, &diag, &names).is_none());
+//! // Camera 1 turned by 3°: far above MAX_CAMERA_REPROJECTION_RATIO times the others' median
+//! // (a wrong rig can also exceed MAX_CAMERA_REPROJECTION_FRACTION of the diagonal).
+//! let mut turned = cap.rig.clone();
+//! let r = gcpose::nalgebra::Rotation3::from_euler_angles(0.0, 0.0, 3f64.to_radians()).into_inner();
+//! turned.cameras[1].pose = gcpose::camera::Pose::from_center(turned.cameras[1].pose.r * r, &cap.rig.cameras[1].center());
+//! let wrong = final_reprojection(&turned, &view, &truth);
+//! let e = bad_camera(&wrong, &wrong.observations, &diag, &names).expect("camera 1 is wrong");
+//! assert!(e.to_string().contains(&format!("camera {}: the final rig is wrong for it", names[1])));
+//! // A bundle adjustment that kept under MIN_CAMERA_KEPT_FRACTION of a camera's detections,
+//! // or under MIN_KEPT_FRACTION of all of them, fits only part of the data.
+//! let starved: Vec<usize> = fr.observations.iter().enumerate().map(|(c, n)| if c == 2 { n / 10 } else { *n }).collect();
+//! assert!(bad_camera(&fr, &starved, &diag, &names).is_some());
+//! let part: Vec<usize> = fr.observations.iter().map(|n| n * 6 / 10).collect();
+//! assert!(bad_camera(&fr, &part, &diag, &names).is_some());
+//!
+//! // The refined rig's checks: the true rig passes, with a hint (one image size, focal lengths
+//! // within SIMILAR_FOCAL_RATIO); a focal length out of range, a wandering principal point
+//! // (MAX_PRINCIPAL_POINT_OFFSET of the image side) or one known to worse than
+//! // MAX_FOCAL_SIGMA_PCT stop the run. (So does a rotation worse than MAX_ROTATION_SIGMA_DEG.)
+//! let opts = CalibrateOptions::for_layout(Layout::Body25b, vec![[1000.0, 1002.0]; 4]);
+//! let mut report = CalibrationReport { cameras: names.clone(), ..CalibrationReport::default() };
+//! check_refined(&cap.rig, &opts, 10, &mut report)?;
+//! assert!(!report.hints.is_empty());
+//! let mut far = cap.rig.clone();
+//! far.cameras[3].intrinsics.fx *= 10.0;
+//! assert!(check_refined(&far, &opts, 10, &mut report).unwrap_err().to_string().contains(&names[3]));
+//! let free_pp = CalibrateOptions { principal_point: Freedom::PerCamera, ..opts.clone() };
+//! let mut off = cap.rig.clone();
+//! off.cameras[0].intrinsics.cx += 200.0;
+//! assert!(check_refined(&off, &free_pp, 10, &mut report).is_err());
+//! report.focal_uncertainty = vec![FocalUncertainty { camera: names[2].clone(), focal_px: 1145.0, sigma_px: 300.0, sigma_pct: 26.2 }];
+//! assert!(report.focal_uncertainty[0].sigma_pct > MAX_FOCAL_SIGMA_PCT);
+//! assert!(check_refined(&cap.rig, &opts, 10, &mut report).is_err());
+//!
+//! // A k1 held at 0 that the detections reject ((k1 / σ)² above WALD_CRITICAL) without
+//! // measuring it (σ above MIN_UNDETERMINED_LENS_SIGMA), while freeing it moves a focal length
+//! // by more than MIN_LENS_FOCAL_SHIFT: the lens is undetermined.
+//! let lens = |fx_free: f64| DistortionReport {
+//!     mode: DistortionMode::Auto,
+//!     test: String::new(),
+//!     cameras: vec![CameraDistortion {
+//!         camera: "cam_00".into(), k1: 0.0, k1_sigma: Some(0.2), k1_estimate: 0.9, k2: 0.0, k2_sigma: None,
+//!         held: Some("undetermined".into()), fx_sigma_pct_k1_free: None, fx_px_k1_free: Some(fx_free),
+//!         fx_px: 1000.0, trimming_factor: None, k1_sigma_trimmed: None,
+//!     }],
+//! };
+//! assert!((0.9f64 / 0.2).powi(2) > WALD_CRITICAL && 0.2 > MIN_UNDETERMINED_LENS_SIGMA);
+//! assert!(undetermined_lens(&lens(1000.0 * (1.0 + 2.0 * MIN_LENS_FOCAL_SHIFT))).is_some());
+//! assert!(undetermined_lens(&lens(1000.0 * (1.0 + 0.5 * MIN_LENS_FOCAL_SHIFT))).is_none());
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::distortion::{DistortionReport, MAX_K1_SIGMA, WALD_CRITICAL};
 use super::observations::SubjectObservations;
@@ -13,6 +108,8 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 /// The final reprojection figures.
+///
+/// Example: [the module's](crate::calibrate::diagnosis#example).
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct FinalReprojection {
     /// Per camera: median reprojection error, px.
@@ -25,6 +122,8 @@ pub struct FinalReprojection {
 
 /// Reprojection of the reconstructed joints against every confident observation of the
 /// subject.
+///
+/// Example: [the module's](crate::calibrate::diagnosis#example).
 pub fn final_reprojection(
     rig: &Rig,
     view: &SubjectObservations,
@@ -54,10 +153,14 @@ pub fn final_reprojection(
 /// A camera whose final median reprojection error exceeds this fraction of its image
 /// diagonal is not calibrated: the rig is wrong for it, whatever the other cameras show. On
 /// the Pose2Sim demo every camera ends below 0.4% (4 to 8 px of 2200).
+///
+/// Example: [the module's](crate::calibrate::diagnosis#example).
 pub const MAX_CAMERA_REPROJECTION_FRACTION: f64 = 0.03;
 
 /// A camera whose final median reprojection error exceeds this many times the median of the
 /// other cameras' (and 1% of its image diagonal) disagrees with the rest of the rig.
+///
+/// Example: [the module's](crate::calibrate::diagnosis#example).
 pub const MAX_CAMERA_REPROJECTION_RATIO: f64 = 4.0;
 
 /// A camera whose last bundle-adjustment round kept fewer than this fraction of its
@@ -65,6 +168,8 @@ pub const MAX_CAMERA_REPROJECTION_RATIO: f64 = 4.0;
 /// wrong pose. On the Pose2Sim demo every camera keeps over 80%; on the demo with every third
 /// frame of cam1 and every fourth of cam4 deleted, cam3 kept 35 of 990 while its median
 /// against all of them was 693 px.
+///
+/// Example: [the module's](crate::calibrate::diagnosis#example).
 pub const MIN_CAMERA_KEPT_FRACTION: f64 = 0.25;
 
 /// A final rig whose last bundle-adjustment round kept fewer than this fraction of the
@@ -75,6 +180,8 @@ pub const MIN_CAMERA_KEPT_FRACTION: f64 = 0.25;
 /// [`MAX_ROTATION_SIGMA_DEG`] lets pass) kept 64 % to 68 %; 46 of the 51 rigs within 5° kept
 /// 70 % to 89 %, and five (1.4° to 2.6° off) kept 60 % to 69 %, which the check stops too. The
 /// Pose2Sim demo keeps 87 % (every camera over 75 %).
+///
+/// Example: [the module's](crate::calibrate::diagnosis#example).
 pub const MIN_KEPT_FRACTION: f64 = 0.7;
 
 /// The diagnosis of a final rig that its own figures show to be wrong for a camera: a median
@@ -83,6 +190,8 @@ pub const MIN_KEPT_FRACTION: f64 = 0.7;
 /// `fr.observations[c]`), or of every camera's together ([`MIN_KEPT_FRACTION`]: the camera
 /// named is the one that kept the least). `None` when every camera is consistent with its
 /// detections.
+///
+/// Example: [the module's](crate::calibrate::diagnosis#example).
 pub fn bad_camera(
     fr: &FinalReprojection,
     kept: &[usize],
@@ -147,6 +256,8 @@ pub fn bad_camera(
 /// A focal length whose profile uncertainty (one σ, percent) exceeds this is not determined by
 /// the detections: a diagnosis. The Pose2Sim demo's are 0.9-1.3%; the 20-frame cut of the
 /// synthetic Human3.6M scene has 7-117%, with a rig 42° off.
+///
+/// Example: [the module's](crate::calibrate::diagnosis#example).
 pub const MAX_FOCAL_SIGMA_PCT: f64 = 20.0;
 
 /// A camera whose rotation the final bundle adjustment determines only to more than this (one
@@ -159,16 +270,22 @@ pub const MAX_FOCAL_SIGMA_PCT: f64 = 20.0;
 /// Over 20 cuts each, two rigs 7.8° and 5.8° off have σ 1.2° and 0.55°: a wrong minimum with a
 /// small σ, which this check does not catch ([`MIN_KEPT_FRACTION`] does). The Pose2Sim
 /// demo's σ are 0.20°.
+///
+/// Example: [the module's](crate::calibrate::diagnosis#example).
 pub const MAX_ROTATION_SIGMA_DEG: f64 = 2.0;
 
 /// Per-camera focal lengths within this ratio of each other, with one image size, make
 /// `calibrate` suggest one focal length for the rig. The Pose2Sim demo's four identical cameras
 /// come out 9% apart (the reference's agree within 0.5%).
+///
+/// Example: [the module's](crate::calibrate::diagnosis#example).
 pub const SIMILAR_FOCAL_RATIO: f64 = 1.15;
 
 /// A free principal point that ends farther than this fraction of the larger image side from
 /// the image centre is a diagnosis (lenses put it within a few percent). On the Pose2Sim
 /// demo, `--principal-point shared` drove it 820 px off, with a rig 45° wrong.
+///
+/// Example: [the module's](crate::calibrate::diagnosis#example).
 pub const MAX_PRINCIPAL_POINT_OFFSET: f64 = 0.1;
 
 /// A held `k1` whose σ exceeds this (twice [`MAX_K1_SIGMA`]) and whose free estimate is
@@ -176,6 +293,8 @@ pub const MAX_PRINCIPAL_POINT_OFFSET: f64 = 0.1;
 /// Pose2Sim demo under `--distortion auto` holds cam2 at 0.193 ± 0.051 ((k1/σ)² = 14.1) with a
 /// rig 1.73° off (median relative rotation), and the webcam rig twice as far along each line of
 /// sight holds cam_01 at -0.56 ± 0.093 with a rig 0.66° off and a focal 3.8% off.
+///
+/// Example: [the module's](crate::calibrate::diagnosis#example).
 pub const MIN_UNDETERMINED_LENS_SIGMA: f64 = 2.0 * MAX_K1_SIGMA;
 
 /// [`undetermined_lens`] also needs the lens to bend the rig: some camera's focal length moves
@@ -187,6 +306,8 @@ pub const MIN_UNDETERMINED_LENS_SIGMA: f64 = 2.0 * MAX_K1_SIGMA;
 /// statistic 19.6, a rig 1.32° off; 50 frames at 10 Hz cut 18: 0.40 ± 0.11, 0.83° off) where
 /// no focal length moves by more than this: without the bar both were diagnosed. On the demo
 /// the focal lengths move at most 2.4%, on the webcam rig twice as far 2.6%.
+///
+/// Example: [the module's](crate::calibrate::diagnosis#example).
 pub const MIN_LENS_FOCAL_SHIFT: f64 = 0.1;
 
 /// The diagnosis of `--distortion auto` holding a camera's `k1` at 0 as undetermined (or of
@@ -202,6 +323,8 @@ pub const MIN_LENS_FOCAL_SHIFT: f64 = 0.1;
 /// cam_04's -1.25 ± 0.36 (truth 0), every k1 was held, and the rig written with exit 0 was
 /// 3.8° off with a focal length 30% off. On the webcam scene itself every such k1 is kept (σ
 /// at most 0.026) or not significant.
+///
+/// Example: [the module's](crate::calibrate::diagnosis#example).
 pub fn undetermined_lens(d: &DistortionReport) -> Option<Error> {
     // The largest move of a focal length between the rig fitted with k1 held and the
     // refinement with k1 free: below MIN_LENS_FOCAL_SHIFT the held lens does not bend the rig.
@@ -260,6 +383,8 @@ pub fn undetermined_lens(d: &DistortionReport) -> Option<Error> {
 /// cost hardly constrains (`report.focal_uncertainty`) are diagnoses; cameras of one image size
 /// whose focal lengths came out close draw a hint (`report.hints`). `frames` is the number of
 /// frames, for the messages.
+///
+/// Example: [the module's](crate::calibrate::diagnosis#example).
 pub fn check_refined(
     rig: &Rig,
     opts: &CalibrateOptions,

@@ -13,6 +13,71 @@
 //! at 0, the others at their estimates, and the rig is refined once more so that the held
 //! values are the ones the geometry is fitted to. `none` runs the same refinement with `k1`
 //! free as a probe of the lens it assumes, and keeps the rig fitted with `k1` held.
+//!
+//! # Example
+//!
+//! The webcam rig of issue 15 (`k1` = −0.35, −0.2, +0.15, 0), refined with every `k1` held at
+//! 0, then settled by `auto`:
+//!
+//! ```
+//! use gcpose::calibrate::distortion::{
+//!     CameraDistortion, DistortionMode, DistortionReport, GATE_DIAGONAL_FRACTION, MAX_K1_SIGMA, TRIM_BAND_FRACTION,
+//!     WALD_CRITICAL, free_thresholds, gated, residual_norms, settle, trimming_factor,
+//! };
+//! use gcpose::calibrate::observations::SubjectObservations;
+//! use gcpose::solve::{Freedom, RefineOptions, refine};
+//! // `cap`, `det`: 30 frames of a synthetic capture of the webcam rig, BODY_25B keypoints,
+//! // 1 px of noise (hidden lines; see `calibrate`'s example).
+//! # use gcpose::layout::Layout;
+//! # use gcpose::rigs::spec::RigSpec;
+//! # use gcpose::synth::capture::{CaptureOptions, capture};
+//! # use gcpose::synth::noise::NoiseOptions;
+//! # let cap = capture(&CaptureOptions {
+//! #     rig: RigSpec::Webcam,
+//! #     motion: "data/mocap/cmu/01_01_first360.bvh".into(),
+//! #     unit: gcpose::motion::CMU_UNIT_METRES,
+//! #     layout: Layout::Body25b,
+//! #     frames: 30,
+//! #     fps: Some(10.0),
+//! #     noise: NoiseOptions { sigma_px: 1.0, ..NoiseOptions::ideal() },
+//! #     seed: 1,
+//! #     k1: None,
+//! #     k2: None,
+//! #     time_offsets: None,
+//! # })?;
+//! # let det = cap.subject_detections(Layout::Body25b);
+//! let auto: DistortionMode = "auto".parse().expect("a mode");
+//! assert_eq!((auto.freedoms(), auto.frees_from_the_first_pass()), ((Freedom::PerCamera, Freedom::Fixed), false));
+//! assert!(DistortionMode::K1K2.frees_from_the_first_pass());
+//! let every = SubjectObservations::gather(&det, &vec![vec![Some(0); 30]; 4], 0.3).to_refine_input(None);
+//! let mut start = cap.rig.clone();
+//! start.cameras.iter_mut().for_each(|c| c.distortion.k1 = 0.0);
+//! let ropts = RefineOptions { outlier_thresholds_px: vec![10.0, 5.0], ..RefineOptions::default() };
+//! let settled = refine(&start, &every, &ropts)?;
+//!
+//! // What `settle` refines on: the detections within the gate of their reprojection, with
+//! // outlier thresholds from half and a quarter of the gate down to the refinement's.
+//! let gate = GATE_DIAGONAL_FRACTION * 1280f64.hypot(720.0);
+//! let kept = gated(&settled.rig, &settled.points, &every, gate);
+//! let count = |g: &gcpose::solve::DetectionGrid| g.iter().flatten().flatten().flatten().count();
+//! assert!(count(&kept) <= count(&every) && count(&kept) > count(&every) / 2);
+//! assert_eq!(free_thresholds(gate, &ropts), [gate / 2.0, gate / 4.0, 10.0, 5.0]);
+//! let norms = residual_norms(&settled.rig, &settled.points, &kept);
+//! // The outlier rounds' factor on the σ (residuals in a band of TRIM_BAND_FRACTION of the
+//! // last threshold): at least 1, and 1 without a threshold.
+//! assert!(trimming_factor(&norms[0], 5.0).expect("residuals within 5 px") >= 1.0);
+//! assert_eq!(trimming_factor(&norms[0], f64::INFINITY), Some(1.0));
+//!
+//! let (report, again, _warnings): (DistortionReport, _, _) = settle(auto, &settled, &every, &ropts);
+//! let cam0: &CameraDistortion = &report.cameras[0];
+//! // The strongest lens is measured: σ under MAX_K1_SIGMA, (k1 / σ)² above WALD_CRITICAL, and
+//! // the estimate near the truth.
+//! let sigma = cam0.k1_sigma.expect("k1 was free");
+//! assert!(sigma < MAX_K1_SIGMA && (cam0.k1 / sigma).powi(2) > WALD_CRITICAL && cam0.held.is_none());
+//! assert!((cam0.k1 + 0.35).abs() < 0.1, "k1 {}", cam0.k1);
+//! assert!(again.is_some() || report.cameras.iter().all(|c| c.held.is_none()));
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use crate::camera::{Camera, Rig};
 use crate::solve::{Detection, DetectionGrid, Freedom, RefineOptions, Refinement, refine};
@@ -20,6 +85,8 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 /// Which radial terms the bundle adjustment estimates.
+///
+/// Example: [the module's](crate::calibrate::distortion#example).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 pub enum DistortionMode {
     /// Every term held at the input's value (0 without intrinsics). The default. The
@@ -56,11 +123,15 @@ impl DistortionMode {
     /// Whether the terms are free in every bundle-adjustment pass (`k1`, `k1k2`); `auto`
     /// frees `k1` only from the settled rig of the last pass, since a rough initial rig lets
     /// the terms run wild (on the webcam scene, `k1` free from the first pass reached +1.86).
+    ///
+    /// Example: [the module's](crate::calibrate::distortion#example).
     pub fn frees_from_the_first_pass(&self) -> bool {
         matches!(self, Self::K1 | Self::K1K2)
     }
 
     /// The freedoms of `k1` and `k2` in the bundle adjustment's passes.
+    ///
+    /// Example: [the module's](crate::calibrate::distortion#example).
     pub fn freedoms(&self) -> (Freedom, Freedom) {
         match self {
             Self::None => (Freedom::Fixed, Freedom::Fixed),
@@ -71,13 +142,19 @@ impl DistortionMode {
 }
 
 /// χ²₁ at p = 0.999: the Wald statistic `(k1 / σ)²` a kept term must exceed.
+///
+/// Example: [the module's](crate::calibrate::distortion#example).
 pub const WALD_CRITICAL: f64 = 10.828;
 
 /// A `k1` whose one-σ uncertainty exceeds this is undetermined, however large: webcam lenses
 /// have `|k1| <= 0.4`, so a σ of 0.05 cannot tell a strong lens from a weak one.
+///
+/// Example: [the module's](crate::calibrate::distortion#example).
 pub const MAX_K1_SIGMA: f64 = 0.05;
 
 /// One camera's radial terms as the run ends.
+///
+/// Example: [the module's](crate::calibrate::distortion#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct CameraDistortion {
     /// Camera name.
@@ -113,6 +190,8 @@ pub struct CameraDistortion {
 }
 
 /// What the distortion stage did.
+///
+/// Example: [the module's](crate::calibrate::distortion#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct DistortionReport {
     /// The mode asked for.
@@ -127,6 +206,8 @@ pub struct DistortionReport {
 /// 1280 × 720): wide enough for what a webcam lens bends beyond what a focal length absorbs,
 /// narrow enough that a detection drawn uniformly over the image falls in it with a chance
 /// of about 1%.
+///
+/// Example: [the module's](crate::calibrate::distortion#example).
 pub const GATE_DIAGONAL_FRACTION: f64 = 0.04;
 
 /// The detections of `every` (`[camera][frame][joint]`) within `gate_px` of their joint's
@@ -141,6 +222,8 @@ pub const GATE_DIAGONAL_FRACTION: f64 = 0.04;
 /// any outlier is dropped, let the 10% gross outliers drive `k1` to +0.49 for +0.15. The wide
 /// gate keeps what the lens bends and drops the gross outliers; the refinement's outlier
 /// rounds then shrink it ([`free_thresholds`]).
+///
+/// Example: [the module's](crate::calibrate::distortion#example).
 pub fn gated(
     rig: &Rig,
     points: &[Vec<Option<Vector3<f64>>>],
@@ -172,6 +255,8 @@ pub fn gated(
 
 /// The half-width of the band about the last outlier threshold `t` in which
 /// [`trimming_factor`] counts residuals, as a fraction of `t`.
+///
+/// Example: [the module's](crate::calibrate::distortion#example).
 pub const TRIM_BAND_FRACTION: f64 = 0.1;
 
 /// The factor on the σ of a bundle adjustment whose outlier rounds dropped every detection
@@ -190,6 +275,8 @@ pub const TRIM_BAND_FRACTION: f64 = 0.1;
 /// near the threshold moves the estimate twice, by its residual and by whether it is kept.
 /// Without an outlier round (`threshold_px` infinite) κ = 1. The denominator is bounded
 /// below by 0.1 (κ at most 10).
+///
+/// Example: [the module's](crate::calibrate::distortion#example).
 pub fn trimming_factor(residuals_px: &[f64], threshold_px: f64) -> Option<f64> {
     let n_in = residuals_px.iter().filter(|&&r| r <= threshold_px).count();
     if n_in == 0 {
@@ -210,6 +297,8 @@ pub fn trimming_factor(residuals_px: &[f64], threshold_px: f64) -> Option<f64> {
 /// Per camera, the reprojection error norms through `rig` of every detection of `grid`
 /// (`[camera][frame][joint]`) whose joint `points` (`[frame][joint]`) has and that lies in
 /// front of the camera.
+///
+/// Example: [the module's](crate::calibrate::distortion#example).
 pub fn residual_norms(
     rig: &Rig,
     points: &[Vec<Option<Vector3<f64>>>],
@@ -248,6 +337,8 @@ fn residual_px(
 
 /// The outlier thresholds of the refinement with `k1` free: half and a quarter of the gate,
 /// then those of `ropts` below them.
+///
+/// Example: [the module's](crate::calibrate::distortion#example).
 pub fn free_thresholds(gate_px: f64, ropts: &RefineOptions) -> Vec<f64> {
     let wide = [gate_px / 2.0, gate_px / 4.0];
     let below = wide[1];
@@ -269,6 +360,8 @@ pub fn free_thresholds(gate_px: f64, ropts: &RefineOptions) -> Vec<f64> {
 /// (refined once more with `ropts` on the detections of `every` that [`gated`] keeps; `None`
 /// when `mode` is not `auto` or that solve failed: the caller keeps `settled`, and the report
 /// says so).
+///
+/// Example: [the module's](crate::calibrate::distortion#example).
 pub fn settle(
     mode: DistortionMode,
     settled: &Refinement,

@@ -1,5 +1,31 @@
 //! A sub-step of stage 6: how well the bundle adjustment determines each focal length, from the
 //! profile of its cost ([`focal_profile`]).
+//!
+//! # Example
+//!
+//! The profile and the covariance agree on how well each focal length is known:
+//!
+//! ```
+//! use gcpose::calibrate::focal_profile::{FocalUncertainty, FocalUncertaintyFrom, focal_from_covariance, focal_profile};
+//! use gcpose::solve::synthetic::{Scene, SceneSpec};
+//! use gcpose::solve::{RefineOptions, refine};
+//!
+//! let scene = Scene::generate(&SceneSpec { frames: 6, joints: 12, sigma_px: 1.0, ..SceneSpec::standard() }, 14);
+//! let opts = RefineOptions::default();
+//! let fit = refine(&scene.rig, &scene.detections, &opts)?;
+//! let mut solves = 0;
+//! let profile: Vec<FocalUncertainty> = focal_profile(&fit.rig, &scene.detections, &opts, Some(&fit.points), &mut |k| solves += k);
+//! assert_eq!((profile.len(), solves), (4, 1 + 2 * 4));
+//! let covariance = focal_from_covariance(&fit.rig, fit.report.uncertainty.as_ref());
+//! for (p, c) in profile.iter().zip(&covariance) {
+//!     assert_eq!((&p.camera, p.focal_px), (&c.camera, c.focal_px));
+//!     assert!(p.sigma_px > 0.5 * c.sigma_px && p.sigma_px < 2.0 * c.sigma_px, "{} against {} px", p.sigma_px, c.sigma_px);
+//!     assert!((p.sigma_pct - 100.0 * p.sigma_px / p.focal_px).abs() < 1e-9);
+//! }
+//! assert_eq!(FocalUncertaintyFrom::default(), FocalUncertaintyFrom::Profile);
+//! assert!(focal_from_covariance(&fit.rig, None).is_empty() && FocalUncertaintyFrom::Covariance != FocalUncertaintyFrom::Profile);
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use crate::camera::Rig;
 use crate::solve::{Freedom, RefineOptions, refine_from};
@@ -8,6 +34,8 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 /// The profile uncertainty of one focal length.
+///
+/// Example: [the module's](crate::calibrate::focal_profile#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct FocalUncertainty {
     /// Camera name.
@@ -38,6 +66,8 @@ const PROFILE_STEP: f64 = 0.03;
 /// ([`refine_from`]): the solve at `rig` itself then begins at its optimum, and the profile
 /// is the same to the solver's tolerance (`CalibrateOptions::warm_start`); `None`
 /// triangulates them afresh on each solve's rig.
+///
+/// Example: [the module's](crate::calibrate::focal_profile#example).
 pub fn focal_profile(
     rig: &Rig,
     detections: &crate::solve::DetectionGrid,
@@ -119,6 +149,8 @@ pub fn focal_profile(
 
 /// How the focal lengths' uncertainty is estimated
 /// ([`CalibrateOptions::focal_uncertainty_from`](super::pipeline::CalibrateOptions)).
+///
+/// Example: [the module's](crate::calibrate::focal_profile#example).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum FocalUncertaintyFrom {
     /// The profile of the bundle-adjustment cost ([`focal_profile`]): `1 + 2 × cameras` more
@@ -135,6 +167,8 @@ pub enum FocalUncertaintyFrom {
 /// (`uncertainty`, [`crate::solve::RefineReport::uncertainty`]): `σ_f` of each camera's `fx`.
 /// Empty when the covariance is missing (a singular reduced system); a camera whose `fx` has
 /// no σ there is left out.
+///
+/// Example: [the module's](crate::calibrate::focal_profile#example).
 pub fn focal_from_covariance(
     rig: &Rig,
     uncertainty: Option<&crate::solve::covariance::Uncertainty>,

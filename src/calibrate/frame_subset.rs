@@ -8,6 +8,46 @@
 //! nearly all of its information about the rig, at a fraction of the cost of the stages whose
 //! cost grows with the frames (RANSAC, the relative poses' cheirality, the field-of-view
 //! search's rigs).
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::calibrate::frame_subset::{REFINE_FRAMES, RIG_FRAMES, spread_frames, take_frames};
+//! use gcpose::calibrate::observations::Subject;
+//! // `det`: 60 frames of a synthetic capture of the Human3.6M rig, BODY_25B keypoints (hidden
+//! // lines; see `calibrate`'s example).
+//! # use gcpose::layout::Layout;
+//! # use gcpose::rigs::spec::RigSpec;
+//! # use gcpose::synth::capture::{CaptureOptions, capture};
+//! # use gcpose::synth::noise::NoiseOptions;
+//! # let cap = capture(&CaptureOptions {
+//! #     rig: RigSpec::H36m("S1".into()),
+//! #     motion: "data/mocap/cmu/01_01_first360.bvh".into(),
+//! #     unit: gcpose::motion::CMU_UNIT_METRES,
+//! #     layout: Layout::Body25b,
+//! #     frames: 60,
+//! #     fps: Some(30.0),
+//! #     noise: NoiseOptions { sigma_px: 1.0, ..NoiseOptions::ideal() },
+//! #     seed: 1,
+//! #     k1: None,
+//! #     k2: None,
+//! #     time_offsets: None,
+//! # })?;
+//! # let det = cap.subject_detections(Layout::Body25b);
+//! let subject = Subject::new(&det, vec![vec![Some(0); 60]; 4], 0.3);
+//! let diag: Vec<f64> = cap.rig.cameras.iter().map(|c| c.image_size[0].hypot(c.image_size[1])).collect();
+//! let pick = spread_frames(&subject.view, &diag, 12);
+//! assert_eq!(pick.len(), 12);
+//! assert!(pick.windows(2).all(|w| w[0] < w[1]) && *pick.last().unwrap() < 60);
+//! // A walk: the spread frames cover the take, not one end of it.
+//! assert!(pick[0] < 15 && pick[11] >= 45, "{pick:?}");
+//! let (sub_det, sub) = take_frames(&det, &subject, &pick);
+//! assert_eq!((sub_det.frames.len(), sub.view.num_frames()), (12, 12));
+//! assert_eq!(sub.view.get(1, 3, 0), subject.view.get(1, pick[3], 0));
+//! // `calibrate` cuts a take so only when it is longer than RIG_FRAMES (for stages 2 to 4)
+//! // or REFINE_FRAMES (for stages 5 and 6), by default.
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::observations::{Subject, SubjectObservations};
 use crate::io::openpose::{CameraDetections, Detections};
@@ -15,6 +55,8 @@ use rayon::prelude::*;
 
 /// Default of [`CalibrateOptions::rig_frames`](super::pipeline::CalibrateOptions::rig_frames):
 /// takes longer than this many frames estimate the rig on this many.
+///
+/// Example: [the module's](crate::calibrate::frame_subset#example).
 pub const RIG_FRAMES: usize = 300;
 
 /// Default of
@@ -24,6 +66,8 @@ pub const RIG_FRAMES: usize = 300;
 /// spread frames, and every frame is then triangulated on the settled rig. 1200 frames (10 s
 /// at 120 Hz) is the longest take that issue 16 measured with the refinement on every frame,
 /// so takes up to it run stage 6 as before.
+///
+/// Example: [the module's](crate::calibrate::frame_subset#example).
 pub const REFINE_FRAMES: usize = 1200;
 
 /// A frame is a candidate when this many cameras see at least [`MIN_KEYPOINTS`] of the
@@ -137,6 +181,8 @@ fn descriptors(view: &SubjectObservations, diag: &[f64]) -> Vec<Option<Vec<f32>>
 /// frame, so the choice is deterministic. Frames that fewer than two cameras see are never
 /// chosen; when at most `m` others remain, they are all returned. `diag[c]` is camera `c`'s
 /// image diagonal, px.
+///
+/// Example: [the module's](crate::calibrate::frame_subset#example).
 pub fn spread_frames(view: &SubjectObservations, diag: &[f64], m: usize) -> Vec<usize> {
     let desc = descriptors(view, diag);
     let candidates: Vec<usize> = (0..desc.len()).filter(|&f| desc[f].is_some()).collect();
@@ -192,6 +238,8 @@ pub fn spread_frames(view: &SubjectObservations, diag: &[f64], m: usize) -> Vec<
 /// The detections and the subject of frames `frames` (indices into `det.frames`, ascending)
 /// alone: the input of stages 5 and 6 on a frame subset. The subject's layout is
 /// `subject.view`'s frames `frames`, not gathered again; an index past the end is left out.
+///
+/// Example: [the module's](crate::calibrate::frame_subset#example).
 pub fn take_frames(det: &Detections, subject: &Subject, frames: &[usize]) -> (Detections, Subject) {
     let frames: Vec<usize> = frames
         .iter()

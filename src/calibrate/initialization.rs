@@ -2,6 +2,68 @@
 //! with a common field of view searched and every candidate scored by how well its rig
 //! explains all views at once ([`multiview_score`]); and, when given, a candidate rig from
 //! elsewhere scored the same way ([`InitializationReport`]).
+//!
+//! # Example
+//!
+//! The sparse view graph of the search, the frames that score a candidate, and the score
+//! itself on the true rig and on a wrong one:
+//!
+//! ```
+//! use gcpose::calibrate::initialization::{
+//!     SCORE_FRAMES, SearchPairs, multiview_score, multiview_score_on, search_score_frames, select_pairs,
+//! };
+//! use gcpose::calibrate::observations::SubjectObservations;
+//! use gcpose::calibrate::pairwise::PairGeometry;
+//! use gcpose::nalgebra::Matrix3;
+//! // `cap`, `det`: 10 frames of a synthetic capture of the Human3.6M rig, BODY_25B keypoints,
+//! // 1 px of noise (hidden lines; see `calibrate`'s example).
+//! # use gcpose::layout::Layout;
+//! # use gcpose::rigs::spec::RigSpec;
+//! # use gcpose::synth::capture::{CaptureOptions, capture};
+//! # use gcpose::synth::noise::NoiseOptions;
+//! # let cap = capture(&CaptureOptions {
+//! #     rig: RigSpec::H36m("S1".into()),
+//! #     motion: "data/mocap/cmu/01_01_first360.bvh".into(),
+//! #     unit: gcpose::motion::CMU_UNIT_METRES,
+//! #     layout: Layout::Body25b,
+//! #     frames: 10,
+//! #     fps: Some(30.0),
+//! #     noise: NoiseOptions { sigma_px: 1.0, ..NoiseOptions::ideal() },
+//! #     seed: 1,
+//! #     k1: None,
+//! #     k2: None,
+//! #     time_offsets: None,
+//! # })?;
+//! # let det = cap.subject_detections(Layout::Body25b);
+//! // Five cameras, every pair estimated; pair (0, 1) failed.
+//! let pair = |i: usize, j: usize, inliers: usize| PairGeometry {
+//!     i, j, correspondences: 500, inliers, inlier_rms_sampson_px: 1.0,
+//!     f: (inliers > 0).then(Matrix3::identity), inlier_mask: vec![], failure: None,
+//! };
+//! let pairs: Vec<PairGeometry> = (0..5).flat_map(|i| (i + 1..5).map(move |j| (i, j)))
+//!     .map(|(i, j)| pair(i, j, if (i, j) == (0, 1) { 0 } else { 100 + 10 * i + j }))
+//!     .collect();
+//! let tree = select_pairs(5, &pairs, 0);
+//! assert_eq!(tree.len(), 4); // a spanning tree, without the failed pair
+//! assert!(!tree.contains(&0));
+//! let more = select_pairs(5, &pairs, 2);
+//! assert!(more.len() > 4 && tree.iter().all(|k| more.contains(k)));
+//! assert_eq!(SearchPairs::default(), SearchPairs::Spanning { extras: 3 });
+//! assert_eq!((search_score_frames(4), search_score_frames(16)), (SCORE_FRAMES, SCORE_FRAMES / 4));
+//!
+//! let view = SubjectObservations::gather(&det, &vec![vec![Some(0); 10]; 4], 0.3);
+//! let good = multiview_score(&cap.rig, &view, 20.0).expect("joints in three views");
+//! // Cameras 1, 2 and 3 turned by 2° about different axes.
+//! let mut turned = cap.rig.clone();
+//! for (c, axis) in [(1, [1.0, 0.0, 0.0]), (2, [0.0, 1.0, 0.0]), (3, [0.0, 0.0, 1.0])] {
+//!     let r = gcpose::nalgebra::Rotation3::new(gcpose::nalgebra::Vector3::from(axis) * 2f64.to_radians()).into_inner();
+//!     turned.cameras[c].pose = gcpose::camera::Pose::from_center(r * turned.cameras[c].pose.r, &cap.rig.cameras[c].center());
+//! }
+//! let bad = multiview_score(&turned, &view, 20.0).expect("joints in three views");
+//! assert!(good < 2.0 && bad > 2.0 * good, "{good} px against {bad} px");
+//! assert!(multiview_score_on(&cap.rig, &view, 20.0, 2).expect("two frames") < 2.0);
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::intrinsics::FirstIntrinsics;
 use super::observations::SubjectObservations;
@@ -16,6 +78,8 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 /// Which initial rig started the bundle adjustment, when another candidate was given.
+///
+/// Example: [the module's](crate::calibrate::pipeline#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct InitializationReport {
     /// `classical` or the candidate's name (`ttr`).
@@ -33,17 +97,25 @@ pub struct InitializationReport {
 /// all lie within this ratio of each other has not determined the field of view. On a
 /// two-camera ring (`gcpose synth --rig ring:2`) they span 1.2723 to 1.2738 px (0.12%), and the
 /// rig built on its pick was 15° off; on the Pose2Sim demo they span 16 to 28 px.
+///
+/// Example: [the module's](crate::calibrate::pipeline#example).
 pub const FLAT_SEARCH_RATIO: f64 = 0.02;
 
 /// The field-of-view search's candidates: this many focal lengths, `FOV_RANGE.0` to
 /// `FOV_RANGE.1` times each camera's larger image side, evenly spaced in the logarithm.
+///
+/// Example: [the module's](crate::calibrate::pipeline#example).
 pub const FOV_STEPS: usize = 14;
 
 /// The range of the field-of-view search, in focal lengths per larger image side.
+///
+/// Example: [the module's](crate::calibrate::pipeline#example).
 pub const FOV_RANGE: (f64, f64) = (0.4, 2.5);
 
 /// Which camera pairs build the field-of-view search's candidate rigs
 /// ([`CalibrateOptions::search_pairs`](super::pipeline::CalibrateOptions::search_pairs)).
+///
+/// Example: [the module's](crate::calibrate::initialization#example).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SearchPairs {
     /// Every pair with an `F` (the exhaustive search: each candidate rig is built from all
@@ -75,6 +147,8 @@ impl Default for SearchPairs {
 /// connect; the rotation averaging still sees loops around every camera, and a pair with few
 /// common keypoints (a narrow overlap, a poorly conditioned `F`) is left out unless it is
 /// needed to connect a camera.
+///
+/// Example: [the module's](crate::calibrate::initialization#example).
 pub fn select_pairs(n: usize, pairs: &[PairGeometry], extras: usize) -> Vec<usize> {
     let mut order: Vec<usize> = (0..pairs.len())
         .filter(|&k| pairs[k].f.is_some() && pairs[k].i < n && pairs[k].j < n)
@@ -115,11 +189,15 @@ pub fn select_pairs(n: usize, pairs: &[PairGeometry], extras: usize) -> Vec<usiz
 /// ([`multiview_score`]): a median over 300 frames of 17 to 25 joints seen by three or more
 /// cameras is one over thousands of observations, and a long take (2700 frames) then costs
 /// no more to score than a short one.
+///
+/// Example: [the module's](crate::calibrate::initialization#example).
 pub const SCORE_FRAMES: usize = 300;
 
 /// How well a rig explains all views at once: the median reprojection error (px) of the
 /// joints that three or more cameras see (both cameras of a stereo pair), triangulated
 /// robustly, over at most [`SCORE_FRAMES`] evenly spaced frames (`None` without such joints).
+///
+/// Example: [the module's](crate::calibrate::initialization#example).
 pub fn multiview_score(rig: &Rig, view: &SubjectObservations, thr: f64) -> Option<f64> {
     multiview_score_on(rig, view, thr, SCORE_FRAMES)
 }
@@ -130,11 +208,15 @@ pub fn multiview_score(rig: &Rig, view: &SubjectObservations, thr: f64) -> Optio
 /// `C` cameras tries every pair of its views against every view, so a frame costs about `C³`;
 /// fewer frames keep the observations behind the median near those of a four-camera rig
 /// (75 frames of 16 views of 17 joints are some 15 000).
+///
+/// Example: [the module's](crate::calibrate::initialization#example).
 pub fn search_score_frames(cameras: usize) -> usize {
     (SCORE_FRAMES * 4 / cameras.max(4)).max(1)
 }
 
 /// [`multiview_score`] over at most `max_frames` evenly spaced frames.
+///
+/// Example: [the module's](crate::calibrate::initialization#example).
 pub fn multiview_score_on(
     rig: &Rig,
     view: &SubjectObservations,
@@ -180,6 +262,8 @@ pub fn multiview_score_on(
 /// common field of view is also searched ([`FOV_STEPS`] candidates over [`FOV_RANGE`]); the
 /// candidate whose rig has the lowest [`multiview_score`] wins. Errors when the search is flat
 /// (the detections do not determine the field of view) or no candidate yields a rig.
+///
+/// Example: [the module's](crate::calibrate::pipeline#example).
 pub fn stage(
     cx: &Context,
     view: &SubjectObservations,

@@ -4,6 +4,22 @@
 //! median), then refined jointly by the essential-matrix constraint (equal non-zero singular
 //! values of `E = K_j^T F K_i`, Mendonça & Cipolla, CVPR 1999), which also covers cameras for
 //! which no pair gives a valid Bougnoux estimate (a search over plausible fields of view).
+//!
+//! # Example
+//!
+//! Focal lengths that the user gives are kept as given (estimated ones: [the pairwise
+//! example](crate::calibrate::pairwise#example)):
+//!
+//! ```
+//! use gcpose::calibrate::intrinsics::{FocalEstimate, estimate_focals};
+//! use gcpose::nalgebra::Vector2;
+//!
+//! let sizes = [[1920.0, 1080.0]; 2];
+//! let centres = [Vector2::new(960.0, 540.0); 2];
+//! let given: Vec<FocalEstimate> = estimate_focals(&[], &sizes, &centres, &[Some(1400.0), Some(1500.0)]);
+//! assert_eq!((given[0].focal_px, given[1].focal_px, given[1].method), (1400.0, 1500.0, "given"));
+//! assert!(given[0].bougnoux_median_px.is_none() && given[0].pair_estimates_px.is_empty());
+//! ```
 
 use super::pairwise::PairGeometry;
 use crate::camera::Intrinsics;
@@ -14,10 +30,14 @@ use serde::Serialize;
 
 /// Focal lengths searched: from `0.25` to `4` times the larger image side (fields of view from
 /// about 14° to 127° across that side).
+///
+/// Example: [the module's](crate::calibrate#example).
 pub const FOCAL_RANGE: (f64, f64) = (0.25, 4.0);
 const GRID: usize = 240;
 
 /// The focal estimate of one camera.
+///
+/// Example: [the module's](crate::calibrate#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct FocalEstimate {
     /// Camera index.
@@ -107,6 +127,8 @@ impl<'a> CameraCost<'a> {
 
 /// Estimates every camera's focal length. `centres[c]` is camera `c`'s principal point (px)
 /// and `given[c]` a known focal (from `--focal-px` or an intrinsics file) that is kept as is.
+///
+/// Example: [the module's](crate::calibrate#example).
 pub fn estimate_focals(
     pairs: &[PairGeometry],
     sizes: &[[f64; 2]],
@@ -249,6 +271,8 @@ pub fn estimate_focals(
 
 /// What stage 3 gives the initial rig: the focal lengths given per camera (`--focal-px`,
 /// `--intrinsics`), the principal points, and the first intrinsics of every camera.
+///
+/// Example: [the module's](crate::calibrate::pipeline#example).
 #[derive(Clone, Debug)]
 pub struct FirstIntrinsics {
     /// The focal length given for each camera, px, if any.
@@ -261,6 +285,8 @@ pub struct FirstIntrinsics {
 
 /// Stage 3: the focal lengths from the pairs' `F` (`report.pairs`; estimates into
 /// `report.focal`), unless given.
+///
+/// Example: [the module's](crate::calibrate::pipeline#example).
 pub fn stage(
     cx: &super::pipeline::Context,
     report: &mut super::pipeline::CalibrationReport,

@@ -25,6 +25,78 @@
 //! A new stage is a file with a `stage` function taking the [`pipeline::Context`], what it
 //! needs of the earlier stages' outputs, the report and a [`timing::Steps`] clock, and one
 //! `run.stage(...)` line in [`pipeline::calibrate_observed`].
+//!
+//! # Example
+//!
+//! Stages 2 to 4 by hand on a synthetic capture of the Human3.6M rig (30 frames of a CMU walk,
+//! 1 px of noise): each pair's correspondences and RANSAC `F`, the focal lengths from the
+//! `F`s, and the initial rig, which lies within a few degrees of the truth. Stage by stage
+//! through the [`pipeline::Context`]: [`pipeline`]'s example.
+//!
+//! ```
+//! use gcpose::calibrate::intrinsics::{FOCAL_RANGE, FocalEstimate, estimate_focals};
+//! use gcpose::calibrate::pairwise::{Correspondences, PairGeometry, correspondences, correspondences_in, estimate_pair};
+//! use gcpose::calibrate::observations::SubjectObservations;
+//! use gcpose::calibrate::{InitialRigReport, RelativePoseReport, initial_rig};
+//! use gcpose::camera::Intrinsics;
+//! use gcpose::eval::compare_rigs;
+//! use gcpose::layout::Layout;
+//! use gcpose::nalgebra::Vector2;
+//! use gcpose::rigs::spec::RigSpec;
+//! use gcpose::synth::capture::{CaptureOptions, capture};
+//! use gcpose::synth::noise::NoiseOptions;
+//!
+//! let cap = capture(&CaptureOptions {
+//!     rig: RigSpec::H36m("S1".into()),
+//!     motion: "data/mocap/cmu/01_01_first360.bvh".into(),
+//!     unit: gcpose::motion::CMU_UNIT_METRES,
+//!     layout: Layout::Body25b,
+//!     frames: 30,
+//!     fps: Some(10.0),
+//!     noise: NoiseOptions { sigma_px: 1.0, ..NoiseOptions::ideal() },
+//!     seed: 1,
+//!     k1: None,
+//!     k2: None,
+//!     time_offsets: None,
+//! })?;
+//! let det = cap.subject_detections(Layout::Body25b);
+//! let subjects = vec![vec![Some(0); 30]; 4]; // one person per view
+//! let view = SubjectObservations::gather(&det, &subjects, 0.3);
+//! let (mut pairs, mut corr): (Vec<PairGeometry>, Vec<Correspondences>) = (Vec::new(), Vec::new());
+//! for i in 0..4 {
+//!     for j in i + 1..4 {
+//!         let c = correspondences_in(&view, i, j);
+//!         assert_eq!(c.source, correspondences(&det, &subjects, i, j, 0.3).source);
+//!         let g = estimate_pair(i, j, &c, 3.0, 20, 1);
+//!         assert!(g.failure.is_none() && g.inliers > 9 * g.correspondences / 10);
+//!         assert!(g.inlier_rms_sampson_px < 2.0);
+//!         pairs.push(g);
+//!         corr.push(c);
+//!     }
+//! }
+//! // A pair with too few correspondences is recorded as a failure, not an error.
+//! assert!(estimate_pair(0, 1, &corr[0], 3.0, 100_000, 1).failure.is_some());
+//!
+//! let sizes: Vec<[f64; 2]> = cap.rig.cameras.iter().map(|c| c.image_size).collect();
+//! let centres: Vec<Vector2<f64>> = sizes.iter().map(|[w, h]| Vector2::new(w / 2.0, h / 2.0)).collect();
+//! let focals: Vec<FocalEstimate> = estimate_focals(&pairs, &sizes, &centres, &[None; 4]);
+//! for (e, cam) in focals.iter().zip(&cap.rig.cameras) {
+//!     // Searched within FOCAL_RANGE times the larger image side.
+//!     assert!(e.focal_px >= FOCAL_RANGE.0 * 1002.0 && e.focal_px <= FOCAL_RANGE.1 * 1002.0);
+//!     assert!((e.focal_px / cam.intrinsics.fx - 1.0).abs() < 0.15, "{} px", e.focal_px);
+//! }
+//! let given = estimate_focals(&pairs, &sizes, &centres, &[Some(1145.0), None, None, None]);
+//! assert_eq!((given[0].focal_px, given[0].method), (1145.0, "given"));
+//!
+//! let k: Vec<Intrinsics> = focals.iter().zip(&centres).map(|(e, c)| Intrinsics::new(e.focal_px, c.x, c.y)).collect();
+//! let names: Vec<String> = cap.rig.names().iter().map(|n| n.to_string()).collect();
+//! let (rig0, report): (_, InitialRigReport) = initial_rig(&names, &sizes, &k, &pairs, &corr)?;
+//! let p: &RelativePoseReport = &report.pairs[0];
+//! assert!(p.in_front > 9 * p.inliers / 10 && report.rotation_averaging.tight);
+//! let errors = compare_rigs(&rig0, &cap.rig)?;
+//! assert!(errors.relative_rotation_deg.expect("pairs").max < 5.0);
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 pub mod api;
 pub mod diagnosis;
@@ -63,6 +135,8 @@ use pairwise::{Correspondences, PairGeometry};
 use serde::Serialize;
 
 /// What stage 4 reports.
+///
+/// Example: [the module's](crate::calibrate#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct InitialRigReport {
     /// Per pair: the relative pose's cheirality count (correspondences in front of both).
@@ -74,6 +148,8 @@ pub struct InitialRigReport {
 }
 
 /// The relative pose of one pair.
+///
+/// Example: [the module's](crate::calibrate#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct RelativePoseReport {
     /// First camera.
@@ -90,6 +166,8 @@ pub struct RelativePoseReport {
 /// Rotations by chordal SDP averaging (weights: cheirality-consistent inliers), camera centres
 /// by LUD; world frame of camera 0, scale `min d_ij = 1` (fixed later by the world-frame step).
 /// Errors when the view graph of usable pairs does not connect every camera (naming them).
+///
+/// Example: [the module's](crate::calibrate#example).
 pub fn initial_rig(
     names: &[String],
     sizes: &[[f64; 2]],

@@ -1,6 +1,59 @@
 //! Stage 8: the motion pass, the joints once more on the settled rig under bone-length
 //! constancy and, when asked, smoothness ([`MotionPass`]); the temporal filter
 //! ([`super::temporal`]); and the final reprojection check of the rig.
+//!
+//! # Example
+//!
+//! On the true rig, the joints triangulated from detections with 3 px of noise move closer to
+//! the truth under rigid bones and smooth motion:
+//!
+//! ```
+//! use gcpose::calibrate::motion::{MotionPass, MotionPassReport, Smoothness, motion_pass};
+//! use gcpose::calibrate::observations::SubjectObservations;
+//! use gcpose::calibrate::structure::triangulate_all_in;
+//! use gcpose::calibrate::world_frame::BodyModel;
+//! use gcpose::eval::mpjpe;
+//! use gcpose::solve::RefineOptions;
+//! // `cap`, `det`: 30 frames at 30 Hz of a synthetic capture of the Human3.6M rig, BODY_25B
+//! // keypoints, 3 px of noise (hidden lines; see `calibrate`'s example).
+//! # use gcpose::layout::Layout;
+//! # use gcpose::rigs::spec::RigSpec;
+//! # use gcpose::synth::capture::{CaptureOptions, capture};
+//! # use gcpose::synth::noise::NoiseOptions;
+//! # let cap = capture(&CaptureOptions {
+//! #     rig: RigSpec::H36m("S1".into()),
+//! #     motion: "data/mocap/cmu/01_01_first360.bvh".into(),
+//! #     unit: gcpose::motion::CMU_UNIT_METRES,
+//! #     layout: Layout::Body25b,
+//! #     frames: 30,
+//! #     fps: Some(30.0),
+//! #     noise: NoiseOptions { sigma_px: 3.0, ..NoiseOptions::ideal() },
+//! #     seed: 1,
+//! #     k1: None,
+//! #     k2: None,
+//! #     time_offsets: None,
+//! # })?;
+//! # let det = cap.subject_detections(Layout::Body25b);
+//! let view = SubjectObservations::gather(&det, &vec![vec![Some(0); 30]; 4], 0.3);
+//! let (points, inliers, _) = triangulate_all_in(&cap.rig, &view, 20.0);
+//! let grid = view.to_refine_input(Some(&inliers));
+//! let smooth = Smoothness { frame_rate_hz: 30.0, acceleration_m_s2: 20.0 };
+//! smooth.validate()?;
+//! assert!((smooth.family().sigma_m - 20.0 / 900.0).abs() < 1e-15);
+//! assert!(Smoothness { frame_rate_hz: 0.0, ..smooth }.validate().is_err());
+//! let pass = MotionPass { smoothness: Some(smooth), ..MotionPass::default() };
+//! let body = BodyModel::for_layout(Layout::Body25b, None);
+//! let (moved, report): (_, MotionPassReport) =
+//!     motion_pass(&cap.rig, &points, &grid, &RefineOptions::default(), &pass, body.as_ref(), Some(Layout::Body25b), true)?
+//!         .expect("a body model");
+//! assert_eq!(report.bone_sigma_rel, Some(0.02));
+//! let truth: Vec<Vec<_>> = cap.truth.iter().map(|f| f.iter().map(|x| Some(*x)).collect()).collect();
+//! let (before, after) = (mpjpe(&points, &truth).unwrap(), mpjpe(&moved, &truth).unwrap());
+//! assert!(after < before, "{before} m -> {after} m");
+//! // Without a body model there are neither bones nor metres: nothing to do.
+//! assert!(motion_pass(&cap.rig, &points, &grid, &RefineOptions::default(), &pass, None, None, true)?.is_none());
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::diagnosis::{bad_camera, final_reprojection};
 use super::observations::SubjectObservations;
@@ -25,6 +78,8 @@ use serde::Serialize;
 /// only pull the joints towards a rigid, smoothly moving body. On the synthetic Human3.6M scene (principal points given)
 /// the bones take the mean joint error (after a similarity alignment) from 37 mm to 26 mm,
 /// and the bones with smoothness at 20 m/s² (120 Hz) to 7 mm.
+///
+/// Example: [the module's](crate::calibrate::motion#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct MotionPass {
     /// Bone-length constancy (needs a body model): `σ` as a fraction of each bone's length,
@@ -53,6 +108,8 @@ impl Default for MotionPass {
 /// a Huber loss at 3 σ, so that an impact (a foot striking the floor) pulls linearly, not
 /// quadratically. (A Cauchy loss at 3 σ took 20 iterations instead of 6 on the synthetic
 /// Human3.6M scene, and ended at 13 mm of joint error instead of 7.)
+///
+/// Example: [the module's](crate::calibrate::motion#example).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Smoothness {
     /// Frame rate of the synchronized cameras, Hz.
@@ -64,6 +121,8 @@ pub struct Smoothness {
 impl Smoothness {
     /// Errors, naming the field, when the frame rate or the acceleration is not a positive
     /// number.
+    ///
+    /// Example: [the module's](crate::calibrate::motion#example).
     pub fn validate(&self) -> Result<()> {
         for (name, v) in [
             ("frame rate (--fps)", self.frame_rate_hz),
@@ -80,6 +139,8 @@ impl Smoothness {
 
     /// The solver's smoothness family: σ of the second difference
     /// `acceleration_m_s2 / frame_rate_hz²` metres, Huber loss at 3 σ.
+    ///
+    /// Example: [the module's](crate::calibrate::motion#example).
     pub fn family(&self) -> crate::solve::SmoothnessOptions {
         crate::solve::SmoothnessOptions {
             sigma_m: self.acceleration_m_s2 / (self.frame_rate_hz * self.frame_rate_hz),
@@ -90,6 +151,8 @@ impl Smoothness {
 }
 
 /// What the motion pass did.
+///
+/// Example: [the module's](crate::calibrate::motion#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct MotionPassReport {
     /// Bone-length σ, fraction of the length (`None`: off).
@@ -108,6 +171,8 @@ pub struct MotionPassReport {
 /// refinement's joints, for the RMS before, and with `warm` the joints it starts from,
 /// [`crate::solve::refine_from`], instead of their triangulation on `rig`); `None` when it has
 /// nothing to add (no body model: neither bones nor a metric scale for the smoothness).
+///
+/// Example: [the module's](crate::calibrate::motion#example).
 #[allow(clippy::too_many_arguments)] // The pass's inputs, each from another stage.
 pub fn motion_pass(
     rig: &Rig,
@@ -191,6 +256,8 @@ fn rms_px(
 /// refinement's last inliers `detections` with its options `ropts`; then the diagnosis of a
 /// rig that its final reprojection figures (`report.final_reprojection`, against every
 /// confident observation in `view`) show to be wrong for a camera. Returns the joints.
+///
+/// Example: [the module's](crate::calibrate::pipeline#example).
 pub fn stage(
     cx: &Context,
     rig: &Rig,

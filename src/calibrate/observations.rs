@@ -7,6 +7,55 @@
 //! keypoint has confidence 0. A 70 000-frame, 31-camera take of 25 keypoints is 54 million
 //! entries, 650 MB, against about 1.3 GB for the same in [`Detections`]' `f64` keypoints
 //! (every person, not the subject alone).
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::calibrate::observations::{Subject, SubjectObservations};
+//! // `cap`, `det`: 10 frames of a synthetic capture of the Human3.6M rig, one person per view,
+//! // BODY_25B keypoints (hidden lines; see `calibrate`'s example).
+//! # use gcpose::layout::Layout;
+//! # use gcpose::rigs::spec::RigSpec;
+//! # use gcpose::synth::capture::{CaptureOptions, capture};
+//! # use gcpose::synth::noise::NoiseOptions;
+//! # let cap = capture(&CaptureOptions {
+//! #     rig: RigSpec::H36m("S1".into()),
+//! #     motion: "data/mocap/cmu/01_01_first360.bvh".into(),
+//! #     unit: gcpose::motion::CMU_UNIT_METRES,
+//! #     layout: Layout::Body25b,
+//! #     frames: 10,
+//! #     fps: Some(30.0),
+//! #     noise: NoiseOptions { sigma_px: 1.0, ..NoiseOptions::ideal() },
+//! #     seed: 1,
+//! #     k1: None,
+//! #     k2: None,
+//! #     time_offsets: None,
+//! # })?;
+//! # let det = cap.subject_detections(Layout::Body25b);
+//! let mut subject = Subject::new(&det, vec![vec![Some(0); 10]; 4], 0.3);
+//! let view: &SubjectObservations = &subject.view;
+//! assert_eq!((view.num_cameras(), view.num_frames(), view.num_keypoints()), (4, 10, 25));
+//! assert_eq!(view, &SubjectObservations::gather(&det, &subject.subjects, 0.3));
+//! let k = &det.cameras[1].frames[3][0].keypoints[5];
+//! let (pixel, confidence) = view.get(1, 3, 5).expect("confident");
+//! assert!((pixel - k.pixel()).norm() < 1e-3 && (confidence - k.confidence).abs() < 1e-6);
+//! assert_eq!(view.pixel(1, 3, 5), Some(pixel));
+//! assert_eq!(view.get(4, 3, 5), None); // no camera 4
+//! assert_eq!(view.bytes(), 4 * 10 * 25 * 12);
+//! // The solver's grid, and a layout of two frames.
+//! let grid = view.to_refine_input(None);
+//! assert_eq!(grid[1][3][5], view.get(1, 3, 5));
+//! let two = view.select_frames(&[3, 7]);
+//! assert_eq!((two.num_frames(), two.get(1, 0, 5)), (2, view.get(1, 3, 5)));
+//! let mut swapped = view.clone();
+//! swapped.swap(1, 3, 5, 6);
+//! assert_eq!(swapped.get(1, 3, 6), view.get(1, 3, 5));
+//! // On the true rig the cross-view choice keeps the only person.
+//! let before = subject.subjects.clone();
+//! subject.reselect(&cap.rig, &det, 0.3);
+//! assert_eq!(subject.subjects, before);
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use crate::io::openpose::Detections;
 use nalgebra::Vector2;
@@ -14,6 +63,8 @@ use nalgebra::Vector2;
 use super::structure::InlierMask;
 
 /// The subject's confident observations, `[camera][frame][keypoint]` in one flat array.
+///
+/// Example: [the module's](crate::calibrate::observations#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct SubjectObservations {
     cameras: usize,
@@ -28,6 +79,8 @@ pub struct SubjectObservations {
 impl SubjectObservations {
     /// The confident keypoints (confidence above `threshold`) of the subject
     /// (`subjects[camera][frame]`, an index into that frame's people) of every camera.
+    ///
+    /// Example: [the module's](crate::calibrate::observations#example).
     pub fn gather(det: &Detections, subjects: &[Vec<Option<usize>>], threshold: f64) -> Self {
         let (cameras, frames, keypoints) = (det.num_cameras(), det.frames.len(), det.num_keypoints);
         let len = cameras * frames * keypoints;
@@ -62,16 +115,22 @@ impl SubjectObservations {
     }
 
     /// Number of cameras.
+    ///
+    /// Example: [the module's](crate::calibrate::observations#example).
     pub fn num_cameras(&self) -> usize {
         self.cameras
     }
 
     /// Number of frames.
+    ///
+    /// Example: [the module's](crate::calibrate::observations#example).
     pub fn num_frames(&self) -> usize {
         self.frames
     }
 
     /// Keypoints per frame.
+    ///
+    /// Example: [the module's](crate::calibrate::observations#example).
     pub fn num_keypoints(&self) -> usize {
         self.keypoints
     }
@@ -83,6 +142,8 @@ impl SubjectObservations {
 
     /// The observation of keypoint `j` in camera `c`, frame `f`: pixel and confidence, when
     /// confident.
+    ///
+    /// Example: [the module's](crate::calibrate::observations#example).
     pub fn get(&self, c: usize, f: usize, j: usize) -> Option<(Vector2<f64>, f64)> {
         let i = self.index(c, f, j)?;
         let w = self.conf[i];
@@ -93,11 +154,15 @@ impl SubjectObservations {
     }
 
     /// The pixel of [`Self::get`].
+    ///
+    /// Example: [the module's](crate::calibrate::observations#example).
     pub fn pixel(&self, c: usize, f: usize, j: usize) -> Option<Vector2<f64>> {
         self.get(c, f, j).map(|o| o.0)
     }
 
     /// Exchanges keypoints `a` and `b` (pixel and confidence) of camera `c`, frame `f`.
+    ///
+    /// Example: [the module's](crate::calibrate::observations#example).
     pub fn swap(&mut self, c: usize, f: usize, a: usize, b: usize) {
         if let (Some(ia), Some(ib)) = (self.index(c, f, a), self.index(c, f, b)) {
             self.px.swap(ia, ib);
@@ -107,6 +172,8 @@ impl SubjectObservations {
 
     /// The bundle adjustment's input `[camera][frame][keypoint]`: every observation, or only
     /// the inliers (`inliers[c][f][j]`) when given.
+    ///
+    /// Example: [the module's](crate::calibrate::observations#example).
     pub fn to_refine_input(&self, inliers: Option<&InlierMask>) -> crate::solve::DetectionGrid {
         (0..self.cameras)
             .map(|c| {
@@ -132,6 +199,8 @@ impl SubjectObservations {
 
     /// The observations of frames `frames` (indices of this layout, in the given order) as a
     /// layout of `frames.len()` frames; an index past the end gives an empty frame.
+    ///
+    /// Example: [the module's](crate::calibrate::observations#example).
     pub fn select_frames(&self, frames: &[usize]) -> Self {
         let (k, m) = (self.keypoints, frames.len());
         let mut px = vec![[0.0f32; 2]; self.cameras * m * k];
@@ -156,6 +225,8 @@ impl SubjectObservations {
     }
 
     /// Bytes held by the layout.
+    ///
+    /// Example: [the module's](crate::calibrate::observations#example).
     pub fn bytes(&self) -> usize {
         self.px.len() * std::mem::size_of::<[f32; 2]>() + self.conf.len() * 4
     }
@@ -163,6 +234,8 @@ impl SubjectObservations {
 
 /// The subject (`subjects[camera][frame]`, an index into that frame's people) and its compact
 /// layout, kept in step: the layout is gathered again only when the choice of subject changes.
+///
+/// Example: [the module's](crate::calibrate::observations#example).
 #[derive(Clone, Debug)]
 pub struct Subject {
     /// The subject per camera and frame.
@@ -173,6 +246,8 @@ pub struct Subject {
 
 impl Subject {
     /// The subject `subjects` of `det`, gathered at confidence `threshold`.
+    ///
+    /// Example: [the module's](crate::calibrate::observations#example).
     pub fn new(det: &Detections, subjects: Vec<Vec<Option<usize>>>, threshold: f64) -> Self {
         let view = SubjectObservations::gather(det, &subjects, threshold);
         Self { subjects, view }
@@ -180,6 +255,8 @@ impl Subject {
 
     /// The cross-view choice of subject on `rig` ([`crate::check::select_subjects_from`]);
     /// unchanged where it fails.
+    ///
+    /// Example: [the module's](crate::calibrate::observations#example).
     pub fn reselect(&mut self, rig: &crate::camera::Rig, det: &Detections, threshold: f64) {
         if let Ok(s) = crate::check::select_subjects_from(rig, det, threshold, &self.subjects) {
             if s != self.subjects {

@@ -1,5 +1,36 @@
 //! Pairwise geometry: correspondences pooled over all frames, and a robust fundamental matrix
 //! per camera pair.
+//!
+//! # Example
+//!
+//! Three generic cameras (random placements looking near the origin), exact projections of a
+//! person-sized cloud: every pair's `F` explains its correspondences, and the focal lengths
+//! come back from the `F`s.
+//!
+//! ```
+//! use gcpose::calibrate::intrinsics::estimate_focals;
+//! use gcpose::calibrate::pairwise::{Correspondences, estimate_pair};
+//! use gcpose::nalgebra::Vector2;
+//! use gcpose::synth::scene::{person_cloud, project_pair, random_camera};
+//! use rand::SeedableRng;
+//!
+//! let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+//! let cams: Vec<_> = (0..3).map(|c| random_camera(&mut rng, &format!("cam{c}"), 1000.0)).collect();
+//! let points = person_cloud(&mut rng, 200);
+//! let mut pairs = Vec::new();
+//! for (i, j) in [(0, 1), (0, 2), (1, 2)] {
+//!     let (x1, x2) = project_pair(&cams[i], &cams[j], &points);
+//!     let corr = Correspondences { source: (0..x1.len()).map(|k| (0, k)).collect(), x1, x2 };
+//!     let g = estimate_pair(i, j, &corr, 1.0, 30, 1);
+//!     assert!(g.inliers == 200 && g.failure.is_none());
+//!     pairs.push(g);
+//! }
+//! let sizes: Vec<[f64; 2]> = cams.iter().map(|c| c.image_size).collect();
+//! let centres: Vec<Vector2<f64>> = cams.iter().map(|c| Vector2::new(c.intrinsics.cx, c.intrinsics.cy)).collect();
+//! for e in estimate_focals(&pairs, &sizes, &centres, &[None; 3]) {
+//!     assert!((e.focal_px / 1000.0 - 1.0).abs() < 0.02, "camera {}: {} px", e.camera, e.focal_px);
+//! }
+//! ```
 
 use super::observations::SubjectObservations;
 use crate::io::openpose::Detections;
@@ -9,6 +40,8 @@ use nalgebra::{Matrix3, Vector2};
 use serde::Serialize;
 
 /// The correspondences of one camera pair: the subject's keypoints confident in both views.
+///
+/// Example: [the module's](crate::calibrate#example).
 #[derive(Clone, Debug, Default)]
 pub struct Correspondences {
     /// Pixels in the first camera.
@@ -21,6 +54,8 @@ pub struct Correspondences {
 
 /// Pools the correspondences of cameras `a` and `b` over every frame where both have a
 /// subject.
+///
+/// Example: [the module's](crate::calibrate#example).
 pub fn correspondences(
     detections: &Detections,
     subjects: &[Vec<Option<usize>>],
@@ -47,6 +82,8 @@ pub fn correspondences(
 }
 
 /// The robust two-view geometry of one pair.
+///
+/// Example: [the module's](crate::calibrate#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct PairGeometry {
     /// First camera index.
@@ -72,6 +109,8 @@ pub struct PairGeometry {
 
 /// RANSAC F for the pair, or a recorded failure when there are fewer than `min_corr`
 /// correspondences or RANSAC finds no model.
+///
+/// Example: [the module's](crate::calibrate#example).
 pub fn estimate_pair(
     i: usize,
     j: usize,
@@ -131,6 +170,8 @@ pub fn estimate_pair(
 }
 
 /// The correspondences of pair `(a, b)` from the compact layout: as [`correspondences`].
+///
+/// Example: [the module's](crate::calibrate#example).
 pub fn correspondences_in(view: &SubjectObservations, a: usize, b: usize) -> Correspondences {
     let mut out = Correspondences::default();
     for f in 0..view.num_frames() {
@@ -149,6 +190,8 @@ pub fn correspondences_in(view: &SubjectObservations, a: usize, b: usize) -> Cor
 /// (`report.pairs`, in that order; a pair that fails is a warning). The pairs are independent
 /// (each RANSAC is seeded alone) and run in parallel. Returns the correspondences, in the
 /// order of the pairs.
+///
+/// Example: [the module's](crate::calibrate::pipeline#example).
 pub fn stage(
     cx: &super::pipeline::Context,
     view: &SubjectObservations,

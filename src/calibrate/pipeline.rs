@@ -2,6 +2,139 @@
 //! list), each a function in its own file with its typed input, its output, its part of the
 //! [`CalibrationReport`] and its time ([`Timing`]), and the diagnoses that stop a run rather
 //! than return a wrong rig.
+//!
+//! # Example
+//!
+//! [`calibrate_observed`] is the list of the eight stages; here they are called one by one
+//! on a synthetic capture of the Human3.6M rig (20 frames of a CMU walk at 10 Hz, 1 px of
+//! noise), as a caller who wants to look between them would. The true rig is also offered as
+//! a candidate initial rig, scored with the classical ones.
+//!
+//! ```
+//! use gcpose::calibrate::observations::Subject;
+//! use gcpose::calibrate::initialization::{FLAT_SEARCH_RATIO, FOV_RANGE, FOV_STEPS, InitializationReport};
+//! use gcpose::calibrate::pipeline::{CalibrateOptions, CalibrationReport, Context, FinalPass, STAGES};
+//! use gcpose::calibrate::refinement::{FinalPassReport, Refined, pass_options};
+//! use gcpose::calibrate::timing::{Lines, Steps};
+//! use gcpose::calibrate::{initialization, intrinsics, motion, pairwise, refinement, structure, subject, world_frame};
+//! use gcpose::eval::compare_rigs;
+//! // `cap`, `det`: the capture and its detections (hidden lines; see `calibrate`'s example).
+//! # use gcpose::layout::Layout;
+//! # use gcpose::rigs::spec::RigSpec;
+//! # use gcpose::synth::capture::{CaptureOptions, capture};
+//! # use gcpose::synth::noise::NoiseOptions;
+//! # let cap = capture(&CaptureOptions {
+//! #     rig: RigSpec::H36m("S1".into()),
+//! #     motion: "data/mocap/cmu/01_01_first360.bvh".into(),
+//! #     unit: gcpose::motion::CMU_UNIT_METRES,
+//! #     layout: Layout::Body25b,
+//! #     frames: 20,
+//! #     fps: Some(10.0),
+//! #     noise: NoiseOptions { sigma_px: 1.0, ..NoiseOptions::ideal() },
+//! #     seed: 1,
+//! #     k1: None,
+//! #     k2: None,
+//! #     time_offsets: None,
+//! # })?;
+//! # let det = cap.subject_detections(Layout::Body25b);
+//! let mut opts = CalibrateOptions::for_layout(Layout::Body25b, vec![[1000.0, 1002.0]; 4]);
+//! opts.focal_uncertainty = false; // the focal profile: 9 more solves
+//! opts.initial_candidate = Some(("truth".into(), cap.rig.clone()));
+//! opts.validate(4)?;
+//! let cx = Context::new(&det, &opts);
+//! assert_eq!((cx.num_cameras(), cx.sizes()[0]), (4, [1000.0, 1002.0]));
+//! assert!((cx.sampson_threshold_px(0, 1) - 0.006 * cx.diag[0]).abs() < 1e-9 && cx.first_threshold_px() >= 20.0);
+//! let mut report = CalibrationReport { cameras: cap.rig.names().iter().map(|n| n.to_string()).collect(), ..CalibrationReport::default() };
+//! let mut quiet = |_: &str| {};
+//! let mut progress = Lines(&mut quiet);
+//! let mut steps = Steps::new(&mut progress);
+//!
+//! let subjects = subject::stage(&cx, &mut report, &mut steps)?; // 1 of STAGES
+//! let mut subj = Subject::new(&det, subjects, opts.confidence);
+//! let corr = pairwise::stage(&cx, &subj.view, &mut report); // 2
+//! let first: intrinsics::FirstIntrinsics = intrinsics::stage(&cx, &mut report); // 3
+//! let rig0 = initialization::stage(&cx, &subj.view, &first, &corr, &mut report, &mut steps)?; // 4
+//! let inliers = structure::stage(&cx, &rig0, &mut subj, &mut report, &mut steps); // 5
+//! let refined: Refined = refinement::stage(&cx, rig0, &mut subj, &inliers, &mut report, &mut steps)?; // 6
+//! let refined = structure::every_frame(&cx, refined, &mut subj, &mut report, &mut steps);
+//! let (mut rig, mut points) = (refined.rig, refined.points);
+//! world_frame::stage(opts.body.as_ref(), &mut rig, &mut points, &mut report)?; // 7
+//! let pass = (&refined.inliers, &refined.options);
+//! let points = motion::stage(&cx, &rig, points, &subj.view, pass, &mut report, &mut steps)?; // 8
+//! assert_eq!((STAGES, points.len()), (8, 20));
+//!
+//! assert_eq!((report.pairs.len(), report.focal.len(), first.intrinsics.len()), (6, 4, 4));
+//! // Stage 4 searched a common field of view over FOV_RANGE, and the search was not flat.
+//! let search = &report.focal_search;
+//! assert!(search.len() > 3 && search.len() <= FOV_STEPS);
+//! assert!(search.iter().all(|[f, _]| *f >= FOV_RANGE.0 - 1e-9 && *f <= FOV_RANGE.1 + 1e-9));
+//! let (lo, hi) = search.iter().fold((f64::INFINITY, 0.0f64), |(a, b), [_, px]| (a.min(*px), b.max(*px)));
+//! assert!(hi > (1.0 + FLAT_SEARCH_RATIO) * lo);
+//! // The true rig explains the views better than the classical initial rig.
+//! let init: &InitializationReport = report.initialization.as_ref().expect("a candidate was given");
+//! assert!(init.candidate_score_px <= init.classical_score_px && init.chosen == "truth", "{init:?}");
+//! // The final pass, scaled to the noise the second pass measured.
+//! assert_eq!(opts.final_pass, Some(FinalPass::default()));
+//! let fp: &FinalPassReport = report.final_pass.as_ref().expect("on by default");
+//! assert!(fp.sigma_px < 2.0 && fp.thresholds_px.len() == 3);
+//! assert!(report.structure.is_some() && report.final_reprojection.is_some());
+//! assert_eq!(pass_options(&opts).outlier_thresholds_px, opts.outlier_thresholds_px);
+//! let errors = compare_rigs(&rig, &cap.rig)?;
+//! assert!(errors.relative_rotation_deg.expect("pairs").max < 2.0, "{errors:?}");
+//! # Ok::<(), gcpose::Error>(())
+//! ```
+//!
+//! A subject that stands still gives too few distinct points to calibrate from: the run stops
+//! at stage 1 with a diagnosis, and the report of what ran.
+//!
+//! ```
+//! use gcpose::calibrate::pipeline::{
+//!     CalibrateOptions, Calibration, CalibrationFailure, STATIC_FRACTION, calibrate_observed, calibrate_with_progress,
+//! };
+//! use gcpose::calibrate::timing::Progress;
+//! // `det`: the capture's detections, its first frame repeated (hidden lines).
+//! # use gcpose::layout::Layout;
+//! # use gcpose::rigs::spec::RigSpec;
+//! # use gcpose::synth::capture::{CaptureOptions, capture};
+//! # use gcpose::synth::noise::NoiseOptions;
+//! # let cap = capture(&CaptureOptions {
+//! #     rig: RigSpec::H36m("S1".into()),
+//! #     motion: "data/mocap/cmu/01_01_first360.bvh".into(),
+//! #     unit: gcpose::motion::CMU_UNIT_METRES,
+//! #     layout: Layout::Body25b,
+//! #     frames: 30,
+//! #     fps: Some(30.0),
+//! #     noise: NoiseOptions { sigma_px: 1.0, ..NoiseOptions::ideal() },
+//! #     seed: 1,
+//! #     k1: None,
+//! #     k2: None,
+//! #     time_offsets: None,
+//! # })?;
+//! # let det = cap.subject_detections(Layout::Body25b);
+//! let mut det = det;
+//! for cam in &mut det.cameras {
+//!     let still = cam.frames[0].clone();
+//!     cam.frames.iter_mut().for_each(|f| *f = still.clone());
+//! }
+//! let opts = CalibrateOptions::for_layout(Layout::Body25b, vec![[1000.0, 1002.0]; 4]);
+//! let mut lines = Vec::new();
+//! let run: Result<Calibration, Box<CalibrationFailure>> = calibrate_with_progress(&det, &opts, &mut |l| lines.push(l.to_string()));
+//! let failure = run.expect_err("a static subject");
+//! assert!(failure.error.to_string().contains("static") && failure.report.status == "failed");
+//! assert!(failure.report.subject_motion_px.iter().all(|m| *m < STATIC_FRACTION * 1000f64.hypot(1002.0)));
+//! assert!(lines.iter().any(|l| l.starts_with("[1/8]")) && !lines.iter().any(|l| l.starts_with("[2/8]")));
+//! // The same, watched stage by stage.
+//! struct Count(usize);
+//! impl Progress for Count {
+//!     fn stage(&mut self, _: usize, _: usize, _: &str) {
+//!         self.0 += 1;
+//!     }
+//! }
+//! let mut count = Count(0);
+//! assert!(calibrate_observed(&det, &opts, &mut count).is_err());
+//! assert_eq!(count.0, 1);
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::InitialRigReport;
 use super::initialization;
@@ -39,6 +172,8 @@ pub use super::shared_focal::{
 };
 
 /// Settings of [`calibrate`].
+///
+/// Example: [the module's](crate::calibrate::pipeline#example).
 #[derive(Clone, Debug)]
 pub struct CalibrateOptions {
     /// Image size `[w, h]` of every camera, px (the principal point starts at the centre).
@@ -206,6 +341,8 @@ impl CalibrateOptions {
     }
 
     /// Checks every field.
+    ///
+    /// Example: [the module's](crate::calibrate::pipeline#example).
     pub fn validate(&self, num_cameras: usize) -> Result<()> {
         if self.image_sizes.len() != num_cameras {
             return Err(Error::Invalid(format!(
@@ -314,6 +451,8 @@ impl CalibrateOptions {
 /// (median over cameras) over 1.1774, the median of the norm of a 2D Gaussian error of unit
 /// σ per axis; the pass runs on every detection of the subject with a Huber loss at
 /// `huber_sigmas` σ̂ and outlier rounds at `threshold_sigmas` σ̂.
+///
+/// Example: [the module's](crate::calibrate::pipeline#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct FinalPass {
     /// Huber scale in units of σ̂. Default 2.
@@ -332,6 +471,8 @@ impl Default for FinalPass {
 }
 
 /// Every stage's figures.
+///
+/// Example: [the module's](crate::calibrate::pipeline#example).
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct CalibrationReport {
     /// `ok`, or `failed` with `error` saying why.
@@ -411,6 +552,8 @@ pub struct CalibrationReport {
 }
 
 /// A finished calibration.
+///
+/// Example: [the module's](crate::calibrate::pipeline#example).
 #[derive(Clone, Debug)]
 pub struct Calibration {
     /// The rig (metres, z up, origin on the floor when a body model was given).
@@ -422,6 +565,8 @@ pub struct Calibration {
 }
 
 /// A run that stopped with a diagnosis: the error and the report up to that point.
+///
+/// Example: [the module's](crate::calibrate::pipeline#example).
 #[derive(Debug)]
 pub struct CalibrationFailure {
     /// What went wrong.
@@ -433,9 +578,13 @@ pub struct CalibrationFailure {
 /// A static subject moves less than this fraction of the image diagonal (per keypoint, RMS)
 /// in every camera: its keypoints give only as many distinct correspondences as the layout has
 /// keypoints, which cannot determine a rig with unknown intrinsics.
+///
+/// Example: [the module's](crate::calibrate::pipeline#example).
 pub const STATIC_FRACTION: f64 = 0.005;
 
 /// What every stage reads: the detections, the options, the camera names and image diagonals.
+///
+/// Example: [the module's](crate::calibrate::pipeline#example).
 pub struct Context<'a> {
     /// Every camera's detections (every person).
     pub det: &'a Detections,
@@ -447,6 +596,8 @@ pub struct Context<'a> {
 
 impl<'a> Context<'a> {
     /// The context of a run on `det` with `opts`.
+    ///
+    /// Example: [the module's](crate::calibrate::pipeline#example).
     pub fn new(det: &'a Detections, opts: &'a CalibrateOptions) -> Self {
         let diag = opts
             .image_sizes
@@ -457,16 +608,22 @@ impl<'a> Context<'a> {
     }
 
     /// Number of cameras.
+    ///
+    /// Example: [the module's](crate::calibrate::pipeline#example).
     pub fn num_cameras(&self) -> usize {
         self.det.num_cameras()
     }
 
     /// Image sizes `[w, h]`, px.
+    ///
+    /// Example: [the module's](crate::calibrate::pipeline#example).
     pub fn sizes(&self) -> &[[f64; 2]] {
         &self.opts.image_sizes
     }
 
     /// The RANSAC threshold of camera pair `(i, j)` on the Sampson distance, px.
+    ///
+    /// Example: [the module's](crate::calibrate::pipeline#example).
     pub fn sampson_threshold_px(&self, i: usize, j: usize) -> f64 {
         self.opts
             .sampson_threshold_px
@@ -475,6 +632,8 @@ impl<'a> Context<'a> {
 
     /// The inlier threshold of the robust triangulation (stages 4 to 6), px: the first
     /// outlier threshold of the refinement, at least 1% of the first image's diagonal.
+    ///
+    /// Example: [the module's](crate::calibrate::pipeline#example).
     pub fn first_threshold_px(&self) -> f64 {
         self.opts
             .outlier_thresholds_px
@@ -486,6 +645,8 @@ impl<'a> Context<'a> {
 }
 
 /// The number of stages.
+///
+/// Example: [the module's](crate::calibrate::pipeline#example).
 pub const STAGES: usize = 8;
 
 /// A run in progress: the report so far, its clock, and who watches.
@@ -570,6 +731,8 @@ pub fn calibrate(
 }
 
 /// [`calibrate`], calling `progress` with a one-line description as each stage starts.
+///
+/// Example: [the module's](crate::calibrate::pipeline#example).
 pub fn calibrate_with_progress(
     det: &Detections,
     opts: &CalibrateOptions,
@@ -580,6 +743,8 @@ pub fn calibrate_with_progress(
 
 /// [`calibrate`], reporting each stage and its progress to `progress`: the eight stages, in
 /// order.
+///
+/// Example: [the module's](crate::calibrate::pipeline#example).
 pub fn calibrate_observed(
     det: &Detections,
     opts: &CalibrateOptions,

@@ -6,6 +6,28 @@
 //! subject. With `--gc` the Gröbner-basis pass follows ([`super::gc_pass`]); then the focal
 //! profile ([`super::focal_profile`]), the shared-focal test ([`super::shared_focal`]) and the
 //! checks of the refined rig ([`super::diagnosis::check_refined`]).
+//!
+//! # Example
+//!
+//! The passes' options follow the calibration's (the passes themselves: [the pipeline's
+//! example](crate::calibrate::pipeline#example)):
+//!
+//! ```
+//! use gcpose::calibrate::pipeline::CalibrateOptions;
+//! use gcpose::calibrate::refinement::pass_options;
+//! use gcpose::solve::Freedom;
+//!
+//! let opts = CalibrateOptions::without_body(vec![[1000.0, 1000.0]; 3]);
+//! let ropts = pass_options(&opts);
+//! assert_eq!(ropts.problem.intrinsics.focal, Freedom::PerCamera);
+//! assert_eq!(ropts.outlier_thresholds_px, opts.outlier_thresholds_px);
+//! assert_eq!(ropts.problem.reprojection.expect("on").loss, opts.loss);
+//! // A known focal length is held; `--focal shared` moves one for the rig.
+//! let known = CalibrateOptions { focal_px: Some(1150.0), ..opts.clone() };
+//! assert_eq!(pass_options(&known).problem.intrinsics.focal, Freedom::Fixed);
+//! let shared = CalibrateOptions { focal: Freedom::Shared, ..opts };
+//! assert_eq!(pass_options(&shared).problem.intrinsics.focal, Freedom::Shared);
+//! ```
 
 use super::diagnosis::check_refined;
 use super::focal_profile::{FocalUncertaintyFrom, focal_from_covariance, focal_profile};
@@ -22,6 +44,8 @@ use crate::{Error, Result};
 use serde::Serialize;
 
 /// What the final refinement pass used.
+///
+/// Example: [the module's](crate::calibrate::pipeline#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct FinalPassReport {
     /// The noise the second pass measured, px per axis.
@@ -33,6 +57,8 @@ pub struct FinalPassReport {
 }
 
 /// The refined rig, its joints, and what the later stages refine from.
+///
+/// Example: [the module's](crate::calibrate::pipeline#example).
 #[derive(Clone, Debug)]
 pub struct Refined {
     /// The rig of the last pass kept.
@@ -46,6 +72,8 @@ pub struct Refined {
 }
 
 /// The bundle adjustment's options for the first two passes from the calibration's.
+///
+/// Example: [the module's](crate::calibrate::pipeline#example).
 pub fn pass_options(opts: &CalibrateOptions) -> RefineOptions {
     let mut ropts = RefineOptions::default();
     ropts.problem.intrinsics.focal = if opts.intrinsics.is_some() || opts.focal_px.is_some() {
@@ -139,6 +167,8 @@ fn final_pass(
 /// `focal_uncertainty`, `shared_focal_test`, `refinement`); errors when the first pass fails,
 /// the shared-focal test refuses one focal length, or [`check_refined`] finds the rig's
 /// intrinsics undetermined.
+///
+/// Example: [the module's](crate::calibrate::pipeline#example).
 pub fn stage(
     cx: &Context,
     mut rig0: Rig,

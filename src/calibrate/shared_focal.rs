@@ -1,5 +1,44 @@
 //! A sub-step of stage 6 with `--focal shared`: the test of one focal length for the rig
 //! against one per camera ([`SharedFocalTest`]).
+//!
+//! # Example
+//!
+//! Four cameras of one model pass the test; with one lens 50 % longer, one focal length for
+//! the rig is refused:
+//!
+//! ```
+//! use gcpose::calibrate::shared_focal::{SHARED_FOCAL_REFUSE_SPREAD, SHARED_FOCAL_WARN_SPREAD, SharedFocalTest, shared_focal_test};
+//! use gcpose::camera::Rig;
+//! use gcpose::solve::synthetic::{Scene, SceneSpec};
+//! use gcpose::solve::{DetectionGrid, RefineOptions};
+//!
+//! let scene = Scene::generate(&SceneSpec { frames: 6, joints: 12, sigma_px: 1.0, ..SceneSpec::standard() }, 15);
+//! let opts = RefineOptions::default();
+//! let same: SharedFocalTest = shared_focal_test(&scene.rig, &scene.detections, &opts).expect("enough residuals");
+//! assert_eq!((same.dof, same.free_focal_px.len()), (3, 4));
+//! assert!(same.spread_pct < 100.0 * SHARED_FOCAL_WARN_SPREAD && same.verdict == "ok");
+//!
+//! // The same joints seen with camera 2's focal length 50 % longer (the same 1 px of noise
+//! // as the scene's detections).
+//! let mut long = scene.rig.clone();
+//! long.cameras[2].intrinsics.fx *= 1.5;
+//! long.cameras[2].intrinsics.fy *= 1.5;
+//! let project = |rig: &Rig| -> DetectionGrid {
+//!     rig.cameras.iter().enumerate().map(|(c, cam)| {
+//!         scene.points.iter().enumerate().map(|(f, joints)| {
+//!             joints.iter().enumerate().map(|(j, x)| {
+//!                 let noise = scene.detections[c][f][j]?.0 - scene.rig.cameras[c].project(x);
+//!                 Some((cam.project(x) + noise, 1.0))
+//!             }).collect()
+//!         }).collect()
+//!     }).collect()
+//! };
+//! // The test starts from one focal length for every camera, as `calibrate --focal shared` does.
+//! let test = shared_focal_test(&scene.rig, &project(&long), &opts).expect("enough residuals");
+//! assert!(test.statistic > test.critical && test.spread_pct > 100.0 * SHARED_FOCAL_REFUSE_SPREAD, "{test:?}");
+//! assert!((test.free_focal_px[2] / 1725.0 - 1.0).abs() < 0.05);
+//! assert_eq!(test.verdict, "refused");
+//! ```
 
 use crate::camera::Rig;
 use crate::solve::{Freedom, RefineOptions, refine};
@@ -13,13 +52,16 @@ use serde::Serialize;
 /// Gaussian, so the statistic alone flags even identical cameras; the decision also needs the
 /// free fit's focal lengths to spread apart ([`SHARED_FOCAL_WARN_SPREAD`],
 /// [`SHARED_FOCAL_REFUSE_SPREAD`]).
+///
+/// Example: [the module's](crate::calibrate::shared_focal#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct SharedFocalTest {
     /// The likelihood-ratio statistic.
     pub statistic: f64,
     /// Its degrees of freedom, `cameras - 1`.
     pub dof: usize,
-    /// The χ² quantile at 0.999 for `dof` (Wilson-Hilferty).
+    /// The χ² quantile at 0.999 for `dof` (tabulated up to 10 degrees of freedom,
+    /// Wilson-Hilferty above).
     pub critical: f64,
     /// The per-camera fit's focal lengths, px.
     pub free_focal_px: Vec<f64>,
@@ -38,10 +80,14 @@ pub struct SharedFocalTest {
 /// one focal length 0.3% (ratio 0); on the Pose2Sim demo, four cameras of one model, 6.3%
 /// (ratio 35). At 10% (the value before issue 15) the 10% misuse went unwarned; 7% warns on it
 /// and not on the demo, a margin of under 1% of spread on the demo's side.
+///
+/// Example: [the module's](crate::calibrate::shared_focal#example).
 pub const SHARED_FOCAL_WARN_SPREAD: f64 = 0.07;
 
 /// ... and by more than this, a diagnosis: forcing one focal length on cameras this different
 /// bends the rig (four webcams 40% apart gave a rig 10.7° off).
+///
+/// Example: [the module's](crate::calibrate::shared_focal#example).
 pub const SHARED_FOCAL_REFUSE_SPREAD: f64 = 0.25;
 
 /// The χ² quantile at probability 0.999 with `dof` degrees of freedom: tabulated to 10 (the
@@ -62,6 +108,8 @@ fn chi2_999(dof: usize) -> f64 {
 
 /// [`SharedFocalTest`] of the rig `rig`, refined with one focal length by `ropts` on
 /// `detections`; `None` when a solve fails or there are too few residuals.
+///
+/// Example: [the module's](crate::calibrate::shared_focal#example).
 pub fn shared_focal_test(
     rig: &Rig,
     detections: &crate::solve::DetectionGrid,

@@ -1,4 +1,53 @@
 //! Stage 5: robust triangulation of every joint of every frame.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::calibrate::observations::SubjectObservations;
+//! use gcpose::calibrate::structure::{
+//!     InlierMask, Points, StructureReport, TriangulatedJoint, observation, triangulate_all, triangulate_all_in,
+//!     triangulate_frame, triangulate_frame_in,
+//! };
+//! // `cap`, `det`: 10 frames of a synthetic capture of the Human3.6M rig, one person per view,
+//! // BODY_25B keypoints, 1 px of noise (hidden lines; see `calibrate`'s example).
+//! # use gcpose::layout::Layout;
+//! # use gcpose::rigs::spec::RigSpec;
+//! # use gcpose::synth::capture::{CaptureOptions, capture};
+//! # use gcpose::synth::noise::NoiseOptions;
+//! # let cap = capture(&CaptureOptions {
+//! #     rig: RigSpec::H36m("S1".into()),
+//! #     motion: "data/mocap/cmu/01_01_first360.bvh".into(),
+//! #     unit: gcpose::motion::CMU_UNIT_METRES,
+//! #     layout: Layout::Body25b,
+//! #     frames: 10,
+//! #     fps: Some(30.0),
+//! #     noise: NoiseOptions { sigma_px: 1.0, ..NoiseOptions::ideal() },
+//! #     seed: 1,
+//! #     k1: None,
+//! #     k2: None,
+//! #     time_offsets: None,
+//! # })?;
+//! # let det = cap.subject_detections(Layout::Body25b);
+//! // One wrong detection: camera 2 sees keypoint 4 of frame 6 100 px off.
+//! let mut det = det;
+//! det.cameras[2].frames[6][0].keypoints[4].x += 100.0;
+//! let subjects = vec![vec![Some(0); 10]; 4];
+//! assert_eq!(observation(&det, &subjects, 2, 6, 4, 0.3).map(|o| o.0), Some(det.cameras[2].frames[6][0].keypoints[4].pixel()));
+//! let (points, inliers, report): (Points, InlierMask, StructureReport) = triangulate_all(&cap.rig, &det, &subjects, 0.3, 10.0);
+//! assert_eq!((report.rejected_observations, report.triangulated), (1, report.candidates));
+//! assert!(!inliers[2][6][4] && inliers[1][6][4]);
+//! let x = points[6][4].expect("three views agree");
+//! assert!((x - cap.truth[6][4]).norm() < 0.02);
+//! let view = SubjectObservations::gather(&det, &subjects, 0.3);
+//! assert_eq!(triangulate_all_in(&cap.rig, &view, 10.0).0, points);
+//! // One frame, with each joint's views.
+//! let frame: Vec<(usize, TriangulatedJoint)> = triangulate_frame(&cap.rig, &det, &subjects, 6, 0.3, 10.0);
+//! let (_, joint) = frame.iter().find(|(j, _)| *j == 4).expect("keypoint 4");
+//! assert!(joint.views.contains(&(2, false)) && joint.views.contains(&(1, true)));
+//! assert!((joint.point.expect("a point") - x).norm() < 1e-3); // f64 pixels, the layout's are f32
+//! assert_eq!(triangulate_frame_in(&cap.rig, &view, 6, 10.0).len(), frame.len());
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::observations::{Subject, SubjectObservations};
 use crate::camera::{Camera, Rig};
@@ -9,6 +58,8 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 /// What the triangulation reports.
+///
+/// Example: [the module's](crate::calibrate::structure#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct StructureReport {
     /// Joints (frame, keypoint) seen confidently by at least two cameras.
@@ -22,13 +73,19 @@ pub struct StructureReport {
 }
 
 /// 3D joints `[frame][keypoint]`.
+///
+/// Example: [the module's](crate::calibrate::structure#example).
 pub type Points = Vec<Vec<Option<Vector3<f64>>>>;
 
 /// Per observation `[camera][frame][keypoint]`: whether it is an inlier of its joint.
+///
+/// Example: [the module's](crate::calibrate::structure#example).
 pub type InlierMask = Vec<Vec<Vec<bool>>>;
 
 /// The observation of keypoint `j` of the subject in camera `c`, frame `f`: pixel and
 /// confidence, when confident.
+///
+/// Example: [the module's](crate::calibrate::structure#example).
 pub fn observation(
     det: &Detections,
     subjects: &[Vec<Option<usize>>],
@@ -42,6 +99,8 @@ pub fn observation(
 }
 
 /// One joint triangulated robustly: its point and, per view `(camera, inlier)`.
+///
+/// Example: [the module's](crate::calibrate::structure#example).
 pub struct TriangulatedJoint {
     /// The point, `None` when fewer than two views agree.
     pub point: Option<Vector3<f64>>,
@@ -53,6 +112,8 @@ pub struct TriangulatedJoint {
 /// Triangulates every keypoint of frame `f` from the subject's confident keypoints, dropping
 /// views that reproject farther than `threshold_px` from the consensus. Joints seen by fewer
 /// than two cameras are left out.
+///
+/// Example: [the module's](crate::calibrate::structure#example).
 pub fn triangulate_frame(
     rig: &Rig,
     det: &Detections,
@@ -67,6 +128,8 @@ pub fn triangulate_frame(
 }
 
 /// [`triangulate_frame`] on the compact layout.
+///
+/// Example: [the module's](crate::calibrate::structure#example).
 pub fn triangulate_frame_in(
     rig: &Rig,
     view: &SubjectObservations,
@@ -126,6 +189,8 @@ fn triangulate_frame_with(
 
 /// Triangulates every joint of every frame ([`triangulate_frame`], frames in parallel).
 /// Returns `points[frame][keypoint]` and, per observation kept, `inliers[c][f][j]`.
+///
+/// Example: [the module's](crate::calibrate::structure#example).
 pub fn triangulate_all(
     rig: &Rig,
     det: &Detections,
@@ -141,6 +206,8 @@ pub fn triangulate_all(
 }
 
 /// [`triangulate_all`] on the compact layout.
+///
+/// Example: [the module's](crate::calibrate::structure#example).
 pub fn triangulate_all_in(
     rig: &Rig,
     view: &SubjectObservations,
@@ -179,6 +246,8 @@ pub fn triangulate_all_in(
 
 /// Stage 5: the subject chosen again across views on the initial rig `rig0`, and every joint
 /// triangulated robustly (`report.structure`). Returns the inlier observations.
+///
+/// Example: [the module's](crate::calibrate::pipeline#example).
 pub fn stage(
     cx: &super::pipeline::Context,
     rig0: &Rig,
@@ -210,6 +279,8 @@ pub fn stage(
 /// triangulation (`report.structure`), the swaps (`report.swaps`) and the final pass
 /// (`report.refinement`) of every frame; when that pass fails, the settled rig with the
 /// triangulated joints, and a warning. The cost is linear in the frames.
+///
+/// Example: [the module's](crate::calibrate::pipeline#example).
 pub fn every_frame(
     cx: &super::pipeline::Context,
     refined: super::refinement::Refined,

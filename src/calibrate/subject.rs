@@ -1,6 +1,61 @@
 //! Picking the subject in each camera and frame before any geometry exists: spatial tracking
 //! over time, started from the most confident person. Once a first rig exists,
 //! [`crate::check::select_subjects`] re-picks by cross-view epipolar consistency.
+//!
+//! # Example
+//!
+//! Four cameras see a walking subject; camera 3 also sees a second, more confident person
+//! (the same motion a third of a second later, 2 m away). Tracking alone follows that person
+//! there; the views' epipolar agreement picks the subject.
+//!
+//! ```
+//! use gcpose::calibrate::subject::{
+//!     MAX_JUMP_FRACTION, MIN_SECOND_PERSON_FRACTION, consistent_tracks, motion_extent, second_tracks, track_subjects,
+//! };
+//! use gcpose::layout::Layout;
+//! use gcpose::rigs::spec::RigSpec;
+//! use gcpose::synth::capture::{CaptureOptions, capture, openpose_person};
+//! use gcpose::synth::noise::NoiseOptions;
+//!
+//! let noise = NoiseOptions { sigma_px: 1.0, second_person: true, second_person_time_shift: 10, ..NoiseOptions::ideal() };
+//! let cap = capture(&CaptureOptions {
+//!     rig: RigSpec::Ring(4),
+//!     motion: "data/mocap/cmu/01_01_first360.bvh".into(),
+//!     unit: gcpose::motion::CMU_UNIT_METRES,
+//!     layout: Layout::Body25b,
+//!     frames: 40,
+//!     fps: Some(30.0),
+//!     noise,
+//!     seed: 1,
+//!     k1: None,
+//!     k2: None,
+//!     time_offsets: None,
+//! })?;
+//! let mut det = cap.subject_detections(Layout::Body25b);
+//! det.frames.truncate(30);
+//! det.cameras.iter_mut().for_each(|c| c.frames.truncate(30));
+//! for (f, people) in det.cameras[3].frames.iter_mut().enumerate() {
+//!     people[0].keypoints.iter_mut().for_each(|k| k.confidence *= 0.9);
+//!     people.insert(0, openpose_person(cap.views[f][3].second_person.as_ref().expect("asked for")));
+//! }
+//!
+//! // No track moves by more than MAX_JUMP_FRACTION of the image diagonal between frames.
+//! let diag: Vec<f64> = vec![1920f64.hypot(1080.0); 4];
+//! let first = track_subjects(&det, &diag, 0.3);
+//! assert!(first[3].iter().all(|s| *s == Some(0)) && first[0].iter().all(|s| *s == Some(0)));
+//! // Camera 3 holds a second person in every frame, well above MIN_SECOND_PERSON_FRACTION.
+//! let second = second_tracks(&det, &first, 0.3);
+//! assert!(second[0].is_none() && second[3].as_ref().is_some_and(|t| t.iter().all(|s| *s == Some(1))));
+//! let (subjects, chosen) = consistent_tracks(&det, &first, &second, &|_, _| 3.0, 0.3, 20, 1);
+//! assert_eq!(chosen, [0, 0, 0, 1]);
+//! assert!(subjects[3].iter().all(|s| *s == Some(1)));
+//! // The subject moves; the same detections frozen at the first frame do not.
+//! assert!(motion_extent(&det, &subjects, 0.3).iter().all(|m| *m > 1.0));
+//! let mut still = det.clone();
+//! still.cameras.iter_mut().for_each(|c| { let first = c.frames[0].clone(); c.frames.iter_mut().for_each(|f| *f = first.clone()) });
+//! assert!(motion_extent(&still, &subjects, 0.3).iter().all(|m| *m < 1e-9));
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::pairwise::{correspondences, estimate_pair};
 use crate::io::openpose::{Detections, Person, most_confident};
@@ -8,6 +63,8 @@ use nalgebra::Vector2;
 
 /// A tracked person may move at most this fraction of the image diagonal between consecutive
 /// frames; farther, the track is lost and restarts from the most confident person.
+///
+/// Example: [the module's](crate::calibrate::subject#example).
 pub const MAX_JUMP_FRACTION: f64 = 0.15;
 
 fn centroid(p: &Person, threshold: f64) -> Option<Vector2<f64>> {
@@ -26,6 +83,8 @@ fn centroid(p: &Person, threshold: f64) -> Option<Vector2<f64>> {
 /// previous subject's, unless it moved more than [`MAX_JUMP_FRACTION`] of the image diagonal,
 /// in which case the most confident person restarts the track. `diagonals[c]` is camera `c`'s
 /// image diagonal in px.
+///
+/// Example: [the module's](crate::calibrate::subject#example).
 pub fn track_subjects(
     detections: &Detections,
     diagonals: &[f64],
@@ -63,6 +122,8 @@ pub fn track_subjects(
 /// How much the subject moves: per camera, the median over keypoints of the RMS distance of
 /// the keypoint's confident detections from their mean position, px. A static person gives
 /// only as many distinct correspondences as the layout has keypoints.
+///
+/// Example: [the module's](crate::calibrate::subject#example).
 pub fn motion_extent(
     detections: &Detections,
     subjects: &[Vec<Option<usize>>],
@@ -103,6 +164,8 @@ pub fn motion_extent(
 
 /// A camera's second track is considered when a second person is there in at least this
 /// fraction of its frames.
+///
+/// Example: [the module's](crate::calibrate::subject#example).
 pub const MIN_SECOND_PERSON_FRACTION: f64 = 0.1;
 
 /// Per camera, a second track when a second person is there often enough
@@ -110,6 +173,8 @@ pub const MIN_SECOND_PERSON_FRACTION: f64 = 0.1;
 /// nearest to the track's previous position among those that `first` did not take (the
 /// second most confident where the track has no position yet). `None` for a camera that
 /// holds one person.
+///
+/// Example: [the module's](crate::calibrate::subject#example).
 pub fn second_tracks(
     detections: &Detections,
     first: &[Vec<Option<usize>>],
@@ -165,6 +230,8 @@ fn confidence(p: &Person) -> f64 {
 /// highest total score over all pairs wins (every choice tried up to 256 of them, else
 /// coordinate ascent from the first tracks). Returns the subjects and, per camera, the track
 /// chosen (0 the first, 1 the second).
+///
+/// Example: [the module's](crate::calibrate::subject#example).
 pub fn consistent_tracks(
     detections: &Detections,
     first: &[Vec<Option<usize>>],
@@ -252,6 +319,8 @@ pub fn consistent_tracks(
 /// makes the views agree ([`consistent_tracks`], `report.subject_tracks`). Errors when the
 /// subject is static in every camera ([`super::pipeline::STATIC_FRACTION`],
 /// `report.subject_motion_px`).
+///
+/// Example: [the module's](crate::calibrate::pipeline#example).
 pub fn stage(
     cx: &super::pipeline::Context,
     report: &mut super::pipeline::CalibrationReport,

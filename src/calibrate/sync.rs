@@ -35,6 +35,85 @@
 //! observes the joints at frame `f + τ_c`), and [`settle`] reports the offset
 //! `round(o_c) + τ_c` with its σ from the solver's covariance. ([`shifted`] still
 //! interpolates fractions for callers that want the detections themselves moved.)
+//!
+//! # Example
+//!
+//! A ring of four cameras whose streams are offset by 0, +2, 0 and −1.4 frames:
+//!
+//! ```
+//! use gcpose::calibrate::pipeline::{CalibrateOptions, CalibrationReport};
+//! use gcpose::calibrate::sync::{
+//!     BundleOffset, CONFIRM_FRACTION, COST_CORRESPONDENCES, COST_RANSAC_ITERATIONS, CameraOffset, DEFAULT_MAX_OFFSET,
+//!     LOCAL_CHI2_RISE, OFFSET_COST_RATIO, SyncMode, SyncOptions, SyncReport, SyncSearch, TEMPORAL_OUTLIER_FRACTION,
+//!     WARN_FRACTION, bundle_offsets, carry, cleaned, settle, settled_at_zero, shifted, stage,
+//! };
+//! use gcpose::calibrate::observations::SubjectObservations;
+//! use gcpose::solve::{RefineOptions, refine};
+//! // `cap`, `det`: 40 frames at 30 Hz of a synthetic capture with those offsets, BODY_25B
+//! // keypoints, 1 px of noise (hidden lines; see `calibrate`'s example).
+//! # use gcpose::layout::Layout;
+//! # use gcpose::rigs::spec::RigSpec;
+//! # use gcpose::synth::capture::{CaptureOptions, capture};
+//! # use gcpose::synth::noise::NoiseOptions;
+//! # let cap = capture(&CaptureOptions {
+//! #     rig: RigSpec::Ring(4),
+//! #     motion: "data/mocap/cmu/01_01_first360.bvh".into(),
+//! #     unit: gcpose::motion::CMU_UNIT_METRES,
+//! #     layout: Layout::Body25b,
+//! #     frames: 40,
+//! #     fps: Some(30.0),
+//! #     noise: NoiseOptions { sigma_px: 1.0, ..NoiseOptions::ideal() },
+//! #     seed: 1,
+//! #     k1: None,
+//! #     k2: None,
+//! #     time_offsets: Some(vec![0.0, 2.0, 0.0, -1.4]),
+//! # })?;
+//! # let det = cap.subject_detections(Layout::Body25b);
+//! assert_eq!(SyncOptions::default().max_offset_frames, DEFAULT_MAX_OFFSET);
+//! let sync = SyncOptions { max_offset_frames: 3, frame_rate_hz: 30.0, ..SyncOptions::default() };
+//! sync.validate().expect("valid");
+//! assert!(SyncOptions { max_offset_frames: 0, ..sync.clone() }.validate().is_err());
+//! let mut opts = CalibrateOptions::for_layout(Layout::Body25b, vec![[1920.0, 1080.0]; 4]);
+//! opts.sync = sync.clone();
+//! let names: Vec<String> = cap.rig.names().iter().map(|n| n.to_string()).collect();
+//! let mut report = CalibrationReport { cameras: names.clone(), ..CalibrationReport::default() };
+//! // Each cost fits F to about COST_CORRESPONDENCES correspondences with at most
+//! // COST_RANSAC_ITERATIONS samples; a whole offset is real when it beats 0 by OFFSET_COST_RATIO.
+//! let moved = stage(&det, &opts, &mut report)?.expect("an offset to apply");
+//! let found: &SyncReport = report.sync.as_ref().expect("the stage ran");
+//! assert_eq!((found.mode, found.search), (SyncMode::Frames, SyncSearch::Local));
+//! let integers: Vec<f64> = found.cameras.iter().map(|c: &CameraOffset| c.integer_frames).collect();
+//! assert_eq!(integers, [2.0, 0.0, -1.0]);
+//! // Camera 3's 0.4 frame left over (above WARN_FRACTION at 0, CONFIRM_FRACTION on the fine
+//! // grid) is warned about in `frames` mode.
+//! assert!(report.warnings.iter().any(|w| w.contains(&names[3])), "{:?}", report.warnings);
+//! assert_eq!(moved, shifted(&det, &[0.0, 2.0, 0.0, -1.0], None, opts.confidence));
+//! // Three costs near the noise floor with a clear rise either way: offset 0, stop there.
+//! assert!(settled_at_zero(2.0, 1.0, 2.0, 1000) && !settled_at_zero(2.0, 1.0, 2.0, LOCAL_CHI2_RISE as usize - 5));
+//!
+//! // A wild keypoint (TEMPORAL_OUTLIER_FRACTION of the diagonal from its neighbours) is cleaned.
+//! let mut frames = det.cameras[0].frames.clone();
+//! frames[10][0].keypoints[4].x += 300.0;
+//! let clean = cleaned(&frames, 1920f64.hypot(1080.0), 0.3);
+//! assert_eq!((clean[10][0].keypoints[4].confidence, clean[11][0].keypoints[4].confidence), (0.0, frames[11][0].keypoints[4].confidence));
+//!
+//! // `subframe`: the fractions go on into the bundle adjustment.
+//! opts.sync.mode = SyncMode::Subframe;
+//! let mut report = CalibrationReport { cameras: names, ..CalibrationReport::default() };
+//! let moved = stage(&det, &opts, &mut report)?.expect("an offset to apply");
+//! let offsets = bundle_offsets(&report).expect("subframe mode");
+//! let grid = SubjectObservations::gather(&moved, &vec![vec![Some(0); 40]; 4], 0.3).to_refine_input(None);
+//! let mut ropts = RefineOptions::default();
+//! ropts.problem.time_offsets = Some(offsets);
+//! let refined = refine(&cap.rig, &grid, &ropts)?;
+//! carry(&mut ropts, &refined);
+//! assert_eq!(ropts.problem.time_offsets.as_ref().unwrap().initial_frames, refined.time_offsets);
+//! settle(&mut report, &refined);
+//! let cam3 = &report.sync.as_ref().unwrap().cameras[2];
+//! let ba: &BundleOffset = cam3.bundle_adjustment.as_ref().expect("settled");
+//! assert!((cam3.offset_frames + 1.4).abs() < 0.15 && ba.fraction_frames.abs() < 1.0, "{cam3:?}");
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use crate::geometry::fundamental::sampson_squared_weighted;
 use crate::io::openpose::{Detections, Keypoint, Person, most_confident};
@@ -45,6 +124,8 @@ use nalgebra::Vector2;
 use serde::Serialize;
 
 /// How the cameras' time offsets are handled.
+///
+/// Example: [the module's](crate::calibrate::sync#example).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum SyncMode {
@@ -60,6 +141,8 @@ pub enum SyncMode {
 }
 
 /// How the integer offsets `|o| <= N` are searched.
+///
+/// Example: [the module's](crate::calibrate::sync#example).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum SyncSearch {
@@ -91,6 +174,8 @@ impl std::str::FromStr for SyncSearch {
 /// from offset 0 to each of ±1 for [`settled_at_zero`]: offset 0 is then better than either
 /// neighbour by three of the cost's σ. On the Pose2Sim demo (a slow motion at 60 Hz, where
 /// `C(±1)` is only about 5% above `C(0)`) the rise is about 40.
+///
+/// Example: [the module's](crate::calibrate::sync#example).
 pub const LOCAL_CHI2_RISE: f64 = 9.0;
 
 /// Whether the integer search may stop after `C(-1)`, `C(0)`, `C(+1)` with the answer 0 (the
@@ -106,6 +191,8 @@ pub const LOCAL_CHI2_RISE: f64 = 9.0;
 /// [`OFFSET_COST_RATIO`], and the exhaustive search would answer 0 too. It fails only where
 /// the cost has a second, deeper valley further out while 0 is a sharp local minimum at what
 /// looks like the noise floor; `--sync-search exhaustive` is the check.
+///
+/// Example: [the module's](crate::calibrate::sync#example).
 pub fn settled_at_zero(minus: f64, zero: f64, plus: f64, n: usize) -> bool {
     if ![minus, zero, plus].iter().all(|c| c.is_finite()) || zero <= 0.0 || n == 0 {
         return false;
@@ -142,32 +229,46 @@ impl std::str::FromStr for SyncMode {
 }
 
 /// The default `--max-offset`, frames: half a second at 30 Hz.
+///
+/// Example: [the module's](crate::calibrate::sync#example).
 pub const DEFAULT_MAX_OFFSET: usize = 15;
 
 /// A whole-frame offset is taken as real when the cost at 0 exceeds the cost at the offset by
 /// this factor (and the offset is nonzero): at one frame of mismatch on the synthetic webcam
 /// scene the cost rose by a factor of two and more, while on the synchronized Pose2Sim demo
 /// the least cost was at 0.
+///
+/// Example: [the module's](crate::calibrate::sync#example).
 pub const OFFSET_COST_RATIO: f64 = 1.25;
 
 /// A fraction of a frame this large in the integer costs' parabola at 0 is checked on the fine
 /// grid of `subframe`.
+///
+/// Example: [the module's](crate::calibrate::sync#example).
 pub const WARN_FRACTION: f64 = 0.3;
 
 /// A fraction this large on the fine grid is warned about (outside `subframe` mode, which
 /// applies it): twice the 0.1 frame within which the grid recovered the webcam scene's
 /// offsets.
+///
+/// Example: [the module's](crate::calibrate::sync#example).
 pub const CONFIRM_FRACTION: f64 = 0.2;
 
 /// Correspondences per evaluation of the cost, about (every few frames of the reference
 /// beyond): the search evaluates it `2 N + 1` times per camera.
+///
+/// Example: [the module's](crate::calibrate::sync#example).
 pub const COST_CORRESPONDENCES: usize = 1000;
 
 /// RANSAC samples per evaluation of the cost, at most (the temporal outliers are already out,
 /// so the adaptive count ends far sooner on moving subjects).
+///
+/// Example: [the module's](crate::calibrate::sync#example).
 pub const COST_RANSAC_ITERATIONS: usize = 500;
 
 /// Settings of the time-offset stage.
+///
+/// Example: [the module's](crate::calibrate::sync#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct SyncOptions {
     /// How offsets are handled. Default [`SyncMode::Frames`].
@@ -194,6 +295,8 @@ impl Default for SyncOptions {
 
 impl SyncOptions {
     /// Checks every field.
+    ///
+    /// Example: [the module's](crate::calibrate::sync#example).
     pub fn validate(&self) -> std::result::Result<(), String> {
         if self.max_offset_frames == 0 {
             return Err("sync: the largest offset (--max-offset) must be at least 1 frame".into());
@@ -209,6 +312,8 @@ impl SyncOptions {
 }
 
 /// One camera's time offset against camera 0.
+///
+/// Example: [the module's](crate::calibrate::sync#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct CameraOffset {
     /// Camera name.
@@ -247,6 +352,8 @@ pub struct CameraOffset {
 }
 
 /// A camera's time offset as the bundle adjustment estimated it.
+///
+/// Example: [the module's](crate::calibrate::sync#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct BundleOffset {
     /// Where it started (the fraction of the epipolar estimate), frames.
@@ -261,6 +368,8 @@ pub struct BundleOffset {
 }
 
 /// What the time-offset stage found (`report.json` `sync`).
+///
+/// Example: [the module's](crate::calibrate::sync#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct SyncReport {
     /// `none`, `frames` or `subframe`.
@@ -533,6 +642,8 @@ fn estimate(
 ///
 /// `sources`, when given, are the frames the fractions are interpolated from, per camera
 /// (the [`cleaned`] frames); whole offsets always re-index the detections themselves.
+///
+/// Example: [the module's](crate::calibrate::sync#example).
 pub fn shifted(
     det: &Detections,
     offsets: &[f64],
@@ -614,12 +725,16 @@ fn follow<'a>(
 /// its five frames `k - 2 ..= k + 2` is taken as an outlier by [`cleaned`] (29 px at
 /// 1280 x 720; a walking person's foot moves about that far per frame at 30 Hz, and the median
 /// of a monotone motion is its middle frame).
+///
+/// Example: [the module's](crate::calibrate::sync#example).
 pub const TEMPORAL_OUTLIER_FRACTION: f64 = 0.02;
 
 /// The frames of one camera with every keypoint that is far from the median of its five
 /// frames ([`TEMPORAL_OUTLIER_FRACTION`] of `diag`) given confidence 0. Interpolation spreads
 /// one outlier over the four frames of its spline; without this, a fractional offset would
 /// look worse than a whole one by the outliers alone.
+///
+/// Example: [the module's](crate::calibrate::sync#example).
 pub fn cleaned(frames: &[Vec<Person>], diag: f64, tau: f64) -> Vec<Vec<Person>> {
     let nf = frames.len();
     let thr = TEMPORAL_OUTLIER_FRACTION * diag;
@@ -712,6 +827,8 @@ fn interpolate(
 ///
 /// Errors (a diagnosis, exit 3) with [`SyncMode::None`] when a stream looks offset by whole
 /// frames: every later stage would fit a rig to mismatched instants.
+///
+/// Example: [the module's](crate::calibrate::sync#example).
 pub fn stage(
     det: &Detections,
     opts: &super::pipeline::CalibrateOptions,
@@ -842,6 +959,8 @@ pub fn stage(
 /// synchronized webcam scene's rig at a worst focal error of 10.7% (held at the epipolar
 /// fractions) or ran a focal length to 7934 px (free), where the first two passes without
 /// them give 2.3%.
+///
+/// Example: [the module's](crate::calibrate::sync#example).
 pub fn bundle_offsets(
     report: &super::pipeline::CalibrationReport,
 ) -> Option<crate::solve::TimeOffsetOptions> {
@@ -857,6 +976,8 @@ pub fn bundle_offsets(
 }
 
 /// The next pass starts from the offsets `refined` reached.
+///
+/// Example: [the module's](crate::calibrate::sync#example).
 pub fn carry(opts: &mut crate::solve::RefineOptions, refined: &crate::solve::Refinement) {
     if let Some(t) = opts.problem.time_offsets.as_mut() {
         if refined.time_offsets.len() == t.initial_frames.len() {
@@ -868,6 +989,8 @@ pub fn carry(opts: &mut crate::solve::RefineOptions, refined: &crate::solve::Ref
 /// Writes the bundle adjustment's offsets into `report.sync` (`subframe` mode): each
 /// camera's `offset_frames` becomes `integer_frames + τ`, its σ the covariance's, in frames
 /// and ms; a warning where an offset is not determined.
+///
+/// Example: [the module's](crate::calibrate::sync#example).
 pub fn settle(report: &mut super::pipeline::CalibrationReport, refined: &crate::solve::Refinement) {
     let Some(rep) = report.sync.as_mut() else {
         return;

@@ -2,6 +2,34 @@
 //! once refined on the settled rig, are filtered along time, either by Pose2Sim's zero-phase
 //! Butterworth low-pass ([`crate::motion::butterworth`]) or by the learned Temporal Equivariant
 //! Rectifier (TER, paper section 3.5; cargo feature `learned`).
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::calibrate::temporal::{Temporal, TemporalReport, validate, validate_keypoints};
+//! use gcpose::nalgebra::Vector3;
+//!
+//! // One joint with 1 cm of jitter on a slow sway, 60 frames at 30 Hz.
+//! let points: Vec<Vec<Option<Vector3<f64>>>> = (0..60)
+//!     .map(|f| {
+//!         let t = f as f64 / 30.0;
+//!         let jitter = if f % 2 == 0 { 0.01 } else { -0.01 };
+//!         vec![Some(Vector3::new((0.5 * t).sin() + jitter, 0.0, 1.0))]
+//!     })
+//!     .collect();
+//! let filter = Temporal::Butterworth { cutoff_hz: 6.0, frame_rate_hz: 30.0 };
+//! validate(&filter)?;
+//! validate_keypoints(&filter, 1)?;
+//! let (smooth, report): (_, TemporalReport) = filter.apply(&points)?;
+//! assert_eq!(report.method, "butterworth");
+//! // The 15 Hz jitter is removed: each joint moves by about its 1 cm.
+//! assert!((report.mean_shift_m - 0.01).abs() < 0.003, "{}", report.mean_shift_m);
+//! let truth = (0.5 * 30.0f64 / 30.0).sin();
+//! assert!((smooth[30][0].unwrap().x - truth).abs() < 0.002);
+//! assert!(validate(&Temporal::Butterworth { cutoff_hz: 20.0, frame_rate_hz: 30.0 }).is_err());
+//! assert!(validate(&Temporal::Ter { weights: "no/such/ter.safetensors".into() }).is_err());
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::structure::Points;
 use crate::{Error, Result};
@@ -9,6 +37,8 @@ use serde::Serialize;
 use std::path::PathBuf;
 
 /// Which temporal filter runs on the motion pass's joints.
+///
+/// Example: [the module's](crate::calibrate::temporal#example).
 #[derive(Clone, Debug, PartialEq)]
 pub enum Temporal {
     /// The zero-phase fourth-order Butterworth low-pass of Pose2Sim at `cutoff_hz`, at the
@@ -28,6 +58,8 @@ pub enum Temporal {
 }
 
 /// What the temporal filter did.
+///
+/// Example: [the module's](crate::calibrate::temporal#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct TemporalReport {
     /// `butterworth` or `ter`.
@@ -42,6 +74,8 @@ pub struct TemporalReport {
 
 impl Temporal {
     /// Filters `points` (metres, the world frame of the calibration).
+    ///
+    /// Example: [the module's](crate::calibrate::temporal#example).
     pub fn apply(&self, points: &Points) -> Result<(Points, TemporalReport)> {
         let start = std::time::Instant::now();
         let (out, method, weights) = match self {
@@ -98,6 +132,8 @@ fn ter(_: &std::path::Path, _: &Points) -> Result<Points> {
 
 /// Errors unless the filter fits detections of `num_keypoints` keypoints: the TER reads the
 /// joint count it was trained for (its manifest's `config.num_joints`).
+///
+/// Example: [the module's](crate::calibrate::temporal#example).
 pub fn validate_keypoints(t: &Temporal, num_keypoints: usize) -> Result<()> {
     #[cfg(feature = "learned")]
     if let Temporal::Ter { weights } = t {
@@ -116,6 +152,8 @@ pub fn validate_keypoints(t: &Temporal, num_keypoints: usize) -> Result<()> {
 
 /// Errors unless the filter can run: the Butterworth's cut-off below half the frame rate; for
 /// the TER, the feature `learned` and weights (with their manifest) that load.
+///
+/// Example: [the module's](crate::calibrate::temporal#example).
 pub fn validate(t: &Temporal) -> Result<()> {
     match t {
         Temporal::Butterworth {

@@ -3,6 +3,50 @@
 //! do (a camera with fewer frames, a person with fewer keypoints than the layout, a body model
 //! of another layout). Every stage indexes by these shapes, so they are checked once here and
 //! refused with an error naming the camera, frame, person, keypoint or field.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::calibrate::pipeline::CalibrateOptions;
+//! use gcpose::calibrate::validate::validate_input;
+//! // `cap`, `det`: 10 frames of a synthetic capture of the Human3.6M rig, BODY_25B keypoints
+//! // (hidden lines; see `calibrate`'s example).
+//! # use gcpose::layout::Layout;
+//! # use gcpose::rigs::spec::RigSpec;
+//! # use gcpose::synth::capture::{CaptureOptions, capture};
+//! # use gcpose::synth::noise::NoiseOptions;
+//! # let cap = capture(&CaptureOptions {
+//! #     rig: RigSpec::H36m("S1".into()),
+//! #     motion: "data/mocap/cmu/01_01_first360.bvh".into(),
+//! #     unit: gcpose::motion::CMU_UNIT_METRES,
+//! #     layout: Layout::Body25b,
+//! #     frames: 10,
+//! #     fps: Some(30.0),
+//! #     noise: NoiseOptions { sigma_px: 1.0, ..NoiseOptions::ideal() },
+//! #     seed: 1,
+//! #     k1: None,
+//! #     k2: None,
+//! #     time_offsets: None,
+//! # })?;
+//! # let det = cap.subject_detections(Layout::Body25b);
+//! let opts = CalibrateOptions::for_layout(Layout::Body25b, vec![[1000.0, 1002.0]; 4]);
+//! validate_input(&det, &opts)?;
+//! // Detections of 17 keypoints against the BODY_25B body model: the field at fault is named.
+//! let mut short = det.clone();
+//! (short.num_keypoints, short.layout) = (17, None);
+//! short.cameras.iter_mut().flat_map(|c| c.frames.iter_mut().flatten()).for_each(|p| p.keypoints.truncate(17));
+//! let e = validate_input(&short, &opts).unwrap_err().to_string();
+//! assert!(e.contains("body model field"), "{e}");
+//! // A camera with one frame fewer than the others.
+//! let mut ragged = det.clone();
+//! ragged.cameras[2].frames.pop();
+//! assert!(validate_input(&ragged, &opts).is_err());
+//! // A candidate initial rig of three cameras for four folders.
+//! let three = gcpose::camera::Rig::new(cap.rig.cameras[..3].to_vec());
+//! let candidate = CalibrateOptions { initial_candidate: Some(("ttr".into(), three)), ..opts };
+//! assert!(validate_input(&det, &candidate).unwrap_err().to_string().contains("initial candidate rig `ttr`"));
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::pipeline::CalibrateOptions;
 use super::world_frame::BodyModel;
@@ -16,6 +60,8 @@ use crate::{Error, Result};
 ///
 /// [`super::pipeline::calibrate`] calls it first; `tests/api_no_panic.rs` drives it with
 /// ragged, empty, non-finite and mismatched inputs.
+///
+/// Example: [the module's](crate::calibrate::validate#example).
 pub fn validate_input(det: &Detections, opts: &CalibrateOptions) -> Result<()> {
     let n = det.num_cameras();
     det.validate()?;

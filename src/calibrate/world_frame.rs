@@ -20,6 +20,81 @@
 //! It also diagnoses solutions that a similarity cannot fix: points behind cameras (a rig
 //! turned inside out) and a mirrored body (left and right exchanged with respect to the facing
 //! direction), each reported as a warning with the fraction that triggered it.
+//!
+//! # Example
+//!
+//! The world frame's scale, up direction and floor are properties of the reconstruction, not
+//! of the frame it comes in: moved into an arbitrary frame (half the scale, turned, shifted),
+//! the true reconstruction of a synthetic capture comes back with every camera at the height
+//! and the distances from the others that the truth itself gets (the heading about z stays
+//! free). That frame is metric, with z along the walking subject's mean vertical (within its
+//! lean of the truth's z).
+//!
+//! ```
+//! use gcpose::calibrate::pipeline::CalibrationReport;
+//! use gcpose::calibrate::world_frame::{
+//!     BodyModel, MIN_IN_FRONT_FRACTION, MIN_SCALE_BONE_M, STANDING_PERCENTILE, STATURE_BONES_DISAGREE,
+//!     WorldFrameReport, apply, estimate, stage,
+//! };
+//! use gcpose::eval::Similarity;
+//! use gcpose::nalgebra::{Rotation3, Vector3};
+//! // `cap`: 40 frames of a synthetic capture of the Human3.6M rig, BODY_25B keypoints (hidden
+//! // lines; see `calibrate`'s example); `cap.truth` is in metres, z up, floor at z = 0.
+//! # use gcpose::layout::Layout;
+//! # use gcpose::rigs::spec::RigSpec;
+//! # use gcpose::synth::capture::{CaptureOptions, capture};
+//! # use gcpose::synth::noise::NoiseOptions;
+//! # let cap = capture(&CaptureOptions {
+//! #     rig: RigSpec::H36m("S1".into()),
+//! #     motion: "data/mocap/cmu/01_01_first360.bvh".into(),
+//! #     unit: gcpose::motion::CMU_UNIT_METRES,
+//! #     layout: Layout::Body25b,
+//! #     frames: 40,
+//! #     fps: Some(30.0),
+//! #     noise: NoiseOptions { sigma_px: 1.0, ..NoiseOptions::ideal() },
+//! #     seed: 1,
+//! #     k1: None,
+//! #     k2: None,
+//! #     time_offsets: None,
+//! # })?;
+//! # let det = cap.subject_detections(Layout::Body25b);
+//! let body = BodyModel::for_layout(Layout::Body25b, None).expect("BODY_25B has shoulders");
+//! // Only bones of at least MIN_SCALE_BONE_M enter the scale.
+//! assert!(body.bones.iter().all(|&(_, _, len)| len >= MIN_SCALE_BONE_M));
+//! assert_eq!(body.bone_length_family().bones.len(), body.bones.len());
+//! let truth: Vec<Vec<Option<Vector3<f64>>>> = cap.truth.iter().map(|f| f.iter().map(|x| Some(*x)).collect()).collect();
+//! let (here, report): (Similarity, WorldFrameReport) = estimate(&cap.rig, &truth, &body)?;
+//! // The scale from the bones of a default adult: within the subject's difference from it.
+//! assert!((report.scale - 1.0).abs() < 0.15 && report.scale_from == "bones");
+//! let tilt = (here.r * Vector3::z()).angle(&Vector3::z()).to_degrees();
+//! assert!(tilt < 10.0, "{tilt}°");
+//! let (mut rig, mut points) = (cap.rig.clone(), truth.clone());
+//! apply(&here, &mut rig, &mut points);
+//!
+//! let away = Similarity { scale: 0.5, r: Rotation3::from_euler_angles(0.3, -0.2, 1.0).into_inner(), t: Vector3::new(1.0, 2.0, 3.0) };
+//! let (mut moved, mut moved_points) = (cap.rig.clone(), truth.clone());
+//! apply(&away, &mut moved, &mut moved_points);
+//! let (back, moved_report) = estimate(&moved, &moved_points, &body)?;
+//! assert!((moved_report.scale / report.scale - 2.0).abs() < 1e-9);
+//! apply(&back, &mut moved, &mut moved_points);
+//! let c = |r: &gcpose::camera::Rig, i: usize| r.cameras[i].center();
+//! for i in 0..4 {
+//!     assert!((c(&moved, i).z - c(&rig, i).z).abs() < 1e-6);
+//!     assert!(((c(&moved, i) - c(&moved, 0)).norm() - (c(&rig, i) - c(&rig, 0)).norm()).abs() < 1e-6);
+//! }
+//! // Stage 7 does the same into the run's report, and refuses a rig turned inside out (fewer
+//! // than MIN_IN_FRONT_FRACTION of the points in front of the cameras).
+//! let (mut staged, mut staged_points) = (cap.rig.clone(), truth.clone());
+//! apply(&away, &mut staged, &mut staged_points);
+//! let mut run = CalibrationReport::default();
+//! stage(Some(&body), &mut staged, &mut staged_points, &mut run)?;
+//! assert!(run.world_frame.is_some() && (staged.cameras[0].center() - moved.cameras[0].center()).norm() < 1e-9);
+//! // With a known stature the scale comes from the standing height (the STANDING_PERCENTILE of
+//! // the head top's height over frames), checked against the bones' (STATURE_BONES_DISAGREE).
+//! let tall = BodyModel::for_layout(Layout::Body25b, Some(1.8)).expect("shoulders");
+//! assert_eq!(estimate(&rig, &points, &tall)?.1.scale_from, "stature");
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use crate::camera::{Rig, so3};
 use crate::check::median;
@@ -32,6 +107,8 @@ use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
 
 /// The keypoints that tell the world frame, by index in the layout.
+///
+/// Example: [the module's](crate::calibrate::world_frame#example).
 #[derive(Clone, Debug)]
 pub struct BodyModel {
     /// Bones `(a, b, reference length in metres)`.
@@ -69,18 +146,26 @@ pub struct BodyModel {
 
 /// Fewer (point, camera) pairs in front of the camera than this fraction means a rig turned
 /// inside out.
+///
+/// Example: [the module's](crate::calibrate::world_frame#example).
 pub const MIN_IN_FRONT_FRACTION: f64 = 0.9;
 
 /// Percentile over frames of the `top` keypoints' height above the lower `base` keypoint that
 /// is taken as the standing height (the subject upright; walking and bending lower it).
+///
+/// Example: [the module's](crate::calibrate::world_frame#example).
 pub const STANDING_PERCENTILE: f64 = 0.95;
 
 /// A scale from the stature that differs from the bones' (at that stature) by more than this
 /// fraction is reported: the subject never stood upright, or the height is wrong.
+///
+/// Example: [the module's](crate::calibrate::world_frame#example).
 pub const STATURE_BONES_DISAGREE: f64 = 0.25;
 
 /// Bones shorter than this are left out of the scale estimate: face and foot segments are a
 /// few centimetres, where a detector's pixel noise is a large fraction of the length.
+///
+/// Example: [the module's](crate::calibrate::world_frame#example).
 pub const MIN_SCALE_BONE_M: f64 = 0.2;
 
 impl BodyModel {
@@ -88,6 +173,8 @@ impl BodyModel {
     /// unknown length per bone, σ the family's default fraction of it
     /// ([`BoneLengthOptions::new`]), and a Huber loss at 3 σ so that a joint the detector put
     /// on the wrong limb pulls linearly.
+    ///
+    /// Example: [the module's](crate::calibrate::world_frame#example).
     pub fn bone_length_family(&self) -> BoneLengthOptions {
         BoneLengthOptions {
             loss: Loss::Huber(3.0),
@@ -100,6 +187,8 @@ impl BodyModel {
     /// stature) scaled to `stature_m` (default [`ADULT_STATURE_M`]), its vertical, feet,
     /// shoulders and nose. `stature_m` is also kept as the subject's known stature, from which
     /// [`estimate`] takes the scale. `None` when the layout lacks shoulders.
+    ///
+    /// Example: [the module's](crate::calibrate::world_frame#example).
     pub fn for_layout(layout: Layout, stature_m: Option<f64>) -> Option<Self> {
         let h = stature_m.unwrap_or(ADULT_STATURE_M);
         let bones = layout
@@ -156,6 +245,8 @@ impl BodyModel {
 }
 
 /// What the world-frame step did and found.
+///
+/// Example: [the module's](crate::calibrate::world_frame#example).
 #[derive(Clone, Debug, Serialize)]
 pub struct WorldFrameReport {
     /// Metres per reconstruction unit.
@@ -227,6 +318,8 @@ fn rotation_between(a: &Vector3<f64>, b: &Vector3<f64>) -> Matrix3<f64> {
 /// Finds the similarity that puts the reconstruction (`rig` and `points[frame][keypoint]`) in
 /// the metric, z-up, floor-origin world frame, and reports on it. Apply the result with
 /// [`apply`]. Errors when no bone or no vertical can be measured.
+///
+/// Example: [the module's](crate::calibrate::world_frame#example).
 pub fn estimate(
     rig: &Rig,
     points: &[Vec<Option<Vector3<f64>>>],
@@ -488,6 +581,8 @@ fn left_right_asymmetry(body: &BodyModel, medians: &[Option<f64>]) -> Option<f64
 }
 
 /// Applies a world similarity `X' = s R X + t` to a rig and its points, in place.
+///
+/// Example: [the module's](crate::calibrate::world_frame#example).
 pub fn apply(sim: &Similarity, rig: &mut Rig, points: &mut [Vec<Option<Vector3<f64>>>]) {
     for c in &mut rig.cameras {
         let r = c.pose.r * sim.r.transpose();
@@ -504,6 +599,8 @@ pub fn apply(sim: &Similarity, rig: &mut Rig, points: &mut [Vec<Option<Vector3<f
 /// Stage 7: with a body model, the similarity to metres, z up and the origin on the floor
 /// ([`estimate`]), applied to `rig` and `points` (`report.world_frame`); without one, a warning.
 /// Errors when the solution is inside out or mirrored.
+///
+/// Example: [the module's](crate::calibrate::world_frame#example).
 pub fn stage(
     body: Option<&BodyModel>,
     rig: &mut Rig,
