@@ -13,14 +13,86 @@
 //! Degenerate subsets (a vanishing `F`, `T` or `Q`) are skipped by the f64 code; here their
 //! norms are floored at [`NORM_FLOOR`] so that the loss stays finite, which changes nothing
 //! for a non-degenerate subset.
+//!
+//! # Example
+//!
+//! On exact projections every term of `L_GC` vanishes, and the tensors agree with the f64
+//! geometry of the crate:
+//!
+//! ```
+//! use gcpose::gc::view::{ImageNormalization, NormalizedCamera};
+//! use gcpose::learned::gc_loss::{
+//!     GcParts, GcTerms, NORM_FLOOR, cross_matrix, every_subset, fundamental, gb2_residuals, gb3_residuals, gb4_residuals,
+//!     gc_loss, normalization, normalized_points, projection, quadrifocal, sampson_squared, tensor_from_matrix, trifocal,
+//! };
+//! use gcpose::nalgebra::Vector3;
+//! use gcpose::rigs::{Lens, ring};
+//! use tch::Tensor;
+//!
+//! let lens = Lens { image_size: [1000.0, 1000.0], focal_px: 1150.0 };
+//! let rig = ring(4, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &lens)?;
+//! let points: Vec<Vector3<f64>> = (0..5).map(|j| Vector3::new(0.2 * (j as f64).sin(), 0.1 * j as f64, 0.4 + 0.3 * j as f64)).collect();
+//! // Normalized cameras [1, 4, 3, 4] and points [1, 4, 5, 3].
+//! let cams: Vec<Tensor> = rig.cameras.iter().map(|c| tensor_from_matrix(&NormalizedCamera::from_camera(c).unwrap().p)).collect();
+//! let p = Tensor::stack(&cams, 0).unsqueeze(0);
+//! let px: Vec<f64> = rig.cameras.iter().flat_map(|c| points.iter().flat_map(|x| { let u = c.project(x); [u.x, u.y] })).collect();
+//! let sizes = Tensor::from_slice(&[1000.0f64; 8]).view([1, 4, 2]);
+//! let n = normalization(&sizes); // [1, 4, 3, 3]
+//! let nm = tensor_from_matrix(&ImageNormalization::from_image_size([1000.0, 1000.0])?.matrix());
+//! assert!((n.get(0).get(2) - &nm).abs().max().double_value(&[]) < 1e-15);
+//! let m = normalized_points(&n, &Tensor::from_slice(&px).view([1, 4, 5, 2]));
+//! let mask = Tensor::ones([1, 4, 5], (tch::Kind::Double, tch::Device::Cpu));
+//!
+//! let parts: GcParts = gc_loss(&p, &m, &mask, &GcTerms { sampson: 1.0, ..GcTerms::default() }, 0);
+//! assert!(parts.total.double_value(&[0]) < 1e-20 && parts.gb4.double_value(&[0]) < 1e-20);
+//! // One pixel 5 px off: every family sees it.
+//! let mut off = px.clone();
+//! off[(1 * 5 + 3) * 2] += 5.0; // camera 1, joint 3, 5 px in x
+//! let m_off = normalized_points(&n, &Tensor::from_slice(&off).view([1, 4, 5, 2]));
+//! let parts_off = gc_loss(&p, &m_off, &mask, &GcTerms::default(), 0);
+//! assert!(parts_off.gb2.double_value(&[0]) > 1e-12 && parts_off.gb3.double_value(&[0]) > 1e-12);
+//! assert_eq!(gc_loss(&p, &m_off, &mask, &GcTerms::none(), 0).total.double_value(&[0]), 0.0);
+//!
+//! // The families one subset at a time ([B, 3, 4] cameras, [B, N, 3] points).
+//! let (pc, mc) = (|i: i64| p.select(1, i), |i: i64| m.select(1, i));
+//! let (r, det) = gb2_residuals(&pc(0), &pc(1), &mc(0), &mc(1));
+//! assert!(r.abs().max().double_value(&[]) < 1e-12 && det.abs().double_value(&[0]) < 1e-12);
+//! assert!(sampson_squared(&pc(0), &pc(1), &mc(0), &mc(1)).max().double_value(&[]) < 1e-20);
+//! assert!(gb3_residuals([&pc(0), &pc(1), &pc(2)], [&mc(0), &mc(1), &mc(2)]).abs().max().double_value(&[]) < 1e-12);
+//! assert!(gb4_residuals([&pc(0), &pc(1), &pc(2), &pc(3)], [&mc(0), &mc(1), &mc(2), &mc(3)]).abs().max().double_value(&[]) < 1e-12);
+//! // F, T and Q as the f64 code builds them (each divided by a norm of at least NORM_FLOOR).
+//! let pm: Vec<_> = rig.cameras.iter().map(|c| NormalizedCamera::from_camera(c).unwrap().p).collect();
+//! let f64_f = gcpose::geometry::fundamental::from_projections(&pm[0], &pm[1]);
+//! assert!((fundamental(&pc(0), &pc(1)).get(0) - tensor_from_matrix(&f64_f)).abs().max().double_value(&[]) < 1e-12);
+//! let t = gcpose::geometry::trifocal::from_projections(&pm[0], &pm[1], &pm[2]);
+//! assert!((trifocal(&pc(0), &pc(1), &pc(2)).get(0).get(1) - tensor_from_matrix(&t[1])).abs().max().double_value(&[]) < 1e-12);
+//! let q = gcpose::geometry::quadrifocal::from_projections([&pm[0], &pm[1], &pm[2], &pm[3]]);
+//! let qt = quadrifocal([&pc(0), &pc(1), &pc(2), &pc(3)]);
+//! assert!((qt.square().sum(tch::Kind::Double).double_value(&[]).sqrt() - q.norm()).abs() < 1e-12 * q.norm().max(NORM_FLOOR));
+//! // K [R | t], and [m]x v = m x v.
+//! let c = &rig.cameras[2];
+//! let k = tensor_from_matrix(&c.intrinsics.matrix()).view([1, 1, 3, 3]);
+//! let (rr, tt) = (tensor_from_matrix(&c.pose.r).view([1, 1, 3, 3]), Tensor::from_slice(c.pose.t.as_slice()).view([1, 1, 3]));
+//! assert!((projection(&k, &rr, &tt).view([3, 4]) - tensor_from_matrix(&c.projection_matrix())).abs().max().double_value(&[]) < 1e-9);
+//! let a = Vector3::new(0.3, -1.0, 2.0);
+//! let kv = cross_matrix(&Tensor::from_slice(a.as_slice())).matmul(&Tensor::from_slice(&[1.0, 2.0, 3.0]));
+//! let want = a.cross(&Vector3::new(1.0, 2.0, 3.0));
+//! assert!((0..3).all(|i| (kv.double_value(&[i as i64]) - want[i]).abs() < 1e-12));
+//! assert_eq!((every_subset(4, 2).len(), every_subset(4, 3).len(), every_subset(4, 4).len()), (6, 4, 1));
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use crate::gc::corrector::{all_subsets, camera_subsets};
 use tch::{Kind, Tensor};
 
 /// Smallest norm of `F`, `T` or `Q` divided by (see the module documentation).
+///
+/// Example: [the module's](crate::learned::gc_loss#example).
 pub const NORM_FLOOR: f64 = 1e-12;
 
 /// `[m]×` of a tensor of vectors `[..., 3]`: `[..., 3, 3]`.
+///
+/// Example: [the module's](crate::learned::gc_loss#example).
 pub fn cross_matrix(m: &Tensor) -> Tensor {
     let x = m.select(-1, 0);
     let y = m.select(-1, 1);
@@ -35,6 +107,8 @@ pub fn cross_matrix(m: &Tensor) -> Tensor {
 }
 
 /// `P = K [R | t]`: `k` `[B, C, 3, 3]`, `r` `[B, C, 3, 3]`, `t` `[B, C, 3]` to `[B, C, 3, 4]`.
+///
+/// Example: [the module's](crate::learned::gc_loss#example).
 pub fn projection(k: &Tensor, r: &Tensor, t: &Tensor) -> Tensor {
     let rt = Tensor::cat(&[r, &t.unsqueeze(-1)], -1); // [B, C, 3, 4]
     k.matmul(&rt)
@@ -42,6 +116,8 @@ pub fn projection(k: &Tensor, r: &Tensor, t: &Tensor) -> Tensor {
 
 /// The normalization `N = [s 0 -s w/2; 0 s -s h/2; 0 0 1]`, `s = 2 / max(w, h)`, of image
 /// sizes `[..., 2]` (w, h): `[..., 3, 3]` ([`crate::gc::view::ImageNormalization`]).
+///
+/// Example: [the module's](crate::learned::gc_loss#example).
 pub fn normalization(size: &Tensor) -> Tensor {
     let w = size.select(-1, 0);
     let h = size.select(-1, 1);
@@ -58,6 +134,8 @@ pub fn normalization(size: &Tensor) -> Tensor {
 
 /// Normalized homogeneous points `m̃ = N (u, v, 1)`: `n` `[B, C, 3, 3]`, pixels `[B, C, N, 2]`
 /// to `[B, C, N, 3]`.
+///
+/// Example: [the module's](crate::learned::gc_loss#example).
 pub fn normalized_points(n: &Tensor, pixels: &Tensor) -> Tensor {
     let h = Tensor::cat(
         &[pixels, &pixels.select(-1, 0).ones_like().unsqueeze(-1)],
@@ -81,6 +159,8 @@ fn other_rows(p: &Tensor) -> Tensor {
 
 /// `F` of the pair (`p1`, `p2`), `[B, 3, 4]` each, from the 4x4 minors (eq. 7):
 /// `F[b][a] = (-1)^(a+b) det[P1 without row a; P2 without row b]`; `[B, 3, 3]`.
+///
+/// Example: [the module's](crate::learned::gc_loss#example).
 pub fn fundamental(p1: &Tensor, p2: &Tensor) -> Tensor {
     let b = p1.size()[0];
     let r1 = other_rows(p1).unsqueeze(2).expand([b, 3, 3, 2, 4], false);
@@ -94,6 +174,8 @@ pub fn fundamental(p1: &Tensor, p2: &Tensor) -> Tensor {
 }
 
 /// The trifocal tensor (eq. 17) of three cameras `[B, 3, 4]`: `[B, 3 (i), 3 (q), 3 (r)]`.
+///
+/// Example: [the module's](crate::learned::gc_loss#example).
 pub fn trifocal(p1: &Tensor, p2: &Tensor, p3: &Tensor) -> Tensor {
     let b = p1.size()[0];
     let top = other_rows(p1)
@@ -115,6 +197,8 @@ pub fn trifocal(p1: &Tensor, p2: &Tensor, p3: &Tensor) -> Tensor {
 
 /// The quadrifocal tensor (eq. 21, H&Z's sign) of four cameras `[B, 3, 4]`:
 /// `[B, 3, 3, 3, 3]`.
+///
+/// Example: [the module's](crate::learned::gc_loss#example).
 pub fn quadrifocal(p: [&Tensor; 4]) -> Tensor {
     let b = p[0].size()[0];
     let full = [b, 3, 3, 3, 3, 1, 4];
@@ -131,6 +215,8 @@ pub fn quadrifocal(p: [&Tensor; 4]) -> Tensor {
 /// GB-2 of one pair (eq. 16): the per joint residuals `r(j) = m̃2ᵀ F m̃1 / ||F||_F`
 /// `[B, N]` and `r_det = det F / ||F||_F³` `[B]`, from cameras `[B, 3, 4]` and points
 /// `[B, N, 3]`.
+///
+/// Example: [the module's](crate::learned::gc_loss#example).
 pub fn gb2_residuals(p1: &Tensor, p2: &Tensor, m1: &Tensor, m2: &Tensor) -> (Tensor, Tensor) {
     let f = fundamental(p1, p2);
     let norm = f
@@ -147,6 +233,8 @@ pub fn gb2_residuals(p1: &Tensor, p2: &Tensor, m1: &Tensor, m2: &Tensor) -> (Ten
 /// The squared Sampson distance of each joint to the pair's `F` in normalized coordinates,
 /// `(m2ᵀ F m1)² / ((F m1)₁² + (F m1)₂² + (Fᵀ m2)₁² + (Fᵀ m2)₂²)`: `[B, N]` (the GC
 /// ablation's "Sampson" row; [`crate::geometry::fundamental::sampson_squared`] in f64).
+///
+/// Example: [the module's](crate::learned::gc_loss#example).
 pub fn sampson_squared(p1: &Tensor, p2: &Tensor, m1: &Tensor, m2: &Tensor) -> Tensor {
     let f = fundamental(p1, p2);
     let fm1 = m1.matmul(&f.transpose(-1, -2)); // [B, N, 3]
@@ -165,6 +253,8 @@ pub fn sampson_squared(p1: &Tensor, p2: &Tensor, m1: &Tensor, m2: &Tensor) -> Te
 
 /// GB-3 of one triple (eq. 20): `R3(j) = [m̃2]× (Σ_i m̃1^i T_i) [m̃3]× / (2 ||T||_F)`
 /// flattened row-major (`3 s + t`, as [`crate::gc::trilinear::Gb3::residuals`]): `[B, N, 9]`.
+///
+/// Example: [the module's](crate::learned::gc_loss#example).
 pub fn gb3_residuals(p: [&Tensor; 3], m: [&Tensor; 3]) -> Tensor {
     let t = trifocal(p[0], p[1], p[2]); // [B, 3, 3, 3]
     let (b, n) = (m[0].size()[0], m[0].size()[1]);
@@ -182,6 +272,8 @@ pub fn gb3_residuals(p: [&Tensor; 3], m: [&Tensor; 3]) -> Tensor {
 /// GB-4 of one quadruple (eq. 24): `R4(j)_{wxyz} = Σ Q^{pqrs} [m̃1]×_{wp} [m̃2]×_{xq}
 /// [m̃3]×_{yr} [m̃4]×_{zs} / (4 ||Q||_F)` at index `27 w + 9 x + 3 y + z` (as
 /// [`crate::gc::quadrilinear::Gb4::residuals`]): `[B, N, 81]`.
+///
+/// Example: [the module's](crate::learned::gc_loss#example).
 pub fn gb4_residuals(p: [&Tensor; 4], m: [&Tensor; 4]) -> Tensor {
     let q = quadrifocal(p); // [B, 3, 3, 3, 3]
     let (b, n) = (m[0].size()[0], m[0].size()[1]);
@@ -201,6 +293,8 @@ pub fn gb4_residuals(p: [&Tensor; 4], m: [&Tensor; 4]) -> Tensor {
 
 /// Which terms enter the training loss `L_GC` (eq. 25), with their weights: the settings of
 /// the paper's GC ablation (rows a-i: pose only, Sampson, GB-2, GB-3, GB-4 and their sums).
+///
+/// Example: [the module's](crate::learned::gc_loss#example).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GcTerms {
     /// Weight of GB-2 over pairs (eq. 16). Default 1.
@@ -236,6 +330,8 @@ impl Default for GcTerms {
 
 impl GcTerms {
     /// No geometric term: the "pose only" row.
+    ///
+    /// Example: [the module's](crate::learned::gc_loss#example).
     pub fn none() -> Self {
         Self {
             gb2: 0.0,
@@ -247,6 +343,8 @@ impl GcTerms {
 }
 
 /// The parts of `L_GC` for a batch, each `[B]`: unweighted sums over subsets and joints.
+///
+/// Example: [the module's](crate::learned::gc_loss#example).
 #[derive(Debug)]
 pub struct GcParts {
     /// `Σ_pairs (Σ_j r(j)² + r_det² + ε)` (the pair term only for pairs with a seen joint).
@@ -265,6 +363,8 @@ pub struct GcParts {
 /// `[B, C, N, 3]`, mask `[B, C, N]`. The subsets are every pair, triple and quadruple for
 /// `C <= terms.exhaustive_up_to`, else `terms.sample_size` of each drawn with `seed`. Parts
 /// whose weight is 0 are not computed (their entry is 0).
+///
+/// Example: [the module's](crate::learned::gc_loss#example).
 pub fn gc_loss(p: &Tensor, m: &Tensor, mask: &Tensor, terms: &GcTerms, seed: u64) -> GcParts {
     let (b, c) = (p.size()[0], p.size()[1] as usize);
     let zero = Tensor::zeros([b], (p.kind(), p.device()));
@@ -343,6 +443,8 @@ pub fn gc_loss(p: &Tensor, m: &Tensor, mask: &Tensor, terms: &GcTerms, seed: u64
 }
 
 /// Every subset of `k` of `n` cameras (re-exported for callers that evaluate all of them).
+///
+/// Example: [the module's](crate::learned::gc_loss#example).
 pub fn every_subset(n: usize, k: usize) -> Vec<Vec<usize>> {
     match k {
         2 => all_subsets::<2>(n).iter().map(|s| s.to_vec()).collect(),
@@ -353,6 +455,8 @@ pub fn every_subset(n: usize, k: usize) -> Vec<Vec<usize>> {
 }
 
 /// A `[rows, cols]` f64 tensor from a nalgebra matrix (row-major), for tests and callers.
+///
+/// Example: [the module's](crate::learned::gc_loss#example).
 pub fn tensor_from_matrix<R: nalgebra::Dim, C: nalgebra::Dim, S>(
     m: &nalgebra::Matrix<f64, R, C, S>,
 ) -> Tensor

@@ -1,6 +1,29 @@
 //! `L_equiv` (paper eq. 32): under a random rigid transform `(R_ε, t_ε)` of the input
 //! sequence, the rectified output should move by the same transform,
 //! `1/T Σ_t ||M̂'_t - (R_ε M̂_t + t_ε 1ᵀ)||²` (Frobenius), averaged over the batch.
+//!
+//! # Example
+//!
+//! An equivariant map (the identity) has no loss; one that ignores the transform has:
+//!
+//! ```
+//! use gcpose::learned::loss_equiv::{RigidBatch, apply_rigid, equivariance, equivariance_f64, random_rigid};
+//! use gcpose::nalgebra::{Matrix3, Vector3};
+//! use tch::{Kind, Tensor};
+//!
+//! let g: RigidBatch = random_rigid(1, 2, 0.5, Kind::Double);
+//! let m = Tensor::from_slice(&(0..2 * 3 * 4 * 3).map(|i| (i as f64 * 0.37).sin()).collect::<Vec<_>>()).view([2, 3, 4, 3]);
+//! let moved = apply_rigid(&m, &g);
+//! assert!(equivariance(&moved, &m, &g).double_value(&[]) < 1e-24);
+//! assert!(equivariance(&m, &m, &g).double_value(&[]) > 1e-3);
+//! // The f64 version: rotations and translations as nalgebra's.
+//! let r = Matrix3::from_fn(|i, j| g.r.double_value(&[0, i as i64, j as i64]));
+//! let t = Vector3::from_fn(|i, _| g.t.double_value(&[0, i as i64]));
+//! assert!((r.determinant() - 1.0).abs() < 1e-12 && t.amax() <= 0.5);
+//! let seq: Vec<Vec<Vector3<f64>>> = (0..3).map(|f| (0..4).map(|j| Vector3::new(f as f64, j as f64, 1.0)).collect()).collect();
+//! let out_moved: Vec<Vec<Vector3<f64>>> = seq.iter().map(|f| f.iter().map(|x| r * x + t).collect()).collect();
+//! assert!(equivariance_f64(&out_moved, &seq, &r, &t) < 1e-24 && equivariance_f64(&seq, &seq, &r, &t) > 1e-3);
+//! ```
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3, Vector4};
 use rand::{RngExt, SeedableRng};
@@ -8,6 +31,8 @@ use rand_chacha::ChaCha8Rng;
 use tch::{Kind, Tensor};
 
 /// A batch of rigid transforms: rotations `r` `[B, 3, 3]`, translations `t` `[B, 3]`.
+///
+/// Example: [the module's](crate::learned::loss_equiv#example).
 pub struct RigidBatch {
     /// Rotations `[B, 3, 3]`.
     pub r: Tensor,
@@ -17,6 +42,8 @@ pub struct RigidBatch {
 
 /// `batch` transforms with rotations uniform on SO(3) (a normalized Gaussian quaternion) and
 /// translations uniform in the cube of half side `max_translation_m`, from `seed`.
+///
+/// Example: [the module's](crate::learned::loss_equiv#example).
 pub fn random_rigid(seed: u64, batch: usize, max_translation_m: f64, kind: Kind) -> RigidBatch {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut r = Vec::with_capacity(9 * batch);
@@ -51,6 +78,8 @@ pub fn random_rigid(seed: u64, batch: usize, max_translation_m: f64, kind: Kind)
 }
 
 /// `R M + t 1ᵀ` for every frame of `m` `[B, T, J, 3]` (joints as rows: `M Rᵀ + t`).
+///
+/// Example: [the module's](crate::learned::loss_equiv#example).
 pub fn apply_rigid(m: &Tensor, g: &RigidBatch) -> Tensor {
     // [B, 1, 3, 3] and [B, 1, 1, 3] broadcast over T and J.
     m.matmul(&g.r.transpose(1, 2).unsqueeze(1)) + g.t.unsqueeze(1).unsqueeze(1)
@@ -58,6 +87,8 @@ pub fn apply_rigid(m: &Tensor, g: &RigidBatch) -> Tensor {
 
 /// `L_equiv` from the output on the transformed input, `out_moved`, and the output on the
 /// input, `out`, both `[B, T, J, 3]`.
+///
+/// Example: [the module's](crate::learned::loss_equiv#example).
 pub fn equivariance(out_moved: &Tensor, out: &Tensor, g: &RigidBatch) -> Tensor {
     // Σ over J and the coordinates, mean over B and T.
     (out_moved - apply_rigid(out, g))
@@ -67,6 +98,8 @@ pub fn equivariance(out_moved: &Tensor, out: &Tensor, g: &RigidBatch) -> Tensor 
 }
 
 /// The f64 version of [`equivariance`] for one sequence `[t][j]`.
+///
+/// Example: [the module's](crate::learned::loss_equiv#example).
 pub fn equivariance_f64(
     out_moved: &[Vec<Vector3<f64>>],
     out: &[Vec<Vector3<f64>>],

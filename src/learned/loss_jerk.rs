@@ -1,10 +1,26 @@
 //! `L_jerk` (paper eq. 34): the mean squared third difference of the rectified normalized
 //! poses, `1/(T-3) Σ_{t=4..T} ||ŷ_t - 3ŷ_{t-1} + 3ŷ_{t-2} - ŷ_{t-3}||²`, averaged over the
 //! batch.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::learned::loss_jerk::{jerk, jerk_f64};
+//! use tch::Tensor;
+//!
+//! // A quadratic trajectory has no jerk; a cubic one `t³` a third difference of 6.
+//! let quad: Vec<Vec<f64>> = (0..6).map(|t| vec![(t * t) as f64]).collect();
+//! let cubic: Vec<Vec<f64>> = (0..6).map(|t| vec![(t * t * t) as f64]).collect();
+//! assert!(jerk_f64(&quad).abs() < 1e-12 && (jerk_f64(&cubic) - 36.0).abs() < 1e-9);
+//! let t = Tensor::from_slice(&cubic.concat()).view([1, 6, 1]); // [B, T, D]
+//! assert!((jerk(&t).double_value(&[]) - 36.0).abs() < 1e-9);
+//! ```
 
 use tch::Tensor;
 
 /// `L_jerk` of `y` `[B, T, D]`; zero for `T < 4`.
+///
+/// Example: [the module's](crate::learned::loss_jerk#example).
 pub fn jerk(y: &Tensor) -> Tensor {
     let t = y.size()[1];
     if t < 4 {
@@ -20,6 +36,8 @@ pub fn jerk(y: &Tensor) -> Tensor {
 }
 
 /// The f64 version of [`jerk`] for one sequence `y[t][k]`.
+///
+/// Example: [the module's](crate::learned::loss_jerk#example).
 pub fn jerk_f64(y: &[Vec<f64>]) -> f64 {
     if y.len() < 4 {
         return 0.0;

@@ -1,9 +1,24 @@
 //! `L_POSE` (paper eq. 13): the L1 distance between the rectified joints and the true ones,
 //! `1/J Σ_j ||M̂_j - M*_j||_1`, averaged over frames and the batch.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::learned::loss_pose::{pose_l1, pose_l1_f64};
+//! use tch::Tensor;
+//!
+//! let a = [[0.1, 0.2, 0.3], [1.0, -1.0, 0.5]];
+//! let b = [[0.0, 0.2, 0.5], [1.0, -0.5, 0.5]];
+//! assert!((pose_l1_f64(&a, &b) - (0.1 + 0.2 + 0.5) / 2.0).abs() < 1e-12);
+//! let t = |x: &[[f64; 3]]| Tensor::from_slice(x.as_flattened()).view([1, 1, 2, 3]); // [B, T, J, 3]
+//! assert!((pose_l1(&t(&a), &t(&b)).double_value(&[]) - pose_l1_f64(&a, &b)).abs() < 1e-12);
+//! ```
 
 use tch::Tensor;
 
 /// `L_POSE` of `pred` and `truth`, both `[B, T, J, 3]` (metres).
+///
+/// Example: [the module's](crate::learned::loss_pose#example).
 pub fn pose_l1(pred: &Tensor, truth: &Tensor) -> Tensor {
     // Σ over the 3 coordinates of |·|, mean over B, T and J.
     (pred - truth)
@@ -13,6 +28,8 @@ pub fn pose_l1(pred: &Tensor, truth: &Tensor) -> Tensor {
 }
 
 /// The f64 version of [`pose_l1`] for one frame: `1/J Σ_j Σ_k |a_jk - b_jk|`.
+///
+/// Example: [the module's](crate::learned::loss_pose#example).
 pub fn pose_l1_f64(pred: &[[f64; 3]], truth: &[[f64; 3]]) -> f64 {
     let s: f64 = pred
         .iter()

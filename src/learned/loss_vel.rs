@@ -1,9 +1,25 @@
 //! `L_vel` (paper eq. 33): the mean squared first difference of the rectified normalized
 //! poses, `1/(T-1) Σ_{t=2..T} ||ŷ_t - ŷ_{t-1}||²`, averaged over the batch.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::learned::loss_vel::{velocity, velocity_f64};
+//! use tch::Tensor;
+//!
+//! // A point moving by (1, 2) per frame: a mean squared velocity of 5.
+//! let y: Vec<Vec<f64>> = (0..4).map(|t| vec![t as f64, 2.0 * t as f64]).collect();
+//! assert!((velocity_f64(&y) - 5.0).abs() < 1e-12);
+//! let t = Tensor::from_slice(&y.concat()).view([1, 4, 2]); // [B, T, D]
+//! assert!((velocity(&t).double_value(&[]) - 5.0).abs() < 1e-12);
+//! assert_eq!(velocity_f64(&y[..1]), 0.0);
+//! ```
 
 use tch::Tensor;
 
 /// `L_vel` of `y` `[B, T, D]` (the rectified normalized poses `ŷ̄_t`); zero for `T < 2`.
+///
+/// Example: [the module's](crate::learned::loss_vel#example).
 pub fn velocity(y: &Tensor) -> Tensor {
     let t = y.size()[1];
     if t < 2 {
@@ -16,6 +32,8 @@ pub fn velocity(y: &Tensor) -> Tensor {
 }
 
 /// The f64 version of [`velocity`] for one sequence `y[t][k]`.
+///
+/// Example: [the module's](crate::learned::loss_vel#example).
 pub fn velocity_f64(y: &[Vec<f64>]) -> f64 {
     if y.len() < 2 {
         return 0.0;

@@ -41,6 +41,22 @@ pub mod ttr;
 /// every thread of the process, so a `tch::manual_seed` followed by draws from it (a model's
 /// default initialization, `randn`) is reproducible only while no other thread draws in
 /// between: every such sequence in the crate and its tests holds this lock.
+///
+/// # Example
+///
+/// ```
+/// use tch::{Device, Kind, Tensor};
+///
+/// let draw = || {
+///     let _lock = gcpose::learned::torch_rng_lock();
+///     tch::manual_seed(7);
+///     Tensor::randn([4], (Kind::Double, Device::Cpu))
+/// };
+/// // Another thread's draws cannot come between the seed and the draw: the same numbers.
+/// let other = std::thread::spawn(move || draw());
+/// let (a, b) = (draw(), other.join().expect("no panic"));
+/// assert_eq!((&a - &b).abs().max().double_value(&[]), 0.0);
+/// ```
 #[cfg(feature = "learned")]
 pub fn torch_rng_lock() -> std::sync::MutexGuard<'static, ()> {
     static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());

@@ -40,6 +40,69 @@
 //! DAZ clips (one of the three skeleton conventions in `shared/data/mocap/cmu/SOURCES.md`) are
 //! not read by the layout mappings yet; a source names every clip it could not map
 //! ([`SyntheticScenes::skipped`]) instead of failing, and fails only when no clip is left.
+//!
+//! # Example
+//!
+//! A source of scenes of one's own (here the bundled capture, one scene per seed), and the
+//! generator itself on the CMU clips of the held-out split when they are at hand:
+//!
+//! ```
+//! use gcpose::learned::scenes::{Provenance, Scene, SceneOptions, SceneSource, Split, SyntheticScenes, default_motion_dir};
+//! use gcpose::layout::Layout;
+//! use gcpose::rigs::spec::RigSpec;
+//! use gcpose::synth::capture::{CaptureOptions, capture};
+//! use gcpose::synth::noise::NoiseOptions;
+//!
+//! struct Bundled;
+//! impl SceneSource for Bundled {
+//!     fn scene(&self, index: u64) -> gcpose::Result<Scene> {
+//!         let cap = capture(&CaptureOptions {
+//!             rig: RigSpec::H36m("S9".into()),
+//!             motion: "data/mocap/cmu/01_01_first360.bvh".into(),
+//!             unit: gcpose::motion::CMU_UNIT_METRES,
+//!             layout: Layout::H36m17,
+//!             frames: 8,
+//!             fps: Some(30.0),
+//!             noise: NoiseOptions::default(),
+//!             seed: index,
+//!             k1: None,
+//!             k2: None,
+//!             time_offsets: None,
+//!         })?;
+//!         Ok(Scene {
+//!             rig: cap.rig,
+//!             joints: cap.truth,
+//!             detections: cap.views.iter().map(|v| v.iter().map(|d| d.subject.clone()).collect()).collect(),
+//!             fps: cap.fps,
+//!             layout: Layout::H36m17,
+//!             provenance: Provenance { index, rig: "h36m:S9".into(), motion: "01_01".into(), start_s: 0.0, speed: 1.0, yaw_deg: 0.0 },
+//!         })
+//!     }
+//!     fn describe(&self) -> serde_json::Value {
+//!         serde_json::json!({ "source": "the bundled 01_01 cut" })
+//!     }
+//! }
+//! let scene = Bundled.scene(3)?;
+//! assert_eq!((scene.num_frames(), scene.provenance.index), (8, 3));
+//! // What the models read: [frame][camera][keypoint] = [x, y, confidence].
+//! assert_eq!(scene.observations().len(), 8 * 4 * 17);
+//! let det = scene.openpose_detections();
+//! assert_eq!((det.num_cameras(), det.frames.len()), (4, 8));
+//!
+//! let opts = SceneOptions { frames: 12, ..SceneOptions::default() };
+//! opts.validate()?;
+//! assert!(SceneOptions { frames: 0, ..opts.clone() }.validate().is_err());
+//! if let Some(dir) = default_motion_dir() {
+//!     let held_out = SyntheticScenes::new(Split::HeldOut, &dir, opts, 7)?;
+//!     assert!(!held_out.clips().is_empty() && held_out.options().frames == 12);
+//!     assert!(held_out.skipped().len() + held_out.clips().len() == 6);
+//!     let s = held_out.scene(5)?;
+//!     assert_eq!(s, held_out.scene(5)?); // drawn from its index alone
+//!     // A Human3.6M rig of a held-out source is a held-out subject's.
+//!     assert!(!s.provenance.rig.starts_with("h36m") || ["h36m:S9", "h36m:S11"].contains(&s.provenance.rig.as_str()));
+//! }
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use crate::camera::{Camera, Distortion, Intrinsics, Pose, Rig};
 use crate::layout::{Layout, Segment};
@@ -57,6 +120,8 @@ use std::f64::consts::PI;
 use std::path::{Path, PathBuf};
 
 /// Which side of the data split a source draws from.
+///
+/// Example: [the module's](crate::learned::scenes#example).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Split {
@@ -67,6 +132,8 @@ pub enum Split {
 }
 
 /// Options of the scene generator (see the module documentation for how each is used).
+///
+/// Example: [the module's](crate::learned::scenes#example).
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct SceneOptions {
     /// Keypoint layout of the detections. Default Human3.6M-17.
@@ -162,6 +229,8 @@ impl Default for SceneOptions {
 impl SceneOptions {
     /// Positive frame count and rates, ordered positive ranges, at least two cameras,
     /// fractions in `[0, 1]`, valid noise options. Errors name the field.
+    ///
+    /// Example: [the module's](crate::learned::scenes#example).
     pub fn validate(&self) -> Result<()> {
         let bad = |what: String| Err(Error::Invalid(format!("scene options: {what}")));
         if self.frames == 0 {
@@ -208,6 +277,8 @@ impl SceneOptions {
 }
 
 /// How a scene was drawn, for manifests and failure messages.
+///
+/// Example: [the module's](crate::learned::scenes#example).
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Provenance {
     /// The scene's index in its source.
@@ -225,6 +296,8 @@ pub struct Provenance {
 }
 
 /// One scene: the rig, the true 3D keypoints and what the detector saw.
+///
+/// Example: [the module's](crate::learned::scenes#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Scene {
     /// The true rig (pinhole, no distortion).
@@ -244,6 +317,8 @@ pub struct Scene {
 impl Scene {
     /// The detections as the OpenPose reader returns them (one person per view), the form
     /// `calibrate` reads ([`crate::synth::capture::subject_detections`]).
+    ///
+    /// Example: [the module's](crate::learned::scenes#example).
     pub fn openpose_detections(&self) -> crate::io::openpose::Detections {
         let frames: Vec<Vec<&PersonDetection>> =
             self.detections.iter().map(|v| v.iter().collect()).collect();
@@ -253,6 +328,8 @@ impl Scene {
     /// The observations as `[frame][camera][keypoint] = [x, y, confidence]` flattened in that
     /// order, `[0, 0, 0]` for a missing keypoint (OpenPose's convention): the layout the
     /// models read.
+    ///
+    /// Example: [the module's](crate::learned::scenes#example).
     pub fn observations(&self) -> Vec<[f64; 3]> {
         self.detections
             .iter()
@@ -261,6 +338,8 @@ impl Scene {
     }
 
     /// Number of frames.
+    ///
+    /// Example: [the module's](crate::learned::scenes#example).
     pub fn num_frames(&self) -> usize {
         self.joints.len()
     }
@@ -268,6 +347,8 @@ impl Scene {
 
 /// A source of scenes that a training loop consumes: the same index always gives the same
 /// scene.
+///
+/// Example: [the module's](crate::learned::scenes#example).
 pub trait SceneSource {
     /// The scene of `index`.
     fn scene(&self, index: u64) -> Result<Scene>;
@@ -284,6 +365,8 @@ struct Clip {
 }
 
 /// The generator of the module documentation over the clips of one split.
+///
+/// Example: [the module's](crate::learned::scenes#example).
 #[derive(Clone, Debug)]
 pub struct SyntheticScenes {
     split: Split,
@@ -301,6 +384,8 @@ pub struct SyntheticScenes {
 /// The folder of the CMU clips: `$GCPOSE_MOCAP_DIR` if set, else the first
 /// `shared/data/mocap/cmu` found beside the crate or one of its ancestors (the workplace puts
 /// `shared/` beside the repository or above its worktrees).
+///
+/// Example: [the module's](crate::learned::scenes#example).
 pub fn default_motion_dir() -> Option<PathBuf> {
     if let Some(d) = std::env::var_os("GCPOSE_MOCAP_DIR") {
         return Some(PathBuf::from(d));
@@ -350,6 +435,8 @@ impl SyntheticScenes {
     /// Reads the clips of `split` from `motion_dir` (see [`default_motion_dir`]) and the
     /// Human3.6M rigs of its subjects. Errors name the file that cannot be read, or say that
     /// no clip of the split could be mapped to the layout.
+    ///
+    /// Example: [the module's](crate::learned::scenes#example).
     pub fn new(split: Split, motion_dir: &Path, opts: SceneOptions, seed: u64) -> Result<Self> {
         opts.validate()?;
         let (motions, subjects): (&[&str], &[&str]) = match split {
@@ -422,16 +509,22 @@ impl SyntheticScenes {
     }
 
     /// The clips that could not be mapped to the layout, each with the reason.
+    ///
+    /// Example: [the module's](crate::learned::scenes#example).
     pub fn skipped(&self) -> &[String] {
         &self.skipped
     }
 
     /// The clips in use (stems).
+    ///
+    /// Example: [the module's](crate::learned::scenes#example).
     pub fn clips(&self) -> Vec<&str> {
         self.clips.iter().map(|c| c.name.as_str()).collect()
     }
 
     /// The options.
+    ///
+    /// Example: [the module's](crate::learned::scenes#example).
     pub fn options(&self) -> &SceneOptions {
         &self.opts
     }

@@ -5,6 +5,71 @@
 //! learns to correct what that triangulation gets wrong (noise, outliers it kept, swaps,
 //! joints seen by too few cameras). Needs no torch: benchmarks of the classical filters read
 //! the same sequences.
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::eval::mpjpe;
+//! use gcpose::learned::scenes::{Provenance, Scene, SceneSource};
+//! use gcpose::learned::sequences::{Sequence, TriangulationOptions, fill_gaps, sequences, triangulate_scene};
+//! use gcpose::nalgebra::Vector3;
+//! // `cap`: 10 frames of a synthetic capture of the Human3.6M rig, Human3.6M-17 keypoints,
+//! // 2 px of noise (hidden lines; see `calibrate`'s example), as a scene.
+//! # use gcpose::layout::Layout;
+//! # use gcpose::rigs::spec::RigSpec;
+//! # use gcpose::synth::capture::{CaptureOptions, capture};
+//! # use gcpose::synth::noise::NoiseOptions;
+//! # let cap = capture(&CaptureOptions {
+//! #     rig: RigSpec::H36m("S1".into()),
+//! #     motion: "data/mocap/cmu/01_01_first360.bvh".into(),
+//! #     unit: gcpose::motion::CMU_UNIT_METRES,
+//! #     layout: Layout::H36m17,
+//! #     frames: 10,
+//! #     fps: Some(30.0),
+//! #     noise: NoiseOptions { sigma_px: 2.0, ..NoiseOptions::ideal() },
+//! #     seed: 1,
+//! #     k1: None,
+//! #     k2: None,
+//! #     time_offsets: None,
+//! # })?;
+//! # let det = cap.subject_detections(Layout::H36m17);
+//! let scene = Scene {
+//!     rig: cap.rig.clone(),
+//!     joints: cap.truth.clone(),
+//!     detections: cap.views.iter().map(|v| v.iter().map(|d| d.subject.clone()).collect()).collect(),
+//!     fps: cap.fps,
+//!     layout: Layout::H36m17,
+//!     provenance: Provenance { index: 0, rig: "h36m:S1".into(), motion: "01_01".into(), start_s: 0.0, speed: 1.0, yaw_deg: 0.0 },
+//! };
+//! let opts = TriangulationOptions::default();
+//! let seq: Sequence = triangulate_scene(&scene, &opts);
+//! let error = mpjpe(&seq.triangulated, &seq.truth_options()).expect("joints");
+//! assert!(error < 0.02, "{error} m");
+//!
+//! // Many scenes at once, from any source.
+//! struct Same(Scene);
+//! impl SceneSource for Same {
+//!     fn scene(&self, index: u64) -> gcpose::Result<Scene> {
+//!         Ok(Scene { provenance: Provenance { index, ..self.0.provenance.clone() }, ..self.0.clone() })
+//!     }
+//!     fn describe(&self) -> serde_json::Value {
+//!         serde_json::Value::Null
+//!     }
+//! }
+//! let all = sequences(&Same(scene), 0..3, &opts)?;
+//! assert_eq!((all.len(), all[2].index), (3, 2));
+//! assert_eq!(all[1].triangulated, seq.triangulated);
+//!
+//! // Gaps filled by interpolation in time; a joint never seen is an error.
+//! let mut gappy = seq.triangulated.clone();
+//! gappy[4][0] = None;
+//! let filled = fill_gaps(&gappy)?;
+//! let (a, b) = (seq.triangulated[3][0].unwrap(), seq.triangulated[5][0].unwrap());
+//! assert!((filled[4][0] - (a + b) / 2.0).norm() < 1e-12);
+//! let never: Vec<Vec<Option<Vector3<f64>>>> = vec![vec![None]; 3];
+//! assert!(fill_gaps(&never).is_err());
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::scenes::{Scene, SceneSource};
 use crate::camera::Camera;
@@ -14,6 +79,8 @@ use nalgebra::{Vector2, Vector3};
 use rayon::prelude::*;
 
 /// How a scene's detections are triangulated.
+///
+/// Example: [the module's](crate::learned::sequences#example).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct TriangulationOptions {
     /// A keypoint is used when its confidence is above this. Default 0.3 (as `calibrate`).
@@ -32,6 +99,8 @@ impl Default for TriangulationOptions {
 }
 
 /// One sequence: the per-frame triangulation and the truth.
+///
+/// Example: [the module's](crate::learned::sequences#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Sequence {
     /// Triangulated joints `[frame][joint]`, `None` where fewer than two views agree.
@@ -46,6 +115,8 @@ pub struct Sequence {
 
 impl Sequence {
     /// The truth as `[frame][joint]` options, for [`crate::eval::pose::mpjpe`].
+    ///
+    /// Example: [the module's](crate::learned::sequences#example).
     pub fn truth_options(&self) -> Vec<Vec<Option<Vector3<f64>>>> {
         self.truth
             .iter()
@@ -56,6 +127,8 @@ impl Sequence {
 
 /// Every joint of every frame of `scene`, triangulated robustly from the confident keypoints
 /// on the scene's true rig.
+///
+/// Example: [the module's](crate::learned::sequences#example).
 pub fn triangulate_scene(scene: &Scene, opts: &TriangulationOptions) -> Sequence {
     let robust = RobustOptions {
         threshold_px: opts.threshold_px,
@@ -92,6 +165,8 @@ pub fn triangulate_scene(scene: &Scene, opts: &TriangulationOptions) -> Sequence
 
 /// The sequences of scenes `indices` of `source`, triangulated (scenes in parallel; the
 /// result does not depend on the thread count).
+///
+/// Example: [the module's](crate::learned::sequences#example).
 pub fn sequences(
     source: &(impl SceneSource + Sync),
     indices: std::ops::Range<u64>,
@@ -107,6 +182,8 @@ pub fn sequences(
 /// in every frame: linear interpolation in time between the nearest known frames, the
 /// nearest known frame before the first or after the last. Errors (naming the joint) when a
 /// joint is missing from every frame.
+///
+/// Example: [the module's](crate::learned::sequences#example).
 pub fn fill_gaps(points: &[Vec<Option<Vector3<f64>>>]) -> Result<Vec<Vec<Vector3<f64>>>> {
     let nf = points.len();
     let nj = points.first().map_or(0, Vec::len);

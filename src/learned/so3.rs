@@ -1,9 +1,34 @@
 //! The SO(3) exponential in tensors, batched and differentiable: the rigid head of the TER
 //! (paper eq. 31, `R_t = exp([ω_t]x)`), mirroring [`crate::camera::so3::exp`].
+//!
+//! # Example
+//!
+//! ```
+//! use gcpose::learned::so3::{exp, hat};
+//! use gcpose::nalgebra::Vector3;
+//! use tch::Tensor;
+//!
+//! let w = [0.3, -0.2, 0.5];
+//! let r = exp(&Tensor::from_slice(&w).view([1, 3])); // [1, 3, 3]
+//! let want = gcpose::camera::so3::exp(&Vector3::from(w));
+//! for i in 0..3 {
+//!     for j in 0..3 {
+//!         assert!((r.double_value(&[0, i as i64, j as i64]) - want[(i, j)]).abs() < 1e-12);
+//!     }
+//! }
+//! // `[ω]x v = ω × v`.
+//! let k = hat(&Tensor::from_slice(&w).view([3]));
+//! let v = Tensor::from_slice(&[1.0, 2.0, 3.0]);
+//! let cross = Vector3::from(w).cross(&Vector3::new(1.0, 2.0, 3.0));
+//! let kv = k.matmul(&v);
+//! assert!((0..3).all(|i| (kv.double_value(&[i as i64]) - cross[i]).abs() < 1e-12));
+//! ```
 
 use tch::Tensor;
 
 /// `[ω]x` for every rotation vector of `w` `[.., 3]`: `[.., 3, 3]`.
+///
+/// Example: [the module's](crate::learned::so3#example).
 pub fn hat(w: &Tensor) -> Tensor {
     let (x, y, z) = (w.select(-1, 0), w.select(-1, 1), w.select(-1, 2));
     let o = x.zeros_like();
@@ -22,6 +47,8 @@ pub fn hat(w: &Tensor) -> Tensor {
 /// for every rotation vector of `w` `[.., 3]`: `[.., 3, 3]`. Below `θ² = 1e-8` the Taylor
 /// series `a = 1 - θ²/6`, `b = 1/2 - θ²/24` is used, and the square root is never taken at
 /// zero, so the gradient stays finite at `ω = 0` (where it is the identity map to `[ω]x`).
+///
+/// Example: [the module's](crate::learned::so3#example).
 pub fn exp(w: &Tensor) -> Tensor {
     let theta2 = w.square().sum_dim_intlist(-1, true, w.kind()); // [.., 1]
     let small = theta2.lt(1e-8);

@@ -19,6 +19,47 @@
 //! equivariance is exact by construction (the centroid); rotation equivariance is only
 //! encouraged, by `L_equiv` ([`crate::learned::loss_equiv`]) in training. The ablation
 //! variants of the paper's TER table (rows b-h) switch the parts off ([`Variant`]).
+//!
+//! # Example
+//!
+//! An untrained TER returns its input; the normalization and the dynamic input by hand:
+//!
+//! ```
+//! use gcpose::learned::ter::{Config, KIND, Output, Ter, Variant, dynamic_input, normalize};
+//! use tch::{Device, Tensor, nn};
+//!
+//! let _lock = gcpose::learned::torch_rng_lock(); // the weights' initialization draws
+//! tch::manual_seed(0);
+//! let vs = nn::VarStore::new(Device::Cpu);
+//! let config = Config::new(17);
+//! config.validate()?;
+//! assert!(Config { num_joints: 2, ..config }.validate().is_err());
+//! let ter = Ter::new(&vs.root(), config)?;
+//! assert_eq!((ter.config().hidden, ter.config().variant), (96, Variant::Full));
+//! let m = Tensor::randn([2, 5, 17, 3], (KIND, Device::Cpu)); // [B, T, J, 3]
+//! let out: Output = ter.forward(&m);
+//! assert!((&out.joints - &m).abs().max().double_value(&[]) < 1e-5);
+//! assert_eq!(out.normalized.size(), [2, 5, 51]);
+//!
+//! // Eq. 26: centred on the mean joint, scaled by the mean distance between joints.
+//! let (y, c, s) = normalize(&m);
+//! let back = y.view([2, 5, 17, 3]) * &s + &c;
+//! assert!((back - &m).abs().max().double_value(&[]) < 1e-5);
+//! // Eq. 27: [ȳ, Δȳ, Δ²ȳ], the first frame standing in for the history.
+//! let x = dynamic_input(&y);
+//! assert_eq!(x.size(), [2, 5, 3 * 51]);
+//! assert!(x.narrow(1, 0, 1).narrow(2, 51, 102).abs().max().double_value(&[]) < 1e-6);
+//!
+//! // The ablation rows, by name.
+//! for v in Variant::ALL {
+//!     assert_eq!(Variant::from_name(v.name())?, v);
+//! }
+//! let plain = Variant::PlainGru;
+//! assert_eq!(plain.row(), 'b');
+//! assert!(plain.dynamic_input() && !plain.innovation_gate() && !plain.rigid_head());
+//! assert!(!plain.equivariance_loss() && !plain.smoothness_loss() && Variant::Full.smoothness_loss());
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::so3;
 use tch::nn::{self, Module};
@@ -26,6 +67,8 @@ use tch::{Kind, Tensor};
 
 /// The TER ablation variants (the paper's TER table, rows b to h; row a is the per-frame
 /// triangulation without any TER).
+///
+/// Example: [the module's](crate::learned::ter#example).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Variant {
@@ -48,6 +91,8 @@ pub enum Variant {
 
 impl Variant {
     /// Every variant, in the table's order (b to h).
+    ///
+    /// Example: [the module's](crate::learned::ter#example).
     pub const ALL: [Variant; 7] = [
         Variant::PlainGru,
         Variant::NoDynamicInput,
@@ -59,6 +104,8 @@ impl Variant {
     ];
 
     /// The name on the command line (`--variant`).
+    ///
+    /// Example: [the module's](crate::learned::ter#example).
     pub fn name(&self) -> &'static str {
         match self {
             Variant::PlainGru => "plain-gru",
@@ -72,6 +119,8 @@ impl Variant {
     }
 
     /// The row of the paper's TER table.
+    ///
+    /// Example: [the module's](crate::learned::ter#example).
     pub fn row(&self) -> char {
         match self {
             Variant::PlainGru => 'b',
@@ -85,6 +134,8 @@ impl Variant {
     }
 
     /// The variant of a `--variant` name; the error lists the valid names.
+    ///
+    /// Example: [the module's](crate::learned::ter#example).
     pub fn from_name(name: &str) -> crate::Result<Self> {
         Self::ALL
             .into_iter()
@@ -98,32 +149,44 @@ impl Variant {
     }
 
     /// Whether the input is `[ȳ, Δȳ, Δ²ȳ]` (else `ȳ` alone).
+    ///
+    /// Example: [the module's](crate::learned::ter#example).
     pub fn dynamic_input(&self) -> bool {
         *self != Variant::NoDynamicInput
     }
 
     /// Whether the gates see the innovation `δ_t`.
+    ///
+    /// Example: [the module's](crate::learned::ter#example).
     pub fn innovation_gate(&self) -> bool {
         !matches!(self, Variant::PlainGru | Variant::NoInnovationGate)
     }
 
     /// Whether the rigid head `exp([W_Ω h]x)` is there.
+    ///
+    /// Example: [the module's](crate::learned::ter#example).
     pub fn rigid_head(&self) -> bool {
         !matches!(self, Variant::PlainGru | Variant::NoDecomposition)
     }
 
     /// Whether training adds `L_equiv`.
+    ///
+    /// Example: [the module's](crate::learned::ter#example).
     pub fn equivariance_loss(&self) -> bool {
         !matches!(self, Variant::PlainGru | Variant::NoEquivariance)
     }
 
     /// Whether training adds `L_vel` and `L_jerk`.
+    ///
+    /// Example: [the module's](crate::learned::ter#example).
     pub fn smoothness_loss(&self) -> bool {
         !matches!(self, Variant::PlainGru | Variant::NoSmoothness)
     }
 }
 
 /// The TER's size and variant.
+///
+/// Example: [the module's](crate::learned::ter#example).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Config {
     /// Joints per frame, `J`.
@@ -136,6 +199,8 @@ pub struct Config {
 
 impl Config {
     /// The full TER with `d_h = 96` for `num_joints` joints.
+    ///
+    /// Example: [the module's](crate::learned::ter#example).
     pub fn new(num_joints: usize) -> Self {
         Self {
             num_joints,
@@ -145,6 +210,8 @@ impl Config {
     }
 
     /// At least 3 joints (a scale needs two, a rotation three) and a hidden state.
+    ///
+    /// Example: [the module's](crate::learned::ter#example).
     pub fn validate(&self) -> crate::Result<()> {
         if self.num_joints < 3 || self.hidden == 0 {
             return Err(crate::Error::Invalid(format!(
@@ -169,6 +236,8 @@ impl Config {
 }
 
 /// The TER's weights (eqs. 28-31).
+///
+/// Example: [the module's](crate::learned::ter#example).
 #[derive(Debug)]
 pub struct Ter {
     config: Config,
@@ -189,6 +258,8 @@ pub struct Ter {
 }
 
 /// What [`Ter::forward`] returns.
+///
+/// Example: [the module's](crate::learned::ter#example).
 #[derive(Debug)]
 pub struct Output {
     /// The rectified joints `M̂` `[B, T, J, 3]`, in the input's frame and units.
@@ -200,6 +271,8 @@ pub struct Output {
 /// The normalization of eq. 26 for `m` `[B, T, J, 3]`: `(ȳ [B, T, 3J], c [B, T, 1, 3],
 /// s [B, T, 1, 1])`. The scale is floored at 1e-6 of the input's units (a sequence whose
 /// joints all coincide).
+///
+/// Example: [the module's](crate::learned::ter#example).
 pub fn normalize(m: &Tensor) -> (Tensor, Tensor, Tensor) {
     let size = m.size();
     let (b, t, j) = (size[0], size[1], size[2]);
@@ -224,6 +297,8 @@ pub fn normalize(m: &Tensor) -> (Tensor, Tensor, Tensor) {
 
 /// The dynamic input of eq. 27 for `y` `[B, T, D]`: `[B, T, 3D]`, the first frame standing
 /// in for the history before it.
+///
+/// Example: [the module's](crate::learned::ter#example).
 pub fn dynamic_input(y: &Tensor) -> Tensor {
     let t = y.size()[1];
     let dev = y.device();
@@ -238,6 +313,8 @@ pub fn dynamic_input(y: &Tensor) -> Tensor {
 impl Ter {
     /// The weights under `p`: the gates' input weights Kaiming-uniform (tch's default for
     /// linear layers), the recurrent ones orthogonal, `Q` and `G` small, both heads zero.
+    ///
+    /// Example: [the module's](crate::learned::ter#example).
     pub fn new(p: &nn::Path, config: Config) -> crate::Result<Self> {
         config.validate()?;
         let dh = config.hidden as i64;
@@ -275,12 +352,16 @@ impl Ter {
     }
 
     /// The configuration.
+    ///
+    /// Example: [the module's](crate::learned::ter#example).
     pub fn config(&self) -> &Config {
         &self.config
     }
 
     /// The TER on `m` `[B, T, J, 3]` (module documentation). Pure: no state is kept
     /// between calls.
+    ///
+    /// Example: [the module's](crate::learned::ter#example).
     pub fn forward(&self, m: &Tensor) -> Output {
         let size = m.size();
         let (b, t, j) = (size[0], size[1], size[2]);
@@ -323,6 +404,8 @@ impl Ter {
 }
 
 /// The kind the TER computes in (its weights' kind).
+///
+/// Example: [the module's](crate::learned::ter#example).
 pub const KIND: Kind = Kind::Float;
 
 #[cfg(test)]

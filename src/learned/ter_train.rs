@@ -10,6 +10,87 @@
 //!
 //! Determinism: one thread (`tch::set_num_threads(1)`, set by [`Trainer::new`]), CPU, a
 //! seed for the initial weights (`tch::manual_seed`) and for every draw.
+//!
+//! # Example
+//!
+//! A few steps of training on two synthetic sequences, a checkpoint and its resumption, the
+//! weights saved and loaded, and the shipped TER on a sequence:
+//!
+//! ```
+//! use gcpose::learned::scenes::{Provenance, Scene, default_motion_dir};
+//! use gcpose::learned::sequences::{TriangulationOptions, triangulate_scene};
+//! use gcpose::learned::ter::{Config, Variant};
+//! use gcpose::learned::ter_train::{
+//!     HELD_OUT_SCENES, HELD_OUT_SEED, LossWeights, Metrics, Prepared, StepLosses, TrainOptions, Trainer, evaluate,
+//!     held_out_set, load, load_with_manifest, manifest_path, prepare, rectify, scene_options, training_set,
+//! };
+//! // `cap`: 12 frames of a synthetic capture of the Human3.6M rig, Human3.6M-17 keypoints,
+//! // 3 px of noise (hidden lines; see `calibrate`'s example).
+//! # use gcpose::layout::Layout;
+//! # use gcpose::rigs::spec::RigSpec;
+//! # use gcpose::synth::capture::{CaptureOptions, capture};
+//! # use gcpose::synth::noise::NoiseOptions;
+//! # let cap = capture(&CaptureOptions {
+//! #     rig: RigSpec::H36m("S1".into()),
+//! #     motion: "data/mocap/cmu/01_01_first360.bvh".into(),
+//! #     unit: gcpose::motion::CMU_UNIT_METRES,
+//! #     layout: Layout::H36m17,
+//! #     frames: 12,
+//! #     fps: Some(30.0),
+//! #     noise: NoiseOptions { sigma_px: 3.0, ..NoiseOptions::ideal() },
+//! #     seed: 1,
+//! #     k1: None,
+//! #     k2: None,
+//! #     time_offsets: None,
+//! # })?;
+//! # let det = cap.subject_detections(Layout::H36m17);
+//! let scene = Scene {
+//!     rig: cap.rig.clone(),
+//!     joints: cap.truth.clone(),
+//!     detections: cap.views.iter().map(|v| v.iter().map(|d| d.subject.clone()).collect()).collect(),
+//!     fps: cap.fps,
+//!     layout: Layout::H36m17,
+//!     provenance: Provenance { index: 0, rig: "h36m:S1".into(), motion: "01_01".into(), start_s: 0.0, speed: 1.0, yaw_deg: 0.0 },
+//! };
+//! let seqs = vec![triangulate_scene(&scene, &TriangulationOptions::default()); 2];
+//! let data: Prepared = prepare(&seqs)?;
+//! assert_eq!((data.input.size(), data.skipped), (vec![2, 12, 17, 3], 0));
+//!
+//! let config = Config { hidden: 16, ..Config::new(17) };
+//! let opts = TrainOptions { batch: 2, ..TrainOptions::new(config, 4, 1) };
+//! let mut trainer = Trainer::new(opts.clone())?;
+//! let losses: Vec<StepLosses> = (0..2).map(|_| trainer.step(&data)).collect();
+//! assert!(losses.iter().all(|l| l.total.is_finite() && l.pose > 0.0) && trainer.steps_done() == 2);
+//! let dir = tempfile::tempdir().expect("a temporary folder");
+//! let checkpoint = dir.path().join("ter.ckpt.safetensors");
+//! trainer.save_checkpoint(&checkpoint)?;
+//! let mut resumed = Trainer::resume(opts.clone(), &checkpoint)?;
+//! assert_eq!((resumed.steps_done(), resumed.options().steps), (2, 4));
+//! // The same next step whether the run went on or was resumed.
+//! assert!((resumed.step(&data).total - trainer.step(&data).total).abs() < 1e-9);
+//! let weights = dir.path().join("ter.safetensors");
+//! trainer.save_weights(&weights)?;
+//! let (_vs, ter) = load(&weights, config)?;
+//! assert_eq!(ter.config(), trainer.ter().config());
+//! assert_eq!(manifest_path(&weights), dir.path().join("ter.json"));
+//! // Variants train with the loss terms they keep.
+//! assert_eq!(LossWeights::default().for_variant(Variant::NoSmoothness).vel, 0.0);
+//!
+//! // The shipped TER on the sequence: every joint the triangulation gave, rectified.
+//! let (_vs, shipped) = load_with_manifest("weights/ter.safetensors".as_ref())?;
+//! let rectified = rectify(&shipped, &seqs[0].triangulated)?;
+//! assert_eq!(rectified.iter().flatten().flatten().count(), seqs[0].triangulated.iter().flatten().flatten().count());
+//! let m: Metrics = evaluate(&shipped, &seqs)?;
+//! assert!(m.sequences == 2 && m.per_frame_mm > 0.0 && m.ter_mm > 0.0 && m.butterworth_mm > 0.0);
+//! // Its scenes: 64 frames at 60 Hz; the held-out figure is on held_out_set (HELD_OUT_SCENES
+//! // scenes drawn with HELD_OUT_SEED), too many for an example.
+//! assert_eq!((scene_options().frames, scene_options().fps), (64, vec![60.0]));
+//! if let Some(dir) = default_motion_dir() {
+//!     let (train, manifest) = training_set(&dir, 2, 9)?;
+//!     assert!(train.len() == 2 && manifest.is_object());
+//! }
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::loss_equiv::{apply_rigid, equivariance, random_rigid};
 use super::loss_jerk::jerk;
@@ -27,6 +108,8 @@ use std::path::Path;
 use tch::{Device, Tensor, nn};
 
 /// The balance weights of the loss.
+///
+/// Example: [the module's](crate::learned::ter_train#example).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LossWeights {
     /// `λ_vel`. Default 0.001. At σ = 3 px the per-frame noise of `ȳ` (about 0.03 per
@@ -52,6 +135,8 @@ impl Default for LossWeights {
 
 impl LossWeights {
     /// The weights that `variant` trains with: zero for the terms it leaves out.
+    ///
+    /// Example: [the module's](crate::learned::ter_train#example).
     pub fn for_variant(&self, variant: Variant) -> Self {
         let smooth = variant.smoothness_loss();
         Self {
@@ -67,6 +152,8 @@ impl LossWeights {
 }
 
 /// Settings of a training run.
+///
+/// Example: [the module's](crate::learned::ter_train#example).
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct TrainOptions {
     /// The model.
@@ -89,6 +176,8 @@ pub struct TrainOptions {
 
 impl TrainOptions {
     /// Defaults for `config`, `steps` and `seed`.
+    ///
+    /// Example: [the module's](crate::learned::ter_train#example).
     pub fn new(config: Config, steps: usize, seed: u64) -> Self {
         Self {
             config,
@@ -106,6 +195,8 @@ impl TrainOptions {
 /// The scenes the TER trains and is measured on: 64 frames at 60 Hz (the default `--fps` of
 /// `calibrate`), everything else the generator's defaults (σ = 3 px, 10% outliers, 5%
 /// swaps).
+///
+/// Example: [the module's](crate::learned::ter_train#example).
 pub fn scene_options() -> SceneOptions {
     SceneOptions {
         frames: 64,
@@ -115,18 +206,26 @@ pub fn scene_options() -> SceneOptions {
 }
 
 /// Seed of the held-out set.
+///
+/// Example: [the module's](crate::learned::ter_train#example).
 pub const HELD_OUT_SEED: u64 = 2026;
 /// Scenes in the held-out set.
+///
+/// Example: [the module's](crate::learned::ter_train#example).
 pub const HELD_OUT_SCENES: u64 = 24;
 
 /// The fixed held-out set: [`HELD_OUT_SCENES`] scenes of the held-out split (S9 and S11 rigs,
 /// held-out motions) drawn with [`HELD_OUT_SEED`], triangulated.
+///
+/// Example: [the module's](crate::learned::ter_train#example).
 pub fn held_out_set(motion_dir: &Path) -> Result<Vec<Sequence>> {
     let src = SyntheticScenes::new(Split::HeldOut, motion_dir, scene_options(), HELD_OUT_SEED)?;
     sequences(&src, 0..HELD_OUT_SCENES, &TriangulationOptions::default())
 }
 
 /// Sequences as tensors: the filled triangulation and the truth, both `[N, T, J, 3]`.
+///
+/// Example: [the module's](crate::learned::ter_train#example).
 pub struct Prepared {
     /// Inputs (missing joints filled by [`fill_gaps`]), metres.
     pub input: Tensor,
@@ -147,6 +246,8 @@ fn frames_tensor(frames: &[Vec<Vector3<f64>>]) -> Tensor {
 }
 
 /// Stacks `seqs` (one frame count and joint count) into [`Prepared`].
+///
+/// Example: [the module's](crate::learned::ter_train#example).
 pub fn prepare(seqs: &[Sequence]) -> Result<Prepared> {
     let mut inputs = Vec::new();
     let mut truths = Vec::new();
@@ -180,6 +281,8 @@ pub fn prepare(seqs: &[Sequence]) -> Result<Prepared> {
 }
 
 /// The loss terms of one step.
+///
+/// Example: [the module's](crate::learned::ter_train#example).
 #[derive(Clone, Copy, Debug, Default, serde::Serialize)]
 pub struct StepLosses {
     /// `L_POSE`, m.
@@ -200,6 +303,8 @@ const BETA2: f64 = 0.999;
 const ADAM_EPS: f64 = 1e-8;
 
 /// A TER under training, with its optimizer state.
+///
+/// Example: [the module's](crate::learned::ter_train#example).
 pub struct Trainer {
     opts: TrainOptions,
     /// Owns the variables that `params` share.
@@ -214,6 +319,8 @@ pub struct Trainer {
 
 impl Trainer {
     /// A fresh TER (weights from `opts.seed`), on one CPU thread.
+    ///
+    /// Example: [the module's](crate::learned::ter_train#example).
     pub fn new(opts: TrainOptions) -> Result<Self> {
         tch::set_num_threads(1);
         let vs = nn::VarStore::new(Device::Cpu);
@@ -240,21 +347,29 @@ impl Trainer {
     }
 
     /// Steps taken.
+    ///
+    /// Example: [the module's](crate::learned::ter_train#example).
     pub fn steps_done(&self) -> usize {
         self.step
     }
 
     /// The options.
+    ///
+    /// Example: [the module's](crate::learned::ter_train#example).
     pub fn options(&self) -> &TrainOptions {
         &self.opts
     }
 
     /// The model.
+    ///
+    /// Example: [the module's](crate::learned::ter_train#example).
     pub fn ter(&self) -> &Ter {
         &self.ter
     }
 
     /// One optimizer step on a batch drawn from `(seed, step)`.
+    ///
+    /// Example: [the module's](crate::learned::ter_train#example).
     pub fn step(&mut self, data: &Prepared) -> StepLosses {
         let n = data.input.size()[0];
         let mut rng = ChaCha8Rng::seed_from_u64(self.opts.seed);
@@ -333,6 +448,8 @@ impl Trainer {
 
     /// Writes the weights, the Adam moments and the step count to `path` (safetensors),
     /// atomically.
+    ///
+    /// Example: [the module's](crate::learned::ter_train#example).
     pub fn save_checkpoint(&self, path: &Path) -> Result<()> {
         let mut named: Vec<(String, Tensor)> = Vec::new();
         for ((name, p), (m, v)) in self
@@ -351,6 +468,8 @@ impl Trainer {
 
     /// A trainer that continues the run whose checkpoint is `path` (written by
     /// [`Trainer::save_checkpoint`] with the same options).
+    ///
+    /// Example: [the module's](crate::learned::ter_train#example).
     pub fn resume(opts: TrainOptions, path: &Path) -> Result<Self> {
         let mut tr = Self::new(opts)?;
         let named: std::collections::HashMap<String, Tensor> = Tensor::read_safetensors(path)
@@ -390,6 +509,8 @@ impl Trainer {
     }
 
     /// Writes the model's weights to `path` (safetensors), atomically.
+    ///
+    /// Example: [the module's](crate::learned::ter_train#example).
     pub fn save_weights(&self, path: &Path) -> Result<()> {
         let named: Vec<(String, Tensor)> = self
             .names
@@ -410,6 +531,8 @@ fn write_atomic_tensors(path: &Path, named: &[(String, Tensor)]) -> Result<()> {
 }
 
 /// A trained TER loaded from `path` (written by [`Trainer::save_weights`]) for `config`.
+///
+/// Example: [the module's](crate::learned::ter_train#example).
 pub fn load(path: &Path, config: Config) -> Result<(nn::VarStore, Ter)> {
     let mut vs = nn::VarStore::new(Device::Cpu);
     let ter = {
@@ -422,12 +545,16 @@ pub fn load(path: &Path, config: Config) -> Result<(nn::VarStore, Ter)> {
 }
 
 /// The manifest beside a weights file: `ter.safetensors` has `ter.json`.
+///
+/// Example: [the module's](crate::learned::ter_train#example).
 pub fn manifest_path(weights: &Path) -> std::path::PathBuf {
     weights.with_extension("json")
 }
 
 /// A trained TER loaded from `weights`, its configuration read from the manifest beside it
 /// ([`manifest_path`]). Errors name the file that is missing or malformed.
+///
+/// Example: [the module's](crate::learned::ter_train#example).
 pub fn load_with_manifest(weights: &Path) -> Result<(nn::VarStore, Ter)> {
     let mp = manifest_path(weights);
     let text = std::fs::read_to_string(&mp).map_err(|e| Error::io(&mp, e))?;
@@ -440,6 +567,8 @@ pub fn load_with_manifest(weights: &Path) -> Result<(nn::VarStore, Ter)> {
 
 /// The TER on one sequence of triangulated joints `points[frame][joint]` (metres): missing
 /// joints are filled ([`fill_gaps`]) for the model, and stay missing in the output.
+///
+/// Example: [the module's](crate::learned::ter_train#example).
 pub fn rectify(
     ter: &Ter,
     points: &[Vec<Option<Vector3<f64>>>],
@@ -478,6 +607,8 @@ pub fn rectify(
 
 /// MPJPE (mm) of the held-out figure, each over the joints that the per-frame triangulation
 /// gives (the others are missing from every method's output alike).
+///
+/// Example: [the module's](crate::learned::ter_train#example).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Metrics {
     /// Per-frame triangulation.
@@ -491,6 +622,8 @@ pub struct Metrics {
 }
 
 /// [`Metrics`] of `ter` on `seqs`; sequences with a joint never triangulated are left out.
+///
+/// Example: [the module's](crate::learned::ter_train#example).
 pub fn evaluate(ter: &Ter, seqs: &[Sequence]) -> Result<Metrics> {
     let (mut pf, mut bw, mut te) = (Vec::new(), Vec::new(), Vec::new());
     let mut truth = Vec::new();
@@ -521,6 +654,8 @@ pub fn evaluate(ter: &Ter, seqs: &[Sequence]) -> Result<Metrics> {
 
 /// A training source: the triangulated sequences of the first `scenes` training scenes of
 /// `seed`.
+///
+/// Example: [the module's](crate::learned::ter_train#example).
 pub fn training_set(
     motion_dir: &Path,
     scenes: u64,

@@ -23,6 +23,95 @@
 //! 0.5 m run had (30 % of all) and adds as many off-centre ones. Normalizing the TTR's input
 //! against placement was not tried: it changes the model's tokens, the mixture only the data.
 //! The figures are in the README (Learned path: the TTR).
+//!
+//! # Example
+//!
+//! Three steps on a source of one's own, written with its manifest and checkpoint, loaded
+//! back and evaluated:
+//!
+//! ```
+//! use gcpose::learned::scenes::{Provenance, Scene, SceneSource};
+//! use gcpose::learned::train::{
+//!     HeldOutMetrics, LrSchedule, MAX_GRAD_NORM, Manifest, StepReport, TrainOptions, Trained, evaluate,
+//!     held_out_scene_options, init_weights, load, manifest_path, train,
+//! };
+//! use gcpose::learned::ttr::{Config, Ttr};
+//! // `cap`: 6 frames of a synthetic capture of the Human3.6M rig, Human3.6M-17 keypoints
+//! // (hidden lines; see `calibrate`'s example): every scene of the source below.
+//! # use gcpose::layout::Layout;
+//! # use gcpose::rigs::spec::RigSpec;
+//! # use gcpose::synth::capture::{CaptureOptions, capture};
+//! # use gcpose::synth::noise::NoiseOptions;
+//! # let cap = capture(&CaptureOptions {
+//! #     rig: RigSpec::H36m("S1".into()),
+//! #     motion: "data/mocap/cmu/01_01_first360.bvh".into(),
+//! #     unit: gcpose::motion::CMU_UNIT_METRES,
+//! #     layout: Layout::H36m17,
+//! #     frames: 6,
+//! #     fps: Some(30.0),
+//! #     noise: NoiseOptions { sigma_px: 2.0, ..NoiseOptions::ideal() },
+//! #     seed: 1,
+//! #     k1: None,
+//! #     k2: None,
+//! #     time_offsets: None,
+//! # })?;
+//! # let det = cap.subject_detections(Layout::H36m17);
+//! struct One(Scene);
+//! impl SceneSource for One {
+//!     fn scene(&self, index: u64) -> gcpose::Result<Scene> {
+//!         Ok(Scene { provenance: Provenance { index, ..self.0.provenance.clone() }, ..self.0.clone() })
+//!     }
+//!     fn describe(&self) -> serde_json::Value {
+//!         serde_json::json!("one bundled scene")
+//!     }
+//! }
+//! let source = One(Scene {
+//!     rig: cap.rig.clone(),
+//!     joints: cap.truth.clone(),
+//!     detections: cap.views.iter().map(|v| v.iter().map(|d| d.subject.clone()).collect()).collect(),
+//!     fps: cap.fps,
+//!     layout: Layout::H36m17,
+//!     provenance: Provenance { index: 0, rig: "h36m:S1".into(), motion: "01_01".into(), start_s: 0.0, speed: 1.0, yaw_deg: 0.0 },
+//! });
+//! let opts = TrainOptions {
+//!     config: Config { dim: 16, heads: 2, blocks: 1, hidden: 32, ..Config::default() },
+//!     steps: 3,
+//!     scenes_per_step: 1,
+//!     checkpoint_every: 2,
+//!     eval_scenes: 1,
+//!     lr_schedule: LrSchedule::from_name("cosine")?,
+//!     ..TrainOptions::default()
+//! };
+//! opts.validate()?;
+//! assert!(TrainOptions { steps: 0, ..opts.clone() }.validate().is_err());
+//! // The cosine schedule: the base rate at step 0, half of it half way.
+//! let s = opts.lr_schedule;
+//! assert_eq!((s.name(), s.rate(1e-3, 0, 10)), ("cosine", 1e-3));
+//! assert!((s.rate(1e-3, 5, 10) - 5e-4).abs() < 1e-12);
+//!
+//! let dir = tempfile::tempdir().expect("a temporary folder");
+//! let out = dir.path().join("ttr.safetensors");
+//! let mut reports: Vec<StepReport> = Vec::new();
+//! // Each step's gradient is clipped to a global norm of MAX_GRAD_NORM.
+//! let manifest: Manifest = train(&opts, &source, &source, &out, vec!["doc".into()], |r| reports.push(r.clone()))?;
+//! assert_eq!((reports.len(), reports[2].step, reports[2].steps), (3, 3, 3));
+//! assert!(manifest.final_loss.is_finite() && manifest.options == opts && manifest.resumed_from == 0);
+//! assert!(manifest_path(&out).is_file());
+//! let trained: Trained = load(&out)?;
+//! assert_eq!(trained.manifest.seed, opts.seed);
+//! let m: HeldOutMetrics = evaluate(&trained.model, &source, 1, &opts.loss)?;
+//! assert!(m.scenes == 1 && m.loss.is_finite());
+//!
+//! // Weights drawn from a seed, not from libtorch's shared generator.
+//! let (a, b) = (tch::nn::VarStore::new(tch::Device::Cpu), tch::nn::VarStore::new(tch::Device::Cpu));
+//! let (_ma, _mb) = (Ttr::new(&a.root(), opts.config)?, Ttr::new(&b.root(), opts.config)?);
+//! init_weights(&a, 5);
+//! init_weights(&b, 5);
+//! let (va, vb) = (a.variables(), b.variables());
+//! assert!(va.iter().all(|(name, t)| (t - &vb[name]).abs().max().double_value(&[]) == 0.0));
+//! assert_eq!(held_out_scene_options(), gcpose::learned::scenes::SceneOptions::default());
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::scenes::{SceneOptions, SceneSource};
 use super::ttr::{self, Config, LossWeights, Targets, Ttr, Views};
@@ -32,6 +121,8 @@ use std::path::{Path, PathBuf};
 use tch::{Device, Tensor, nn};
 
 /// Options of a training run.
+///
+/// Example: [the module's](crate::learned::train#example).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrainOptions {
     /// The model.
@@ -66,6 +157,8 @@ pub struct TrainOptions {
 }
 
 /// The learning rate over a run of `steps` steps.
+///
+/// Example: [the module's](crate::learned::train#example).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum LrSchedule {
@@ -80,6 +173,8 @@ pub enum LrSchedule {
 
 impl LrSchedule {
     /// The command-line name (`constant`, `cosine`).
+    ///
+    /// Example: [the module's](crate::learned::train#example).
     pub fn name(&self) -> &'static str {
         match self {
             LrSchedule::Constant => "constant",
@@ -88,6 +183,8 @@ impl LrSchedule {
     }
 
     /// The schedule of a command-line name; the error lists the valid names.
+    ///
+    /// Example: [the module's](crate::learned::train#example).
     pub fn from_name(s: &str) -> Result<Self> {
         [LrSchedule::Constant, LrSchedule::Cosine]
             .into_iter()
@@ -100,6 +197,8 @@ impl LrSchedule {
     }
 
     /// The learning rate of step `step` (0-based) of `steps` from the base rate `lr`.
+    ///
+    /// Example: [the module's](crate::learned::train#example).
     pub fn rate(&self, lr: f64, step: usize, steps: usize) -> f64 {
         match self {
             LrSchedule::Constant => lr,
@@ -130,6 +229,8 @@ impl Default for TrainOptions {
 
 impl TrainOptions {
     /// A valid configuration, at least one step and scene, a positive learning rate.
+    ///
+    /// Example: [the module's](crate::learned::train#example).
     pub fn validate(&self) -> Result<()> {
         self.config.validate()?;
         if self.steps == 0 || self.scenes_per_step == 0 || self.checkpoint_every == 0 {
@@ -150,6 +251,8 @@ impl TrainOptions {
 }
 
 /// One step's figures, for a progress bar.
+///
+/// Example: [the module's](crate::learned::train#example).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct StepReport {
     /// Steps done.
@@ -171,6 +274,8 @@ pub struct StepReport {
 /// The held-out figures of a model. A figure the variant cannot give is `NaN` (JSON has no
 /// `NaN`: it is written `null` and read back as `NaN`): the camera figures of Direct-F and
 /// Direct-3D, the MPJPE of Direct-F.
+///
+/// Example: [the module's](crate::learned::train#example).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct HeldOutMetrics {
     /// Scenes evaluated.
@@ -201,6 +306,8 @@ fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<f6
 }
 
 /// The manifest written beside a weight file.
+///
+/// Example: [the module's](crate::learned::train#example).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Manifest {
     /// `gcpose-ttr-weights`.
@@ -227,6 +334,8 @@ pub struct Manifest {
 }
 
 /// Where the manifest of a weight file goes: `W.manifest.json` beside `W.safetensors`.
+///
+/// Example: [the module's](crate::learned::train#example).
 pub fn manifest_path(weights: &Path) -> PathBuf {
     weights.with_extension("manifest.json")
 }
@@ -378,6 +487,8 @@ impl Adam {
 /// order: matrices `U(±1/√fan_in)` (PyTorch's default bound for linear layers; the joint
 /// embedding included), vectors `U(±0.02)` (biases and the query tokens), layer norms at
 /// weight 1 and bias 0, the shared `K` at its prior.
+///
+/// Example: [the module's](crate::learned::train#example).
 pub fn init_weights(vs: &nn::VarStore, seed: u64) {
     use rand::{RngExt, SeedableRng};
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
@@ -401,6 +512,8 @@ pub fn init_weights(vs: &nn::VarStore, seed: u64) {
 }
 
 /// Largest global gradient norm of a step; larger ones are scaled down to it.
+///
+/// Example: [the module's](crate::learned::train#example).
 pub const MAX_GRAD_NORM: f64 = 5.0;
 
 fn powi(b: f64, t: i64) -> f64 {
@@ -432,6 +545,8 @@ fn scene_loss(
 /// Evaluates `model` on the first `scenes` scenes of `source`, on one libtorch thread (the
 /// GC term of a poor rig is ill-conditioned in f32, so the order of a threaded reduction
 /// shows in the loss).
+///
+/// Example: [the module's](crate::learned::train#example).
 pub fn evaluate(
     model: &Ttr,
     source: &dyn SceneSource,
@@ -491,6 +606,8 @@ pub fn evaluate(
 /// Trains a TTR on `train` and writes `out` (weights), its manifest and checkpoints; resumes
 /// from `out`'s checkpoint when one with the same options (but for the step count) exists.
 /// `progress` is called after every step. Errors name the file that cannot be written.
+///
+/// Example: [the module's](crate::learned::train#example).
 pub fn train(
     options: &TrainOptions,
     train: &dyn SceneSource,
@@ -650,6 +767,8 @@ fn save_weights(vs: &nn::VarStore, out: &Path) -> Result<()> {
 }
 
 /// A trained TTR with its manifest.
+///
+/// Example: [the module's](crate::learned::train#example).
 pub struct Trained {
     /// The weights (keep alive while the model is used).
     pub vs: nn::VarStore,
@@ -660,6 +779,8 @@ pub struct Trained {
 }
 
 /// Loads weights written by [`train`] and the manifest beside them. Errors name the file.
+///
+/// Example: [the module's](crate::learned::train#example).
 pub fn load(weights: &Path) -> Result<Trained> {
     let mpath = manifest_path(weights);
     let text = std::fs::read_to_string(&mpath).map_err(|e| Error::io(&mpath, e))?;
@@ -681,6 +802,8 @@ pub fn load(weights: &Path) -> Result<Trained> {
 
 /// The scene options of the shipped weights' held-out metric (what [`train`] evaluates on
 /// unless told otherwise): the defaults of [`SceneOptions`].
+///
+/// Example: [the module's](crate::learned::train#example).
 pub fn held_out_scene_options() -> SceneOptions {
     SceneOptions::default()
 }

@@ -21,6 +21,40 @@
 //! f32 round-off anyway (`ε_f32 tr M / gap`), so the floor only removes a derivative that
 //! means nothing. Where every gap is above the floor the gradient is the exact one (tested
 //! against central differences, as is its finiteness at a degenerate joint).
+//!
+//! # Example
+//!
+//! The tensor triangulation gives the f64 one's point, and a view of weight 0 drops out:
+//!
+//! ```
+//! use gcpose::learned::gc_loss::tensor_from_matrix;
+//! use gcpose::learned::triangulation::{GAP_FLOOR, triangulate};
+//! use gcpose::nalgebra::Vector3;
+//! use gcpose::rigs::{Lens, ring};
+//! use tch::Tensor;
+//!
+//! let rig = ring(3, 5.0, 1.5, &Vector3::new(0.0, 0.0, 1.0), &Lens::default())?;
+//! let x = Vector3::new(0.1, -0.2, 1.1);
+//! let p = Tensor::stack(&rig.cameras.iter().map(|c| tensor_from_matrix(&c.projection_matrix())).collect::<Vec<_>>(), 0).unsqueeze(0); // [1, 3, 3, 4]
+//! let mut px: Vec<f64> = rig.cameras.iter().flat_map(|c| { let u = c.project(&x); [u.x, u.y] }).collect();
+//! px[4] += 50.0; // camera 2 off by 50 px
+//! let pixels = Tensor::from_slice(&px).view([1, 3, 1, 2]);
+//! let weights = Tensor::from_slice(&[1.0, 1.0, 0.0]).view([1, 3, 1]);
+//! let got = triangulate(&p, &pixels, &weights); // [1, 1, 3]
+//! assert!((0..3).all(|k| (got.double_value(&[0, 0, k as i64]) - x[k]).abs() < 1e-6));
+//! // The f64 twin, with the same weights.
+//! let cams: Vec<_> = rig.cameras.iter().collect();
+//! let px2: Vec<_> = (0..3).map(|c| gcpose::nalgebra::Vector2::new(px[2 * c], px[2 * c + 1])).collect();
+//! let want = gcpose::triangulation::algebraic::triangulate_weighted(&cams, &px2, &[1.0, 1.0, 0.0], 0.0)?;
+//! assert!((0..3).all(|k| (got.double_value(&[0, 0, k as i64]) - want[k]).abs() < 1e-6));
+//! // The gradient stays finite where the two smallest eigenvalues meet (one weighted view):
+//! // each gap is floored at GAP_FLOOR times tr M.
+//! let w = Tensor::from_slice(&[1.0, 0.0, 0.0]).view([1, 3, 1]).detach().set_requires_grad(true);
+//! let y = triangulate(&p, &pixels, &w).sum(tch::Kind::Double);
+//! y.backward();
+//! assert_eq!(w.grad().isfinite().all().int64_value(&[]), 1);
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use tch::Tensor;
 
@@ -31,6 +65,8 @@ const ROW_FLOOR: f64 = 1e-12;
 /// (in the coordinates `p` maps to) and weights `[B, C, N]` (Iskakov's confidences; 0 for a
 /// missing detection). Joints with fewer than two weighted views get an arbitrary point: mask
 /// them out downstream.
+///
+/// Example: [the module's](crate::learned::triangulation#example).
 pub fn triangulate(p: &Tensor, pixels: &Tensor, weights: &Tensor) -> Tensor {
     let s = p.size();
     let (b, c) = (s[0], s[1]);
@@ -89,6 +125,8 @@ fn smallest_eigenvector(m: &Tensor) -> Tensor {
 
 /// Floor of an eigenvalue gap `λ_k - λ₀` in the derivative, relative to `tr M` (see the
 /// module documentation).
+///
+/// Example: [the module's](crate::learned::triangulation#example).
 pub const GAP_FLOOR: f64 = 1e-5;
 
 /// Smallest `|w|` of the homogeneous solution divided by (a point at `1 / W_FLOOR` of the

@@ -38,6 +38,99 @@
 //! length is the baseline from camera 0 to camera 1; the predicted translations are divided by
 //! `||t_1||`, the ground truth of the training loss is expressed in the same unit
 //! ([`Targets`]). A metric scale needs a length (the classical pipeline's bone lengths).
+//!
+//! # Example
+//!
+//! An untrained TTR and the shipped one on a synthetic scene (the Human3.6M rig, 8 frames of
+//! a held-out walk): the shipped one's rotations are the closer to the truth.
+//!
+//! ```
+//! use gcpose::learned::scenes::{Provenance, Scene};
+//! use gcpose::learned::ttr::{
+//!     CONFIDENCE_SCALE_PX, CameraErrors, Config, LOG_FOCAL_LIMIT, LOG_VARIANCE_REF, Loss, LossWeights, Output,
+//!     SIGMA_FLOOR_PX, TOKEN_FEATURES, Targets, Ttr, Variant, Views, camera_errors, loss, predicted_rig,
+//!     rotation_from_6d,
+//! };
+//! use tch::{Device, Tensor, nn};
+//! // `cap`: 8 frames of a synthetic capture of the Human3.6M rig, Human3.6M-17 keypoints,
+//! // 2 px of noise (hidden lines; see `calibrate`'s example), as a scene.
+//! # use gcpose::layout::Layout;
+//! # use gcpose::rigs::spec::RigSpec;
+//! # use gcpose::synth::capture::{CaptureOptions, capture};
+//! # use gcpose::synth::noise::NoiseOptions;
+//! # let cap = capture(&CaptureOptions {
+//! #     rig: RigSpec::H36m("S1".into()),
+//! #     motion: "data/mocap/cmu/01_01_first360.bvh".into(),
+//! #     unit: gcpose::motion::CMU_UNIT_METRES,
+//! #     layout: Layout::H36m17,
+//! #     frames: 8,
+//! #     fps: Some(30.0),
+//! #     noise: NoiseOptions { sigma_px: 2.0, ..NoiseOptions::ideal() },
+//! #     seed: 1,
+//! #     k1: None,
+//! #     k2: None,
+//! #     time_offsets: None,
+//! # })?;
+//! # let det = cap.subject_detections(Layout::H36m17);
+//! let scene = Scene {
+//!     rig: cap.rig.clone(),
+//!     joints: cap.truth.clone(),
+//!     detections: cap.views.iter().map(|v| v.iter().map(|d| d.subject.clone()).collect()).collect(),
+//!     fps: cap.fps,
+//!     layout: Layout::H36m17,
+//!     provenance: Provenance { index: 0, rig: "h36m:S9".into(), motion: "01_01".into(), start_s: 0.0, speed: 1.0, yaw_deg: 0.0 },
+//! };
+//! let views = Views::from_scene(&scene)?;
+//! assert_eq!((views.cameras(), views.mask().size()), (4, vec![4, 8 * 17]));
+//! let det = scene.openpose_detections();
+//! let sizes: Vec<[f64; 2]> = cap.rig.cameras.iter().map(|c| c.image_size).collect();
+//! assert_eq!(Views::from_detections(&det, &sizes, 17, 8)?.m.size(), views.m.size());
+//! // The variance model: σ² = SIGMA_FLOOR_PX² + CONFIDENCE_SCALE_PX² (-ln c) px² per axis; a pair
+//! // token holds TOKEN_FEATURES numbers, its log-variances taken from LOG_VARIANCE_REF.
+//! let one = Views::new(&[vec![[500.0, 500.0, 1.0]], vec![[500.0, 500.0, 0.5]]], &[[1000.0, 1000.0]; 2], 1)?;
+//! let s2 = (2.0f64 / 1000.0).powi(2); // the normalization's scale, squared
+//! let want = s2 * (SIGMA_FLOOR_PX.powi(2) + CONFIDENCE_SCALE_PX.powi(2) * -(0.5f64).ln());
+//! assert!((one.variance.double_value(&[1, 0]) / want - 1.0).abs() < 1e-4);
+//!
+//! let _lock = gcpose::learned::torch_rng_lock();
+//! tch::manual_seed(1);
+//! let vs = nn::VarStore::new(Device::Cpu);
+//! let config = Config { dim: 16, heads: 2, blocks: 1, hidden: 32, ..Config::default() };
+//! config.validate()?;
+//! let fresh = Ttr::new(&vs.root(), config)?;
+//! assert_eq!(fresh.config().variant, Variant::Full);
+//! let out: Output = fresh.forward(&views);
+//! // Rotations [C, 3, 3], camera 0's the identity (the frame is camera 0's).
+//! let r = out.r.as_ref().expect("a camera variant");
+//! let eye = Tensor::eye(3, (r.kind(), Device::Cpu));
+//! assert!((r.get(0) - &eye).abs().max().double_value(&[]) < 1e-6);
+//! assert!((r.transpose(-1, -2).matmul(r) - &eye).abs().max().double_value(&[]) < 1e-5);
+//! assert_eq!(out.projections().expect("cameras").size(), [4, 3, 4]);
+//! // |log f̃| stays within LOG_FOCAL_LIMIT.
+//! let f = out.k.as_ref().unwrap().double_value(&[1, 0, 0]);
+//! assert!(f.ln().abs() <= LOG_FOCAL_LIMIT + 1e-9);
+//! let targets = Targets::from_scene(&scene)?;
+//! let l: Loss = loss(&out, &views, &targets, &LossWeights::default(), 0);
+//! assert!(l.total.double_value(&[]).is_finite() && l.camera > 0.0);
+//! let untrained = camera_errors(&out, &views, &targets).expect("finite tensors");
+//! drop(_lock);
+//!
+//! let trained = gcpose::learned::train::load("weights/ttr.safetensors".as_ref())?;
+//! let out = trained.model.forward(&views);
+//! let e: CameraErrors = camera_errors(&out, &views, &targets).expect("finite tensors");
+//! assert!(e.worst_rotation_deg < untrained.worst_rotation_deg, "{e:?} against {untrained:?}");
+//! let rig = predicted_rig(&out, &sizes, targets.baseline).expect("cameras");
+//! assert!(((rig.cameras[1].center() - rig.cameras[0].center()).norm() - targets.baseline).abs() < 1e-4);
+//! // Gram-Schmidt on two columns: a rotation.
+//! let rot = rotation_from_6d(&Tensor::from_slice(&[1.0, 0.2, 0.0, 0.1, 1.0, 0.3]));
+//! let rtr = rot.transpose(-1, -2).matmul(&rot);
+//! assert!((rtr - Tensor::eye(3, (rot.kind(), Device::Cpu))).abs().max().double_value(&[]) < 1e-12);
+//! for v in Variant::ALL {
+//!     assert_eq!(Variant::from_name(v.name())?, v);
+//! }
+//! assert!(!Variant::DirectF.predicts_cameras() && Variant::SharedK.predicts_cameras());
+//! # Ok::<(), gcpose::Error>(())
+//! ```
 
 use super::gc_loss::{self, GcTerms};
 use super::scenes::Scene;
@@ -50,18 +143,30 @@ use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
 
 /// Per-axis detector noise at confidence 1, px (see the module documentation).
+///
+/// Example: [the module's](crate::learned::ttr#example).
 pub const SIGMA_FLOOR_PX: f64 = 2.0;
 /// The confidence scale of the detector model, px ([`crate::synth::noise::NoiseOptions`]).
+///
+/// Example: [the module's](crate::learned::ttr#example).
 pub const CONFIDENCE_SCALE_PX: f64 = 10.0;
 /// Bound of the predicted `log f̃` (`f̃` from 0.007 to 148 times half the longer side).
+///
+/// Example: [the module's](crate::learned::ttr#example).
 pub const LOG_FOCAL_LIMIT: f64 = 5.0;
 /// `ln` of the pair variance `Σ0 + Σc` per axis of two confident keypoints in 1000 px images
 /// (`2 σ₀² (2 / 1000)²`), subtracted from the token's log-variance features.
+///
+/// Example: [the module's](crate::learned::ttr#example).
 pub const LOG_VARIANCE_REF: f64 = -10.35;
 /// Features of a pair token (eq. 9 without the patch descriptors).
+///
+/// Example: [the module's](crate::learned::ttr#example).
 pub const TOKEN_FEATURES: i64 = 10;
 
 /// The variants of the paper's TTR ablation (rows a to h).
+///
+/// Example: [the module's](crate::learned::ttr#example).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Variant {
@@ -86,6 +191,8 @@ pub enum Variant {
 
 impl Variant {
     /// Every variant, in the table's order.
+    ///
+    /// Example: [the module's](crate::learned::ttr#example).
     pub const ALL: [Variant; 8] = [
         Variant::DirectF,
         Variant::Direct3d,
@@ -98,6 +205,8 @@ impl Variant {
     ];
 
     /// The command-line name (`full`, `direct-f`, ...).
+    ///
+    /// Example: [the module's](crate::learned::ttr#example).
     pub fn name(&self) -> &'static str {
         match self {
             Variant::DirectF => "direct-f",
@@ -112,6 +221,8 @@ impl Variant {
     }
 
     /// The variant of a command-line name; the error lists the valid names.
+    ///
+    /// Example: [the module's](crate::learned::ttr#example).
     pub fn from_name(s: &str) -> Result<Self> {
         Self::ALL
             .into_iter()
@@ -129,6 +240,8 @@ impl Variant {
     }
 
     /// Whether the variant predicts cameras `(K, R, t)` (all but Direct-F and Direct-3D).
+    ///
+    /// Example: [the module's](crate::learned::ttr#example).
     pub fn predicts_cameras(&self) -> bool {
         !matches!(self, Variant::DirectF | Variant::Direct3d)
     }
@@ -155,6 +268,8 @@ impl Variant {
 }
 
 /// Hyper-parameters of the TTR.
+///
+/// Example: [the module's](crate::learned::ttr#example).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Config {
     /// The ablation variant. Default full.
@@ -190,6 +305,8 @@ impl Default for Config {
 
 impl Config {
     /// Positive sizes, `dim` a multiple of `heads`, a positive focal prior.
+    ///
+    /// Example: [the module's](crate::learned::ttr#example).
     pub fn validate(&self) -> Result<()> {
         if self.dim <= 0 || self.heads <= 0 || self.dim % self.heads != 0 {
             return Err(Error::Invalid(format!(
@@ -214,6 +331,8 @@ impl Config {
 }
 
 /// The observations of one rig as the TTR reads them.
+///
+/// Example: [the module's](crate::learned::ttr#example).
 #[derive(Debug)]
 pub struct Views {
     /// Normalized homogeneous points `[C, N, 3]`.
@@ -234,6 +353,8 @@ impl Views {
     /// From pixels and confidences `[camera][frame * joints + joint] = [x, y, c]` (`c = 0`:
     /// missing), the image sizes and the joints per frame. Errors name the camera whose size
     /// or counts are wrong.
+    ///
+    /// Example: [the module's](crate::learned::ttr#example).
     pub fn new(
         observations: &[Vec<[f64; 3]>],
         image_sizes: &[[f64; 2]],
@@ -300,6 +421,8 @@ impl Views {
     /// evenly spaced frames and, per camera and frame, the most confident person (`0 0 0`
     /// where a keypoint or the person is missing). `calibrate --init ttr` and the repro's TTR
     /// rows read the detections this way.
+    ///
+    /// Example: [the module's](crate::learned::ttr#example).
     pub fn from_detections(
         det: &crate::io::openpose::Detections,
         image_sizes: &[[f64; 2]],
@@ -332,6 +455,8 @@ impl Views {
     }
 
     /// The views of a synthetic scene.
+    ///
+    /// Example: [the module's](crate::learned::ttr#example).
     pub fn from_scene(scene: &Scene) -> Result<Self> {
         let c = scene.rig.len();
         let mut obs = vec![Vec::new(); c];
@@ -345,17 +470,23 @@ impl Views {
     }
 
     /// Number of cameras.
+    ///
+    /// Example: [the module's](crate::learned::ttr#example).
     pub fn cameras(&self) -> i64 {
         self.m.size()[0]
     }
 
     /// The mask `[C, N]`: 1 where a keypoint was detected.
+    ///
+    /// Example: [the module's](crate::learned::ttr#example).
     pub fn mask(&self) -> Tensor {
         self.confidence.gt(0.0).to_kind(Kind::Float)
     }
 }
 
 /// What the TTR predicts for one rig. Cameras in camera 0's frame, unit baseline 0-1.
+///
+/// Example: [the module's](crate::learned::ttr#example).
 #[derive(Debug)]
 pub struct Output {
     /// Normalized intrinsics `K̃ = N K` `[C, 3, 3]` (cameras variants).
@@ -373,6 +504,8 @@ pub struct Output {
 
 impl Output {
     /// The normalized camera matrices `P̃ = K̃ [R | t]` `[C, 3, 4]`.
+    ///
+    /// Example: [the module's](crate::learned::ttr#example).
     pub fn projections(&self) -> Option<Tensor> {
         Some(gc_loss::projection(
             self.k.as_ref()?,
@@ -436,6 +569,8 @@ fn mlp(p: &nn::Path, d_in: i64, hidden: i64, d_out: i64) -> nn::Sequential {
 }
 
 /// The TTR's weights.
+///
+/// Example: [the module's](crate::learned::ttr#example).
 #[derive(Debug)]
 pub struct Ttr {
     config: Config,
@@ -453,6 +588,8 @@ pub struct Ttr {
 
 /// A 6D rotation `[..., 6]` to a rotation matrix `[..., 3, 3]` by Gram-Schmidt on its two
 /// columns (Zhou et al., CVPR 2019): `b1 = a1 / |a1|`, `b2 ∝ a2 - (b1·a2) b1`, `b3 = b1 × b2`.
+///
+/// Example: [the module's](crate::learned::ttr#example).
 pub fn rotation_from_6d(x: &Tensor) -> Tensor {
     let a1 = x.narrow(-1, 0, 3);
     let a2 = x.narrow(-1, 3, 3);
@@ -471,6 +608,8 @@ pub fn rotation_from_6d(x: &Tensor) -> Tensor {
 
 impl Ttr {
     /// Builds the weights under `p`.
+    ///
+    /// Example: [the module's](crate::learned::ttr#example).
     pub fn new(p: &nn::Path, config: Config) -> Result<Self> {
         config.validate()?;
         let d = config.dim;
@@ -509,6 +648,8 @@ impl Ttr {
     }
 
     /// The configuration.
+    ///
+    /// Example: [the module's](crate::learned::ttr#example).
     pub fn config(&self) -> &Config {
         &self.config
     }
@@ -556,6 +697,8 @@ impl Ttr {
 
     /// The forward pass on one rig's views: cameras (and 3D joints by triangulation), or the
     /// variant's direct outputs. Pure: no state changes.
+    ///
+    /// Example: [the module's](crate::learned::ttr#example).
     pub fn forward(&self, v: &Views) -> Output {
         let c = v.cameras();
         let (feats, bias, mask) = self.pair_inputs(v);
@@ -689,6 +832,8 @@ impl Ttr {
 }
 
 /// The training targets of a scene, in the TTR's frame (camera 0, unit baseline 0-1).
+///
+/// Example: [the module's](crate::learned::ttr#example).
 #[derive(Debug)]
 pub struct Targets {
     /// `K̃ = N K` `[C, 3, 3]`.
@@ -707,6 +852,8 @@ pub struct Targets {
 
 impl Targets {
     /// The targets of a scene. `Err` when cameras 0 and 1 share their centre.
+    ///
+    /// Example: [the module's](crate::learned::ttr#example).
     pub fn from_scene(scene: &Scene) -> Result<Self> {
         let cams = &scene.rig.cameras;
         let p0 = &cams[0].pose;
@@ -768,6 +915,8 @@ impl Targets {
 }
 
 /// The weights of the training loss `L_POSE + L_GC + L_cam`.
+///
+/// Example: [the module's](crate::learned::ttr#example).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LossWeights {
     /// Weight of `L_POSE` (eq. 13, L1, per joint, in baseline units; a joint's error `e`
@@ -797,6 +946,8 @@ impl Default for LossWeights {
 }
 
 /// The loss of one scene and its parts (scalars).
+///
+/// Example: [the module's](crate::learned::ttr#example).
 #[derive(Debug)]
 pub struct Loss {
     /// The weighted total.
@@ -811,6 +962,8 @@ pub struct Loss {
 
 /// The training loss of one scene (see [`LossWeights`]; Direct-F is trained on its `F̃`:
 /// L1 to the true `F̃` up to sign plus the GB-2 residuals of its pairs).
+///
+/// Example: [the module's](crate::learned::ttr#example).
 pub fn loss(out: &Output, v: &Views, tg: &Targets, w: &LossWeights, seed: u64) -> Loss {
     let zero = || Tensor::zeros([], (Kind::Float, Device::Cpu));
     let n = v.m.size()[1] as f64;
@@ -899,6 +1052,8 @@ pub fn loss(out: &Output, v: &Views, tg: &Targets, w: &LossWeights, seed: u64) -
 /// Camera errors of a prediction against the truth. A figure the variant cannot give is
 /// `NaN`: the camera errors of Direct-F and Direct-3D (no cameras), the MPJPE of Direct-F
 /// (no joints).
+///
+/// Example: [the module's](crate::learned::ttr#example).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct CameraErrors {
     /// Worst rotation error over cameras 1.., degrees.
@@ -915,6 +1070,8 @@ pub struct CameraErrors {
 /// The rig a prediction describes, in camera 0's frame with the unit baseline scaled by
 /// `baseline_m` (take it from a known length; 1 gives the unit frame), with the image sizes
 /// of `sizes`. `None` for a variant without cameras.
+///
+/// Example: [the module's](crate::learned::ttr#example).
 pub fn predicted_rig(out: &Output, sizes: &[[f64; 2]], baseline_m: f64) -> Option<Rig> {
     let k = Vec::<f64>::try_from(out.k.as_ref()?.to_kind(Kind::Double).flatten(0, -1)).ok()?;
     let r = Vec::<f64>::try_from(out.r.as_ref()?.to_kind(Kind::Double).flatten(0, -1)).ok()?;
@@ -949,6 +1106,8 @@ pub fn predicted_rig(out: &Output, sizes: &[[f64; 2]], baseline_m: f64) -> Optio
 /// The camera errors and MPJPE of `out` on a scene with targets `tg`, for every variant
 /// (what a variant does not predict is `NaN`; see [`CameraErrors`]). `None` only when a
 /// tensor cannot be read back.
+///
+/// Example: [the module's](crate::learned::ttr#example).
 pub fn camera_errors(out: &Output, v: &Views, tg: &Targets) -> Option<CameraErrors> {
     let to = |x: &Tensor| Vec::<f64>::try_from(x.to_kind(Kind::Double).flatten(0, -1)).ok();
     let mut e = CameraErrors {
