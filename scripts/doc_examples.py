@@ -12,8 +12,10 @@ example that does not use the item does not count. A `pub mod` counts as covered
 shows an example: its module docs, or the docs of one of its items, hold a code block.
 
 Items: `pub` modules, functions, structs, enums, traits, type aliases, consts and statics, and
-the `pub fn`s of their impl blocks (methods), outside `#[cfg(test)]` modules; `pub(crate)` and
-re-exports (`pub use`) are not items. Fields and enum variants are documented with their type.
+the `pub fn`s of their impl blocks (methods), outside `#[cfg(test)]` modules; `pub(crate)`,
+re-exports (`pub use`) and the methods of a type that is not `pub` are not items. Fields and
+enum variants are documented with their type. Items behind a cargo feature (`learned`,
+`argmin`) count as the others do; their examples run under that feature.
 
     python3 scripts/doc_examples.py            # the count per file and in all, then each item
     python3 scripts/doc_examples.py --max 0    # exit 1 when more than 0 items lack both
@@ -27,7 +29,12 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-MODULES = ["gc", "geometry", "triangulation", "camera", "robust", "io"]
+# Every public module of src/lib.rs (`cli` and main.rs are the binary's, not the library's): a
+# folder's files, or the file of a module that is one file.
+MODULES = [
+    "calibrate", "camera", "check", "datasets", "error", "eval", "figure", "gc", "geometry", "global",
+    "io", "layout", "learned", "motion", "numdiff", "rigs", "robust", "solve", "synth", "triangulation",
+]
 
 ITEM = re.compile(
     r"^(?P<indent>\s*)pub\s+(?:(?:const|async|unsafe|extern\s+\"C\")\s+)*"
@@ -79,6 +86,14 @@ def parse(path: Path):
     the type of an inherent impl's method, `None` for other items."""
     lines = path.read_text().splitlines()
     module_doc = [l.strip()[3:] for l in lines if l.strip().startswith("//!")]
+    # Types that are not public (`pub(crate) struct`, `struct`): their `pub fn`s are not API.
+    hidden = set(
+        re.findall(
+            r"^\s*(?:pub\([a-z]+\)\s+)?(?:struct|enum)\s+([A-Za-z_][A-Za-z0-9_]*)",
+            "\n".join(lines),
+            re.M,
+        )
+    )
     items, doc, attrs_test, depth, skip_until = [], [], False, 0, None
     impl_stack = []  # depths at which an inherent/trait impl block opened
     for no, line in enumerate(lines, 1):
@@ -106,8 +121,8 @@ def parse(path: Path):
         if m and not s.startswith("pub(") and not (m["kind"] == "mod" and s.endswith(";") is False and "{" not in s):
             in_impl = bool(impl_stack) and impl_stack[-1][0] < depth
             trait_impl = in_impl and impl_stack[-1][1]
-            if not trait_impl:
-                owner = impl_stack[-1][2] if in_impl and m["kind"] == "fn" else None
+            owner = impl_stack[-1][2] if in_impl and m["kind"] == "fn" else None
+            if not trait_impl and not (in_impl and impl_stack[-1][2] in hidden):
                 items.append((no, m["kind"], m["name"], owner, list(doc)))
         if re.match(r"^(unsafe\s+)?impl\b", s):
             head = s.split("{")[0]
@@ -121,11 +136,12 @@ def parse(path: Path):
 
 
 def public_file(path: Path) -> bool:
-    """A file is public when it is a `mod.rs` or its folder's `mod.rs` declares `pub mod NAME;`
-    (so `pub(crate) mod testing;` and private modules are left out)."""
+    """A file is public when it is a `mod.rs` or its folder's `mod.rs` (`lib.rs` for a file of
+    src/) declares `pub mod NAME;` (so `pub(crate) mod testing;` and private modules are left
+    out)."""
     if path.name == "mod.rs":
         return True
-    parent = path.parent / "mod.rs"
+    parent = ROOT / "src" / "lib.rs" if path.parent == ROOT / "src" else path.parent / "mod.rs"
     text = parent.read_text() if parent.exists() else ""
     return re.search(rf"^pub\s+mod\s+{re.escape(path.stem)}\s*;", text, re.M) is not None
 
@@ -167,7 +183,13 @@ def main() -> int:
     ap.add_argument("--quiet", action="store_true", help="no per-item list")
     args = ap.parse_args()
 
-    files = sorted(p for m in MODULES for p in (ROOT / "src" / m).rglob("*.rs") if public_file(p))
+    src = ROOT / "src"
+    files = sorted(
+        p
+        for m in MODULES
+        for p in ((src / m).rglob("*.rs") if (src / m).is_dir() else [src / f"{m}.rs"])
+        if public_file(p)
+    )
     parsed = {p: parse(p) for p in files}
     examples = {module_path(p): module_example(doc) for p, (doc, _) in parsed.items()}
     # Items' own examples, by `module::name`, and whether a module's page shows any example.
