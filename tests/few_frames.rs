@@ -191,9 +191,14 @@ fn synchronized_short_takes_get_no_whole_frame_offset() {
             gcpose::calibrate::sync::stage(&det, &opts, &mut report).expect("the sync stage");
             for c in &report.sync.as_ref().expect("a sync report").cameras {
                 assert_eq!(
-                    c.integer_frames, 0.0,
-                    "{frames} frames, cut {cut}, camera {}: {} frames applied (cost {:.2} px² at 0, {:.2} at best, median {:.2})",
-                    c.camera, c.integer_frames, c.cost_at_zero_px2, c.cost_at_best_px2, c.cost_median_px2
+                    c.integer_frames,
+                    0.0,
+                    "{frames} frames, cut {cut}, camera {}: {} frames applied (cost {:.2} px² at 0, {:.2} at best, {:?} two or more frames from it)",
+                    c.camera,
+                    c.integer_frames,
+                    c.cost_at_zero_px2,
+                    c.cost_at_best_px2,
+                    c.cost_rival_px2
                 );
             }
             unidentified += report

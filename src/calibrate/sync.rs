@@ -242,21 +242,31 @@ pub const DEFAULT_MAX_OFFSET: usize = 15;
 pub const OFFSET_COST_RATIO: f64 = 1.25;
 
 /// Whether a whole-frame offset of least cost `best` is identified by the search: its cost
-/// is below the median `typical` of every offset scored by [`OFFSET_COST_RATIO`], as it is
-/// where the streams are offset (at one frame of mismatch the synthetic webcam scene's cost
-/// doubles, so most offsets of a search cost far more than the right one).
+/// is below that of every offset two or more frames from it (`rival`, the least of those) by
+/// [`OFFSET_COST_RATIO`], as it is where the streams are offset (at one frame of mismatch the
+/// synthetic webcam scene's cost doubles), so the least cost lies in the one valley of the
+/// profile.
 ///
 /// Where the subject's motion over the take does not tell the instants apart, the cost of
 /// every offset is the same up to the noise of its `F` fit: on 20-frame cuts at 120 Hz
 /// (0.17 s of a walk, the synchronized scenes of `examples/ttr_few_frames.rs`) the costs of
-/// -6 to +6 frames spread from 7.3 to 10.1 px² with no valley (0 the highest, the median
-/// 8.8), and the offset 1.25 times below the cost at 0 was a draw of that noise; applied, it
-/// re-indexed 6 of 20 frames away and the rig came out 6.5° off with exit 0. A short near-
-/// uniform motion is like this in principle, not by chance: over a fraction of a second a
-/// walking body translates almost rigidly, and a time offset then looks like a moved camera,
-/// which the `F` refitted for each offset absorbs.
-pub fn identified(best: f64, typical: f64) -> bool {
-    typical > OFFSET_COST_RATIO * best
+/// -6 to +6 frames spread from 7.3 to 10.1 px² with no valley (0 the highest), and the offset
+/// 1.25 times below the cost at 0 was a draw of that noise; applied, it re-indexed 6 of 20
+/// frames away and the rig came out 6.5° off with exit 0. Comparing with the median of the
+/// profile instead let one of 120 such draws through (6.48 px² at +4, median 8.22). A short
+/// near-uniform motion is like this in principle, not by chance: over a fraction of a second
+/// a walking body translates almost rigidly, and a time offset then looks like a moved
+/// camera, which the `F` refitted for each offset absorbs.
+///
+/// ```
+/// use gcpose::calibrate::sync::{OFFSET_COST_RATIO, identified};
+/// // A valley: 4 px² at the best offset, 9 px² or more two frames from it.
+/// assert!(identified(4.0, 9.0));
+/// // A flat profile: the least cost a draw of the noise, 7.3 px² against 8.1 px².
+/// assert!(!identified(7.3, 8.1) && 8.1 < OFFSET_COST_RATIO * 7.3);
+/// ```
+pub fn identified(best: f64, rival: f64) -> bool {
+    rival > OFFSET_COST_RATIO * best
 }
 
 /// A fraction of a frame this large in the integer costs' parabola at 0 is checked on the fine
@@ -356,9 +366,10 @@ pub struct CameraOffset {
     pub cost_at_zero_px2: f64,
     /// The same at the integer of least cost, px².
     pub cost_at_best_px2: f64,
-    /// The median of the costs of every integer offset scored, px²: a whole-frame offset is
-    /// applied only where its cost stands out from it ([`identified`]).
-    pub cost_median_px2: f64,
+    /// The least cost of the integer offsets scored two or more frames from the one of least
+    /// cost, px² (`None` where none was): a whole-frame offset is applied only where its cost
+    /// is clearly below it ([`identified`]).
+    pub cost_rival_px2: Option<f64>,
     /// Correspondences at the estimate.
     pub correspondences: usize,
     /// The whole frames applied by re-indexing the detections.
@@ -588,14 +599,16 @@ fn estimate(
     let fraction_at_zero = parabola(&near(0))
         .map(|(x, _)| x)
         .filter(|x| x.abs() <= 1.5);
-    // The typical cost of the offsets scored: where a whole search was made, the median.
-    let mut levels: Vec<f64> = costs.iter().filter_map(|c| c.1.map(|x| x.0)).collect();
-    levels.sort_by(f64::total_cmp);
-    let typical = levels[levels.len() / 2];
+    // The least cost two or more frames from the best (infinite where none was scored).
+    let rival = costs
+        .iter()
+        .filter(|c| (c.0 - best).abs() >= 2)
+        .filter_map(|c| c.1.map(|x| x.0))
+        .fold(f64::INFINITY, f64::min);
     // The integer offset is kept only when it beats offset 0 clearly, and the offsets as a
     // whole ([`identified`]).
     let integer =
-        if best != 0 && zero > OFFSET_COST_RATIO * best_cost && identified(best_cost, typical) {
+        if best != 0 && zero > OFFSET_COST_RATIO * best_cost && identified(best_cost, rival) {
             best
         } else {
             0
@@ -652,7 +665,7 @@ fn estimate(
             fraction_at_zero_frames: fraction_at_zero,
             cost_at_zero_px2: zero,
             cost_at_best_px2: best_cost,
-            cost_median_px2: typical,
+            cost_rival_px2: rival.is_finite().then_some(rival),
             correspondences: n,
             integer_frames,
             offsets_scored,
@@ -941,16 +954,18 @@ pub fn stage(
                 e.cost_at_best_px2
             ));
         } else if e.cost_at_zero_px2 > OFFSET_COST_RATIO * e.cost_at_best_px2
-            && !identified(e.cost_at_best_px2, e.cost_median_px2)
+            && e.cost_rival_px2
+                .is_some_and(|r| !identified(e.cost_at_best_px2, r))
         {
             report.warnings.push(format!(
                 "sync: {} - {}: the epipolar cost hardly depends on the time offset (least \
-                 {:.1} px², median {:.1} px² over ±{max} frames, {:.1} px² at 0): the motion \
-                 does not tell the instants apart, and {} is taken as synchronized with {}",
+                 {:.1} px², and {:.1} px² two or more frames from it, over ±{max} frames; {:.1} \
+                 px² at 0): the motion does not tell the instants apart, and {} is taken as \
+                 synchronized with {}",
                 name(0),
                 e.camera,
                 e.cost_at_best_px2,
-                e.cost_median_px2,
+                e.cost_rival_px2.unwrap_or(f64::NAN),
                 e.cost_at_zero_px2,
                 e.camera,
                 name(0)
