@@ -382,7 +382,9 @@ pub fn stage(
     if flat {
         let (lo, hi) = span(&report.focal_search);
         return Err(Error::Degenerate(format!(
-            "the detections do not determine the field of view: every focal length from 0.4 to 2.5 times the image side explains the views equally (median reprojection {lo:.3} to {hi:.3} px){}; give --focal-px or --intrinsics",
+            "the detections do not determine the field of view: every focal length from {} to {} times the image side explains the views equally (median reprojection {lo:.3} to {hi:.3} px){}; give --focal-px or --intrinsics",
+            FOV_RANGE.0,
+            FOV_RANGE.1,
             if n == 2 {
                 ": two cameras whose optical axes meet, as a stereo pair aimed at one subject, cannot determine a focal length from their epipolar geometry"
             } else {

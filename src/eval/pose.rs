@@ -96,7 +96,9 @@ pub fn mpjpe(est: &[Vec<Option<Vector3<f64>>>], gt: &[Vec<Option<Vector3<f64>>>]
 }
 
 /// Procrustes-aligned MPJPE: each frame's estimate is aligned to the truth by the similarity of
-/// [`umeyama`]. `None` when a frame has fewer than 3 (non-collinear) joints in common.
+/// [`umeyama`]. Frames with no joint in common are skipped; `None` when a frame has one or
+/// two joints in common, or three or more that are collinear (no similarity aligns them),
+/// or no frame has any.
 ///
 /// Example: [the module's](crate::eval::pose#example).
 pub fn pa_mpjpe(

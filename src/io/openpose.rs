@@ -63,6 +63,10 @@
 //! let cam: &CameraDetections = &det.cameras[0];
 //! assert_eq!(cam.frames[2][1], sure);
 //! assert_eq!(openpose::read_folder(&dir, None)?, det);
+//! // Each camera's frames as read, before the frames are matched across cameras.
+//! let (streams, _) = openpose::read_streams_with_notes(&dir, None)?;
+//! assert_eq!(streams.cameras[1].frames.len(), 3);
+//! assert_eq!(streams.common_frames()?, det);
 //! // Where the confident keypoints lie against declared image sizes.
 //! let extents: Vec<ImageExtent> = det.image_extent(&[[1920.0, 1080.0]; 2], 0.3)?;
 //! assert_eq!((extents[0].keypoints, extents[0].outside, extents[0].min, extents[0].max), (6, 0, [100.0, 200.0], [150.0, 200.0]));
@@ -680,6 +684,8 @@ pub fn read_folder_with_notes(
 }
 
 /// One camera's frames as read, by frame number, before the cameras are matched.
+///
+/// Example: [a module's](crate::io::timeline#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct CameraStream {
     /// The subfolder's name (for example `cam1_json`).
@@ -694,6 +700,8 @@ pub struct CameraStream {
 /// frame numbers: [`Streams::common_frames`] keeps the frames that every camera has (what
 /// [`read_folder`] returns); [`crate::io::timeline::on_timeline`] puts cameras of different
 /// frame rates on one timeline.
+///
+/// Example: [a module's](crate::io::timeline#example).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Streams {
     /// The folder that was read.
@@ -710,6 +718,8 @@ impl Streams {
     /// The detections of the frame numbers that every camera has; the others go to
     /// [`Detections::dropped_frames`]. An error names the folder when no frame number is in
     /// every camera.
+    ///
+    /// Example: [a module's](crate::io::timeline#example).
     pub fn common_frames(self) -> Result<Detections> {
         let mut all: BTreeSet<u64> = BTreeSet::new();
         for c in &self.cameras {
@@ -750,6 +760,8 @@ impl Streams {
 /// The keypoint folder's cameras, each with every frame it has (the module documentation's
 /// rules, less the matching of frames across cameras), and what was skipped. The errors are
 /// [`read_folder`]'s but the last.
+///
+/// Example: [a module's](self#example).
 pub fn read_streams_with_notes(dir: &Path, layout: Option<Layout>) -> Result<(Streams, ReadNotes)> {
     let mut notes = ReadNotes::default();
     let mut folders: Vec<(String, PathBuf)> = Vec::new();

@@ -25,10 +25,19 @@
 //!
 //! ```
 //! use gcpose::io::openpose::{CameraStream, Keypoint, Person, Streams};
-//! use gcpose::io::timeline::{Timeline, on_timeline};
+//! use gcpose::io::timeline::{
+//!     CoincidentPair, MAX_TIMELINE_HZ, RATE_HINT_RATIO, RATE_TOLERANCE, Timeline,
+//!     TimelineCamera, TimelineReport, on_timeline, rate_hint,
+//! };
 //!
 //! let t = Timeline::new(&[60.0, 30.0], &["fast", "slow"])?;
 //! assert_eq!((t.rate_hz, t.steps.clone()), (60.0, vec![1, 2]));
+//! assert!(!t.is_single_rate() && Timeline::new(&[30.0, 30.0], &["a", "b"])?.is_single_rate());
+//! // 59.94 and 29.97 Hz are whole multiples within RATE_TOLERANCE; 7 and 143 Hz meet only
+//! // at 1001 Hz, above MAX_TIMELINE_HZ.
+//! assert_eq!(Timeline::new(&[59.94, 29.97], &["a", "b"])?.steps, vec![1, 2]);
+//! assert!(RATE_TOLERANCE < 1e-3 && MAX_TIMELINE_HZ < 1001.0);
+//! assert!(Timeline::new(&[7.0, 143.0], &["a", "b"]).is_err());
 //! assert_eq!(Timeline::new(&[25.0, 30.0], &["a", "b"])?.steps, vec![6, 5]);
 //! let e = Timeline::new(&[29.97, 30.0], &["a", "b"]).unwrap_err().to_string();
 //! assert!(e.contains("camera 1 (a)") && e.contains("camera 2 (b)"), "{e}");
@@ -47,12 +56,23 @@
 //!     num_keypoints: 1,
 //!     cameras: vec![stream("fast", 6), stream("slow", 3)],
 //! };
-//! let (det, report) = on_timeline(streams, &t)?;
+//! // Read at one rate, the frames would be paired as if `slow`'s frame 2 were `fast`'s frame
+//! // 2: their spans differ by 2x (at least RATE_HINT_RATIO), so a hint suggests the rates.
+//! assert!(6.0 / 3.0 >= RATE_HINT_RATIO);
+//! let hint = rate_hint(&streams, 60.0).expect("spans 6 and 3 frames");
+//! assert!(hint.contains("--fps 60,30"), "{hint}");
+//! // At one rate only the frame numbers both cameras have are kept: 0, 1, 2.
+//! assert_eq!(streams.clone().common_frames()?.frames, vec![0, 1, 2]);
+//! let (det, report): (_, TimelineReport) = on_timeline(streams, &t)?;
 //! assert_eq!(det.frames, vec![0, 1, 2, 3, 4]);
 //! assert_eq!(det.dropped_frames, vec![5]);
 //! let seen: Vec<bool> = det.cameras[1].frames.iter().map(|p| !p.is_empty()).collect();
 //! assert_eq!(seen, vec![true, false, true, false, true]);
 //! assert_eq!((report.timeline_hz, report.multi_camera_frames), (60.0, 3));
+//! let slow: &TimelineCamera = &report.cameras[1];
+//! assert_eq!((slow.rate_hz, slow.step, slow.frames), (30.0, 2, 3));
+//! let pair: &CoincidentPair = &report.pairs[0];
+//! assert_eq!((pair.coincident_hz, pair.coincident_frames), (30.0, 3));
 //! assert!(report.warnings().is_empty());
 //! # Ok::<(), gcpose::Error>(())
 //! ```
@@ -64,13 +84,19 @@ use serde::Serialize;
 /// The highest timeline rate, Hz: rates whose least common multiple is higher are refused
 /// (their frames coincide too rarely to calibrate from, and the timeline would hold mostly
 /// empty frames).
+///
+/// Example: [the module's](self#example).
 pub const MAX_TIMELINE_HZ: f64 = 1000.0;
 
 /// Relative tolerance of "a whole multiple of a rate": `|T / r - round(T / r)| <= 1e-6 T / r`
 /// (rates typed with a few decimals, 59.94 and 29.97, are whole multiples of each other).
+///
+/// Example: [the module's](self#example).
 pub const RATE_TOLERANCE: f64 = 1e-6;
 
 /// The common timeline of cameras at the rates `camera_rates_hz` (module documentation).
+///
+/// Example: [the module's](self#example).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Timeline {
     /// The timeline's rate `T`, Hz.
@@ -112,6 +138,8 @@ impl Timeline {
     /// Errors: no rates; a rate that is not positive and finite (naming the camera); no
     /// common multiple up to [`MAX_TIMELINE_HZ`] (naming two cameras that have none, or
     /// every camera where each pair has one but not all together).
+    ///
+    /// Example: [the module's](self#example).
     pub fn new(rates_hz: &[f64], names: &[&str]) -> Result<Self> {
         if rates_hz.is_empty() {
             return Err(Error::Invalid("frame rates: no camera".into()));
@@ -156,12 +184,16 @@ impl Timeline {
     }
 
     /// Whether every camera is at the timeline's rate (every step 1).
+    ///
+    /// Example: [the module's](self#example).
     pub fn is_single_rate(&self) -> bool {
         self.steps.iter().all(|&s| s == 1)
     }
 }
 
 /// One camera on the timeline (`report.json` `frame_rates.cameras`).
+///
+/// Example: [the module's](self#example).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct TimelineCamera {
     /// The camera folder's name.
@@ -175,6 +207,8 @@ pub struct TimelineCamera {
 }
 
 /// Two cameras' frames at the same instants (`report.json` `frame_rates.pairs`).
+///
+/// Example: [the module's](self#example).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct CoincidentPair {
     /// The two cameras' folder names.
@@ -186,6 +220,8 @@ pub struct CoincidentPair {
 }
 
 /// What [`on_timeline`] did (`report.json` `frame_rates`).
+///
+/// Example: [the module's](self#example).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct TimelineReport {
     /// The timeline's rate, Hz: the rate of every frame count of the calibration (sync
@@ -216,6 +252,8 @@ impl TimelineReport {
     /// What a user should know: each pair of cameras that share fewer instants than the
     /// slower one's frames (its geometry comes from those alone), and fewer than half the
     /// frames with a detection seen by two cameras.
+    ///
+    /// Example: [the module's](self#example).
     pub fn warnings(&self) -> Vec<String> {
         let mut out = Vec::new();
         for p in &self.pairs {
@@ -248,6 +286,8 @@ impl TimelineReport {
 
 /// Frame counts this far apart (the longest camera's over the shortest's) at one rate suggest
 /// cameras of different rates ([`rate_hint`]).
+///
+/// Example: [the module's](self#example).
 pub const RATE_HINT_RATIO: f64 = 1.5;
 
 /// A hint for cameras read at one rate `rate_hz` whose frame spans (last frame number less
@@ -256,6 +296,8 @@ pub const RATE_HINT_RATIO: f64 = 1.5;
 /// `None` where the spans are alike. Cameras of different rates read as one pair frames of
 /// different instants: on a 60 Hz scene with two cameras decimated to 30 Hz, `gcpose
 /// calibrate --fps 60` failed with a focal length driven out of range.
+///
+/// Example: [the module's](self#example).
 pub fn rate_hint(streams: &Streams, rate_hz: f64) -> Option<String> {
     let spans: Vec<u64> = streams
         .cameras
@@ -292,6 +334,8 @@ pub fn rate_hint(streams: &Streams, rate_hz: f64) -> Option<String> {
 /// numbers and [`Detections::dropped_frames`] the timeline frames outside that span where
 /// some camera has a frame. Errors: not one rate per camera, a camera without frames, a frame
 /// number too large for the timeline, or cameras whose frames do not overlap in time.
+///
+/// Example: [the module's](self#example).
 pub fn on_timeline(streams: Streams, timeline: &Timeline) -> Result<(Detections, TimelineReport)> {
     let n = streams.cameras.len();
     if timeline.steps.len() != n {

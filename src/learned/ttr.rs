@@ -97,6 +97,7 @@
 //! let vs = nn::VarStore::new(Device::Cpu);
 //! let config = Config { dim: 16, heads: 2, blocks: 1, hidden: 32, ..Config::default() };
 //! config.validate()?;
+//! assert!(Config { blocks: 0, ..config }.validate().is_err()); // at least one block
 //! let fresh = Ttr::new(&vs.root(), config)?;
 //! assert_eq!(fresh.config().variant, Variant::Full);
 //! let out: Output = fresh.forward(&views);
@@ -314,7 +315,7 @@ impl Config {
                 self.dim, self.heads
             )));
         }
-        if self.blocks < 0 || self.hidden <= 0 || self.joints <= 0 {
+        if self.blocks <= 0 || self.hidden <= 0 || self.joints <= 0 {
             return Err(Error::Invalid(format!(
                 "TTR config: blocks {}, hidden {}, joints {} must be positive",
                 self.blocks, self.hidden, self.joints
