@@ -79,15 +79,19 @@ fn signals(r: &gcpose::calibrate::pipeline::CalibrationReport) -> String {
     )
 }
 
+/// The classical pipeline on short held-out cuts (module documentation).
+#[derive(clap::Parser)]
+struct Args {
+    /// Cuts per frame count and rate.
+    #[arg(long, default_value_t = 20)]
+    cuts: u64,
+    /// Print each run with its figures and diagnosis.
+    #[arg(long)]
+    runs: bool,
+}
+
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let arg = |name: &str| {
-        args.iter()
-            .position(|a| a == name)
-            .and_then(|i| args.get(i + 1).cloned())
-    };
-    let cuts: u64 = arg("--cuts").and_then(|v| v.parse().ok()).unwrap_or(20);
-    let runs = args.iter().any(|a| a == "--runs");
+    let Args { cuts, runs } = clap::Parser::parse();
     let dir = gcpose::learned::scenes::default_motion_dir().expect("the CMU clips");
     let mut table = Vec::new();
     for frames in [5usize, 20, 50] {

@@ -68,20 +68,31 @@ fn write_scene(scene: &gcpose::learned::scenes::Scene, dir: &Path) -> String {
         .join(",")
 }
 
+/// `gcpose calibrate --init ttr` against `--init classical` on short held-out cuts (module
+/// documentation).
+#[derive(clap::Parser)]
+struct Args {
+    /// Cuts per frame count and rate.
+    #[arg(long, default_value_t = 20)]
+    cuts: u64,
+    /// TTR weights for `--init ttr` (default: the shipped ones).
+    #[arg(long)]
+    weights: Option<String>,
+    /// Only these cut lengths, frames.
+    #[arg(long, value_delimiter = ',', default_value = "5,20,50")]
+    frames: Vec<usize>,
+    /// Keep every cut, its outputs, its truth.toml and each run's exit status and stderr here.
+    #[arg(long)]
+    keep: Option<PathBuf>,
+}
+
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let arg = |name: &str| {
-        args.iter()
-            .position(|a| a == name)
-            .and_then(|i| args.get(i + 1).cloned())
-    };
-    let cuts: u64 = arg("--cuts").and_then(|v| v.parse().ok()).unwrap_or(20);
-    let weights = arg("--weights");
-    // `--frames 20,50` runs only those cut lengths; `--keep DIR` keeps every cut and run there.
-    let lengths: Vec<usize> = arg("--frames")
-        .map(|v| v.split(',').filter_map(|f| f.parse().ok()).collect())
-        .unwrap_or_else(|| vec![5, 20, 50]);
-    let keep = arg("--keep").map(PathBuf::from);
+    let Args {
+        cuts,
+        weights,
+        frames: lengths,
+        keep,
+    } = clap::Parser::parse();
     let exe = std::env::current_exe().expect("own path");
     let bin: PathBuf = exe
         .parent()

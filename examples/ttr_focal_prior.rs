@@ -18,15 +18,20 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
     v[((v.len() - 1) as f64 * q).round() as usize]
 }
 
+/// The shipped TTR's focal error on scenes it was not trained on (module documentation).
+#[derive(clap::Parser)]
+struct Args {
+    /// Scenes per row.
+    #[arg(long, default_value_t = 200)]
+    scenes: u64,
+    /// TTR weights (default: the shipped ones).
+    #[arg(long)]
+    weights: Option<PathBuf>,
+}
+
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let arg = |name: &str| {
-        args.iter()
-            .position(|a| a == name)
-            .and_then(|i| args.get(i + 1).cloned())
-    };
-    let scenes: u64 = arg("--scenes").and_then(|v| v.parse().ok()).unwrap_or(200);
-    let weights = arg("--weights").map(PathBuf::from).unwrap_or_else(|| {
+    let Args { scenes, weights } = clap::Parser::parse();
+    let weights = weights.unwrap_or_else(|| {
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("weights/ttr.safetensors")
     });
     let trained = train::load(&weights).expect("weights");

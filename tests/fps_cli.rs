@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{gcpose, stderr};
+use common::{gcpose, stderr, synth_webcam};
 use gcpose::eval::{RigErrors, compare_rigs};
 use gcpose::io::{calibration, openpose};
 use serde_json::Value;
@@ -17,30 +17,7 @@ fn scenes() -> &'static (tempfile::TempDir, PathBuf, PathBuf) {
     static S: OnceLock<(tempfile::TempDir, PathBuf, PathBuf)> = OnceLock::new();
     S.get_or_init(|| {
         let dir = tempfile::tempdir().expect("temp dir");
-        let motion = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/mocap/cmu/131_01.bvh");
-        let full = dir.path().join("webcam60");
-        let o = gcpose(&[
-            "synth",
-            "--rig",
-            "webcam",
-            "--motion",
-            motion.to_str().expect("utf-8"),
-            "--layout",
-            "coco17",
-            "--frames",
-            "300",
-            "--fps",
-            "60",
-            "--seed",
-            "1",
-            "--sigma",
-            "2",
-            "--outliers",
-            "0.1",
-            "--out",
-            full.to_str().expect("utf-8"),
-        ]);
-        assert!(o.status.success(), "{}", stderr(&o));
+        let full = synth_webcam(&dir.path().join("webcam60"), 300, "60", &[]);
         let mixed = dir.path().join("webcam60-30");
         let pose = mixed.join("pose");
         for cam in ["cam_01", "cam_02", "cam_03", "cam_04"] {

@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{gcpose, stderr};
+use common::{gcpose, stderr, synth_webcam};
 use gcpose::eval::compare_rigs;
 use gcpose::io::calibration;
 use serde_json::Value;
@@ -20,35 +20,8 @@ fn scenes() -> &'static (tempfile::TempDir, PathBuf, PathBuf) {
     static S: OnceLock<(tempfile::TempDir, PathBuf, PathBuf)> = OnceLock::new();
     S.get_or_init(|| {
         let dir = tempfile::tempdir().expect("temp dir");
-        let motion = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/mocap/cmu/131_01.bvh");
-        let make = |name: &str, extra: &[&str]| {
-            let out = dir.path().join(name);
-            let mut args = vec![
-                "synth",
-                "--rig",
-                "webcam",
-                "--motion",
-                motion.to_str().expect("utf-8"),
-                "--layout",
-                "coco17",
-                "--frames",
-                "150",
-                "--fps",
-                "30",
-                "--seed",
-                "1",
-                "--sigma",
-                "2",
-                "--outliers",
-                "0.1",
-                "--out",
-                out.to_str().expect("utf-8"),
-            ];
-            args.extend(extra);
-            let o = gcpose(&args);
-            assert!(o.status.success(), "{}", stderr(&o));
-            out
-        };
+        let make =
+            |name: &str, extra: &[&str]| synth_webcam(&dir.path().join(name), 150, "30", extra);
         let sync = make("webcam", &[]);
         let offset = make("webcam-offset", &["--time-offsets", "0,0.4,-2.3,4.7"]);
         (dir, sync, offset)

@@ -53,6 +53,39 @@ pub fn calibrate_demo(out: &Path, extra: &[&str]) -> Output {
     calibrate_body25b(&demo_keypoints(), out, extra)
 }
 
+/// Writes the synthetic webcam scene (`gcpose synth --rig webcam`: four 1280 x 720 webcams,
+/// CMU 131_01 in COCO-17, σ = 2 px, 10% outliers, seed 1) of `frames` frames at `fps` into
+/// `out`, with `extra` arguments after the usual ones; returns `out`.
+pub fn synth_webcam(out: &Path, frames: usize, fps: &str, extra: &[&str]) -> PathBuf {
+    let motion = root().join("data/mocap/cmu/131_01.bvh");
+    let frames = frames.to_string();
+    let mut args = vec![
+        "synth",
+        "--rig",
+        "webcam",
+        "--motion",
+        motion.to_str().expect("utf-8"),
+        "--layout",
+        "coco17",
+        "--frames",
+        &frames,
+        "--fps",
+        fps,
+        "--seed",
+        "1",
+        "--sigma",
+        "2",
+        "--outliers",
+        "0.1",
+        "--out",
+        out.to_str().expect("utf-8"),
+    ];
+    args.extend(extra);
+    let o = gcpose(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    out.to_path_buf()
+}
+
 /// A run's standard error, as text.
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
