@@ -370,6 +370,9 @@ pub struct CameraOffset {
     /// cost, px² (`None` where none was): a whole-frame offset is applied only where its cost
     /// is clearly below it ([`identified`]).
     pub cost_rival_px2: Option<f64>,
+    /// The whole-frame offset of least cost, where it beat offset 0 by [`OFFSET_COST_RATIO`]
+    /// but the search did not identify it ([`identified`]), so that it was not applied.
+    pub unidentified_frames: Option<i64>,
     /// Correspondences at the estimate.
     pub correspondences: usize,
     /// The whole frames applied by re-indexing the detections.
@@ -607,12 +610,12 @@ fn estimate(
         .fold(f64::INFINITY, f64::min);
     // The integer offset is kept only when it beats offset 0 clearly, and the offsets as a
     // whole ([`identified`]).
-    let integer =
-        if best != 0 && zero > OFFSET_COST_RATIO * best_cost && identified(best_cost, rival) {
-            best
-        } else {
-            0
-        };
+    let beats_zero = best != 0 && zero > OFFSET_COST_RATIO * best_cost;
+    let integer = if beats_zero && identified(best_cost, rival) {
+        best
+    } else {
+        0
+    };
     // The fine grid: in `subframe` mode, and to confirm a fraction that the integer costs
     // suggest (their parabola alone warned on the synchronized Pose2Sim demo, 0.30 frames,
     // where the grid finds 0.014).
@@ -666,6 +669,7 @@ fn estimate(
             cost_at_zero_px2: zero,
             cost_at_best_px2: best_cost,
             cost_rival_px2: rival.is_finite().then_some(rival),
+            unidentified_frames: (beats_zero && integer == 0).then_some(best),
             correspondences: n,
             integer_frames,
             offsets_scored,
@@ -953,15 +957,12 @@ pub fn stage(
                 e.cost_at_zero_px2,
                 e.cost_at_best_px2
             ));
-        } else if e.cost_at_zero_px2 > OFFSET_COST_RATIO * e.cost_at_best_px2
-            && e.cost_rival_px2
-                .is_some_and(|r| !identified(e.cost_at_best_px2, r))
-        {
+        } else if let Some(o) = e.unidentified_frames {
             report.warnings.push(format!(
                 "sync: {} - {}: the epipolar cost hardly depends on the time offset (least \
-                 {:.1} px², and {:.1} px² two or more frames from it, over ±{max} frames; {:.1} \
-                 px² at 0): the motion does not tell the instants apart, and {} is taken as \
-                 synchronized with {}",
+                 {:.1} px² at {o:+} frames, and {:.1} px² two or more frames from it, over \
+                 ±{max} frames; {:.1} px² at 0): the motion does not tell the instants apart, \
+                 and {} is taken as synchronized with {}",
                 name(0),
                 e.camera,
                 e.cost_at_best_px2,
