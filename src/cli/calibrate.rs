@@ -328,10 +328,10 @@ fn parse_rates(s: &str) -> Result<Vec<f64>, Failure> {
         .collect()
 }
 
-/// `--fps` for the `names` cameras: one rate for all, or one per camera, each positive and
-/// finite; the errors name `--fps` and the camera as the user counts them (from 1) and its
-/// folder.
-fn camera_rates(given: &[f64], names: &[&str]) -> Result<Vec<f64>, Failure> {
+/// `--fps` for the `names` cameras, one rate for all or one per camera, as their timeline
+/// ([`gcpose::io::timeline::Timeline::new`], which checks every rate); the errors name `--fps`
+/// and the camera as the user counts them (from 1) and its folder.
+fn timeline_for(given: &[f64], names: &[&str]) -> Result<gcpose::io::timeline::Timeline, Failure> {
     let n = names.len();
     let rates = match given.len() {
         1 => vec![given[0]; n],
@@ -342,15 +342,8 @@ fn camera_rates(given: &[f64], names: &[&str]) -> Result<Vec<f64>, Failure> {
             )));
         }
     };
-    for (c, (r, name)) in rates.iter().zip(names).enumerate() {
-        if !(r.is_finite() && *r > 0.0) {
-            return Err(Failure::Input(format!(
-                "--fps: {r} for camera {} ({name}) is not a positive frame rate",
-                c + 1
-            )));
-        }
-    }
-    Ok(rates)
+    gcpose::io::timeline::Timeline::new(&rates, names)
+        .map_err(|e| Failure::Input(format!("--fps: {e}")))
 }
 
 /// The keypoints of `--keypoints` at the rates of `--fps` ([`read_keypoints`]).
@@ -380,36 +373,35 @@ fn read_keypoints(args: &CalibrateArgs) -> Result<Keypoints, Failure> {
             gcpose::io::mediapipe::Coordinates::Auto,
             Some(&sizes),
         )?;
-        let rates = camera_rates(&given, &det.camera_names())?;
-        if rates.iter().any(|r| *r != rates[0]) {
+        let timeline = timeline_for(&given, &det.camera_names())?;
+        if !timeline.is_single_rate() {
             return Err(Failure::Input(format!(
-                "--fps: one rate per camera needs a folder of per-camera OpenPose JSON                  folders; {} holds every camera's frames on one clock (give one rate)",
+                "--fps: one rate per camera needs a folder of per-camera OpenPose JSON \
+                 folders; {} holds every camera's frames on one clock (give one rate)",
                 args.keypoints.display()
             )));
         }
         return Ok(Keypoints {
             det,
             notes: openpose::ReadNotes::default(),
-            rate_hz: rates[0],
+            rate_hz: timeline.rate_hz,
             frame_rates: None,
             rate_hint: None,
         });
     }
     let (streams, notes) = openpose::read_streams_with_notes(&args.keypoints, Some(args.layout))?;
     let names: Vec<&str> = streams.cameras.iter().map(|c| c.name.as_str()).collect();
-    let rates = camera_rates(&given, &names)?;
-    if rates.iter().all(|r| *r == rates[0]) {
-        let rate_hint = gcpose::io::timeline::rate_hint(&streams, rates[0]);
+    let timeline = timeline_for(&given, &names)?;
+    if timeline.is_single_rate() {
+        let rate_hint = gcpose::io::timeline::rate_hint(&streams, timeline.rate_hz);
         return Ok(Keypoints {
             det: streams.common_frames()?,
             notes,
-            rate_hz: rates[0],
+            rate_hz: timeline.rate_hz,
             frame_rates: None,
             rate_hint,
         });
     }
-    let timeline = gcpose::io::timeline::Timeline::new(&rates, &names)
-        .map_err(|e| Failure::Input(format!("--fps: {e}")))?;
     let (det, report) = gcpose::io::timeline::on_timeline(streams, &timeline)
         .map_err(|e| Failure::Input(format!("--fps: {e}")))?;
     Ok(Keypoints {

@@ -4,8 +4,8 @@
 //! camera's frame 0 is one instant (what OpenPose's numbering from 0 gives cameras started
 //! together; a constant offset is for the sync search, [`crate::calibrate::sync`]). The
 //! timeline's rate `T` is the least common multiple of the rates: the least `T <=`
-//! [`MAX_TIMELINE_HZ`] that is a whole multiple `T = s_c r_c` of every rate (to a relative
-//! [`RATE_TOLERANCE`]). Camera `c`'s frame `n` is then timeline frame `s_c n`: 60 and 30 Hz
+//! [`MAX_TIMELINE_HZ`] (or the highest rate, where that is higher) that is a whole multiple
+//! `T = s_c r_c` of every rate (to a relative [`RATE_TOLERANCE`]). Camera `c`'s frame `n` is then timeline frame `s_c n`: 60 and 30 Hz
 //! share a 60 Hz timeline (steps 1 and 2), 25 and 30 Hz a 150 Hz one (steps 6 and 5).
 //!
 //! Rates without such a `T` are refused with an error naming two cameras that have none: 29.97
@@ -83,7 +83,7 @@ use serde::Serialize;
 
 /// The highest timeline rate, Hz: rates whose least common multiple is higher are refused
 /// (their frames coincide too rarely to calibrate from, and the timeline would hold mostly
-/// empty frames).
+/// empty frames), unless it is the highest rate itself (cameras of one rate above it).
 ///
 /// Example: [the module's](self#example).
 pub const MAX_TIMELINE_HZ: f64 = 1000.0;
@@ -107,12 +107,17 @@ pub struct Timeline {
     pub steps: Vec<u64>,
 }
 
-/// The least `T <= MAX_TIMELINE_HZ` that is a whole multiple of every rate, with the steps.
+/// The least `T` that is a whole multiple of every rate, with the steps: a multiple of the
+/// highest rate, at most [`MAX_TIMELINE_HZ`] or that rate itself where it is higher (cameras of
+/// one rate above it share its timeline).
 fn common_multiple(rates: &[f64]) -> Option<(f64, Vec<u64>)> {
-    let r0 = *rates.first()?;
-    let most = (MAX_TIMELINE_HZ / r0 * (1.0 + RATE_TOLERANCE)).floor() as u64;
+    let top = rates.iter().copied().fold(f64::NAN, f64::max);
+    if !top.is_finite() {
+        return None;
+    }
+    let most = ((MAX_TIMELINE_HZ / top * (1.0 + RATE_TOLERANCE)).floor() as u64).max(1);
     (1..=most).find_map(|s0| {
-        let t = s0 as f64 * r0;
+        let t = s0 as f64 * top;
         let steps: Option<Vec<u64>> = rates
             .iter()
             .map(|&r| {
@@ -518,6 +523,12 @@ mod tests {
         // Just at the limit.
         assert_eq!(rates(&[40.0, 1000.0]).expect("1000 Hz").rate_hz, 1000.0);
         assert!(rates(&[999.0, 1000.0]).is_err());
+        // Above the limit only where the highest rate is itself the timeline: cameras of one
+        // high rate, or its whole fractions.
+        let t = rates(&[2000.0, 2000.0]).expect("one rate above the limit");
+        assert!(t.is_single_rate() && t.rate_hz == 2000.0);
+        assert_eq!(rates(&[1000.0, 2000.0]).expect("2000 Hz").steps, vec![2, 1]);
+        assert!(rates(&[1000.0, 1500.0]).is_err());
         for bad in [0.0, -30.0, f64::NAN, f64::INFINITY] {
             let e = rates(&[60.0, bad]).expect_err("not a rate").to_string();
             assert!(e.contains("camera 2 (cam2)"), "{bad}: {e}");
