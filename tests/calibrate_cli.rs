@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{calibrate_body25b, gcpose, modified_copy, stderr, trc_roughness};
+use common::{calibrate_body25b, gcpose, modified_copy, report, stderr, trc_roughness};
 use gcpose::eval::compare_rigs;
 use gcpose::io::calibration;
 use serde_json::Value;
@@ -17,12 +17,6 @@ fn root() -> PathBuf {
 
 fn calibrate(keypoints: &Path, out: &Path) -> Output {
     calibrate_body25b(keypoints, out, &[])
-}
-
-/// `gcpose calibrate` on the demo's layout and image size, with `extra` arguments.
-fn report(out: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report.json"))
-        .expect("JSON")
 }
 
 /// One calibration of the demo, shared by the tests that read it.

@@ -4,10 +4,9 @@
 
 mod common;
 
-use common::{gcpose, stderr, synth_webcam};
+use common::{calibrate_webcam, report, stderr, synth_webcam};
 use gcpose::eval::{RigErrors, compare_rigs};
 use gcpose::io::{calibration, openpose};
-use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Output;
 use std::sync::OnceLock;
@@ -43,32 +42,7 @@ fn scenes() -> &'static (tempfile::TempDir, PathBuf, PathBuf) {
 }
 
 fn calibrate(scene: &Path, out: &Path, fps: &str) -> Output {
-    calibrate_with(scene, out, fps, &[])
-}
-
-fn calibrate_with(scene: &Path, out: &Path, fps: &str, extra: &[&str]) -> Output {
-    let pose = scene.join("pose");
-    let mut args = vec![
-        "calibrate",
-        "--keypoints",
-        pose.to_str().expect("utf-8"),
-        "--layout",
-        "coco17",
-        "--image-size",
-        "1280x720",
-        "--fps",
-        fps,
-        "--out",
-        out.to_str().expect("utf-8"),
-        "--quiet",
-    ];
-    args.extend(extra);
-    gcpose(&args)
-}
-
-fn report(out: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report.json"))
-        .expect("JSON")
+    calibrate_webcam(scene, out, fps, &[])
 }
 
 /// A successful run's rig, in its kept output folder.
@@ -189,7 +163,7 @@ fn cameras_at_30_hz_read_at_60_hz_fail_with_a_hint() {
 fn bad_rates_are_refused_naming_the_camera() {
     let refused_with = |fps: &str, extra: &[&str], needles: &[&str]| {
         let out = tempfile::tempdir().expect("temp dir");
-        let o = calibrate_with(&scenes().2, out.path(), fps, extra);
+        let o = calibrate_webcam(&scenes().2, out.path(), fps, extra);
         assert_eq!(o.status.code(), Some(2), "{fps}: {}", stderr(&o));
         let err = stderr(&o);
         for n in needles {

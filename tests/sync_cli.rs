@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{gcpose, stderr, synth_webcam};
+use common::{calibrate_webcam, report, stderr, synth_webcam};
 use gcpose::eval::compare_rigs;
 use gcpose::io::calibration;
 use serde_json::Value;
@@ -29,28 +29,7 @@ fn scenes() -> &'static (tempfile::TempDir, PathBuf, PathBuf) {
 }
 
 fn calibrate(scene: &Path, out: &Path, extra: &[&str]) -> Output {
-    let mut args = vec![
-        "calibrate".to_string(),
-        "--keypoints".into(),
-        scene.join("pose").to_str().expect("utf-8").to_string(),
-        "--layout".into(),
-        "coco17".into(),
-        "--image-size".into(),
-        "1280x720".into(),
-        "--fps".into(),
-        "30".into(),
-        "--out".into(),
-        out.to_str().expect("utf-8").to_string(),
-        "--quiet".into(),
-    ];
-    args.extend(extra.iter().map(|s| s.to_string()));
-    let args: Vec<&str> = args.iter().map(String::as_str).collect();
-    gcpose(&args)
-}
-
-fn report(out: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report.json"))
-        .expect("JSON")
+    calibrate_webcam(scene, out, "30", extra)
 }
 
 /// The offsets of `report.json` `sync`, camera 0 first.

@@ -86,6 +86,34 @@ pub fn synth_webcam(out: &Path, frames: usize, fps: &str, extra: &[&str]) -> Pat
     out.to_path_buf()
 }
 
+/// Runs `gcpose calibrate` on a webcam scene of [`synth_webcam`] (its `pose` folder, COCO-17,
+/// 1280 x 720) at `--fps fps` into `out`, quietly, with `extra` arguments after the usual ones.
+pub fn calibrate_webcam(scene: &Path, out: &Path, fps: &str, extra: &[&str]) -> Output {
+    let pose = scene.join("pose");
+    let mut args = vec![
+        "calibrate",
+        "--keypoints",
+        pose.to_str().expect("utf-8"),
+        "--layout",
+        "coco17",
+        "--image-size",
+        "1280x720",
+        "--fps",
+        fps,
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--quiet",
+    ];
+    args.extend(extra);
+    gcpose(&args)
+}
+
+/// The `report.json` a run wrote into `out`.
+pub fn report(out: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report.json"))
+        .expect("JSON")
+}
+
 /// A run's standard error, as text.
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
