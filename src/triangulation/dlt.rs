@@ -8,7 +8,7 @@
 //! singular value.
 
 use crate::{Error, Result};
-use nalgebra::{DMatrix, Matrix3x4, RowVector4, Vector2, Vector3, Vector4};
+use nalgebra::{DMatrix, Matrix3x4, Matrix4, RowVector4, Vector2, Vector3, Vector4};
 
 /// Below this ratio of the third to the first singular value of `A` the null space of `A` is
 /// more than one-dimensional (coincident rays, one effective view): no unique point.
@@ -105,6 +105,79 @@ pub fn triangulate_dlt(
         ));
     }
     Ok(h.xyz() / h[3])
+}
+
+/// Inverse iteration for [`triangulate_pair`] stops when the unit vector moves less than this.
+const PAIR_STEP_TOL: f64 = 1e-14;
+/// Inverse iteration for [`triangulate_pair`] hands over to the SVD after this many steps: a
+/// slow iteration means a small gap between the two smallest singular values, where the SVD is
+/// the accurate one (and decides the rank).
+const PAIR_MAX_STEPS: usize = 8;
+
+/// [`triangulate_dlt`] of two views, unweighted, for the robust triangulation's hypotheses
+/// (every pair of views of every joint: most of the calls).
+///
+/// The same point, the null vector of the same 4×4 matrix `A` (the two views' unit-normalized
+/// rows), found by inverse iteration on `AᵀA` (one LU factorization, then a few 4×4 solves)
+/// instead of an SVD of `A`: about five times faster. The iteration converges at the ratio of
+/// the two smallest eigenvalues of `AᵀA`, which is about the squared reprojection error over
+/// the squared triangulation angle, so a few steps reach the SVD's vector to rounding. Where it
+/// does not converge within [`PAIR_MAX_STEPS`], or the factorization fails (an exact null
+/// space), the answer is the SVD's, [`triangulate_dlt`] itself, with its errors. The result is
+/// that of [`triangulate_dlt`] to about 1e-12 relative (tested), and errors where it errors;
+/// the point-at-infinity test is the same.
+pub(crate) fn triangulate_pair(
+    p: [&Matrix3x4<f64>; 2],
+    x: [&Vector2<f64>; 2],
+) -> Result<Vector3<f64>> {
+    let fallback = || triangulate_dlt(&[*p[0], *p[1]], &[*x[0], *x[1]], None);
+    let mut m = Matrix4::<f64>::zeros();
+    for (p, x) in p.into_iter().zip(x) {
+        if !p.iter().chain(x.iter()).all(|v| v.is_finite()) {
+            return fallback();
+        }
+        for (r, coord) in [x.x, x.y].into_iter().enumerate() {
+            let row: RowVector4<f64> = coord * p.row(2) - p.row(r);
+            let norm2 = row.norm_squared();
+            if norm2 == 0.0 {
+                return fallback();
+            }
+            m += row.transpose() * row / norm2;
+        }
+    }
+    let lu = m.lu();
+    // The start: the homogeneous coordinate. The null vector of a finite point has a
+    // substantial one (w = 1 / |(X, 1)|), so the start is never orthogonal to it.
+    let mut v = Vector4::new(0.0, 0.0, 0.0, 1.0);
+    let mut converged = false;
+    for _ in 0..PAIR_MAX_STEPS {
+        let Some(y) = lu.solve(&v) else {
+            return fallback();
+        };
+        let norm = y.norm();
+        if !(norm.is_finite() && norm > 0.0) {
+            return fallback();
+        }
+        let mut y = y / norm;
+        if y.dot(&v) < 0.0 {
+            y = -y;
+        }
+        let step = (y - v).norm();
+        v = y;
+        if step < PAIR_STEP_TOL {
+            converged = true;
+            break;
+        }
+    }
+    if !converged {
+        return fallback();
+    }
+    if v[3].abs() < INFINITY_TOL {
+        return Err(Error::Degenerate(
+            "triangulation: the point is at infinity (parallel rays)".into(),
+        ));
+    }
+    Ok(v.xyz() / v[3])
 }
 
 #[cfg(test)]
@@ -264,5 +337,41 @@ mod tests {
         let got = triangulate_dlt(&p, &[same, same - Vector2::new(100.0, 0.0)], None)
             .expect("finite point");
         assert!((got.z - 10.0).abs() < 1e-9, "{got}");
+    }
+    #[test]
+    fn the_pair_iteration_is_the_svd_point() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let cams = ring(4);
+        let ps: Vec<Matrix3x4<f64>> = cams.iter().map(|c| c.projection_matrix()).collect();
+        let (mut worst, mut fallbacks) = (0.0f64, 0);
+        for k in 0..400 {
+            let x = Vector3::new(
+                rng.random_range(-0.5..0.5),
+                rng.random_range(-0.5..0.5),
+                rng.random_range(0.0..1.8),
+            );
+            // Detector noise on most points, a gross error (a wrong limb) on every tenth.
+            let sd = if k % 10 == 0 { 60.0 } else { 1.5 };
+            let mut noisy = |p: &Matrix3x4<f64>| {
+                pixel(p, &x) + Vector2::new(rng.random_range(-sd..sd), rng.random_range(-sd..sd))
+            };
+            let (i, j) = (k % 4, (k % 4 + 1 + (k / 4) % 3) % 4);
+            let (ui, uj) = (noisy(&ps[i]), noisy(&ps[j]));
+            let svd = triangulate_dlt(&[ps[i], ps[j]], &[ui, uj], None).unwrap();
+            let fast = triangulate_pair([&ps[i], &ps[j]], [&ui, &uj]).unwrap();
+            worst = worst.max((fast - svd).norm() / svd.norm());
+            fallbacks += usize::from(svd == fast);
+        }
+        assert!(worst < 1e-12, "worst relative difference {worst:e}");
+        // The iteration, not the SVD, answers nearly every pair (bit-equal answers would
+        // mean the fallback ran).
+        assert!(
+            fallbacks < 40,
+            "{fallbacks} of 400 pairs equal the SVD's bit for bit"
+        );
+        // Degenerate pairs err as the SVD does: the same camera twice, a zero matrix.
+        let u = pixel(&ps[0], &Vector3::new(0.1, 0.2, 1.0));
+        assert!(triangulate_pair([&ps[0], &ps[0]], [&u, &u]).is_err());
+        assert!(triangulate_pair([&ps[0], &Matrix3x4::zeros()], [&u, &u]).is_err());
     }
 }

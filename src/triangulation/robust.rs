@@ -123,7 +123,7 @@ pub fn triangulate_robust(
             let (Some(ui), Some(uj)) = (und[i], und[j]) else {
                 continue;
             };
-            let Ok(x) = dlt::triangulate_dlt(&[ps[i], ps[j]], &[ui, uj], None) else {
+            let Ok(x) = dlt::triangulate_pair([&ps[i], &ps[j]], [&ui, &uj]) else {
                 continue;
             };
             if cameras[i].depth(&x) <= 0.0 || cameras[j].depth(&x) <= 0.0 {
@@ -147,13 +147,19 @@ pub fn triangulate_robust(
         .map(|&e| e <= opts.threshold_px)
         .collect();
     // Re-triangulate on all inliers, then refine; update the inlier set once from the result.
-    for _ in 0..2 {
+    // The second round starts from the same inliers as the first when the first kept them, and
+    // would repeat it exactly (the same linear start, so the same refinement): it runs only
+    // when the inlier set changed, or when that start failed (the second round would refine
+    // from the first's point instead).
+    for round in 0..2 {
         let idx: Vec<usize> = (0..n).filter(|&k| inliers[k] && und[k].is_some()).collect();
+        let mut repeatable = true;
         if idx.len() >= 2 {
             let sub_p: Vec<Matrix3x4<f64>> = idx.iter().map(|&k| ps[k]).collect();
             let sub_u: Vec<Vector2<f64>> = idx.iter().filter_map(|&k| und[k]).collect();
-            if let Ok(y) = dlt::triangulate_dlt(&sub_p, &sub_u, None) {
-                x = y;
+            match dlt::triangulate_dlt(&sub_p, &sub_u, None) {
+                Ok(y) => x = y,
+                Err(_) => repeatable = false,
             }
             if opts.refine {
                 let cams: Vec<&Camera> = idx.iter().map(|&k| cameras[k]).collect();
@@ -163,10 +169,15 @@ pub fn triangulate_robust(
                 }
             }
         }
-        inliers = reprojection_errors(cameras, pixels, &x)
+        let updated: Vec<bool> = reprojection_errors(cameras, pixels, &x)
             .iter()
             .map(|&e| e <= opts.threshold_px)
             .collect();
+        let unchanged = updated == inliers;
+        inliers = updated;
+        if round == 0 && unchanged && repeatable {
+            break;
+        }
     }
     let errors_px = reprojection_errors(cameras, pixels, &x);
     Ok(RobustPoint {
