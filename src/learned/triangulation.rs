@@ -101,11 +101,11 @@ pub fn triangulate(p: &Tensor, pixels: &Tensor, weights: &Tensor) -> Tensor {
 /// gap-guarded derivative of the module documentation.
 fn smallest_eigenvector(m: &Tensor) -> Tensor {
     let m0 = m.detach();
+    if !m.requires_grad() {
+        return smallest_eigenvector_f64(&m0);
+    }
     let (vals, vecs) = m0.linalg_eigh("L"); // ascending eigenvalues, vectors in columns
     let h0 = vecs.select(-1, 0); // [..., 4]
-    if !m.requires_grad() {
-        return h0;
-    }
     let trace = m0
         .diagonal(0, -2, -1)
         .sum_dim_intlist([-1i64].as_slice(), true, None); // [..., 1]
@@ -132,6 +132,76 @@ pub const GAP_FLOOR: f64 = 1e-5;
 /// Smallest `|w|` of the homogeneous solution divided by (a point at `1 / W_FLOOR` of the
 /// unit of `X` or nearer).
 const W_FLOOR: f64 = 1e-6;
+
+/// Inverse iteration in [`smallest_eigenvector_f64`] stops when the unit vector moves less
+/// than this, and hands over to the eigensolver after [`INVERSE_STEPS`] steps.
+const INVERSE_TOL: f64 = 1e-12;
+/// See [`INVERSE_TOL`].
+const INVERSE_STEPS: usize = 8;
+
+/// [`smallest_eigenvector`]'s value without a derivative (inference), in f64 on the CPU: per
+/// matrix, inverse iteration on `M` (one LU factorization; the start is the largest column of
+/// `M⁻¹`, the one step that needs no start), which converges at the ratio of the two smallest
+/// eigenvalues, about the squared reprojection error over the squared triangulation angle;
+/// where it does not converge or `M` is singular (a joint fewer than two views weight), the
+/// symmetric eigensolver. The batched f32 `eigh` it replaces was half the forward pass of the
+/// TTR (4 cameras x 17 joints x 100 frames: 1700 matrices); this is the same vector, to f32
+/// rounding (tested), up to sign (which [`triangulate`] does not see).
+fn smallest_eigenvector_f64(m: &Tensor) -> Tensor {
+    use nalgebra::{Matrix4, Vector4};
+    let shape = m.size();
+    let batch: i64 = shape[..shape.len() - 2].iter().product();
+    let flat = m
+        .to_device(tch::Device::Cpu)
+        .to_kind(tch::Kind::Double)
+        .contiguous()
+        .view([batch * 16]);
+    let entries = Vec::<f64>::try_from(&flat).unwrap_or_default();
+    let mut out: Vec<f64> = Vec::with_capacity(4 * batch as usize);
+    for chunk in entries.chunks_exact(16) {
+        let mm = Matrix4::from_row_slice(chunk);
+        let by_eigensolver = || {
+            let e = mm.symmetric_eigen();
+            let k = e.eigenvalues.imin();
+            Vector4::from(e.eigenvectors.column(k))
+        };
+        let h = mm
+            .lu()
+            .try_inverse()
+            .filter(|inv| inv.iter().all(|v| v.is_finite()))
+            .and_then(|inv| {
+                let k = (0..4).max_by(|&a, &b| {
+                    inv.column(a)
+                        .norm_squared()
+                        .total_cmp(&inv.column(b).norm_squared())
+                })?;
+                let mut v: Vector4<f64> = inv.column(k).normalize();
+                for _ in 0..INVERSE_STEPS {
+                    let mut y = (inv * v).normalize();
+                    if y.dot(&v) < 0.0 {
+                        y = -y;
+                    }
+                    let step = (y - v).norm();
+                    v = y;
+                    if !step.is_finite() {
+                        return None;
+                    }
+                    if step < INVERSE_TOL {
+                        return Some(v);
+                    }
+                }
+                None
+            })
+            .unwrap_or_else(by_eigensolver);
+        out.extend(h.iter());
+    }
+    let mut dims = shape[..shape.len() - 2].to_vec();
+    dims.push(4);
+    Tensor::from_slice(&out)
+        .view(dims.as_slice())
+        .to_kind(m.kind())
+        .to_device(m.device())
+}
 
 #[cfg(test)]
 mod tests {
@@ -334,5 +404,75 @@ mod tests {
             g.iter().any(|g| !g.is_finite()),
             "eigh's backward stayed finite: {g:?}"
         );
+    }
+    #[test]
+    fn the_inference_eigenvector_is_the_eigensolvers() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        // Normal matrices of noisy DLT systems (8 rows nearly orthogonal to a point x), noise
+        // from 1e-6 (clean) to 0.3 (a gross error), and two singular ones (one view; none).
+        let mut mats = Vec::new();
+        for k in 0..200 {
+            let x = nalgebra::Vector4::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                1.0,
+            );
+            let noise = 10f64.powf(-6.0 + 5.5 * (k as f64 / 199.0));
+            let mut m = nalgebra::Matrix4::<f64>::zeros();
+            for _ in 0..8 {
+                let r: nalgebra::Vector4<f64> =
+                    nalgebra::Vector4::from_fn(|_, _| rng.random_range(-1.0..1.0));
+                let r = r - x * (r.dot(&x) / x.norm_squared())
+                    + nalgebra::Vector4::from_fn(|_, _| noise * rng.random_range(-1.0..1.0));
+                m += r * r.transpose();
+            }
+            mats.push(m);
+        }
+        let r = nalgebra::Vector4::new(0.3, -0.2, 0.5, 0.1);
+        mats.push(
+            r * r.transpose()
+                + nalgebra::Vector4::new(0.0, 1.0, 0.0, 0.2)
+                    * nalgebra::Vector4::new(0.0, 1.0, 0.0, 0.2).transpose(),
+        );
+        mats.push(nalgebra::Matrix4::zeros());
+        let flat: Vec<f64> = mats
+            .iter()
+            .flat_map(|m| m.transpose().iter().copied().collect::<Vec<_>>())
+            .collect();
+        let t = Tensor::from_slice(&flat).view([mats.len() as i64, 4, 4]);
+        let fast = smallest_eigenvector_f64(&t);
+        let (vals, vecs) = t.linalg_eigh("L");
+        let want = vecs.select(-1, 0);
+        for (b, m) in mats.iter().enumerate() {
+            let get = |t: &Tensor| {
+                nalgebra::Vector4::from_fn(|i, _| t.double_value(&[b as i64, i as i64]))
+            };
+            let (h, w) = (get(&fast), get(&want));
+            assert!(
+                (h.norm() - 1.0).abs() < 1e-12,
+                "matrix {b}: |h| = {}",
+                h.norm()
+            );
+            let lambda0 = vals.double_value(&[b as i64, 0]);
+            // Its Rayleigh quotient is the smallest eigenvalue: the same eigenvector.
+            let rq = (h.transpose() * m * h)[0];
+            assert!(
+                (rq - lambda0).abs() <= 1e-12 * m.norm().max(1e-300),
+                "matrix {b}: {rq} vs {lambda0}"
+            );
+            if b < 200 {
+                // Unique up to sign where the smallest eigenvalue is simple.
+                assert!(
+                    1.0 - h.dot(&w).abs() < 1e-9,
+                    "matrix {b}: |h·w| = {}",
+                    h.dot(&w).abs()
+                );
+            }
+        }
+        // f32 in, f32 out.
+        let f = smallest_eigenvector_f64(&t.to_kind(tch::Kind::Float));
+        assert_eq!(f.kind(), tch::Kind::Float);
+        assert_eq!(f.size(), vec![mats.len() as i64, 4]);
     }
 }

@@ -544,9 +544,45 @@ impl Block {
         }
     }
 
-    /// `g` `[P, G, d]` global tokens, `z` `[P, N, d]` pair tokens, `bias` `[P, N]` (the
-    /// uncertainty bias plus the mask's `-inf`).
-    fn forward(&self, g: &Tensor, z: &Tensor, bias: &Tensor, heads: i64) -> Tensor {
+    /// `g` `[P, G, d]` global tokens, `z` the pair tokens `[P, N, d]` in factored form,
+    /// `bias` `[P, N]` (the uncertainty bias plus the mask's `-inf`).
+    ///
+    /// Only `G` (two) queries attend to the `N` pair tokens (thousands), so the keys and values
+    /// of every token, `W_k z + b_k` and `W_v z + b_v`, are never formed: per head the logits
+    /// are `q·(W_k z + b_k) = (W_kᵀ q)·z + q·b_k`, and the attention's output is
+    /// `Σ a (W_v z + b_v) = W_v (Σ a z) + b_v` (the weights `a` sum to one), with `·z` and
+    /// `Σ a z` taken through [`PairTokens`]. The same function as the textbook block
+    /// ([`Block::forward_materialized`], tested to agree), at a sixth of the multiply-adds.
+    fn forward(&self, g: &Tensor, z: &PairTokens, bias: &Tensor, heads: i64) -> Tensor {
+        let (p, gn, d) = (g.size()[0], g.size()[1], g.size()[2]);
+        let n = bias.size()[1];
+        let dk = d / heads;
+        let q = self.q.forward(g).view([p, gn, heads, dk]).transpose(1, 2); // [P, H, G, dk]
+        let per_head = |w: &Tensor| w.view([heads, dk, d]); // W's rows of each head
+        let qk = q.matmul(&per_head(&self.k.ws)); // [P, H, G, d] = W_kᵀ q per head
+        let mut logits = z
+            .dot(&qk.reshape([p, heads * gn, d]))
+            .view([p, heads, gn, n]);
+        if let Some(bk) = &self.k.bs {
+            logits +=
+                (&q * bk.view([1, heads, 1, dk])).sum_dim_intlist([-1i64].as_slice(), true, None);
+        }
+        let logits = logits / (dk as f64).sqrt() + bias.view([p, 1, 1, n]); // [P, H, G, N]
+        let a = logits.softmax(-1, Kind::Float);
+        let pooled = z.pool(&a.view([p, heads * gn, n])).view([p, heads, gn, d]); // Σ a z
+        let mut a = pooled.matmul(&per_head(&self.v.ws).transpose(-1, -2)); // [P, H, G, dk]
+        if let Some(bv) = &self.v.bs {
+            a += bv.view([1, heads, 1, dk]);
+        }
+        let a = a.transpose(1, 2).reshape([p, gn, d]);
+        let g = self.ln1.forward(&(g + self.o.forward(&a)));
+        let ff = self.ff2.forward(&self.ff1.forward(&g).relu());
+        self.ln2.forward(&(&g + ff))
+    }
+
+    /// [`Block::forward`] as written in the paper: the keys and values of every pair token.
+    /// Training runs this one (see [`Ttr::forward`]).
+    fn forward_materialized(&self, g: &Tensor, z: &Tensor, bias: &Tensor, heads: i64) -> Tensor {
         let (p, gn, d) = (g.size()[0], g.size()[1], g.size()[2]);
         let n = z.size()[1];
         let dk = d / heads;
@@ -559,6 +595,64 @@ impl Block {
         let g = self.ln1.forward(&(g + self.o.forward(&a)));
         let ff = self.ff2.forward(&self.ff1.forward(&g).relu());
         self.ln2.forward(&(&g + ff))
+    }
+}
+
+/// The pair tokens `z = h W₂ᵀ + b₂ + E[joint]` `[P, N, d]` without forming them: the
+/// embedding's hidden layer `h` `[P, N, hidden]`, its output layer (`W₂` `[d, hidden]`, `b₂`),
+/// and the joint embedding `E` `[J, d]` with each token's joint as a one-hot row of `O`
+/// `[N, J]`. The attention needs only `x·z` and `Σ a z` for a few vectors (two queries a
+/// head), which cost `hidden` multiply-adds a token each this way, against `d · hidden` a token
+/// to form `z` and `d · d` more to project it.
+struct PairTokens<'a> {
+    h: Tensor,
+    l2: &'a nn::Linear,
+    joint: &'a nn::Embedding,
+    index: &'a Tensor,
+    o: Tensor,
+}
+
+impl PairTokens<'_> {
+    /// `z` itself `[P, N, d]`, as the embedding computes it: `l2(h) + E[joint]`.
+    fn materialize(&self) -> Tensor {
+        self.l2.forward(&self.h) + self.joint.forward(self.index).unsqueeze(0)
+    }
+
+    /// `x zᵀ` `[P, M, N]` for `x` `[P, M, d]`: `(x W₂) hᵀ + (x Eᵀ) Oᵀ + x·b₂`.
+    fn dot(&self, x: &Tensor) -> Tensor {
+        let out = x.matmul(&self.l2.ws).matmul(&self.h.transpose(1, 2))
+            + x.matmul(&self.joint.ws.tr()).matmul(&self.o.tr());
+        match &self.l2.bs {
+            Some(b) => out + x.matmul(b).unsqueeze(-1),
+            None => out,
+        }
+    }
+
+    /// `a z` `[P, M, d]` for weights `a` `[P, M, N]`: `(a h) W₂ᵀ + (a O) E + (Σ a) b₂`.
+    fn pool(&self, a: &Tensor) -> Tensor {
+        let out =
+            a.matmul(&self.h).matmul(&self.l2.ws.tr()) + a.matmul(&self.o).matmul(&self.joint.ws);
+        match &self.l2.bs {
+            Some(b) => out + a.sum_dim_intlist([-1i64].as_slice(), true, None) * b,
+            None => out,
+        }
+    }
+}
+
+/// The pair-token embedding: `l2(relu(l1(x)))`, kept as its two layers so that
+/// [`PairTokens`] can use the hidden layer.
+#[derive(Debug)]
+struct Embed {
+    l1: nn::Linear,
+    l2: nn::Linear,
+}
+
+impl Embed {
+    fn new(p: &nn::Path, d_in: i64, hidden: i64, d_out: i64) -> Self {
+        Self {
+            l1: nn::linear(p / "l1", d_in, hidden, Default::default()),
+            l2: nn::linear(p / "l2", hidden, d_out, Default::default()),
+        }
     }
 }
 
@@ -575,7 +669,7 @@ fn mlp(p: &nn::Path, d_in: i64, hidden: i64, d_out: i64) -> nn::Sequential {
 #[derive(Debug)]
 pub struct Ttr {
     config: Config,
-    embed: nn::Sequential,
+    embed: Embed,
     joint: nn::Embedding,
     pose_token: Tensor,
     k_token: Tensor,
@@ -617,7 +711,7 @@ impl Ttr {
         let l = config.focal_prior.ln();
         Ok(Self {
             config,
-            embed: mlp(&(p / "embed"), TOKEN_FEATURES, config.hidden, d),
+            embed: Embed::new(&(p / "embed"), TOKEN_FEATURES, config.hidden, d),
             joint: nn::embedding(p / "joint", config.joints, d, Default::default()),
             pose_token: p.var(
                 "pose_token",
@@ -696,6 +790,17 @@ impl Ttr {
         (feats, bias, mask)
     }
 
+    /// The pair tokens of `feats` `[P, N, 10]`, factored ([`PairTokens`]).
+    fn pair_tokens<'a>(&'a self, feats: &Tensor, v: &'a Views) -> PairTokens<'a> {
+        PairTokens {
+            h: self.embed.l1.forward(feats).relu(),
+            l2: &self.embed.l2,
+            joint: &self.joint,
+            index: &v.joint,
+            o: v.joint.one_hot(self.config.joints).to_kind(Kind::Float),
+        }
+    }
+
     /// The forward pass on one rig's views: cameras (and 3D joints by triangulation), or the
     /// variant's direct outputs. Pure: no state changes.
     ///
@@ -706,11 +811,11 @@ impl Ttr {
         let p = c - 1;
         let n = feats.size()[1];
         let d = self.config.dim;
-        let z = self.embed.forward(&feats) + self.joint.forward(&v.joint).unsqueeze(0); // [P, N, d]
+        let tokens = self.pair_tokens(&feats, v);
         let variant = self.config.variant;
         if variant == Variant::Direct3d {
             // Per pair token a 3D point; the joint is the mean over the pairs that see it.
-            let x = self.point.forward(&z); // [P, N, 3]
+            let x = self.point.forward(&tokens.materialize()); // [P, N, 3]
             let w = mask.unsqueeze(-1);
             let joints = (x * &w).sum_dim_intlist([0i64].as_slice(), false, None)
                 / w.sum_dim_intlist([0i64].as_slice(), false, None)
@@ -725,15 +830,23 @@ impl Ttr {
         }
         let (pose, ktok) = if variant == Variant::NoGlobalTokens {
             let a = bias.softmax(-1, Kind::Float).unsqueeze(-1); // [P, N, 1]
-            let pooled = (&z * a).sum_dim_intlist([1i64].as_slice(), false, None); // [P, d]
+            let pooled = (tokens.materialize() * a).sum_dim_intlist([1i64].as_slice(), false, None); // [P, d]
             (pooled.shallow_clone(), pooled)
         } else {
             let g = Tensor::stack(&[&self.pose_token, &self.k_token], 0)
                 .unsqueeze(0)
                 .expand([p, 2, d], false); // [P, 2, d]
             let mut g = g.shallow_clone();
+            // Training (a graph to differentiate) runs the textbook block, so that a training
+            // run repeats the one that made the shipped weights step for step (the factored
+            // block has the same gradient to f32 rounding, tested, but rounding compounds over
+            // thousands of steps); inference runs the factored one.
+            let z = tokens.h.requires_grad().then(|| tokens.materialize());
             for b in &self.blocks {
-                g = b.forward(&g, &z, &bias, self.config.heads);
+                g = match &z {
+                    Some(z) => b.forward_materialized(&g, z, &bias, self.config.heads),
+                    None => b.forward(&g, &tokens, &bias, self.config.heads),
+                };
             }
             (g.select(1, 0), g.select(1, 1)) // [P, d] each
         };
@@ -1289,5 +1402,124 @@ mod tests {
                 .to_string()
                 .contains("full")
         );
+    }
+    #[test]
+    fn the_factored_attention_is_the_textbook_block() {
+        let Some(sc) = scene() else { return };
+        let v = Views::from_scene(&sc).unwrap();
+        let weights =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("weights/ttr.safetensors");
+        let shipped = crate::learned::train::load(&weights).unwrap();
+        let vs = nn::VarStore::new(Device::Cpu);
+        let fresh = {
+            let _rng = crate::learned::torch_rng_lock();
+            tch::manual_seed(3);
+            Ttr::new(&vs.root(), Config::default()).unwrap()
+        };
+        for m in [&shipped.model, &fresh] {
+            let (feats, bias, _) = m.pair_inputs(&v);
+            let tokens = m.pair_tokens(&feats, &v);
+            // The tokens are the embedding's output plus the joint embedding, and the factored
+            // products are those of the formed tokens.
+            let z = m.embed.l2.forward(&m.embed.l1.forward(&feats).relu())
+                + m.joint.forward(&v.joint).unsqueeze(0);
+            assert_eq!(
+                f64::try_from((tokens.materialize() - &z).abs().max()).unwrap(),
+                0.0
+            );
+            let p = v.cameras() - 1;
+            let d = m.config.dim;
+            let n = z.size()[1];
+            let (x, a) = {
+                let _rng = crate::learned::torch_rng_lock();
+                tch::manual_seed(6);
+                let x = Tensor::randn([p, 8, d], (Kind::Float, Device::Cpu));
+                let a = (Tensor::randn([p, 8, n], (Kind::Float, Device::Cpu)) * 3.0)
+                    .softmax(-1, Kind::Float);
+                (x, a)
+            };
+            let close = |fast: Tensor, slow: Tensor, what: &str| {
+                let scale = f64::try_from(slow.abs().max()).unwrap();
+                let diff = f64::try_from((fast - slow).abs().max()).unwrap();
+                assert!(diff <= 1e-5 * scale, "{what}: {diff} of {scale}");
+            };
+            close(tokens.dot(&x), x.matmul(&z.transpose(1, 2)), "x·z");
+            close(tokens.pool(&a), a.matmul(&z), "Σ a z");
+            let mut g = Tensor::stack(&[&m.pose_token, &m.k_token], 0)
+                .unsqueeze(0)
+                .expand([p, 2, d], false);
+            for b in &m.blocks {
+                let fast = b.forward(&g, &tokens, &bias, m.config.heads);
+                let slow = b.forward_materialized(&g, &z, &bias, m.config.heads);
+                // Layer-normed outputs (order 1): f32 rounding of a different summation order.
+                let diff = f64::try_from((&fast - &slow).abs().max()).unwrap();
+                assert!(diff < 1e-4, "block output differs by {diff}");
+                g = slow;
+            }
+        }
+    }
+    #[test]
+    fn the_factored_attention_has_the_textbook_gradient() {
+        let Some(sc) = scene() else { return };
+        let v = Views::from_scene(&sc).unwrap();
+        let vs = nn::VarStore::new(Device::Cpu);
+        let m = {
+            let _rng = crate::learned::torch_rng_lock();
+            tch::manual_seed(4);
+            Ttr::new(&vs.root(), Config::default()).unwrap()
+        };
+        let (feats, bias, _) = m.pair_inputs(&v);
+        let p = v.cameras() - 1;
+        let g = Tensor::stack(&[&m.pose_token, &m.k_token], 0)
+            .unsqueeze(0)
+            .expand([p, 2, m.config.dim], false);
+        let probe = {
+            let _rng = crate::learned::torch_rng_lock();
+            tch::manual_seed(5);
+            Tensor::randn([p, 2, m.config.dim], (Kind::Float, Device::Cpu))
+        };
+        let grads = |fast: bool| -> Vec<(String, Tensor)> {
+            for t in vs.trainable_variables() {
+                let mut g = t.grad();
+                if g.defined() {
+                    let _ = g.zero_();
+                }
+            }
+            let tokens = m.pair_tokens(&feats, &v);
+            let out = if fast {
+                m.blocks[0].forward(&g, &tokens, &bias, m.config.heads)
+            } else {
+                m.blocks[0].forward_materialized(&g, &tokens.materialize(), &bias, m.config.heads)
+            };
+            (out * &probe).sum(Kind::Float).backward();
+            let mut named: Vec<(String, Tensor)> = vs
+                .variables()
+                .into_iter()
+                .filter(|(_, t)| t.grad().defined())
+                .map(|(n, t)| (n, t.grad().copy()))
+                .collect();
+            named.sort_by(|a, b| a.0.cmp(&b.0));
+            named
+        };
+        let (fast, slow) = (grads(true), grads(false));
+        assert_eq!(fast.len(), slow.len());
+        assert!(
+            fast.iter().any(|(n, _)| n.starts_with("embed")),
+            "the embedding gets a gradient"
+        );
+        // Relative to each parameter's gradient, or to the largest where it is rounding: the
+        // key bias has none (the softmax does not see a shift common to every key).
+        let largest = slow
+            .iter()
+            .map(|(_, b)| f64::try_from(b.abs().max()).unwrap())
+            .fold(0.0, f64::max);
+        for ((n, a), (_, b)) in fast.iter().zip(&slow) {
+            let scale = f64::try_from(b.abs().max()).unwrap().max(1e-3 * largest);
+            let diff = f64::try_from((a - b).abs().max()).unwrap();
+            assert!(
+                diff <= 1e-4 * scale,
+                "{n}: gradient differs by {diff} of {scale}"
+            );
+        }
     }
 }
