@@ -8,6 +8,7 @@
 //! issue reports and assert the error names the camera, person or field.
 
 use gcpose::calibrate::pipeline::{CalibrateOptions, calibrate};
+use gcpose::calibrate::validate::validate_input;
 use gcpose::calibrate::world_frame::BodyModel;
 use gcpose::camera::{Camera, Rig};
 use gcpose::check::{CheckOptions, check};
@@ -135,6 +136,11 @@ fn ring(n: usize) -> Rig {
 
 /// Two cameras, one frame, one person of `nk` keypoints each: well formed.
 fn two_cameras(nk: usize) -> Detections {
+    two_cameras_in(Some(Layout::H36m17), nk)
+}
+
+/// [`two_cameras`] in `layout` (`None`: detections that name no layout).
+fn two_cameras_in(layout: Option<Layout>, nk: usize) -> Detections {
     let person = Person {
         keypoints: (0..nk)
             .map(|j| Keypoint {
@@ -146,7 +152,7 @@ fn two_cameras(nk: usize) -> Detections {
     };
     Detections {
         folder: "in-memory".into(),
-        layout: Some(Layout::H36m17),
+        layout,
         num_keypoints: nk,
         frames: vec![0, 1],
         dropped_frames: Vec::new(),
@@ -190,10 +196,50 @@ fn calibrate_refuses_a_body_model_of_another_layout() {
     opts.body = BodyModel::for_layout(Layout::Body25b, None);
     let e = no_panic("calibrate", || calibrate(&det, &opts)).expect_err("wrong body");
     let msg = e.to_string();
-    assert!(msg.contains("body model field"), "{msg}");
+    assert!(
+        msg.contains("layout body25b") && msg.contains("layout h36m17"),
+        "{msg}"
+    );
     // The failure is a std::error::Error whose source is the crate's error.
     let source = std::error::Error::source(&*e).expect("a source");
-    assert!(source.to_string().contains("body model field"));
+    assert!(source.to_string().contains("layout h36m17"));
+}
+
+/// A COCO-17 body model's indices all lie inside BODY_25B's 25 keypoints (BODY_25B begins
+/// in COCO-17's order), and BODY_25 and BODY_25B both have 25: only the layouts tell these
+/// mismatches apart, and each is refused naming both (or, where the detections name no layout,
+/// the model's layout and both keypoint counts); the detections' own layout passes.
+#[test]
+fn validate_input_refuses_a_body_model_of_another_layout_naming_both() {
+    let opts = |l: Layout| CalibrateOptions::for_layout(l, vec![[1000.0, 1000.0]; 2]);
+    let coco = BodyModel::for_layout(Layout::Coco17, None).expect("shoulders");
+    let highest = coco.bones.iter().map(|b| b.0.max(b.1)).max();
+    assert!(highest.is_some_and(|k| k < 25), "{highest:?}");
+    for (detections, model, named) in [
+        (
+            Some(Layout::Body25b),
+            Layout::Coco17,
+            ["layout coco17", "in layout body25b"],
+        ),
+        (
+            Some(Layout::Body25),
+            Layout::Body25b,
+            ["layout body25b", "in layout body25 "],
+        ),
+        (
+            None,
+            Layout::Coco17,
+            ["layout coco17 (17 keypoints)", "have 25 keypoints"],
+        ),
+    ] {
+        let det = two_cameras_in(detections, 25);
+        let e = validate_input(&det, &opts(model))
+            .expect_err("another layout")
+            .to_string();
+        assert!(named.iter().all(|n| e.contains(n)), "{e}");
+        let own = detections.unwrap_or(Layout::Body25b);
+        validate_input(&det, &opts(own)).expect("the detections' own layout");
+    }
 }
 
 #[test]
@@ -225,6 +271,7 @@ proptest! {
         let out = no_panic("calibrate", || calibrate(&det, &opts));
         let bad_body = opts.body.as_ref().is_some_and(|b| {
             b.bones.iter().any(|&(a, c, _)| a.max(c) >= det.num_keypoints)
+                || det.layout.is_some_and(|l| b.layout != Some(l))
         });
         let bad_sizes = sizes.len() != det.num_cameras() || sizes.iter().any(|s| s[0].is_nan());
         if det.num_cameras() >= 2 && (ragged(&det) || bad_body || bad_sizes) {

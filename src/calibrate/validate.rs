@@ -31,6 +31,10 @@
 //! # let det = cap.subject_detections(Layout::Body25b);
 //! let opts = CalibrateOptions::for_layout(Layout::Body25b, vec![[1000.0, 1002.0]; 4]);
 //! validate_input(&det, &opts)?;
+//! // A COCO-17 body model on BODY_25B detections: every index fits, the layouts do not.
+//! let coco = CalibrateOptions::for_layout(Layout::Coco17, vec![[1000.0, 1002.0]; 4]);
+//! let e = validate_input(&det, &coco).unwrap_err().to_string();
+//! assert!(e.contains("layout coco17") && e.contains("layout body25b"), "{e}");
 //! // Detections of 17 keypoints against the BODY_25B body model: the field at fault is named.
 //! let mut short = det.clone();
 //! (short.num_keypoints, short.layout) = (17, None);
@@ -54,12 +58,15 @@ use crate::io::openpose::Detections;
 use crate::{Error, Result};
 
 /// Errors unless `det` and `opts` fit together: the detections' own shapes
-/// ([`Detections::validate`]), the options ([`CalibrateOptions::validate`]), every keypoint
-/// index of the body model inside the detections' keypoints, an initial candidate rig with
-/// one camera per camera folder, and a temporal filter made for that many keypoints.
+/// ([`Detections::validate`]), the options ([`CalibrateOptions::validate`]), a body model of
+/// the detections' layout ([`BodyModel::layout`] against [`Detections::layout`], or against
+/// their keypoint count when the detections name no layout) whose every keypoint index lies
+/// inside the detections' keypoints, an initial candidate rig with one camera per camera
+/// folder, and a temporal filter made for that many keypoints.
 ///
 /// [`super::pipeline::calibrate`] calls it first; `tests/api_no_panic.rs` drives it with
-/// ragged, empty, non-finite and mismatched inputs.
+/// ragged, empty, non-finite and mismatched inputs, and with body models of other layouts
+/// (`validate_input_refuses_a_body_model_of_another_layout_naming_both`).
 ///
 /// Example: [the module's](crate::calibrate::validate#example).
 pub fn validate_input(det: &Detections, opts: &CalibrateOptions) -> Result<()> {
@@ -67,7 +74,7 @@ pub fn validate_input(det: &Detections, opts: &CalibrateOptions) -> Result<()> {
     det.validate()?;
     opts.validate(n)?;
     if let Some(body) = &opts.body {
-        validate_body(body, det.num_keypoints)?;
+        validate_body(body, det)?;
     }
     if let Some((name, rig)) = &opts.initial_candidate {
         if rig.len() != n {
@@ -83,8 +90,19 @@ pub fn validate_input(det: &Detections, opts: &CalibrateOptions) -> Result<()> {
     Ok(())
 }
 
-/// Errors unless every keypoint index of `body` is below `num_keypoints`, naming the field.
-fn validate_body(body: &BodyModel, num_keypoints: usize) -> Result<()> {
+/// Errors unless `body` is of the detections' layout and every keypoint index of it is below
+/// their keypoint count, naming both layouts or the field.
+fn validate_body(body: &BodyModel, det: &Detections) -> Result<()> {
+    let num_keypoints = det.num_keypoints;
+    // A COCO-17 model's indices all lie inside BODY_25B's 25 keypoints but mean other joints
+    // there: only the layouts tell them apart.
+    if let (Some(model), Some(detections)) = (body.layout, det.layout) {
+        if model != detections {
+            return Err(Error::Invalid(format!(
+                "body model of layout {model}, but the detections are in layout {detections} (build it with BodyModel::for_layout(Layout::{detections:?}, ..))"
+            )));
+        }
+    }
     let fields: [(&str, Vec<usize>); 9] = [
         (
             "bones",
@@ -108,6 +126,12 @@ fn validate_body(body: &BodyModel, num_keypoints: usize) -> Result<()> {
                 "body model field `{field}`: keypoint {k}, but the detections have {num_keypoints} keypoints per person (a body model of another layout? build it with BodyModel::for_layout of the detections' layout)"
             )));
         }
+    }
+    if let Some(model) = body.layout.filter(|l| l.num_keypoints() != num_keypoints) {
+        return Err(Error::Invalid(format!(
+            "body model of layout {model} ({} keypoints), but the detections have {num_keypoints} keypoints per person (build it with BodyModel::for_layout of the detections' layout)",
+            model.num_keypoints()
+        )));
     }
     if body.lower.is_empty() || body.upper.is_empty() {
         return Err(Error::Invalid(

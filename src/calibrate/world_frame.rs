@@ -111,6 +111,10 @@ use serde::Serialize;
 /// Example: [the module's](crate::calibrate::world_frame#example).
 #[derive(Clone, Debug)]
 pub struct BodyModel {
+    /// The keypoint layout whose indices the model holds ([`BodyModel::for_layout`] sets it);
+    /// `None` for a model built by hand. [`crate::calibrate::validate::validate_input`]
+    /// refuses detections of another layout.
+    pub layout: Option<Layout>,
     /// Bones `(a, b, reference length in metres)`.
     pub bones: Vec<(usize, usize, f64)>,
     /// Keypoints whose mean is the bottom of the vertical (ankles).
@@ -226,6 +230,7 @@ impl BodyModel {
             ),
         };
         Some(Self {
+            layout: Some(layout),
             bones,
             lower: vertical.bottom,
             upper: vertical.top,
@@ -659,6 +664,7 @@ mod tests {
         let f = figure(Vector3::zeros());
         let len = |a: usize, b: usize| (f[a].expect("joint") - f[b].expect("joint")).norm();
         BodyModel {
+            layout: None,
             bones: vec![(0, 2, len(0, 2)), (1, 3, len(1, 3)), (2, 3, len(2, 3))],
             lower: vec![0, 1],
             upper: vec![2, 3],
