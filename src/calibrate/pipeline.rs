@@ -224,7 +224,10 @@ pub struct CalibrateOptions {
     /// the default) or one shared by every camera ([`Freedom::Shared`]: cameras of one model
     /// at one zoom; they start at the median field of view of the initial rig, and move by
     /// one common number of pixels, so cameras of different image sizes keep their start's
-    /// difference in pixels, not their ratio). Ignored when
+    /// difference in pixels, not their ratio; the test of one focal length against one per
+    /// camera, [`super::shared_focal::shared_focal_test`], is then left out with a warning
+    /// where the sizes differ by more than
+    /// [`super::shared_focal::SHARED_FOCAL_MAX_START_SPREAD`]). Ignored when
     /// the focal length or the intrinsics are given. [`Freedom::Fixed`] is refused (give
     /// `focal_px`).
     pub focal: Freedom,

@@ -333,8 +333,16 @@ pub fn stage(
     }
     if ropts.problem.intrinsics.focal == Freedom::Shared {
         steps.note("one focal length: tested against one per camera");
-        report.shared_focal_test = steps.time("shared-focal test", |_| {
+        let test = steps.time("shared-focal test", |_| {
             shared_focal_test(&refined.rig, &profile_detections, &profile_opts)
+        });
+        // Cameras of image sizes more than SHARED_FOCAL_MAX_START_SPREAD apart start at one
+        // field of view, not one focal length, and keep their difference in pixels.
+        report.shared_focal_test = test.unwrap_or_else(|e| {
+            report.warnings.push(format!(
+                "--focal shared on cameras of different image sizes: {e}; the test was left out"
+            ));
+            None
         });
         if let Some(t) = &report.shared_focal_test {
             let what = format!(
