@@ -231,6 +231,12 @@ fn confidence(p: &Person) -> f64 {
 /// coordinate ascent from the first tracks). Returns the subjects and, per camera, the track
 /// chosen (0 the first, 1 the second).
 ///
+/// It cannot tell a second person who makes the subject's motion at the same instant: that
+/// person is the subject moved rigidly by some `d`, and camera `c`'s view of it is the view of
+/// the subject from camera `c` moved by `-d`, which fits an epipolar geometry as well. The
+/// synthetic second person ([`crate::synth::noise::second_person_joints`]) is therefore never
+/// at the subject's instant.
+///
 /// Example: [the module's](crate::calibrate::subject#example).
 pub fn consistent_tracks(
     detections: &Detections,

@@ -385,3 +385,68 @@ pub fn capture(opts: &CaptureOptions) -> Result<Capture> {
         views,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::noise::second_person_offset;
+
+    /// On a capture of 30 frames the default shift, 30 frames, is the subject's own instant:
+    /// there the second person was the subject moved rigidly, which no epipolar test tells
+    /// from a moved camera. In every view it is now the subject of another frame (half the
+    /// capture later) moved by the offset, and not the subject of its own frame.
+    #[test]
+    fn the_second_person_of_a_30_frame_capture_is_another_instant() {
+        let noise = NoiseOptions {
+            second_person: true,
+            ..NoiseOptions::ideal()
+        };
+        assert_eq!(noise.second_person_time_shift % 30, 0);
+        let seed = 7;
+        let cap = capture(&CaptureOptions {
+            rig: RigSpec::Ring(4),
+            motion: PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+                .join("data/mocap/cmu/01_01_first360.bvh"),
+            unit: crate::motion::CMU_UNIT_METRES,
+            layout: Layout::Body25b,
+            frames: 30,
+            fps: Some(30.0),
+            noise,
+            seed,
+            k1: None,
+            k2: None,
+            time_offsets: None,
+        })
+        .expect("capture");
+        let offset = second_person_offset(&noise, seed);
+        for (f, views) in cap.views.iter().enumerate() {
+            for (c, view) in views.iter().enumerate() {
+                let second = view.second_person.as_ref().expect("asked for");
+                let cam = &cap.rig.cameras[c];
+                // The largest pixel distance from the subject of frame `g` moved by the offset.
+                let from = |g: usize| {
+                    let d: Vec<f64> = second
+                        .ideal
+                        .iter()
+                        .zip(&cap.truth[g])
+                        .filter_map(|(p, x)| {
+                            Some((p.as_ref()? - cam.project(&(x + offset))).norm())
+                        })
+                        .collect();
+                    assert!(
+                        d.len() > 5,
+                        "frame {f}, camera {c}: {} joints seen",
+                        d.len()
+                    );
+                    d.into_iter().fold(0.0, f64::max)
+                };
+                assert!(from((f + 15) % 30) < 1e-6, "frame {f}, camera {c}");
+                let own = from(f);
+                assert!(
+                    own > 10.0,
+                    "frame {f}, camera {c}: {own} px from the subject moved"
+                );
+            }
+        }
+    }
+}

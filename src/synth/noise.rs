@@ -77,8 +77,10 @@
 //! assert!(seq.iter().flatten().flat_map(|v| v.subject.keypoints.iter().flatten())
 //!     .all(|k| (MIN_CONFIDENCE..=1.0).contains(&k.confidence)));
 //! let second = second_person_joints(&frames, 0, &opts, 5);
-//! assert!(((second[0] - frames[opts.second_person_time_shift % 2][0]).norm()
-//!     - opts.second_person_distance_m).abs() < 1e-9);
+//! // 30 frames later is the same instant on these 2 frames: the second person plays the
+//! // subject's other frame instead.
+//! assert_eq!(opts.second_person_time_shift % 2, 0);
+//! assert!(((second[0] - frames[1][0]).norm() - opts.second_person_distance_m).abs() < 1e-9);
 //! assert_eq!(second_person_offset(&opts, 5).z, 0.0);
 //! assert_eq!(seq[0][1], detect_view(&rig.cameras[1], &frames[0], Some(&second), &parts, &opts, key)?);
 //! let per_camera = vec![frames.clone(); 3];
@@ -139,8 +141,13 @@ pub struct NoiseOptions {
     pub second_person: bool,
     /// Horizontal distance of the second person from the subject, m (z-up worlds). Default 2.
     pub second_person_distance_m: f64,
-    /// The second person replays the subject's motion this many frames later (modulo the
-    /// sequence length). Default 30.
+    /// The second person replays the subject's motion this many frames later, modulo the
+    /// sequence length; where that is 0 (a sequence of 30, 15, 10 ... frames at the default),
+    /// half the sequence later instead, so that the second person is never the subject at the
+    /// same instant on a sequence of two frames or more ([`second_person_joints`]). At the same
+    /// instant it is the subject moved rigidly, which the views' epipolar geometry cannot tell
+    /// from a moved camera ([`crate::calibrate::subject::consistent_tracks`]). Must be > 0 with
+    /// `second_person`. Default 30.
     pub second_person_time_shift: usize,
 }
 
@@ -219,6 +226,11 @@ impl NoiseOptions {
             if !(nu.is_finite() && nu > 0.0) {
                 return bad("student_t_nu must be finite and > 0:", nu);
             }
+        }
+        if self.second_person && self.second_person_time_shift == 0 {
+            return Err(Error::Invalid(
+                "noise option second_person_time_shift must be > 0 with second_person: a second person at the subject's instant is the subject moved rigidly".into(),
+            ));
         }
         Ok(())
     }
@@ -654,8 +666,11 @@ pub fn second_person_offset(opts: &NoiseOptions, seed: u64) -> Vector3<f64> {
     opts.second_person_distance_m * Vector3::new(a.cos(), a.sin(), 0.0)
 }
 
-/// The second person's joints at `frame`: the subject's joints at `frame +
-/// second_person_time_shift` (modulo the sequence length) moved by [`second_person_offset`].
+/// The second person's joints at `frame`: the subject's joints at `frame + s` (modulo the
+/// sequence length `n`) moved by [`second_person_offset`], where `s =
+/// second_person_time_shift mod n`, or `n / 2` where that is 0: on a sequence of two frames or
+/// more the second person is never the subject at the same instant (on one frame it is).
+/// Sequences longer than the shift keep it as it is.
 ///
 /// Example: [the module's](crate::synth::noise#example).
 pub fn second_person_joints(
@@ -668,7 +683,12 @@ pub fn second_person_joints(
         return Vec::new();
     }
     let offset = second_person_offset(opts, seed);
-    frames[(frame + opts.second_person_time_shift) % frames.len()]
+    let n = frames.len();
+    let shift = match opts.second_person_time_shift % n {
+        0 => n / 2,
+        s => s,
+    };
+    frames[(frame + shift) % n]
         .iter()
         .map(|x| x + offset)
         .collect()
@@ -1093,6 +1113,59 @@ mod tests {
         assert!((shift.norm() - 2.0).abs() < 1e-12 && shift.z == 0.0);
         let s = a[7][1].second_person.as_ref().unwrap();
         assert_eq!(s.ideal[3], Some(rig.cameras[1].project(&second[3])));
+    }
+
+    /// A shift of 30 frames is the subject's own instant on a sequence of 30 frames: the second
+    /// person plays the subject half the sequence later instead, never at the subject's frame;
+    /// on 40 frames, longer than the shift, it keeps its 30 frames; a shift of 0 is refused.
+    #[test]
+    fn the_second_person_never_shares_the_subjects_instant() {
+        let mut rng = ChaCha8Rng::seed_from_u64(24);
+        let mut sequence = |n: usize| -> Vec<Vec<Vector3<f64>>> {
+            (0..n)
+                .map(|_| {
+                    (0..5)
+                        .map(|_| Vector3::from_fn(|_, _| rng.random_range(-1.0..1.0)))
+                        .collect()
+                })
+                .collect()
+        };
+        let opts = NoiseOptions {
+            second_person: true,
+            ..NoiseOptions::default()
+        };
+        let offset = second_person_offset(&opts, 5);
+        for (n, shift) in [(30, 15), (40, 30)] {
+            let frames = sequence(n);
+            for f in 0..n {
+                let played: Vec<Vector3<f64>> = second_person_joints(&frames, f, &opts, 5)
+                    .iter()
+                    .map(|x| x - offset)
+                    .collect();
+                let same = |g: usize| {
+                    played
+                        .iter()
+                        .zip(&frames[g])
+                        .all(|(a, b)| (a - b).norm() < 1e-12)
+                };
+                assert!(!same(f), "{n} frames: frame {f} is the subject's instant");
+                assert!(same((f + shift) % n), "{n} frames, frame {f}");
+            }
+        }
+        let zero = NoiseOptions {
+            second_person_time_shift: 0,
+            ..opts
+        };
+        let e = zero.validate().unwrap_err().to_string();
+        assert!(e.contains("second_person_time_shift"), "{e}");
+        assert!(
+            NoiseOptions {
+                second_person: false,
+                ..zero
+            }
+            .validate()
+            .is_ok()
+        );
     }
 
     #[test]
