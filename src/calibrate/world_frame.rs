@@ -13,9 +13,12 @@
 //!    enter. Otherwise from the bones: for each bone with a reference length (default adult
 //!    anthropometry), the median over frames of its reconstructed length; the scale is the
 //!    median over bones of reference / reconstructed. Both are reported when both exist.
-//! 3. **Origin**: x and y at the median over frames of the subject's centroid; z = 0 at the
-//!    floor, the 5th percentile of the height of the `feet` keypoints less their standing
-//!    height (an ankle height when the layout's feet are its ankles).
+//! 3. **Origin**: x and y at the geometric median over frames of the subject's horizontal
+//!    centroid (the point of least summed distance to them, a robust centre that turns with
+//!    the points: a median of x and of y taken apart depends on the axes, so the origin moved
+//!    with the input's heading); z = 0 at the floor, the 5th percentile of the height of the
+//!    `feet` keypoints less their standing height (an ankle height when the layout's feet are
+//!    its ankles).
 //!
 //! It also diagnoses solutions that a similarity cannot fix: points behind cameras (a rig
 //! turned inside out) and a mirrored body (left and right exchanged with respect to the facing
@@ -103,7 +106,7 @@ use crate::layout::{ADULT_STATURE_M, Layout};
 use crate::robust::loss::Loss;
 use crate::solve::BoneLengthOptions;
 use crate::{Error, Result};
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, Vector2, Vector3};
 use serde::Serialize;
 
 /// The keypoints that tell the world frame, by index in the layout.
@@ -320,6 +323,66 @@ fn rotation_between(a: &Vector3<f64>, b: &Vector3<f64>) -> Matrix3<f64> {
     so3::exp(&(axis / s * s.atan2(c)))
 }
 
+/// Weiszfeld's iterations at most: each costs one pass over the frames.
+const WEISZFELD_MAX_ITERATIONS: usize = 1000;
+
+/// The geometric median of `points`, `argmin_y sum_i |x_i - y|` (`None` without points): by
+/// Weiszfeld's iteration `y <- sum_i w_i x_i / sum_i w_i`, `w_i = 1 / |x_i - y|`, from their
+/// mean, with Vardi and Zhang's step at an iterate that meets a point (PNAS 97, 2000: a point
+/// that is the median is kept, any other is left along the pull of the others), until
+/// a step shorter than 1e-12 of the points' mean distance from their mean. Every iterate turns
+/// with the points, so a rotation of the input rotates the result to rounding even where the
+/// iteration stops before converging.
+fn geometric_median(points: &[Vector2<f64>]) -> Option<Vector2<f64>> {
+    if points.is_empty() {
+        return None;
+    }
+    // Centred, so that far-off coordinates cost no precision.
+    let mean = points.iter().sum::<Vector2<f64>>() / points.len() as f64;
+    let q: Vec<Vector2<f64>> = points.iter().map(|p| p - mean).collect();
+    let spread = q.iter().map(|p| p.norm()).sum::<f64>() / q.len() as f64;
+    if spread == 0.0 {
+        return Some(mean);
+    }
+    let (tol, at) = (1e-12 * spread, 1e-15 * spread);
+    let mut y = Vector2::zeros();
+    for _ in 0..WEISZFELD_MAX_ITERATIONS {
+        let (mut num, mut den, mut pull, mut coincident) =
+            (Vector2::zeros(), 0.0, Vector2::zeros(), 0.0);
+        for p in &q {
+            let d = (p - y).norm();
+            if d <= at {
+                coincident += 1.0;
+                continue;
+            }
+            num += p / d;
+            den += 1.0 / d;
+            pull += (p - y) / d;
+        }
+        if den == 0.0 {
+            break;
+        }
+        let weiszfeld = num / den;
+        let next = if coincident == 0.0 {
+            weiszfeld
+        } else {
+            // At a point of multiplicity η: it is the median when the others pull by at most η.
+            let r = pull.norm();
+            if r <= coincident {
+                break;
+            }
+            let g = coincident / r;
+            weiszfeld * (1.0 - g) + y * g
+        };
+        let step = (next - y).norm();
+        y = next;
+        if step <= tol {
+            break;
+        }
+    }
+    Some(mean + y)
+}
+
 /// Finds the similarity that puts the reconstruction (`rig` and `points[frame][keypoint]`) in
 /// the metric, z-up, floor-origin world frame, and reports on it. Apply the result with
 /// [`apply`]. Errors when no bone or no vertical can be measured.
@@ -463,19 +526,15 @@ pub fn estimate(
     let floor = feet_z.first().map_or(0.0, |_| {
         scale * percentile(&feet_z, 0.05) - body.feet_height_m
     });
-    let (mut cx, mut cy): (Vec<f64>, Vec<f64>) = points
+    let centroids: Vec<Vector2<f64>> = points
         .iter()
         .filter_map(|f| {
             let all: Vec<usize> = (0..f.len()).collect();
-            mean_of(f, &all).map(|c| map(&c))
+            mean_of(f, &all).map(|c| map(&c).xy())
         })
-        .map(|c| (c.x, c.y))
-        .unzip();
-    let origin = Vector3::new(
-        median(&mut cx).unwrap_or(0.0),
-        median(&mut cy).unwrap_or(0.0),
-        floor,
-    );
+        .collect();
+    let centre = geometric_median(&centroids).unwrap_or_else(Vector2::zeros);
+    let origin = Vector3::new(centre.x, centre.y, floor);
     let sim = Similarity {
         scale,
         r,
@@ -644,6 +703,8 @@ pub fn stage(
 mod tests {
     use super::*;
     use crate::camera::{Camera, Intrinsics, Pose};
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
 
     /// A stick figure facing +y (its left at -x), z up, feet on the floor: 0 L ankle, 1 R ankle,
     /// 2 L shoulder, 3 R shoulder, 4 nose.
@@ -868,5 +929,89 @@ mod tests {
             estimate(&ring(), &empty, &body()),
             Err(Error::Degenerate(_))
         ));
+    }
+
+    /// The geometric median: where the unit vectors from it to the points sum to zero (random
+    /// points), the middle point of points on a line (a median at a point, Vardi and Zhang's
+    /// step), and the centre of a square with a point there.
+    #[test]
+    fn the_geometric_median_balances_the_pulls() {
+        let mut rng = ChaCha8Rng::seed_from_u64(92);
+        let points: Vec<Vector2<f64>> = (0..51)
+            .map(|_| {
+                Vector2::new(
+                    3.0 + rng.random_range(-1.0..1.0),
+                    -2.0 + 0.3 * rng.random_range(-1.0..1.0),
+                )
+            })
+            .collect();
+        let m = geometric_median(&points).expect("points");
+        let pull: Vector2<f64> = points.iter().map(|p| (p - m).normalize()).sum();
+        assert!(pull.norm() < 1e-9, "{pull}");
+        let along: Vec<Vector2<f64>> = points
+            .iter()
+            .map(|p| Vector2::new(1.0, 2.0) * p.x)
+            .collect();
+        let mut xs: Vec<f64> = points.iter().map(|p| p.x).collect();
+        let middle = Vector2::new(1.0, 2.0) * median(&mut xs).expect("odd");
+        let m = geometric_median(&along).expect("points");
+        assert!((m - middle).norm() < 1e-9, "{m} against {middle}");
+        let square = [[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0], [1.0, 1.0]]
+            .map(|[x, y]| Vector2::new(x, y));
+        let m = geometric_median(&square).expect("points");
+        assert!((m - Vector2::new(1.0, 1.0)).norm() < 1e-12, "{m}");
+        assert_eq!(geometric_median(&[]), None);
+    }
+
+    /// The origin is a point of the subject's path, not of the axes the input comes in: turned
+    /// about its vertical to any heading (and shifted, and scaled), the input comes out turned
+    /// about z with every point as high and as far horizontally from the origin as at the
+    /// first heading. A median of x and of y taken apart moved the points' distances from the
+    /// origin by 2 cm here.
+    #[test]
+    fn the_origin_does_not_move_with_the_heading() {
+        let mut rng = ChaCha8Rng::seed_from_u64(91);
+        // 60 frames along a curved path, every joint 1 cm off at random.
+        let truth: Vec<Vec<Option<Vector3<f64>>>> = (0..60)
+            .map(|k| {
+                let t = k as f64 / 59.0;
+                let offset = Vector3::new(2.0 * t - 1.0, 0.3 * (3.0 * t).sin(), 0.0);
+                figure(offset)
+                    .into_iter()
+                    .map(|p| {
+                        let jitter = Vector3::from_fn(|_, _| rng.random_range(-0.01..0.01));
+                        p.map(|p| p + jitter)
+                    })
+                    .collect()
+            })
+            .collect();
+        let world = |heading: f64| {
+            let input = Similarity {
+                scale: 0.7,
+                r: so3::exp(&Vector3::new(0.0, 0.0, heading)),
+                t: Vector3::new(5.0 * heading, -3.0, 0.4),
+            };
+            let (mut rig, mut pts) = (ring(), truth.clone());
+            apply(&input, &mut rig, &mut pts);
+            let (sim, _) = estimate(&rig, &pts, &body()).expect("measurable");
+            apply(&sim, &mut rig, &mut pts);
+            pts
+        };
+        let first = world(0.0);
+        for heading in [0.4, 1.3, 2.9, -2.2] {
+            let turned = world(heading);
+            for (a, b) in first.iter().flatten().zip(turned.iter().flatten()) {
+                let (a, b) = (a.expect("joint"), b.expect("joint"));
+                assert!(
+                    (a.z - b.z).abs() < 1e-9,
+                    "heading {heading}: {a} against {b}"
+                );
+                let (ra, rb) = (a.xy().norm(), b.xy().norm());
+                assert!(
+                    (ra - rb).abs() < 1e-9,
+                    "heading {heading}: {ra} against {rb}"
+                );
+            }
+        }
     }
 }
