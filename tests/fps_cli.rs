@@ -122,6 +122,19 @@ fn cameras_at_30_hz_beside_60_hz_calibrate_as_the_full_scene() {
     );
     assert_eq!(rates["multi_camera_frames"], 299);
     assert_eq!(rep["frames"], 299);
+    // The sync stage's temporal outlier cleaning reaches the 30 Hz cameras (over their own
+    // frames, every other one of the timeline): their cost at offset 0 is that of the 60 Hz
+    // camera, not twice it (10.9 and 10.5 px² against 4.9 when the cleaning skipped them).
+    let costs: Vec<f64> = rep["sync"]["cameras"]
+        .as_array()
+        .expect("sync cameras")
+        .iter()
+        .map(|c| c["cost_at_zero_px2"].as_f64().expect("cost at zero"))
+        .collect();
+    assert!(
+        costs[1..].iter().all(|&c| c <= 1.3 * costs[0]),
+        "cost at offset 0, cam_02..cam_04: {costs:?} px²"
+    );
     let warnings = rep["warnings"].as_array().expect("warnings");
     assert!(
         !warnings

@@ -45,7 +45,7 @@
 //! use gcpose::calibrate::sync::{
 //!     BundleOffset, CONFIRM_FRACTION, COST_CORRESPONDENCES, COST_RANSAC_ITERATIONS, CameraOffset, DEFAULT_MAX_OFFSET,
 //!     LOCAL_CHI2_RISE, OFFSET_COST_RATIO, SyncMode, SyncOptions, SyncReport, SyncSearch, TEMPORAL_OUTLIER_FRACTION,
-//!     WARN_FRACTION, bundle_offsets, carry, cleaned, settle, settled_at_zero, shifted, stage,
+//!     WARN_FRACTION, bundle_offsets, carry, cleaned, frame_step, settle, settled_at_zero, shifted, stage,
 //! };
 //! use gcpose::calibrate::observations::SubjectObservations;
 //! use gcpose::solve::{RefineOptions, refine};
@@ -96,6 +96,14 @@
 //! frames[10][0].keypoints[4].x += 300.0;
 //! let clean = cleaned(&frames, 1920f64.hypot(1080.0), 0.3);
 //! assert_eq!((clean[10][0].keypoints[4].confidence, clean[11][0].keypoints[4].confidence), (0.0, frames[11][0].keypoints[4].confidence));
+//! // So is one of a camera at half the timeline's rate (every other frame empty): its own
+//! // five frames are k - 4, k - 2, ..., k + 4.
+//! let mut half: Vec<Vec<gcpose::io::openpose::Person>> = det.cameras[0].frames.iter().enumerate()
+//!     .map(|(k, f)| if k % 2 == 0 { f.clone() } else { Vec::new() }).collect();
+//! half[10][0].keypoints[4].x += 300.0;
+//! assert_eq!(frame_step(&half), 2);
+//! let clean = cleaned(&half, 1920f64.hypot(1080.0), 0.3);
+//! assert_eq!((clean[10][0].keypoints[4].confidence, clean[12][0].keypoints[4].confidence), (0.0, half[12][0].keypoints[4].confidence));
 //!
 //! // `subframe`: the fractions go on into the bundle adjustment.
 //! opts.sync.mode = SyncMode::Subframe;
@@ -754,16 +762,45 @@ fn follow<'a>(
     p: &'a Person,
     tau: f64,
 ) -> Vec<Option<&'a Person>> {
-    let mut chain: Vec<Option<&Person>> = vec![None; len];
-    let a = anchor - first;
-    chain[a] = Some(p);
-    for i in a + 1..len {
-        chain[i] = chain[i - 1].and_then(|q| nearest(q, &frames[first + i], tau));
+    let at: Vec<usize> = (first..first + len).collect();
+    follow_at(frames, &at, anchor - first, p, tau)
+}
+
+/// [`follow`] through the frames `at` (increasing), `p` being in frame `at[anchor]`.
+fn follow_at<'a>(
+    frames: &'a [Vec<Person>],
+    at: &[usize],
+    anchor: usize,
+    p: &'a Person,
+    tau: f64,
+) -> Vec<Option<&'a Person>> {
+    let mut chain: Vec<Option<&Person>> = vec![None; at.len()];
+    chain[anchor] = Some(p);
+    for i in anchor + 1..at.len() {
+        chain[i] = chain[i - 1].and_then(|q| nearest(q, &frames[at[i]], tau));
     }
-    for i in (0..a).rev() {
-        chain[i] = chain[i + 1].and_then(|q| nearest(q, &frames[first + i], tau));
+    for i in (0..anchor).rev() {
+        chain[i] = chain[i + 1].and_then(|q| nearest(q, &frames[at[i]], tau));
     }
     chain
+}
+
+/// The step between a camera's own frames on the frames it is given: the median gap between
+/// consecutive frames that hold a person (1 for a camera at the timeline's rate, 2 for a
+/// 30 Hz camera on a 60 Hz timeline, whose every other frame is empty; 1 with fewer than two
+/// such frames).
+///
+/// Example: [the module's](crate::calibrate::sync#example).
+pub fn frame_step(frames: &[Vec<Person>]) -> usize {
+    let held: Vec<usize> = (0..frames.len())
+        .filter(|&k| !frames[k].is_empty())
+        .collect();
+    let mut gaps: Vec<usize> = held.windows(2).map(|w| w[1] - w[0]).collect();
+    if gaps.is_empty() {
+        return 1;
+    }
+    gaps.sort_unstable();
+    gaps[gaps.len() / 2].max(1)
 }
 
 /// A keypoint further than this fraction of the image diagonal from the per-axis median of
@@ -777,19 +814,26 @@ pub const TEMPORAL_OUTLIER_FRACTION: f64 = 0.02;
 /// The frames of one camera with every keypoint that is far from the median of its five
 /// frames ([`TEMPORAL_OUTLIER_FRACTION`] of `diag`) given confidence 0. Interpolation spreads
 /// one outlier over the four frames of its spline; without this, a fractional offset would
-/// look worse than a whole one by the outliers alone.
+/// look worse than a whole one by the outliers alone. The five frames are the camera's own:
+/// `k - 2g ..= k + 2g` in steps of its [`frame_step`] `g`, so that a camera slower than the
+/// timeline it is given (every other frame empty) is cleaned as one at the timeline's rate is.
 ///
 /// Example: [the module's](crate::calibrate::sync#example).
 pub fn cleaned(frames: &[Vec<Person>], diag: f64, tau: f64) -> Vec<Vec<Person>> {
     let nf = frames.len();
     let thr = TEMPORAL_OUTLIER_FRACTION * diag;
+    let g = frame_step(frames);
     (0..nf)
         .map(|k| {
-            let (lo, hi) = (k.saturating_sub(2), (k + 2).min(nf.saturating_sub(1)));
+            let at: Vec<usize> = (-2isize..=2)
+                .filter_map(|i| k.checked_add_signed(i * g as isize))
+                .filter(|&f| f < nf)
+                .collect();
+            let anchor = at.iter().position(|&f| f == k).unwrap_or(0);
             frames[k]
                 .iter()
                 .map(|p| {
-                    let chain = follow(frames, lo, hi - lo + 1, k, p, tau);
+                    let chain = follow_at(frames, &at, anchor, p, tau);
                     let mut out = p.clone();
                     for (j, kp) in out.keypoints.iter_mut().enumerate() {
                         if !kp.is_confident(tau) {
