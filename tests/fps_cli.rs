@@ -17,28 +17,39 @@ fn scenes() -> &'static (tempfile::TempDir, PathBuf, PathBuf) {
     S.get_or_init(|| {
         let dir = tempfile::tempdir().expect("temp dir");
         let full = synth_webcam(&dir.path().join("webcam60"), 300, "60", &[]);
-        let mixed = dir.path().join("webcam60-30");
-        let pose = mixed.join("pose");
-        for cam in ["cam_01", "cam_02", "cam_03", "cam_04"] {
-            let from = full.join("pose").join(openpose::camera_folder_name(cam));
-            let to = pose.join(openpose::camera_folder_name(cam));
-            std::fs::create_dir_all(&to).expect("camera folder");
-            let decimated = cam == "cam_03" || cam == "cam_04";
-            for f in 0..300u64 {
-                let k = match (decimated, f % 2) {
-                    (false, _) => f,
-                    (true, 0) => f / 2,
-                    (true, _) => continue,
-                };
-                std::fs::copy(
-                    from.join(openpose::frame_file_name(cam, f)),
-                    to.join(openpose::frame_file_name(cam, k)),
-                )
-                .expect("copy a frame");
-            }
-        }
+        let mixed = decimated(&full, &dir.path().join("webcam60-30"));
         (dir, full, mixed)
     })
+}
+
+/// A copy of the 60 Hz scene `full` with cam_03 and cam_04 at 30 Hz (their even frames,
+/// renumbered).
+fn decimated(full: &Path, mixed: &Path) -> PathBuf {
+    let pose = mixed.join("pose");
+    for cam in ["cam_01", "cam_02", "cam_03", "cam_04"] {
+        let from = full.join("pose").join(openpose::camera_folder_name(cam));
+        let to = pose.join(openpose::camera_folder_name(cam));
+        std::fs::create_dir_all(&to).expect("camera folder");
+        let decimated = cam == "cam_03" || cam == "cam_04";
+        for f in 0..300u64 {
+            let k = match (decimated, f % 2) {
+                (false, _) => f,
+                (true, 0) => f / 2,
+                (true, _) => continue,
+            };
+            std::fs::copy(
+                from.join(openpose::frame_file_name(cam, f)),
+                to.join(openpose::frame_file_name(cam, k)),
+            )
+            .expect("copy a frame");
+        }
+    }
+    std::fs::copy(
+        full.join("calibration.toml"),
+        mixed.join("calibration.toml"),
+    )
+    .expect("the true rig");
+    mixed.to_path_buf()
 }
 
 fn calibrate(scene: &Path, out: &Path, fps: &str) -> Output {
@@ -170,13 +181,13 @@ fn cameras_at_30_hz_read_at_60_hz_fail_with_a_hint() {
     assert!(rep.get("frame_rates").is_none(), "{rep}");
 }
 
-/// Bad `--fps` lists, and `--sync subframe` at several rates, are bad input (exit 2) naming
-/// the argument and the camera, before any output is written.
+/// Bad `--fps` lists are bad input (exit 2) naming the argument and the camera, before any
+/// output is written.
 #[test]
 fn bad_rates_are_refused_naming_the_camera() {
-    let refused_with = |fps: &str, extra: &[&str], needles: &[&str]| {
+    let refused = |fps: &str, needles: &[&str]| {
         let out = tempfile::tempdir().expect("temp dir");
-        let o = calibrate_webcam(&scenes().2, out.path(), fps, extra);
+        let o = calibrate_webcam(&scenes().2, out.path(), fps, &[]);
         assert_eq!(o.status.code(), Some(2), "{fps}: {}", stderr(&o));
         let err = stderr(&o);
         for n in needles {
@@ -185,17 +196,11 @@ fn bad_rates_are_refused_naming_the_camera() {
         let left: Vec<_> = std::fs::read_dir(out.path()).expect("out").collect();
         assert!(left.is_empty(), "{fps}: {left:?}");
     };
-    let refused = |fps: &str, needles: &[&str]| refused_with(fps, &[], needles);
     refused("60,30", &["--fps: 2 rates for 4 cameras"]);
     refused("60,60,-30,30", &["--fps", "camera 3 (cam_03_json)"]);
     refused("60,60,30,inf", &["--fps", "camera 4 (cam_04_json)"]);
     refused("60,60,30,0", &["--fps", "camera 4 (cam_04_json)"]);
     refused("60,60,thirty,30", &["--fps: `thirty`"]);
-    refused_with(
-        "60,60,30,30",
-        &["--sync", "subframe"],
-        &["--sync subframe: not yet with cameras of different frame rates"],
-    );
     refused(
         "30,30,29.97,29.97",
         &[
@@ -204,5 +209,54 @@ fn bad_rates_are_refused_naming_the_camera() {
             "camera 3 (cam_03_json) at 29.97 Hz",
             "same rate",
         ],
+    );
+}
+
+/// `--sync subframe` with cameras at 60 and 30 Hz: the fine grid and the bundle adjustment
+/// interpolate each camera over its own frames. On the mixed scene with offsets 0, +0.8, -1.6
+/// and +2.4 frames (of 60 Hz) every offset comes out within 0.2 frames (measured: 0.867,
+/// -1.737, 2.316; on the all-60 Hz scene 0.82, -1.621, 2.382), and the rig within issue 15's
+/// webcam targets, worst rotation ≤ 1° and worst focal ≤ 3% (measured 0.659°, 2.0%); on the
+/// synchronized mixed scene every offset is within 0.1 frames of 0 (measured at most 0.017).
+/// Before, the fine grid interpolated between consecutive timeline frames, which a 30 Hz camera
+/// does not have, put cam_03 at -1 frame and failed, and the option was refused.
+#[test]
+fn subframe_offsets_of_cameras_at_30_and_60_hz() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let full = synth_webcam(
+        &dir.path().join("off60"),
+        300,
+        "60",
+        &["--time-offsets", "0,0.8,-1.6,2.4"],
+    );
+    let mixed = decimated(&full, &dir.path().join("off60-30"));
+    let offsets = |scene: &Path| -> (tempfile::TempDir, Vec<f64>) {
+        let out = tempfile::tempdir().expect("temp dir");
+        let o = calibrate_webcam(scene, out.path(), "60,60,30,30", &["--sync", "subframe"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let rep = report(out.path());
+        let found = rep["sync"]["cameras"]
+            .as_array()
+            .expect("sync cameras")
+            .iter()
+            .map(|c| c["offset_frames"].as_f64().expect("offset"))
+            .collect();
+        (out, found)
+    };
+    let (out, found) = offsets(&mixed);
+    let truth = [0.8, -1.6, 2.4];
+    assert!(
+        found.iter().zip(truth).all(|(f, t)| (f - t).abs() <= 0.2),
+        "offsets {found:?}, truth {truth:?}"
+    );
+    let rig = calibration::read(&out.path().join("calibration.toml")).expect("rig");
+    let true_rig = calibration::read(&full.join("calibration.toml")).expect("true rig");
+    let e = compare_rigs(&rig, &true_rig).expect("same size");
+    let focal = e.focal_pct.as_ref().expect("focal").max;
+    assert!(worst_rotation(&e) <= 1.0 && focal <= 3.0, "{e:?}");
+    let (_, found) = offsets(&scenes().2);
+    assert!(
+        found.iter().all(|f| f.abs() <= 0.1),
+        "offsets {found:?}, truth 0"
     );
 }

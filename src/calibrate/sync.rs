@@ -490,14 +490,49 @@ fn weights(t: f64, nf: usize) -> Option<(usize, Vec<f64>)> {
     Some((i0, vec![1.0 - a, a]))
 }
 
-/// The keypoint `j` of `track` at the fractional frame index `t` ([`weights`]), with the
-/// factor `g = Σ w²` by which the interpolation scales the detector's noise variance; `None`
-/// outside the stream or where a frame it needs lacks the keypoint.
-fn at(track: &Track, t: f64, j: usize) -> Option<(Vector2<f64>, f64)> {
-    let (first, w) = weights(t, track.len())?;
+/// Where a camera's own frames lie among the frames of its track: every `step`-th from
+/// `phase`, `frames` of them. A camera at the timeline's rate has step 1 and phase 0 (every
+/// frame); one at half the rate of the timeline (every other frame empty) step 2.
+#[derive(Clone, Copy, Debug)]
+struct Lattice {
+    step: usize,
+    phase: usize,
+    frames: usize,
+}
+
+impl Lattice {
+    fn of(track: &Track) -> Self {
+        let step = median_gap(track.iter().map(Option::is_some));
+        let phase = track.iter().position(Option::is_some).unwrap_or(0) % step;
+        let frames = track.len().saturating_sub(phase).div_ceil(step);
+        Self {
+            step,
+            phase,
+            frames,
+        }
+    }
+}
+
+/// The keypoint `j` of `track` at the fractional frame index `t` ([`weights`] over the
+/// camera's own frames, its [`Lattice`]), with the factor `g = Σ w²` by which the
+/// interpolation scales the detector's noise variance; `None` outside the stream or where a
+/// frame it needs lacks the keypoint.
+fn at(track: &Track, lattice: Lattice, t: f64, j: usize) -> Option<(Vector2<f64>, f64)> {
+    let Lattice {
+        step,
+        phase,
+        frames,
+    } = lattice;
+    let u = if step == 1 {
+        t
+    } else {
+        (t - phase as f64) / step as f64
+    };
+    let (first, w) = weights(u, frames)?;
     let mut p = Vector2::zeros();
     for (i, wi) in w.iter().enumerate() {
-        p += track[first + i].as_ref()?.get(j).copied().flatten()? * *wi;
+        let k = phase + step * (first + i);
+        p += track.get(k)?.as_ref()?.get(j).copied().flatten()? * *wi;
     }
     Some((p, w.iter().map(|w| w * w).sum()))
 }
@@ -520,10 +555,11 @@ fn cost(
         .map(|f| f.iter().flatten().count())
         .sum();
     let stride = all.div_ceil(COST_CORRESPONDENCES).max(1);
+    let lattice = Lattice::of(other);
     for (k, f) in reference.iter().enumerate().step_by(stride) {
         let Some(f) = f else { continue };
         for (j, p) in f.iter().enumerate() {
-            if let (Some(p), Some((q, gq))) = (p, at(other, k as f64 - o, j)) {
+            if let (Some(p), Some((q, gq))) = (p, at(other, lattice, k as f64 - o, j)) {
                 x1.push(*p);
                 x2.push(q);
                 g.push(gq);
@@ -792,8 +828,14 @@ fn follow_at<'a>(
 ///
 /// Example: [the module's](crate::calibrate::sync#example).
 pub fn frame_step(frames: &[Vec<Person>]) -> usize {
-    let held: Vec<usize> = (0..frames.len())
-        .filter(|&k| !frames[k].is_empty())
+    median_gap(frames.iter().map(|f| !f.is_empty()))
+}
+
+/// The median gap between the `true`s of `held` (1 with fewer than two).
+fn median_gap(held: impl Iterator<Item = bool>) -> usize {
+    let held: Vec<usize> = held
+        .enumerate()
+        .filter_map(|(k, h)| h.then_some(k))
         .collect();
     let mut gaps: Vec<usize> = held.windows(2).map(|w| w[1] - w[0]).collect();
     if gaps.is_empty() {

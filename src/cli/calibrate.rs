@@ -607,17 +607,6 @@ pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
         frame_rates,
         rate_hint,
     } = read_keypoints(args)?;
-    if frame_rates.is_some() && args.sync == gcpose::calibrate::sync::SyncMode::Subframe {
-        // The fine grid interpolates a camera between consecutive timeline frames, which a
-        // slower camera does not have: on the 60/30 Hz webcam scene it put a 30 Hz camera at
-        // -1 frame (truth 0) and the run failed.
-        return Err(Failure::Input(format!(
-            "--sync subframe: not yet with cameras of different frame rates (--fps {}): its \
-             fine grid interpolates each camera between consecutive timeline frames, which a \
-             slower camera does not have; use --sync frames (the default)",
-            args.fps
-        )));
-    }
     if !args.quiet {
         for m in notes.messages() {
             say(&format!("gcpose calibrate: note: {m}"));
