@@ -329,20 +329,10 @@ fn parse_rates(s: &str) -> Result<Vec<f64>, Failure> {
 }
 
 /// `--fps` for the `names` cameras, one rate for all or one per camera, as their timeline
-/// ([`gcpose::io::timeline::Timeline::new`], which checks every rate); the errors name `--fps`
-/// and the camera as the user counts them (from 1) and its folder.
+/// ([`gcpose::io::timeline::Timeline::for_cameras`], which checks every rate); the errors name
+/// `--fps` and the camera as the user counts them (from 1) and its folder.
 fn timeline_for(given: &[f64], names: &[&str]) -> Result<gcpose::io::timeline::Timeline, Failure> {
-    let n = names.len();
-    let rates = match given.len() {
-        1 => vec![given[0]; n],
-        k if k == n => given.to_vec(),
-        k => {
-            return Err(Failure::Input(format!(
-                "--fps: {k} rates for {n} cameras (give one for all, or one per camera)"
-            )));
-        }
-    };
-    gcpose::io::timeline::Timeline::new(&rates, names)
+    gcpose::io::timeline::Timeline::for_cameras(given, names)
         .map_err(|e| Failure::Input(format!("--fps: {e}")))
 }
 

@@ -41,6 +41,11 @@
 //! assert_eq!(Timeline::new(&[25.0, 30.0], &["a", "b"])?.steps, vec![6, 5]);
 //! let e = Timeline::new(&[29.97, 30.0], &["a", "b"]).unwrap_err().to_string();
 //! assert!(e.contains("camera 1 (a)") && e.contains("camera 2 (b)"), "{e}");
+//! // One rate for every camera, or one per camera.
+//! assert_eq!(Timeline::for_cameras(&[30.0], &["a", "b"])?.steps, vec![1, 1]);
+//! assert_eq!(Timeline::for_cameras(&[60.0, 30.0], &["a", "b"])?, t);
+//! let e = Timeline::for_cameras(&[60.0, 30.0], &["a", "b", "c"]).unwrap_err().to_string();
+//! assert!(e.contains("2 rates for 3 cameras"), "{e}");
 //!
 //! // Camera `fast` has frames 0..6, `slow` frames 0..3: timeline frames 0..=4, `slow` on the
 //! // even ones.
@@ -186,6 +191,26 @@ impl Timeline {
             camera_rates_hz: rates_hz.to_vec(),
             steps,
         })
+    }
+
+    /// The timeline of the `names` cameras at `given` rates: one rate for every camera, or one
+    /// per camera ([`Timeline::new`] checks each). The error for another count says how many
+    /// rates there are for how many cameras; callers prefix the argument's name (`--fps`,
+    /// `fps`).
+    ///
+    /// Example: [the module's](self#example).
+    pub fn for_cameras(given: &[f64], names: &[&str]) -> Result<Self> {
+        let n = names.len();
+        let rates = match given.len() {
+            1 => vec![given[0]; n],
+            k if k == n => given.to_vec(),
+            k => {
+                return Err(Error::Invalid(format!(
+                    "{k} rates for {n} cameras (give one for all, or one per camera)"
+                )));
+            }
+        };
+        Self::new(&rates, names)
     }
 
     /// Whether every camera is at the timeline's rate (every step 1).
