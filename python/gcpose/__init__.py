@@ -14,6 +14,12 @@ stopped. Every solve releases the GIL, so threads can calibrate in parallel.
     cal = gcpose.calibrate(kp, "body25b", (1088, 1920))
     cal.to_toml("calibration.toml")          # Pose2Sim / Anipose schema
     print(cal.report["final_reprojection"]["overall_median_px"])
+
+Cameras recorded at different frame rates go on one timeline with one rate per camera, and
+calibrate at the timeline's rate (``gcpose calibrate --fps 60,60,30,30``)::
+
+    kp, info = gcpose.read_openpose("pose", "coco17", fps=[60, 60, 30, 30], return_info=True)
+    cal = gcpose.calibrate(kp, "coco17", (1280, 720), fps=info["fps"])
 """
 
 from __future__ import annotations
@@ -101,21 +107,62 @@ class Calibration:
         return _gcpose.project(self, _f64(points))
 
 
+def _rates(fps: Any) -> Optional[list]:
+    """``read_openpose``'s ``fps`` as a list of floats (one for every camera, or one per camera),
+    or None."""
+    if fps is None:
+        return None
+    given = [fps] if np.ndim(fps) == 0 else list(np.asarray(fps, dtype=object).ravel())
+    rates = []
+    for r in given:
+        try:
+            rates.append(float(r))
+        except (TypeError, ValueError):
+            raise ValueError(f"fps: `{r}` is not a frame rate in Hz (for example 30)") from None
+    return rates
+
+
 def read_openpose(
     dir: "os.PathLike[str] | str",
     layout: Optional[str] = None,
     *,
     people: str = "best",
+    fps: "float | Sequence[float] | None" = None,
     return_info: bool = False,
 ):
-    """Reads a folder of per-camera OpenPose JSON folders (cameras sorted by name; only the frames
-    every camera has). ``people="best"``: ``[C, F, J, 3]``, per camera and frame its most
+    """Reads a folder of per-camera OpenPose JSON folders (cameras sorted by name; at one rate the
+    frames every camera has). ``people="best"``: ``[C, F, J, 3]``, per camera and frame its most
     confident person; ``people="all"``: ``[C, F, P, J, 3]``, every person (what ``calibrate``
     needs to match ``gcpose calibrate`` on multi-person data). With ``return_info``, also a dict
-    with ``names`` (camera folders less ``_json``), ``frames`` (frame numbers) and ``notes``."""
-    arr, names, frames, notes = _gcpose.read_openpose(os.fspath(dir), layout, people)
+    with ``names`` (camera folders less ``_json``), ``frames`` (frame numbers), ``notes``,
+    ``fps`` and ``timeline``.
+
+    ``fps`` is ``gcpose calibrate --fps``: None or one rate (Hz) reads as above; one rate per
+    camera (a list as long as the cameras, in their sorted order) puts cameras recorded at
+    different rates on one timeline, the least common multiple of the rates (60, 60, 30, 30 Hz
+    share a 60 Hz timeline; a 30 Hz camera's frame ``n`` is timeline frame ``2n``). The array's
+    frames are then every timeline frame from the latest camera's first to the earliest
+    camera's last, and a camera has NaN (no person) at the timeline frames it does not record;
+    ``frames`` are timeline frame numbers. ``info["fps"]`` is the rate of the array's frames
+    (the timeline's, or the one rate given; None without ``fps``): give it to
+    :func:`calibrate` as ``fps``. ``info["timeline"]`` (None at one rate) is report.json's
+    ``frame_rates`` as the CLI writes it: ``timeline_hz``, ``cameras`` (``camera``,
+    ``rate_hz``, ``step``, ``frames``), ``span`` (first and last timeline frame), ``frames``,
+    ``frames_with_a_camera``, ``multi_camera_frames``, ``pairs`` (``cameras``,
+    ``coincident_hz``, ``coincident_frames``), and ``warnings`` (the CLI's: camera pairs that
+    share few instants). A list of another length, a rate that is not positive and finite, or
+    rates without a common timeline up to 1000 Hz (29.97 and 30) raise ``ValueError`` naming
+    ``fps`` and the camera::
+
+        kp, info = gcpose.read_openpose("pose", "coco17", fps=[60, 60, 30, 30], return_info=True)
+        cal = gcpose.calibrate(kp, "coco17", (1280, 720), fps=info["fps"])  # 60 Hz timeline
+    """
+    arr, names, frames, notes, rate, timeline = _gcpose.read_openpose(
+        os.fspath(dir), layout, people, _rates(fps)
+    )
     if return_info:
-        return arr, {"names": names, "frames": frames, "notes": notes}
+        info = {"names": names, "frames": frames, "notes": notes, "fps": rate, "timeline": timeline}
+        return arr, info
     return arr
 
 
@@ -164,10 +211,24 @@ def calibrate(
     ``image_sizes``: one ``(width, height)`` for every camera, or one per camera. ``names``:
     the camera names (default ``cam_01``, ...). ``gc``: Gröbner-basis families, e.g. ``[2, 3]``.
     ``principal_points``: ``[(cx, cy), ...]`` per camera. ``temporal``: ``"butterworth"``.
+    ``fps``: the keypoints' frame rate, one for every camera (the ms of the sync offsets, the
+    smoothness and the Butterworth filter). Cameras of different rates are first put on one
+    timeline by :func:`read_openpose` with ``fps=[...]`` (one rate per camera); calibrate its
+    array at the timeline's rate, ``info["fps"]``::
+
+        kp, info = gcpose.read_openpose("pose", "coco17", fps=[60, 60, 30, 30], return_info=True)
+        cal = gcpose.calibrate(kp, "coco17", (1280, 720), fps=info["fps"])
+
     Returns a :class:`Calibration` with ``points3d [F, J, 3]`` and ``report``; raises
     :class:`CalibrationError` (with ``.report``) on a diagnosis, ``ValueError`` on bad input.
     """
     kp = _f64(keypoints)
+    if np.ndim(fps) != 0:
+        raise ValueError(
+            f"fps: {np.ravel(fps).tolist()}: calibrate takes the keypoints' one frame rate; for "
+            "cameras of different rates read them with read_openpose(..., fps=[one per camera], "
+            "return_info=True) and give calibrate its info[\"fps\"], the timeline's rate"
+        )
     sizes = np.asarray(image_sizes, dtype=np.float64)
     if sizes.ndim == 1:
         sizes = sizes[None, :]

@@ -45,8 +45,16 @@ create_exception!(
 /// written, a `CalibrationError` (report `None`) for a diagnosis, `ValueError` otherwise.
 /// A float64 numpy array.
 type F64Array<'py> = Bound<'py, PyArrayDyn<f64>>;
-/// What `read_openpose` returns: keypoints, camera names, frame numbers, notes.
-type ReadResult<'py> = (F64Array<'py>, Vec<String>, Vec<u64>, Vec<String>);
+/// What `read_openpose` returns: keypoints, camera names, frame numbers, notes, the frames'
+/// rate (Hz, where `fps` was given) and the timeline's report (a dict, where the rates differ).
+type ReadResult<'py> = (
+    F64Array<'py>,
+    Vec<String>,
+    Vec<u64>,
+    Vec<String>,
+    Option<f64>,
+    Option<Py<PyAny>>,
+);
 /// A bool numpy array.
 type BoolArray<'py> = Bound<'py, PyArrayDyn<bool>>;
 
@@ -206,15 +214,21 @@ fn detections_from(
 /// Reads an OpenPose keypoint folder. `people`: `"best"` gives `[C, F, J, 3]`, per camera and
 /// frame the most confident person (`openpose::most_confident` at threshold 0; NaN where
 /// nobody); `"all"` gives `[C, F, P, J, 3]`, every person in file order, NaN-padded to the most
-/// people of any file. Returns (array, camera names less `_json`, frame numbers, notes).
+/// people of any file. `fps`: `None`, one rate for all cameras, or one per camera
+/// (`Timeline::for_cameras`, as `gcpose calibrate --fps`): at one rate the frames every camera
+/// has, at several every camera on their common timeline (`timeline::on_timeline`), NaN where
+/// a camera has no frame. Returns (array, camera names less `_json`, frame numbers, notes, the
+/// frames' rate in Hz or `None`, the timeline's report with its `warnings` or `None`).
 #[pyfunction]
-#[pyo3(signature = (dir, layout=None, people="best"))]
+#[pyo3(signature = (dir, layout=None, people="best", fps=None))]
 fn read_openpose<'py>(
     py: Python<'py>,
     dir: PathBuf,
     layout: Option<&str>,
     people: &str,
+    fps: Option<Vec<f64>>,
 ) -> PyResult<ReadResult<'py>> {
+    use gcpose::io::timeline::{Timeline, on_timeline};
     let layout = layout_of(layout)?;
     let all = match people {
         "best" => false,
@@ -225,9 +239,35 @@ fn read_openpose<'py>(
             )));
         }
     };
-    let (det, notes) = py
-        .detach(|| openpose::read_folder_with_notes(&dir, layout))
+    let (streams, notes) = py
+        .detach(|| openpose::read_streams_with_notes(&dir, layout))
         .map_err(py_err)?;
+    // The errors of the rates name `fps`, as the CLI's name `--fps`.
+    let fps_err = |e: gcpose::Error| bad(format!("fps: {e}"));
+    let (det, rate, report) = match &fps {
+        None => (streams.common_frames().map_err(py_err)?, None, None),
+        Some(given) => {
+            let timeline = {
+                let names: Vec<&str> = streams.cameras.iter().map(|c| c.name.as_str()).collect();
+                Timeline::for_cameras(given, &names).map_err(fps_err)?
+            };
+            if timeline.is_single_rate() {
+                let det = streams.common_frames().map_err(py_err)?;
+                (det, Some(timeline.rate_hz), None)
+            } else {
+                let (det, report) = on_timeline(streams, &timeline).map_err(fps_err)?;
+                (det, Some(timeline.rate_hz), Some(report))
+            }
+        }
+    };
+    let timeline = match &report {
+        None => None,
+        Some(r) => {
+            let d = json_to_py(py, r)?;
+            d.bind(py).set_item("warnings", r.warnings())?;
+            Some(d)
+        }
+    };
     let (c, f, j) = (det.num_cameras(), det.frames.len(), det.num_keypoints);
     let p = if all {
         det.cameras
@@ -278,6 +318,8 @@ fn read_openpose<'py>(
         names,
         det.frames.clone(),
         notes.messages(),
+        rate,
+        timeline,
     ))
 }
 
