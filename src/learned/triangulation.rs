@@ -140,8 +140,8 @@ const INVERSE_TOL: f64 = 1e-12;
 const INVERSE_STEPS: usize = 8;
 
 /// [`smallest_eigenvector`]'s value without a derivative (inference), in f64 on the CPU: per
-/// matrix, inverse iteration on `M` (one LU factorization; the start is the largest column of
-/// `M⁻¹`, the one step that needs no start), which converges at the ratio of the two smallest
+/// matrix, inverse iteration on `M` by its [`adjugate`] `det(M) M⁻¹` (the start is its largest
+/// column, the one step that needs no start), which converges at the ratio of the two smallest
 /// eigenvalues, about the squared reprojection error over the squared triangulation angle;
 /// where it does not converge or `M` is singular (a joint fewer than two views weight), the
 /// symmetric eigensolver. The batched f32 `eigh` it replaces was half the forward pass of the
@@ -165,17 +165,22 @@ fn smallest_eigenvector_f64(m: &Tensor) -> Tensor {
             let k = e.eigenvalues.imin();
             Vector4::from(e.eigenvectors.column(k))
         };
-        let h = mm
-            .lu()
-            .try_inverse()
-            .filter(|inv| inv.iter().all(|v| v.is_finite()))
+        // The adjugate `det(M) M⁻¹` instead of the inverse: the same directions, no
+        // factorization, no division (it is 0 where `M` has rank 2 or less).
+        let h = Some(adjugate(&mm))
+            .filter(|adj| adj.iter().all(|v| v.is_finite()))
             .and_then(|inv| {
                 let k = (0..4).max_by(|&a, &b| {
                     inv.column(a)
                         .norm_squared()
                         .total_cmp(&inv.column(b).norm_squared())
                 })?;
-                let mut v: Vector4<f64> = inv.column(k).normalize();
+                let start = inv.column(k);
+                // (Finite: the adjugate's entries are.)
+                if start.norm() == 0.0 {
+                    return None;
+                }
+                let mut v: Vector4<f64> = start.normalize();
                 for _ in 0..INVERSE_STEPS {
                     let mut y = (inv * v).normalize();
                     if y.dot(&v) < 0.0 {
@@ -201,6 +206,43 @@ fn smallest_eigenvector_f64(m: &Tensor) -> Tensor {
         .view(dims.as_slice())
         .to_kind(m.kind())
         .to_device(m.device())
+}
+
+/// The adjugate `adj(M) = det(M) M⁻¹` of a 4×4 matrix (the transposed cofactors), by Laplace
+/// expansion along complementary 2×2 minors: twelve 2×2 determinants, then three products
+/// each entry.
+fn adjugate(m: &nalgebra::Matrix4<f64>) -> nalgebra::Matrix4<f64> {
+    let a = |i: usize, j: usize| m[(i, j)];
+    let s0 = a(0, 0) * a(1, 1) - a(1, 0) * a(0, 1);
+    let s1 = a(0, 0) * a(1, 2) - a(1, 0) * a(0, 2);
+    let s2 = a(0, 0) * a(1, 3) - a(1, 0) * a(0, 3);
+    let s3 = a(0, 1) * a(1, 2) - a(1, 1) * a(0, 2);
+    let s4 = a(0, 1) * a(1, 3) - a(1, 1) * a(0, 3);
+    let s5 = a(0, 2) * a(1, 3) - a(1, 2) * a(0, 3);
+    let c5 = a(2, 2) * a(3, 3) - a(3, 2) * a(2, 3);
+    let c4 = a(2, 1) * a(3, 3) - a(3, 1) * a(2, 3);
+    let c3 = a(2, 1) * a(3, 2) - a(3, 1) * a(2, 2);
+    let c2 = a(2, 0) * a(3, 3) - a(3, 0) * a(2, 3);
+    let c1 = a(2, 0) * a(3, 2) - a(3, 0) * a(2, 2);
+    let c0 = a(2, 0) * a(3, 1) - a(3, 0) * a(2, 1);
+    nalgebra::Matrix4::new(
+        a(1, 1) * c5 - a(1, 2) * c4 + a(1, 3) * c3,
+        -a(0, 1) * c5 + a(0, 2) * c4 - a(0, 3) * c3,
+        a(3, 1) * s5 - a(3, 2) * s4 + a(3, 3) * s3,
+        -a(2, 1) * s5 + a(2, 2) * s4 - a(2, 3) * s3,
+        -a(1, 0) * c5 + a(1, 2) * c2 - a(1, 3) * c1,
+        a(0, 0) * c5 - a(0, 2) * c2 + a(0, 3) * c1,
+        -a(3, 0) * s5 + a(3, 2) * s2 - a(3, 3) * s1,
+        a(2, 0) * s5 - a(2, 2) * s2 + a(2, 3) * s1,
+        a(1, 0) * c4 - a(1, 1) * c2 + a(1, 3) * c0,
+        -a(0, 0) * c4 + a(0, 1) * c2 - a(0, 3) * c0,
+        a(3, 0) * s4 - a(3, 1) * s2 + a(3, 3) * s0,
+        -a(2, 0) * s4 + a(2, 1) * s2 - a(2, 3) * s0,
+        -a(1, 0) * c3 + a(1, 1) * c1 - a(1, 2) * c0,
+        a(0, 0) * c3 - a(0, 1) * c1 + a(0, 2) * c0,
+        -a(3, 0) * s3 + a(3, 1) * s1 - a(3, 2) * s0,
+        a(2, 0) * s3 - a(2, 1) * s1 + a(2, 2) * s0,
+    )
 }
 
 #[cfg(test)]
@@ -474,5 +516,29 @@ mod tests {
         let f = smallest_eigenvector_f64(&t.to_kind(tch::Kind::Float));
         assert_eq!(f.kind(), tch::Kind::Float);
         assert_eq!(f.size(), vec![mats.len() as i64, 4]);
+    }
+    #[test]
+    fn the_adjugate_is_the_determinant_times_the_inverse() {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        for _ in 0..50 {
+            let m = nalgebra::Matrix4::<f64>::from_fn(|_, _| rng.random_range(-2.0..2.0));
+            let adj = adjugate(&m);
+            // adj(M) M = det(M) I, for any M.
+            let err = (adj * m - nalgebra::Matrix4::identity() * m.determinant())
+                .abs()
+                .max();
+            assert!(err < 1e-12, "{err}");
+        }
+        // Rank 2: the adjugate vanishes.
+        let (u, w) = (
+            nalgebra::Vector4::new(1.0, 2.0, 0.5, -1.0),
+            nalgebra::Vector4::new(0.0, 1.0, -1.0, 3.0),
+        );
+        assert!(
+            adjugate(&(u * u.transpose() + w * w.transpose()))
+                .abs()
+                .max()
+                < 1e-12
+        );
     }
 }
