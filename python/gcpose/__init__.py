@@ -172,6 +172,14 @@ def write_openpose(dir: "os.PathLike[str] | str", keypoints: Any, names: Sequenc
     return _gcpose.write_openpose(os.fspath(dir), _f64(keypoints), [str(n) for n in names])
 
 
+def _whole(name: str, v: Any) -> int:
+    """``v`` as an int, or a ValueError naming ``name`` (not a silent truncation of 2.5)."""
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer, float, np.floating)) \
+            or not float(v).is_integer():
+        raise ValueError(f"{name}: {v!r} must be a whole number")
+    return int(v)
+
+
 def _names(keypoints: np.ndarray, names: Optional[Sequence[str]]) -> list:
     if names is not None:
         return [str(n) for n in names]
@@ -199,6 +207,9 @@ def calibrate(
     principal_point: str = "fixed",
     final_pass: bool = True,
     free_k1: bool = False,
+    distortion: str = "none",
+    sync: str = "frames",
+    max_offset: int = 15,
     fps: float = 60.0,
     smooth: Optional[float] = None,
     motion_pass: bool = True,
@@ -219,8 +230,26 @@ def calibrate(
         kp, info = gcpose.read_openpose("pose", "coco17", fps=[60, 60, 30, 30], return_info=True)
         cal = gcpose.calibrate(kp, "coco17", (1280, 720), fps=info["fps"])
 
-    Returns a :class:`Calibration` with ``points3d [F, J, 3]`` and ``report``; raises
-    :class:`CalibrationError` (with ``.report``) on a diagnosis, ``ValueError`` on bad input.
+    ``distortion``: the radial distortion the bundle adjustment estimates per camera (OpenCV's
+    model), ``"none"`` (held at 0), ``"k1"``, ``"k1k2"`` or ``"auto"`` (``k1`` kept only where
+    the data determine it); ``free_k1=True`` is ``distortion="k1"`` (give one of the two). The
+    fitted terms are the rig's ``dist``, each camera's ``k1`` with its σ, or why it was held,
+    ``report["distortion"]``.
+
+    ``sync``: the cameras' time offsets against camera 0, ``"frames"`` (whole frames, applied
+    by re-indexing; the default, as before), ``"subframe"`` (fractional, applied by
+    interpolating the keypoints in time) or ``"none"`` (taken as synchronized; streams that look
+    offset raise :class:`CalibrationError`). ``max_offset``: the largest offset searched, frames
+    at ``fps`` (at most a third of the frames). The offsets, in frames and ms, are
+    ``report["sync"]["cameras"]``. A webcam rig whose streams started at different times::
+
+        cal = gcpose.calibrate(kp, "coco17", (1280, 720), fps=30, sync="subframe",
+                               distortion="auto")
+        [c["offset_frames"] for c in cal.report["sync"]["cameras"]]  # cameras 1.., vs camera 0
+
+    Returns a :class:`Calibration` with ``points3d [F, J, 3]`` and ``report`` (the CLI's
+    report.json as a dict); raises :class:`CalibrationError` (with ``.report``) on a diagnosis,
+    ``ValueError`` on bad input, naming the parameter.
     """
     kp = _f64(keypoints)
     if np.ndim(fps) != 0:
@@ -249,6 +278,9 @@ def calibrate(
         principal_point=str(principal_point),
         final_pass=bool(final_pass),
         free_k1=bool(free_k1),
+        distortion=str(distortion),
+        sync=str(sync),
+        max_offset=_whole("max_offset", max_offset),
         fps=float(fps),
         smooth=None if smooth is None else float(smooth),
         motion_pass=bool(motion_pass),
@@ -354,6 +386,9 @@ def synth(
     unit: float = 0.056444,
     noise: Optional[str] = None,
     second_person: bool = False,
+    k1: Optional[Sequence[float]] = None,
+    k2: Optional[Sequence[float]] = None,
+    time_offsets: Optional[Sequence[float]] = None,
 ):
     """A synthetic capture, as ``gcpose synth`` makes it but in memory: the rig ``rig``
     (``"ring:4"``, ``"h36m"``, ``"dome:8"``, ``"toml:PATH"``, ...), the BVH ``motion`` (CMU
@@ -361,7 +396,15 @@ def synth(
     (default the BVH's), detector-like noise (``noise``: ``"ideal"`` or ``"key=value,..."`` over
     the defaults, as the CLI's ``--noise``), seeded. Returns ``(keypoints, truth, fps)``:
     keypoints ``[C, F, J, 3]`` (``[C, F, 2, J, 3]`` with ``second_person``; a missing keypoint is
-    ``0 0 0``), the true rig as a :class:`Calibration` whose ``points3d`` are the true joints."""
+    ``0 0 0``), the true rig as a :class:`Calibration` whose ``points3d`` are the true joints.
+    ``k1``, ``k2``: each camera's radial distortion, in rig order, replacing the rig's;
+    ``time_offsets``: each camera's time offset in frames at ``fps`` (camera c's frame k is
+    exposed at ``(k + offset_c) / fps``; fractions allowed), as the CLI's ``--k1``, ``--k2``
+    and ``--time-offsets``."""
+
+    def floats(v):
+        return None if v is None else [float(x) for x in v]
+
     kp, truth, rate = _gcpose.synth(
         str(rig),
         os.fspath(motion),
@@ -372,5 +415,8 @@ def synth(
         float(unit),
         noise,
         bool(second_person),
+        floats(k1),
+        floats(k2),
+        floats(time_offsets),
     )
     return kp, Calibration._from_dict(truth), rate

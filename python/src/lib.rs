@@ -602,6 +602,9 @@ struct Options {
     principal_point: String,
     final_pass: bool,
     free_k1: bool,
+    distortion: String,
+    sync: String,
+    max_offset: i64,
     fps: f64,
     smooth: Option<f64>,
     motion_pass: bool,
@@ -657,6 +660,30 @@ fn calibrate_options(
     }
     opts.principal_point = freedom("principal_point", &o.principal_point)?;
     opts.free_k1 = o.free_k1;
+    // The CLI's --distortion and --sync, parsed by the library as clap parses them.
+    opts.distortion = o
+        .distortion
+        .parse()
+        .map_err(|e: String| bad(format!("distortion: {e}")))?;
+    if o.free_k1 && opts.distortion != gcpose::calibrate::distortion::DistortionMode::None {
+        // As the CLI, where --free-k1 conflicts with --distortion.
+        return Err(bad(
+            "free_k1 and distortion: give one (free_k1=True is distortion=\"k1\")",
+        ));
+    }
+    opts.sync.mode = o
+        .sync
+        .parse()
+        .map_err(|e: String| bad(format!("sync: {e}")))?;
+    opts.sync.max_offset_frames = usize::try_from(o.max_offset)
+        .ok()
+        .filter(|&m| m >= 1)
+        .ok_or_else(|| {
+            bad(format!(
+                "max_offset: {} must be a whole number of frames, at least 1",
+                o.max_offset
+            ))
+        })?;
     if !o.final_pass {
         opts.final_pass = None;
     }
@@ -1044,6 +1071,9 @@ fn synth<'py>(
     unit: f64,
     noise: Option<&str>,
     second_person: bool,
+    k1: Option<Vec<f64>>,
+    k2: Option<Vec<f64>>,
+    time_offsets: Option<Vec<f64>>,
 ) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, Bound<'py, PyDict>, f64)> {
     use gcpose::synth::capture::{CaptureOptions, capture};
     use gcpose::synth::noise::NoiseOptions;
@@ -1058,6 +1088,15 @@ fn synth<'py>(
             .map_err(|e: gcpose::Error| bad(format!("noise: {e}")))?,
     };
     noise.second_person |= second_person;
+    let n_cams = spec.rig().map_err(py_err)?.len();
+    for (name, list) in [("k1", &k1), ("k2", &k2), ("time_offsets", &time_offsets)] {
+        if let Some(l) = list.as_ref().filter(|l| l.len() != n_cams) {
+            return Err(bad(format!(
+                "{name}: {} values for the {n_cams} cameras of rig {rig}",
+                l.len()
+            )));
+        }
+    }
     let opts = CaptureOptions {
         rig: spec,
         motion,
@@ -1067,9 +1106,9 @@ fn synth<'py>(
         fps,
         noise,
         seed,
-        k1: None,
-        k2: None,
-        time_offsets: None,
+        k1,
+        k2,
+        time_offsets,
     };
     let cap = py.detach(|| capture(&opts)).map_err(py_err)?;
     let (c, f, j) = (cap.rig.len(), cap.views.len(), layout.num_keypoints());
