@@ -71,3 +71,26 @@ def read_trc(path: Path):
 
 def load_json(path: Path):
     return json.loads(path.read_text())
+
+
+def cli_calibration(cli: Path, keypoints: Path, out: Path, size, *flags):
+    """`gcpose calibrate` of the COCO-17 `keypoints` folder at one image `size` with `flags`,
+    into `out`: its rig (`gcpose.Calibration`) and its report.json."""
+    import gcpose
+
+    subprocess.run(
+        [str(cli), "calibrate", "--keypoints", str(keypoints), "--layout", "coco17",
+         "--image-size", "x".join(map(str, size)), *flags, "--out", str(out), "--quiet"],
+        check=True,
+    )
+    return gcpose.Calibration.from_toml(out / "calibration.toml"), load_json(out / "report.json")
+
+
+def assert_same_rig(a, b):
+    """The two calibrations' K, dist, R and t agree to 1e-9 (R crosses the TOML as a Rodrigues
+    vector: a few ulps)."""
+    import numpy as np
+
+    for name in ["K", "dist", "R", "t"]:
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=0, atol=1e-9,
+                                   err_msg=name)

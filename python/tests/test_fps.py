@@ -4,13 +4,12 @@ scene is tests/fps_cli.rs's: the synthetic webcam rig (four 1280 x 720 webcams, 
 outliers, seed 1), 300 frames at 60 Hz of CMU 131_01, once as recorded and once with cam_03 and
 cam_04 at 30 Hz (their even frames, renumbered 0..149)."""
 
-import subprocess
 
 import numpy as np
 import pytest
 
 import gcpose
-from conftest import BVH
+from conftest import BVH, assert_same_rig, cli_calibration
 
 SIZE = (1280, 720)
 RATES = [60, 60, 30, 30]
@@ -115,18 +114,9 @@ def test_a_mixed_rate_rig_calibrates_as_the_full_scene_and_as_the_cli(scene, cli
     assert focal.max() <= 0.05
 
     # `gcpose calibrate --fps 60,60,30,30` on the same folder: the same rig.
-    out = tmp_path / "cli"
-    subprocess.run(
-        [str(cli), "calibrate", "--keypoints", str(mixed_dir), "--layout", "coco17",
-         "--image-size", "x".join(map(str, SIZE)), "--fps", ",".join(map(str, RATES)),
-         "--out", str(out), "--quiet"],
-        check=True,
-    )
-    by_cli = gcpose.Calibration.from_toml(out / "calibration.toml")
-    for name in ["K", "dist", "R", "t"]:
-        # R crosses the TOML as a Rodrigues vector: a few ulps.
-        np.testing.assert_allclose(getattr(mixed, name), getattr(by_cli, name), rtol=0,
-                                   atol=1e-9, err_msg=name)
+    by_cli, _ = cli_calibration(cli, mixed_dir, tmp_path / "cli", SIZE,
+                                "--fps", ",".join(map(str, RATES)))
+    assert_same_rig(mixed, by_cli)
 
 
 def test_bad_fps_lists_are_value_errors_naming_fps_and_the_camera(scene):

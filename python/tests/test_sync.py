@@ -4,13 +4,12 @@
 with k1 = -0.35, -0.2, +0.15, 0; σ = 2 px, 10% outliers, seed 1), 300 frames at 60 Hz of CMU
 131_01, the cameras' streams offset by 0, +0.8, -1.6 and +2.4 frames."""
 
-import subprocess
 
 import numpy as np
 import pytest
 
 import gcpose
-from conftest import BVH
+from conftest import BVH, assert_same_rig, cli_calibration
 
 SIZE = (1280, 720)
 OFFSETS = [0.0, 0.8, -1.6, 2.4]
@@ -46,20 +45,9 @@ def test_subframe_sync_recovers_each_offset_as_the_cli(offset_scene, cli, tmp_pa
     # `gcpose calibrate --sync subframe` on the same keypoints: the same rig and offsets.
     scene = tmp_path / "scene"
     gcpose.write_openpose(scene, kp, truth.names)
-    out = tmp_path / "cli"
-    subprocess.run(
-        [str(cli), "calibrate", "--keypoints", str(scene), "--layout", "coco17",
-         "--image-size", "x".join(map(str, SIZE)), "--fps", "60", "--sync", "subframe",
-         "--out", str(out), "--quiet"],
-        check=True,
-    )
-    by_cli = gcpose.Calibration.from_toml(out / "calibration.toml")
-    for name in ["K", "dist", "R", "t"]:
-        # R crosses the TOML as a Rodrigues vector: a few ulps.
-        np.testing.assert_allclose(getattr(cal, name), getattr(by_cli, name), rtol=0,
-                                   atol=1e-9, err_msg=name)
-    import json
-    rep = json.loads((out / "report.json").read_text())
+    by_cli, rep = cli_calibration(cli, scene, tmp_path / "cli", SIZE,
+                                  "--fps", "60", "--sync", "subframe")
+    assert_same_rig(cal, by_cli)
     np.testing.assert_allclose(found, [c["offset_frames"] for c in rep["sync"]["cameras"]],
                                rtol=0, atol=1e-12)
 

@@ -208,41 +208,32 @@ fn smallest_eigenvector_f64(m: &Tensor) -> Tensor {
         .to_device(m.device())
 }
 
-/// The adjugate `adj(M) = det(M) M⁻¹` of a 4×4 matrix (the transposed cofactors), by Laplace
-/// expansion along complementary 2×2 minors: twelve 2×2 determinants, then three products
-/// each entry.
+/// The adjugate `adj(M) = det(M) M⁻¹` of a 4×4 matrix, by Laplace expansion along
+/// complementary 2×2 minors: `adj(M)ᵢⱼ = (-1)^(i+j) det(M without row j and column i)`, each
+/// 3×3 determinant expanded along its row from the other half of `M` (rows 0 and 1 against
+/// the minors of rows 2 and 3, and the reverse), so that twelve 2×2 determinants serve all
+/// sixteen entries.
 fn adjugate(m: &nalgebra::Matrix4<f64>) -> nalgebra::Matrix4<f64> {
-    let a = |i: usize, j: usize| m[(i, j)];
-    let s0 = a(0, 0) * a(1, 1) - a(1, 0) * a(0, 1);
-    let s1 = a(0, 0) * a(1, 2) - a(1, 0) * a(0, 2);
-    let s2 = a(0, 0) * a(1, 3) - a(1, 0) * a(0, 3);
-    let s3 = a(0, 1) * a(1, 2) - a(1, 1) * a(0, 2);
-    let s4 = a(0, 1) * a(1, 3) - a(1, 1) * a(0, 3);
-    let s5 = a(0, 2) * a(1, 3) - a(1, 2) * a(0, 3);
-    let c5 = a(2, 2) * a(3, 3) - a(3, 2) * a(2, 3);
-    let c4 = a(2, 1) * a(3, 3) - a(3, 1) * a(2, 3);
-    let c3 = a(2, 1) * a(3, 2) - a(3, 1) * a(2, 2);
-    let c2 = a(2, 0) * a(3, 3) - a(3, 0) * a(2, 3);
-    let c1 = a(2, 0) * a(3, 2) - a(3, 0) * a(2, 2);
-    let c0 = a(2, 0) * a(3, 1) - a(3, 0) * a(2, 1);
-    nalgebra::Matrix4::new(
-        a(1, 1) * c5 - a(1, 2) * c4 + a(1, 3) * c3,
-        -a(0, 1) * c5 + a(0, 2) * c4 - a(0, 3) * c3,
-        a(3, 1) * s5 - a(3, 2) * s4 + a(3, 3) * s3,
-        -a(2, 1) * s5 + a(2, 2) * s4 - a(2, 3) * s3,
-        -a(1, 0) * c5 + a(1, 2) * c2 - a(1, 3) * c1,
-        a(0, 0) * c5 - a(0, 2) * c2 + a(0, 3) * c1,
-        -a(3, 0) * s5 + a(3, 2) * s2 - a(3, 3) * s1,
-        a(2, 0) * s5 - a(2, 2) * s2 + a(2, 3) * s1,
-        a(1, 0) * c4 - a(1, 1) * c2 + a(1, 3) * c0,
-        -a(0, 0) * c4 + a(0, 1) * c2 - a(0, 3) * c0,
-        a(3, 0) * s4 - a(3, 1) * s2 + a(3, 3) * s0,
-        -a(2, 0) * s4 + a(2, 1) * s2 - a(2, 3) * s0,
-        -a(1, 0) * c3 + a(1, 1) * c1 - a(1, 2) * c0,
-        a(0, 0) * c3 - a(0, 1) * c1 + a(0, 2) * c0,
-        -a(3, 0) * s3 + a(3, 1) * s1 - a(3, 2) * s0,
-        a(2, 0) * s3 - a(2, 1) * s1 + a(2, 2) * s0,
-    )
+    // The six column pairs of a 2×2 minor; a pair's place among them; the columns but one.
+    const PAIRS: [(usize, usize); 6] = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)];
+    const PLACE: [[usize; 4]; 4] = [[0, 0, 1, 2], [0, 0, 3, 4], [1, 3, 0, 5], [2, 4, 5, 0]];
+    const OTHERS: [[usize; 3]; 4] = [[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]];
+    let minor =
+        |r: usize, (i, j): (usize, usize)| m[(r, i)] * m[(r + 1, j)] - m[(r + 1, i)] * m[(r, j)];
+    let upper = PAIRS.map(|p| minor(0, p));
+    let lower = PAIRS.map(|p| minor(2, p));
+    nalgebra::Matrix4::from_fn(|i, j| {
+        // Without row j the 3×3 minor keeps one row `r` of j's half and the other half whole.
+        let (r, minors) = if j < 2 {
+            (1 - j, &lower)
+        } else {
+            (5 - j, &upper)
+        };
+        let [k0, k1, k2] = OTHERS[i];
+        let det = m[(r, k0)] * minors[PLACE[k1][k2]] - m[(r, k1)] * minors[PLACE[k0][k2]]
+            + m[(r, k2)] * minors[PLACE[k0][k1]];
+        if (i + j) % 2 == 0 { det } else { -det }
+    })
 }
 
 #[cfg(test)]
