@@ -4,7 +4,9 @@
 
 mod common;
 
-use common::{calibrate_body25b, gcpose, modified_copy, report, stderr, trc_roughness};
+use common::{
+    calibrate_body25b, calibrate_quiet, gcpose, modified_copy, report, stderr, trc_roughness,
+};
 use gcpose::eval::compare_rigs;
 use gcpose::io::calibration;
 use serde_json::Value;
@@ -811,22 +813,7 @@ fn run_calibrate_scene(scene: &Path, layout: &str, extra: &[&str], out: &Path) -
         .iter()
         .map(|c| format!("{}x{}", c.image_size[0], c.image_size[1]))
         .collect();
-    let sizes = sizes.join(",");
-    let keypoints = scene.join("pose");
-    let mut args = vec![
-        "calibrate",
-        "--keypoints",
-        keypoints.to_str().expect("utf-8"),
-        "--layout",
-        layout,
-        "--image-size",
-        &sizes,
-        "--out",
-        out.to_str().expect("utf-8"),
-        "--quiet",
-    ];
-    args.extend(extra);
-    gcpose(&args)
+    calibrate_quiet(&scene.join("pose"), layout, &sizes.join(","), out, extra)
 }
 
 /// `gcpose calibrate` of a synthetic scene with `extra` arguments (the image sizes from its

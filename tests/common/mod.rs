@@ -29,23 +29,35 @@ pub fn gcpose(args: &[&str]) -> Output {
         .expect("the gcpose binary runs")
 }
 
-/// Runs `gcpose calibrate` on `keypoints` (BODY_25B, 1088x1920, the demo's detections or a copy
-/// of them) into `out`, quietly, with `extra` arguments after the usual ones.
-pub fn calibrate_body25b(keypoints: &Path, out: &Path, extra: &[&str]) -> Output {
+/// Runs `gcpose calibrate` on `keypoints` in `layout` at `--image-size image_size` into `out`,
+/// quietly, with `extra` arguments after the usual ones.
+pub fn calibrate_quiet(
+    keypoints: &Path,
+    layout: &str,
+    image_size: &str,
+    out: &Path,
+    extra: &[&str],
+) -> Output {
     let mut args = vec![
         "calibrate",
         "--keypoints",
         keypoints.to_str().expect("utf-8"),
         "--layout",
-        "body25b",
+        layout,
         "--image-size",
-        "1088x1920",
+        image_size,
         "--out",
         out.to_str().expect("utf-8"),
         "--quiet",
     ];
     args.extend(extra);
     gcpose(&args)
+}
+
+/// Runs `gcpose calibrate` on `keypoints` (BODY_25B, 1088x1920, the demo's detections or a copy
+/// of them) into `out`, quietly, with `extra` arguments after the usual ones.
+pub fn calibrate_body25b(keypoints: &Path, out: &Path, extra: &[&str]) -> Output {
+    calibrate_quiet(keypoints, "body25b", "1088x1920", out, extra)
 }
 
 /// Runs `gcpose calibrate` on the demo's detections into `out`, with `extra` arguments.
@@ -89,23 +101,8 @@ pub fn synth_webcam(out: &Path, frames: usize, fps: &str, extra: &[&str]) -> Pat
 /// Runs `gcpose calibrate` on a webcam scene of [`synth_webcam`] (its `pose` folder, COCO-17,
 /// 1280 x 720) at `--fps fps` into `out`, quietly, with `extra` arguments after the usual ones.
 pub fn calibrate_webcam(scene: &Path, out: &Path, fps: &str, extra: &[&str]) -> Output {
-    let pose = scene.join("pose");
-    let mut args = vec![
-        "calibrate",
-        "--keypoints",
-        pose.to_str().expect("utf-8"),
-        "--layout",
-        "coco17",
-        "--image-size",
-        "1280x720",
-        "--fps",
-        fps,
-        "--out",
-        out.to_str().expect("utf-8"),
-        "--quiet",
-    ];
-    args.extend(extra);
-    gcpose(&args)
+    let args = [&["--fps", fps], extra].concat();
+    calibrate_quiet(&scene.join("pose"), "coco17", "1280x720", out, &args)
 }
 
 /// The `report.json` a run wrote into `out`.
