@@ -180,22 +180,12 @@ fn smallest_eigenvector_f64(m: &Tensor) -> Tensor {
                 if start.norm() == 0.0 {
                     return None;
                 }
-                let mut v: Vector4<f64> = start.normalize();
-                for _ in 0..INVERSE_STEPS {
-                    let mut y = (inv * v).normalize();
-                    if y.dot(&v) < 0.0 {
-                        y = -y;
-                    }
-                    let step = (y - v).norm();
-                    v = y;
-                    if !step.is_finite() {
-                        return None;
-                    }
-                    if step < INVERSE_TOL {
-                        return Some(v);
-                    }
-                }
-                None
+                crate::triangulation::dlt::inverse_iteration(
+                    start.normalize(),
+                    |v| Some(inv * v),
+                    INVERSE_TOL,
+                    INVERSE_STEPS,
+                )
             })
             .unwrap_or_else(by_eigensolver);
         out.extend(h.iter());

@@ -148,15 +148,35 @@ pub(crate) fn triangulate_pair(
     let lu = m.lu();
     // The start: the homogeneous coordinate. The null vector of a finite point has a
     // substantial one (w = 1 / |(X, 1)|), so the start is never orthogonal to it.
-    let mut v = Vector4::new(0.0, 0.0, 0.0, 1.0);
-    let mut converged = false;
-    for _ in 0..PAIR_MAX_STEPS {
-        let Some(y) = lu.solve(&v) else {
-            return fallback();
-        };
+    let start = Vector4::new(0.0, 0.0, 0.0, 1.0);
+    let Some(v) = inverse_iteration(start, |v| lu.solve(v), PAIR_STEP_TOL, PAIR_MAX_STEPS) else {
+        return fallback();
+    };
+    if v[3].abs() < INFINITY_TOL {
+        return Err(Error::Degenerate(
+            "triangulation: the point is at infinity (parallel rays)".into(),
+        ));
+    }
+    Ok(v.xyz() / v[3])
+}
+
+/// Inverse iteration from the unit vector `start`: `v ← y / |y|` with `y = solve(v)` (a
+/// solve with `M`, or a product with its inverse or adjugate), `y`'s sign kept on `v`'s side,
+/// until `v` moves less than `tol`; the unit eigenvector of `M`'s smallest eigenvalue where the
+/// gap to the next one is wide. `None` where it does not converge within `steps`, or a `y`
+/// is missing (a failed solve), zero or not finite.
+pub(crate) fn inverse_iteration(
+    start: Vector4<f64>,
+    solve: impl Fn(&Vector4<f64>) -> Option<Vector4<f64>>,
+    tol: f64,
+    steps: usize,
+) -> Option<Vector4<f64>> {
+    let mut v = start;
+    for _ in 0..steps {
+        let y = solve(&v)?;
         let norm = y.norm();
         if !(norm.is_finite() && norm > 0.0) {
-            return fallback();
+            return None;
         }
         let mut y = y / norm;
         if y.dot(&v) < 0.0 {
@@ -164,20 +184,11 @@ pub(crate) fn triangulate_pair(
         }
         let step = (y - v).norm();
         v = y;
-        if step < PAIR_STEP_TOL {
-            converged = true;
-            break;
+        if step < tol {
+            return Some(v);
         }
     }
-    if !converged {
-        return fallback();
-    }
-    if v[3].abs() < INFINITY_TOL {
-        return Err(Error::Degenerate(
-            "triangulation: the point is at infinity (parallel rays)".into(),
-        ));
-    }
-    Ok(v.xyz() / v[3])
+    None
 }
 
 #[cfg(test)]
